@@ -1,0 +1,64 @@
+# Two entry points for a new user (see README):
+#   make render   install what is missing, build the core, render the example scene
+#   make test     the same set-up, then the whole test suite
+# Both are idempotent; the second run only rebuilds what changed (ccache + build/).
+
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+SYSTEM_PACKAGES := build-essential cmake ninja-build ccache python3-venv python3-dev \
+  libembree-dev libopenvdb-dev libnanovdb-dev libtbb-dev libboost-dev libimath-dev \
+  postgresql
+EXAMPLE := examples/cornell_box.usda
+OUT := out
+
+.PHONY: render test system venv core bench clean
+
+render: core
+	$(VENV)/bin/tessera render $(EXAMPLE) -o $(OUT)/cornell_box.exr --preview $(OUT)/cornell_box.png
+	@echo "wrote $(OUT)/cornell_box.exr and $(OUT)/cornell_box.png"
+
+test: core
+	$(PY) -m pytest -q -rs $(PYTEST_ARGS)
+
+bench: core
+	$(PY) -m bench.cornell_box
+
+# Debian packages: installed only when one is missing, so a second run costs nothing.
+system:
+	@missing=$$(for p in $(SYSTEM_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q 'install ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages: $$missing"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; \
+	fi
+
+# The virtual environment is refreshed only when pyproject.toml changes. The project is put
+# on the venv's path with a .pth file (what an editable install does) so that the C++
+# build below stays an ordinary incremental CMake build instead of a wheel build.
+$(VENV)/.deps-stamp: pyproject.toml | system
+	[ -x $(PY) ] || python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	mkdir -p build
+	$(PY) scripts/dependencies.py > build/requirements.txt
+	$(PIP) install -q -r build/requirements.txt
+	$(PY) scripts/install_dev_entry_points.py $(VENV)
+	touch $@
+
+venv: $(VENV)/.deps-stamp
+
+# Incremental CMake build in build/core (ccache when present); the module lands in
+# renderer/ beside the Python sources.
+CMAKE_DIR := build/core
+core: venv
+	@[ -f $(CMAKE_DIR)/CMakeCache.txt ] || cmake -S . -B $(CMAKE_DIR) -G Ninja \
+	  -DCMAKE_BUILD_TYPE=Release -DPython_EXECUTABLE=$(abspath $(PY)) \
+	  -DCMAKE_PREFIX_PATH=$$($(PY) -m nanobind --cmake_dir)
+	cmake --build $(CMAKE_DIR)
+	cmake --install $(CMAKE_DIR) --prefix . > /dev/null
+
+clean:
+	rm -rf build $(OUT)
