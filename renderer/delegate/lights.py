@@ -1,0 +1,147 @@
+"""UsdLux lights to the core's lights.
+
+The radiance handed to the core is UsdLux's emitted radiance before normalization:
+
+    L = color x intensity x 2^exposure x blackbody(colorTemperature)   (if enabled)
+
+with `color` converted into the rendering space by its USD color space and the
+blackbody tint (UsdLuxBlackbodyTemperatureAsRgb, luminance-normalised linear Rec.709)
+converted likewise. `normalize` is passed through: the core divides by the light's
+world-space area so its power no longer depends on its size (docs/lights.md). Shapes come
+from the typed schemas (with their fallbacks: a DistantLight's intensity defaults to
+50000), the transform is the light's world matrix including scale.
+
+Not supported (warned about when authored): light textures (`texture:file` on Rect and
+Dome lights: the constant color is used), light filters and shaping, light and shadow
+linking, PortalLight, GeometryLight and plugin lights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from renderer._usd import Usd, UsdLux
+from renderer.color import ColorManager
+from renderer.delegate.types import LightDesc
+
+_KINDS: list[tuple[type, str]] = [
+    (UsdLux.DistantLight, "distant"),
+    (UsdLux.SphereLight, "sphere"),
+    (UsdLux.RectLight, "rect"),
+    (UsdLux.DiskLight, "disk"),
+    (UsdLux.CylinderLight, "cylinder"),
+    (UsdLux.DomeLight, "dome"),
+]
+if hasattr(UsdLux, "DomeLight_1"):
+    _KINDS.append((UsdLux.DomeLight_1, "dome"))
+
+UNSUPPORTED_LIGHTS = ("PortalLight", "GeometryLight", "PluginLight", "MeshLight")
+
+
+def light_kind(prim: Usd.Prim) -> str | None:
+    for schema, kind in _KINDS:
+        if prim.IsA(schema):
+            return kind
+    return None
+
+
+def is_light(prim: Usd.Prim) -> bool:
+    return prim.HasAPI(UsdLux.LightAPI) or light_kind(prim) is not None
+
+
+def _value(attr: Usd.Attribute, time: Usd.TimeCode, default):
+    value = attr.Get(time) if attr else None
+    return default if value is None else value
+
+
+@dataclass
+class LightReading:
+    desc: LightDesc
+    warnings: list[str] = field(default_factory=list)
+
+
+class LightReader:
+    """One UsdLux light prim."""
+
+    def __init__(self, prim: Usd.Prim, color: ColorManager):
+        self.prim = prim
+        self.kind = light_kind(prim)
+        self.api = UsdLux.LightAPI(prim)
+        self.color = color
+
+    def attributes(self) -> list[Usd.Attribute]:
+        """Every attribute the light's description depends on (for change tracking)."""
+        return [a for a in self.prim.GetAttributes() if a.GetName().startswith("inputs:")
+                or a.GetName().startswith("tessera:light:") or a.GetName() == "treatAsPoint"]
+
+    def time_varying(self) -> bool:
+        return any(a.ValueMightBeTimeVarying() for a in self.attributes())
+
+    def radiance(self, time: Usd.TimeCode) -> tuple[float, float, float]:
+        api = self.api
+        color_attr = api.GetColorAttr()
+        color = self.color.attribute_color(color_attr, _value(color_attr, time, (1.0, 1.0, 1.0)))
+        intensity = float(_value(api.GetIntensityAttr(), time, 1.0))
+        exposure = float(_value(api.GetExposureAttr(), time, 0.0))
+        scale = intensity * 2.0 ** exposure
+        tint = (1.0, 1.0, 1.0)
+        if bool(_value(api.GetEnableColorTemperatureAttr(), time, False)):
+            tint = self.color.blackbody(float(_value(api.GetColorTemperatureAttr(), time, 6500.0)))
+        return (color[0] * tint[0] * scale, color[1] * tint[1] * scale,
+                color[2] * tint[2] * scale)
+
+    def read(self, time: Usd.TimeCode, world: np.ndarray, prim_id: int) -> LightReading:
+        if self.kind is None:
+            raise ValueError(f"{self.prim.GetTypeName()} is not a supported light")
+        api = self.api
+        warnings: list[str] = []
+        prim = self.prim
+        desc = LightDesc(
+            kind=self.kind,
+            xform=np.asarray(world, dtype=np.float64),
+            radiance=self.radiance(time),
+            normalize=bool(_value(api.GetNormalizeAttr(), time, False)),
+            diffuse=float(_value(api.GetDiffuseAttr(), time, 1.0)),
+            specular=float(_value(api.GetSpecularAttr(), time, 1.0)),
+            prim_id=prim_id,
+        )
+        visible_attr = prim.GetAttribute("tessera:light:cameraVisible")
+        if self.kind == "dome":
+            # The dome is the background: visible unless the user says otherwise.
+            desc.camera_visible = (bool(visible_attr.Get(time))
+                                   if visible_attr and visible_attr.HasAuthoredValue() else True)
+        else:
+            desc.camera_visible = bool(_value(visible_attr, time, False))
+        if self.kind == "distant":
+            desc.angle = float(_value(UsdLux.DistantLight(prim).GetAngleAttr(), time, 0.53))
+        elif self.kind == "sphere":
+            light = UsdLux.SphereLight(prim)
+            desc.radius = float(_value(light.GetRadiusAttr(), time, 0.5))
+            desc.treat_as_point = bool(_value(light.GetTreatAsPointAttr(), time, False))
+        elif self.kind == "rect":
+            light = UsdLux.RectLight(prim)
+            desc.width = float(_value(light.GetWidthAttr(), time, 1.0))
+            desc.height = float(_value(light.GetHeightAttr(), time, 1.0))
+            if _value(light.GetTextureFileAttr(), time, None):
+                warnings.append("texture:file is not supported on RectLight; its color is used")
+        elif self.kind == "disk":
+            desc.radius = float(_value(UsdLux.DiskLight(prim).GetRadiusAttr(), time, 0.5))
+        elif self.kind == "cylinder":
+            light = UsdLux.CylinderLight(prim)
+            desc.radius = float(_value(light.GetRadiusAttr(), time, 0.5))
+            desc.length = float(_value(light.GetLengthAttr(), time, 1.0))
+            if bool(_value(light.GetTreatAsLineAttr(), time, False)):
+                desc.treat_as_point = True  # the core's degenerate-shape flag: a line
+        elif self.kind == "dome":
+            file_attr = prim.GetAttribute("inputs:texture:file")
+            if _value(file_attr, time, None):
+                warnings.append("DomeLight texture:file is not supported yet; the dome emits "
+                                "its constant color")
+        if list(api.GetFiltersRel().GetForwardedTargets()):
+            warnings.append("light filters are not supported; ignored")
+        if any(a.GetName().startswith(("inputs:shaping:", "shaping:")) and a.HasAuthoredValue()
+               for a in prim.GetAttributes()):
+            warnings.append("light shaping (cone, focus, IES) is not supported; ignored")
+        return LightReading(desc, warnings)
