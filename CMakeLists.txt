@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.18)
+project(tessera_core LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+# ccache makes a rebuild after a small change take seconds (and CI's clean clone cheap).
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)
+if(NOT nanobind_DIR)
+  execute_process(COMMAND ${Python_EXECUTABLE} -m nanobind --cmake_dir
+                  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_DIR)
+endif()
+find_package(nanobind CONFIG REQUIRED)
+find_package(embree 3 REQUIRED)
+find_package(TBB REQUIRED)
+
+set(CORE renderer/core)
+add_library(tessera_kernel STATIC
+  ${CORE}/math/transform.cpp
+  ${CORE}/sampling/alias_table.cpp
+  ${CORE}/sampling/pixel_filter.cpp
+  ${CORE}/materials/preview_surface.cpp
+  ${CORE}/lights/light.cpp
+  ${CORE}/lights/sphere.cpp
+  ${CORE}/lights/rect.cpp
+  ${CORE}/lights/disk.cpp
+  ${CORE}/lights/cylinder.cpp
+  ${CORE}/lights/distant.cpp
+  ${CORE}/lights/dome.cpp
+  ${CORE}/lights/mesh_emitter.cpp
+  ${CORE}/camera/camera.cpp
+  ${CORE}/geometry/scene.cpp
+  ${CORE}/film/film.cpp
+  ${CORE}/integrator/path_tracer.cpp
+  ${CORE}/integrator/render.cpp
+)
+target_include_directories(tessera_kernel PUBLIC ${CORE})
+target_link_libraries(tessera_kernel PUBLIC embree TBB::tbb)
+target_compile_options(tessera_kernel PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+nanobind_add_module(_core NB_STATIC ${CORE}/bindings/module.cpp)
+target_link_libraries(_core PRIVATE tessera_kernel)
+install(TARGETS _core LIBRARY DESTINATION renderer)

@@ -1,0 +1,42 @@
+// UsdGeom.Camera: perspective and orthographic projection over the (already conformed)
+// aperture, clipping range and thin-lens depth of field.
+#pragma once
+
+#include "math/vec.h"
+
+namespace tessera {
+
+struct Camera {
+  double xform[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};  // camera to world
+  bool orthographic = false;
+  // USD units: tenths of a scene unit (so "mm" for a centimetre scene), as authored.
+  float focal_length = 50, horizontal_aperture = 20.955f, vertical_aperture = 15.2908f;
+  float horizontal_aperture_offset = 0, vertical_aperture_offset = 0;
+  float near = 1, far = 1e6f;        // clippingRange, scene units along the view axis
+  float f_stop = 0;                   // 0 disables depth of field
+  float focus_distance = 0;           // scene units
+};
+
+struct Ray {
+  Vec3 o, d;  // d is unit length
+  float tmin = 0, tmax = kInf;
+};
+
+class CameraModel {
+ public:
+  CameraModel() = default;
+  CameraModel(const Camera &c, int width, int height);
+  // (x, y) in continuous pixel coordinates of the full image, y pointing down.
+  Ray generate(float x, float y, Vec2 u_lens) const;
+  // Distance along the view axis (camera-space -Z) of a world-space point.
+  float view_depth(Vec3 p) const { return -xf_.inverse_point(p).z; }
+  const Transform &transform() const { return xf_; }
+
+ private:
+  Camera c_;
+  Transform xf_;
+  int width_ = 1, height_ = 1;
+  float lens_radius_ = 0;
+};
+
+}  // namespace tessera

@@ -1,0 +1,420 @@
+#include "geometry/scene.h"
+
+#include <stdexcept>
+#include <string>
+
+namespace tessera {
+
+namespace {
+
+// Embree's context, extended with what the callbacks need to know about the ray.
+struct TraceContext {
+  RTCIntersectContext base;
+  const Scene *scene;
+  bool camera_ray;
+};
+
+// Instances live at geometry ID index + 1; ID 0 holds the area lights.
+constexpr unsigned kLightGeometryId = 0;
+
+bool is_area_light(const LightInstance &l) {
+  return !l.delta && (l.kind == LightKind::sphere || l.kind == LightKind::rect ||
+                      l.kind == LightKind::disk || l.kind == LightKind::cylinder);
+}
+
+void error_callback(void *, RTCError code, const char *message) {
+  // Embree errors are programming errors on our side; surface them loudly.
+  throw std::runtime_error(std::string("Embree error ") + std::to_string(int(code)) + ": " +
+                           (message ? message : ""));
+}
+
+}  // namespace
+
+struct LightGeometryData {
+  const Scene *scene;
+  const std::vector<LightInstance> *lights;
+  const std::vector<uint32_t> *area;
+};
+
+static void area_light_bounds(const RTCBoundsFunctionArguments *args) {
+  auto *data = static_cast<const LightGeometryData *>(args->geometryUserPtr);
+  const LightInstance &l = (*data->lights)[(*data->area)[args->primID]];
+  Vec3 lo, hi;
+  light_bounds(l, &lo, &hi);
+  RTCBounds *b = args->bounds_o;
+  b->lower_x = lo.x, b->lower_y = lo.y, b->lower_z = lo.z;
+  b->upper_x = hi.x, b->upper_y = hi.y, b->upper_z = hi.z;
+}
+
+void light_geometry_intersect(const RTCIntersectFunctionNArguments *args) {
+  if (!args->valid[0]) return;
+  auto *data = static_cast<const LightGeometryData *>(args->geometryUserPtr);
+  auto *ctx = reinterpret_cast<const TraceContext *>(args->context);
+  const LightInstance &l = (*data->lights)[(*data->area)[args->primID]];
+  if (ctx->camera_ray && !l.camera_visible) return;
+  auto *rh = reinterpret_cast<RTCRayHit *>(args->rayhit);
+  Vec3 o(rh->ray.org_x, rh->ray.org_y, rh->ray.org_z);
+  Vec3 d(rh->ray.dir_x, rh->ray.dir_y, rh->ray.dir_z);
+  float t;
+  if (!intersect_light(l, o, d, rh->ray.tnear, rh->ray.tfar, &t)) return;
+  rh->ray.tfar = t;
+  rh->hit.geomID = args->geomID;
+  rh->hit.primID = args->primID;
+  rh->hit.instID[0] = args->context->instID[0];
+  rh->hit.u = rh->hit.v = 0;
+  rh->hit.Ng_x = rh->hit.Ng_y = 0, rh->hit.Ng_z = 1;
+}
+
+// Lights cast no shadows: shadow rays pass through them.
+static void light_geometry_occluded(const RTCOccludedFunctionNArguments *) {}
+
+// opacityThreshold cut-outs: the surface is absent where opacity < threshold.
+void mesh_cutout_filter(const RTCFilterFunctionNArguments *args) {
+  auto *mesh = static_cast<const Mesh *>(args->geometryUserPtr);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (args->valid[i] != -1) continue;
+    unsigned prim = RTCHitN_primID(args->hit, args->N, i);
+    if (mesh->owner->material_cutout_hides(mesh->material_ids[prim])) args->valid[i] = 0;
+  }
+}
+
+Scene::Scene() {
+  device_ = rtcNewDevice(nullptr);
+  if (!device_) throw std::runtime_error("Embree: could not create a device");
+  rtcSetDeviceErrorFunction(device_, error_callback, nullptr);
+  top_ = rtcNewScene(device_);
+  rtcSetSceneBuildQuality(top_, RTC_BUILD_QUALITY_MEDIUM);
+}
+
+Scene::~Scene() {
+  for (auto &inst : instances_)
+    if (inst.geometry) rtcReleaseGeometry(inst.geometry);
+  for (auto &m : meshes_)
+    if (m->blas) rtcReleaseScene(m->blas);
+  if (light_geometry_) rtcReleaseGeometry(light_geometry_);
+  if (top_) rtcReleaseScene(top_);
+  if (device_) rtcReleaseDevice(device_);
+}
+
+uint32_t Scene::add_mesh(Mesh mesh) {
+  const size_t t = mesh.material_ids.size();
+  if (mesh.triangles.size() != 3 * t) throw std::invalid_argument("triangles and material_ids disagree");
+  for (uint32_t idx : mesh.triangles)
+    if (idx >= mesh.points.size())
+      throw std::invalid_argument("triangle index " + std::to_string(idx) + " out of range (" +
+                                  std::to_string(mesh.points.size()) + " points)");
+  for (const Vec3 &p : mesh.points)
+    if (!is_finite(p)) throw std::invalid_argument("mesh has a non-finite point");
+  for (uint32_t m : mesh.material_ids)
+    if (m >= materials_.size()) throw std::invalid_argument("material id out of range");
+  if (!mesh.normals.empty() && mesh.normals.size() != 3 * t) throw std::invalid_argument("normals must be per corner");
+  if (!mesh.uvs.empty() && mesh.uvs.size() != 3 * t) throw std::invalid_argument("uvs must be per corner");
+  if (!mesh.colors.empty() && mesh.colors.size() != 3 * t) throw std::invalid_argument("colors must be per corner");
+  auto m = std::make_unique<Mesh>(std::move(mesh));
+  m->owner = this;
+  m->dirty = true;
+  meshes_.push_back(std::move(m));
+  return uint32_t(meshes_.size() - 1);
+}
+
+void Scene::set_mesh_points(uint32_t id, std::vector<Vec3> points, std::vector<Vec3> normals) {
+  Mesh &m = *meshes_.at(id);
+  if (points.size() != m.points.size()) throw std::invalid_argument("point count changed");
+  for (const Vec3 &p : points)
+    if (!is_finite(p)) throw std::invalid_argument("mesh has a non-finite point");
+  m.points = std::move(points);
+  if (!normals.empty()) m.normals = std::move(normals);
+  m.dirty = true;
+  for (auto &inst : instances_)
+    if (inst.mesh == id) inst.dirty = true;
+  lights_dirty_ = true;
+}
+
+uint32_t Scene::add_material(const PreviewSurface &m) {
+  materials_.push_back(m);
+  lights_dirty_ = true;
+  return uint32_t(materials_.size() - 1);
+}
+
+void Scene::set_material(uint32_t id, const PreviewSurface &m) {
+  materials_.at(id) = m;
+  lights_dirty_ = true;
+  for (auto &mesh : meshes_) mesh->dirty = true;  // cut-out filters may change
+  for (auto &inst : instances_) inst.dirty = true;
+}
+
+bool Scene::material_cutout_hides(uint32_t material) const {
+  const PreviewSurface &m = materials_[material];
+  return m.is_cutout() && m.opacity < m.opacity_threshold;
+}
+
+uint32_t Scene::add_instance(uint32_t mesh, const double *xform, int32_t prim_id, int32_t instance_id,
+                             bool double_sided, bool left_handed) {
+  if (mesh >= meshes_.size()) throw std::invalid_argument("unknown mesh id");
+  Instance inst;
+  inst.mesh = mesh;
+  inst.xf = Transform::from_usd(xform);
+  inst.prim_id = prim_id;
+  inst.instance_id = instance_id;
+  inst.double_sided = double_sided;
+  inst.flip = left_handed != (inst.xf.det < 0);
+  instances_.push_back(inst);
+  lights_dirty_ = top_dirty_ = true;
+  return uint32_t(instances_.size() - 1);
+}
+
+void Scene::set_instance_transform(uint32_t id, const double *xform) {
+  Instance &inst = instances_.at(id);
+  bool left_handed = inst.flip != (inst.xf.det < 0);
+  inst.xf = Transform::from_usd(xform);
+  inst.flip = left_handed != (inst.xf.det < 0);
+  inst.dirty = true;
+  lights_dirty_ = top_dirty_ = true;
+}
+
+uint32_t Scene::add_light(const Light &l) {
+  authored_lights_.push_back(l);
+  lights_dirty_ = true;
+  return uint32_t(authored_lights_.size() - 1);
+}
+
+void Scene::set_light(uint32_t id, const Light &l) {
+  authored_lights_.at(id) = l;
+  lights_dirty_ = true;
+}
+
+void Scene::build_mesh(Mesh &m) {
+  if (m.blas) rtcReleaseScene(m.blas);
+  m.blas = rtcNewScene(device_);
+  rtcSetSceneBuildQuality(m.blas, RTC_BUILD_QUALITY_HIGH);
+  RTCGeometry g = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
+  auto *v = static_cast<float *>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                         3 * sizeof(float), m.points.size()));
+  for (size_t i = 0; i < m.points.size(); ++i) {
+    v[3 * i] = m.points[i].x, v[3 * i + 1] = m.points[i].y, v[3 * i + 2] = m.points[i].z;
+  }
+  auto *idx = static_cast<uint32_t *>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                              3 * sizeof(uint32_t), m.triangle_count()));
+  std::copy(m.triangles.begin(), m.triangles.end(), idx);
+  m.has_cutout = false;
+  for (uint32_t mat : m.material_ids)
+    if (materials_[mat].is_cutout()) m.has_cutout = true;
+  if (m.has_cutout) {
+    rtcSetGeometryUserData(g, &m);
+    rtcSetGeometryIntersectFilterFunction(g, mesh_cutout_filter);
+    rtcSetGeometryOccludedFilterFunction(g, mesh_cutout_filter);
+  }
+  rtcCommitGeometry(g);
+  rtcAttachGeometry(m.blas, g);
+  rtcReleaseGeometry(g);
+  rtcCommitScene(m.blas);
+  m.dirty = false;
+}
+
+void Scene::build_lights() {
+  // Bounds first: infinite lights weigh their power by the scene's size.
+  Vec3 lo(kInf), hi(-kInf);
+  for (const Instance &inst : instances_) {
+    const Mesh &m = *meshes_[inst.mesh];
+    for (const Vec3 &p : m.points) {
+      Vec3 w = inst.xf.point(p);
+      lo = vmin(lo, w);
+      hi = vmax(hi, w);
+    }
+  }
+  if (instances_.empty()) lo = hi = Vec3(0);
+  bounds_lo_ = lo;
+  bounds_hi_ = hi;
+  scene_radius_ = std::max(1e-3f, 0.5f * length(hi - lo));
+
+  lights_.clear();
+  area_lights_.clear();
+  infinite_lights_.clear();
+  for (const Light &a : authored_lights_) {
+    LightInstance l;
+    if (!prepare_light(a, &l)) continue;
+    uint32_t index = uint32_t(lights_.size());
+    if (is_area_light(l)) area_lights_.push_back(index);
+    if (is_infinite(l)) infinite_lights_.push_back(index);
+    lights_.push_back(l);
+  }
+  instance_triangle_lights_.assign(instances_.size(), {});
+  for (uint32_t i = 0; i < instances_.size(); ++i) {
+    const Instance &inst = instances_[i];
+    const Mesh &m = *meshes_[inst.mesh];
+    for (uint32_t t = 0; t < m.triangle_count(); ++t) {
+      const PreviewSurface &mat = materials_[m.material_ids[t]];
+      if (!mat.is_emissive()) continue;
+      LightInstance l{};
+      l.kind = LightKind::triangle;
+      l.p0 = inst.xf.point(m.points[m.triangles[3 * t]]);
+      l.p1 = inst.xf.point(m.points[m.triangles[3 * t + 1]]);
+      l.p2 = inst.xf.point(m.points[m.triangles[3 * t + 2]]);
+      Vec3 c = cross(l.p1 - l.p0, l.p2 - l.p0);
+      float len = length(c);
+      if (!(len > 0)) continue;
+      l.n = (inst.flip ? -c : c) / len;
+      l.area = 0.5f * len;
+      l.L = mat.emissive_color;
+      l.two_sided = inst.double_sided;
+      l.instance = i;
+      l.triangle = t;
+      l.prim_id = inst.prim_id;
+      if (instance_triangle_lights_[i].empty()) instance_triangle_lights_[i].assign(m.triangle_count(), -1);
+      instance_triangle_lights_[i][t] = int32_t(lights_.size());
+      lights_.push_back(l);
+    }
+  }
+  std::vector<float> power(lights_.size());
+  for (size_t i = 0; i < lights_.size(); ++i) power[i] = light_power(lights_[i], scene_radius_);
+  light_table_ = AliasTable(power);
+
+  if (light_geometry_) {
+    rtcDetachGeometry(top_, kLightGeometryId);
+    rtcReleaseGeometry(light_geometry_);
+    light_geometry_ = nullptr;
+  }
+  if (!light_data_)
+    light_data_ = std::make_unique<LightGeometryData>(LightGeometryData{this, &lights_, &area_lights_});
+  LightGeometryData *data = light_data_.get();
+  if (!area_lights_.empty()) {
+    light_geometry_ = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_USER);
+    rtcSetGeometryUserPrimitiveCount(light_geometry_, unsigned(area_lights_.size()));
+    rtcSetGeometryUserData(light_geometry_, data);
+    rtcSetGeometryBoundsFunction(light_geometry_, area_light_bounds, nullptr);
+    rtcSetGeometryIntersectFunction(light_geometry_, light_geometry_intersect);
+    rtcSetGeometryOccludedFunction(light_geometry_, light_geometry_occluded);
+    rtcCommitGeometry(light_geometry_);
+    rtcAttachGeometryByID(top_, light_geometry_, kLightGeometryId);
+  }
+  top_dirty_ = true;
+  lights_dirty_ = false;
+}
+
+void Scene::commit() {
+  for (uint32_t i = 0; i < meshes_.size(); ++i) {
+    if (!meshes_[i]->dirty) continue;
+    build_mesh(*meshes_[i]);
+    for (auto &inst : instances_)
+      if (inst.mesh == i) inst.dirty = true;
+  }
+  for (uint32_t i = 0; i < instances_.size(); ++i) {
+    Instance &inst = instances_[i];
+    if (!inst.dirty) continue;
+    if (!inst.geometry) {
+      inst.geometry = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_INSTANCE);
+      rtcAttachGeometryByID(top_, inst.geometry, i + 1);
+    }
+    rtcSetGeometryInstancedScene(inst.geometry, meshes_[inst.mesh]->blas);
+    rtcSetGeometryTimeStepCount(inst.geometry, 1);
+    rtcSetGeometryTransform(inst.geometry, 0, RTC_FORMAT_FLOAT3X4_ROW_MAJOR, &inst.xf.m[0][0]);
+    rtcCommitGeometry(inst.geometry);
+    inst.dirty = false;
+    top_dirty_ = true;
+  }
+  if (lights_dirty_) build_lights();
+  if (top_dirty_) {
+    rtcCommitScene(top_);
+    top_dirty_ = false;
+  }
+}
+
+Hit Scene::intersect(const Ray &ray, bool camera_ray) const {
+  TraceContext ctx;
+  rtcInitIntersectContext(&ctx.base);
+  ctx.scene = this;
+  ctx.camera_ray = camera_ray;
+  RTCRayHit rh;
+  rh.ray.org_x = ray.o.x, rh.ray.org_y = ray.o.y, rh.ray.org_z = ray.o.z;
+  rh.ray.dir_x = ray.d.x, rh.ray.dir_y = ray.d.y, rh.ray.dir_z = ray.d.z;
+  rh.ray.tnear = ray.tmin;
+  rh.ray.tfar = ray.tmax;
+  rh.ray.mask = 0xFFFFFFFF;
+  rh.ray.flags = 0;
+  rh.ray.time = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(top_, &ctx.base, &rh);
+  Hit h;
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return h;
+  h.t = rh.ray.tfar;
+  if (rh.hit.instID[0] != RTC_INVALID_GEOMETRY_ID) {
+    h.kind = Hit::surface;
+    h.instance = rh.hit.instID[0] - 1;
+    h.triangle = rh.hit.primID;
+    h.b1 = rh.hit.u;
+    h.b2 = rh.hit.v;
+  } else {
+    h.kind = Hit::light;
+    h.light_index = area_lights_[rh.hit.primID];
+  }
+  return h;
+}
+
+bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
+  TraceContext ctx;
+  rtcInitIntersectContext(&ctx.base);
+  ctx.scene = this;
+  ctx.camera_ray = false;
+  RTCRay r;
+  r.org_x = o.x, r.org_y = o.y, r.org_z = o.z;
+  r.dir_x = d.x, r.dir_y = d.y, r.dir_z = d.z;
+  r.tnear = 0;
+  r.tfar = tmax;
+  r.mask = 0xFFFFFFFF;
+  r.flags = 0;
+  r.time = 0;
+  rtcOccluded1(top_, &ctx.base, &r);
+  return r.tfar < 0;
+}
+
+SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {
+  const Instance &inst = instances_[hit.instance];
+  const Mesh &m = *meshes_[inst.mesh];
+  const uint32_t t = hit.triangle;
+  const float b1 = hit.b1, b2 = hit.b2, b0 = 1 - b1 - b2;
+  const Vec3 p0 = inst.xf.point(m.points[m.triangles[3 * t]]);
+  const Vec3 p1 = inst.xf.point(m.points[m.triangles[3 * t + 1]]);
+  const Vec3 p2 = inst.xf.point(m.points[m.triangles[3 * t + 2]]);
+  SurfacePoint sp;
+  // Interpolating the vertices is more precise than o + t d far from the origin.
+  sp.p = p0 * b0 + p1 * b1 + p2 * b2;
+  Vec3 ng = normalize(cross(p1 - p0, p2 - p0));
+  if (inst.flip) ng = -ng;
+  sp.ng = ng;
+  sp.ns = ng;
+  if (!m.normals.empty()) {
+    Vec3 n = m.normals[3 * t] * b0 + m.normals[3 * t + 1] * b1 + m.normals[3 * t + 2] * b2;
+    n = inst.xf.normal(n);
+    float len = length(n);
+    if (len > 0 && std::isfinite(len)) {
+      n = n / len;
+      sp.ns = dot(n, ng) < 0 ? -n : n;
+    }
+  }
+  if (!m.uvs.empty()) {
+    Vec2 uv0 = m.uvs[3 * t], uv1 = m.uvs[3 * t + 1], uv2 = m.uvs[3 * t + 2];
+    sp.uv = {uv0.x * b0 + uv1.x * b1 + uv2.x * b2, uv0.y * b0 + uv1.y * b1 + uv2.y * b2};
+    float du1 = uv1.x - uv0.x, dv1 = uv1.y - uv0.y, du2 = uv2.x - uv0.x, dv2 = uv2.y - uv0.y;
+    float det = difference_of_products(du1, dv2, dv1, du2);
+    if (std::fabs(det) > 1e-12f) sp.dpdu = ((p1 - p0) * dv2 - (p2 - p0) * dv1) / det;
+  }
+  if (!m.colors.empty())
+    sp.vertex_color = m.colors[3 * t] * b0 + m.colors[3 * t + 1] * b1 + m.colors[3 * t + 2] * b2;
+  sp.material = m.material_ids[t];
+  sp.front = dot(ray.d, ng) < 0;
+  return sp;
+}
+
+int32_t Scene::triangle_light(uint32_t instance, uint32_t triangle) const {
+  const auto &v = instance_triangle_lights_[instance];
+  return v.empty() ? -1 : v[triangle];
+}
+
+size_t Scene::triangle_count() const {
+  size_t n = 0;
+  for (const Instance &inst : instances_) n += meshes_[inst.mesh]->triangle_count();
+  return n;
+}
+
+}  // namespace tessera

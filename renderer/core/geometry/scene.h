@@ -1,0 +1,130 @@
+// The render scene: meshes (one Embree BLAS each), instances of them (the two-level BVH),
+// materials, lights and the camera. Filled by the delegate through the bindings; the
+// integrator only reads it. commit() rebuilds exactly what changed since the last one.
+#pragma once
+
+#include <embree3/rtcore.h>
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "camera/camera.h"
+#include "lights/light.h"
+#include "materials/preview_surface.h"
+#include "math/vec.h"
+#include "sampling/alias_table.h"
+
+namespace tessera {
+
+struct Mesh {
+  std::vector<Vec3> points;
+  std::vector<uint32_t> triangles;     // 3 per triangle
+  std::vector<uint32_t> material_ids;  // 1 per triangle
+  std::vector<Vec3> normals;           // 3 per triangle (corners) or empty
+  std::vector<Vec2> uvs;               // 3 per triangle or empty
+  std::vector<Vec3> colors;            // 3 per triangle or empty
+  RTCScene blas = nullptr;
+  const class Scene *owner = nullptr;  // for the cutout filter's material lookups
+  bool dirty = true;
+  bool has_cutout = false;
+  size_t triangle_count() const { return material_ids.size(); }
+};
+
+struct Instance {
+  uint32_t mesh = 0;
+  Transform xf;
+  int32_t prim_id = -1, instance_id = -1;
+  bool double_sided = true;
+  bool flip = false;  // front face is clockwise: leftHanded XOR negative determinant
+  RTCGeometry geometry = nullptr;
+  bool dirty = true;
+};
+
+// What a ray found.
+struct Hit {
+  enum Kind : uint8_t { none, surface, light } kind = none;
+  float t = kInf;
+  uint32_t instance = 0, triangle = 0, light_index = 0;
+  float b1 = 0, b2 = 0;  // barycentrics of corners 1 and 2
+};
+
+// Shading data at a surface hit, world space.
+struct SurfacePoint {
+  Vec3 p;
+  Vec3 ng;        // geometric normal on the front side
+  Vec3 ns;        // shading normal on the front side
+  Vec3 dpdu;      // from uvs when present (tangent for the `normal` input)
+  Vec2 uv;
+  Vec3 vertex_color{1, 1, 1};
+  uint32_t material = 0;
+  bool front = true;  // the ray arrived on the front side
+};
+
+class Scene {
+ public:
+  Scene();
+  ~Scene();
+  Scene(const Scene &) = delete;
+  Scene &operator=(const Scene &) = delete;
+
+  uint32_t add_mesh(Mesh mesh);
+  void set_mesh_points(uint32_t id, std::vector<Vec3> points, std::vector<Vec3> normals);
+  uint32_t add_material(const PreviewSurface &m);
+  void set_material(uint32_t id, const PreviewSurface &m);
+  uint32_t add_instance(uint32_t mesh, const double *xform, int32_t prim_id, int32_t instance_id,
+                        bool double_sided, bool left_handed);
+  void set_instance_transform(uint32_t id, const double *xform);
+  uint32_t add_light(const Light &l);
+  void set_light(uint32_t id, const Light &l);
+  void set_camera(const Camera &c) { camera_ = c; }
+  void commit();
+
+  // Queries (valid after commit).
+  Hit intersect(const Ray &ray, bool camera_ray) const;
+  bool occluded(Vec3 o, Vec3 d, float tmax) const;
+  SurfacePoint surface_point(const Ray &ray, const Hit &hit) const;
+
+  const Camera &camera() const { return camera_; }
+  const PreviewSurface &material(uint32_t id) const { return materials_[id]; }
+  const std::vector<LightInstance> &lights() const { return lights_; }
+  const AliasTable &light_table() const { return light_table_; }
+  const std::vector<uint32_t> &infinite_lights() const { return infinite_lights_; }
+  // Index into lights() of an emissive triangle, or -1.
+  int32_t triangle_light(uint32_t instance, uint32_t triangle) const;
+  const Instance &instance(uint32_t id) const { return instances_[id]; }
+  Vec3 bounds_min() const { return bounds_lo_; }
+  Vec3 bounds_max() const { return bounds_hi_; }
+  float scene_radius() const { return scene_radius_; }
+  size_t triangle_count() const;
+  bool material_cutout_hides(uint32_t material) const;
+
+ private:
+  void build_mesh(Mesh &m);
+  void build_lights();
+
+  RTCDevice device_ = nullptr;
+  RTCScene top_ = nullptr;
+  RTCGeometry light_geometry_ = nullptr;
+  std::unique_ptr<struct LightGeometryData> light_data_;  // user data of light_geometry_
+  unsigned light_geometry_id_ = RTC_INVALID_GEOMETRY_ID;
+  std::vector<std::unique_ptr<Mesh>> meshes_;
+  std::vector<Instance> instances_;
+  std::vector<PreviewSurface> materials_;
+  std::vector<Light> authored_lights_;
+  Camera camera_;
+  bool lights_dirty_ = true, top_dirty_ = true;
+
+  std::vector<LightInstance> lights_;
+  std::vector<uint32_t> area_lights_;      // indices into lights_ that rays can hit
+  std::vector<uint32_t> infinite_lights_;  // distant and dome
+  std::vector<std::vector<int32_t>> instance_triangle_lights_;
+  AliasTable light_table_;
+  Vec3 bounds_lo_{0}, bounds_hi_{0};
+  float scene_radius_ = 1;
+
+  friend void light_geometry_intersect(const struct RTCIntersectFunctionNArguments *);
+  friend void mesh_cutout_filter(const struct RTCFilterFunctionNArguments *);
+};
+
+}  // namespace tessera

@@ -1,0 +1,177 @@
+#include "integrator/path_tracer.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "sampling/warp.h"
+
+namespace tessera {
+
+namespace {
+
+// Origin nudged off the surface along the geometric normal, towards the side of `dir`.
+Vec3 offset_origin(Vec3 p, Vec3 ng, Vec3 dir) {
+  float m = std::max(std::fabs(p.x), std::max(std::fabs(p.y), std::fabs(p.z)));
+  float eps = 1e-5f * (1 + m);
+  return p + ng * (dot(dir, ng) > 0 ? eps : -eps);
+}
+
+Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m) {
+  const Vec3 tn = m.normal;
+  if (tn.x == 0 && tn.y == 0 && tn.z == 1) return Frame::from_normal(sp.ns);
+  // Constant tangent-space normal: tangent from dP/du when there are uvs.
+  Vec3 t = sp.dpdu - sp.ns * dot(sp.dpdu, sp.ns);
+  Frame base = Frame::from_normal(sp.ns);
+  if (length_squared(t) > 0) {
+    t = normalize(t);
+    base.s = t;
+    base.t = cross(sp.ns, t);
+  }
+  Vec3 n = base.to_world(Vec3(tn.x, tn.y, std::max(1e-4f, tn.z)));
+  return Frame::from_normal(normalize(n));
+}
+
+void record(PathSample &s, int bounce, Vec3 v) {
+  s.L += v;
+  if (bounce == 0)
+    s.emission += v;
+  else if (bounce == 1)
+    s.direct += v;
+  else
+    s.indirect += v;
+}
+
+}  // namespace
+
+PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sampler &sampler,
+                      const IntegratorSettings &settings) {
+  PathSample out;
+  Vec3 beta(1);
+  // The previous bounce's weights split by lobe, for UsdLux diffuse/specular multipliers
+  // on emitters found by BSDF sampling; beta = beta_before * (w_diffuse + w_specular).
+  Vec3 beta_before(1), w_diffuse(0), w_specular(1);
+  bool delta_bounce = true;
+  float bsdf_pdf = 0;
+  Vec3 prev_p = ray.o;
+  const LightInstance *lights = scene.lights().data();
+  const AliasTable &table = scene.light_table();
+  int passes_through_lights = 0;
+
+  for (int depth = 0;; ++depth) {
+    Hit hit = scene.intersect(ray, depth == 0);
+
+    // Emission found by the ray, weighted against having sampled it as a light.
+    auto emitted = [&](const LightInstance &l, uint32_t index, Vec3 Le, float dist) {
+      if (is_black(Le)) return;
+      float w = 1;
+      if (!delta_bounce && depth > 0) {
+        float light_pdf_sa = table.pmf(index) * light_pdf(l, prev_p, ray.d, dist);
+        w = power_heuristic(bsdf_pdf, light_pdf_sa);
+      }
+      Vec3 weight = depth == 0 ? Vec3(1)
+                               : beta_before * (w_diffuse * l.diffuse + w_specular * l.specular);
+      record(out, depth, weight * Le * w);
+    };
+
+    if (hit.kind == Hit::none) {
+      for (uint32_t index : scene.infinite_lights()) {
+        const LightInstance &l = lights[index];
+        if (depth == 0 && !l.camera_visible) continue;
+        emitted(l, index, light_radiance(l, ray.d, kInf), kInf);
+      }
+      break;
+    }
+
+    if (hit.kind == Hit::light) {
+      const LightInstance &l = lights[hit.light_index];
+      emitted(l, hit.light_index, light_radiance(l, ray.d, hit.t), hit.t);
+      // Lights cast no shadows, so they do not stop paths either: continue behind it.
+      if (++passes_through_lights > 16) break;
+      ray.tmin = hit.t * (1 + 1e-5f) + 1e-6f;
+      --depth;
+      continue;
+    }
+
+    const SurfacePoint sp = scene.surface_point(ray, hit);
+    const PreviewSurface &mat = scene.material(sp.material);
+    const Instance &inst = scene.instance(hit.instance);
+    const Vec3 wo = -ray.d;
+
+    if (mat.is_emissive() && (sp.front || inst.double_sided)) {
+      int32_t index = scene.triangle_light(hit.instance, hit.triangle);
+      if (index >= 0) {
+        emitted(lights[index], uint32_t(index), mat.emissive_color, hit.t);
+      } else {
+        record(out, depth, beta * mat.emissive_color);
+      }
+    }
+
+    const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
+    const PreviewSurfaceBsdf bsdf(mat, base_color, shading_frame(sp, mat), sp.ng, wo);
+    if (depth == 0) {
+      out.hit = true;
+      out.alpha = 1;
+      out.depth = camera.view_depth(sp.p);
+      out.normal = sp.ns;
+      out.position = sp.p;
+      out.albedo = bsdf.albedo();
+      out.prim_id = float(inst.prim_id);
+      out.instance_id = float(inst.instance_id);
+    }
+    if (depth >= settings.max_depth) break;
+
+    sampler.start_dimension(kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth));
+    const float u_light = sampler.get_1d();
+    const Vec2 u_light_pos = sampler.get_2d();
+    const float u_lobe = sampler.get_1d();
+    const Vec2 u_bsdf = sampler.get_2d();
+    const float u_roulette = sampler.get_1d();
+
+    // Next-event estimation.
+    if (!table.empty() && bsdf.has_non_delta_lobe()) {
+      float pmf;
+      uint32_t index = table.sample(u_light, &pmf);
+      const LightInstance &l = lights[index];
+      LightSample ls;
+      if (sample_light(l, sp.p, u_light_pos, &ls) && ls.pdf > 0 && !is_black(ls.Li)) {
+        BsdfValue f = bsdf.eval(ls.wi);
+        Vec3 f_lit = f.diffuse * l.diffuse + f.specular * l.specular;
+        if (!is_black(f_lit)) {
+          Vec3 o = offset_origin(sp.p, sp.ng, ls.wi);
+          float tmax = std::isinf(ls.dist) ? kInf : length(sp.p + ls.wi * ls.dist - o) * (1 - 1e-4f);
+          if (!scene.occluded(o, ls.wi, tmax)) {
+            float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, bsdf.pdf(ls.wi));
+            record(out, depth + 1, beta * f_lit * ls.Li * (w / (pmf * ls.pdf)));
+          }
+        }
+      }
+    }
+
+    BsdfSample bs;
+    if (!bsdf.sample(u_lobe, u_bsdf, &bs)) break;
+    Vec3 weight = bs.weight();
+    if (is_black(weight) || !is_finite(weight)) break;
+    beta_before = beta;
+    w_diffuse = bs.weight_diffuse;
+    w_specular = bs.weight_specular;
+    beta = beta * weight;
+    delta_bounce = bs.delta;
+    bsdf_pdf = bs.pdf;
+    prev_p = sp.p;
+
+    if (depth + 1 >= settings.roulette_depth) {
+      float q = std::max(0.0f, 1 - max_component(beta));
+      if (u_roulette < q) break;
+      beta = beta / (1 - q);
+      beta_before = beta_before / (1 - q);
+    }
+    ray.o = offset_origin(sp.p, sp.ng, bs.wi);
+    ray.d = bs.wi;
+    ray.tmin = 0;
+    ray.tmax = kInf;
+    passes_through_lights = 0;
+  }
+  return out;
+}
+
+}  // namespace tessera

@@ -1,0 +1,26 @@
+// Unidirectional path tracing with next-event estimation, multiple importance sampling
+// (power heuristic) between light and BSDF sampling, and Russian roulette.
+#pragma once
+
+#include "camera/camera.h"
+#include "film/film.h"
+#include "geometry/scene.h"
+#include "sampling/sobol.h"
+
+namespace tessera {
+
+struct IntegratorSettings {
+  // Scattering events allowed: 0 shows emitters only, 1 is direct lighting. Mitsuba's
+  // max_depth counts the emitter vertex too, so it equals this + 1.
+  int max_depth = 8;
+  int roulette_depth = 3;  // first bounce at which Russian roulette may end a path
+};
+
+PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sampler &sampler,
+                      const IntegratorSettings &settings);
+
+// Sampler dimensions: 0 pixel filter, 1 lens, then kDimensionsPerBounce per bounce.
+constexpr uint32_t kFirstPathDimension = 2;
+constexpr uint32_t kDimensionsPerBounce = 6;
+
+}  // namespace tessera

@@ -1,0 +1,114 @@
+#include "integrator/render.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <atomic>
+#include <chrono>
+#include <mutex>
+
+#include "film/film.h"
+#include "integrator/path_tracer.h"
+#include "sampling/pixel_filter.h"
+#include "sampling/sobol.h"
+
+namespace tessera {
+
+namespace {
+constexpr int kTileSize = 16;
+}
+
+RenderResult render(const Scene &scene, const RenderSettings &settings, Window window,
+                    const std::vector<std::string> &aov_names, const ProgressFn &progress) {
+  if (settings.width <= 0 || settings.height <= 0) throw std::invalid_argument("resolution must be positive");
+  if (window.x0 < 0 || window.y0 < 0 || window.x1 > settings.width || window.y1 > settings.height ||
+      window.width() <= 0 || window.height() <= 0)
+    throw std::invalid_argument("window must be a non-empty rectangle inside the image");
+  if (settings.samples <= 0) throw std::invalid_argument("samples must be positive");
+
+  std::vector<AovInfo> aovs;
+  for (const std::string &n : aov_names) aovs.push_back(find_aov(n));
+
+  const auto start = std::chrono::steady_clock::now();
+  const PixelFilter filter(settings.filter, settings.filter_width);
+  const CameraModel camera(scene.camera(), settings.width, settings.height);
+  IntegratorSettings integ;
+  integ.max_depth = std::max(0, settings.max_depth);
+
+  RenderResult result;
+  result.width = window.width();
+  result.height = window.height();
+  const size_t pixel_count = size_t(result.width) * size_t(result.height);
+  for (const AovInfo &a : aovs) {
+    result.aovs[a.name].assign(pixel_count * a.channels, 0.0f);
+    result.channels[a.name] = a.channels;
+  }
+
+  const int tiles_x = (result.width + kTileSize - 1) / kTileSize;
+  const int tiles_y = (result.height + kTileSize - 1) / kTileSize;
+  std::atomic<uint64_t> done_pixels{0}, nan_count{0};
+  std::atomic<bool> cancelled{false};
+  std::mutex progress_mutex;
+  auto last_report = std::chrono::steady_clock::now();
+
+  auto render_tile = [&](int tile) {
+    if (cancelled.load(std::memory_order_relaxed)) return;
+    const int tx = tile % tiles_x, ty = tile / tiles_x;
+    const int px0 = window.x0 + tx * kTileSize, py0 = window.y0 + ty * kTileSize;
+    const int px1 = std::min(px0 + kTileSize, window.x1), py1 = std::min(py0 + kTileSize, window.y1);
+    uint64_t local_nans = 0;
+    for (int py = py0; py < py1; ++py) {
+      for (int px = px0; px < px1; ++px) {
+        PixelAccumulator acc;
+        for (int s = 0; s < settings.samples; ++s) {
+          Sampler sampler(uint32_t(px), uint32_t(py), uint32_t(s), settings.frame, settings.seed);
+          Vec2 offset = filter.sample(sampler.get_2d());
+          Vec2 u_lens = sampler.get_2d();
+          Ray ray = camera.generate(float(px) + 0.5f + offset.x, float(py) + 0.5f + offset.y, u_lens);
+          PathSample ps = trace_path(scene, camera, ray, sampler, integ);
+          if (!is_finite(ps.L)) {
+            ++local_nans;
+            acc.add_invalid();
+            continue;
+          }
+          acc.add(ps);
+        }
+        const size_t i = size_t(py - window.y0) * result.width + size_t(px - window.x0);
+        for (const AovInfo &a : aovs) acc.resolve(a.aov, &result.aovs[a.name][i * a.channels]);
+      }
+    }
+    nan_count += local_nans;
+    const uint64_t done = done_pixels += uint64_t(px1 - px0) * uint64_t(py1 - py0);
+    if (progress) {
+      std::unique_lock<std::mutex> lock(progress_mutex, std::try_to_lock);
+      auto now = std::chrono::steady_clock::now();
+      if (lock.owns_lock() && now - last_report > std::chrono::milliseconds(100)) {
+        last_report = now;
+        if (!progress(done, pixel_count)) cancelled = true;
+      }
+    }
+  };
+
+  auto run = [&] {
+    tbb::parallel_for(tbb::blocked_range<int>(0, tiles_x * tiles_y, 1),
+                      [&](const tbb::blocked_range<int> &r) {
+                        for (int t = r.begin(); t != r.end(); ++t) render_tile(t);
+                      });
+  };
+  if (settings.threads > 0) {
+    tbb::task_arena arena(settings.threads);
+    arena.execute(run);
+  } else {
+    run();
+  }
+  if (cancelled) throw Cancelled();
+  if (progress && !progress(pixel_count, pixel_count)) throw Cancelled();
+
+  result.nan_count = nan_count;
+  result.samples = uint64_t(pixel_count) * uint64_t(settings.samples);
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace tessera

@@ -1,0 +1,71 @@
+// UsdLux CylinderLight: the lateral surface of a cylinder along the light's X axis,
+// emitting outwards (no end caps), sampled uniformly by area.
+#include <cmath>
+
+#include "lights/light.h"
+#include "sampling/warp.h"
+
+namespace tessera {
+
+bool prepare_cylinder(const Light &a, const Transform &xf, LightInstance *l) {
+  l->p0 = xf.point(Vec3(0));
+  l->u = xf.vector(Vec3(a.length / 2, 0, 0));
+  // Radius follows the mean scale of the two radial axes.
+  float ry = length(xf.vector(Vec3(0, 1, 0))), rz = length(xf.vector(Vec3(0, 0, 1)));
+  l->radius = a.radius * 0.5f * (ry + rz);
+  float half_len = length(l->u);
+  if (!(half_len > 0) || !(l->radius > 0)) return false;
+  Frame f = Frame::from_normal(l->u / half_len);
+  l->v = f.s;
+  l->n = f.t;
+  l->area = 2 * kPi * l->radius * 2 * half_len;
+  l->L = a.normalize ? a.radiance / l->area : a.radiance;
+  return true;
+}
+
+bool sample_cylinder(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
+  float phi = 2 * kPi * u.y;
+  Vec3 radial = l.v * std::cos(phi) + l.n * std::sin(phi);
+  Vec3 q = l.p0 + l.u * (2 * u.x - 1) + radial * l.radius;
+  Vec3 to = q - p;
+  float dist = length(to);
+  if (!(dist > 0)) return false;
+  Vec3 wi = to / dist;
+  float cos_l = -dot(radial, wi);
+  if (cos_l <= 0) return false;
+  out->wi = wi;
+  out->dist = dist;
+  out->Li = l.L;
+  out->pdf = area_pdf_to_solid_angle(l.area, dist, cos_l);
+  out->delta = false;
+  return out->pdf > 0;
+}
+
+bool intersect_cylinder(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
+  float half_len = length(l.u);
+  Vec3 axis = l.u / half_len;
+  Vec3 f = o - l.p0;
+  // Project onto the plane perpendicular to the axis and solve |f_p + t d_p|^2 = r^2.
+  Vec3 dp = d - axis * dot(d, axis);
+  Vec3 fp = f - axis * dot(f, axis);
+  float A = dot(dp, dp);
+  if (A == 0) return false;
+  float B = dot(fp, dp);
+  float C = dot(fp, fp) - l.radius * l.radius;
+  if (C <= 0) return false;  // inside: the surface emits outwards only
+  float disc = B * B - A * C;
+  if (disc < 0) return false;
+  float q = -(B + std::copysign(std::sqrt(disc), B));
+  float t0 = q / A, t1 = C / q;
+  if (t0 > t1) std::swap(t0, t1);
+  for (float th : {t0, t1}) {
+    if (!(th > tmin && th < tmax)) continue;
+    float along = dot(f + d * th, axis);
+    if (std::fabs(along) > half_len) continue;
+    *t = th;
+    return true;
+  }
+  return false;
+}
+
+}  // namespace tessera

@@ -1,0 +1,50 @@
+// UsdLux DiskLight: a one-sided disk in the light's XY plane emitting along -Z, sampled
+// uniformly by area through the concentric map.
+#include <cmath>
+
+#include "lights/light.h"
+#include "sampling/warp.h"
+
+namespace tessera {
+
+bool prepare_disk(const Light &a, const Transform &xf, LightInstance *l) {
+  l->p0 = xf.point(Vec3(0));
+  l->u = xf.vector(Vec3(a.radius, 0, 0));
+  l->v = xf.vector(Vec3(0, a.radius, 0));
+  l->n = normalize(xf.normal(Vec3(0, 0, -1)));
+  l->area = kPi * length(cross(l->u, l->v));
+  if (!(l->area > 0)) return false;
+  l->L = a.normalize ? a.radiance / l->area : a.radiance;
+  return true;
+}
+
+bool sample_disk(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
+  Vec2 d = sample_concentric_disk(u);
+  Vec3 q = l.p0 + l.u * d.x + l.v * d.y;
+  Vec3 to = q - p;
+  float dist = length(to);
+  if (!(dist > 0)) return false;
+  Vec3 wi = to / dist;
+  float cos_l = -dot(l.n, wi);
+  if (cos_l <= 0) return false;
+  out->wi = wi;
+  out->dist = dist;
+  out->Li = l.L;
+  out->pdf = area_pdf_to_solid_angle(l.area, dist, cos_l);
+  out->delta = false;
+  return out->pdf > 0;
+}
+
+bool intersect_disk(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
+  float denom = dot(d, l.n);
+  if (denom == 0) return false;
+  float th = dot(l.p0 - o, l.n) / denom;
+  if (!(th > tmin && th < tmax)) return false;
+  Vec3 q = o + d * th - l.p0;
+  float x = dot(q, l.u) / dot(l.u, l.u), y = dot(q, l.v) / dot(l.v, l.v);
+  if (x * x + y * y > 1) return false;
+  *t = th;
+  return true;
+}
+
+}  // namespace tessera

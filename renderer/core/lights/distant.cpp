@@ -1,0 +1,53 @@
+// UsdLux DistantLight: light arriving from the light's +Z axis (it shines along -Z)
+// within a cone of angular diameter `angle`. Unnormalised, `radiance` is the radiance of
+// the disk; normalised, it is the illuminance at normal incidence (radiance is divided
+// by pi sin^2(angle/2)). angle = 0 is a delta light whose irradiance is `radiance`.
+#include <cmath>
+
+#include "lights/light.h"
+#include "sampling/warp.h"
+
+namespace tessera {
+
+bool prepare_distant(const Light &a, const Transform &xf, LightInstance *l) {
+  l->n = normalize(xf.vector(Vec3(0, 0, 1)));
+  float half = 0.5f * std::fmin(std::fmax(a.angle, 0.0f), 359.99f) * kPi / 180;
+  if (half < 1e-6f) {
+    l->delta = true;
+    l->cos_max = 1;
+    l->L = a.radiance;
+    return true;
+  }
+  l->cos_max = std::cos(half);
+  float sin_half = std::sin(half);
+  // 2 pi (1 - cos) = 4 pi sin^2(half/2): no cancellation for the sun's 0.27 degrees.
+  l->solid_angle = 4 * kPi * sqr(std::sin(half / 2));
+  // Irradiance at normal incidence of a uniform cone is L pi sin^2(half) (for half <= 90deg).
+  float projected = kPi * sqr(half < kPi / 2 ? sin_half : 1.0f);
+  l->L = a.normalize ? a.radiance / projected : a.radiance;
+  return true;
+}
+
+bool sample_distant(const LightInstance &l, Vec3, Vec2 u, LightSample *out) {
+  out->dist = kInf;
+  if (l.delta) {
+    out->wi = l.n;
+    out->Li = l.L;
+    out->pdf = 1;
+    out->delta = true;
+    return true;
+  }
+  Frame f = Frame::from_normal(l.n);
+  out->wi = f.to_world(sample_uniform_cone(u, l.cos_max));
+  out->Li = l.L;
+  out->pdf = 1 / l.solid_angle;
+  out->delta = false;
+  return true;
+}
+
+float pdf_distant(const LightInstance &l, Vec3 wi) {
+  if (l.delta) return 0;
+  return dot(wi, l.n) >= l.cos_max ? 1 / l.solid_angle : 0;
+}
+
+}  // namespace tessera

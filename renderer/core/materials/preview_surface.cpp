@@ -1,0 +1,271 @@
+#include "materials/preview_surface.h"
+
+#include <algorithm>
+
+#include "sampling/warp.h"
+
+namespace tessera {
+
+namespace {
+bool same_hemisphere(Vec3 a, Vec3 b) { return a.z * b.z > 0; }
+}  // namespace
+
+PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color, const Frame &frame,
+                                       Vec3 ng, Vec3 wo_world)
+    : frame_(frame), ng_(ng), spec_{roughness_to_alpha(m.roughness)},
+      coat_ggx_{roughness_to_alpha(m.clearcoat_roughness)} {
+  wo_ = frame_.to_local(wo_world);
+  const float ior = std::max(1.0f + 1e-4f, m.ior);
+  ior_ = ior;
+  const float metallic = clamp01(m.metallic);
+  Vec3 base = vmax(Vec3(0), vmin(Vec3(1), base_color));
+  if (m.use_specular_workflow) {
+    // Specular workflow: specularColor is F0 (normal incidence), metallic is ignored.
+    spec_f0_ = vmax(Vec3(0), vmin(Vec3(1), m.specular_color));
+    diffuse_ = base;
+    transmission_ = m.is_cutout() ? 0.0f : 1 - clamp01(m.opacity);
+  } else {
+    // Metallic workflow: F0 blends from the dielectric value (from ior) to the base colour.
+    spec_f0_ = lerp(metallic, Vec3(f0_from_ior(ior)), base);
+    diffuse_ = base * (1 - metallic);
+    transmission_ = m.is_cutout() ? 0.0f : (1 - clamp01(m.opacity)) * (1 - metallic);
+  }
+  coat_ = clamp01(m.clearcoat);
+  coat_f0_ = f0_from_ior(ior);
+
+  const float co = std::fabs(wo_.z);
+  const float fc = coat_fresnel(co);
+  const float base_w = 1 - fc;
+  const Vec3 fs = fresnel_schlick(spec_f0_, co);
+  w_coat_ = fc;
+  w_spec_ = base_w * (1 - transmission_) * luminance(fs);
+  w_diff_ = base_w * (1 - transmission_) * luminance(diffuse_ * (Vec3(1) - fs));
+  w_trans_ = base_w * transmission_;
+  float sum = w_coat_ + w_spec_ + w_diff_ + w_trans_;
+  if (sum > 0) {
+    w_coat_ /= sum, w_spec_ /= sum, w_diff_ /= sum, w_trans_ /= sum;
+  } else {
+    w_diff_ = 1;  // a black surface: sample something harmless
+  }
+}
+
+bool PreviewSurfaceBsdf::has_non_delta_lobe() const {
+  return (w_diff_ > 0) || (w_coat_ > 0 && !coat_ggx_.effectively_smooth()) ||
+         ((w_spec_ > 0 || w_trans_ > 0) && !spec_.effectively_smooth());
+}
+
+BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi) const {
+  BsdfValue v{};
+  if (wo.z == 0 || wi.z == 0) return v;
+  const float ci_abs = std::fabs(wi.z), co_abs = std::fabs(wo.z);
+  // The coat attenuates everything beneath it, on the way in and on the way out.
+  const float atten = (1 - coat_fresnel(co_abs)) * (1 - coat_fresnel(ci_abs));
+
+  if (same_hemisphere(wo, wi)) {
+    // Opaque lobes are two-sided: evaluate in the hemisphere of wo.
+    Vec3 o = wo, i = wi;
+    if (o.z < 0) o.z = -o.z, i.z = -i.z;
+    Vec3 h = normalize(o + i);
+    if (coat_ > 0 && !coat_ggx_.effectively_smooth()) {
+      float f = coat_ * fresnel_schlick(coat_f0_, dot(o, h)) * coat_ggx_.D(h) *
+                coat_ggx_.G2(o, i) / (4 * o.z);  // x cos(theta_i) / (4 cos_o cos_i)
+      v.specular += Vec3(f);
+    }
+    const float opaque = 1 - transmission_;
+    if (opaque > 0 && !spec_.effectively_smooth()) {
+      Vec3 F = fresnel_schlick(spec_f0_, dot(o, h));
+      v.specular += F * (atten * opaque * spec_.D(h) * spec_.G2(o, i) / (4 * o.z));
+    }
+    if (opaque > 0 && !is_black(diffuse_)) {
+      // Lambert weighted by what the specular layer transmits at both ends: reciprocal
+      // and never above 1 - F.
+      Vec3 t_o = Vec3(1) - fresnel_schlick(spec_f0_, o.z);
+      Vec3 t_i = Vec3(1) - fresnel_schlick(spec_f0_, i.z);
+      v.diffuse += diffuse_ * t_o * t_i * (atten * opaque * kInvPi * i.z);
+    }
+  }
+
+  if (transmission_ > 0 && !spec_.effectively_smooth()) {
+    // Rough dielectric (Walter et al. 2007), the side of wo picks the relative ior.
+    const float cos_o = wo.z, cos_i = wi.z;
+    const bool reflect = cos_o * cos_i > 0;
+    float etap = 1;
+    if (!reflect) etap = cos_o > 0 ? ior_ : 1 / ior_;
+    Vec3 wm = wi * etap + wo;
+    if (length_squared(wm) == 0) return v;
+    wm = normalize(wm);
+    if (wm.z < 0) wm = -wm;
+    if (dot(wm, wi) * cos_i < 0 || dot(wm, wo) * cos_o < 0) return v;
+    const float F = fresnel_dielectric(dot(wo, wm), ior_);
+    const float k = atten * transmission_;
+    if (reflect) {
+      v.specular += Vec3(k * spec_.D(wm) * spec_.G2(wo, wi) * F / (4 * co_abs));
+    } else {
+      float denom = sqr(dot(wi, wm) + dot(wo, wm) / etap) * cos_i * cos_o;
+      float f = spec_.D(wm) * (1 - F) * spec_.G2(wo, wi) * std::fabs(dot(wi, wm) * dot(wo, wm) / denom);
+      // Radiance is compressed entering a denser medium (1/eta^2).
+      f /= sqr(etap);
+      v.specular += Vec3(k * f * ci_abs);
+    }
+  }
+  return v;
+}
+
+float PreviewSurfaceBsdf::pdf_local(Vec3 wo, Vec3 wi) const {
+  if (wo.z == 0 || wi.z == 0) return 0;
+  float pdf = 0;
+  if (same_hemisphere(wo, wi)) {
+    Vec3 o = wo, i = wi;
+    if (o.z < 0) o.z = -o.z, i.z = -i.z;
+    Vec3 h = normalize(o + i);
+    float jac = 1 / (4 * std::max(1e-12f, dot(o, h)));
+    if (w_coat_ > 0 && !coat_ggx_.effectively_smooth())
+      pdf += w_coat_ * coat_ggx_.visible_normal_pdf(o, h) * jac;
+    if (w_spec_ > 0 && !spec_.effectively_smooth())
+      pdf += w_spec_ * spec_.visible_normal_pdf(o, h) * jac;
+    if (w_diff_ > 0) pdf += w_diff_ * cosine_hemisphere_pdf(i.z);
+  }
+  if (w_trans_ > 0 && !spec_.effectively_smooth()) {
+    const float cos_o = wo.z, cos_i = wi.z;
+    const bool reflect = cos_o * cos_i > 0;
+    float etap = 1;
+    if (!reflect) etap = cos_o > 0 ? ior_ : 1 / ior_;
+    Vec3 wm = wi * etap + wo;
+    if (length_squared(wm) > 0) {
+      wm = normalize(wm);
+      if (wm.z < 0) wm = -wm;
+      if (!(dot(wm, wi) * cos_i < 0 || dot(wm, wo) * cos_o < 0)) {
+        const float F = fresnel_dielectric(dot(wo, wm), ior_);
+        Vec3 wo_up = wo.z < 0 ? -wo : wo;
+        float vn = spec_.visible_normal_pdf(wo_up, wm);
+        if (reflect) {
+          pdf += w_trans_ * F * vn / (4 * std::fabs(dot(wo, wm)));
+        } else {
+          float dwm_dwi = std::fabs(dot(wi, wm)) / sqr(dot(wi, wm) + dot(wo, wm) / etap);
+          pdf += w_trans_ * (1 - F) * vn * dwm_dwi;
+        }
+      }
+    }
+  }
+  return pdf;
+}
+
+BsdfValue PreviewSurfaceBsdf::eval(Vec3 wi_world) const {
+  Vec3 wi = frame_.to_local(wi_world);
+  // Shading normals must not let light through the geometric surface (or block refraction).
+  const bool geo_reflect = dot(wi_world, ng_) * dot(frame_.to_world(wo_), ng_) > 0;
+  BsdfValue v = eval_local(wo_, wi);
+  if (geo_reflect != same_hemisphere(wo_, wi)) return BsdfValue{};
+  return v;
+}
+
+float PreviewSurfaceBsdf::pdf(Vec3 wi_world) const { return pdf_local(wo_, frame_.to_local(wi_world)); }
+
+bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
+  const Vec3 wo = wo_;
+  if (wo.z == 0) return false;
+  const float co = std::fabs(wo.z);
+  // Opaque lobes mirror wo across the tangent plane (two-sided); the dielectric flips it.
+  const Vec3 wo_mirror(wo.x, wo.y, co);
+  const Vec3 wo_up = wo.z < 0 ? -wo : wo;
+  const float side = wo.z < 0 ? -1.0f : 1.0f;
+  Vec3 wi;
+  LobeKind lobe;
+  // Pick a lobe by its estimated reflectance at wo; reuse the remainder of u_lobe.
+  if (u_lobe < w_coat_) {
+    lobe = LobeKind::coat;
+    if (coat_ggx_.effectively_smooth()) {
+      out->wi = frame_.to_world(Vec3(-wo.x, -wo.y, wo.z));
+      out->weight_diffuse = Vec3(0);
+      out->weight_specular = Vec3(coat_fresnel(co) / w_coat_);
+      out->delta = true;
+      out->pdf = w_coat_;
+      out->lobe = lobe;
+      return true;
+    }
+    Vec3 h = coat_ggx_.sample_visible_normal(wo_mirror, u);
+    wi = reflect(wo_mirror, h);
+    wi.z *= side;
+  } else if (u_lobe < w_coat_ + w_spec_) {
+    lobe = LobeKind::specular;
+    if (spec_.effectively_smooth()) {
+      const float atten = sqr(1 - coat_fresnel(co));
+      Vec3 F = fresnel_schlick(spec_f0_, co);
+      out->wi = frame_.to_world(Vec3(-wo.x, -wo.y, wo.z));
+      out->weight_diffuse = Vec3(0);
+      out->weight_specular = F * (atten * (1 - transmission_) / w_spec_);
+      out->delta = true;
+      out->pdf = w_spec_;
+      out->lobe = lobe;
+      return true;
+    }
+    Vec3 h = spec_.sample_visible_normal(wo_mirror, u);
+    wi = reflect(wo_mirror, h);
+    wi.z *= side;
+  } else if (u_lobe < w_coat_ + w_spec_ + w_diff_) {
+    lobe = LobeKind::diffuse;
+    wi = sample_cosine_hemisphere(u);
+    wi.z *= side;
+  } else {
+    // Dielectric: choose reflection or refraction by Fresnel at the sampled microfacet.
+    float u_rest = w_trans_ > 0 ? (u_lobe - (1 - w_trans_)) / w_trans_ : 0.5f;
+    u_rest = clamp01(u_rest);
+    if (spec_.effectively_smooth()) {
+      const float F = fresnel_dielectric(wo.z, ior_);
+      const float atten = sqr(1 - coat_fresnel(co));
+      out->weight_diffuse = Vec3(0);
+      out->delta = true;
+      if (u_rest < F) {
+        out->wi = frame_.to_world(Vec3(-wo.x, -wo.y, wo.z));
+        out->weight_specular = Vec3(atten * transmission_ / w_trans_);
+        out->pdf = w_trans_ * F;
+        out->lobe = LobeKind::reflection;
+      } else {
+        Vec3 n = wo.z > 0 ? Vec3(0, 0, 1) : Vec3(0, 0, -1);
+        float etap = wo.z > 0 ? ior_ : 1 / ior_;
+        Vec3 wt;
+        if (!refract(wo, n, etap, &wt)) return false;
+        out->wi = frame_.to_world(wt);
+        out->weight_specular = Vec3(atten * transmission_ / (w_trans_ * sqr(etap)));
+        out->pdf = w_trans_ * (1 - F);
+        out->lobe = LobeKind::transmission;
+      }
+      return true;
+    }
+    Vec3 wm = spec_.sample_visible_normal(wo_up, u);
+    const float F = fresnel_dielectric(dot(wo, wm), ior_);
+    if (u_rest < F) {
+      lobe = LobeKind::reflection;
+      wi = reflect(wo, wm);
+      if (!same_hemisphere(wo, wi)) return false;
+    } else {
+      lobe = LobeKind::transmission;
+      float c = dot(wo, wm);
+      Vec3 n = c > 0 ? wm : -wm;
+      float etap = c > 0 ? ior_ : 1 / ior_;
+      if (!refract(wo, n, etap, &wi)) return false;
+      if (same_hemisphere(wo, wi) || wi.z == 0) return false;
+    }
+  }
+  if (wi.z == 0) return false;
+  const float pdf = pdf_local(wo, wi);
+  if (!(pdf > 0)) return false;
+  out->wi = frame_.to_world(wi);
+  BsdfValue v = eval(out->wi);
+  out->weight_diffuse = v.diffuse / pdf;
+  out->weight_specular = v.specular / pdf;
+  out->pdf = pdf;
+  out->delta = false;
+  out->lobe = lobe;
+  return true;
+}
+
+Vec3 PreviewSurfaceBsdf::albedo() const {
+  const float co = std::fabs(wo_.z);
+  const float fc = coat_fresnel(co);
+  Vec3 fs = fresnel_schlick(spec_f0_, co);
+  Vec3 opaque = diffuse_ * (Vec3(1) - fs) + fs;
+  return Vec3(fc) + (opaque * (1 - transmission_) + Vec3(transmission_)) * (1 - fc);
+}
+
+}  // namespace tessera

@@ -1,0 +1,90 @@
+// UsdPreviewSurface as a layered BSDF: an optional clearcoat over a base that mixes an
+// opaque part (GGX specular over a diffuse lobe, Schlick Fresnel as the spec prescribes)
+// with a dielectric part for opacity < 1 (rough or smooth refraction with exact Fresnel).
+// See docs/usd-support.md for the mapping of every input.
+#pragma once
+
+#include <cstdint>
+
+#include "materials/fresnel.h"
+#include "materials/microfacet.h"
+#include "math/vec.h"
+
+namespace tessera {
+
+// The authored inputs, as constants (UsdPreviewSurface spec names and fallbacks).
+struct PreviewSurface {
+  Vec3 diffuse_color{0.18f, 0.18f, 0.18f};
+  Vec3 emissive_color{0, 0, 0};
+  bool use_specular_workflow = false;
+  Vec3 specular_color{0, 0, 0};
+  float metallic = 0;
+  float roughness = 0.5f;
+  float clearcoat = 0;
+  float clearcoat_roughness = 0.01f;
+  float opacity = 1;
+  float opacity_threshold = 0;
+  float ior = 1.5f;
+  Vec3 normal{0, 0, 1};
+  bool use_vertex_color = false;  // diffuse_color comes from the mesh's displayColor
+
+  bool is_emissive() const { return !is_black(emissive_color); }
+  // opacityThreshold > 0 turns opacity into a binary cutout (the spec's "masking").
+  bool is_cutout() const { return opacity_threshold > 0; }
+};
+
+enum class LobeKind : uint8_t { none, diffuse, specular, coat, reflection, transmission };
+
+struct BsdfValue {
+  Vec3 diffuse;   // f * |cos theta_i| of the diffuse lobe
+  Vec3 specular;  // everything else (specular, coat, dielectric)
+  Vec3 total() const { return diffuse + specular; }
+};
+
+struct BsdfSample {
+  Vec3 wi;                 // world space
+  Vec3 weight_diffuse;     // f_diffuse |cos| / pdf
+  Vec3 weight_specular;    // f_specular |cos| / pdf
+  float pdf = 0;           // solid angle; meaningless when delta
+  bool delta = false;
+  LobeKind lobe = LobeKind::none;
+  Vec3 weight() const { return weight_diffuse + weight_specular; }
+};
+
+// A PreviewSurface evaluated at one shading point.
+class PreviewSurfaceBsdf {
+ public:
+  // `base_color` is the diffuse colour after displayColor substitution; `frame.n` is the
+  // shading normal on the front side; `ng` is the front geometric normal.
+  PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color, const Frame &frame, Vec3 ng,
+                     Vec3 wo_world);
+
+  BsdfValue eval(Vec3 wi_world) const;
+  float pdf(Vec3 wi_world) const;
+  bool sample(float u_lobe, Vec2 u, BsdfSample *out) const;
+  // Directional albedo estimate at wo (for the albedo AOV and denoisers).
+  Vec3 albedo() const;
+  bool has_non_delta_lobe() const;
+
+ private:
+  // Local-frame evaluation of the non-delta lobes.
+  BsdfValue eval_local(Vec3 wo, Vec3 wi) const;
+  float pdf_local(Vec3 wo, Vec3 wi) const;
+  float coat_fresnel(float cos_theta) const {
+    return coat_ * fresnel_schlick(coat_f0_, std::fabs(cos_theta));
+  }
+
+  Frame frame_;
+  Vec3 ng_;
+  Vec3 wo_;        // local
+  Vec3 diffuse_;   // diffuse reflectance (already zero for metals)
+  Vec3 spec_f0_;
+  GGX spec_, coat_ggx_;
+  float coat_, coat_f0_;
+  float transmission_;  // weight of the dielectric part of the base
+  float ior_;
+  // Lobe selection probabilities at wo: coat, specular, diffuse, dielectric.
+  float w_coat_, w_spec_, w_diff_, w_trans_;
+};
+
+}  // namespace tessera

@@ -1,0 +1,30 @@
+// Walker/Vose alias table: O(1) sampling of a discrete distribution.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace tessera {
+
+class AliasTable {
+ public:
+  AliasTable() = default;
+  explicit AliasTable(const std::vector<float> &weights);
+
+  bool empty() const { return bins_.empty(); }
+  size_t size() const { return bins_.size(); }
+  // Returns the index; `u` in [0,1). pmf(index) is the normalised weight.
+  uint32_t sample(float u, float *pmf_out) const;
+  float pmf(uint32_t i) const { return bins_[i].pmf; }
+
+ private:
+  struct Bin {
+    float q = 0;    // probability of keeping this bin
+    float pmf = 0;  // normalised weight of this index
+    uint32_t alias = 0;
+  };
+  std::vector<Bin> bins_;
+};
+
+}  // namespace tessera

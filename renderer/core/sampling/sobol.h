@@ -1,0 +1,90 @@
+// Owen-scrambled, padded 2D Sobol sampler (Burley 2020, "Practical Hash-based Owen
+// Scrambling", JCGT 9(4)). Each pixel dimension pair draws from the first two Sobol
+// dimensions, scrambled with its own seed, with the sample index shuffled by a nested
+// uniform scramble so that dimension pairs stay decorrelated. Every value depends only on
+// (pixel, sample index, frame, seed): the property that makes tiles bit-identical.
+#pragma once
+
+#include <cstdint>
+
+#include "math/vec.h"
+#include "sampling/hash.h"
+
+namespace tessera {
+
+inline uint32_t reverse_bits(uint32_t x) {
+  x = ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
+  x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
+  x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
+  x = ((x >> 8) & 0x00FF00FFU) | ((x & 0x00FF00FFU) << 8);
+  return (x >> 16) | (x << 16);
+}
+
+// Laine-Karras style permutation: each output bit depends only on the input bits below it.
+inline uint32_t laine_karras_permutation(uint32_t x, uint32_t seed) {
+  x ^= x * 0x3d20adeaU;
+  x += seed;
+  x *= (seed >> 16) | 1U;
+  x ^= x * 0x05526c56U;
+  x ^= x * 0x53a22864U;
+  return x;
+}
+
+// Owen scrambling of a 32-bit fixed-point value in [0,1): bit k depends on bits above k.
+inline uint32_t nested_uniform_scramble(uint32_t x, uint32_t seed) {
+  return reverse_bits(laine_karras_permutation(reverse_bits(x), seed));
+}
+
+// Sobol dimension 0 is the van der Corput sequence; dimension 1 uses the generator matrix
+// of the primitive polynomial x + 1 (direction numbers v_k = v_{k-1} ^ (v_{k-1} >> 1)).
+inline uint32_t sobol_dimension0(uint32_t index) { return reverse_bits(index); }
+
+inline uint32_t sobol_dimension1(uint32_t index) {
+  uint32_t result = 0;
+  uint32_t v = 0x80000000U;
+  for (; index; index >>= 1) {
+    if (index & 1U) result ^= v;
+    v ^= v >> 1;
+  }
+  return result;
+}
+
+inline float to_unit_float(uint32_t x) {
+  // 24 significant bits: the result is always < 1.
+  return float(x >> 8) * 0x1p-24f;
+}
+
+class Sampler {
+ public:
+  Sampler(uint32_t pixel_x, uint32_t pixel_y, uint32_t sample_index, float frame, uint32_t seed)
+      : index_(sample_index) {
+    uint32_t h = hash_combine(hash_u32(seed), pixel_x);
+    h = hash_combine(h, pixel_y);
+    pixel_seed_ = hash_combine(h, float_bits(frame));
+  }
+
+  float get_1d() {
+    uint32_t dim_seed = hash_combine(pixel_seed_, dimension_++);
+    uint32_t shuffled = nested_uniform_scramble(index_, hash_u32(dim_seed ^ 0xa511e9b3U));
+    return to_unit_float(nested_uniform_scramble(sobol_dimension0(shuffled), dim_seed));
+  }
+
+  Vec2 get_2d() {
+    uint32_t dim_seed = hash_combine(pixel_seed_, dimension_++);
+    uint32_t shuffled = nested_uniform_scramble(index_, hash_u32(dim_seed ^ 0xa511e9b3U));
+    uint32_t x = nested_uniform_scramble(sobol_dimension0(shuffled), hash_u32(dim_seed ^ 0x63d83595U));
+    uint32_t y = nested_uniform_scramble(sobol_dimension1(shuffled), hash_u32(dim_seed ^ 0x3d2b9f21U));
+    return {to_unit_float(x), to_unit_float(y)};
+  }
+
+  // Jump to a fixed dimension so that the camera's dimensions never shift when a path
+  // consumes a variable number of samples.
+  void start_dimension(uint32_t d) { dimension_ = d; }
+
+ private:
+  uint32_t index_;
+  uint32_t pixel_seed_;
+  uint32_t dimension_ = 0;
+};
+
+}  // namespace tessera
