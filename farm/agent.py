@@ -1,0 +1,250 @@
+"""The worker agent: pulls tasks over HTTP, renders them in a warm subprocess, reports.
+
+A worker holds no database credentials; it needs the server URL and a worker token.
+One task at a time per agent (run several agents to use several cores per machine, or
+let one render use all threads). The heartbeat thread renews the lease and carries
+progress and log lines; a 409 (lease lost: cancelled, expired, reassigned) or a lease
+that ran out while the server was unreachable stops the render at once, so there is
+never a second live copy of a task.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from farm.bundles import BundleLimits, materialize, sha256_file
+from farm.client import FarmClient
+from farm.errors import (
+    BundleError, FarmError, LeaseLostError, RenderCancelledError, RenderCrashError, RenderError,
+)
+from farm.render_runner import RenderRunner
+
+log = logging.getLogger("tessera.worker")
+
+# Limits a worker applies to bundles it downloads: the server checked them on upload,
+# these only keep a compromised server from filling a worker's disk.
+WORKER_BUNDLE_LIMITS = BundleLimits(max_bytes=64 * 1024**3, max_files=200_000, max_ratio=1000.0)
+
+
+@dataclass
+class AgentConfig:
+    server: str
+    token: str
+    name: str = field(default_factory=socket.gethostname)
+    pools: list[str] = field(default_factory=lambda: ["default"])
+    tags: list[str] = field(default_factory=list)
+    cache_dir: Path = field(default_factory=lambda: Path.home() / ".cache" / "tessera-worker")
+    render_command: list[str] | None = None
+    grace_seconds: float = 10.0
+    poll_interval: float = 1.0
+    memory_limit_mb: int | None = None
+    threads: int | None = None
+    max_tasks: int | None = None  # stop after this many tasks (tests, drain)
+
+
+class _TaskLog:
+    """Log lines of the running task, drained into each heartbeat."""
+
+    def __init__(self) -> None:
+        self._lines: list[str] = []
+        self._lock = threading.Lock()
+
+    def __call__(self, line: str) -> None:
+        with self._lock:
+            self._lines.append(line)
+
+    def drain(self) -> list[str]:
+        with self._lock:
+            lines, self._lines = self._lines, []
+            return lines
+
+
+class WorkerAgent:
+    def __init__(self, config: AgentConfig) -> None:
+        self.config = config
+        self.client = FarmClient(config.server, config.token)
+        self.worker_id: str | None = None
+        self.heartbeat_interval = 5.0
+        self._stop = threading.Event()
+        self._log = _TaskLog()
+        self.runner = RenderRunner(self._log, command=config.render_command, grace_seconds=config.grace_seconds,
+                                   memory_limit_mb=config.memory_limit_mb)
+        self._warm_job: str | None = None
+        self.tasks_done = 0
+
+    # -- lifecycle ------------------------------------------------------------------
+
+    def shutdown(self) -> None:
+        """Stop after handing back the current task (safe from a signal handler)."""
+        self._stop.set()
+        self.runner.cancel("worker shutting down")
+
+    def register(self) -> None:
+        reply = self._retrying(lambda: self.client.register(self.config.name, socket.gethostname(),
+                                                            self.config.pools, self.config.tags))
+        self.worker_id = reply["worker_id"]
+        self.heartbeat_interval = float(reply["heartbeat_interval"])
+        log.info("registered as worker %s with %s", self.worker_id, self.config.server)
+
+    def run(self) -> int:
+        self.register()
+        try:
+            while not self._stop.is_set():
+                if self.config.max_tasks is not None and self.tasks_done >= self.config.max_tasks:
+                    break
+                warm = self._warm_job if self.runner.warm_key else None
+                offer = self._retrying(lambda: self.client.lease(self.worker_id or "", warm))
+                if offer is None:
+                    self._stop.wait(self.config.poll_interval)
+                    continue
+                self.run_task(offer)
+                self.tasks_done += 1
+        finally:
+            self.runner.close()
+            try:
+                if self.worker_id:
+                    self.client.sign_off(self.worker_id)
+            except (FarmError, httpx.HTTPError):
+                pass
+            self.client.close()
+        return 0
+
+    def _retrying(self, call):  # type: ignore[no-untyped-def]
+        """Retry a call while the server is unreachable (it may be restarting)."""
+        delay = 0.5
+        while True:
+            try:
+                return call()
+            except httpx.TransportError as exc:
+                if self._stop.is_set():
+                    raise
+                log.warning("server unreachable (%s); retrying in %.1f s", exc, delay)
+                time.sleep(delay)
+                delay = min(delay * 2, 10.0)
+
+    # -- one task -------------------------------------------------------------------
+
+    def _stage_for(self, offer: dict[str, Any]) -> str:
+        bundle = offer.get("bundle")
+        if not bundle:
+            return str(offer["stage"])
+        home = self.config.cache_dir / "bundles" / bundle["hash"]
+        tree = home / "tree"
+        if not tree.is_dir():
+            archive = home / "archive"
+            self.client.download(f"/bundles/{bundle['hash']}", archive)
+            got = sha256_file(archive)
+            if got != bundle["hash"]:
+                archive.unlink(missing_ok=True)
+                raise BundleError(f"downloaded bundle hashes to {got}, expected {bundle['hash']}")
+            materialize(archive, bundle["filename"], tree, WORKER_BUNDLE_LIMITS)
+        stage = (tree / offer["stage"]).resolve()
+        if not stage.is_relative_to(tree.resolve()):
+            raise BundleError(f"stage {offer['stage']!r} is outside its bundle")
+        return str(stage)
+
+    def run_task(self, offer: dict[str, Any]) -> None:
+        task_id, lease_id, job_id = offer["task_id"], offer["lease_id"], offer["job_id"]
+        wid = self.worker_id or ""
+        payload = offer["payload"]
+        frames = [int(f) for f in offer["frames"]]
+        state = {"progress": 0.0, "lost": False, "expires": time.time() + float(offer["lease_seconds"])}
+        done = threading.Event()
+        self._log.drain()
+        self._log(f"[worker {self.config.name}] task {task_id} ({offer['job_name']}) lease {lease_id}")
+
+        def beat() -> None:
+            while not done.wait(float(offer.get("heartbeat_interval") or self.heartbeat_interval)):
+                try:
+                    reply = self.client.heartbeat(wid, task_id, lease_id, state["progress"], self._log.drain())
+                    state["expires"] = float(reply["lease_expires_at"])
+                except LeaseLostError as exc:
+                    state["lost"] = True
+                    self.runner.cancel(f"lease lost: {exc.message}")
+                    return
+                except (httpx.HTTPError, FarmError) as exc:
+                    # Unreachable server: keep rendering while the lease would still be
+                    # valid; past its expiry the server has requeued the task.
+                    if time.time() > state["expires"]:
+                        state["lost"] = True
+                        self.runner.cancel(f"lease expired while the server was unreachable ({exc})")
+                        return
+
+        beater = threading.Thread(target=beat, name=f"heartbeat-{task_id}", daemon=True)
+        beater.start()
+        started = time.perf_counter()
+        try:
+            stage = self._stage_for(offer)
+            overrides = dict(offer.get("overrides") or {})
+            if payload.get("kind") == "samples":
+                overrides["samples"], overrides["seed"] = int(payload["samples"]), int(payload["seed"])
+            if self.config.threads:
+                overrides["threads"] = self.config.threads
+            workdir = self.config.cache_dir / "work" / job_id
+            key = json.dumps([job_id, stage, overrides], sort_keys=True)
+            warm = self.runner.open(key, stage, overrides, str(workdir))
+            self._warm_job = job_id
+            self._log(f"[worker] scene {'warm' if warm else 'loaded'} for job {job_id}")
+            tile = payload.get("tile") if payload.get("kind") == "tile" else None
+            for i, frame in enumerate(frames):
+                result = self.runner.render(
+                    frame, tile, progress=lambda f, i=i: state.__setitem__("progress", (i + f) / len(frames)))
+                if state["lost"]:
+                    raise RenderCancelledError("lease lost")
+                for product, path in enumerate(result.outputs):
+                    hint = self.runner.products[product] if product < len(self.runner.products) else None
+                    self.client.upload_output(wid, task_id, lease_id, frame, product, hint, Path(path))
+                    Path(path).unlink(missing_ok=True)
+                state["progress"] = (i + 1) / len(frames)
+            done.set()
+            self.client.complete(wid, task_id, lease_id, time.perf_counter() - started, self._log.drain())
+        except RenderCancelledError as exc:
+            done.set()
+            self._warm_job = None
+            if state["lost"]:
+                log.info("task %s stopped: %s", task_id, exc.message)
+            elif self._stop.is_set():
+                self._report(lambda: self.client.release(wid, task_id, lease_id, self._log.drain()))
+            else:
+                self._report(lambda: self.client.fail(wid, task_id, lease_id, "cancelled", exc.message, self._log.drain()))
+        except RenderCrashError as exc:
+            done.set()
+            self._warm_job = None
+            self._report(lambda: self.client.fail(wid, task_id, lease_id, "crash", exc.message, self._log.drain()))
+        except (RenderError, BundleError) as exc:
+            done.set()
+            self._report(lambda: self.client.fail(wid, task_id, lease_id, "error", exc.message, self._log.drain()))
+        except LeaseLostError as exc:
+            done.set()
+            self.runner.cancel("lease lost")
+            log.info("task %s: lease lost: %s", task_id, exc.message)
+        except Exception as exc:  # a bug or an I/O error here must not end the worker
+            done.set()
+            log.exception("task %s failed in the worker", task_id)
+            self._report(lambda: self.client.fail(wid, task_id, lease_id, "error", f"worker error: {exc!r}",
+                                                  self._log.drain()))
+        finally:
+            done.set()
+            beater.join(timeout=5)
+
+    def _report(self, call) -> None:  # type: ignore[no-untyped-def]
+        try:
+            self._retrying(call)
+        except LeaseLostError:
+            pass  # the server already moved on (expired or cancelled)
+        except FarmError as exc:
+            log.warning("could not report task result: %s", exc.message)
+
+
+def default_name() -> str:
+    return f"{socket.gethostname()}-{os.getpid()}"

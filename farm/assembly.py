@@ -1,0 +1,231 @@
+"""Assembling a frame from its parts: tiles (pasted by data window) or sample passes
+(merged by weight), into one EXR with every channel, subimage and metadata of the parts.
+
+Pixels travel as float64 for half and float channels, which represents both exactly, so
+a frame assembled from tiles is bit-identical to the same frame rendered whole (the
+renderer's tiles are deterministic, DESIGN.md principle 1). OIIO converts integer
+channels through float when a file mixes integer and float channels, which is exact only
+below 2**24; a uint channel above that in a mixed file is refused rather than corrupted.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from farm.errors import AssemblyError
+
+# AOVs whose value comes from one sample (the closest hit) rather than a filtered
+# average: merging passes keeps the first pass's value instead of averaging them.
+CLOSEST_AOVS = frozenset({"z", "depth", "n", "normal", "p", "position", "primid", "instanceid", "id"})
+# AOVs that count samples add up across passes.
+SUM_AOVS = frozenset({"samplecount"})
+
+_EXACT_UINT_IN_FLOAT = 2**24
+
+
+@dataclass
+class Part:
+    spec: oiio.ImageSpec
+    pixels: np.ndarray  # (height, width, channels)
+
+
+def _formats(spec: oiio.ImageSpec) -> list[str]:
+    if spec.channelformats:
+        return [str(t) for t in spec.channelformats]
+    return [str(spec.format)] * spec.nchannels
+
+
+def _read_format(spec: oiio.ImageSpec) -> str:
+    formats = set(_formats(spec))
+    if formats <= {"half", "float", "double"}:
+        return "double"
+    if len(formats) == 1:
+        return formats.pop()  # uniform integer file: exact in its own type
+    return "double"  # mixed integer + float: exact below 2**24, checked on read
+
+
+def read_parts(path: Path) -> list[Part]:
+    """Every subimage of an image file, with its pixels in an exact working type."""
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise AssemblyError(f"cannot read {path}: {oiio.geterror()}")
+    parts: list[Part] = []
+    try:
+        subimage = 0
+        while inp.seek_subimage(subimage, 0):
+            spec = inp.spec()
+            fmt = _read_format(spec)
+            pixels = inp.read_image(subimage, 0, 0, spec.nchannels, fmt)
+            if pixels is None:
+                raise AssemblyError(f"cannot read pixels of {path}: {inp.geterror()}")
+            if fmt == "double":
+                for c, channel_format in enumerate(_formats(spec)):
+                    if channel_format.startswith(("uint", "int")):
+                        exact = inp.read_image(subimage, 0, c, c + 1, channel_format)
+                        if exact is not None and np.max(exact) >= _EXACT_UINT_IN_FLOAT:
+                            raise AssemblyError(
+                                f"{path}: integer channel {spec.channelnames[c]!r} has values >= 2**24 in a "
+                                "file that mixes integer and float channels; it cannot be assembled exactly")
+            parts.append(Part(spec=oiio.ImageSpec(spec), pixels=np.asarray(pixels).reshape(spec.height, spec.width, spec.nchannels)))
+            subimage += 1
+    finally:
+        inp.close()
+    return parts
+
+
+def _output_spec(template: oiio.ImageSpec) -> oiio.ImageSpec:
+    spec = oiio.ImageSpec(template)
+    spec.x, spec.y = template.full_x, template.full_y
+    spec.width, spec.height = template.full_width, template.full_height
+    spec.tile_width = spec.tile_height = 0
+    spec.erase_attribute("oiio:subimages")
+    return spec
+
+
+def _write(path: Path, specs: list[oiio.ImageSpec], images: list[np.ndarray]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.exr")
+    out = oiio.ImageOutput.create(str(path))
+    if out is None:
+        raise AssemblyError(f"cannot write {path}: {oiio.geterror()}")
+    try:
+        # Multi-part files: open with every subimage's spec, then append each in turn.
+        ok = out.open(str(tmp), specs) if len(specs) > 1 else out.open(str(tmp), specs[0])
+        for i, image in enumerate(images):
+            if i > 0:
+                ok = out.open(str(tmp), specs[i], "AppendSubimage")
+            if not ok or not out.write_image(image):
+                raise AssemblyError(f"cannot write {path}: {out.geterror()}")
+    finally:
+        out.close()
+    os.replace(tmp, path)  # readers never see a half-written frame
+
+
+def assemble_tiles(tile_paths: list[Path], out_path: Path) -> None:
+    """Paste tiles (each with the full display window and its own data window) into one
+    full-frame image."""
+    if not tile_paths:
+        raise AssemblyError("no tiles to assemble")
+    tiles = [read_parts(p) for p in tile_paths]
+    first = tiles[0]
+    specs: list[oiio.ImageSpec] = []
+    images: list[np.ndarray] = []
+    for s, template in enumerate(p.spec for p in first):
+        spec = _output_spec(template)
+        image = np.zeros((spec.height, spec.width, spec.nchannels), dtype=first[s].pixels.dtype)
+        covered = np.zeros((spec.height, spec.width), dtype=np.int32)
+        for path, parts in zip(tile_paths, tiles, strict=True):
+            if len(parts) != len(first):
+                raise AssemblyError(f"{path} has {len(parts)} subimages, {tile_paths[0]} has {len(first)}")
+            part = parts[s]
+            ps = part.spec
+            if (ps.full_x, ps.full_y, ps.full_width, ps.full_height) != (template.full_x, template.full_y, template.full_width, template.full_height):
+                raise AssemblyError(f"{path}: display window differs from {tile_paths[0]}")
+            if tuple(ps.channelnames) != tuple(template.channelnames):
+                raise AssemblyError(f"{path}: channels {ps.channelnames} differ from {template.channelnames}")
+            x0, y0 = ps.x - spec.x, ps.y - spec.y
+            if x0 < 0 or y0 < 0 or x0 + ps.width > spec.width or y0 + ps.height > spec.height:
+                raise AssemblyError(f"{path}: data window lies outside the display window")
+            image[y0 : y0 + ps.height, x0 : x0 + ps.width] = part.pixels
+            covered[y0 : y0 + ps.height, x0 : x0 + ps.width] += 1
+        if covered.min() != 1 or covered.max() != 1:
+            missing = int((covered == 0).sum())
+            raise AssemblyError(f"tiles do not cover the frame exactly once ({missing} pixels missing, "
+                                f"{int((covered > 1).sum())} covered twice)")
+        spec.attribute("tessera:assembledTiles", len(tile_paths))
+        specs.append(spec)
+        images.append(image)
+    _write(out_path, specs, images)
+
+
+def merge_passes(pass_paths: list[Path], weights: list[float], out_path: Path) -> None:
+    """Merge full-frame sample passes: filtered AOVs by weight (weights are each pass's
+    share of the samples, so the result is the estimate of all samples together),
+    closest-sample AOVs from the first pass, sample counts summed."""
+    if len(pass_paths) != len(weights) or not pass_paths:
+        raise AssemblyError("need one weight per pass")
+    total = float(sum(weights))
+    passes = [read_parts(p) for p in pass_paths]
+    specs, images = [], []
+    for s, base in enumerate(passes[0]):
+        spec = oiio.ImageSpec(base.spec)
+        spec.erase_attribute("oiio:subimages")
+        names = list(base.spec.channelnames)
+        merged = np.zeros(base.pixels.shape, dtype=np.float64)
+        for path, parts, weight in zip(pass_paths, passes, weights, strict=True):
+            part = parts[s]
+            if tuple(part.spec.channelnames) != tuple(names) or part.pixels.shape != base.pixels.shape:
+                raise AssemblyError(f"{path}: channels or size differ from {pass_paths[0]}")
+            merged += part.pixels * (weight / total)
+        for c, name in enumerate(names):
+            layer = name.split(".")[0].lower()
+            if layer in CLOSEST_AOVS or name.lower() in CLOSEST_AOVS:
+                merged[..., c] = base.pixels[..., c]
+            elif layer in SUM_AOVS:
+                merged[..., c] = sum(parts[s].pixels[..., c] for parts in passes)
+        spec.attribute("tessera:mergedPasses", len(pass_paths))
+        specs.append(spec)
+        images.append(merged.astype(base.pixels.dtype) if base.pixels.dtype != np.float64 else merged)
+    _write(out_path, specs, images)
+
+
+def write_preview(exr_path: Path, png_path: Path, max_size: int = 1024) -> None:
+    """An sRGB PNG of the first RGB(A) layer, for the dashboard."""
+    buf = oiio.ImageBuf(str(exr_path))
+    if buf.has_error:
+        raise AssemblyError(f"cannot read {exr_path}: {buf.geterror()}")
+    names = list(buf.spec().channelnames)
+    wanted = [n for n in ("R", "G", "B") if n in names]
+    if len(wanted) < 3:
+        wanted = names[:3]
+    indices = tuple(names.index(n) for n in wanted)
+    rgb = oiio.ImageBufAlgo.channels(buf, indices)
+    spec = rgb.spec()
+    if max(spec.full_width, spec.full_height) > max_size:
+        scale = max_size / max(spec.full_width, spec.full_height)
+        rgb = oiio.ImageBufAlgo.resize(rgb, roi=oiio.ROI(0, max(1, int(spec.full_width * scale)), 0, max(1, int(spec.full_height * scale)), 0, 1, 0, 3))
+    rgb = oiio.ImageBufAlgo.colorconvert(rgb, "linear", "sRGB")
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = png_path.with_name(f".{png_path.name}.{os.getpid()}.tmp.png")
+    if not rgb.write(str(tmp), "uint8"):
+        raise AssemblyError(f"cannot write {png_path}: {rgb.geterror()}")
+    os.replace(tmp, png_path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m farm.assembly tiles|passes --parts DIR --frame F --out PATH`: the Assemble
+    step of exported OpenJD templates (parts named f<F>_p<N>.exr by the Render step)."""
+    import argparse
+    import sys
+
+    from farm.spec import expand_frame_tokens
+
+    parser = argparse.ArgumentParser(prog="python -m farm.assembly")
+    parser.add_argument("mode", choices=["tiles", "passes"])
+    parser.add_argument("--parts", type=Path, required=True)
+    parser.add_argument("--frame", type=int, required=True)
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--weights", help="comma list of pass sample counts (passes)")
+    args = parser.parse_args(argv)
+    paths = sorted(args.parts.glob(f"f{args.frame}_p*.exr"), key=lambda p: int(p.stem.rsplit("_p", 1)[1]))
+    out = Path(expand_frame_tokens(args.out, args.frame))
+    try:
+        if args.mode == "tiles":
+            assemble_tiles(paths, out)
+        else:
+            weights = [float(w) for w in (args.weights or "").split(",") if w]
+            merge_passes(paths, weights, out)
+    except AssemblyError as exc:
+        print(f"assembly: {exc.message}", file=sys.stderr)
+        return 1
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

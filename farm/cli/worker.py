@@ -1,0 +1,60 @@
+"""`tessera worker --server URL --token T`: join a farm as a worker."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import shlex
+import signal
+import sys
+from pathlib import Path
+
+from farm.agent import AgentConfig, WorkerAgent, default_name
+from farm.errors import FarmError
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="tessera worker", description="Render tasks of a Tessera farm.")
+    p.add_argument("--server", required=True, help="farm URL, e.g. http://farm:8440")
+    p.add_argument("--token", default=os.environ.get("TESSERA_TOKEN"), help="worker token (or $TESSERA_TOKEN)")
+    p.add_argument("--name", default=default_name())
+    p.add_argument("--pool", action="append", dest="pools", help="pool to take tasks from (repeatable)")
+    p.add_argument("--tag", action="append", dest="tags", default=[], help="capability tag (repeatable)")
+    p.add_argument("--cache-dir", type=Path, default=Path.home() / ".cache" / "tessera-worker")
+    p.add_argument("--grace", type=float, default=10.0, help="seconds between SIGTERM and SIGKILL of a render")
+    p.add_argument("--memory-limit-mb", type=int, help="address-space limit of the render subprocess")
+    p.add_argument("--threads", type=int, help="render threads (default: all cores)")
+    p.add_argument("--poll", type=float, default=1.0, help="seconds between lease requests when idle")
+    p.add_argument("--max-tasks", type=int, help="exit after this many tasks")
+    p.add_argument("--render-command", default=os.environ.get("TESSERA_RENDER_COMMAND"),
+                   help="command of the render subprocess (default: python -m farm.render_child)")
+    p.add_argument("-v", "--verbose", action="store_true")
+    return p
+
+
+def main(argv: list[str]) -> int:
+    args = parser().parse_args(argv)
+    if not args.token:
+        print("tessera worker: --token (or $TESSERA_TOKEN) is required", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per request drowns the task log
+    agent = WorkerAgent(AgentConfig(
+        server=args.server, token=args.token, name=args.name, pools=args.pools or ["default"], tags=args.tags,
+        cache_dir=args.cache_dir, render_command=shlex.split(args.render_command) if args.render_command else None,
+        grace_seconds=args.grace, poll_interval=args.poll, memory_limit_mb=args.memory_limit_mb,
+        threads=args.threads, max_tasks=args.max_tasks,
+    ))
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda _s, _f: agent.shutdown())
+    try:
+        return agent.run()
+    except FarmError as exc:
+        print(f"tessera worker: {exc.message}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,128 @@
+"""HTTP client of the farm API, used by the worker agent and the `submit`/`jobs` CLIs.
+
+Error responses come back as the farm's own exception types (from the `error` field the
+service puts in every error body), so callers handle LeaseLostError, not status codes.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from farm import errors
+
+_BY_NAME: dict[str, type[errors.FarmError]] = {
+    cls.__name__: cls for cls in vars(errors).values()
+    if isinstance(cls, type) and issubclass(cls, errors.FarmError)
+}
+_BY_STATUS = {401: errors.UnauthorizedError, 403: errors.ForbiddenError, 404: errors.NotFoundError,
+              409: errors.InvalidTransitionError, 413: errors.PayloadTooLargeError, 422: errors.JobSpecError}
+
+
+class ApiError(errors.FarmError):
+    """An error response the client has no specific type for."""
+
+    def __init__(self, status: int, message: str, detail: object | None = None) -> None:
+        super().__init__(message, detail=detail)
+        self.status = status
+
+
+class FarmClient:
+    def __init__(self, server: str, token: str, *, timeout: float = 30.0) -> None:
+        self.server = server.rstrip("/")
+        self.http = httpx.Client(base_url=self.server, headers={"Authorization": f"Bearer {token}"},
+                                 timeout=httpx.Timeout(timeout, connect=10.0))
+
+    def close(self) -> None:
+        self.http.close()
+
+    def __enter__(self) -> FarmClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _check(self, response: httpx.Response) -> httpx.Response:
+        if response.is_success:
+            return response
+        try:
+            body = response.json()
+        except (json.JSONDecodeError, ValueError):
+            body = {"message": response.text or response.reason_phrase}
+        message = str(body.get("message", response.reason_phrase))
+        kind = _BY_NAME.get(str(body.get("error"))) or _BY_STATUS.get(response.status_code)
+        if kind is None:
+            raise ApiError(response.status_code, f"HTTP {response.status_code}: {message}", body.get("detail"))
+        exc = kind(message, detail=body.get("detail"))
+        exc.status = response.status_code  # type: ignore[attr-defined]
+        raise exc
+
+    def get(self, path: str, **params: Any) -> Any:
+        return self._check(self.http.get(f"/api/v1{path}", params={k: v for k, v in params.items() if v is not None})).json()
+
+    def post(self, path: str, body: Any = None, **params: Any) -> Any:
+        response = self._check(self.http.post(f"/api/v1{path}", json=body if body is not None else {},
+                                              params={k: v for k, v in params.items() if v is not None}))
+        return None if response.status_code == 204 or not response.content else response.json()
+
+    # -- submitters ---------------------------------------------------------------------
+
+    def submit(self, spec: dict[str, Any]) -> dict[str, Any]:
+        return self.post("/jobs", spec)
+
+    def submit_upload(self, spec: dict[str, Any], path: Path) -> dict[str, Any]:
+        with open(path, "rb") as f:
+            response = self.http.post("/api/v1/jobs/upload", data={"spec": json.dumps(spec)},
+                                      files={"file": (path.name, f, "application/octet-stream")}, timeout=None)
+        return self._check(response).json()
+
+    def download(self, path: str, target: Path) -> Path:
+        with self.http.stream("GET", f"/api/v1{path}", timeout=None) as response:
+            if not response.is_success:
+                response.read()
+                self._check(response)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmp = target.with_name(target.name + ".partial")
+            with open(tmp, "wb") as out:
+                for chunk in response.iter_bytes(1 << 20):
+                    out.write(chunk)
+            tmp.replace(target)
+        return target
+
+    # -- workers ------------------------------------------------------------------------
+
+    def register(self, name: str, hostname: str, pools: list[str], tags: list[str]) -> dict[str, Any]:
+        return self.post("/workers/register", {"name": name, "hostname": hostname, "pools": pools, "tags": tags})
+
+    def lease(self, worker_id: str, warm_job_id: str | None) -> dict[str, Any] | None:
+        return self.post(f"/workers/{worker_id}/lease", {"warm_job_id": warm_job_id})
+
+    def heartbeat(self, worker_id: str, task_id: str, lease_id: str, progress: float | None, log: list[str]) -> dict[str, Any]:
+        return self.post(f"/workers/{worker_id}/tasks/{task_id}/heartbeat",
+                         {"lease_id": lease_id, "progress": progress, "log": log})
+
+    def upload_output(self, worker_id: str, task_id: str, lease_id: str, frame: int, product: int,
+                      name: str | None, path: Path) -> dict[str, Any]:
+        with open(path, "rb") as f:
+            response = self.http.put(f"/api/v1/workers/{worker_id}/tasks/{task_id}/outputs",
+                                     params={"lease_id": lease_id, "frame": frame, "product": product,
+                                             **({"name": name} if name else {})},
+                                     content=f, headers={"Content-Type": "application/octet-stream"}, timeout=None)
+        return self._check(response).json()
+
+    def complete(self, worker_id: str, task_id: str, lease_id: str, render_seconds: float, log: list[str]) -> Any:
+        return self.post(f"/workers/{worker_id}/tasks/{task_id}/complete",
+                         {"lease_id": lease_id, "render_seconds": render_seconds, "log": log})
+
+    def fail(self, worker_id: str, task_id: str, lease_id: str, reason: str, message: str, log: list[str]) -> Any:
+        return self.post(f"/workers/{worker_id}/tasks/{task_id}/fail",
+                         {"lease_id": lease_id, "reason": reason, "message": message, "log": log})
+
+    def release(self, worker_id: str, task_id: str, lease_id: str, log: list[str]) -> Any:
+        return self.post(f"/workers/{worker_id}/tasks/{task_id}/release", {"lease_id": lease_id, "log": log})
+
+    def sign_off(self, worker_id: str) -> None:
+        self.post(f"/workers/{worker_id}/sign-off")

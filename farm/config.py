@@ -1,0 +1,46 @@
+"""Settings of a farm server (the service and its store); workers get theirs on the
+command line."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from farm.db import sqlite_url
+
+GiB = 1024**3
+
+
+@dataclass
+class FarmConfig:
+    data_dir: Path
+    db_url: str | None = None  # default: SQLite file in data_dir
+    shared_roots: list[Path] = field(default_factory=list)  # stages and assets may live here
+    lease_seconds: float = 30.0  # a worker silent this long loses its task
+    heartbeat_interval: float = 5.0  # told to workers; well below lease_seconds
+    offline_after: float = 60.0  # a worker silent this long is shown offline
+    sweep_interval: float = 2.0
+    max_upload_bytes: int = 2 * GiB
+    max_bundle_bytes: int = 8 * GiB  # total uncompressed size of a zip bundle
+    max_bundle_files: int = 20_000
+    max_compression_ratio: float = 200.0  # per entry; zip bombs reach 1000x and more
+    asset_check_timeout: float = 120.0
+
+    def __post_init__(self) -> None:
+        self.data_dir = Path(self.data_dir).resolve()
+        self.shared_roots = [Path(p).resolve() for p in self.shared_roots]
+
+    @property
+    def database_url(self) -> str:
+        return self.db_url or sqlite_url(self.data_dir / "tessera.db")
+
+    @property
+    def bundles_dir(self) -> Path:
+        return self.data_dir / "bundles"
+
+    @property
+    def jobs_dir(self) -> Path:
+        return self.data_dir / "jobs"
+
+    def job_dir(self, job_id: str) -> Path:
+        return self.jobs_dir / job_id

@@ -1,0 +1,200 @@
+"""What workers do through the API: register, lease, heartbeat, upload, complete, fail.
+
+Each operation is one transaction that goes through farm.states; the HTTP handlers in
+service/ only parse and serialise.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from sqlalchemy import delete, select
+
+from farm import scheduler, states
+from farm.config import FarmConfig
+from farm.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
+from farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
+from farm.outputs import inside, product_output_name, register_output
+
+MAX_LOG_CHUNK = 64 * 1024
+_HINT_UNSAFE = re.compile(r"[^A-Za-z0-9_.\-$<>%]+")
+
+
+@dataclass
+class LeaseOffer:
+    task_id: str
+    lease_id: str
+    job_id: str
+    job_name: str
+    frames: list[int]
+    payload: dict[str, Any]
+    stage: str
+    bundle: dict[str, Any] | None
+    overrides: dict[str, Any]
+    lease_seconds: float
+    heartbeat_interval: float
+    task_timeout: float | None
+
+
+def _worker(session, worker_id: str, token_id: str) -> Worker:  # type: ignore[no-untyped-def]
+    worker = session.get(Worker, worker_id)
+    if worker is None:
+        raise NotFoundError(f"no worker {worker_id!r}; register again")
+    if worker.token_id != token_id:
+        raise ForbiddenError(f"worker {worker_id} was registered with another token")
+    return worker
+
+
+def register(store: Store, *, token_id: str, name: str, hostname: str, pools: list[str], tags: list[str]) -> Worker:
+    with store.session() as session:
+        return states.register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags, token_id=token_id)
+
+
+def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, warm_job_id: str | None) -> LeaseOffer | None:
+    with store.lease_lock, store.session() as session:
+        worker = _worker(session, worker_id, token_id)
+        states.worker_seen(session, worker)
+        # The worker reports what it really has loaded (its subprocess may have died).
+        worker.warm_job_id = warm_job_id
+        got = scheduler.lease_next(session, worker, lease_seconds=config.lease_seconds)
+        if got is None:
+            states.worker_idle(session, worker)
+            return None
+        job = got.job
+        bundle = None
+        if job.bundle_hash:
+            row = session.get(Bundle, job.bundle_hash)
+            assert row is not None
+            bundle = {"hash": row.hash, "filename": row.filename, "kind": row.kind, "size": row.size}
+        return LeaseOffer(
+            task_id=got.task.id, lease_id=got.lease_id, job_id=job.id, job_name=job.name,
+            frames=list(got.task.frames), payload=dict(got.task.payload), stage=job.stage_path, bundle=bundle,
+            overrides=dict(job.spec.get("overrides") or {}), lease_seconds=config.lease_seconds,
+            heartbeat_interval=config.heartbeat_interval, task_timeout=job.spec.get("task_timeout"),
+        )
+
+
+def _append_log(session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:  # type: ignore[no-untyped-def]
+    text = "\n".join(lines)
+    if text:
+        session.add(LogChunk(task_id=task_id, worker_id=worker_id, at=time.time(), text=text[-MAX_LOG_CHUNK:]))
+
+
+def heartbeat(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
+              progress: float | None, log: list[str]) -> float:
+    """Renew the lease; returns its new expiry. LeaseLostError tells the worker to stop."""
+    with store.session() as session:
+        worker = _worker(session, worker_id, token_id)
+        states.worker_seen(session, worker)
+        try:
+            task = states.renew_lease(session, task_id, worker_id, lease_id, progress=progress,
+                                      lease_seconds=config.lease_seconds)
+        except LeaseLostError:
+            _append_log(session, task_id, worker_id, log)  # keep what the lost copy said
+            raise
+        _append_log(session, task_id, worker_id, log)
+        return float(task.lease_expires_at or 0.0)
+
+
+def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str,
+                   lease_id: str, frame: int, product: int, name_hint: str | None, body: BinaryIO,
+                   max_bytes: int) -> Output:
+    """Store one EXR a task produced: a final frame (mode frames) or a part to assemble."""
+    with store.session() as session:
+        _worker(session, worker_id, token_id)
+        task = session.get(Task, task_id)
+        if task is None:
+            raise NotFoundError(f"no task {task_id!r}")
+        if task.state != states.TaskState.active or task.worker_id != worker_id or task.lease_id != lease_id:
+            raise LeaseLostError(f"worker {worker_id} no longer holds task {task_id}")
+        if frame not in task.frames:
+            raise ForbiddenError(f"task {task_id} does not render frame {frame}")
+        job = session.get(Job, task.job_id)
+        assert job is not None
+        job_dir = config.job_dir(job.id)
+        if task.frame_key is None:
+            target = inside(job_dir / "outputs", product_output_name(job, product, name_hint, frame))
+            kind = "frame"
+        else:
+            # The product's own name rides along in the part's file name for the assembler.
+            hint = _HINT_UNSAFE.sub("_", (name_hint or "").rsplit("/", 1)[-1]) or "product.exr"
+            target = inside(job_dir / "parts", f"{task.id}/p{product}.{frame:04d}--{hint}")
+            kind = "part"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.{lease_id}.upload")
+    size = 0
+    try:
+        with open(tmp, "wb") as out:
+            while chunk := body.read(1 << 20):
+                size += len(chunk)
+                if size > max_bytes:
+                    raise PayloadTooLargeError(f"output upload larger than {max_bytes} bytes")
+                out.write(chunk)
+        with store.session() as session:
+            # The lease may have been lost while the bytes were in flight.
+            task = session.get(Task, task_id, with_for_update=True)
+            if task is None or task.state != states.TaskState.active or task.lease_id != lease_id:
+                raise LeaseLostError(f"worker {worker_id} lost task {task_id} during the upload")
+            os.replace(tmp, target)
+            return register_output(session, job_dir, job_id=task.job_id, task_id=task_id, frame=frame,
+                                   kind=kind, path=target)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
+             render_seconds: float | None, log: list[str]) -> Task:
+    with store.session() as session:
+        worker = _worker(session, worker_id, token_id)
+        states.worker_seen(session, worker)
+        _append_log(session, task_id, worker_id, log)
+        return states.complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+
+
+def fail(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str, reason: str,
+         message: str, log: list[str]) -> Task:
+    with store.session() as session:
+        worker = _worker(session, worker_id, token_id)
+        states.worker_seen(session, worker)
+        _append_log(session, task_id, worker_id, log)
+        task = states.fail_task(session, task_id, worker_id, lease_id, reason=reason, message=message)
+        # Parts of a failed attempt must not be assembled with the next attempt's.
+        session.execute(delete(Output).where(Output.task_id == task_id, Output.kind == "part"))
+    shutil.rmtree(config.job_dir(task.job_id) / "parts" / task_id, ignore_errors=True)
+    return task
+
+
+def release(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str, log: list[str]) -> Task:
+    """A worker shutting down hands its task back without spending a retry."""
+    with store.session() as session:
+        _worker(session, worker_id, token_id)
+        _append_log(session, task_id, worker_id, log)
+        return states.release_task(session, task_id, worker_id, lease_id)
+
+
+def sign_off(store: Store, *, worker_id: str, token_id: str) -> None:
+    with store.session() as session:
+        states.worker_offline(session, _worker(session, worker_id, token_id))
+
+
+def bundle_archive(store: Store, config: FarmConfig, bundle_hash: str) -> tuple[Path, str]:
+    with store.session() as session:
+        row = session.get(Bundle, bundle_hash)
+        if row is None:
+            raise NotFoundError(f"no bundle {bundle_hash}")
+        path = config.bundles_dir / row.hash / row.filename
+    if not path.is_file():
+        raise NotFoundError(f"bundle {bundle_hash} is missing from {config.bundles_dir}")
+    return path, row.filename
+
+
+def worker_list(store: Store) -> list[Worker]:
+    with store.session() as session:
+        return list(session.scalars(select(Worker).order_by(Worker.registered_at)))

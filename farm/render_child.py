@@ -1,0 +1,139 @@
+"""The render subprocess a worker runs (see farm/render_runner.py for the protocol).
+
+It keeps one `renderer.session.RenderSession` open per (stage, overrides), so the stage
+and the core scene stay loaded between tasks of a job. Outputs are written into the
+worker's scratch folder under names chosen here, never where the stage's RenderProducts
+point: a stage cannot make a worker write outside its job folder.
+
+SIGTERM asks the render in progress to stop at its next progress callback; the worker
+kills the process if that takes longer than the grace period.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any, TextIO
+
+_SAFE = re.compile(r"[^A-Za-z0-9_.\-$<>%]+")
+
+_stop_requested = False
+
+
+def _on_sigterm(_signum: int, _frame: object) -> None:
+    global _stop_requested
+    _stop_requested = True
+
+
+def product_names(stage_path: str, settings_prim: str | None) -> list[str]:
+    """File names (no folders) of the stage's RenderProducts, in the order the renderer
+    writes them; [] when the stage has none (one default product)."""
+    from pxr import Usd, UsdRender
+
+    stage = Usd.Stage.Open(stage_path, Usd.Stage.LoadNone)
+    settings = None
+    if settings_prim:
+        settings = UsdRender.Settings(stage.GetPrimAtPath(settings_prim))
+    if not settings:
+        settings = UsdRender.Settings.GetStageRenderSettings(stage)
+    if not settings:
+        settings = next((UsdRender.Settings(p) for p in stage.Traverse() if p.IsA(UsdRender.Settings)), None)
+    if not settings:
+        return []
+    names = []
+    for target in settings.GetProductsRel().GetForwardedTargets():
+        product = UsdRender.Product(stage.GetPrimAtPath(target))
+        name = str(product.GetProductNameAttr().Get() or target.name) if product else target.name
+        names.append(_SAFE.sub("_", os.path.basename(name)) or target.name)
+    return names
+
+
+def _emit(out: TextIO, **message: Any) -> None:
+    out.write(json.dumps(message) + "\n")
+    out.flush()
+
+
+def serve(inp: TextIO, out: TextIO) -> int:
+    from renderer.session import RenderOverrides, RenderSession
+
+    session: Any = None
+    for line in inp:
+        request = json.loads(line)
+        op = request.get("op")
+        try:
+            if op == "open":
+                started = time.perf_counter()
+                if session is not None:
+                    session.close()
+                overrides = dict(request.get("overrides") or {})
+                workdir = Path(request["workdir"])
+                workdir.mkdir(parents=True, exist_ok=True)
+                products = product_names(request["stage"], overrides.get("settings_prim")) or ["beauty.exr"]
+                # One scratch path per product; the worker maps them back to job output names.
+                output_paths = [str(workdir / f"p{i}.$F4.exr") for i in range(len(products))]
+                resolution = overrides.get("resolution")
+                session = RenderSession(request["stage"], RenderOverrides(
+                    settings_prim=overrides.get("settings_prim"), camera=overrides.get("camera"),
+                    resolution=tuple(resolution) if resolution else None, samples=overrides.get("samples"),
+                    seed=overrides.get("seed"), threads=overrides.get("threads"), output_paths=output_paths,
+                ))
+                _emit(out, event="opened", seconds=time.perf_counter() - started, products=products)
+            elif op == "render":
+                if session is None:
+                    raise RuntimeError("render before open")
+                started = time.perf_counter()
+                last = [-1.0]
+
+                def progress(fraction: float) -> bool:
+                    if fraction - last[0] >= 0.01 or fraction >= 1.0:
+                        last[0] = fraction
+                        _emit(out, event="progress", fraction=fraction)
+                    return not _stop_requested
+
+                tile = tuple(request["tile"]) if request.get("tile") else None
+                result = session.render_frame(float(request["frame"]), tile=tile, progress=progress)
+                if _stop_requested:
+                    _emit(out, event="error", kind="cancelled", message="stopped on SIGTERM")
+                    return 0
+                stats = result.stats if isinstance(result.stats, dict) else {"stats": str(result.stats)}
+                _emit(out, event="done", outputs=[str(p) for p in result.outputs],
+                      seconds=time.perf_counter() - started, stats=_jsonable(stats))
+            else:
+                raise ValueError(f"unknown op {op!r}")
+        except Exception as exc:  # reported to the worker, which fails the task
+            if _stop_requested:
+                _emit(out, event="error", kind="cancelled", message="stopped on SIGTERM")
+                return 0
+            traceback.print_exc(file=sys.stderr)
+            _emit(out, event="error", kind=type(exc).__name__, message=str(exc))
+    if session is not None:
+        session.close()
+    return 0
+
+
+def _jsonable(value: Any) -> Any:
+    try:
+        json.dumps(value)
+        return value
+    except TypeError:
+        return json.loads(json.dumps(value, default=str))
+
+
+def main() -> int:
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    # The protocol owns the original stdout; anything the renderer prints goes to stderr
+    # (the task log) instead of corrupting the protocol stream.
+    protocol = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
+    return serve(sys.stdin, protocol)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,228 @@
+"""The render step of a worker: one long-lived render subprocess, talked to over pipes.
+
+The subprocess (farm/render_child.py, or any command speaking the same protocol) keeps a
+RenderSession of the current job open, so the stage and the core scene stay warm from
+one task of a job to the next. A crash, an out-of-memory kill or a hang ends only that
+subprocess: the error is raised to the worker, which records it against the task and
+goes on with a fresh subprocess.
+
+Protocol: JSON lines. The worker writes requests on the child's stdin:
+    {"op": "open", "stage": path, "overrides": {...}, "workdir": path}
+    {"op": "render", "frame": F, "tile": [tx, ty, i] | null}
+and reads events on the child's stdout:
+    {"event": "opened", "seconds": s, "products": [name, ...]}
+    {"event": "progress", "fraction": f}
+    {"event": "done", "outputs": [path, ...], "seconds": s, "stats": {...}}
+    {"event": "error", "kind": "...", "message": "..."}
+Anything the child writes on stderr is forwarded line by line into the task's log.
+Cancel: SIGTERM, then SIGKILL after the grace period.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from farm.errors import RenderCancelledError, RenderCrashError, RenderError
+
+DEFAULT_COMMAND = [sys.executable, "-m", "farm.render_child"]
+
+
+@dataclass
+class RenderResult:
+    outputs: list[str]
+    seconds: float
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def describe_exit(returncode: int | None) -> str:
+    if returncode is None:
+        return "still running"
+    if returncode < 0:
+        name = signal.Signals(-returncode).name
+        hint = " (killed: out of memory, or by an operator)" if -returncode == signal.SIGKILL else ""
+        return f"died on {name}{hint}"
+    return f"exited with status {returncode}"
+
+
+class RenderRunner:
+    """One render subprocess at a time, reused while the job (the `key`) stays the same."""
+
+    def __init__(
+        self,
+        log: Callable[[str], None],
+        *,
+        command: list[str] | None = None,
+        grace_seconds: float = 10.0,
+        memory_limit_mb: int | None = None,
+        env: dict[str, str] | None = None,
+    ) -> None:
+        self.command = list(command or DEFAULT_COMMAND)
+        self.grace_seconds = grace_seconds
+        self.memory_limit_mb = memory_limit_mb
+        self.env = env
+        self._log = log
+        self._proc: subprocess.Popen[str] | None = None
+        self._key: str | None = None
+        self.products: list[str] = []
+        self._cancel_reason: str | None = None
+        self._lock = threading.Lock()
+
+    # -- lifecycle ------------------------------------------------------------------
+
+    @property
+    def warm_key(self) -> str | None:
+        return self._key if self._alive() else None
+
+    def _alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    def _child_setup(self) -> None:  # runs in the child between fork and exec
+        # If the worker dies (even by SIGKILL) the render must not live on as an orphan
+        # that nobody can stop: ask the kernel to kill it with its parent.
+        try:
+            import ctypes
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+        if self.memory_limit_mb:
+            size = self.memory_limit_mb * 1024 * 1024
+            resource.setrlimit(resource.RLIMIT_AS, (size, size))
+
+    def _start(self) -> None:
+        env = dict(os.environ if self.env is None else self.env)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        self._proc = subprocess.Popen(
+            self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            text=True, bufsize=1, env=env, preexec_fn=self._child_setup,
+            start_new_session=True,  # a Ctrl-C on the worker's terminal is the worker's to handle
+        )
+        self._cancel_reason = None
+        proc = self._proc
+        threading.Thread(target=self._pump_stderr, args=(proc,), daemon=True).start()
+
+    def _pump_stderr(self, proc: subprocess.Popen[str]) -> None:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            self._log(line.rstrip("\n"))
+
+    def open(self, key: str, stage: str, overrides: dict[str, Any], workdir: str) -> bool:
+        """Make sure a child has this job's scene open; True if it was already warm."""
+        if self._alive() and self._key == key:
+            return True
+        self.close()
+        self._start()
+        self._send({"op": "open", "stage": stage, "overrides": overrides, "workdir": workdir})
+        reply = self._wait_for(("opened",), progress=None)
+        self._key = key
+        self.products = list(reply.get("products") or [])
+        return False
+
+    def render(self, frame: float, tile: list[int] | None, progress: Callable[[float], None] | None = None) -> RenderResult:
+        if not self._alive():
+            raise RenderCrashError("render subprocess is not running")
+        self._send({"op": "render", "frame": frame, "tile": tile})
+        reply = self._wait_for(("done",), progress=progress)
+        return RenderResult(outputs=list(reply["outputs"]), seconds=float(reply.get("seconds", 0.0)),
+                            stats=dict(reply.get("stats") or {}))
+
+    def cancel(self, reason: str) -> None:
+        """SIGTERM now, SIGKILL after the grace period; safe to call from any thread."""
+        with self._lock:
+            proc = self._proc
+            if proc is None or proc.poll() is not None:
+                return
+            self._cancel_reason = reason
+            try:
+                os.killpg(proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                return
+        threading.Thread(target=self._kill_after_grace, args=(proc,), daemon=True).start()
+
+    def _kill_after_grace(self, proc: subprocess.Popen[str]) -> None:
+        try:
+            proc.wait(self.grace_seconds)
+        except subprocess.TimeoutExpired:
+            self._log(f"render subprocess ignored SIGTERM for {self.grace_seconds:g} s; killing it")
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+    def close(self) -> None:
+        proc, self._proc, self._key = self._proc, None, None
+        if proc is None:
+            return
+        if proc.poll() is None:
+            try:
+                assert proc.stdin is not None
+                proc.stdin.close()  # EOF: the child closes its session and exits
+                proc.wait(2.0)
+            except (subprocess.TimeoutExpired, BrokenPipeError, OSError):
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                proc.wait()
+
+    # -- protocol -------------------------------------------------------------------
+
+    def _send(self, message: dict[str, Any]) -> None:
+        assert self._proc is not None and self._proc.stdin is not None
+        try:
+            self._proc.stdin.write(json.dumps(message) + "\n")
+            self._proc.stdin.flush()
+        except (BrokenPipeError, OSError):
+            self._raise_dead()
+
+    def _wait_for(self, events: tuple[str, ...], progress: Callable[[float], None] | None) -> dict[str, Any]:
+        assert self._proc is not None and self._proc.stdout is not None
+        for line in self._proc.stdout:
+            try:
+                message = json.loads(line)
+            except json.JSONDecodeError:
+                self._log(line.rstrip("\n"))
+                continue
+            event = message.get("event")
+            if event in events:
+                return message
+            if event == "progress":
+                if progress is not None:
+                    progress(float(message.get("fraction", 0.0)))
+            elif event == "error":
+                if message.get("kind") == "cancelled" and self._cancel_reason:
+                    self._reap()
+                    raise RenderCancelledError(f"render stopped: {self._cancel_reason}")
+                raise RenderError(f"{message.get('kind', 'error')}: {message.get('message', '')}")
+            else:
+                self._log(line.rstrip("\n"))
+        self._raise_dead()
+        raise AssertionError("unreachable")
+
+    def _reap(self) -> None:
+        proc, self._proc, self._key = self._proc, None, None
+        if proc is not None:
+            try:
+                proc.wait(self.grace_seconds + 5)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+    def _raise_dead(self) -> None:
+        reason = self._cancel_reason
+        proc = self._proc
+        self._reap()
+        code = proc.returncode if proc is not None else None
+        if reason:
+            raise RenderCancelledError(f"render stopped: {reason} ({describe_exit(code)})")
+        raise RenderCrashError(f"render subprocess {describe_exit(code)}")

@@ -1,0 +1,116 @@
+"""Which task a worker gets next, and the sweep that reclaims silent workers' leases.
+
+Order: job priority (high first), then affinity (the job whose scene the worker has warm
+in its render subprocess), then job age (oldest first), then task index. Filters: the
+job's pool is one of the worker's pools, the worker carries every tag of the job, the
+worker is not blocklisted from the job, and a task that already failed on this worker is
+left for another worker while one that has not failed it is online ("retry elsewhere").
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from farm import states
+from farm.db import Blocklist, Job, Task, TaskFailure, Worker
+from farm.states import JobState, TaskState, WorkerState
+
+CANDIDATES = 64  # rows examined per lease call; the filters rarely reject that many
+
+
+@dataclass(frozen=True)
+class Lease:
+    task: Task
+    job: Job
+    lease_id: str
+    expires_at: float
+
+
+def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: float | None = None) -> Lease | None:
+    now = time.time() if now is None else now
+    blocked = select(Blocklist.job_id).where(Blocklist.worker_id == worker.id)
+    query = (
+        select(Task, Job)
+        .join(Job, Job.id == Task.job_id)
+        .where(
+            Task.state == TaskState.queued,
+            Job.state.in_([JobState.queued, JobState.active]),
+            Job.pool.in_(worker.pools or ["default"]),
+            Job.id.not_in(blocked),
+        )
+        .order_by(
+            Job.priority.desc(),
+            (Job.id == (worker.warm_job_id or "")).desc(),
+            Job.created_at.asc(),
+            Task.index.asc(),
+        )
+        .limit(CANDIDATES)
+        # PostgreSQL: two service replicas never hand out the same row; SQLite ignores it
+        # (the store's lease lock serialises there).
+        .with_for_update(skip_locked=True, of=Task)
+    )
+    rows = session.execute(query).all()
+    if not rows:
+        return None
+    worker_tags = set(worker.tags or [])
+    task_ids = [task.id for task, _ in rows]
+    failed_on: dict[str, set[str]] = {}
+    for task_id, worker_id in session.execute(
+        select(TaskFailure.task_id, TaskFailure.worker_id).where(TaskFailure.task_id.in_(task_ids))
+    ):
+        failed_on.setdefault(task_id, set()).add(worker_id)
+    live_workers: set[str] | None = None
+    for task, job in rows:
+        if not set(job.tags or []) <= worker_tags:
+            continue
+        failed = failed_on.get(task.id, set())
+        if worker.id in failed:
+            if live_workers is None:
+                live_workers = set(session.scalars(
+                    select(Worker.id).where(Worker.state != WorkerState.offline, Worker.id != worker.id,
+                                            Worker.id.not_in(select(Blocklist.worker_id).where(Blocklist.job_id == job.id)))
+                ))
+            if live_workers - failed:
+                continue  # someone who has not failed it yet can take it
+        lease_id = states.assign_task(session, task, worker, lease_seconds=lease_seconds, now=now)
+        return Lease(task=task, job=job, lease_id=lease_id, expires_at=task.lease_expires_at or now)
+    return None
+
+
+@dataclass
+class SweepResult:
+    expired: int = 0
+    timed_out: int = 0
+    offline: int = 0
+
+
+def sweep(session: Session, *, offline_after: float, now: float | None = None) -> SweepResult:
+    """Requeue tasks whose lease expired or that ran past their timeout; mark workers
+    that stopped talking offline."""
+    now = time.time() if now is None else now
+    result = SweepResult()
+    expired = session.scalars(
+        select(Task).where(Task.state == TaskState.active, Task.lease_expires_at < now).with_for_update(skip_locked=True)
+    ).all()
+    for task in expired:
+        states.expire_lease(session, task, now)
+        result.expired += 1
+    running = session.execute(
+        select(Task, Job).join(Job, Job.id == Task.job_id).where(Task.state == TaskState.active)
+    ).all()
+    for task, job in running:
+        timeout = job.spec.get("task_timeout")
+        if timeout and task.started_at is not None and now - task.started_at > float(timeout):
+            states.time_out_task(session, task, now)
+            result.timed_out += 1
+    silent = session.scalars(
+        select(Worker).where(Worker.state != WorkerState.offline, Worker.last_seen_at < now - offline_after)
+    ).all()
+    for worker in silent:
+        states.worker_offline(session, worker, now)
+        result.offline += 1
+    return result

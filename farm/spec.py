@@ -1,0 +1,174 @@
+"""The job spec: what a user submits, as a pydantic model.
+
+The JSON Schema of `JobSpec` is published as schemas/job.schema.json (see
+`python -m farm.spec`); unknown fields are rejected so that a typo (`prority`) is a 422,
+not a silently ignored setting.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from enum import Enum
+from pathlib import Path, PurePosixPath
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from farm.errors import FrameRangeError, OutputPathError
+from farm.frames import parse_frame_range
+
+SCHEMA_PATH = Path(__file__).resolve().parents[1] / "schemas" / "job.schema.json"
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+
+# Output names may use the renderer's frame tokens: $F, $F4, <F4>, %04d.
+_FRAME_TOKEN = re.compile(r"\$F(\d?)|<F(\d?)>|%0?(\d*)d")
+_SAFE_NAME_PART = re.compile(r"^[A-Za-z0-9_.\-$<>%]+$")
+
+
+class SplitMode(str, Enum):
+    frames = "frames"  # one task per frame or per chunk of frames
+    tiles = "tiles"  # each frame cut into tiles_x * tiles_y tasks, assembled on the server
+    samples = "samples"  # each frame rendered as sample passes merged by weight
+
+
+class Split(BaseModel):
+    """How a job is cut into tasks."""
+
+    model_config = _STRICT
+
+    mode: SplitMode = SplitMode.frames
+    chunk_size: Annotated[int, Field(ge=1, le=1000)] = Field(
+        1, description="frames per task (mode=frames)"
+    )
+    tiles_x: Annotated[int, Field(ge=1, le=64)] = Field(1, description="columns (mode=tiles)")
+    tiles_y: Annotated[int, Field(ge=1, le=64)] = Field(1, description="rows (mode=tiles)")
+    passes: list[Annotated[int, Field(ge=1)]] | None = Field(
+        None,
+        description="samples of each pass (mode=samples); the passes are merged with "
+        "weights proportional to their sample counts",
+        max_length=256,
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Split:
+        if self.mode is SplitMode.tiles and self.tiles_x * self.tiles_y < 2:
+            raise ValueError("mode=tiles needs tiles_x * tiles_y >= 2")
+        if self.mode is SplitMode.samples and (not self.passes or len(self.passes) < 2):
+            raise ValueError("mode=samples needs a list of at least 2 pass sample counts")
+        if self.mode is not SplitMode.samples and self.passes is not None:
+            raise ValueError("passes is only meaningful with mode=samples")
+        if self.mode is not SplitMode.frames and self.chunk_size != 1:
+            raise ValueError("chunk_size is only meaningful with mode=frames")
+        return self
+
+
+class Overrides(BaseModel):
+    """Render-settings overrides; the stage's UsdRender prims provide everything else."""
+
+    model_config = _STRICT
+
+    settings_prim: str | None = Field(None, description="RenderSettings prim path")
+    camera: str | None = Field(None, description="camera prim path")
+    resolution: tuple[Annotated[int, Field(ge=1, le=32768)], Annotated[int, Field(ge=1, le=32768)]] | None = None
+    samples: Annotated[int, Field(ge=1, le=1_000_000)] | None = None
+    seed: Annotated[int, Field(ge=0, lt=2**31)] | None = None
+
+    @field_validator("settings_prim", "camera")
+    @classmethod
+    def _prim_path(cls, value: str | None) -> str | None:
+        if value is not None and not value.startswith("/"):
+            raise ValueError(f"prim path {value!r} must be absolute (start with /)")
+        return value
+
+
+def check_output_name(name: str) -> str:
+    """An output name relative to the job's output folder that cannot escape it."""
+    if not name or "\\" in name or "\x00" in name:
+        raise OutputPathError(f"bad output name {name!r}")
+    path = PurePosixPath(name)
+    if path.is_absolute() or any(part in ("..", ".", "") for part in name.split("/")):
+        raise OutputPathError(f"output name {name!r} must stay inside the job's output folder")
+    if not all(_SAFE_NAME_PART.match(part) for part in path.parts):
+        raise OutputPathError(f"output name {name!r} has characters outside [A-Za-z0-9_.-]")
+    if path.suffix.lower() != ".exr":
+        raise OutputPathError(f"output name {name!r} must end in .exr")
+    return name
+
+
+def expand_frame_tokens(name: str, frame: int) -> str:
+    """`beauty.$F4.exr` -> `beauty.0007.exr` (also `<F4>`, `%04d`, `$F`)."""
+
+    def _sub(m: re.Match[str]) -> str:
+        width = next((g for g in m.groups() if g), "")
+        return f"{frame:0{int(width)}d}" if width else str(frame)
+
+    return _FRAME_TOKEN.sub(_sub, name)
+
+
+class JobSpec(BaseModel):
+    """A render job. `stage` is a path on shared storage, or, for an uploaded bundle, the
+    stage's path inside the bundle (the server fills `bundle`)."""
+
+    model_config = _STRICT
+
+    name: Annotated[str, Field(min_length=1, max_length=200)]
+    stage: Annotated[str, Field(min_length=1, max_length=4096)]
+    bundle: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")] | None = Field(
+        None, description="sha256 of an uploaded bundle; set by the server on upload"
+    )
+    frames: str = Field("1", description="frame range: `1-100`, `1-100x2`, `1,5,9`")
+    overrides: Overrides = Overrides()
+    split: Split = Split()
+    outputs: list[str] | None = Field(
+        None,
+        description="output file name per RenderProduct, relative to the job's output "
+        "folder, with frame tokens ($F4, <F4>, %04d); default: the products' own file names",
+        max_length=32,
+    )
+    priority: Annotated[int, Field(ge=0, le=100)] = 50
+    max_retries: Annotated[int, Field(ge=0, le=100)] = 3
+    task_timeout: Annotated[float, Field(gt=0, le=7 * 24 * 3600)] | None = Field(
+        None, description="seconds a task may run before it is failed"
+    )
+    pool: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]{1,64}$")] = "default"
+    tags: list[Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-:]{1,64}$")]] = Field(
+        default_factory=list, description="a worker must carry every tag to take a task"
+    )
+    kind: Literal["render"] = "render"
+
+    @field_validator("frames")
+    @classmethod
+    def _frames(cls, value: str) -> str:
+        try:
+            parse_frame_range(value)
+        except FrameRangeError as exc:
+            raise ValueError(exc.message) from None
+        return value
+
+    @field_validator("outputs")
+    @classmethod
+    def _outputs(cls, value: list[str] | None) -> list[str] | None:
+        if value is not None:
+            for name in value:
+                try:
+                    check_output_name(name)
+                except OutputPathError as exc:
+                    raise ValueError(exc.message) from None
+        return value
+
+    def frame_list(self) -> list[int]:
+        return parse_frame_range(self.frames)
+
+
+def write_schema(path: Path = SCHEMA_PATH) -> str:
+    text = json.dumps(JobSpec.model_json_schema(), indent=2, sort_keys=True) + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return text
+
+
+if __name__ == "__main__":
+    write_schema(Path(sys.argv[1]) if len(sys.argv) > 1 else SCHEMA_PATH)

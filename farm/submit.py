@@ -1,0 +1,91 @@
+"""Submitting a job: validate the spec, place the stage (uploaded bundle or shared
+storage), check its dependencies stay inside the allowed roots, then create the job.
+
+Nothing is written to the database until every check passed; an upload that fails a
+check leaves no job and no bundle row (the bundle's files are removed unless another job
+already uses the same content).
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path, PurePosixPath
+
+from sqlalchemy import select
+
+from farm import states
+from farm.assets import check_stage
+from farm.bundles import BundleInfo, BundleLimits, find_stage, install_bundle
+from farm.config import FarmConfig
+from farm.db import Bundle, Job, Store
+from farm.errors import AssetOutsideRootsError, JobSpecError
+from farm.spec import JobSpec
+
+
+def bundle_limits(config: FarmConfig) -> BundleLimits:
+    return BundleLimits(config.max_bundle_bytes, config.max_bundle_files, config.max_compression_ratio)
+
+
+def submit_job(store: Store, config: FarmConfig, spec: JobSpec, *, submitted_by: str) -> Job:
+    """A job whose stage is on shared storage."""
+    if spec.bundle is not None:
+        # The hash of an earlier upload: the same content may be rendered again.
+        with store.session() as session:
+            row = session.get(Bundle, spec.bundle)
+        if row is None:
+            raise JobSpecError(f"no uploaded bundle {spec.bundle}")
+        tree = config.bundles_dir / row.hash / "tree"
+        stage_rel = find_stage(tree, spec.stage)
+        check_stage(tree / stage_rel, [tree] + config.shared_roots, config.asset_check_timeout)
+        return _create(store, spec.model_copy(update={"stage": stage_rel}), stage_rel, submitted_by)
+    stage = PurePosixPath(spec.stage)
+    if not stage.is_absolute():
+        raise JobSpecError(f"stage {spec.stage!r} must be an absolute path on shared storage (or upload it)")
+    if not config.shared_roots:
+        raise AssetOutsideRootsError("this server has no shared roots configured: upload the stage as a bundle")
+    path = Path(spec.stage)
+    if not any(Path(path).resolve().is_relative_to(r) for r in config.shared_roots):
+        raise AssetOutsideRootsError(f"stage {spec.stage} is outside the shared roots",
+                                     detail={"outside": [spec.stage]})
+    if not path.is_file():
+        raise JobSpecError(f"stage {spec.stage} does not exist")
+    check_stage(path, config.shared_roots, config.asset_check_timeout)
+    return _create(store, spec, str(path.resolve()), submitted_by)
+
+
+def submit_upload(store: Store, config: FarmConfig, spec: JobSpec, upload: Path, filename: str, *,
+                  submitted_by: str) -> Job:
+    """A job whose stage arrived as an uploaded file (already size-limited on receipt)."""
+    config.bundles_dir.mkdir(parents=True, exist_ok=True)
+    with store.session() as session:
+        known = {row.hash for row in session.scalars(select(Bundle))}
+    info: BundleInfo | None = None
+    try:
+        info = install_bundle(upload, filename, config.bundles_dir, bundle_limits(config))
+        stage_rel = find_stage(info.tree, spec.stage if _looks_inside(spec.stage) else None)
+        check_stage(info.tree / stage_rel, [info.tree] + config.shared_roots, config.asset_check_timeout)
+    except BaseException:
+        if info is not None and info.hash not in known:
+            shutil.rmtree(config.bundles_dir / info.hash, ignore_errors=True)
+        upload.unlink(missing_ok=True)
+        raise
+    spec = spec.model_copy(update={"bundle": info.hash, "stage": stage_rel})
+    with store.session() as session:
+        if session.get(Bundle, info.hash) is None:
+            session.add(Bundle(hash=info.hash, filename=info.filename, kind=info.kind, size=info.size,
+                               created_at=time.time()))
+    return _create(store, spec, stage_rel, submitted_by)
+
+
+def _looks_inside(stage: str) -> bool:
+    """`stage` in an upload's spec names the file inside the bundle; a placeholder such as
+    the upload's own name or `-` means "find it"."""
+    return bool(stage) and stage not in ("-", ".") and not PurePosixPath(stage).is_absolute()
+
+
+def _create(store: Store, spec: JobSpec, stage_path: str, submitted_by: str) -> Job:
+    JobSpec.model_validate(spec.model_dump())  # re-check after the server's own updates
+    with store.session() as session:
+        return states.create_job(session, spec, stage_path=stage_path, submitted_by=submitted_by)
+

@@ -1,0 +1,58 @@
+"""The FastAPI application: wiring of store, config, routes, errors and background work."""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+
+from farm.config import FarmConfig
+from farm.db import Store
+from service import errors
+from service.limits import BodyLimit
+from service.routes import jobs, ops, workers
+from service.runtime import Background
+
+API_VERSION = "1"
+
+
+def create_app(config: FarmConfig, store: Store | None = None, *, background: bool = True) -> FastAPI:
+    store = store or Store(config.database_url)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):  # type: ignore[no-untyped-def]
+        config.data_dir.mkdir(parents=True, exist_ok=True)
+        store.upgrade()
+        if background:
+            app.state.background.start()
+        yield
+        if background:
+            app.state.background.stop()
+
+    app = FastAPI(
+        title="Tessera render farm",
+        version=API_VERSION,
+        description="Jobs, tasks, workers, outputs and events of a Tessera render farm. "
+        "Authenticate with `Authorization: Bearer <token>`; roles: submitter, worker, admin.",
+        lifespan=lifespan,
+    )
+    app.state.store = store
+    app.state.config = config
+    app.state.background = Background(store, config)
+    app.state.counters: dict[str, float] = {}  # type: ignore[misc]
+    errors.install(app)
+    app.include_router(jobs.router, prefix="/api/v1")
+    app.include_router(workers.router, prefix="/api/v1")
+    app.include_router(ops.router)
+    app.add_middleware(BodyLimit, upload_limit=config.max_upload_bytes)
+    return app
+
+
+def openapi_document(config: FarmConfig | None = None) -> dict[str, Any]:
+    import tempfile
+    from pathlib import Path
+
+    config = config or FarmConfig(data_dir=Path(tempfile.gettempdir()) / "tessera-openapi")
+    app = create_app(config, Store("sqlite://"), background=False)
+    return app.openapi()

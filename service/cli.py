@@ -1,0 +1,159 @@
+"""`tessera serve`: the API, the store (SQLite by default) and a local worker pool.
+
+Binds 127.0.0.1 unless told otherwise, creates an admin token and prints it (the store
+keeps only its hash), and runs `--workers N` worker agents on this machine with a worker
+token that is revoked when the server stops.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import uvicorn
+
+from farm.config import FarmConfig
+from farm.db import Store
+from farm.tokens import Role, create_token, revoke_token
+from service.app import create_app
+
+log = logging.getLogger("tessera.serve")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="tessera serve", description="Run a Tessera farm server.")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8440)
+    p.add_argument("--data-dir", type=Path, default=Path(os.environ.get("TESSERA_DATA", "tessera-data")))
+    p.add_argument("--db-url", help="SQLAlchemy URL, e.g. postgresql+psycopg://farm@db/tessera (default: SQLite in --data-dir)")
+    p.add_argument("--shared-root", action="append", type=Path, default=[],
+                   help="folder on shared storage that stages and their assets may come from (repeatable)")
+    p.add_argument("--workers", type=int, default=1, help="local worker agents to run (0: none)")
+    p.add_argument("--worker-threads", type=int, help="render threads per local worker")
+    p.add_argument("--max-upload-mb", type=int, default=2048)
+    p.add_argument("--lease-seconds", type=float, default=30.0)
+    p.add_argument("--heartbeat", type=float, default=5.0, help="seconds between worker heartbeats")
+    p.add_argument("--token-file", type=Path, help="also write the admin token here (mode 600)")
+    p.add_argument("--no-admin-token", action="store_true", help="do not create an admin token")
+    return p
+
+
+class LocalPool:
+    """Worker agents on this machine, restarted if one dies."""
+
+    def __init__(self, count: int, server: str, token: str, data_dir: Path, threads: int | None) -> None:
+        self.count, self.server, self.token = count, server, token
+        self.cache = data_dir / "local-workers"
+        self.threads = threads
+        self.procs: list[subprocess.Popen[bytes] | None] = [None] * count
+        self._stop = threading.Event()
+
+    def _spawn(self, i: int) -> subprocess.Popen[bytes]:
+        argv = [sys.executable, "-m", "farm.cli.worker", "--server", self.server, "--name", f"local-{i}",
+                "--cache-dir", str(self.cache / str(i)), "--poll", "0.5"]
+        if self.threads:
+            argv += ["--threads", str(self.threads)]
+        env = dict(os.environ, TESSERA_TOKEN=self.token)  # not on the command line: ps shows argv
+        return subprocess.Popen(argv, env=env)
+
+    def start(self) -> None:
+        threading.Thread(target=self._supervise, name="tessera-local-pool", daemon=True).start()
+
+    def _supervise(self) -> None:
+        while not self._stop.is_set():
+            for i, proc in enumerate(self.procs):
+                if proc is None or proc.poll() is not None:
+                    if proc is not None:
+                        log.warning("local worker %d exited with %s; restarting", i, proc.returncode)
+                    self.procs[i] = self._spawn(i)
+            self._stop.wait(2.0)
+
+    def stop(self) -> None:
+        self._stop.set()
+        for proc in self.procs:
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)  # hands its task back, then exits
+        deadline = time.time() + 20
+        for proc in self.procs:
+            if proc is not None:
+                try:
+                    proc.wait(max(0.1, deadline - time.time()))
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+
+
+class _Server(uvicorn.Server):
+    """Stops the local workers (which hand their tasks back over HTTP) before the API."""
+
+    pool: LocalPool | None = None
+
+    def handle_exit(self, sig: int, frame: object) -> None:  # type: ignore[override]
+        pool, self.pool = self.pool, None
+        if pool is None:
+            super().handle_exit(sig, frame)  # type: ignore[arg-type]
+            return
+
+        def drain() -> None:
+            pool.stop()
+            super(_Server, self).handle_exit(sig, frame)  # type: ignore[arg-type]
+
+        threading.Thread(target=drain, daemon=True).start()
+
+
+def main(argv: list[str]) -> int:
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    config = FarmConfig(data_dir=args.data_dir, db_url=args.db_url, shared_roots=args.shared_root,
+                        lease_seconds=args.lease_seconds, heartbeat_interval=args.heartbeat,
+                        max_upload_bytes=args.max_upload_mb * 1024 * 1024)
+    config.data_dir.mkdir(parents=True, exist_ok=True)
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        log.warning("binding %s: the farm is reachable from other machines; use TLS in front of it", args.host)
+    store = Store(config.database_url)
+    store.upgrade()
+    with store.session() as session:
+        admin_secret = None
+        if not args.no_admin_token:
+            _admin, admin_secret = create_token(session, f"serve-admin-{int(time.time())}", Role.admin)
+        local = None
+        if args.workers > 0:
+            local, local_secret = create_token(session, f"local-pool-{os.getpid()}", Role.worker)
+    if admin_secret:
+        print(f"tessera serve: admin token {admin_secret}", flush=True)
+        if args.token_file:
+            args.token_file.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(args.token_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(fd, "w") as f:
+                f.write(admin_secret + "\n")
+    print(f"tessera serve: http://{args.host}:{args.port}/ (data in {config.data_dir}, db {store.engine.url.render_as_string()})",
+          flush=True)
+    app = create_app(config, store)
+    server = _Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning",
+                                           timeout_graceful_shutdown=5))
+    pool = LocalPool(args.workers, f"http://127.0.0.1:{args.port}", local_secret, config.data_dir,
+                     args.worker_threads) if local is not None else None
+    if pool is not None:
+        server.pool = pool
+        pool.start()
+    try:
+        server.run()
+    finally:
+        if pool is not None:
+            pool.stop()
+        if local is not None:
+            with store.session() as session:
+                revoke_token(session, local.id)
+        store.dispose()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

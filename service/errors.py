@@ -1,0 +1,55 @@
+"""The one place farm errors become HTTP statuses."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from farm import errors as e
+
+STATUS: list[tuple[type[e.FarmError], int]] = [
+    (e.FrameRangeError, 422),
+    (e.JobSpecError, 422),
+    (e.NotFoundError, 404),
+    (e.InvalidTransitionError, 409),
+    (e.LeaseLostError, 409),
+    (e.UnauthorizedError, 401),
+    (e.ForbiddenError, 403),
+    (e.BundleError, 422),
+    (e.AssetOutsideRootsError, 422),
+    (e.PayloadTooLargeError, 413),
+    (e.OutputPathError, 422),
+    (e.AssemblyError, 500),
+]
+
+
+def status_of(exc: e.FarmError) -> int:
+    for kind, status in STATUS:
+        if isinstance(exc, kind):
+            return status
+    return 400
+
+
+def error_body(kind: str, message: str, detail: object | None = None) -> dict[str, object]:
+    body: dict[str, object] = {"error": kind, "message": message}
+    if detail is not None:
+        body["detail"] = detail
+    return body
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(e.FarmError)
+    async def _farm_error(_request: Request, exc: e.FarmError) -> JSONResponse:
+        headers = {"WWW-Authenticate": "Bearer"} if isinstance(exc, e.UnauthorizedError) else None
+        return JSONResponse(error_body(type(exc).__name__, exc.message, exc.detail), status_code=status_of(exc),
+                            headers=headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        problems = []
+        for err in exc.errors():
+            where = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
+            problems.append({"field": where, "message": err.get("msg", "invalid")})
+        summary = "; ".join(f"{p['field'] or 'body'}: {p['message']}" for p in problems[:5])
+        return JSONResponse(error_body("ValidationError", f"invalid request: {summary}", problems), status_code=422)

@@ -1,0 +1,201 @@
+"""Pydantic models of the API's requests and responses (the OpenAPI document is built
+from these and checked in as schemas/openapi.json)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from farm.db import Job, Task, Worker
+from farm.progress import JobProgress
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ErrorOut(BaseModel):
+    error: str
+    message: str
+    detail: Any | None = None
+
+
+class ProgressOut(BaseModel):
+    percent: float
+    tasks: dict[str, int]
+    frames_total: int
+    frames_done: int
+    eta_seconds: float | None
+
+
+class JobOut(BaseModel):
+    id: str
+    name: str
+    state: str
+    priority: int
+    pool: str
+    tags: list[str]
+    message: str
+    submitted_by: str
+    task_count: int
+    created_at: float
+    started_at: float | None
+    finished_at: float | None
+    spec: dict[str, Any]
+    progress: ProgressOut | None = None
+
+    @classmethod
+    def of(cls, job: Job, progress: JobProgress | None = None) -> JobOut:
+        return cls(
+            id=job.id, name=job.name, state=job.state, priority=job.priority, pool=job.pool, tags=job.tags,
+            message=job.message, submitted_by=job.submitted_by, task_count=job.task_count,
+            created_at=job.created_at, started_at=job.started_at, finished_at=job.finished_at, spec=job.spec,
+            progress=ProgressOut(percent=progress.percent, tasks=progress.tasks, frames_total=progress.frames_total,
+                                 frames_done=progress.frames_done, eta_seconds=progress.eta_seconds)
+            if progress else None,
+        )
+
+
+class JobPage(BaseModel):
+    jobs: list[JobOut]
+    total: int
+
+
+class TaskOut(BaseModel):
+    id: str
+    job_id: str
+    index: int
+    name: str
+    frames: list[int]
+    payload: dict[str, Any]
+    state: str
+    attempts: int
+    worker_id: str | None
+    progress: float
+    started_at: float | None
+    finished_at: float | None
+    render_seconds: float | None
+    last_error: str
+
+    @classmethod
+    def of(cls, t: Task) -> TaskOut:
+        return cls(id=t.id, job_id=t.job_id, index=t.index, name=t.name, frames=t.frames, payload=t.payload,
+                   state=t.state, attempts=t.attempts, worker_id=t.worker_id, progress=t.progress,
+                   started_at=t.started_at, finished_at=t.finished_at, render_seconds=t.render_seconds,
+                   last_error=t.last_error)
+
+
+class LogLine(BaseModel):
+    at: float
+    worker_id: str | None
+    text: str
+
+
+class TaskLog(BaseModel):
+    task_id: str
+    chunks: list[LogLine]
+
+
+class OutputOut(BaseModel):
+    id: int
+    frame: int
+    kind: str
+    name: str
+    size: int
+    sha256: str
+
+
+class WorkerOut(BaseModel):
+    id: str
+    name: str
+    hostname: str
+    pools: list[str]
+    tags: list[str]
+    state: str
+    warm_job_id: str | None
+    last_seen_at: float
+
+    @classmethod
+    def of(cls, w: Worker) -> WorkerOut:
+        return cls(id=w.id, name=w.name, hostname=w.hostname, pools=w.pools, tags=w.tags, state=w.state,
+                   warm_job_id=w.warm_job_id, last_seen_at=w.last_seen_at)
+
+
+class RegisterIn(Strict):
+    name: str = Field(min_length=1, max_length=200)
+    hostname: str = Field("", max_length=200)
+    pools: list[str] = Field(default_factory=lambda: ["default"], max_length=64)
+    tags: list[str] = Field(default_factory=list, max_length=256)
+
+
+class RegisterOut(BaseModel):
+    worker_id: str
+    heartbeat_interval: float
+    lease_seconds: float
+
+
+class LeaseIn(Strict):
+    warm_job_id: str | None = None
+
+
+class BundleRef(BaseModel):
+    hash: str
+    filename: str
+    kind: str
+    size: int
+
+
+class LeaseOut(BaseModel):
+    task_id: str
+    lease_id: str
+    job_id: str
+    job_name: str
+    frames: list[int]
+    payload: dict[str, Any]
+    stage: str
+    bundle: BundleRef | None
+    overrides: dict[str, Any]
+    lease_seconds: float
+    heartbeat_interval: float
+    task_timeout: float | None
+
+
+class HeartbeatIn(Strict):
+    lease_id: str
+    progress: float | None = Field(None, ge=0.0, le=1.0)
+    log: list[str] = Field(default_factory=list, max_length=10_000)
+
+
+class HeartbeatOut(BaseModel):
+    lease_expires_at: float
+
+
+class CompleteIn(Strict):
+    lease_id: str
+    render_seconds: float | None = Field(None, ge=0)
+    log: list[str] = Field(default_factory=list, max_length=10_000)
+
+
+class FailIn(Strict):
+    lease_id: str
+    reason: Literal["error", "crash", "timeout", "cancelled"] = "error"
+    message: str = Field(max_length=100_000)
+    log: list[str] = Field(default_factory=list, max_length=10_000)
+
+
+class ReleaseIn(Strict):
+    lease_id: str
+    log: list[str] = Field(default_factory=list, max_length=10_000)
+
+
+class TokenIn(Strict):
+    name: str = Field(min_length=1, max_length=200)
+    role: Literal["submitter", "worker", "admin"]
+
+
+class TokenOut(BaseModel):
+    id: str
+    name: str
+    role: str
+    token: str | None = Field(None, description="the secret, shown only when the token is created")

@@ -1,0 +1,273 @@
+"""Job, task, output and event endpoints (submitters and admins)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, UploadFile
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse, StreamingResponse
+from pydantic import ValidationError
+
+from farm import openjd, queries, states
+from farm.assembly import write_preview
+from farm.db import Token
+from farm.errors import JobSpecError, NotFoundError, PayloadTooLargeError
+from farm.outputs import inside
+from farm.progress import job_progress
+from farm.spec import JobSpec
+from farm.submit import submit_job, submit_upload
+from service import auth
+from service.models import ErrorOut, JobOut, JobPage, LogLine, OutputOut, TaskLog, TaskOut
+
+router = APIRouter(tags=["jobs"], responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
+Submitter = Annotated[Token, Depends(auth.submitter)]
+
+
+def _job_out(request: Request, job_id: str) -> JobOut:
+    with request.app.state.store.session() as session:
+        job = queries.get_job(session, job_id)
+        return JobOut.of(job, job_progress(session, job))
+
+
+@router.post("/jobs", status_code=201, response_model=JobOut, responses={422: {"model": ErrorOut}})
+def submit(request: Request, spec: JobSpec, token: Submitter) -> JobOut:
+    """Submit a job whose stage is on shared storage (or an earlier upload, by `bundle`)."""
+    job = submit_job(request.app.state.store, request.app.state.config, spec, submitted_by=token.name)
+    return _job_out(request, job.id)
+
+
+@router.post("/jobs/upload", status_code=201, response_model=JobOut,
+             responses={413: {"model": ErrorOut}, 422: {"model": ErrorOut}})
+def submit_with_upload(
+    request: Request,
+    token: Submitter,
+    spec: Annotated[str, Form(description="the JobSpec as JSON; `stage` names the stage inside the bundle")],
+    file: Annotated[UploadFile, File(description=".usd, .usda, .usdc, .usdz or a .zip bundle")],
+) -> JobOut:
+    """Submit a job with its stage uploaded (multipart/form-data)."""
+    try:
+        data = json.loads(spec)
+    except json.JSONDecodeError as exc:
+        raise JobSpecError(f"spec is not valid JSON: {exc}") from None
+    if isinstance(data, dict):
+        data.setdefault("stage", file.filename or "-")
+    try:
+        job_spec = JobSpec.model_validate(data)
+    except ValidationError as exc:
+        raise JobSpecError(_pydantic_message(exc), detail=json.loads(exc.json(include_url=False))) from None
+    config = request.app.state.config
+    config.data_dir.mkdir(parents=True, exist_ok=True)
+    incoming = Path(tempfile.mkdtemp(prefix="upload-", dir=config.data_dir))
+    try:
+        target = incoming / "upload"
+        size = 0
+        with open(target, "wb") as out:
+            while chunk := file.file.read(1 << 20):
+                size += len(chunk)
+                if size > config.max_upload_bytes:
+                    raise PayloadTooLargeError(f"upload larger than {config.max_upload_bytes} bytes")
+                out.write(chunk)
+        job = submit_upload(request.app.state.store, config, job_spec, target, file.filename or "",
+                            submitted_by=token.name)
+    finally:
+        shutil.rmtree(incoming, ignore_errors=True)
+    return _job_out(request, job.id)
+
+
+def _pydantic_message(exc: ValidationError) -> str:
+    parts = [f"{'.'.join(str(p) for p in e['loc']) or 'spec'}: {e['msg']}" for e in exc.errors()[:5]]
+    return "invalid job spec: " + "; ".join(parts)
+
+
+@router.post("/jobs/openjd", status_code=201, response_model=JobOut, responses={422: {"model": ErrorOut}})
+def submit_openjd(
+    request: Request, token: Submitter, template: dict[str, Any],
+    parameters: Annotated[str | None, Query(description="job parameters as JSON, e.g. {\"Stage\": \"/x.usda\"}")] = None,
+    priority: int | None = None, pool: str | None = None,
+) -> JobOut:
+    """Submit an Open Job Description template of the shape Tessera exports."""
+    try:
+        values = json.loads(parameters) if parameters else {}
+    except json.JSONDecodeError as exc:
+        raise JobSpecError(f"parameters is not valid JSON: {exc}") from None
+    spec = openjd.import_template(template, values)
+    update: dict[str, Any] = {}
+    if priority is not None:
+        update["priority"] = priority
+    if pool is not None:
+        update["pool"] = pool
+    if update:
+        try:
+            spec = JobSpec.model_validate({**spec.model_dump(), **update})
+        except ValidationError as exc:
+            raise JobSpecError(_pydantic_message(exc)) from None
+    job = submit_job(request.app.state.store, request.app.state.config, spec, submitted_by=token.name)
+    return _job_out(request, job.id)
+
+
+@router.get("/jobs", response_model=JobPage)
+def list_jobs(
+    request: Request, _token: Submitter,
+    state: Annotated[list[str] | None, Query()] = None, pool: str | None = None, name: str | None = None,
+    submitted_by: str | None = None, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> JobPage:
+    with request.app.state.store.session() as session:
+        rows, total = queries.list_jobs(session, queries.JobFilter(state, pool, name, submitted_by, limit, offset))
+        return JobPage(jobs=[JobOut.of(j, job_progress(session, j)) for j in rows], total=total)
+
+
+@router.get("/jobs/{job_id}", response_model=JobOut, responses={404: {"model": ErrorOut}})
+def get_job(request: Request, job_id: str, _token: Submitter) -> JobOut:
+    return _job_out(request, job_id)
+
+
+@router.get("/jobs/{job_id}/tasks", response_model=list[TaskOut])
+def job_tasks(request: Request, job_id: str, _token: Submitter,
+              state: Annotated[list[str] | None, Query()] = None) -> list[TaskOut]:
+    with request.app.state.store.session() as session:
+        return [TaskOut.of(t) for t in queries.job_tasks(session, job_id, state)]
+
+
+@router.get("/jobs/{job_id}/openjd")
+def export_openjd(request: Request, job_id: str, _token: Submitter) -> dict[str, Any]:
+    """The job as an Open Job Description template (validated with openjd-model)."""
+    with request.app.state.store.session() as session:
+        job = queries.get_job(session, job_id)
+        spec = JobSpec.model_validate(job.spec)
+    return openjd.export_template(spec, stage=job.stage_path)
+
+
+def _control(request: Request, job_id: str, transition) -> JobOut:  # type: ignore[no-untyped-def]
+    with request.app.state.store.session() as session:
+        transition(session, job_id)
+    return _job_out(request, job_id)
+
+
+@router.post("/jobs/{job_id}/pause", response_model=JobOut, responses={409: {"model": ErrorOut}})
+def pause(request: Request, job_id: str, _token: Submitter) -> JobOut:
+    """Stop leasing the job's tasks; running tasks finish."""
+    return _control(request, job_id, states.pause_job)
+
+
+@router.post("/jobs/{job_id}/resume", response_model=JobOut, responses={409: {"model": ErrorOut}})
+def resume(request: Request, job_id: str, _token: Submitter) -> JobOut:
+    return _control(request, job_id, states.resume_job)
+
+
+@router.post("/jobs/{job_id}/cancel", response_model=JobOut, responses={409: {"model": ErrorOut}})
+def cancel(request: Request, job_id: str, _token: Submitter) -> JobOut:
+    """Cancel unfinished tasks; running renders get SIGTERM, then SIGKILL after the grace."""
+    return _control(request, job_id, states.cancel_job)
+
+
+@router.post("/jobs/{job_id}/retry", response_model=JobOut, responses={409: {"model": ErrorOut}})
+def retry(request: Request, job_id: str, _token: Submitter) -> JobOut:
+    """Requeue the job's failed and cancelled tasks with fresh retries."""
+    return _control(request, job_id, states.retry_job)
+
+
+@router.get("/tasks/{task_id}", response_model=TaskOut, responses={404: {"model": ErrorOut}})
+def get_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
+    with request.app.state.store.session() as session:
+        return TaskOut.of(queries.get_task(session, task_id))
+
+
+@router.post("/tasks/{task_id}/retry", response_model=TaskOut, responses={409: {"model": ErrorOut}})
+def retry_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
+    with request.app.state.store.session() as session:
+        return TaskOut.of(states.retry_task(session, task_id))
+
+
+@router.get("/tasks/{task_id}/log", response_model=TaskLog)
+def task_log(request: Request, task_id: str, _token: Submitter, after: int = 0) -> TaskLog:
+    with request.app.state.store.session() as session:
+        chunks = queries.task_log(session, task_id, after)
+        failures = queries.task_failures(session, task_id)
+        lines = [LogLine(at=c.at, worker_id=c.worker_id, text=c.text) for c in chunks]
+        lines += [LogLine(at=f.at, worker_id=f.worker_id, text=f"[attempt failed: {f.reason}] {f.message}")
+                  for f in failures]
+        lines.sort(key=lambda line: line.at)
+        return TaskLog(task_id=task_id, chunks=lines)
+
+
+@router.get("/jobs/{job_id}/outputs", response_model=list[OutputOut])
+def outputs(request: Request, job_id: str, _token: Submitter) -> list[OutputOut]:
+    with request.app.state.store.session() as session:
+        return [OutputOut(id=o.id, frame=o.frame, kind=o.kind, name=o.name, size=o.size, sha256=o.sha256)
+                for o in queries.job_outputs(session, job_id)]
+
+
+def _output_path(request: Request, job_id: str, output_id: int) -> Path:
+    with request.app.state.store.session() as session:
+        row = queries.get_output(session, job_id, output_id)
+    path = inside(request.app.state.config.job_dir(job_id), row.name)
+    if not path.is_file():
+        raise NotFoundError(f"output {row.name} of job {job_id} is missing on disk")
+    return path
+
+
+@router.get("/jobs/{job_id}/outputs/{output_id}", response_class=FileResponse)
+def download_output(request: Request, job_id: str, output_id: int, _token: Submitter) -> FileResponse:
+    path = _output_path(request, job_id, output_id)
+    return FileResponse(path, media_type="image/x-exr", filename=path.name)
+
+
+@router.get("/jobs/{job_id}/outputs/{output_id}/preview", response_class=FileResponse)
+def preview(request: Request, job_id: str, output_id: int, _token: Submitter) -> FileResponse:
+    """An sRGB PNG of the output, made on first request and kept."""
+    path = _output_path(request, job_id, output_id)
+    job_dir = request.app.state.config.job_dir(job_id)
+    png = inside(job_dir / "previews", path.relative_to(job_dir / "outputs").as_posix() + ".png")
+    if not png.is_file() or png.stat().st_mtime < path.stat().st_mtime:
+        write_preview(path, png)
+    return FileResponse(png, media_type="image/png")
+
+
+@router.get("/events", response_class=StreamingResponse,
+            responses={200: {"content": {"text/event-stream": {}}, "description": "server-sent events"}})
+async def events(
+    request: Request, _token: Submitter, job_id: str | None = None,
+    last_event_id: Annotated[str | None, Header()] = None, after: int | None = None,
+) -> StreamingResponse:
+    """Server-sent events of job, task, frame and worker changes. Resume with
+    `Last-Event-ID` (or `?after=`); events are read from the database, so a client
+    resumes across service restarts without missing one."""
+    store = request.app.state.store
+    start = after if after is not None else int(last_event_id) if (last_event_id or "").isdigit() else None
+    if start is None:
+        def newest() -> int:
+            with store.session() as session:
+                return queries.last_event_id(session)
+        start = await run_in_threadpool(newest)
+
+    async def stream():  # type: ignore[no-untyped-def]
+        cursor = start
+        idle = 0.0
+        yield "retry: 2000\n\n"
+        while not await request.is_disconnected():
+            def fetch() -> list[dict[str, Any]]:
+                with store.session() as session:
+                    return [{"id": e.id, "kind": e.kind, "at": e.at, "job_id": e.job_id, "task_id": e.task_id,
+                             "data": e.data} for e in queries.events_after(session, cursor, job_id)]
+            batch = await run_in_threadpool(fetch)
+            for event in batch:
+                cursor = event["id"]
+                yield f"id: {event['id']}\nevent: {event['kind']}\ndata: {json.dumps(event)}\n\n"
+            if batch:
+                idle = 0.0
+            else:
+                await asyncio.sleep(0.5)
+                idle += 0.5
+                if idle >= 15.0:  # keeps proxies from closing an idle stream
+                    idle = 0.0
+                    yield ": keep-alive\n\n"
+
+    return StreamingResponse(stream(), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})

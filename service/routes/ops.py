@@ -1,0 +1,36 @@
+"""/healthz, /metrics and the dashboard page."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import APIRouter, Request
+from fastapi.responses import HTMLResponse, PlainTextResponse
+from sqlalchemy import text
+
+from farm import metrics
+
+router = APIRouter(tags=["ops"])
+DASHBOARD = Path(__file__).resolve().parents[1] / "dashboard.html"
+
+
+@router.get("/healthz")
+def healthz(request: Request) -> dict[str, str]:
+    """Liveness and database reachability (no token: for load balancers)."""
+    with request.app.state.store.session() as session:
+        session.execute(text("SELECT 1"))
+    return {"status": "ok"}
+
+
+@router.get("/metrics", response_class=PlainTextResponse)
+def prometheus(request: Request) -> PlainTextResponse:
+    """Prometheus text format; counts only, no job names (no token, like most exporters:
+    restrict it at the network if that matters)."""
+    with request.app.state.store.session() as session:
+        body = metrics.render(session)
+    return PlainTextResponse(body, media_type="text/plain; version=0.0.4")
+
+
+@router.get("/", response_class=HTMLResponse, include_in_schema=False)
+def dashboard() -> HTMLResponse:
+    return HTMLResponse(DASHBOARD.read_text())

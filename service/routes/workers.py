@@ -1,0 +1,148 @@
+"""Worker endpoints (worker tokens), the worker list, bundle downloads and tokens."""
+
+from __future__ import annotations
+
+import tempfile
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse
+
+from farm import dispatch, queries
+from farm.db import Token
+from farm.errors import PayloadTooLargeError
+from farm.tokens import Role, create_token, revoke_token
+from service import auth
+from service.models import (
+    CompleteIn, ErrorOut, FailIn, HeartbeatIn, HeartbeatOut, LeaseIn, LeaseOut, RegisterIn, RegisterOut,
+    ReleaseIn, TaskOut, TokenIn, TokenOut, WorkerOut,
+)
+
+router = APIRouter(responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
+WorkerToken = Annotated[Token, Depends(auth.worker)]
+LEASE_LOST = {409: {"model": ErrorOut, "description": "the lease is lost: stop the task"}}
+
+
+@router.post("/workers/register", response_model=RegisterOut, tags=["workers"])
+def register(request: Request, body: RegisterIn, token: WorkerToken) -> RegisterOut:
+    worker = dispatch.register(request.app.state.store, token_id=token.id, name=body.name,
+                               hostname=body.hostname, pools=body.pools, tags=body.tags)
+    config = request.app.state.config
+    return RegisterOut(worker_id=worker.id, heartbeat_interval=config.heartbeat_interval,
+                       lease_seconds=config.lease_seconds)
+
+
+@router.post("/workers/{worker_id}/lease", response_model=LeaseOut, tags=["workers"],
+             responses={204: {"description": "nothing to do now"}})
+def lease(request: Request, worker_id: str, body: LeaseIn, token: WorkerToken) -> LeaseOut | Response:
+    offer = dispatch.lease(request.app.state.store, request.app.state.config, worker_id=worker_id,
+                           token_id=token.id, warm_job_id=body.warm_job_id)
+    if offer is None:
+        return Response(status_code=204)
+    return LeaseOut(**offer.__dict__)
+
+
+@router.post("/workers/{worker_id}/tasks/{task_id}/heartbeat", response_model=HeartbeatOut, tags=["workers"],
+             responses=LEASE_LOST)
+def heartbeat(request: Request, worker_id: str, task_id: str, body: HeartbeatIn, token: WorkerToken) -> HeartbeatOut:
+    expires = dispatch.heartbeat(request.app.state.store, request.app.state.config, worker_id=worker_id,
+                                 token_id=token.id, task_id=task_id, lease_id=body.lease_id,
+                                 progress=body.progress, log=body.log)
+    return HeartbeatOut(lease_expires_at=expires)
+
+
+@router.put("/workers/{worker_id}/tasks/{task_id}/outputs", tags=["workers"], status_code=201,
+            responses={**LEASE_LOST, 413: {"model": ErrorOut}})
+async def upload_output(
+    request: Request, worker_id: str, task_id: str, token: WorkerToken,
+    lease_id: str, frame: int, product: Annotated[int, Query(ge=0, lt=64)] = 0, name: str | None = None,
+) -> dict[str, object]:
+    """Upload one EXR of the task (raw body)."""
+    config = request.app.state.config
+    spool = tempfile.SpooledTemporaryFile(max_size=8 << 20, dir=config.data_dir)
+    try:
+        size = 0
+        async for chunk in request.stream():
+            size += len(chunk)
+            if size > config.max_upload_bytes:
+                raise PayloadTooLargeError(f"output larger than {config.max_upload_bytes} bytes")
+            spool.write(chunk)
+        spool.seek(0)
+        row = await run_in_threadpool(
+            dispatch.receive_output, request.app.state.store, config, worker_id=worker_id, token_id=token.id,
+            task_id=task_id, lease_id=lease_id, frame=frame, product=product, name_hint=name, body=spool,
+            max_bytes=config.max_upload_bytes)
+    finally:
+        spool.close()
+    return {"id": row.id, "name": row.name, "size": row.size, "sha256": row.sha256}
+
+
+@router.post("/workers/{worker_id}/tasks/{task_id}/complete", response_model=TaskOut, tags=["workers"],
+             responses=LEASE_LOST)
+def complete(request: Request, worker_id: str, task_id: str, body: CompleteIn, token: WorkerToken) -> TaskOut:
+    task = dispatch.complete(request.app.state.store, worker_id=worker_id, token_id=token.id, task_id=task_id,
+                             lease_id=body.lease_id, render_seconds=body.render_seconds, log=body.log)
+    if task.frame_key is not None:
+        request.app.state.background.poke_assembler()
+    return TaskOut.of(task)
+
+
+@router.post("/workers/{worker_id}/tasks/{task_id}/fail", response_model=TaskOut, tags=["workers"],
+             responses=LEASE_LOST)
+def fail(request: Request, worker_id: str, task_id: str, body: FailIn, token: WorkerToken) -> TaskOut:
+    return TaskOut.of(dispatch.fail(request.app.state.store, request.app.state.config, worker_id=worker_id,
+                                    token_id=token.id, task_id=task_id, lease_id=body.lease_id,
+                                    reason=body.reason, message=body.message, log=body.log))
+
+
+@router.post("/workers/{worker_id}/tasks/{task_id}/release", response_model=TaskOut, tags=["workers"],
+             responses=LEASE_LOST)
+def release(request: Request, worker_id: str, task_id: str, body: ReleaseIn, token: WorkerToken) -> TaskOut:
+    """Hand a task back without spending a retry (the worker is shutting down)."""
+    return TaskOut.of(dispatch.release(request.app.state.store, worker_id=worker_id, token_id=token.id,
+                                       task_id=task_id, lease_id=body.lease_id, log=body.log))
+
+
+@router.post("/workers/{worker_id}/sign-off", status_code=204, tags=["workers"])
+def sign_off(request: Request, worker_id: str, token: WorkerToken) -> Response:
+    dispatch.sign_off(request.app.state.store, worker_id=worker_id, token_id=token.id)
+    return Response(status_code=204)
+
+
+@router.get("/workers", response_model=list[WorkerOut], tags=["workers"])
+def list_workers(request: Request, _token: Annotated[Token, Depends(auth.submitter)]) -> list[WorkerOut]:
+    with request.app.state.store.session() as session:
+        return [WorkerOut.of(w) for w in queries.workers(session)]
+
+
+@router.get("/bundles/{bundle_hash}", response_class=FileResponse, tags=["workers"])
+def download_bundle(request: Request, bundle_hash: str, _token: WorkerToken) -> FileResponse:
+    """An uploaded bundle, as uploaded; workers check the sha256 against `bundle_hash`."""
+    path, filename = dispatch.bundle_archive(request.app.state.store, request.app.state.config, bundle_hash)
+    return FileResponse(path, media_type="application/octet-stream", filename=filename)
+
+
+@router.post("/tokens", response_model=TokenOut, status_code=201, tags=["admin"])
+def new_token(request: Request, body: TokenIn, _token: Annotated[Token, Depends(auth.admin)]) -> TokenOut:
+    with request.app.state.store.session() as session:
+        token, secret = create_token(session, body.name, Role(body.role))
+        return TokenOut(id=token.id, name=token.name, role=token.role, token=secret)
+
+
+@router.get("/tokens", response_model=list[TokenOut], tags=["admin"])
+def list_tokens(request: Request, _token: Annotated[Token, Depends(auth.admin)]) -> list[TokenOut]:
+    from sqlalchemy import select
+
+    with request.app.state.store.session() as session:
+        return [TokenOut(id=t.id, name=t.name, role=t.role) for t in session.scalars(select(Token))
+                if t.revoked_at is None]
+
+
+@router.delete("/tokens/{token_id}", status_code=204, tags=["admin"])
+def delete_token(request: Request, token_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> Response:
+    with request.app.state.store.session() as session:
+        revoke_token(session, token_id)
+    return Response(status_code=204)
+
+
