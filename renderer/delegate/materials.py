@@ -25,7 +25,7 @@ from renderer._usd import Sdf, Usd, UsdGeom, UsdShade
 from renderer.color import ColorManager
 from renderer.delegate.types import MaterialDesc
 
-RENDER_CONTEXTS = ["tessera", ""]
+RENDER_CONTEXT = "tessera"
 # UsdPreviewSurface input -> (MaterialDesc field, is a color)
 PREVIEW_INPUTS: dict[str, tuple[str, bool]] = {
     "diffuseColor": ("diffuse_color", True),
@@ -154,7 +154,8 @@ class MaterialReader:
 
     def _surface_shader(self, material: UsdShade.Material) -> UsdShade.Shader | None:
         self.last_warning = None
-        output = material.ComputeSurfaceSource(RENDER_CONTEXTS)
+        # The tessera-context output when authored, else the universal one.
+        output = material.ComputeSurfaceSource(RENDER_CONTEXT)
         shader = output[0] if output else None
         if not shader:
             self.last_warning = "material has no surface shader; the displayColor fallback is used"
