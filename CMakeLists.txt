@@ -28,6 +28,7 @@ add_library(tessera_kernel STATIC
   ${CORE}/math/transform.cpp
   ${CORE}/sampling/alias_table.cpp
   ${CORE}/sampling/pixel_filter.cpp
+  ${CORE}/materials/ggx_albedo.cpp
   ${CORE}/materials/preview_surface.cpp
   ${CORE}/lights/light.cpp
   ${CORE}/lights/sphere.cpp

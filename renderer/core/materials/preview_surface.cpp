@@ -32,14 +32,23 @@ PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color,
   }
   coat_ = clamp01(m.clearcoat);
   coat_f0_ = f0_from_ior(ior);
+  has_specular_ = max_component(spec_f0_) > 0;
+  if (!has_specular_) {
+    diffuse_norm_ = Vec3(1);
+  } else if (spec_.effectively_smooth()) {
+    // A mirror's albedo is Schlick's F; its cosine-weighted average is F0 + (1 - F0)/21.
+    diffuse_norm_ = Vec3(1) / vmax(Vec3(1e-4f), Vec3(1) - (spec_f0_ + (Vec3(1) - spec_f0_) / 21.0f));
+  } else {
+    diffuse_norm_ = Vec3(1) / vmax(Vec3(1e-4f), Vec3(1) - ggx_average_albedo(spec_.alpha).at(spec_f0_));
+  }
 
   const float co = std::fabs(wo_.z);
-  const float fc = coat_fresnel(co);
+  const float fc = coat_albedo(co);
   const float base_w = 1 - fc;
-  const Vec3 fs = fresnel_schlick(spec_f0_, co);
+  const Vec3 es = specular_albedo(co);
   w_coat_ = fc;
-  w_spec_ = base_w * (1 - transmission_) * luminance(fs);
-  w_diff_ = base_w * (1 - transmission_) * luminance(diffuse_ * (Vec3(1) - fs));
+  w_spec_ = base_w * (1 - transmission_) * luminance(es);
+  w_diff_ = base_w * (1 - transmission_) * luminance(diffuse_ * (Vec3(1) - es));
   w_trans_ = base_w * transmission_;
   float sum = w_coat_ + w_spec_ + w_diff_ + w_trans_;
   if (sum > 0) {
@@ -47,6 +56,20 @@ PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color,
   } else {
     w_diff_ = 1;  // a black surface: sample something harmless
   }
+}
+
+float PreviewSurfaceBsdf::coat_albedo(float cos_theta) const {
+  if (coat_ == 0) return 0;
+  const float mu = std::fabs(cos_theta);
+  if (coat_ggx_.effectively_smooth()) return coat_ * fresnel_schlick(coat_f0_, mu);
+  return coat_ * ggx_albedo(mu, coat_ggx_.alpha).at(coat_f0_);
+}
+
+Vec3 PreviewSurfaceBsdf::specular_albedo(float cos_theta) const {
+  if (!has_specular_) return Vec3(0);
+  const float mu = std::fabs(cos_theta);
+  if (spec_.effectively_smooth()) return fresnel_schlick(spec_f0_, mu);
+  return ggx_albedo(mu, spec_.alpha).at(spec_f0_);
 }
 
 bool PreviewSurfaceBsdf::has_non_delta_lobe() const {
@@ -59,7 +82,7 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi) const {
   if (wo.z == 0 || wi.z == 0) return v;
   const float ci_abs = std::fabs(wi.z), co_abs = std::fabs(wo.z);
   // The coat attenuates everything beneath it, on the way in and on the way out.
-  const float atten = (1 - coat_fresnel(co_abs)) * (1 - coat_fresnel(ci_abs));
+  const float atten = (1 - coat_albedo(co_abs)) * (1 - coat_albedo(ci_abs));
 
   if (same_hemisphere(wo, wi)) {
     // Opaque lobes are two-sided: evaluate in the hemisphere of wo.
@@ -72,16 +95,16 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi) const {
       v.specular += Vec3(f);
     }
     const float opaque = 1 - transmission_;
-    if (opaque > 0 && !spec_.effectively_smooth()) {
+    if (opaque > 0 && has_specular_ && !spec_.effectively_smooth()) {
       Vec3 F = fresnel_schlick(spec_f0_, dot(o, h));
       v.specular += F * (atten * opaque * spec_.D(h) * spec_.G2(o, i) / (4 * o.z));
     }
     if (opaque > 0 && !is_black(diffuse_)) {
-      // Lambert weighted by what the specular layer transmits at both ends: reciprocal
-      // and never above 1 - F.
-      Vec3 t_o = Vec3(1) - fresnel_schlick(spec_f0_, o.z);
-      Vec3 t_i = Vec3(1) - fresnel_schlick(spec_f0_, i.z);
-      v.diffuse += diffuse_ * t_o * t_i * (atten * opaque * kInvPi * i.z);
+      // Lambert receives exactly what the specular lobe does not reflect, at both ends;
+      // dividing by 1 - E_avg makes it reciprocal and energy-conserving.
+      Vec3 t_o = Vec3(1) - specular_albedo(o.z);
+      Vec3 t_i = Vec3(1) - specular_albedo(i.z);
+      v.diffuse += diffuse_ * t_o * t_i * diffuse_norm_ * (atten * opaque * kInvPi * i.z);
     }
   }
 
@@ -177,7 +200,7 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     if (coat_ggx_.effectively_smooth()) {
       out->wi = frame_.to_world(Vec3(-wo.x, -wo.y, wo.z));
       out->weight_diffuse = Vec3(0);
-      out->weight_specular = Vec3(coat_fresnel(co) / w_coat_);
+      out->weight_specular = Vec3(coat_albedo(co) / w_coat_);
       out->delta = true;
       out->pdf = w_coat_;
       out->lobe = lobe;
@@ -189,7 +212,7 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
   } else if (u_lobe < w_coat_ + w_spec_) {
     lobe = LobeKind::specular;
     if (spec_.effectively_smooth()) {
-      const float atten = sqr(1 - coat_fresnel(co));
+      const float atten = sqr(1 - coat_albedo(co));
       Vec3 F = fresnel_schlick(spec_f0_, co);
       out->wi = frame_.to_world(Vec3(-wo.x, -wo.y, wo.z));
       out->weight_diffuse = Vec3(0);
@@ -212,7 +235,7 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     u_rest = clamp01(u_rest);
     if (spec_.effectively_smooth()) {
       const float F = fresnel_dielectric(wo.z, ior_);
-      const float atten = sqr(1 - coat_fresnel(co));
+      const float atten = sqr(1 - coat_albedo(co));
       out->weight_diffuse = Vec3(0);
       out->delta = true;
       if (u_rest < F) {
@@ -262,9 +285,9 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
 
 Vec3 PreviewSurfaceBsdf::albedo() const {
   const float co = std::fabs(wo_.z);
-  const float fc = coat_fresnel(co);
-  Vec3 fs = fresnel_schlick(spec_f0_, co);
-  Vec3 opaque = diffuse_ * (Vec3(1) - fs) + fs;
+  const float fc = coat_albedo(co);
+  Vec3 es = specular_albedo(co);
+  Vec3 opaque = diffuse_ * (Vec3(1) - es) + es;
   return Vec3(fc) + (opaque * (1 - transmission_) + Vec3(transmission_)) * (1 - fc);
 }
 

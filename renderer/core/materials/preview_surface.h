@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "materials/fresnel.h"
+#include "materials/ggx_albedo.h"
 #include "materials/microfacet.h"
 #include "math/vec.h"
 
@@ -70,9 +71,10 @@ class PreviewSurfaceBsdf {
   // Local-frame evaluation of the non-delta lobes.
   BsdfValue eval_local(Vec3 wo, Vec3 wi) const;
   float pdf_local(Vec3 wo, Vec3 wi) const;
-  float coat_fresnel(float cos_theta) const {
-    return coat_ * fresnel_schlick(coat_f0_, std::fabs(cos_theta));
-  }
+  // Energy the coat reflects at |cos theta| (its directional albedo, times its weight).
+  float coat_albedo(float cos_theta) const;
+  // Directional albedo of the base's specular lobe, per channel.
+  Vec3 specular_albedo(float cos_theta) const;
 
   Frame frame_;
   Vec3 ng_;
@@ -83,6 +85,10 @@ class PreviewSurfaceBsdf {
   float coat_, coat_f0_;
   float transmission_;  // weight of the dielectric part of the base
   float ior_;
+  Vec3 diffuse_norm_;
+  // F0 of exactly zero (black specularColor, or ior 1) means no specular lobe at all:
+  // Schlick's grazing term for an index-matched interface is an artefact.
+  bool has_specular_ = true;  // 1 / (1 - average specular albedo), per channel
   // Lobe selection probabilities at wo: coat, specular, diffuse, dielectric.
   float w_coat_, w_spec_, w_diff_, w_trans_;
 };

@@ -1,0 +1,93 @@
+#include "materials/ggx_albedo.h"
+
+#include <algorithm>
+#include <array>
+
+#include "materials/fresnel.h"
+#include "materials/microfacet.h"
+#include "sampling/sobol.h"
+
+namespace tessera {
+
+namespace {
+
+constexpr int kMu = 32, kRough = 32, kSamples = 1024;
+
+struct Tables {
+  std::array<float, kMu * kRough> scale{}, bias{};
+  std::array<float, kRough> avg_scale{}, avg_bias{};
+
+  Tables() {
+    for (int r = 0; r < kRough; ++r) {
+      const float roughness = float(r) / (kRough - 1);
+      const GGX ggx{roughness_to_alpha(roughness)};
+      double avg_s = 0, avg_b = 0;
+      for (int m = 0; m < kMu; ++m) {
+        // Cell-centred in mu so grazing angles never divide by zero.
+        const float mu = (m + 0.5f) / kMu;
+        const Vec3 wo(safe_sqrt(1 - mu * mu), 0, mu);
+        double s = 0, b = 0;
+        for (int i = 0; i < kSamples; ++i) {
+          // A fixed (0,2)-sequence: the tables are identical on every machine and run.
+          Vec2 u{to_unit_float(sobol_dimension0(uint32_t(i))), to_unit_float(sobol_dimension1(uint32_t(i)))};
+          Vec3 h = ggx.sample_visible_normal(wo, u);
+          Vec3 wi = reflect(wo, h);
+          if (wi.z <= 0) continue;
+          // f cos / pdf for VNDF sampling is F * G2 / G1(wo).
+          const float g = ggx.G2(wo, wi) / ggx.G1(wo);
+          const float w = schlick_weight(dot(wo, h));
+          s += g * (1 - w);
+          b += g * w;
+        }
+        scale[r * kMu + m] = float(s / kSamples);
+        bias[r * kMu + m] = float(b / kSamples);
+        avg_s += 2 * mu * scale[r * kMu + m] / kMu;
+        avg_b += 2 * mu * bias[r * kMu + m] / kMu;
+      }
+      avg_scale[r] = float(avg_s);
+      avg_bias[r] = float(avg_b);
+    }
+  }
+};
+
+const Tables &tables() {
+  static const Tables t;
+  return t;
+}
+
+// Linear interpolation coordinate into a table of n cell-centred (or end-point) samples.
+void locate(float x, int n, bool centred, int *i0, int *i1, float *t) {
+  float f = centred ? x * n - 0.5f : x * (n - 1);
+  f = std::clamp(f, 0.0f, float(n - 1));
+  *i0 = std::min(int(f), n - 1);
+  *i1 = std::min(*i0 + 1, n - 1);
+  *t = f - float(*i0);
+}
+
+float roughness_of(float alpha) { return std::sqrt(std::clamp(alpha, 0.0f, 1.0f)); }
+
+}  // namespace
+
+GgxAlbedo ggx_albedo(float mu, float alpha) {
+  const Tables &tb = tables();
+  int m0, m1, r0, r1;
+  float tm, tr;
+  locate(clamp01(mu), kMu, true, &m0, &m1, &tm);
+  locate(roughness_of(alpha), kRough, false, &r0, &r1, &tr);
+  auto bilerp = [&](const std::array<float, kMu * kRough> &a) {
+    float lo = a[r0 * kMu + m0] * (1 - tm) + a[r0 * kMu + m1] * tm;
+    float hi = a[r1 * kMu + m0] * (1 - tm) + a[r1 * kMu + m1] * tm;
+    return lo * (1 - tr) + hi * tr;
+  };
+  return {bilerp(tb.scale), bilerp(tb.bias)};
+}
+
+GgxAlbedo ggx_average_albedo(float alpha) {
+  const Tables &tb = tables();
+  int r0, r1;
+  float tr;
+  locate(roughness_of(alpha), kRough, false, &r0, &r1, &tr);
+  return {tb.avg_scale[r0] * (1 - tr) + tb.avg_scale[r1] * tr, tb.avg_bias[r0] * (1 - tr) + tb.avg_bias[r1] * tr};
+}
+
+}  // namespace tessera
