@@ -63,7 +63,7 @@ def export_template(spec: JobSpec, *, stage: str | None = None) -> dict[str, Any
     elif split.mode is SplitMode.frames:
         chunks = [frames[i : i + split.chunk_size] for i in range(0, len(frames), split.chunk_size)]
         task_params.append({"name": "Frames", "type": "STRING", "range": [format_frame_range(c) for c in chunks]})
-        args += ["-f", "{{Task.Param.Frames}}", "-o", "{{Param.OutputDir}}/" + output]
+        args += ["--frame-range", "{{Task.Param.Frames}}", "-o", "{{Param.OutputDir}}/" + output]
         combination = None
     elif split.mode is SplitMode.tiles:
         count = split.tiles_x * split.tiles_y
@@ -71,7 +71,8 @@ def export_template(spec: JobSpec, *, stage: str | None = None) -> dict[str, Any
                         {"name": "Tile", "type": "INT", "range": f"0-{count - 1}"}]
         args += ["-f", "{{Task.Param.Frame}}", "--tile-count", str(split.tiles_x), str(split.tiles_y),
                  "--tile-index", "{{Task.Param.Tile}}",
-                 "-o", "{{Param.OutputDir}}/parts/f{{Task.Param.Frame}}_p{{Task.Param.Tile}}.exr"]
+                 # The renderer replaces <TILE> with the tile index (renderer.output).
+                 "-o", "{{Param.OutputDir}}/parts/f{{Task.Param.Frame}}_p<TILE>.exr"]
         combination = "Frame * Tile"
     else:
         from farm.split import plan_tasks
@@ -150,7 +151,7 @@ def import_template(template: dict[str, Any], parameters: dict[str, str] | None 
     while i < len(args):
         arg = args[i]
         nxt = args[i + 1] if i + 1 < len(args) else None
-        if arg == "-f":
+        if arg in ("-f", "--frame-range"):
             if nxt == "{{Task.Param.Frame}}" and "Frame" in space:
                 spec["frames"] = format_frame_range(_values(space["Frame"]))
             elif nxt == "{{Task.Param.Frames}}" and "Frames" in space:

@@ -11,6 +11,7 @@ kills the process if that takes longer than the grace period.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -29,29 +30,6 @@ _stop_requested = False
 def _on_sigterm(_signum: int, _frame: object) -> None:
     global _stop_requested
     _stop_requested = True
-
-
-def product_names(stage_path: str, settings_prim: str | None) -> list[str]:
-    """File names (no folders) of the stage's RenderProducts, in the order the renderer
-    writes them; [] when the stage has none (one default product)."""
-    from pxr import Usd, UsdRender
-
-    stage = Usd.Stage.Open(stage_path, Usd.Stage.LoadNone)
-    settings = None
-    if settings_prim:
-        settings = UsdRender.Settings(stage.GetPrimAtPath(settings_prim))
-    if not settings:
-        settings = UsdRender.Settings.GetStageRenderSettings(stage)
-    if not settings:
-        settings = next((UsdRender.Settings(p) for p in stage.Traverse() if p.IsA(UsdRender.Settings)), None)
-    if not settings:
-        return []
-    names = []
-    for target in settings.GetProductsRel().GetForwardedTargets():
-        product = UsdRender.Product(stage.GetPrimAtPath(target))
-        name = str(product.GetProductNameAttr().Get() or target.name) if product else target.name
-        names.append(_SAFE.sub("_", os.path.basename(name)) or target.name)
-    return names
 
 
 def _emit(out: TextIO, **message: Any) -> None:
@@ -74,15 +52,22 @@ def serve(inp: TextIO, out: TextIO) -> int:
                 overrides = dict(request.get("overrides") or {})
                 workdir = Path(request["workdir"])
                 workdir.mkdir(parents=True, exist_ok=True)
-                products = product_names(request["stage"], overrides.get("settings_prim")) or ["beauty.exr"]
-                # One scratch path per product; the worker maps them back to job output names.
-                output_paths = [str(workdir / f"p{i}.$F4.exr") for i in range(len(products))]
                 resolution = overrides.get("resolution")
                 session = RenderSession(request["stage"], RenderOverrides(
                     settings_prim=overrides.get("settings_prim"), camera=overrides.get("camera"),
                     resolution=tuple(resolution) if resolution else None, samples=overrides.get("samples"),
-                    seed=overrides.get("seed"), threads=overrides.get("threads"), output_paths=output_paths,
+                    seed=overrides.get("seed"), threads=overrides.get("threads"), output_paths=None,
                 ))
+                # The products' own names are kept only as names; the files go to one
+                # scratch path per product, which the worker uploads under job output names.
+                from pxr import Usd
+                from renderer.settings import read_render_spec
+
+                spec = read_render_spec(session.stage, session.file, overrides.get("settings_prim"), Usd.TimeCode.Default())
+                products = [_SAFE.sub("_", os.path.basename(p.name)) or f"product{i}.exr"
+                            for i, p in enumerate(spec.products)]
+                session.overrides = dataclasses.replace(
+                    session.overrides, output_paths=[str(workdir / f"p{i}.$F4.exr") for i in range(len(products))])
                 _emit(out, event="opened", seconds=time.perf_counter() - started, products=products)
             elif op == "render":
                 if session is None:
@@ -101,7 +86,7 @@ def serve(inp: TextIO, out: TextIO) -> int:
                 if _stop_requested:
                     _emit(out, event="error", kind="cancelled", message="stopped on SIGTERM")
                     return 0
-                stats = result.stats if isinstance(result.stats, dict) else {"stats": str(result.stats)}
+                stats = dataclasses.asdict(result.stats) if dataclasses.is_dataclass(result.stats) else {}
                 _emit(out, event="done", outputs=[str(p) for p in result.outputs],
                       seconds=time.perf_counter() - started, stats=_jsonable(stats))
             else:

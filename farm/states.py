@@ -63,7 +63,7 @@ class WorkerState:
     offline = "offline"
 
 
-# A worker that fails this many tasks of one job is blocklisted from that job
+# A worker that fails this many different tasks of one job is blocklisted from that job
 # (Flamenco's default is 3): one bad machine must not burn every task's retries.
 BLOCKLIST_THRESHOLD = 3
 
@@ -441,15 +441,29 @@ def _record_failure(session: Session, task: Task, worker_id: str | None, reason:
 
 
 def _maybe_blocklist(session: Session, job: Job, worker_id: str, now: float) -> None:
-    failures = session.scalar(
-        select(func.count()).select_from(TaskFailure).where(
+    """Blocklist a worker from a job once it failed BLOCKLIST_THRESHOLD *different* tasks
+    of it: one task that always crashes is the task's fault, not the machine's. The last
+    worker able to take the job is never blocklisted (that would stall the job silently);
+    its tasks then run out of retries and fail, which the wrangler sees."""
+    failed_tasks = session.scalar(
+        select(func.count(func.distinct(TaskFailure.task_id))).where(
             TaskFailure.job_id == job.id, TaskFailure.worker_id == worker_id,
             TaskFailure.reason != "lease-expired",  # a dead machine is not a bad machine
         )
     ) or 0
-    if failures >= BLOCKLIST_THRESHOLD and session.get(Blocklist, (job.id, worker_id)) is None:
-        session.add(Blocklist(job_id=job.id, worker_id=worker_id, failures=failures, at=now))
-        _emit(session, "blocklist", job.id, worker_id=worker_id, failures=failures)
+    if failed_tasks < BLOCKLIST_THRESHOLD or session.get(Blocklist, (job.id, worker_id)) is not None:
+        return
+    others = session.scalar(
+        select(func.count()).select_from(Worker).where(
+            Worker.id != worker_id, Worker.state != WorkerState.offline,
+            Worker.id.not_in(select(Blocklist.worker_id).where(Blocklist.job_id == job.id)),
+        )
+    ) or 0
+    if not others:
+        _emit(session, "blocklist", job.id, worker_id=worker_id, failures=failed_tasks, skipped="last worker")
+        return
+    session.add(Blocklist(job_id=job.id, worker_id=worker_id, failures=failed_tasks, at=now))
+    _emit(session, "blocklist", job.id, worker_id=worker_id, failures=failed_tasks)
 
 
 def frame_assembled(session: Session, job_id: str, frame: int, *, ok: bool, message: str = "",

@@ -1,0 +1,132 @@
+"""`tessera jobs`: list, inspect and control jobs, tasks and workers of a farm."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from farm.cli.common import add_server_options, run
+from farm.cli.submit import wait_for
+from farm.client import FarmClient
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="tessera jobs", description="Inspect and control Tessera farm jobs.")
+    add_server_options(p)
+    p.add_argument("--json", action="store_true", help="print the API's JSON")
+    sub = p.add_subparsers(dest="command", required=True)
+    ls = sub.add_parser("list", help="list jobs")
+    ls.add_argument("--state", action="append")
+    ls.add_argument("--pool")
+    ls.add_argument("--name")
+    ls.add_argument("--limit", type=int, default=50)
+    for name, helptext in (("show", "job detail with progress"), ("tasks", "tasks of a job"),
+                           ("pause", "stop leasing new tasks"), ("resume", "resume a paused job"),
+                           ("cancel", "cancel (running renders are stopped)"), ("retry", "requeue failed tasks"),
+                           ("outputs", "list output files"), ("export", "print the OpenJD template"),
+                           ("wait", "wait until the job finishes")):
+        sp = sub.add_parser(name, help=helptext)
+        sp.add_argument("job")
+    dl = sub.add_parser("download", help="download output files")
+    dl.add_argument("job")
+    dl.add_argument("dest", type=Path)
+    lg = sub.add_parser("log", help="log of a task")
+    lg.add_argument("task")
+    rt = sub.add_parser("retry-task", help="requeue one failed or cancelled task")
+    rt.add_argument("task")
+    sub.add_parser("workers", help="list workers")
+    tk = sub.add_parser("token", help="create a token (admin)")
+    tk.add_argument("name")
+    tk.add_argument("role", choices=["submitter", "worker", "admin"])
+    return p
+
+
+def _table(rows: list[list[Any]], header: list[str]) -> None:
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *rows, strict=False)]
+    for row in [header, *rows]:
+        print("  ".join(str(x).ljust(w) for x, w in zip(row, widths, strict=False)).rstrip())
+
+
+def _eta(seconds: float | None) -> str:
+    if seconds is None:
+        return "?"
+    s = int(seconds)
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+def main(argv: list[str]) -> int:
+    args = parser().parse_args(argv)
+
+    def body(client: FarmClient) -> int:
+        c = args.command
+        if c == "list":
+            page = client.get("/jobs", state=args.state, pool=args.pool, name=args.name, limit=args.limit)
+            if args.json:
+                print(json.dumps(page, indent=2))
+            else:
+                _table([[j["id"], j["name"], j["state"], f"{j['progress']['percent']:.1f}%",
+                         _eta(j["progress"]["eta_seconds"]), j["priority"], j["pool"], j["task_count"]]
+                        for j in page["jobs"]], ["ID", "NAME", "STATE", "DONE", "ETA", "PRI", "POOL", "TASKS"])
+        elif c in ("show", "pause", "resume", "cancel", "retry"):
+            job = client.get(f"/jobs/{args.job}") if c == "show" else client.post(f"/jobs/{args.job}/{c}")
+            if args.json or c != "show":
+                print(json.dumps(job, indent=2) if args.json else f"{job['id']} {job['state']}")
+            else:
+                p = job["progress"]
+                print(f"{job['id']}  {job['name']}  {job['state']}  {p['percent']:.1f}%  eta {_eta(p['eta_seconds'])}")
+                print(f"frames {p['frames_done']}/{p['frames_total']}  tasks " +
+                      " ".join(f"{k}={v}" for k, v in p["tasks"].items() if v))
+                if job["message"]:
+                    print(job["message"])
+        elif c == "tasks":
+            tasks = client.get(f"/jobs/{args.job}/tasks")
+            if args.json:
+                print(json.dumps(tasks, indent=2))
+            else:
+                _table([[t["index"], t["id"], t["name"], t["state"], t["attempts"], t["worker_id"] or "",
+                         f"{100 * t['progress']:.0f}%", (t["last_error"] or "")[:60]] for t in tasks],
+                       ["#", "ID", "NAME", "STATE", "TRIES", "WORKER", "DONE", "LAST ERROR"])
+        elif c == "log":
+            for chunk in client.get(f"/tasks/{args.task}/log")["chunks"]:
+                stamp = time.strftime("%H:%M:%S", time.localtime(chunk["at"]))
+                for line in chunk["text"].splitlines():
+                    print(f"{stamp} {line}")
+        elif c == "retry-task":
+            task = client.post(f"/tasks/{args.task}/retry")
+            print(f"{task['id']} {task['state']}")
+        elif c == "outputs":
+            outs = client.get(f"/jobs/{args.job}/outputs")
+            if args.json:
+                print(json.dumps(outs, indent=2))
+            else:
+                _table([[o["id"], o["frame"], o["name"], o["size"], o["sha256"][:12]] for o in outs],
+                       ["ID", "FRAME", "NAME", "BYTES", "SHA256"])
+        elif c == "download":
+            for o in client.get(f"/jobs/{args.job}/outputs"):
+                target = args.dest / Path(o["name"]).name
+                client.download(f"/jobs/{args.job}/outputs/{o['id']}", target)
+                print(target)
+        elif c == "export":
+            print(json.dumps(client.get(f"/jobs/{args.job}/openjd"), indent=2))
+        elif c == "wait":
+            job = wait_for(client, args.job)
+            print(f"{job['id']} {job['state']}")
+            return 0 if job["state"] == "completed" else 4
+        elif c == "workers":
+            workers = client.get("/workers")
+            if args.json:
+                print(json.dumps(workers, indent=2))
+            else:
+                _table([[w["id"], w["name"], w["hostname"], w["state"], ",".join(w["pools"]), w["warm_job_id"] or ""]
+                        for w in workers], ["ID", "NAME", "HOST", "STATE", "POOLS", "WARM JOB"])
+        elif c == "token":
+            token = client.post("/tokens", {"name": args.name, "role": args.role})
+            print(token["token"])
+            print(f"(id {token['id']}, role {token['role']}: shown once, stored hashed)", file=sys.stderr)
+        return 0
+
+    return run("tessera jobs", args, body)

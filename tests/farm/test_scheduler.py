@@ -1,0 +1,50 @@
+"""Which task a worker gets: priorities, then affinity, then age; pools and tags."""
+
+import time
+
+from test_states import lease, make_job, make_worker
+
+from farm import states
+from farm.db import Store, Worker
+
+
+def test_priority_then_age(store: Store) -> None:
+    old = make_job(store, name="old", frames="1")
+    time.sleep(0.01)
+    new = make_job(store, name="new", frames="1")
+    time.sleep(0.01)
+    urgent = make_job(store, name="urgent", frames="1", priority=90)
+    w = make_worker(store)
+    order = []
+    while (got := lease(store, w)) is not None:
+        with store.session() as s:
+            task = states._task(s, got[0])
+            order.append(task.job_id)
+            states.complete_task(s, got[0], w, got[1], render_seconds=0.1)
+    assert order == [urgent, old, new]
+
+
+def test_a_worker_prefers_the_job_it_has_warm(store: Store) -> None:
+    first = make_job(store, name="first", frames="1-3")
+    time.sleep(0.01)
+    second = make_job(store, name="second", frames="1-3")
+    w = make_worker(store)
+    with store.session() as s:
+        s.get(Worker, w).warm_job_id = second  # what the worker reports it has loaded
+    got = lease(store, w)
+    with store.session() as s:
+        assert states._task(s, got[0]).job_id == second  # warm beats older
+    assert first != second
+
+
+def test_pools_and_tags_filter_workers(store: Store) -> None:
+    gpu = make_job(store, name="gpu", pool="fx", tags=["bigmem"])
+    plain = make_worker(store, "plain")
+    fx_small = make_worker(store, "fx-small", pools=["fx"])
+    fx_big = make_worker(store, "fx-big", pools=["fx"], tags=["bigmem", "ssd"])
+    assert lease(store, plain) is None
+    assert lease(store, fx_small) is None
+    got = lease(store, fx_big)
+    assert got is not None
+    with store.session() as s:
+        assert states._task(s, got[0]).job_id == gpu

@@ -1,0 +1,183 @@
+"""The task/job state machine on SQLite and PostgreSQL."""
+
+import time
+
+import pytest
+from sqlalchemy import select
+
+from farm import scheduler, states
+from farm.db import Blocklist, Event, Job, Store, Task, Worker
+from farm.errors import InvalidTransitionError, LeaseLostError
+from farm.spec import JobSpec
+
+
+def make_job(store: Store, **spec) -> str:  # type: ignore[no-untyped-def]
+    with store.session() as s:
+        job = states.create_job(s, JobSpec(name=spec.pop("name", "job"), stage="/s.usda", **spec),
+                                stage_path="/s.usda", submitted_by="test")
+        return job.id
+
+
+def make_worker(store: Store, name: str = "w", **kw) -> str:  # type: ignore[no-untyped-def]
+    with store.session() as s:
+        return states.register_worker(s, name=name, hostname="h", pools=kw.get("pools", []),
+                                      tags=kw.get("tags", []), token_id="t").id
+
+
+def lease(store: Store, worker_id: str, seconds: float = 30.0, now: float | None = None):  # type: ignore[no-untyped-def]
+    with store.session() as s:
+        got = scheduler.lease_next(s, s.get(Worker, worker_id), lease_seconds=seconds, now=now)
+        return None if got is None else (got.task.id, got.lease_id, got.task.name)
+
+
+def job_state(store: Store, job_id: str) -> str:
+    with store.session() as s:
+        return s.get(Job, job_id).state
+
+
+def task_states(store: Store, job_id: str) -> list[str]:
+    with store.session() as s:
+        return [t.state for t in s.scalars(select(Task).where(Task.job_id == job_id).order_by(Task.index))]
+
+
+def test_job_completes_when_every_task_completes(store: Store) -> None:
+    job = make_job(store, frames="1-3")
+    w = make_worker(store)
+    assert job_state(store, job) == "queued"
+    for _ in range(3):
+        task_id, lease_id, _ = lease(store, w)
+        assert job_state(store, job) == "active"
+        with store.session() as s:
+            states.renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
+            states.complete_task(s, task_id, w, lease_id, render_seconds=1.0)
+    assert lease(store, w) is None
+    assert job_state(store, job) == "completed"
+    with store.session() as s:
+        kinds = [e.kind for e in s.scalars(select(Event).where(Event.job_id == job).order_by(Event.id))]
+    assert kinds.count("task") >= 6 and kinds[0] == "job" and kinds[-1] == "job"
+
+
+def test_a_stale_lease_cannot_touch_the_task(store: Store) -> None:
+    job = make_job(store)
+    w = make_worker(store)
+    task_id, lease_id, _ = lease(store, w, seconds=1.0)
+    with store.session() as s:
+        assert scheduler.sweep(s, offline_after=60, now=time.time() + 5).expired == 1
+    with store.session() as s, pytest.raises(LeaseLostError, match="requeued"):
+        states.renew_lease(s, task_id, w, lease_id, progress=0.1, lease_seconds=30)
+    again = lease(store, w)
+    assert again is not None and again[0] == task_id and again[1] != lease_id
+    with store.session() as s, pytest.raises(LeaseLostError):
+        states.complete_task(s, task_id, w, lease_id, render_seconds=1.0)
+    assert task_states(store, job) == ["active"]
+
+
+def test_a_task_that_keeps_failing_ends_failed_after_its_retries(store: Store) -> None:
+    job = make_job(store, frames="1-2", max_retries=2)
+    w = make_worker(store)
+    failures = 0
+    while (got := lease(store, w)) is not None:
+        task_id, lease_id, name = got
+        with store.session() as s:
+            if name == "frame 1":
+                states.fail_task(s, task_id, w, lease_id, reason="crash", message="segfault")
+                failures += 1
+            else:
+                states.complete_task(s, task_id, w, lease_id, render_seconds=1.0)
+    assert failures == 3  # the first try and two retries
+    assert task_states(store, job) == ["failed", "completed"]
+    assert job_state(store, job) == "failed"
+    with store.session() as s:
+        j = s.get(Job, job)
+        assert "1 task(s) failed" in j.message
+
+
+def test_a_worker_failing_repeatedly_on_a_job_is_blocklisted(store: Store) -> None:
+    job = make_job(store, frames="1-5", max_retries=10)
+    bad, good = make_worker(store, "bad"), make_worker(store, "good")
+    for _ in range(states.BLOCKLIST_THRESHOLD):
+        task_id, lease_id, _ = lease(store, bad)
+        with store.session() as s:
+            states.fail_task(s, task_id, bad, lease_id, reason="error", message="no GPU driver")
+    with store.session() as s:
+        assert s.get(Blocklist, (job, bad)) is not None
+    assert lease(store, bad) is None
+    assert lease(store, good) is not None
+
+
+def test_a_failed_task_is_retried_on_another_worker_first(store: Store) -> None:
+    make_job(store, frames="1-2")
+    a, b = make_worker(store, "a"), make_worker(store, "b")
+    task_id, lease_id, _ = lease(store, a)
+    with store.session() as s:
+        states.fail_task(s, task_id, a, lease_id, reason="error", message="boom")
+    got_a = lease(store, a)
+    assert got_a is not None and got_a[0] != task_id  # a gets the other task
+    got_b = lease(store, b)
+    assert got_b is not None and got_b[0] == task_id  # b takes the one a failed
+
+
+def test_pause_stops_leasing_and_resume_restarts(store: Store) -> None:
+    job = make_job(store, frames="1-3")
+    w = make_worker(store)
+    running = lease(store, w)
+    with store.session() as s:
+        states.pause_job(s, job)
+    assert lease(store, w) is None
+    with store.session() as s:  # the running task may still finish
+        states.complete_task(s, running[0], w, running[1], render_seconds=1.0)
+    assert job_state(store, job) == "paused"
+    with store.session() as s:
+        states.resume_job(s, job)
+    assert job_state(store, job) == "active"
+    assert lease(store, w) is not None
+    with store.session() as s, pytest.raises(InvalidTransitionError):
+        states.resume_job(s, job)
+
+
+def test_cancel_revokes_running_leases_and_retry_requeues(store: Store) -> None:
+    job = make_job(store, frames="1-3")
+    w = make_worker(store)
+    task_id, lease_id, _ = lease(store, w)
+    with store.session() as s:
+        states.cancel_job(s, job)
+    assert job_state(store, job) == "cancelled"
+    assert task_states(store, job) == ["cancelled"] * 3
+    with store.session() as s, pytest.raises(LeaseLostError, match="cancelled"):
+        states.renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
+    with store.session() as s, pytest.raises(InvalidTransitionError):
+        states.cancel_job(s, job)
+    with store.session() as s:
+        states.retry_job(s, job)
+    assert task_states(store, job) == ["queued"] * 3
+    assert job_state(store, job) in ("queued", "active")
+
+
+def test_timed_out_task_is_failed_and_requeued(store: Store) -> None:
+    job = make_job(store, task_timeout=5.0, max_retries=0)
+    w = make_worker(store)
+    lease(store, w, seconds=3600)
+    with store.session() as s:
+        assert scheduler.sweep(s, offline_after=3600, now=time.time() + 10).timed_out == 1
+    assert task_states(store, job) == ["failed"]
+    with store.session() as s:
+        assert "timeout" in s.scalars(select(Task).where(Task.job_id == job)).one().last_error
+
+
+def test_release_requeues_without_spending_a_retry(store: Store) -> None:
+    job = make_job(store, max_retries=0)
+    w = make_worker(store)
+    task_id, lease_id, _ = lease(store, w)
+    with store.session() as s:
+        states.release_task(s, task_id, w, lease_id)
+    with store.session() as s:
+        task = s.get(Task, task_id)
+        assert (task.state, task.attempts) == ("queued", 0)
+    assert job_state(store, job) == "active"
+
+
+def test_silent_workers_are_marked_offline(store: Store) -> None:
+    w = make_worker(store)
+    with store.session() as s:
+        assert scheduler.sweep(s, offline_after=30, now=time.time() + 60).offline == 1
+        assert s.get(Worker, w).state == "offline"
