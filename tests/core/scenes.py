@@ -76,3 +76,8 @@ def settings(width: int = 32, height: int = 32, samples: int = 16, **kw) -> core
 def render(scene: core.Scene, s: core.RenderSettings, aovs=("color",), window=None, **kw):
     window = window or (0, 0, s.width, s.height)
     return core.render(scene, s, window, list(aovs), **kw)
+
+
+def facing_down(height: float, x: float = 0.0, z: float = 0.0) -> np.ndarray:
+    """Light transform at (x, height, z) whose -Z axis (UsdLux emission) points along -Y."""
+    return rotate_x(-90) @ translate(x, height, z)

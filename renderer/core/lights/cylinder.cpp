@@ -56,16 +56,12 @@ bool intersect_cylinder(const LightInstance &l, Vec3 o, Vec3 d, float tmin, floa
   float disc = B * B - A * C;
   if (disc < 0) return false;
   float q = -(B + std::copysign(std::sqrt(disc), B));
-  float t0 = q / A, t1 = C / q;
-  if (t0 > t1) std::swap(t0, t1);
-  for (float th : {t0, t1}) {
-    if (!(th > tmin && th < tmax)) continue;
-    float along = dot(f + d * th, axis);
-    if (std::fabs(along) > half_len) continue;
-    *t = th;
-    return true;
-  }
-  return false;
+  // Only the entering root: the exit point is on the inside, which emits nothing.
+  float th = std::min(q / A, C / q);
+  if (!(th > tmin && th < tmax)) return false;
+  if (std::fabs(dot(f + d * th, axis)) > half_len) return false;
+  *t = th;
+  return true;
 }
 
 }  // namespace tessera

@@ -95,9 +95,8 @@ bool intersect_sphere(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float 
   float c = length_squared(f) - r2;
   if (c <= 0) return false;  // origin inside: only the inside of the surface is visible
   float q = b + std::copysign(std::sqrt(disc), b);
-  float t0 = c / q, t1 = q;
-  if (t0 > t1) std::swap(t0, t1);
-  float th = t0 > tmin ? t0 : t1;
+  // Only the entering root: the far one is the inside of the bulb, which emits nothing.
+  float th = std::min(c / q, q);
   if (!(th > tmin && th < tmax)) return false;
   *t = th;
   return true;
