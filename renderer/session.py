@@ -52,7 +52,7 @@ from renderer import __version__
 from renderer._usd import Sdf, Tf, Usd, UsdGeom
 from renderer.color import ColorManager
 from renderer.delegate import camera as cam
-from renderer.delegate.core_bridge import CoreSink, load_core
+from renderer.delegate.core_bridge import CoreSink, load_core, render_settings
 from renderer.delegate.scene import DelegateOptions, StageDelegate, UpdateStats
 from renderer.delegate.types import CameraDesc
 from renderer.errors import (OutputError, PrimProblem, RenderCancelled, SceneError,
@@ -352,7 +352,7 @@ class RenderSession:
                 aovs.append("color")
             result = self._render(sink, spec, view, frame, aovs, progress, group_index, len(groups))
             render_seconds += float(getattr(result, "seconds", 0.0))
-            stats.samples = int(getattr(result, "samples", spec.samples))
+            stats.samples = spec.samples  # per pixel; the core's result.samples is the total
             stats.nan_count += int(getattr(result, "nan_count", 0))
             arrays = {name: np.asarray(result.aovs[name]) for name in aovs}
             for product, index in zip(products, indices):
@@ -379,8 +379,8 @@ class RenderSession:
     def _render(self, sink: CoreSink, spec: RenderSpec, view: _View, frame: float,
                 aovs: list[str], progress: Progress | None, group: int, groups: int):
         core = self._core
-        settings = core.RenderSettings(
-            width=view.width, height=view.height, pixel_aspect=view.pixel_aspect,
+        settings = render_settings(
+            core, width=view.width, height=view.height, pixel_aspect=view.pixel_aspect,
             samples=spec.samples, max_depth=spec.max_depth, seed=spec.seed, frame=float(frame),
             filter=spec.pixel_filter, filter_width=spec.pixel_filter_width,
             threads=int(self.overrides.threads or 0))
@@ -410,7 +410,8 @@ class RenderSession:
             "tessera:ocioConfig": self.color.config_source,
             "tessera:stage": str(Path(self.file).resolve()),
             "tessera:frame": float(frame),
-            "tessera:samples": int(getattr(result, "samples", spec.samples)),
+            "tessera:samples": int(spec.samples),
+            "tessera:sampleTotal": int(getattr(result, "samples", 0)),
             "tessera:maxDepth": spec.max_depth,
             "tessera:seed": spec.seed,
             "tessera:pixelFilter": spec.pixel_filter,

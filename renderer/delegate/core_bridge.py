@@ -42,6 +42,15 @@ def _matrix(m: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(m, dtype=np.float64).reshape(4, 4)
 
 
+def render_settings(core, **fields):
+    """`_core.RenderSettings`; `pixel_aspect` is passed only to a core that has it (the
+    built core maps the conformed apertures onto the pixels independently in x and y,
+    which already gives non-square pixels their shape)."""
+    if "pixel_aspect" in fields and not hasattr(core.RenderSettings(), "pixel_aspect"):
+        fields.pop("pixel_aspect")
+    return make_struct(core.RenderSettings, fields)
+
+
 class CoreSink:
     """A SceneSink over one `_core.Scene`."""
 
@@ -96,6 +105,9 @@ class CoreSink:
         fields = dataclasses.asdict(camera)
         fields.pop("path")
         fields["xform"] = _matrix(camera.xform)
+        if not hasattr(self.core.Camera(), "projection"):
+            # The built core takes a bool instead of README's projection string.
+            fields["orthographic"] = fields.pop("projection") == "orthographic"
         self.scene.set_camera(make_struct(self.core.Camera, fields))
 
     def commit(self) -> None:

@@ -45,6 +45,8 @@ class Topology:
     face_vertex_count: int
     point_count: int
     dropped_faces: int  # faces with fewer than 3 vertices
+    fv_point: np.ndarray  # int64 (F,): faceVertexIndices
+    fv_face: np.ndarray  # int64 (F,): the face of each face-vertex
 
 
 def triangulate(counts: np.ndarray, indices: np.ndarray, point_count: int,
@@ -82,8 +84,9 @@ def triangulate(counts: np.ndarray, indices: np.ndarray, point_count: int,
     else:
         corner_fv[:, 1] = base + k + 1
         corner_fv[:, 2] = base + k + 2
+    fv_face = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
     return Topology(corner_fv, indices[corner_fv], tri_face, len(counts), len(indices),
-                    point_count, int((~valid).sum()))
+                    point_count, int((~valid).sum()), indices, fv_face)
 
 
 def expand_primvar(values: np.ndarray, interpolation: str, topo: Topology) -> np.ndarray:
@@ -117,21 +120,28 @@ def face_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return np.cross(b - a, c - a)
 
 
-def smooth_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals, per corner (T, 3, 3) float32."""
+def smooth_normals(points: np.ndarray, topo: Topology) -> np.ndarray:
+    """Smooth vertex normals, per corner (T, 3, 3) float32.
+
+    Each polygon contributes its area vector (the sum of its fan triangles' normals, i.e.
+    Newell's normal) once to each of its vertices, so the result does not depend on how
+    the polygon was split into triangles."""
+    triangles = topo.corner_point
     fn = face_normals(points, triangles)
+    polygon = np.zeros((topo.face_count, 3), dtype=np.float64)
+    np.add.at(polygon, topo.tri_face, fn)
     acc = np.zeros((len(points), 3), dtype=np.float64)
-    for corner in range(3):
-        np.add.at(acc, triangles[:, corner], fn)
+    np.add.at(acc, topo.fv_point, polygon[topo.fv_face])
     length = np.linalg.norm(acc, axis=1, keepdims=True)
-    # A vertex whose faces cancel (a fin) keeps a zero normal: use its face's instead.
     vn = np.divide(acc, length, out=np.zeros_like(acc), where=length > 0)
     corner_normals = vn[triangles]
+    # A vertex whose faces cancel (a fin) has no normal: use its own polygon's.
     zero = np.linalg.norm(corner_normals, axis=2) == 0
     if zero.any():
-        fl = np.linalg.norm(fn, axis=1, keepdims=True)
-        fnn = np.divide(fn, fl, out=np.zeros_like(fn), where=fl > 0)
-        corner_normals[zero] = np.repeat(fnn[:, None, :], 3, axis=1)[zero]
+        pn = polygon[topo.tri_face]
+        pl = np.linalg.norm(pn, axis=1, keepdims=True)
+        pn = np.divide(pn, pl, out=np.zeros_like(pn), where=pl > 0)
+        corner_normals[zero] = np.repeat(pn[:, None, :], 3, axis=1)[zero]
     return corner_normals.astype(np.float32)
 
 
@@ -232,7 +242,7 @@ class MeshReader:
         scheme = mesh.GetSubdivisionSchemeAttr().Get(time)
         triangles = topo.corner_point
         if normals is None and scheme != UsdGeom.Tokens.none and len(triangles):
-            normals = smooth_normals(points, triangles)
+            normals = smooth_normals(points, topo)
             computed = True
         uvs = None
         st = _primvar(self.primvars, "st")
@@ -279,7 +289,7 @@ class MeshReader:
             except ValueError:
                 normals = None
         if normals is None and recompute_normals:
-            normals = smooth_normals(points, topo.corner_point)
+            normals = smooth_normals(points, topo)
         return points, normals
 
 

@@ -235,13 +235,9 @@ class StageDelegate:
             return False
         purpose_attr = imageable.GetPurposeAttr()
         if purpose_attr.HasAuthoredValue():
+            # Purpose does not prune: a descendant's own authored purpose overrides the
+            # inherited one (UsdGeomImageable.ComputePurpose), so leaves decide.
             self._track(purpose_attr, time)
-            # Purpose is inherited: a non-default purpose on a prim holds for its whole
-            # subtree, so an excluded one prunes it. "default" prunes nothing here;
-            # leaves check their computed purpose (_purpose_included).
-            purpose = imageable.ComputePurpose()
-            if purpose != UsdGeom.Tokens.default_ and purpose not in self.options.included_purposes:
-                return False
         return True
 
     def _purpose_included(self, prim: Usd.Prim) -> bool:
