@@ -179,17 +179,23 @@ def install_bundle(upload: Path, filename: str, bundles_dir: Path, limits: Bundl
     if tree.is_dir() and archive.is_file():
         upload.unlink(missing_ok=True)
         return BundleInfo(digest, kind, filename, archive, tree, size)
+    existed = home.exists()
     home.mkdir(parents=True, exist_ok=True)
-    if kind == "zip":
-        safe_extract(upload, tree, limits)
-    else:
-        if kind == "usdz":
-            check_zip(upload, limits)  # USD reads it in place; its entries must still be sane
-        staged = home / "tree.partial"
-        shutil.rmtree(staged, ignore_errors=True)
-        staged.mkdir()
-        shutil.copyfile(upload, staged / filename)
-        os.replace(staged, tree)
+    try:
+        if kind == "zip":
+            safe_extract(upload, tree, limits)
+        else:
+            if kind == "usdz":
+                check_zip(upload, limits)  # USD reads it in place; its entries must still be sane
+            staged = home / "tree.partial"
+            shutil.rmtree(staged, ignore_errors=True)
+            staged.mkdir()
+            shutil.copyfile(upload, staged / filename)
+            os.replace(staged, tree)
+    except BaseException:
+        if not existed:
+            shutil.rmtree(home, ignore_errors=True)  # a refused bundle leaves nothing behind
+        raise
     os.replace(upload, archive)
     return BundleInfo(digest, kind, filename, archive, tree, size)
 

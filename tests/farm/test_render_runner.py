@@ -1,0 +1,134 @@
+"""The long-lived render subprocess: warm reuse, crashes, cancel with a grace period.
+
+These use the protocol-compatible stand-in (tests/farm/fake_render_child.py) because
+they are about process handling; tests/service/test_end_to_end.py renders for real.
+"""
+
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from farmtest import write_fake_stage
+
+from farm.errors import RenderCancelledError, RenderCrashError, RenderError
+from farm.render_runner import RenderRunner
+
+FAKE = [sys.executable, str(Path(__file__).with_name("fake_render_child.py"))]
+
+
+def runner(grace: float = 2.0) -> tuple[RenderRunner, list[str]]:
+    lines: list[str] = []
+    return RenderRunner(lines.append, command=FAKE, grace_seconds=grace), lines
+
+
+def pids(folder: Path) -> set[int]:
+    return {int(p.stem) for p in folder.glob("*.pid")}
+
+
+def test_the_scene_stays_warm_across_tasks_of_a_job(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", pid_dir=str(tmp_path / "pids"))
+    r, lines = runner()
+    try:
+        assert r.open("job-a", str(stage), {}, str(tmp_path / "w")) is False
+        first = r.render(1, None)
+        assert r.open("job-a", str(stage), {}, str(tmp_path / "w")) is True
+        second = r.render(2, [2, 2, 1])
+        assert len(pids(tmp_path / "pids")) == 1  # one process served both
+        assert Path(first.outputs[0]).exists() and Path(second.outputs[0]).exists()
+        assert r.open("job-b", str(stage), {}, str(tmp_path / "w")) is False  # another job: new process
+        assert any("opened" in line for line in lines)
+    finally:
+        r.close()
+
+
+def test_a_crash_is_raised_and_the_next_task_gets_a_fresh_process(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", crash_frames=[2], fail_frames=[3])
+    r, _ = runner()
+    try:
+        r.open("j", str(stage), {}, str(tmp_path / "w"))
+        with pytest.raises(RenderCrashError, match="SIGSEGV"):
+            r.render(2, None)
+        assert r.warm_key is None
+        r.open("j", str(stage), {}, str(tmp_path / "w"))
+        with pytest.raises(RenderError, match="prim </bad>"):
+            r.render(3, None)
+        assert r.render(4, None).outputs  # an error report leaves the process usable
+    finally:
+        r.close()
+
+
+def test_cancel_stops_a_render_with_sigterm(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=30.0)
+    r, _ = runner(grace=5.0)
+    try:
+        r.open("j", str(stage), {}, str(tmp_path / "w"))
+        start = time.monotonic()
+        import threading
+
+        threading.Timer(0.5, r.cancel, args=("test cancel",)).start()
+        with pytest.raises(RenderCancelledError, match="test cancel"):
+            r.render(1, None)
+        assert time.monotonic() - start < 3.0
+    finally:
+        r.close()
+
+
+def test_a_render_ignoring_sigterm_is_killed_after_the_grace_period(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, ignore_sigterm=True,
+                             pid_dir=str(tmp_path / "pids"))
+    r, lines = runner(grace=1.0)
+    try:
+        r.open("j", str(stage), {}, str(tmp_path / "w"))
+        (pid,) = pids(tmp_path / "pids")
+        import threading
+
+        threading.Timer(0.3, r.cancel, args=("cancel",)).start()
+        start = time.monotonic()
+        with pytest.raises(RenderCancelledError, match="SIGKILL"):
+            r.render(1, None)
+        elapsed = time.monotonic() - start
+        assert 1.0 <= elapsed < 4.0
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+        assert any("ignored SIGTERM" in line for line in lines)
+    finally:
+        r.close()
+
+
+def test_the_render_dies_with_its_worker(tmp_path: Path) -> None:
+    """PR_SET_PDEATHSIG: a worker killed with -9 leaves no orphan render behind."""
+    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, pid_dir=str(tmp_path / "pids"))
+    code = (
+        "import sys, time\n"
+        "from farm.render_runner import RenderRunner\n"
+        f"r = RenderRunner(lambda l: None, command={FAKE!r})\n"
+        f"r.open('j', {str(stage)!r}, {{}}, {str(tmp_path / 'w')!r})\n"
+        "print('ready', flush=True)\n"
+        "r.render(1, None)\n"
+    )
+    import subprocess
+
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                              cwd=Path(__file__).resolve().parents[2])
+    try:
+        assert parent.stdout.readline().strip() == "ready"
+        (child,) = pids(tmp_path / "pids")
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline:
+            try:
+                os.kill(child, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.05)
+        else:
+            os.kill(child, signal.SIGKILL)
+            pytest.fail("the render subprocess outlived its killed worker")
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()

@@ -1,0 +1,124 @@
+"""The REST API against a real `tessera serve` under uvicorn (SQLite store)."""
+
+import json
+from pathlib import Path
+
+import httpx
+from farmtest import FarmServer, write_fake_stage
+
+from service.openapi import PATH as OPENAPI_PATH
+from service.openapi import render as render_openapi
+
+
+def test_openapi_document_is_current() -> None:
+    assert json.loads(OPENAPI_PATH.read_text()) == json.loads(render_openapi()), \
+        "schemas/openapi.json is stale: run python -m service.openapi"
+
+
+def test_health_metrics_and_dashboard_need_no_token(farm: FarmServer) -> None:
+    assert httpx.get(f"{farm.url}/healthz").json() == {"status": "ok"}
+    metrics = httpx.get(f"{farm.url}/metrics").text
+    assert 'tessera_jobs{state="queued"} 0' in metrics and "# TYPE tessera_tasks gauge" in metrics
+    page = httpx.get(f"{farm.url}/")
+    assert page.status_code == 200 and "Tessera farm" in page.text
+
+
+def test_submit_list_filter_detail_and_control(farm: FarmServer, tmp_path: Path) -> None:
+    stage = write_fake_stage(farm.shared_roots[0] / "shot.usda")
+    with farm.api() as api:
+        a = api.post("/api/v1/jobs", json={"name": "alpha", "stage": str(stage), "frames": "1-4", "pool": "fx"})
+        assert a.status_code == 201, a.text
+        b = api.post("/api/v1/jobs", json={"name": "beta", "stage": str(stage), "frames": "1-2x1", "priority": 80})
+        assert b.status_code == 201
+        job_a, job_b = a.json(), b.json()
+        assert job_a["state"] == "queued" and job_a["task_count"] == 4
+        assert job_a["progress"]["percent"] == 0 and job_a["progress"]["frames_total"] == 4
+        page = api.get("/api/v1/jobs").json()
+        assert page["total"] == 2
+        assert [j["name"] for j in api.get("/api/v1/jobs", params={"pool": "fx"}).json()["jobs"]] == ["alpha"]
+        assert [j["name"] for j in api.get("/api/v1/jobs", params={"name": "bet"}).json()["jobs"]] == ["beta"]
+        assert api.get("/api/v1/jobs", params={"state": ["completed"]}).json()["total"] == 0
+        tasks = api.get(f"/api/v1/jobs/{job_a['id']}/tasks").json()
+        assert [t["frames"] for t in tasks] == [[1], [2], [3], [4]]
+        assert api.get(f"/api/v1/tasks/{tasks[0]['id']}").json()["state"] == "queued"
+        assert api.post(f"/api/v1/jobs/{job_a['id']}/pause").json()["state"] == "paused"
+        assert api.post(f"/api/v1/jobs/{job_a['id']}/pause").json()["state"] == "paused"
+        assert api.post(f"/api/v1/jobs/{job_a['id']}/resume").json()["state"] == "queued"
+        resumed_again = api.post(f"/api/v1/jobs/{job_a['id']}/resume")
+        assert resumed_again.status_code == 409 and "not paused" in resumed_again.json()["message"]
+        assert api.post(f"/api/v1/jobs/{job_b['id']}/cancel").json()["state"] == "cancelled"
+        assert api.post(f"/api/v1/jobs/{job_b['id']}/retry").json()["state"] == "queued"
+        assert api.get("/api/v1/jobs/nope").status_code == 404
+        template = api.get(f"/api/v1/jobs/{job_a['id']}/openjd").json()
+        assert template["specificationVersion"] == "jobtemplate-2023-09"
+        again = api.post("/api/v1/jobs/openjd", json=template, params={"priority": 10})
+        assert again.status_code == 201, again.text
+        assert again.json()["task_count"] == 4 and again.json()["priority"] == 10
+
+
+def test_an_uploaded_tile_job_renders_assembles_and_streams_events(farm: FarmServer, tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "tiles.usda", fake_seconds=0.2)
+    with farm.api() as api:
+        response = farm.upload({"name": "tiles", "frames": "1-2", "split": {"mode": "tiles", "tiles_x": 2, "tiles_y": 2},
+                                "overrides": {"resolution": [20, 10]}}, stage)
+        assert response.status_code == 201, response.text
+        job = response.json()
+        assert job["spec"]["bundle"] and job["spec"]["stage"] == "tiles.usda"
+        farm.start_worker("w1")
+        done = farm.wait_job(job["id"])
+        assert done["state"] == "completed", done
+        assert done["progress"]["percent"] == 100 and done["progress"]["frames_done"] == 2
+        outs = farm.outputs(job["id"])
+        assert [o["name"] for o in outs] == ["outputs/beauty.0001.exr", "outputs/beauty.0002.exr"]
+        exr = api.get(f"/api/v1/jobs/{job['id']}/outputs/{outs[0]['id']}")
+        assert exr.status_code == 200 and exr.content[:4] == b"\x76\x2f\x31\x01"  # OpenEXR magic
+        import hashlib
+
+        assert hashlib.sha256(exr.content).hexdigest() == outs[0]["sha256"]
+        png = api.get(f"/api/v1/jobs/{job['id']}/outputs/{outs[0]['id']}/preview")
+        assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+        task = farm.tasks(job["id"])[0]
+        log = api.get(f"/api/v1/tasks/{task['id']}/log").json()
+        assert any("fake renderer opened" in c["text"] for c in log["chunks"])
+        events = []
+        with api.stream("GET", "/api/v1/events", params={"after": 0, "job_id": job["id"]}) as stream:
+            for line in stream.iter_lines():
+                if line.startswith("data: "):
+                    events.append(json.loads(line[6:]))
+                    if events[-1]["kind"] == "job" and events[-1]["data"]["state"] == "completed":
+                        break
+        kinds = {e["kind"] for e in events}
+        assert {"job", "task", "frame"} <= kinds
+        assert [e["id"] for e in events] == sorted(e["id"] for e in events)
+        workers = api.get("/api/v1/workers").json()
+        assert workers[0]["name"] == "w1" and workers[0]["warm_job_id"] == job["id"]
+        metrics = httpx.get(f"{farm.url}/metrics").text
+        assert 'tessera_tasks{state="completed"} 8' in metrics
+
+
+def test_a_chunked_frame_job_and_a_sample_pass_job_complete(farm: FarmServer, tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda")
+    chunked = farm.upload({"name": "chunks", "frames": "1-5", "split": {"chunk_size": 2},
+                           "outputs": ["img.$F4.exr"]}, stage).json()
+    passes = farm.upload({"name": "passes", "frames": "7", "split": {"mode": "samples", "passes": [2, 2, 4]}}, stage).json()
+    farm.start_worker("w1")
+    assert farm.wait_job(chunked["id"])["state"] == "completed"
+    assert farm.wait_job(passes["id"])["state"] == "completed"
+    assert [o["name"] for o in farm.outputs(chunked["id"])] == [f"outputs/img.000{i}.exr" for i in range(1, 6)]
+    assert [o["name"] for o in farm.outputs(passes["id"])] == ["outputs/beauty.0007.exr"]
+
+
+def test_tokens_roles_and_revocation(farm: FarmServer) -> None:
+    with farm.api() as api:
+        made = api.post("/api/v1/tokens", json={"name": "artist", "role": "submitter"}).json()
+        assert made["token"].startswith("tsr_")
+        listed = api.get("/api/v1/tokens").json()
+        assert listed and all(t["token"] is None for t in listed)  # secrets are never shown again
+    with farm.api(made["token"]) as artist:
+        assert artist.get("/api/v1/jobs").status_code == 200
+        assert artist.post("/api/v1/tokens", json={"name": "x", "role": "admin"}).status_code == 403
+    with farm.api() as api:
+        assert api.delete(f"/api/v1/tokens/{made['id']}").status_code == 204
+    with farm.api(made["token"]) as artist:
+        denied = artist.get("/api/v1/jobs")
+        assert denied.status_code == 401 and "revoked" in denied.json()["message"]
