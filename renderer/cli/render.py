@@ -77,15 +77,18 @@ class _Progress:
     bar: bool
     alf: bool
     label: str = ""
+    frame_index: int = 0  # ALF progress covers the whole frame list, as farm wrappers expect
+    frame_count: int = 1
     cancelled: bool = False
     _last_alf: int = -1
     _last_bar: int = -1
 
     def __call__(self, fraction: float) -> bool:
         percent = int(fraction * 100)
-        if self.alf and percent != self._last_alf:
-            self._last_alf = percent
-            sys.stdout.write(f"ALF_PROGRESS {percent}%\n")
+        overall = int(100 * (self.frame_index + fraction) / max(self.frame_count, 1))
+        if self.alf and overall != self._last_alf:
+            self._last_alf = overall
+            sys.stdout.write(f"ALF_PROGRESS {overall}%\n")
             sys.stdout.flush()
         if self.bar:
             step = int(fraction * 400)
@@ -101,7 +104,6 @@ class _Progress:
             sys.stderr.write("\n")
             sys.stderr.flush()
         self._last_bar = -1
-        self._last_alf = -1
 
 
 def _frames(args, stage_path: str) -> list[float]:
@@ -190,6 +192,7 @@ def _run(args, progress: _Progress) -> int:
     try:
         for n, frame in enumerate(frames, 1):
             progress.label = f"frame {frame:g} ({n}/{len(frames)})"
+            progress.frame_index, progress.frame_count = n - 1, len(frames)
             if progress.cancelled:
                 raise KeyboardInterrupt
             result = session.render_frame(frame, tile=tile, progress=progress)

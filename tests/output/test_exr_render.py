@@ -1,0 +1,123 @@
+"""Real renders through RenderSession, read back with OpenImageIO (needs the core)."""
+
+import json
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from stagekit import cornell_like, new_stage, render_settings
+
+from renderer.color import ColorManager
+from renderer.output import read_exr
+
+core = pytest.importorskip("renderer._core")
+
+from renderer.session import RenderOverrides, RenderSession  # noqa: E402
+
+
+def _scene(tmp_path, **settings):
+    stage = new_stage(tmp_path / "scene.usda")
+    cornell_like(stage)
+    render_settings(stage, resolution=(24, 16), samples=4, products=[
+        ("Beauty", str(tmp_path / "beauty.$F4.exr"), [("color", "color", "color4h"),
+                                                      ("depth", "depth", "float"),
+                                                      ("N", "normal", "normal3f"),
+                                                      ("P", "position", "point3f"),
+                                                      ("primId", "primId", "int")])],
+        **settings)
+    stage.GetRootLayer().Save()
+    return tmp_path / "scene.usda"
+
+
+def test_a_render_writes_every_aov_with_camera_metadata(tmp_path):
+    path = _scene(tmp_path)
+    with RenderSession(path) as session:
+        result = session.render_frame(1)
+    [exr] = result.outputs
+    assert exr == tmp_path / "beauty.0001.exr"
+    spec, pixels = read_exr(exr)
+    names = list(spec.channelnames)
+    assert {"R", "G", "B", "A", "Z", "N.X", "P.Z", "primId"} <= set(names)
+    assert (spec.width, spec.height, spec.full_width, spec.full_height) == (24, 16, 24, 16)
+    # worldToCamera is the inverse of the camera's transform (at z = 5).
+    w2c = np.array(spec.getattribute("worldToCamera")).reshape(4, 4)
+    assert np.allclose(w2c[3, :3], [0, 0, -5])
+    col = {n: pixels[..., i] for i, n in enumerate(names)}
+    # The center pixel sees the ball (radius 0.5 at the origin) from z = 5: depth 4.5.
+    center = col["Z"][8, 12]
+    assert center == pytest.approx(4.5, abs=0.05)
+    assert col["P.Z"][8, 12] == pytest.approx(0.5, abs=0.05)
+    assert col["N.Z"][8, 12] == pytest.approx(1.0, abs=0.02)
+    paths = json.loads(spec.getattribute("tessera:primPaths"))
+    assert paths[int(col["primId"][8, 12])] == "/World/Ball"
+    assert spec.getattribute("tessera:samples") == 4
+    assert spec.getattribute("oiio:ColorSpace") == "lin_ap1_scene"
+    assert spec.getattribute("software").startswith("Tessera")
+    assert result.stats.nan_count == 0 and result.stats.errors == []
+
+
+def test_tiles_assemble_bit_identically_into_the_full_frame(tmp_path):
+    path = _scene(tmp_path)
+    with RenderSession(path, RenderOverrides(output_paths=[str(tmp_path / "full.exr")])) as s:
+        [full] = s.render_frame(1).outputs
+        tiles = [s.render_frame(1, tile=(3, 2, i)).outputs[0] for i in range(6)]
+    _, whole = read_exr(full)
+    assembled = np.full_like(whole, np.nan)
+    for tile in tiles:
+        spec, px = read_exr(tile)
+        assert (spec.full_width, spec.full_height) == (24, 16)
+        assembled[spec.y:spec.y + spec.height, spec.x:spec.x + spec.width] = px
+    assert tiles[5].name == "full_tile05.exr"
+    assert np.array_equal(assembled.view(np.uint32), whole.view(np.uint32))
+
+
+def test_data_window_ndc_sets_the_exr_data_window(tmp_path):
+    from renderer._usd import Gf, Usd, UsdRender
+
+    path = _scene(tmp_path)
+    stage = Usd.Stage.Open(str(path))
+    UsdRender.Settings(stage.GetPrimAtPath("/Render/Settings")).CreateDataWindowNDCAttr(
+        Gf.Vec4f(0.25, 0.5, 1.0, 1.0))
+    stage.GetRootLayer().Save()
+    with RenderSession(path) as session:
+        [exr] = session.render_frame(1).outputs
+    spec, _ = read_exr(exr)
+    assert (spec.x, spec.y, spec.width, spec.height) == (6, 0, 18, 8)
+    assert (spec.full_width, spec.full_height) == (24, 16)
+
+
+def test_preview_png_is_written_through_the_display_transform(tmp_path):
+    path = _scene(tmp_path)
+    with RenderSession(path, RenderOverrides(preview=str(tmp_path / "p.$F4.png"))) as session:
+        result = session.render_frame(3)
+    assert result.preview == tmp_path / "p.0003.png"
+    spec, exr = read_exr(result.outputs[0])
+    png = oiio.ImageBuf(str(result.preview)).get_pixels(oiio.UINT8)
+    rgba = np.zeros((16, 24, 4), dtype=np.float32)
+    names = list(spec.channelnames)
+    for i, c in enumerate("RGBA"):
+        rgba[..., i] = exr[..., names.index(c)]
+    expected = np.rint(np.clip(ColorManager().to_display(rgba), 0, 1) * 255)
+    # The EXR holds half floats; the preview was made from the float render.
+    assert np.abs(png.astype(int) - expected.astype(int)).max() <= 1
+
+
+def test_multi_frame_render_updates_only_what_moves(tmp_path):
+    from renderer._usd import Gf, Usd, UsdGeom
+
+    path = _scene(tmp_path)
+    stage = Usd.Stage.Open(str(path))
+    op = UsdGeom.Xformable(stage.GetPrimAtPath("/World/Ball")).AddTranslateOp()
+    op.Set(Gf.Vec3d(0, 0, 0), 1)
+    op.Set(Gf.Vec3d(0, 0, 1), 2)
+    stage.GetRootLayer().Save()
+    with RenderSession(path) as session:
+        first = session.render_frame(1)
+        second = session.render_frame(2)
+    assert first.stats.rebuilt and not second.stats.rebuilt
+    assert second.stats.instances_moved == 1 and second.stats.meshes_refit == 0
+    _, a = read_exr(first.outputs[0])
+    spec, b = read_exr(second.outputs[0])
+    z = list(spec.channelnames).index("Z")
+    # The ball came 1 unit closer to the camera.
+    assert a[8, 12, z] - b[8, 12, z] == pytest.approx(1.0, abs=0.05)
