@@ -26,6 +26,16 @@ CLOSEST_AOVS = frozenset({"z", "depth", "n", "normal", "p", "position", "primid"
 SUM_AOVS = frozenset({"samplecount"})
 
 _EXACT_UINT_IN_FLOAT = 2**24
+# Per-render metadata that adds up over the parts of a frame (the renderer's names).
+SUM_METADATA = ("tessera:renderTime", "tessera:nanCount", "tessera:sampleTotal")
+
+
+def _sum_metadata(spec: oiio.ImageSpec, parts: list[oiio.ImageSpec], extra: tuple[str, ...] = ()) -> None:
+    for name in SUM_METADATA + extra:
+        values = [p.getattribute(name) for p in parts]
+        if values and all(isinstance(v, (int, float)) for v in values):
+            total = sum(values)
+            spec.attribute(name, float(total) if isinstance(values[0], float) else int(total))
 
 
 @dataclass
@@ -138,6 +148,7 @@ def assemble_tiles(tile_paths: list[Path], out_path: Path) -> None:
             raise AssemblyError(f"tiles do not cover the frame exactly once ({missing} pixels missing, "
                                 f"{int((covered > 1).sum())} covered twice)")
         spec.attribute("tessera:assembledTiles", len(tile_paths))
+        _sum_metadata(spec, [parts[s].spec for parts in tiles])
         specs.append(spec)
         images.append(image)
     _write(out_path, specs, images)
@@ -169,6 +180,7 @@ def merge_passes(pass_paths: list[Path], weights: list[float], out_path: Path) -
             elif layer in SUM_AOVS:
                 merged[..., c] = sum(parts[s].pixels[..., c] for parts in passes)
         spec.attribute("tessera:mergedPasses", len(pass_paths))
+        _sum_metadata(spec, [parts[s].spec for parts in passes], ("tessera:samples",))
         specs.append(spec)
         images.append(merged.astype(base.pixels.dtype) if base.pixels.dtype != np.float64 else merged)
     _write(out_path, specs, images)

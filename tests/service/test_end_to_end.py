@@ -1,0 +1,105 @@
+"""End to end with the real renderer: farm jobs rendered by `renderer.session` in the
+workers' render subprocesses, compared with bare `tessera render` of the same work."""
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from farmtest import PYTHON, REPO, SCENES, FarmServer, create_database, real_renderer_problem
+
+STAGE = SCENES / "sphere.usda"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def renderer_works() -> None:
+    problem = real_renderer_problem()
+    if problem:
+        pytest.skip(problem)
+
+
+def read(path: Path) -> tuple[oiio.ImageSpec, np.ndarray]:
+    inp = oiio.ImageInput.open(str(path))
+    assert inp is not None, oiio.geterror()
+    spec = oiio.ImageSpec(inp.spec())
+    data = inp.read_image(0, 0, 0, spec.nchannels, "double")
+    inp.close()
+    return spec, data
+
+
+def bare_render(tmp: Path, frame: int, *args: str) -> Path:
+    out = tmp / f"bare.{frame:04d}.exr"
+    subprocess.run([PYTHON, "-m", "renderer.cli.main", "render", str(STAGE), "-f", str(frame), "-o", str(out),
+                    "-q", *args], cwd=REPO, check=True, timeout=300)
+    return out
+
+
+def test_tiles_assembled_by_the_farm_are_bit_identical_to_a_full_frame_render(tmp_path: Path) -> None:
+    farm = FarmServer(data_dir=tmp_path / "data", render_command=None).start()
+    try:
+        job = farm.upload({"name": "tiles-4x4", "frames": "3", "split": {"mode": "tiles", "tiles_x": 4, "tiles_y": 4},
+                           "overrides": {"samples": 4}}, STAGE).json()
+        farm.start_worker("w1")
+        farm.start_worker("w2")
+        done = farm.wait_job(job["id"], timeout=300)
+        assert done["state"] == "completed", (done, farm.tasks(job["id"]))
+        (output,) = farm.outputs(job["id"])
+        assembled_spec, assembled = read(farm.data_dir / "jobs" / job["id"] / output["name"])
+        full_spec, full = read(bare_render(tmp_path, 3, "--samples", "4"))
+        assert tuple(assembled_spec.channelnames) == tuple(full_spec.channelnames)
+        assert [str(t) for t in assembled_spec.channelformats] == [str(t) for t in full_spec.channelformats]
+        assert (assembled_spec.width, assembled_spec.height) == (full_spec.width, full_spec.height)
+        assert np.array_equal(assembled.view(np.uint64), full.view(np.uint64))
+        for name in ("tessera:camera", "tessera:samples", "tessera:colorSpace", "worldToCamera"):
+            assert assembled_spec.getattribute(name) == full_spec.getattribute(name), name
+        assert assembled_spec.getattribute("tessera:assembledTiles") == 16
+        workers = {t["worker_id"] for t in farm.tasks(job["id"])}
+        assert len(workers) == 2  # both workers took tiles
+    finally:
+        farm.close()
+
+
+def test_a_16_frame_job_on_postgresql_matches_bare_renders(tmp_path: Path, pg_server: str) -> None:
+    farm = FarmServer(data_dir=tmp_path / "data", db_url=create_database(pg_server), render_command=None).start()
+    try:
+        job = farm.upload({"name": "sixteen", "frames": "1-16", "overrides": {"samples": 2, "resolution": [32, 24]}},
+                          STAGE).json()
+        farm.start_worker("w1")
+        farm.start_worker("w2")
+        done = farm.wait_job(job["id"], timeout=300)
+        assert done["state"] == "completed", (done, farm.tasks(job["id"]))
+        outputs = farm.outputs(job["id"])
+        assert [o["frame"] for o in outputs] == list(range(1, 17))
+        for frame in (1, 9, 16):  # the ball moves: frames differ, and each equals its bare render
+            farm_spec, farm_pixels = read(farm.data_dir / "jobs" / job["id"] / outputs[frame - 1]["name"])
+            _bare_spec, bare_pixels = read(bare_render(tmp_path, frame, "--samples", "2", "-r", "32", "24"))
+            assert np.array_equal(farm_pixels.view(np.uint64), bare_pixels.view(np.uint64)), frame
+        _s, first = read(farm.data_dir / "jobs" / job["id"] / outputs[0]["name"])
+        _s, last = read(farm.data_dir / "jobs" / job["id"] / outputs[-1]["name"])
+        assert not np.array_equal(first, last)
+        logs = [c["text"] for t in farm.tasks(job["id"])
+                for c in farm.api().get(f"/api/v1/tasks/{t['id']}/log").json()["chunks"]]
+        assert sum("scene warm" in text for text in logs) >= 14  # one load per worker, then warm
+    finally:
+        farm.close()
+
+
+def test_sample_passes_merge_to_the_sum_of_their_samples(tmp_path: Path) -> None:
+    farm = FarmServer(data_dir=tmp_path / "data", render_command=None).start()
+    try:
+        job = farm.upload({"name": "passes", "frames": "2", "split": {"mode": "samples", "passes": [2, 2, 4]},
+                           "overrides": {"resolution": [32, 24]}}, STAGE).json()
+        farm.start_worker("w1")
+        done = farm.wait_job(job["id"], timeout=300)
+        assert done["state"] == "completed", (done, farm.tasks(job["id"]))
+        (output,) = farm.outputs(job["id"])
+        spec, merged = read(farm.data_dir / "jobs" / job["id"] / output["name"])
+        assert spec.getattribute("tessera:samples") == 8 and spec.getattribute("tessera:mergedPasses") == 3
+        _s, reference = read(bare_render(tmp_path, 2, "--samples", "64", "-r", "32", "24"))
+        rgb = [i for i, n in enumerate(spec.channelnames) if n in ("R", "G", "B")]
+        # An 8-sample estimate of the same image: close to a 64-sample one on average.
+        error = np.abs(merged[..., rgb] - reference[..., rgb]).mean()
+        assert error < 0.1 * max(reference[..., rgb].mean(), 1e-3), error
+    finally:
+        farm.close()
