@@ -5,7 +5,8 @@ range, and `fStop`/`focusDistance` depth of field (off when fStop is 0 or the re
 settings disable it) are read from the camera at each frame. The aperture is conformed to
 the image aspect ratio (width x pixelAspectRatio / height) by the RenderSettings'
 `aspectRatioConformPolicy`, as CameraUtilConformWindow does. A stage without a camera
-gets a default one that frames the scene's bounds, looking down -Z (+Y for Z-up stages).
+gets a default one that frames the scene's bounds, looking along -Z (+Y for Z-up
+stages) from 20 degrees above.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from renderer.delegate.types import CameraDesc
 DEFAULT_FOCAL_LENGTH = 50.0  # UsdGeomCamera's fallbacks, in tenths of a scene unit
 DEFAULT_HORIZONTAL_APERTURE = 20.955
 DEFAULT_VERTICAL_APERTURE = 15.2908
+DEFAULT_CAMERA_PITCH = -20.0  # degrees: the default camera looks slightly down
 
 
 @dataclass(frozen=True)
@@ -104,13 +106,18 @@ def default_camera(bounds: tuple[np.ndarray, np.ndarray] | None, up_axis: str,
     half_v = math.atan(0.5 * conformed.vertical_aperture / DEFAULT_FOCAL_LENGTH)
     # The bounding sphere fits inside the narrower half-angle, with a 5% margin.
     distance = 1.05 * radius / math.sin(min(half_h, half_v))
-    xform = np.eye(4)
+    # Look at the center from the front and a little above (20 degrees), so that ground
+    # planes are not seen edge-on; the camera's -Z points at the center.
+    pitch = math.radians(DEFAULT_CAMERA_PITCH)
+    basis = np.array([[1.0, 0.0, 0.0],
+                      [0.0, math.cos(pitch), math.sin(pitch)],
+                      [0.0, -math.sin(pitch), math.cos(pitch)]])
     if up_axis == "Z":
-        # Rotate +90 degrees about X: the camera's -Z looks along +Y, its +Y is up (+Z).
-        xform[:3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]
-        xform[3, :3] = center + [0.0, -distance, 0.0]
-    else:
-        xform[3, :3] = center + [0.0, 0.0, distance]
+        # Then rotate +90 degrees about X: -Z looks along +Y and +Y (up) becomes +Z.
+        basis = basis @ np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    xform = np.eye(4)
+    xform[:3, :3] = basis
+    xform[3, :3] = center + distance * basis[2]
     return CameraDesc(
         xform=xform, projection="perspective", focal_length=DEFAULT_FOCAL_LENGTH,
         horizontal_aperture=conformed.horizontal_aperture,

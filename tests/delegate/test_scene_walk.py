@@ -281,16 +281,20 @@ def test_default_camera_sees_the_whole_bounding_sphere():
     center = (lo + hi) / 2
     radius = np.linalg.norm(hi - lo) / 2
     eye = cam.xform[3, :3]
-    assert np.allclose(eye[:2], center[:2])
-    distance = eye[2] - center[2]
+    forward = -cam.xform[2, :3]
+    distance = np.linalg.norm(center - eye)
+    # It looks at the center, from above (forward points down), with +Y up on screen.
+    assert np.allclose(eye + distance * forward, center)
+    assert forward[1] < 0 and cam.xform[1, 1] > 0.9
     half_v = np.arctan(0.5 * cam.vertical_aperture / cam.focal_length)
     half_h = np.arctan(0.5 * cam.horizontal_aperture / cam.focal_length)
     assert radius / distance <= np.sin(min(half_v, half_h)) + 1e-9
     assert cam.near < distance - radius and cam.far > distance + radius
     z_up = default_camera((lo, hi), "Z", 640, 480, 1.0)
     forward = -z_up.xform[2, :3]
-    assert np.allclose(forward, [0, 1, 0])
-    assert np.allclose(z_up.xform[1, :3], [0, 0, 1])
+    assert forward[1] > 0.9 and forward[2] < 0 and abs(forward[0]) < 1e-12
+    assert z_up.xform[1, 2] > 0.9  # screen up is world +Z
+    assert np.allclose(np.linalg.det(z_up.xform[:3, :3]), 1.0)
 
 
 def test_stage_without_geometry_is_reported():
