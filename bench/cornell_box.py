@@ -1,0 +1,128 @@
+"""Cornell box: Tessera against Mitsuba 3 (llvm_ad_rgb and scalar_rgb) in the same run.
+
+Same geometry, materials, light, camera, resolution, box pixel filter and path depth
+(Mitsuba's max_depth counts the emitter vertex: it is Tessera's + 1). Prints samples per
+second of each and their ratio, the relative MSE of each against its own high-sample
+reference, the two references' agreement, and the time each needs to reach the same
+relative MSE. Asserts nothing: the figures are for the issue notes.
+
+    .venv/bin/python -m bench.cornell_box [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bench.common import print_table, relative_mse, save_png, time_to_reach
+from bench.cornell_scene import RenderConfig, cornell_box, mitsuba_scene_dict, write_usd
+
+os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-19.so")
+
+
+def render_tessera(usd: Path, out: Path, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
+    import OpenImageIO as oiio
+
+    from renderer.session import RenderOverrides, RenderSession
+
+    session = RenderSession(str(usd), RenderOverrides(samples=samples, seed=seed, output_paths=[str(out)]))
+    try:
+        result = session.render_frame(1.0)
+    finally:
+        session.close()
+    image = oiio.ImageBuf(str(result.outputs[0]))
+    pixels = image.get_pixels(oiio.FLOAT)[..., :3]
+    return pixels, result.stats.seconds
+
+
+class MitsubaRenderer:
+    def __init__(self, variant: str, folder: Path, config: RenderConfig, sampler: str = "independent"):
+        import mitsuba as mi
+
+        mi.set_variant(variant)
+        self.mi = mi
+        self.variant = variant
+        self.scene = mi.load_dict(mitsuba_scene_dict(folder, cornell_box(), config, sampler))
+        self.warm: set[int] = set()
+
+    def render(self, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
+        import drjit as dr
+
+        if samples not in self.warm and self.variant.startswith("llvm"):
+            # The first call at a sample count compiles the kernel; time the second.
+            dr.eval(self.mi.render(self.scene, spp=samples, seed=seed + 1000))
+            self.warm.add(samples)
+        start = time.perf_counter()
+        image = self.mi.render(self.scene, spp=samples, seed=seed)
+        pixels = np.array(image)  # forces evaluation
+        return pixels[..., :3], time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="smaller references, fewer points")
+    parser.add_argument("--resolution", type=int, default=128)
+    args = parser.parse_args()
+    res = args.resolution
+    ref_passes = 4 if args.quick else 16
+    ladder = [16, 32, 64] if args.quick else [16, 32, 64, 128, 256]
+    measure_spp = 64
+
+    work = Path(tempfile.mkdtemp(prefix="tessera-bench-"))
+    config = RenderConfig(width=res, height=res, samples=measure_spp, max_depth=8)
+    usd = write_usd(work / "cornell_box.usda", cornell_box(), config)
+    pixels = res * res
+
+    # References: Tessera 256 spp x passes with distinct seeds; Mitsuba likewise.
+    tess_ref = np.mean([render_tessera(usd, work / f"ref{i}.exr", 256, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
+    llvm = MitsubaRenderer("llvm_ad_rgb", work, config)
+    mi_ref = np.mean([llvm.render(256, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
+    save_png(work / "reference_tessera.png", tess_ref)
+    save_png(work / "reference_mitsuba.png", mi_ref)
+    agreement = relative_mse(tess_ref, mi_ref)
+    mean_ratio = float(tess_ref.mean() / mi_ref.mean())
+
+    rows, curves = [], {}
+    tess_curve = []
+    for spp in ladder:
+        img, secs = render_tessera(usd, work / f"t{spp}.exr", spp, seed=1)
+        tess_curve.append((secs, relative_mse(img, tess_ref)))
+        if spp == measure_spp:
+            rows.append(["tessera", spp, secs, pixels * spp / secs / 1e6, tess_curve[-1][1]])
+    curves["tessera"] = tess_curve
+    for name, renderer in [("mitsuba llvm_ad_rgb", llvm)]:
+        curve = []
+        for spp in ladder:
+            img, secs = renderer.render(spp, seed=1)
+            curve.append((secs, relative_mse(img, mi_ref)))
+            if spp == measure_spp:
+                rows.append([name, spp, secs, pixels * spp / secs / 1e6, curve[-1][1]])
+        curves[name] = curve
+    scalar = MitsubaRenderer("scalar_rgb", work, config)
+    img, secs = scalar.render(measure_spp, seed=1)
+    rows.append(["mitsuba scalar_rgb", measure_spp, secs, pixels * measure_spp / secs / 1e6, relative_mse(img, mi_ref)])
+
+    print(f"Cornell box {res}x{res}, max depth 8 bounces (Mitsuba max_depth 9), box filter, 2 cores")
+    print_table("Throughput and error at equal samples", ["renderer", "spp", "seconds", "Msamples/s", "relMSE"], rows)
+    t_rate = rows[0][3]
+    for r in rows[1:]:
+        print(f"samples/s ratio tessera / {r[0]}: {t_rate / r[3]:.2f}x")
+    target = curves["mitsuba llvm_ad_rgb"][ladder.index(measure_spp)][1]
+    t_mi = curves["mitsuba llvm_ad_rgb"][ladder.index(measure_spp)][0]
+    t_tess = time_to_reach(curves["tessera"], target)
+    print(f"\nequal error (relMSE {target:.4g}, Mitsuba llvm at {measure_spp} spp): "
+          f"Tessera {t_tess:.3f} s vs Mitsuba {t_mi:.3f} s -> time ratio {t_tess / t_mi:.2f} (target <= 0.5)")
+    print(f"references agree: relMSE(tessera_ref, mitsuba_ref) = {agreement:.2e}, mean ratio {mean_ratio:.4f}")
+    print("error curves (seconds, relMSE):")
+    for name, curve in curves.items():
+        print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
+    print(f"images in {work}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,149 @@
+"""Farm scaling and overhead: a 16-frame job and a 4x4-tile frame on 1 and 2 local
+workers, against bare `tessera render` of the same work.
+
+    .venv/bin/python -m bench.farm_scaling [--width 256 --height 192 --samples 64]
+
+Every worker renders with one thread and the bare renders use `-j 1`, so "1 worker" and
+"bare" do the same work on one core and "2 workers" can use two. Printed:
+- wall time from submit to the job's completion (workers already registered and idle);
+- scaling: (1-worker time / 2-worker time) / 2, i.e. efficiency per added worker;
+- overhead per task: (1-worker farm time - bare time) / tasks, also as a share of the
+  bare render time per task. It includes scene loads, leases, heartbeats, uploads,
+  assembly and the database; the bare time includes one scene load.
+Asserts nothing; the issue's targets are overhead < 2 % per task and scaling > 0.9.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+REPO = Path(__file__).resolve().parents[1]
+STAGE = REPO / "tests" / "farm" / "scenes" / "sphere.usda"
+PY = sys.executable
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def bare(args: list[str]) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        subprocess.run([PY, "-m", "renderer.cli.main", "render", str(STAGE), "-q", "-j", "1",
+                        "-o", f"{tmp}/bare.$F4.exr", *args], cwd=REPO, check=True)
+        return time.perf_counter() - start
+
+
+def bare_tiles(args: list[str], tiles: tuple[int, int]) -> float:
+    """The same 16 tiles rendered by 16 bare `tessera render` processes (what a farm
+    without warm workers would run)."""
+    total = 0.0
+    for index in range(tiles[0] * tiles[1]):
+        total += bare([*args, "--tile-count", str(tiles[0]), str(tiles[1]), "--tile-index", str(index)])
+    return total
+
+
+def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
+    port = free_port()
+    token_file = data / "token"
+    proc = subprocess.Popen(
+        [PY, "-m", "service.cli", "--port", str(port), "--data-dir", str(data), "--workers", str(workers),
+         "--worker-threads", "1", "--token-file", str(token_file), "--heartbeat", "1"],
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        env={k: v for k, v in os.environ.items() if k != "TESSERA_RENDER_COMMAND"},
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            try:
+                if token_file.exists() and httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        api = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token_file.read_text().strip()}"},
+                           timeout=60)
+        while len([w for w in api.get("/api/v1/workers").json() if w["state"] == "idle"]) < workers:
+            time.sleep(0.1)
+        start = time.perf_counter()
+        with open(STAGE, "rb") as f:
+            job = api.post("/api/v1/jobs/upload", data={"spec": json.dumps(spec)}, files={"file": (STAGE.name, f)})
+        job.raise_for_status()
+        job_id = job.json()["id"]
+        while True:
+            state = api.get(f"/api/v1/jobs/{job_id}").json()
+            if state["state"] in ("completed", "failed", "cancelled"):
+                break
+            time.sleep(0.05)
+        wall = time.perf_counter() - start
+        if state["state"] != "completed":
+            raise RuntimeError(f"bench job {state['state']}: {state['message']}")
+        return wall, state["task_count"]
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def report(title: str, bare_seconds: float, t1: float, t2: float, tasks: int, extra: str = "") -> None:
+    per_task = (t1 - bare_seconds) / tasks
+    render_per_task = bare_seconds / tasks
+    print(f"\n{title}")
+    print(f"  bare tessera render (1 thread): {bare_seconds:8.2f} s{extra}")
+    print(f"  farm, 1 worker:                 {t1:8.2f} s")
+    print(f"  farm, 2 workers:                {t2:8.2f} s")
+    print(f"  speed-up 1 -> 2 workers:        {t1 / t2:8.2f}x   scaling per added worker: {t1 / t2 / 2:.3f}")
+    print(f"  overhead per task (1 worker):   {per_task * 1000:8.1f} ms = {100 * per_task / render_per_task:.1f} % "
+          f"of {render_per_task:.2f} s render per task")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.farm_scaling")
+    p.add_argument("--width", type=int, default=256)
+    p.add_argument("--height", type=int, default=192)
+    p.add_argument("--samples", type=int, default=64)
+    p.add_argument("--tile-samples", type=int, default=512)
+    args = p.parse_args(argv)
+    res = ["-r", str(args.width), str(args.height)]
+    print(f"stage {STAGE.relative_to(REPO)} at {args.width}x{args.height}; cores: {os.cpu_count()}")
+
+    overrides = {"resolution": [args.width, args.height], "samples": args.samples}
+    frames_spec = {"name": "bench-16-frames", "frames": "1-16", "overrides": overrides}
+    b16 = bare([*res, "--samples", str(args.samples), "--frame-range", "1-16"])
+    with tempfile.TemporaryDirectory() as d1, tempfile.TemporaryDirectory() as d2:
+        t1, n = farm_run(1, frames_spec, Path(d1))
+        t2, _ = farm_run(2, frames_spec, Path(d2))
+    report(f"16 frames, {args.samples} samples, one task per frame", b16, t1, t2, n)
+
+    tile_overrides = {"resolution": [args.width, args.height], "samples": args.tile_samples}
+    tiles_spec = {"name": "bench-4x4-tiles", "frames": "1", "split": {"mode": "tiles", "tiles_x": 4, "tiles_y": 4},
+                  "overrides": tile_overrides}
+    bfull = bare([*res, "--samples", str(args.tile_samples), "-f", "1"])
+    btiles = bare_tiles([*res, "--samples", str(args.tile_samples), "-f", "1"], (4, 4))
+    with tempfile.TemporaryDirectory() as d1, tempfile.TemporaryDirectory() as d2:
+        t1, n = farm_run(1, tiles_spec, Path(d1))
+        t2, _ = farm_run(2, tiles_spec, Path(d2))
+    report(f"one frame as 4x4 tiles, {args.tile_samples} samples (assembled on the server)", bfull, t1, t2, n,
+           extra=f"   (16 bare tile processes: {btiles:.2f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
