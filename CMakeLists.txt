@@ -46,7 +46,15 @@ add_library(tessera_kernel STATIC
 )
 target_include_directories(tessera_kernel PUBLIC ${CORE})
 target_link_libraries(tessera_kernel PUBLIC embree TBB::tbb)
-target_compile_options(tessera_kernel PRIVATE -Wall -Wextra -Wno-unused-parameter)
+# -fno-math-errno lets sqrt/fma inline; it changes no result. No -march=native and no
+# -ffast-math: every worker of a farm must compute bit-identical pixels.
+target_compile_options(tessera_kernel PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)
+include(CheckIPOSupported)
+check_ipo_supported(RESULT TESSERA_IPO OUTPUT TESSERA_IPO_MESSAGE)
+if(TESSERA_IPO)
+  # Link-time optimisation inlines the small per-light and per-lobe functions across files.
+  set_property(TARGET tessera_kernel PROPERTY INTERPROCEDURAL_OPTIMIZATION TRUE)
+endif()
 
 nanobind_add_module(_core NB_STATIC ${CORE}/bindings/module.cpp)
 target_link_libraries(_core PRIVATE tessera_kernel)
