@@ -1,0 +1,198 @@
+"""UsdLux lights rendered through the whole pipeline (USD -> delegate -> core -> EXR) on a
+white Lambertian plane, against the analytic radiance of docs/lights.md.
+
+The plane has reflectance rho (UsdPreviewSurface, specular workflow with no specular),
+the camera is orthographic, looks straight down at a small patch below the light, and the
+rendering space is lin_rec709 so white light stays (1, 1, 1). The reflected radiance is
+rho / pi x E, E the irradiance the light gives at the patch.
+
+Delta lights (an angle-0 DistantLight, a point SphereLight) have no variance: their
+tolerance is float rounding. Area lights are Monte Carlo estimates: the tolerance is 4
+standard errors of the mean over the patch's pixels (each pixel an independent estimate),
+i.e. a false failure rate below 1e-4.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from stagekit import bind, new_stage, preview_material, quad, render_settings
+
+from renderer._usd import Gf, UsdGeom, UsdLux
+from renderer.output import read_exr
+
+pytest.importorskip("renderer._core")
+
+from renderer.session import RenderSession  # noqa: E402
+
+RHO = 0.8
+PIXELS = 8
+
+
+def _render(tmp_path, add_light, samples=64, patch=0.02):
+    stage = new_stage(tmp_path / "light.usda")
+    plane = quad(stage, "/World/Plane", size=200.0, y=0.0)
+    bind(plane.GetPrim(), preview_material(
+        stage, "/Looks/White", diffuseColor=(RHO, RHO, RHO), useSpecularWorkflow=1,
+        specularColor=(0.0, 0.0, 0.0), roughness=1.0))
+    cam = UsdGeom.Camera.Define(stage, "/Camera")
+    cam.CreateProjectionAttr(UsdGeom.Tokens.orthographic)
+    # Orthographic apertures are in tenths of a scene unit: the view is `patch` wide.
+    cam.CreateHorizontalApertureAttr(patch * 10)
+    cam.CreateVerticalApertureAttr(patch * 10)
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.001, 100.0))
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0.05, 0))
+    cam.AddRotateXOp().Set(-90.0)  # look down -Y
+    add_light(stage)
+    settings = render_settings(stage, resolution=(PIXELS, PIXELS), samples=samples, maxDepth=1,
+                               products=[("P", str(tmp_path / "out.exr"),
+                                          [("color", "color", "color4f")])])
+    settings.CreateRenderingColorSpaceAttr("lin_rec709_scene")
+    stage.GetRootLayer().Save()
+    with RenderSession(tmp_path / "light.usda") as session:
+        result = session.render_frame(1)
+    assert result.stats.errors == []
+    spec, pixels = read_exr(result.outputs[0])
+    return pixels[..., list(spec.channelnames).index("G")]
+
+
+def _check(values, expected, delta=False):
+    mean = float(values.mean())
+    if delta:
+        assert mean == pytest.approx(expected, rel=1e-4)
+        return
+    sem = float(values.std(ddof=1)) / math.sqrt(values.size)
+    assert abs(mean - expected) <= 4 * sem + 1e-3 * expected, (mean, expected, sem)
+
+
+def _down(light, height):
+    light.AddTranslateOp().Set(Gf.Vec3d(0, height, 0))
+    light.AddRotateXOp().Set(-90.0)  # -Z (the emitting side) faces down
+
+
+def test_distant_light_delta_irradiance_is_its_intensity(tmp_path):
+    def light(stage):
+        sun = UsdLux.DistantLight.Define(stage, "/Sun")
+        sun.CreateIntensityAttr(math.pi)
+        sun.CreateAngleAttr(0.0)
+        _down(sun, 10)
+
+    _check(_render(tmp_path, light), RHO * math.pi / math.pi, delta=True)
+
+
+def test_distant_light_tilted_follows_the_cosine(tmp_path):
+    def light(stage):
+        sun = UsdLux.DistantLight.Define(stage, "/Sun")
+        sun.CreateIntensityAttr(2.0)
+        sun.CreateAngleAttr(0.0)
+        sun.AddRotateXOp().Set(-60.0)
+
+    # -Z rotated -60 degrees about X points 60 degrees below the horizon: cos = sin(60).
+    _check(_render(tmp_path, light), RHO / math.pi * 2.0 * math.sin(math.radians(60)), delta=True)
+
+
+def test_normalized_distant_light_with_an_angle_gives_its_intensity_as_illuminance(tmp_path):
+    def light(stage):
+        sun = UsdLux.DistantLight.Define(stage, "/Sun")
+        sun.CreateIntensityAttr(3.0)
+        sun.CreateAngleAttr(5.0)
+        sun.CreateNormalizeAttr(True)
+        _down(sun, 10)
+
+    # Illuminance 3 at normal incidence (the 2.5 degree cone's cosine falloff is < 1e-3).
+    expected = RHO / math.pi * 3.0 * (1 + math.cos(math.radians(2.5))) / 2
+    _check(_render(tmp_path, light), expected)
+
+
+def test_point_sphere_light_has_the_far_field_intensity_of_its_sphere(tmp_path):
+    def light(stage):
+        bulb = UsdLux.SphereLight.Define(stage, "/Bulb")
+        bulb.CreateIntensityAttr(50.0)
+        bulb.CreateRadiusAttr(0.2)
+        bulb.CreateTreatAsPointAttr(True)
+        _down(bulb, 2.0)
+
+    # I = L pi r^2; E = I / d^2.
+    _check(_render(tmp_path, light), RHO / math.pi * 50.0 * math.pi * 0.2 ** 2 / 4.0, delta=True)
+
+
+def test_sphere_light_irradiance_is_pi_l_sin2_of_its_half_angle(tmp_path):
+    def light(stage):
+        bulb = UsdLux.SphereLight.Define(stage, "/Bulb")
+        bulb.CreateIntensityAttr(10.0)
+        bulb.CreateRadiusAttr(0.5)
+        _down(bulb, 2.0)
+
+    _check(_render(tmp_path, light), RHO / math.pi * math.pi * 10.0 * (0.5 / 2.0) ** 2)
+
+
+def _rect_irradiance(radiance, width, height, d):
+    """Irradiance below the center of a Lambertian rectangle at distance d (four
+    corner-aligned rectangles of the standard form factor)."""
+    a, b = width / 2, height / 2
+
+    def corner(a, b):
+        ra, rb = math.hypot(a, d), math.hypot(b, d)
+        return 0.5 * (a / ra * math.atan(b / ra) + b / rb * math.atan(a / rb)) / math.pi
+
+    return 4 * corner(a, b) * math.pi * radiance
+
+
+def test_rect_light_matches_the_form_factor(tmp_path):
+    def light(stage):
+        panel = UsdLux.RectLight.Define(stage, "/Panel")
+        panel.CreateIntensityAttr(5.0)
+        panel.CreateWidthAttr(2.0)
+        panel.CreateHeightAttr(1.0)
+        _down(panel, 1.5)
+
+    _check(_render(tmp_path, light), RHO / math.pi * _rect_irradiance(5.0, 2.0, 1.0, 1.5))
+
+
+def test_normalized_rect_light_power_does_not_depend_on_its_size(tmp_path):
+    def small(stage):
+        panel = UsdLux.RectLight.Define(stage, "/Panel")
+        panel.CreateIntensityAttr(4.0)
+        panel.CreateNormalizeAttr(True)
+        panel.CreateWidthAttr(0.5)
+        panel.CreateHeightAttr(0.5)
+        _down(panel, 1.0)
+
+    # Normalized: radiance 4 / area.
+    area = 0.25
+    _check(_render(tmp_path, small), RHO / math.pi * _rect_irradiance(4.0 / area, 0.5, 0.5, 1.0))
+
+
+def test_disk_light_irradiance(tmp_path):
+    def light(stage):
+        disk = UsdLux.DiskLight.Define(stage, "/Disk")
+        disk.CreateIntensityAttr(6.0)
+        disk.CreateRadiusAttr(0.75)
+        _down(disk, 1.0)
+
+    # E = pi L r^2 / (r^2 + d^2)
+    _check(_render(tmp_path, light), RHO / math.pi * math.pi * 6.0 * 0.5625 / (0.5625 + 1.0))
+
+
+def test_dome_light_irradiance_is_pi_times_its_radiance(tmp_path):
+    def light(stage):
+        dome = UsdLux.DomeLight.Define(stage, "/Dome")
+        dome.CreateIntensityAttr(0.5)
+        dome.CreateColorAttr((1.0, 1.0, 1.0))
+
+    # A one-sided plane sees the upper hemisphere: E = pi L, radiance rho L.
+    _check(_render(tmp_path, light, samples=128), RHO * 0.5)
+
+
+def test_exposure_and_color_temperature_scale_the_light(tmp_path):
+    def light(stage):
+        sun = UsdLux.DistantLight.Define(stage, "/Sun")
+        sun.CreateIntensityAttr(1.0)
+        sun.CreateExposureAttr(2.0)
+        sun.CreateAngleAttr(0.0)
+        sun.CreateEnableColorTemperatureAttr(True)
+        sun.CreateColorTemperatureAttr(4000.0)
+        _down(sun, 10)
+
+    tint = UsdLux.BlackbodyTemperatureAsRgb(4000.0)
+    _check(_render(tmp_path, light), RHO / math.pi * 4.0 * tint[1], delta=True)
