@@ -31,6 +31,7 @@ import httpx
 REPO = Path(__file__).resolve().parents[1]
 STAGE = REPO / "tests" / "farm" / "scenes" / "sphere.usda"
 PY = sys.executable
+STEADY: dict[str, float] = {}  # job name -> steady-state farm overhead per task (s)
 
 
 def free_port() -> int:
@@ -92,6 +93,14 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
         wall = time.perf_counter() - start
         if state["state"] != "completed":
             raise RuntimeError(f"bench job {state['state']}: {state['message']}")
+        if workers == 1:
+            # From the task records: the gap between one task's end and the next one's
+            # lease, plus each task's time outside the renderer (scene prep, uploads,
+            # reporting). Immune to how busy the machine is while rendering.
+            tasks = sorted(api.get(f"/api/v1/jobs/{job_id}/tasks").json(), key=lambda t: t["started_at"])
+            outside = [t["finished_at"] - t["started_at"] - t["render_seconds"] for t in tasks[1:]]
+            gaps = [b["started_at"] - a["finished_at"] for a, b in zip(tasks, tasks[1:])]
+            STEADY[spec["name"]] = (sum(outside) + sum(gaps)) / max(len(outside), 1)
         return wall, state["task_count"]
     finally:
         proc.send_signal(signal.SIGTERM)
@@ -102,7 +111,7 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
             proc.wait()
 
 
-def report(title: str, bare_seconds: float, t1: float, t2: float, tasks: int, extra: str = "") -> None:
+def report(title: str, bare_seconds: float, t1: float, t2: float, tasks: int, steady: float, extra: str = "") -> None:
     per_task = (t1 - bare_seconds) / tasks
     render_per_task = bare_seconds / tasks
     print(f"\n{title}")
@@ -112,6 +121,8 @@ def report(title: str, bare_seconds: float, t1: float, t2: float, tasks: int, ex
     print(f"  speed-up 1 -> 2 workers:        {t1 / t2:8.2f}x   scaling per added worker: {t1 / t2 / 2:.3f}")
     print(f"  overhead per task (1 worker):   {per_task * 1000:8.1f} ms = {100 * per_task / render_per_task:.1f} % "
           f"of {render_per_task:.2f} s render per task")
+    print(f"  steady-state overhead per task: {steady * 1000:8.1f} ms = {100 * steady / render_per_task:.1f} % "
+          "(task records: lease gap + time outside the renderer)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -130,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as d1, tempfile.TemporaryDirectory() as d2:
         t1, n = farm_run(1, frames_spec, Path(d1))
         t2, _ = farm_run(2, frames_spec, Path(d2))
-    report(f"16 frames, {args.samples} samples, one task per frame", b16, t1, t2, n)
+    report(f"16 frames, {args.samples} samples, one task per frame", b16, t1, t2, n, STEADY["bench-16-frames"])
 
     tile_overrides = {"resolution": [args.width, args.height], "samples": args.tile_samples}
     tiles_spec = {"name": "bench-4x4-tiles", "frames": "1", "split": {"mode": "tiles", "tiles_x": 4, "tiles_y": 4},
@@ -141,6 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         t1, n = farm_run(1, tiles_spec, Path(d1))
         t2, _ = farm_run(2, tiles_spec, Path(d2))
     report(f"one frame as 4x4 tiles, {args.tile_samples} samples (assembled on the server)", bfull, t1, t2, n,
+           STEADY["bench-4x4-tiles"],
            extra=f"   (16 bare tile processes: {btiles:.2f} s)")
     return 0
 

@@ -196,9 +196,11 @@ class WorkerAgent:
             self._warm_job = job_id
             self._log(f"[worker] scene {'warm' if warm else 'loaded'} for job {job_id}")
             tile = payload.get("tile") if payload.get("kind") == "tile" else None
+            render_seconds = 0.0  # inside the renderer only: the farm's overhead is the rest
             for i, frame in enumerate(frames):
                 result = self.runner.render(
                     frame, tile, progress=lambda f, i=i: state.__setitem__("progress", (i + f) / len(frames)))
+                render_seconds += result.seconds
                 if state["lost"]:
                     raise RenderCancelledError("lease lost")
                 for product, path in enumerate(result.outputs):
@@ -207,7 +209,8 @@ class WorkerAgent:
                     Path(path).unlink(missing_ok=True)
                 state["progress"] = (i + 1) / len(frames)
             done.set()
-            self.client.complete(wid, task_id, lease_id, time.perf_counter() - started, self._log.drain())
+            self._log(f"[worker] task took {time.perf_counter() - started:.3f} s, {render_seconds:.3f} s of it rendering")
+            self.client.complete(wid, task_id, lease_id, render_seconds, self._log.drain())
         except RenderCancelledError as exc:
             done.set()
             self._warm_job = None
