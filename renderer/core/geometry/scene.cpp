@@ -1,5 +1,9 @@
 #include "geometry/scene.h"
 
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+
 #include <stdexcept>
 #include <string>
 
@@ -111,6 +115,10 @@ uint32_t Scene::add_mesh(Mesh mesh) {
   if (!mesh.uvs.empty() && mesh.uvs.size() != 3 * t) throw std::invalid_argument("uvs must be per corner");
   if (!mesh.colors.empty() && mesh.colors.size() != 3 * t) throw std::invalid_argument("colors must be per corner");
   auto m = std::make_unique<Mesh>(std::move(mesh));
+  m->used_materials = m->material_ids;
+  std::sort(m->used_materials.begin(), m->used_materials.end());
+  m->used_materials.erase(std::unique(m->used_materials.begin(), m->used_materials.end()),
+                          m->used_materials.end());
   m->owner = this;
   m->dirty = true;
   meshes_.push_back(std::move(m));
@@ -186,7 +194,11 @@ void Scene::set_light(uint32_t id, const Light &l) {
 void Scene::build_mesh(Mesh &m) {
   if (m.blas) rtcReleaseScene(m.blas);
   m.blas = rtcNewScene(device_);
-  rtcSetSceneBuildQuality(m.blas, RTC_BUILD_QUALITY_HIGH);
+  rtcSetSceneBuildQuality(m.blas, RTC_BUILD_QUALITY_MEDIUM);
+  Vec3 lo(kInf), hi(-kInf);
+  for (const Vec3 &p : m.points) lo = vmin(lo, p), hi = vmax(hi, p);
+  m.bounds_lo = lo;
+  m.bounds_hi = hi;
   RTCGeometry g = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
   auto *v = static_cast<float *>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
                                                          3 * sizeof(float), m.points.size()));
@@ -197,7 +209,7 @@ void Scene::build_mesh(Mesh &m) {
                                                               3 * sizeof(uint32_t), m.triangle_count()));
   std::copy(m.triangles.begin(), m.triangles.end(), idx);
   m.has_cutout = false;
-  for (uint32_t mat : m.material_ids)
+  for (uint32_t mat : m.used_materials)
     if (materials_[mat].is_cutout()) m.has_cutout = true;
   if (m.has_cutout) {
     rtcSetGeometryUserData(g, &m);
@@ -213,11 +225,15 @@ void Scene::build_mesh(Mesh &m) {
 
 void Scene::build_lights() {
   // Bounds first: infinite lights weigh their power by the scene's size.
+  // The world box of each instance's object box: conservative, and O(instances).
   Vec3 lo(kInf), hi(-kInf);
   for (const Instance &inst : instances_) {
     const Mesh &m = *meshes_[inst.mesh];
-    for (const Vec3 &p : m.points) {
-      Vec3 w = inst.xf.point(p);
+    if (m.points.empty()) continue;
+    for (int corner = 0; corner < 8; ++corner) {
+      Vec3 c((corner & 1) ? m.bounds_hi.x : m.bounds_lo.x, (corner & 2) ? m.bounds_hi.y : m.bounds_lo.y,
+             (corner & 4) ? m.bounds_hi.z : m.bounds_lo.z);
+      Vec3 w = inst.xf.point(c);
       lo = vmin(lo, w);
       hi = vmax(hi, w);
     }
@@ -242,6 +258,9 @@ void Scene::build_lights() {
   for (uint32_t i = 0; i < instances_.size(); ++i) {
     const Instance &inst = instances_[i];
     const Mesh &m = *meshes_[inst.mesh];
+    bool emissive = false;
+    for (uint32_t id : m.used_materials) emissive |= materials_[id].is_emissive();
+    if (!emissive) continue;
     for (uint32_t t = 0; t < m.triangle_count(); ++t) {
       const PreviewSurface &mat = materials_[m.material_ids[t]];
       if (!mat.is_emissive()) continue;
@@ -292,11 +311,16 @@ void Scene::build_lights() {
 }
 
 void Scene::commit() {
-  for (uint32_t i = 0; i < meshes_.size(); ++i) {
-    if (!meshes_[i]->dirty) continue;
-    build_mesh(*meshes_[i]);
+  // Each mesh's BVH is independent of the others: build them in parallel.
+  std::vector<uint32_t> dirty;
+  for (uint32_t i = 0; i < meshes_.size(); ++i)
+    if (meshes_[i]->dirty) dirty.push_back(i);
+  tbb::parallel_for(size_t(0), dirty.size(), [&](size_t k) { build_mesh(*meshes_[dirty[k]]); });
+  if (!dirty.empty()) {
+    std::vector<bool> rebuilt(meshes_.size(), false);
+    for (uint32_t i : dirty) rebuilt[i] = true;
     for (auto &inst : instances_)
-      if (inst.mesh == i) inst.dirty = true;
+      if (rebuilt[inst.mesh]) inst.dirty = true;
   }
   for (uint32_t i = 0; i < instances_.size(); ++i) {
     Instance &inst = instances_[i];

@@ -25,6 +25,8 @@ struct Mesh {
   std::vector<Vec2> uvs;               // 3 per triangle or empty
   std::vector<Vec3> colors;            // 3 per triangle or empty
   RTCScene blas = nullptr;
+  Vec3 bounds_lo{0}, bounds_hi{0};     // object space, refreshed with the BLAS
+  std::vector<uint32_t> used_materials;  // distinct material_ids, for the emitter scan
   const class Scene *owner = nullptr;  // for the cutout filter's material lookups
   bool dirty = true;
   bool has_cutout = false;

@@ -8,6 +8,7 @@ namespace tessera {
 
 namespace {
 constexpr int kBins = 512;
+constexpr int kInverseEntries = 4096;
 
 float filter_profile(const std::string &kind, float x, float radius) {
   if (kind == "box") return 1;
@@ -46,9 +47,19 @@ PixelFilter::PixelFilter(const std::string &kind, float width) : radius_(std::ma
     pdf_[i] = float(pdf_[i] / (total * bin_width));
   }
   cdf_[kBins] = 1;
+  // Tabulate the inverse CDF finely; sampling interpolates it instead of searching.
+  inverse_cdf_.resize(kInverseEntries + 1);
+  for (int i = 0; i <= kInverseEntries; ++i) inverse_cdf_[i] = search_inverse(float(i) / kInverseEntries);
 }
 
 float PixelFilter::sample_1d(float u) const {
+  float f = u * kInverseEntries;
+  int i = std::min(int(f), kInverseEntries - 1);
+  float t = f - float(i);
+  return inverse_cdf_[i] * (1 - t) + inverse_cdf_[i + 1] * t;
+}
+
+float PixelFilter::search_inverse(float u) const {
   int bin = int(std::upper_bound(cdf_.begin(), cdf_.end(), u) - cdf_.begin()) - 1;
   bin = std::clamp(bin, 0, kBins - 1);
   float span = cdf_[bin + 1] - cdf_[bin];

@@ -22,9 +22,11 @@ class PixelFilter {
 
  private:
   float sample_1d(float u) const;
+  float search_inverse(float u) const;  // exact inverse of the tabulated CDF
   float radius_;
   std::vector<float> cdf_;  // size bins+1, cdf_[0] = 0, cdf_[bins] = 1
   std::vector<float> pdf_;  // per bin, normalised over [-radius, radius]
+  std::vector<float> inverse_cdf_;  // offsets at uniformly spaced u, for O(1) sampling
 };
 
 }  // namespace tessera

@@ -39,14 +39,28 @@ inline uint32_t nested_uniform_scramble(uint32_t x, uint32_t seed) {
 // of the primitive polynomial x + 1 (direction numbers v_k = v_{k-1} ^ (v_{k-1} >> 1)).
 inline uint32_t sobol_dimension0(uint32_t index) { return reverse_bits(index); }
 
-inline uint32_t sobol_dimension1(uint32_t index) {
-  uint32_t result = 0;
-  uint32_t v = 0x80000000U;
-  for (; index; index >>= 1) {
-    if (index & 1U) result ^= v;
-    v ^= v >> 1;
+// The generator matrix applied one byte of the index at a time: the shuffled indices
+// below use all 32 bits, so a bit-by-bit loop would run 32 times per sample.
+struct SobolDimension1Table {
+  uint32_t byte[4][256];
+  constexpr SobolDimension1Table() : byte{} {
+    uint32_t v[32] = {};
+    v[0] = 0x80000000U;
+    for (int k = 1; k < 32; ++k) v[k] = v[k - 1] ^ (v[k - 1] >> 1);
+    for (int b = 0; b < 4; ++b)
+      for (int i = 0; i < 256; ++i) {
+        uint32_t r = 0;
+        for (int bit = 0; bit < 8; ++bit)
+          if (i & (1 << bit)) r ^= v[8 * b + bit];
+        byte[b][i] = r;
+      }
   }
-  return result;
+};
+inline constexpr SobolDimension1Table kSobolDimension1{};
+
+inline uint32_t sobol_dimension1(uint32_t index) {
+  return kSobolDimension1.byte[0][index & 0xFF] ^ kSobolDimension1.byte[1][(index >> 8) & 0xFF] ^
+         kSobolDimension1.byte[2][(index >> 16) & 0xFF] ^ kSobolDimension1.byte[3][index >> 24];
 }
 
 inline float to_unit_float(uint32_t x) {
@@ -63,16 +77,17 @@ class Sampler {
     pixel_seed_ = hash_combine(h, float_bits(frame));
   }
 
+  // nested_uniform_scramble(sobol_dimension0(i)) = reverse(LK(i)): two bit reversals saved.
   float get_1d() {
     uint32_t dim_seed = hash_combine(pixel_seed_, dimension_++);
     uint32_t shuffled = nested_uniform_scramble(index_, hash_u32(dim_seed ^ 0xa511e9b3U));
-    return to_unit_float(nested_uniform_scramble(sobol_dimension0(shuffled), dim_seed));
+    return to_unit_float(reverse_bits(laine_karras_permutation(shuffled, dim_seed)));
   }
 
   Vec2 get_2d() {
     uint32_t dim_seed = hash_combine(pixel_seed_, dimension_++);
     uint32_t shuffled = nested_uniform_scramble(index_, hash_u32(dim_seed ^ 0xa511e9b3U));
-    uint32_t x = nested_uniform_scramble(sobol_dimension0(shuffled), hash_u32(dim_seed ^ 0x63d83595U));
+    uint32_t x = reverse_bits(laine_karras_permutation(shuffled, hash_u32(dim_seed ^ 0x63d83595U)));
     uint32_t y = nested_uniform_scramble(sobol_dimension1(shuffled), hash_u32(dim_seed ^ 0x3d2b9f21U));
     return {to_unit_float(x), to_unit_float(y)};
   }
