@@ -47,6 +47,38 @@ class Topology:
     dropped_faces: int  # faces with fewer than 3 vertices
     fv_point: np.ndarray  # int64 (F,): faceVertexIndices
     fv_face: np.ndarray  # int64 (F,): the face of each face-vertex
+    _normal_plan: tuple | None = None  # smooth_normals' index arrays, built on first use
+
+    def normal_plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(first triangle of each face that has one, those faces, scatter slots of the
+        face-vertices): what smooth_normals needs, computed once per topology."""
+        if self._normal_plan is None:
+            has = np.flatnonzero(np.bincount(self.tri_face, minlength=self.face_count))
+            first = np.searchsorted(self.tri_face, has) if len(has) else has
+            slots = (self.fv_point[:, None] * 3 + np.arange(3)).reshape(-1)
+            self._normal_plan = (first, has, slots)
+        return self._normal_plan
+
+
+_TOPOLOGY_CACHE: dict[tuple, Topology] = {}
+_TOPOLOGY_CACHE_LIMIT = 4096
+
+
+def triangulate_cached(counts: np.ndarray, indices: np.ndarray, point_count: int,
+                       left_handed: bool) -> Topology:
+    """triangulate(), remembered by topology: stages often hold many copies of one asset
+    that are not instanced (scattered rocks, repeated furniture)."""
+    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
+    indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+    key = (hash(counts.tobytes()), hash(indices.tobytes()), len(counts), len(indices),
+           point_count, left_handed)
+    topo = _TOPOLOGY_CACHE.get(key)
+    if topo is None or not (np.array_equal(topo.fv_point, indices)):
+        topo = triangulate(counts, indices, point_count, left_handed)
+        if len(_TOPOLOGY_CACHE) >= _TOPOLOGY_CACHE_LIMIT:
+            _TOPOLOGY_CACHE.clear()
+        _TOPOLOGY_CACHE[key] = topo
+    return topo
 
 
 def triangulate(counts: np.ndarray, indices: np.ndarray, point_count: int,
@@ -115,9 +147,16 @@ def expand_primvar(values: np.ndarray, interpolation: str, topo: Topology) -> np
 
 def face_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Unnormalised triangle normals (length = twice the area) in float64."""
-    p = points.astype(np.float64)
-    a, b, c = p[triangles[:, 0]], p[triangles[:, 1]], p[triangles[:, 2]]
-    return np.cross(b - a, c - a)
+    p = np.asarray(points, dtype=np.float64)
+    a = p[triangles[:, 0]]
+    e1 = p[triangles[:, 1]] - a
+    e2 = p[triangles[:, 2]] - a
+    # The cross product written out: np.cross costs more than the math on small meshes.
+    out = np.empty_like(e1)
+    out[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    out[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    out[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    return out
 
 
 def smooth_normals(points: np.ndarray, topo: Topology) -> np.ndarray:
@@ -128,21 +167,27 @@ def smooth_normals(points: np.ndarray, topo: Topology) -> np.ndarray:
     the polygon was split into triangles."""
     triangles = topo.corner_point
     fn = face_normals(points, triangles)
-    polygon = np.zeros((topo.face_count, 3), dtype=np.float64)
-    np.add.at(polygon, topo.tri_face, fn)
-    acc = np.zeros((len(points), 3), dtype=np.float64)
-    np.add.at(acc, topo.fv_point, polygon[topo.fv_face])
-    length = np.linalg.norm(acc, axis=1, keepdims=True)
-    vn = np.divide(acc, length, out=np.zeros_like(acc), where=length > 0)
+    first, faces, slots = topo.normal_plan()
+    polygon = np.zeros((topo.face_count, 3))
+    if len(first):
+        # A face's triangles are contiguous: reduceat sums each fan in one call.
+        polygon[faces] = np.add.reduceat(fn, first, axis=0)
+    acc = np.bincount(slots, weights=polygon[topo.fv_face].reshape(-1),
+                      minlength=3 * len(points)).reshape(-1, 3)
+    length = np.sqrt(np.einsum("ij,ij->i", acc, acc))
+    degenerate = length == 0
+    if degenerate.any():
+        length[degenerate] = 1.0
+    vn = (acc / length[:, None]).astype(np.float32)
     corner_normals = vn[triangles]
     # A vertex whose faces cancel (a fin) has no normal: use its own polygon's.
-    zero = np.linalg.norm(corner_normals, axis=2) == 0
-    if zero.any():
+    if degenerate.any():
+        zero = degenerate[triangles]
         pn = polygon[topo.tri_face]
-        pl = np.linalg.norm(pn, axis=1, keepdims=True)
+        pl = np.sqrt(np.einsum("ij,ij->i", pn, pn))[:, None]
         pn = np.divide(pn, pl, out=np.zeros_like(pn), where=pl > 0)
-        corner_normals[zero] = np.repeat(pn[:, None, :], 3, axis=1)[zero]
-    return corner_normals.astype(np.float32)
+        corner_normals[zero] = np.repeat(pn[:, None, :], 3, axis=1)[zero].astype(np.float32)
+    return corner_normals
 
 
 @dataclass
@@ -155,13 +200,19 @@ class MeshGeometry:
     uvs: np.ndarray | None
     colors: np.ndarray | None  # per corner, authored space (converted by the caller)
     color_attr: Usd.Attribute | None
+    constant_color: tuple[float, float, float] | None  # a single displayColor, authored space
     opacity: float | None  # constant displayOpacity
     double_sided: bool
     warnings: list[str]
     normals_computed: bool  # smooth normals derived from points (recompute on deform)
 
 
-def _primvar(api: UsdGeom.PrimvarsAPI, name: str) -> UsdGeom.Primvar | None:
+def _primvar(api: UsdGeom.PrimvarsAPI, name: str,
+             authored: set[str] | None = None) -> UsdGeom.Primvar | None:
+    # Checking the authored names first skips building Primvar objects for primvars
+    # the prim does not have (most meshes have few): a measurable share of load time.
+    if authored is not None and f"primvars:{name}" not in authored:
+        return None
     pv = api.GetPrimvar(name)
     return pv if pv and pv.HasValue() else None
 
@@ -194,7 +245,10 @@ class MeshReader:
         """Attributes whose change over time needs a rebuild, not a refit."""
         attrs = [self.mesh.GetFaceVertexCountsAttr(), self.mesh.GetFaceVertexIndicesAttr(),
                  self.mesh.GetOrientationAttr(), self.mesh.GetDoubleSidedAttr()]
+        authored = set(self.prim.GetAuthoredPropertyNames())
         for name in ("st", "displayColor", "displayOpacity"):
+            if f"primvars:{name}" not in authored:
+                continue
             pv = self.primvars.GetPrimvar(name)
             if pv:
                 attrs.append(pv.GetAttr())
@@ -215,18 +269,19 @@ class MeshReader:
         counts = np.asarray(counts if counts is not None else [], dtype=np.int64)
         indices = np.asarray(indices if indices is not None else [], dtype=np.int64)
         left = mesh.GetOrientationAttr().Get(time) == UsdGeom.Tokens.leftHanded
-        topo = triangulate(counts, indices, len(points), left)
+        topo = triangulate_cached(counts, indices, len(points), left)
         warnings: list[str] = []
+        authored = set(self.prim.GetAuthoredPropertyNames())
         if topo.dropped_faces:
             warnings.append(f"{topo.dropped_faces} faces with fewer than 3 vertices ignored")
         normals = None
         computed = False
-        pv = _primvar(self.primvars, "normals")
+        pv = _primvar(self.primvars, "normals", authored)
         source = pv
         try:
             if pv is not None:
                 normals = _read_primvar(pv, time, topo, np.float32, 3)
-            elif mesh.GetNormalsAttr().HasValue():
+            elif "normals" in authored and mesh.GetNormalsAttr().HasValue():
                 attr = mesh.GetNormalsAttr()
                 source = attr
                 values = np.asarray(attr.Get(time), dtype=np.float32).reshape(-1, 3)
@@ -245,22 +300,30 @@ class MeshReader:
             normals = smooth_normals(points, topo)
             computed = True
         uvs = None
-        st = _primvar(self.primvars, "st")
+        st = _primvar(self.primvars, "st", authored)
         if st is not None:
             try:
                 uvs = _read_primvar(st, time, topo, np.float32, 2)
             except ValueError as error:
                 warnings.append(f"primvars:st {error}; ignored")
-        colors, color_attr = None, None
-        dc = _primvar(self.primvars, "displayColor")
+        colors, color_attr, constant = None, None, None
+        dc = _primvar(self.primvars, "displayColor", authored)
         if dc is not None:
             try:
-                colors = _read_primvar(dc, time, topo, np.float32, 3)
+                values = np.asarray(dc.ComputeFlattened(time), dtype=np.float32).reshape(-1, 3)
+                if not np.all(np.isfinite(values)):
+                    raise ValueError("has NaN or infinite values")
+                if len(values) and (dc.GetInterpolation() == "constant" or
+                                    bool(np.all(values == values[0]))):
+                    # One color for the whole prim: no per-corner array needed.
+                    constant = (float(values[0, 0]), float(values[0, 1]), float(values[0, 2]))
+                else:
+                    colors = expand_primvar(values, dc.GetInterpolation(), topo).astype(np.float32)
                 color_attr = dc.GetAttr()
             except ValueError as error:
                 warnings.append(f"primvars:displayColor {error}; ignored")
         opacity = None
-        do = _primvar(self.primvars, "displayOpacity")
+        do = _primvar(self.primvars, "displayOpacity", authored)
         if do is not None:
             values = do.ComputeFlattened(time)
             if values is not None and len(values):
@@ -268,7 +331,7 @@ class MeshReader:
                 if len(set(float(v) for v in values)) > 1:
                     warnings.append("varying displayOpacity is not supported; its first value "
                                     "is used for the whole prim")
-        return MeshGeometry(points, topo, normals, uvs, colors, color_attr, opacity,
+        return MeshGeometry(points, topo, normals, uvs, colors, color_attr, constant, opacity,
                             bool(mesh.GetDoubleSidedAttr().Get(time)), warnings, computed)
 
     def read_points(self, time: Usd.TimeCode, topo: Topology,
@@ -547,22 +610,22 @@ class GprimReader:
         normals = t.normals[topo.corner_point].astype(np.float32)
         uvs = t.uvs[topo.corner_point].astype(np.float32)
         warnings: list[str] = []
-        colors, color_attr, opacity = None, None, None
+        color_attr, constant, opacity = None, None, None
         dc = _primvar(self.primvars, "displayColor")
         if dc is not None:
             values = np.asarray(dc.ComputeFlattened(time), dtype=np.float32).reshape(-1, 3)
             if dc.GetInterpolation() != "constant" and len(values) > 1:
                 warnings.append("non-constant displayColor on a gprim: its first value is used")
             if len(values) and np.all(np.isfinite(values[0])):
-                colors = np.broadcast_to(values[0], (len(tris), 3, 3)).astype(np.float32)
+                constant = (float(values[0, 0]), float(values[0, 1]), float(values[0, 2]))
                 color_attr = dc.GetAttr()
         do = _primvar(self.primvars, "displayOpacity")
         if do is not None:
             values = do.ComputeFlattened(time)
             if values is not None and len(values):
                 opacity = float(values[0])
-        return MeshGeometry(t.points.astype(np.float32), topo, normals, uvs, colors, color_attr,
-                            opacity, bool(self.gprim.GetDoubleSidedAttr().Get(time)), warnings,
+        return MeshGeometry(t.points.astype(np.float32), topo, normals, uvs, None, color_attr,
+                            constant, opacity, bool(self.gprim.GetDoubleSidedAttr().Get(time)), warnings,
                             False)
 
     def read_points(self, time: Usd.TimeCode, topo: Topology,

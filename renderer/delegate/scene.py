@@ -38,7 +38,9 @@ from renderer.errors import PrimProblem
 # Prim types with no renderable meaning yet: reported once per type.
 UNSUPPORTED_GEOMETRY = ("BasisCurves", "NurbsCurves", "HermiteCurves", "Points",
                         "NurbsPatch", "TetMesh", "Volume")
-DEFAULT_DISPLAY_COLOR = (0.18, 0.18, 0.18)  # lin_rec709, when displayColor is not authored
+DEFAULT_DISPLAY_COLOR = (0.18, 0.18, 0.18)
+_GEOMETRY_TYPES = {"Mesh", "Xform", "Scope", "Sphere", "Cube", "Cylinder", "Cone", "Capsule",
+                   "Plane", "PointInstancer", ""}  # lin_rec709, when displayColor is not authored
 
 
 @dataclass
@@ -222,9 +224,12 @@ class StageDelegate:
     def _renderable(self, prim: Usd.Prim, time: Usd.TimeCode) -> bool:
         """False for subtrees that never render: shading networks, render settings,
         invisible prims, excluded purposes. Records time-varying visibility."""
-        if prim.IsA(UsdShade.Material) or prim.IsA(UsdShade.NodeGraph) or \
+        type_name = prim.GetTypeName()
+        if type_name in _GEOMETRY_TYPES:
+            pass  # the common case, without the IsA lookups below
+        elif prim.IsA(UsdShade.Material) or prim.IsA(UsdShade.NodeGraph) or \
                 prim.IsA(UsdShade.Shader) or prim.IsA(UsdRender.SettingsBase) or \
-                prim.IsA(UsdRender.Var) or prim.GetTypeName() == "RenderPass":
+                prim.IsA(UsdRender.Var) or type_name == "RenderPass":
             return False
         imageable = UsdGeom.Imageable(prim)
         if not imageable:
@@ -291,17 +296,13 @@ class StageDelegate:
         return self._fallback_material(geometry)
 
     def _fallback_material(self, geometry: MeshGeometry) -> mat.ResolvedMaterial:
-        colors = geometry.colors
-        if colors is None or len(colors) == 0:
-            constant = self.color.to_rendering(DEFAULT_DISPLAY_COLOR)
-            return self._materials.display_color_material(constant, geometry.opacity)
-        first = colors.reshape(-1, 3)[0]
-        if np.all(colors.reshape(-1, 3) == first):
-            source = self.color.source_space(geometry.color_attr) if geometry.color_attr else \
-                "lin_rec709_scene"
-            constant = self.color.to_rendering(first, source)
-            return self._materials.display_color_material(constant, geometry.opacity)
-        return self._materials.display_color_material(None, geometry.opacity)
+        source = self.color.source_space(geometry.color_attr) if geometry.color_attr else \
+            "lin_rec709_scene"
+        if geometry.colors is not None:  # varying displayColor: vertex colors
+            return self._materials.display_color_material(None, geometry.opacity)
+        constant = geometry.constant_color or DEFAULT_DISPLAY_COLOR
+        return self._materials.display_color_material(
+            self.color.to_rendering(constant, source), geometry.opacity)
 
     # -- geometry -----------------------------------------------------------------------
 
@@ -340,13 +341,15 @@ class StageDelegate:
             return record
         colors = None
         if any(r.desc.use_vertex_color for r in resolved):
+            source = self.color.source_space(geometry.color_attr) if geometry.color_attr \
+                else "lin_rec709_scene"
             if geometry.colors is not None:
-                source = self.color.source_space(geometry.color_attr) if geometry.color_attr \
-                    else "lin_rec709_scene"
                 colors = self.color.array_to_rendering(geometry.colors, source)
             else:
-                grey = self.color.to_rendering(DEFAULT_DISPLAY_COLOR)
-                colors = np.broadcast_to(np.float32(grey), (len(geometry.topo.tri_face), 3, 3))
+                constant = self.color.to_rendering(
+                    geometry.constant_color or DEFAULT_DISPLAY_COLOR,
+                    source if geometry.constant_color else "lin_rec709_scene")
+                colors = np.broadcast_to(np.float32(constant), (len(geometry.topo.tri_face), 3, 3))
                 colors = np.ascontiguousarray(colors, dtype=np.float32)
         material_ids = np.asarray(ids, dtype=np.uint32)[face_material[geometry.topo.tri_face]]
         data = build_mesh_data(geometry, material_ids, colors)
