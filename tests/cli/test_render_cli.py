@@ -236,3 +236,47 @@ def test_alf_progress_lines_are_printed_and_end_at_100(capsys, tmp_path):
     assert values and values[-1] == 100
     assert values == sorted(values)
     assert any(v <= 50 for v in values)  # the first of two frames ends half way
+
+
+def test_a_missing_reference_renders_the_rest_and_exits_6(capsys, tmp_path):
+    def build(stage):
+        cornell_like(stage)
+        stage.DefinePrim("/World/Prop").GetReferences().AddReference(str(tmp_path / "gone.usda"))
+
+    scene = _write(tmp_path, build=build)
+    code, _, err = run(capsys, scene, "-o", tmp_path / "out.exr")
+    assert code == ExitCode.PARTIAL
+    assert "gone.usda" in err and "composition error" in err
+    assert (tmp_path / "out.exr").exists()
+
+
+def test_sigint_stops_a_render_with_exit_130(tmp_path):
+    import signal
+    import time
+
+    scene = REPO / "examples" / "cornell_box.usda"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "renderer.cli.main", "render", str(scene), "-r", "256", "256",
+         "--samples", "4096", "-o", str(tmp_path / "x.exr"), "--alf-progress"],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Wait until the render is under way (the first progress line), then interrupt.
+    line = proc.stdout.readline()
+    assert line.startswith("ALF_PROGRESS"), line
+    started = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert time.monotonic() - started < 60  # stopped early, not after the whole render
+    assert not (tmp_path / "x.exr").exists()
+
+
+def test_the_progress_bar_draws_on_a_terminal(capsys):
+    from renderer.cli.render import _Progress
+
+    bar = _Progress(bar=True, alf=False, label="frame 1 (1/1)")
+    assert bar(0.5) is True
+    bar.end()
+    err = capsys.readouterr().err
+    assert err.startswith("\rframe 1 (1/1) [") and " 50%" in err and err.endswith("\n")
+    assert err.count("#") == 15

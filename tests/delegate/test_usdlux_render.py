@@ -23,7 +23,7 @@ from renderer.output import read_exr
 
 pytest.importorskip("renderer._core")
 
-from renderer.session import RenderSession  # noqa: E402
+from renderer.session import RenderOverrides, RenderSession  # noqa: E402
 
 RHO = 0.8
 PIXELS = 8
@@ -196,3 +196,31 @@ def test_exposure_and_color_temperature_scale_the_light(tmp_path):
 
     tint = UsdLux.BlackbodyTemperatureAsRgb(4000.0)
     _check(_render(tmp_path, light), RHO / math.pi * 4.0 * tint[1], delta=True)
+
+
+def test_the_cornell_rect_light_variant_matches_its_emissive_quad(tmp_path):
+    """examples/cornell_box.usda lights the box with an emissive quad or, in its
+    `rectLight` variant, with an equivalent UsdLux RectLight (same radiance, size and
+    place). The two renders must agree within their Monte Carlo error: the per-pixel
+    difference has mean 0, tested against 4 standard errors of that difference."""
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "cornell_box.usda"
+    variant = tmp_path / "rect.usda"
+    variant.write_text(
+        "#usda 1.0\n"
+        f"(\n    subLayers = [@{example}@]\n    renderSettingsPrimPath = \"/Render/Settings\"\n)\n"
+        'over "World" (variants = { string lighting = "rectLight" }) {}\n')
+    images = []
+    for path in (example, variant):
+        with RenderSession(path, RenderOverrides(
+                resolution=(48, 48), samples=16,
+                output_paths=[str(tmp_path / f"{path.stem}.exr")])) as session:
+            result = session.render_frame(1)
+        spec, px = read_exr(result.outputs[0])
+        g = px[..., list(spec.channelnames).index("G")]
+        images.append(g.astype(np.float64))
+    difference = images[0] - images[1]
+    sem = difference.std(ddof=1) / math.sqrt(difference.size)
+    assert abs(difference.mean()) <= 4 * sem, (difference.mean(), sem, images[0].mean())
+    assert sem < 0.01 * images[0].mean()  # the test has power: 1% of the image's level
