@@ -9,6 +9,7 @@ behaviour comes from the stage's customLayerData:
     fail_frames     frames on which it reports an error
     ignore_sigterm  keep rendering after SIGTERM (to test the kill after the grace period)
     pid_dir         write <pid_dir>/<pid>.pid while alive (tests find and kill it)
+    allocate_mb     allocate this much memory while rendering (out-of-memory tests)
 The end-to-end tests render with the real renderer, not with this.
 """
 
@@ -100,6 +101,7 @@ def main() -> int:
         elif req["op"] == "render":
             frame = float(req["frame"])
             started = time.perf_counter()
+            ballast = bytearray(int(behaviour.get("allocate_mb", 0)) * 1024 * 1024)  # noqa: F841
             seconds = float(behaviour.get("fake_seconds", 0.0))
             steps = max(1, int(seconds / 0.05))
             for i in range(steps):

@@ -60,6 +60,22 @@ def test_a_crash_is_raised_and_the_next_task_gets_a_fresh_process(tmp_path: Path
         r.close()
 
 
+def test_running_out_of_memory_is_a_crash_and_the_next_task_gets_a_fresh_process(tmp_path: Path) -> None:
+    hungry = write_fake_stage(tmp_path / "hungry.usda", allocate_mb=2048)
+    modest = write_fake_stage(tmp_path / "modest.usda")
+    lines: list[str] = []
+    r = RenderRunner(lines.append, command=FAKE, grace_seconds=2.0, memory_limit_mb=1024)
+    try:
+        r.open("hungry", str(hungry), {}, str(tmp_path / "w"))
+        with pytest.raises(RenderCrashError, match="exited with status 1"):
+            r.render(1, None)
+        assert any("MemoryError" in line for line in lines)
+        r.open("modest", str(modest), {}, str(tmp_path / "w"))
+        assert r.render(1, None).outputs
+    finally:
+        r.close()
+
+
 def test_cancel_stops_a_render_with_sigterm(tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=30.0)
     r, _ = runner(grace=5.0)
