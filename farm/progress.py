@@ -40,11 +40,11 @@ def job_progress(session: Session, job: Job, now: float | None = None) -> JobPro
         done = 1.0 if task.state == TaskState.completed else task.progress
         for frame in task.frames:
             frame_work.setdefault(frame, []).append(done)
-        if task.state == TaskState.completed and task.started_at and task.finished_at:
+        if task.state == TaskState.completed and task.started_at is not None and task.finished_at is not None:
             durations.append(task.finished_at - task.started_at)
         if task.state in (TaskState.queued, TaskState.active):
             remaining += 1.0 - task.progress
-        if task.state == TaskState.active and task.started_at and task.progress > 0:
+        if task.state == TaskState.active and task.started_at is not None and task.progress > 0:
             running_rates.append(task.progress / max(now - task.started_at, 1e-3))
     assembled = {
         row.frame: row.state for row in session.scalars(select(FrameAssembly).where(FrameAssembly.job_id == job.id))
