@@ -111,14 +111,50 @@ class FrameResult:
 
 @dataclass
 class _View:
-    """A resolved view: the camera and raster one core render uses."""
+    """A resolved view: the camera and raster one core render uses.
 
-    camera: CameraDesc
+    Pixel coordinates are the display window's (0..width, 0..height, y down). With
+    overscan (a dataWindowNDC beyond 0..1) the core renders a larger image whose
+    aperture grows by the same pixels, so display pixel (x, y) is render pixel
+    (x + pad_left, y + pad_top) and sees exactly what it would without overscan."""
+
+    camera: CameraDesc  # the display camera (EXR metadata)
     width: int
     height: int
     pixel_aspect: float
     data_window: tuple[int, int, int, int]
     window: tuple[int, int, int, int]  # what is rendered: the data window or a tile of it
+    render_camera: CameraDesc | None = None  # the camera the core gets (overscan: larger)
+    render_size: tuple[int, int] | None = None
+    pad: tuple[int, int] = (0, 0)  # (left, top) overscan pixels
+
+    def core_window(self) -> tuple[int, int, int, int]:
+        x0, y0, x1, y1 = self.window
+        left, top = self.pad
+        return (x0 + left, y0 + top, x1 + left, y1 + top)
+
+
+def overscan_camera(camera: CameraDesc, width: int, height: int,
+                    data_window: tuple[int, int, int, int]
+                    ) -> tuple[CameraDesc, tuple[int, int], tuple[int, int]]:
+    """The camera, image size and (left, top) padding that render a data window reaching
+    beyond the image: apertures grow by the padding at the same size per pixel and the
+    offsets move the center, so every display pixel keeps its view ray."""
+    x0, y0, x1, y1 = data_window
+    left, top = max(0, -x0), max(0, -y0)
+    right, bottom = max(0, x1 - width), max(0, y1 - height)
+    if not (left or top or right or bottom):
+        return camera, (width, height), (0, 0)
+    per_x = camera.horizontal_aperture / width
+    per_y = camera.vertical_aperture / height
+    big = dataclasses.replace(
+        camera,
+        horizontal_aperture=per_x * (width + left + right),
+        vertical_aperture=per_y * (height + top + bottom),
+        horizontal_aperture_offset=camera.horizontal_aperture_offset + per_x * (right - left) / 2,
+        vertical_aperture_offset=camera.vertical_aperture_offset + per_y * (top - bottom) / 2,
+    )
+    return big, (width + left + right, height + top + bottom), (left, top)
 
 
 def tile_window(window: tuple[int, int, int, int], tile: tuple[int, int, int]
@@ -282,16 +318,13 @@ class RenderSession:
             warnings.append("the stage has no camera: rendering through a default camera "
                             "framing the scene's bounds")
         data_window = data_window_pixels(view.data_window_ndc, width, height)
-        clamped = (max(data_window[0], 0), max(data_window[1], 0),
-                   min(data_window[2], width), min(data_window[3], height))
-        if clamped != data_window:
-            warnings.append("dataWindowNDC beyond the image (overscan) is not supported yet; "
-                            "the data window is clamped to the display window")
-        if clamped[2] <= clamped[0] or clamped[3] <= clamped[1]:
+        if data_window[2] <= data_window[0] or data_window[3] <= data_window[1]:
             raise SceneError(f"dataWindowNDC {view.data_window_ndc} covers no pixel",
                              file=self.file)
-        window = tile_window(clamped, tile) if tile is not None else clamped
-        return _View(desc, width, height, pixel_aspect, clamped, window)
+        render_camera, render_size, pad = overscan_camera(desc, width, height, data_window)
+        window = tile_window(data_window, tile) if tile is not None else data_window
+        return _View(desc, width, height, pixel_aspect, data_window, window,
+                     render_camera, render_size, pad)
 
     # -- rendering ----------------------------------------------------------------------
 
@@ -339,7 +372,7 @@ class RenderSession:
             products = [spec.products[i] for i in indices]
             view = self._resolve_view(products[0].view, time, tile, warnings)
             t0 = _time.perf_counter()
-            sink.set_camera(view.camera)
+            sink.set_camera(view.render_camera or view.camera)
             sink.commit()
             sync += _time.perf_counter() - t0
             aovs = []
@@ -379,8 +412,9 @@ class RenderSession:
     def _render(self, sink: CoreSink, spec: RenderSpec, view: _View, frame: float,
                 aovs: list[str], progress: Progress | None, group: int, groups: int):
         core = self._core
+        width, height = view.render_size or (view.width, view.height)
         settings = render_settings(
-            core, width=view.width, height=view.height, pixel_aspect=view.pixel_aspect,
+            core, width=width, height=height, pixel_aspect=view.pixel_aspect,
             samples=spec.samples, max_depth=spec.max_depth, seed=spec.seed, frame=float(frame),
             filter=spec.pixel_filter, filter_width=spec.pixel_filter_width,
             threads=int(self.overrides.threads or 0))
@@ -391,7 +425,7 @@ class RenderSession:
                 keep_going = progress(min(max(fraction, 0.0), 1.0))
                 return keep_going is not False
         try:
-            return core.render(sink.scene, settings, window=view.window, aovs=aovs,
+            return core.render(sink.scene, settings, window=view.core_window(), aovs=aovs,
                                progress=callback)
         except core.Cancelled:
             raise RenderCancelled("render cancelled", file=self.file) from None

@@ -121,3 +121,65 @@ def test_multi_frame_render_updates_only_what_moves(tmp_path):
     z = list(spec.channelnames).index("Z")
     # The ball came 1 unit closer to the camera.
     assert a[8, 12, z] - b[8, 12, z] == pytest.approx(1.0, abs=0.05)
+
+
+def test_overscan_extends_the_data_window_and_keeps_every_pixels_view(tmp_path):
+    from renderer._usd import Gf, UsdGeom
+
+    # A card covering the lower-left quadrant of the view: its corner sits on the image
+    # center, at a pixel corner. Any misregistration of the overscanned image shows as a
+    # shifted coverage edge.
+    stage = new_stage(tmp_path / "corner.usda")
+    card = UsdGeom.Mesh.Define(stage, "/Card")
+    card.CreatePointsAttr([(-50, -50, 0), (0, -50, 0), (0, 0, 0), (-50, 0, 0)])
+    card.CreateFaceVertexCountsAttr([4])
+    card.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    UsdGeom.Camera.Define(stage, "/Camera").AddTranslateOp().Set(Gf.Vec3d(0, 0, 5))
+    settings = render_settings(stage, resolution=(24, 16), samples=64, products=[
+        ("P", str(tmp_path / "plain.exr"), [("color", "color", "color4f")])])
+    stage.GetRootLayer().Save()
+    with RenderSession(tmp_path / "corner.usda") as s:
+        [plain] = s.render_frame(1).outputs
+    # A quarter of the width more on the left, an eighth of the height more at the top.
+    settings.CreateDataWindowNDCAttr(Gf.Vec4f(-0.25, 0.0, 1.0, 1.125))
+    stage.GetRootLayer().Save()
+    with RenderSession(tmp_path / "corner.usda",
+                       RenderOverrides(output_paths=[str(tmp_path / "over.exr")])) as s:
+        [over] = s.render_frame(1).outputs
+        tiles = [s.render_frame(1, tile=(2, 2, i)).outputs[0] for i in range(4)]
+    spec, big = read_exr(over)
+    assert (spec.x, spec.y, spec.width, spec.height) == (-6, -2, 30, 18)
+    assert (spec.full_width, spec.full_height) == (24, 16)
+    pspec, small = read_exr(plain)
+    a = list(spec.channelnames).index("A")
+    inner = big[2:, 6:, a]
+    # The card's edges fall at column 12 and row 8 in both renders.
+    for image in (small[..., a], inner):
+        assert image[12:, :10].min() > 0.97 and image[:6, :].max() < 0.03
+        assert image[:, 14:].max() < 0.03
+    assert np.abs(inner - small[..., a]).max() < 0.15  # 64-sample coverage noise
+    # The overscan border continues the card to the left of the display window.
+    assert big[12:, :6, a].min() > 0.97
+    # Tiles of an overscanned data window still assemble bit for bit.
+    assembled = np.full_like(big, np.nan)
+    for tile in tiles:
+        t_spec, px = read_exr(tile)
+        assembled[t_spec.y + 2:t_spec.y + 2 + t_spec.height,
+                  t_spec.x + 6:t_spec.x + 6 + t_spec.width] = px
+    assert np.array_equal(assembled.view(np.uint32), big.view(np.uint32))
+
+
+def test_products_with_their_own_resolution_render_separately(tmp_path):
+    from renderer._usd import Gf, Usd, UsdRender
+
+    stage = new_stage(tmp_path / "two.usda")
+    cornell_like(stage)
+    render_settings(stage, resolution=(16, 8), samples=1, products=[
+        ("A", str(tmp_path / "a.exr"), [("color", "color", "color4f")]),
+        ("B", str(tmp_path / "b.exr"), [("depth", "depth", "float")])])
+    UsdRender.Product(stage.GetPrimAtPath("/Render/B")).CreateResolutionAttr(Gf.Vec2i(8, 4))
+    stage.GetRootLayer().Save()
+    with RenderSession(tmp_path / "two.usda") as session:
+        a, b = session.render_frame(1).outputs
+    assert (read_exr(a)[0].full_width, read_exr(b)[0].full_width) == (16, 8)
+    assert Usd  # imported for the schema registration side effect
