@@ -118,9 +118,7 @@ def ensure_writable(path: Path) -> None:
 def _set_attribute(spec: oiio.ImageSpec, name: str, value: object) -> None:
     if isinstance(value, np.ndarray) and value.shape == (4, 4):
         spec.attribute(name, oiio.TypeMatrix, tuple(float(v) for v in value.reshape(-1)))
-    elif isinstance(value, bool):
-        spec.attribute(name, int(value))
-    elif isinstance(value, (int, np.integer)):
+    elif isinstance(value, bool) or isinstance(value, (int, np.integer)):
         spec.attribute(name, int(value))
     elif isinstance(value, (float, np.floating)):
         spec.attribute(name, float(value))

@@ -42,9 +42,10 @@ from __future__ import annotations
 
 import dataclasses
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -55,13 +56,34 @@ from renderer.delegate import camera as cam
 from renderer.delegate.core_bridge import CoreSink, load_core, render_settings
 from renderer.delegate.scene import DelegateOptions, StageDelegate, UpdateStats
 from renderer.delegate.types import CameraDesc
-from renderer.errors import (OutputError, PrimProblem, RenderCancelled, SceneError,
-                             UsageError, UsdFileError)
+from renderer.errors import (
+    OutputError,
+    PrimProblem,
+    RenderCancelled,
+    SceneError,
+    UsageError,
+    UsdFileError,
+)
 from renderer.frames import expand_frame_tokens
-from renderer.output import (ExrImage, ensure_writable, prim_paths_metadata, product_channels,
-                             tile_output_path, write_exr, write_preview)
-from renderer.settings import (DEFAULT_WIDTH, EXR_COMPRESSIONS, RenderProductSpec, RenderSpec,
-                               ViewSpec, data_window_pixels, read_render_spec, with_overrides)
+from renderer.output import (
+    ExrImage,
+    ensure_writable,
+    prim_paths_metadata,
+    product_channels,
+    tile_output_path,
+    write_exr,
+    write_preview,
+)
+from renderer.settings import (
+    DEFAULT_WIDTH,
+    EXR_COMPRESSIONS,
+    RenderProductSpec,
+    RenderSpec,
+    ViewSpec,
+    data_window_pixels,
+    read_render_spec,
+    with_overrides,
+)
 
 Progress = Callable[[float], bool]
 
@@ -486,5 +508,12 @@ def default_frame(stage: Usd.Stage) -> float:
     return 1.0
 
 
-__all__ = ["RenderSession", "RenderOverrides", "RenderStats", "FrameResult", "tile_window",
-           "open_stage", "default_frame"]
+__all__ = [
+    "FrameResult",
+    "RenderOverrides",
+    "RenderSession",
+    "RenderStats",
+    "default_frame",
+    "open_stage",
+    "tile_window",
+]

@@ -278,7 +278,7 @@ def default_product(stage_file: str, view: ViewSpec, compression: str) -> Render
 
 def read_render_spec(
     stage: Usd.Stage, file: str, settings_path: str | None = None,
-    time: Usd.TimeCode = Usd.TimeCode.Default(),
+    time: Usd.TimeCode | None = None,
 ) -> RenderSpec:
     """The RenderSpec of a stage; raises SceneError for settings that cannot render.
 
@@ -286,6 +286,7 @@ def read_render_spec(
     unsupported type) do not stop the render: they are left out and reported in
     `problems` as skipped, so the rest renders and the exit code says partial.
     """
+    time = Usd.TimeCode.Default() if time is None else time
     prim = find_settings_prim(stage, settings_path, file)
     problems: list[PrimProblem] = []
     view = _view(prim, None, time)

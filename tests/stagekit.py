@@ -6,8 +6,8 @@ and tests/cli (which put this folder on sys.path).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 

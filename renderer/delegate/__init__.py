@@ -13,4 +13,4 @@ Nothing here traces a ray, and nothing here is imported by the core.
 from renderer.delegate.scene import DelegateOptions, StageDelegate, UpdateStats
 from renderer.delegate.types import RecordingSink
 
-__all__ = ["DelegateOptions", "StageDelegate", "UpdateStats", "RecordingSink"]
+__all__ = ["DelegateOptions", "RecordingSink", "StageDelegate", "UpdateStats"]

@@ -241,8 +241,7 @@ class MaterialReader:
         value = [average[i] * scale[i] + bias[i] for i in range(4)]
         if output in _TEXTURE_CHANNELS:
             return value[_TEXTURE_CHANNELS[output]]
-        rgb = (value[0], value[1], value[2])
-        return rgb if is_color else rgb
+        return (value[0], value[1], value[2])
 
     def _average(self, path: str, texture: UsdShade.Shader, time: Usd.TimeCode):
         """The texture's mean RGBA in the rendering space, or None if unreadable."""

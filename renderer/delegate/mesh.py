@@ -328,7 +328,7 @@ class MeshReader:
             values = do.ComputeFlattened(time)
             if values is not None and len(values):
                 opacity = float(values[0])
-                if len(set(float(v) for v in values)) > 1:
+                if len({float(v) for v in values}) > 1:
                     warnings.append("varying displayOpacity is not supported; its first value "
                                     "is used for the whole prim")
         return MeshGeometry(points, topo, normals, uvs, colors, color_attr, constant, opacity,

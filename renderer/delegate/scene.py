@@ -21,8 +21,8 @@ values actually differ.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -30,8 +30,15 @@ from renderer._usd import Usd, UsdGeom, UsdRender, UsdShade
 from renderer.color import ColorManager
 from renderer.delegate import materials as mat
 from renderer.delegate.lights import UNSUPPORTED_LIGHTS, LightReader, is_light
-from renderer.delegate.mesh import (GprimReader, MeshGeometry, MeshReader, PrimSkipped,
-                                    Topology, build_mesh_data, reader_for)
+from renderer.delegate.mesh import (
+    GprimReader,
+    MeshGeometry,
+    MeshReader,
+    PrimSkipped,
+    Topology,
+    build_mesh_data,
+    reader_for,
+)
 from renderer.delegate.types import SceneSink
 from renderer.errors import PrimProblem
 

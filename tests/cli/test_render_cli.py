@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from stagekit import cornell_like, new_stage, preview_material, bind, quad, render_settings
+from stagekit import bind, cornell_like, new_stage, quad, render_settings
 
 from renderer.cli.main import main
 from renderer.errors import ExitCode

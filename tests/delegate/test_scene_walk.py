@@ -3,7 +3,7 @@ instancers, and change tracking between frames."""
 
 import numpy as np
 import pytest
-from stagekit import DEFAULT, new_stage, populate, preview_material, bind, quad, world_points
+from stagekit import DEFAULT, bind, new_stage, populate, preview_material, quad, world_points
 
 from renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux
 from renderer.delegate.camera import default_camera

@@ -23,7 +23,7 @@ from renderer.output import read_exr
 
 pytest.importorskip("renderer._core")
 
-from renderer.session import RenderOverrides, RenderSession  # noqa: E402
+from renderer.session import RenderOverrides, RenderSession
 
 RHO = 0.8
 PIXELS = 8

@@ -4,11 +4,17 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-
 from renderer.color import ColorManager
 from renderer.errors import OutputError
-from renderer.output import (ExrImage, channel_names, product_channels, read_exr,
-                             tile_output_path, write_exr, write_preview)
+from renderer.output import (
+    ExrImage,
+    channel_names,
+    product_channels,
+    read_exr,
+    tile_output_path,
+    write_exr,
+    write_preview,
+)
 from renderer.settings import RenderVarSpec, parse_data_type
 
 

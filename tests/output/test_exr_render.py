@@ -12,7 +12,7 @@ from renderer.output import read_exr
 
 core = pytest.importorskip("renderer._core")
 
-from renderer.session import RenderOverrides, RenderSession  # noqa: E402
+from renderer.session import RenderOverrides, RenderSession
 
 
 def _scene(tmp_path, **settings):

@@ -5,8 +5,13 @@ from stagekit import new_stage, render_settings
 
 from renderer._usd import SCHEMA_PLUGIN_DIR, Gf, Sdf, Usd, UsdRender, schema_loaded
 from renderer.errors import SceneError
-from renderer.settings import (TESSERA_DEFAULTS, data_window_pixels, parse_data_type,
-                               read_render_spec, with_overrides)
+from renderer.settings import (
+    TESSERA_DEFAULTS,
+    data_window_pixels,
+    parse_data_type,
+    read_render_spec,
+    with_overrides,
+)
 
 
 def test_the_schema_plugin_is_loaded_and_its_fallbacks_equal_the_python_defaults():
