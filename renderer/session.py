@@ -423,6 +423,9 @@ class RenderSession:
             if want_preview:
                 preview_written = write_preview(preview_path, arrays["color"],
                                                 (view.width, view.height), view.window, self.color)
+        if stats.nan_count:
+            warnings.append(f"{stats.nan_count} samples were NaN or infinite and were left out "
+                            "of the image (tessera:nanCount)")
         stats.seconds = render_seconds
         stats.sync_seconds = sync
         for problem in problems:

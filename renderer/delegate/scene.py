@@ -327,6 +327,9 @@ class StageDelegate:
             self._problem(warning, path)
         for attr in reader.structure_attrs():
             self._track(attr, time)
+        if len(geometry.topo.tri_face) == 0:
+            self._problem("the mesh has no faces to render; ignored", path)
+            return None
         face_material = np.zeros(geometry.topo.face_count, dtype=np.int64)
         resolved = [self._resolve_material(prim, path, geometry, time)]
         for subset in mat.material_subsets(prim):

@@ -262,3 +262,13 @@ def test_animated_points_are_read_per_time():
     assert reader.points_vary()
     points, normals = reader.read_points(2, geometry.topo, False)
     assert np.allclose(points[:, 1], 2.0)
+
+
+def test_a_mesh_without_faces_is_ignored_with_a_warning():
+    stage = new_stage()
+    empty = UsdGeom.Mesh.Define(stage, "/Empty")
+    empty.CreatePointsAttr([(0, 0, 0), (1, 0, 0)])
+    delegate, sink = populate(stage)
+    assert sink.meshes == [] and sink.instances == []
+    assert any(p.prim == "/Empty" and "no faces" in p.message and not p.skipped
+               for p in delegate.problems)
