@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import socket
 import threading
 import time
@@ -27,6 +28,7 @@ from farm.client import FarmClient
 from farm.errors import (
     BundleError, FarmError, LeaseLostError, RenderCancelledError, RenderCrashError, RenderError,
 )
+from farm.outputs import inside, product_output_name
 from farm.render_runner import RenderRunner
 
 log = logging.getLogger("tessera.worker")
@@ -205,7 +207,10 @@ class WorkerAgent:
                     raise RenderCancelledError("lease lost")
                 for product, path in enumerate(result.outputs):
                     hint = self.runner.products[product] if product < len(self.runner.products) else None
-                    self.client.upload_output(wid, task_id, lease_id, frame, product, hint, Path(path))
+                    if offer.get("output_dir"):
+                        self._write_shared(offer, wid, frame, product, hint, Path(path))
+                    else:
+                        self.client.upload_output(wid, task_id, lease_id, frame, product, hint, Path(path))
                     Path(path).unlink(missing_ok=True)
                 state["progress"] = (i + 1) / len(frames)
             done.set()
@@ -239,6 +244,19 @@ class WorkerAgent:
         finally:
             done.set()
             beater.join(timeout=5)
+
+    def _write_shared(self, offer: dict[str, Any], wid: str, frame: int, product: int, hint: str | None,
+                      path: Path) -> None:
+        """Put a finished frame into the job's output_dir on shared storage, then tell the
+        server; a temporary name and a rename keep readers from seeing half a file."""
+        name = product_output_name(offer.get("output_names"), product, hint, frame)
+        target = inside(Path(offer["output_dir"]), name)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(f".{target.name}.{offer['lease_id']}.partial")
+        shutil.copyfile(path, tmp)
+        os.replace(tmp, target)
+        self.client.shared_output(wid, offer["task_id"], offer["lease_id"], frame, product, hint,
+                                  target.stat().st_size, sha256_file(target))
 
     def _report(self, call) -> None:  # type: ignore[no-untyped-def]
         try:

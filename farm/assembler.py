@@ -20,7 +20,7 @@ from farm.assembly import assemble_tiles, merge_passes
 from farm.config import FarmConfig
 from farm.db import FrameAssembly, Job, Output, Store, Task
 from farm.errors import AssemblyError, FarmError
-from farm.outputs import inside, parts_of, product_output_name, register_output
+from farm.outputs import inside, parts_of, product_output_name, register_output, shared_output_dir
 from farm.states import TaskState
 
 log = logging.getLogger("tessera.assembler")
@@ -60,7 +60,9 @@ def assemble_frame(store: Store, config: FarmConfig, job_id: str, frame: int) ->
                 continue
             by_product.setdefault(int(match["product"]), {})[part.task_id or ""] = (job_dir / part.name, match["hint"])
         weights = [float(t.payload.get("weight", 1.0)) for t in tasks]
-        names = {p: product_output_name(job, p, next(iter(v.values()))[1], frame) for p, v in by_product.items()}
+        names = {p: product_output_name(job.spec.get("outputs"), p, next(iter(v.values()))[1], frame)
+                 for p, v in by_product.items()}
+        shared = shared_output_dir(job.spec, config.shared_roots)
     written: list[Path] = []
     try:
         if not by_product:
@@ -70,7 +72,7 @@ def assemble_frame(store: Store, config: FarmConfig, job_id: str, frame: int) ->
             if missing:
                 raise AssemblyError(f"frame {frame} product {product}: missing parts from {', '.join(missing)}")
             paths = [by_task[t.id][0] for t in tasks]
-            target = inside(job_dir / "outputs", names[product])
+            target = inside(shared or job_dir / "outputs", names[product])
             if mode == "tiles":
                 assemble_tiles(paths, target)
             else:
@@ -83,7 +85,8 @@ def assemble_frame(store: Store, config: FarmConfig, job_id: str, frame: int) ->
         return []
     with store.session() as session:
         for target in written:
-            register_output(session, job_dir, job_id=job_id, task_id=None, frame=frame, kind="frame", path=target)
+            register_output(session, job_dir, job_id=job_id, task_id=None, frame=frame, kind="frame", path=target,
+                            shared=shared is not None)
         session.execute(delete(Output).where(Output.job_id == job_id, Output.kind == "part",
                                              Output.task_id.in_([t.id for t in tasks])))
         states.frame_assembled(session, job_id, frame, ok=True,

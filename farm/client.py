@@ -113,6 +113,12 @@ class FarmClient:
                                      content=f, headers={"Content-Type": "application/octet-stream"}, timeout=None)
         return self._check(response).json()
 
+    def shared_output(self, worker_id: str, task_id: str, lease_id: str, frame: int, product: int,
+                      name: str | None, size: int, sha256: str) -> Any:
+        return self.post(f"/workers/{worker_id}/tasks/{task_id}/shared-outputs",
+                         {"lease_id": lease_id, "frame": frame, "product": product, "name": name,
+                          "size": size, "sha256": sha256})
+
     def complete(self, worker_id: str, task_id: str, lease_id: str, render_seconds: float, log: list[str]) -> Any:
         return self.post(f"/workers/{worker_id}/tasks/{task_id}/complete",
                          {"lease_id": lease_id, "render_seconds": render_seconds, "log": log})

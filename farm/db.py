@@ -146,7 +146,8 @@ class Output(Base):
     task_id: Mapped[str | None] = mapped_column(String(32))
     frame: Mapped[int] = mapped_column(Integer)
     kind: Mapped[str] = mapped_column(String(16))  # part | frame | preview
-    name: Mapped[str] = mapped_column(Text)  # relative to the job folder
+    name: Mapped[str] = mapped_column(Text)  # relative to the job folder, or absolute when shared
+    location: Mapped[str] = mapped_column(String(8), server_default="job")  # job | shared
     size: Mapped[int] = mapped_column(BigInteger)
     sha256: Mapped[str] = mapped_column(String(64))
     created_at: Mapped[float] = mapped_column(Float)

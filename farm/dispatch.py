@@ -21,7 +21,7 @@ from farm import scheduler, states
 from farm.config import FarmConfig
 from farm.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 from farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
-from farm.outputs import inside, product_output_name, register_output
+from farm.outputs import inside, product_output_name, register_output, shared_output_dir
 
 MAX_LOG_CHUNK = 64 * 1024
 _HINT_UNSAFE = re.compile(r"[^A-Za-z0-9_.\-$<>%]+")
@@ -41,6 +41,8 @@ class LeaseOffer:
     lease_seconds: float
     heartbeat_interval: float
     task_timeout: float | None
+    output_dir: str | None  # write finished frames here (shared storage) instead of uploading
+    output_names: list[str] | None
 
 
 def _worker(session, worker_id: str, token_id: str) -> Worker:  # type: ignore[no-untyped-def]
@@ -78,6 +80,8 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, wa
             frames=list(got.task.frames), payload=dict(got.task.payload), stage=job.stage_path, bundle=bundle,
             overrides=dict(job.spec.get("overrides") or {}), lease_seconds=config.lease_seconds,
             heartbeat_interval=config.heartbeat_interval, task_timeout=job.spec.get("task_timeout"),
+            output_dir=job.spec.get("output_dir") if got.task.frame_key is None else None,
+            output_names=job.spec.get("outputs"),
         )
 
 
@@ -120,7 +124,7 @@ def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id
         assert job is not None
         job_dir = config.job_dir(job.id)
         if task.frame_key is None:
-            target = inside(job_dir / "outputs", product_output_name(job, product, name_hint, frame))
+            target = inside(job_dir / "outputs", product_output_name(job.spec.get("outputs"), product, name_hint, frame))
             kind = "frame"
         else:
             # The product's own name rides along in the part's file name for the assembler.
@@ -147,6 +151,31 @@ def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id
                                    kind=kind, path=target)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def record_shared_output(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str,
+                         lease_id: str, frame: int, product: int, name_hint: str | None, size: int,
+                         sha256: str) -> Output:
+    """A worker wrote a finished frame into the job's output_dir on shared storage."""
+    with store.session() as session:
+        _worker(session, worker_id, token_id)
+        task = session.get(Task, task_id, with_for_update=True)
+        if task is None:
+            raise NotFoundError(f"no task {task_id!r}")
+        if task.state != states.TaskState.active or task.worker_id != worker_id or task.lease_id != lease_id:
+            raise LeaseLostError(f"worker {worker_id} no longer holds task {task_id}")
+        if frame not in task.frames:
+            raise ForbiddenError(f"task {task_id} does not render frame {frame}")
+        job = session.get(Job, task.job_id)
+        assert job is not None
+        folder = shared_output_dir(job.spec, config.shared_roots)
+        if folder is None or task.frame_key is not None:
+            raise ForbiddenError(f"job {job.id} does not write frames to shared storage from workers")
+        target = inside(folder, product_output_name(job.spec.get("outputs"), product, name_hint, frame))
+        if target.is_file() and target.stat().st_size != size:  # the server sees the mount: check it
+            raise ForbiddenError(f"{target} is {target.stat().st_size} bytes, the worker reported {size}")
+        return register_output(session, config.job_dir(job.id), job_id=job.id, task_id=task_id, frame=frame,
+                               kind="frame", path=target, shared=True, size=size, sha256=sha256)
 
 
 def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str,

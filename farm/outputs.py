@@ -16,7 +16,7 @@ from pathlib import Path
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from farm.db import Job, Output
+from farm.db import Output
 from farm.errors import OutputPathError
 from farm.spec import check_output_name, expand_frame_tokens
 
@@ -24,18 +24,18 @@ _TOKEN = re.compile(r"\$F\d?|<F\d?>|%0?\d*d")
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.\-$<>%]+")
 
 
-def product_output_name(job: Job, product: int, hint: str | None, frame: int) -> str:
+def product_output_name(spec_outputs: list[str] | None, product: int, hint: str | None, frame: int) -> str:
     """Final name of product `product` of `frame`: the spec's `outputs[i]` if given, else
     the product's own file name (from the worker), with frame tokens expanded; a name
-    without a frame token gets `.####` before `.exr` so frames never overwrite each other."""
-    names = job.spec.get("outputs") or []
+    without a frame token gets `.####` before `.exr` so frames never overwrite each other.
+    The server and workers writing to shared storage both name files with this."""
+    names = spec_outputs or []
     if product < len(names):
         name = names[product]
     else:
-        base = _UNSAFE.sub("_", (hint or "").rsplit("/", 1)[-1]).lstrip(".") or f"product{product}.exr"
-        if not base.lower().endswith(".exr"):
-            base += ".exr"
-        name = base if product == 0 or hint else f"product{product}.exr"
+        name = _UNSAFE.sub("_", (hint or "").rsplit("/", 1)[-1]).lstrip(".") or f"product{product}.exr"
+        if not name.lower().endswith(".exr"):
+            name += ".exr"
     if not _TOKEN.search(name):
         name = name[: -len(".exr")] + ".$F4.exr"
     name = expand_frame_tokens(name, frame)
@@ -60,14 +60,34 @@ def file_sha256(path: Path) -> str:
 
 
 def register_output(session: Session, job_dir: Path, *, job_id: str, task_id: str | None,
-                    frame: int, kind: str, path: Path) -> Output:
-    """Record a file of the job (replacing an earlier record of the same file)."""
-    rel = path.resolve().relative_to(job_dir.resolve()).as_posix()
-    session.execute(delete(Output).where(Output.job_id == job_id, Output.name == rel))
-    row = Output(job_id=job_id, task_id=task_id, frame=frame, kind=kind, name=rel,
-                 size=path.stat().st_size, sha256=file_sha256(path), created_at=time.time())
+                    frame: int, kind: str, path: Path, shared: bool = False,
+                    size: int | None = None, sha256: str | None = None) -> Output:
+    """Record a file of the job (replacing an earlier record of the same file). Files in
+    the job folder are recorded relative to it; files on shared storage by absolute path
+    (`location` "shared"), with the size and hash the worker measured when the server
+    cannot see the mount."""
+    if shared:
+        name = str(path)
+    else:
+        name = path.resolve().relative_to(job_dir.resolve()).as_posix()
+    if size is None or sha256 is None:
+        size, sha256 = path.stat().st_size, file_sha256(path)
+    session.execute(delete(Output).where(Output.job_id == job_id, Output.name == name))
+    row = Output(job_id=job_id, task_id=task_id, frame=frame, kind=kind, name=name, size=size, sha256=sha256,
+                 location="shared" if shared else "job", created_at=time.time())
     session.add(row)
     return row
+
+
+def shared_output_dir(spec: dict, shared_roots: list[Path]) -> Path | None:
+    """The job's `output_dir`, which must lie inside a shared root."""
+    folder = spec.get("output_dir")
+    if not folder:
+        return None
+    path = Path(folder).resolve()
+    if not any(path.is_relative_to(r.resolve()) for r in shared_roots):
+        raise OutputPathError(f"output_dir {folder} is outside the shared roots")
+    return path
 
 
 def parts_of(session: Session, job_id: str, task_ids: list[str]) -> list[Output]:

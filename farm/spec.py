@@ -128,6 +128,12 @@ class JobSpec(BaseModel):
         "folder, with frame tokens ($F4, <F4>, %04d); default: the products' own file names",
         max_length=32,
     )
+    output_dir: Annotated[str, Field(max_length=4096)] | None = Field(
+        None,
+        description="absolute folder on shared storage (inside a shared root) where finished frames "
+        "are written, by the workers directly for frame jobs and by the server's assembler for "
+        "tile and sample-pass jobs; default: uploaded into the job's folder on the server",
+    )
     priority: Annotated[int, Field(ge=0, le=100)] = 50
     max_retries: Annotated[int, Field(ge=0, le=100)] = 3
     task_timeout: Annotated[float, Field(gt=0, le=7 * 24 * 3600)] | None = Field(
@@ -157,6 +163,13 @@ class JobSpec(BaseModel):
                     check_output_name(name)
                 except OutputPathError as exc:
                     raise ValueError(exc.message) from None
+        return value
+
+    @field_validator("output_dir")
+    @classmethod
+    def _output_dir(cls, value: str | None) -> str | None:
+        if value is not None and (not value.startswith("/") or "\x00" in value):
+            raise ValueError(f"output_dir {value!r} must be an absolute path")
         return value
 
     def frame_list(self) -> list[int]:

@@ -20,6 +20,7 @@ from farm.bundles import BundleInfo, BundleLimits, find_stage, install_bundle
 from farm.config import FarmConfig
 from farm.db import Bundle, Job, Store
 from farm.errors import AssetOutsideRootsError, JobSpecError
+from farm.outputs import shared_output_dir
 from farm.spec import JobSpec
 
 
@@ -29,6 +30,7 @@ def bundle_limits(config: FarmConfig) -> BundleLimits:
 
 def submit_job(store: Store, config: FarmConfig, spec: JobSpec, *, submitted_by: str) -> Job:
     """A job whose stage is on shared storage."""
+    shared_output_dir(spec.model_dump(), config.shared_roots)  # OutputPathError if outside the roots
     if spec.bundle is not None:
         # The hash of an earlier upload: the same content may be rendered again.
         with store.session() as session:
@@ -38,7 +40,7 @@ def submit_job(store: Store, config: FarmConfig, spec: JobSpec, *, submitted_by:
         tree = config.bundles_dir / row.hash / "tree"
         stage_rel = find_stage(tree, spec.stage)
         check_stage(tree / stage_rel, [tree] + config.shared_roots, config.asset_check_timeout)
-        return _create(store, spec.model_copy(update={"stage": stage_rel}), stage_rel, submitted_by)
+        return _create(store, spec.model_copy(update={"stage": stage_rel}), stage_rel, submitted_by, config)
     stage = PurePosixPath(spec.stage)
     if not stage.is_absolute():
         raise JobSpecError(f"stage {spec.stage!r} must be an absolute path on shared storage (or upload it)")
@@ -51,12 +53,13 @@ def submit_job(store: Store, config: FarmConfig, spec: JobSpec, *, submitted_by:
     if not path.is_file():
         raise JobSpecError(f"stage {spec.stage} does not exist")
     check_stage(path, config.shared_roots, config.asset_check_timeout)
-    return _create(store, spec, str(path.resolve()), submitted_by)
+    return _create(store, spec, str(path.resolve()), submitted_by, config)
 
 
 def submit_upload(store: Store, config: FarmConfig, spec: JobSpec, upload: Path, filename: str, *,
                   submitted_by: str) -> Job:
     """A job whose stage arrived as an uploaded file (already size-limited on receipt)."""
+    shared_output_dir(spec.model_dump(), config.shared_roots)  # before anything is stored
     config.bundles_dir.mkdir(parents=True, exist_ok=True)
     with store.session() as session:
         known = {row.hash for row in session.scalars(select(Bundle))}
@@ -75,7 +78,7 @@ def submit_upload(store: Store, config: FarmConfig, spec: JobSpec, upload: Path,
         if session.get(Bundle, info.hash) is None:
             session.add(Bundle(hash=info.hash, filename=info.filename, kind=info.kind, size=info.size,
                                created_at=time.time()))
-    return _create(store, spec, stage_rel, submitted_by)
+    return _create(store, spec, stage_rel, submitted_by, config)
 
 
 def _looks_inside(stage: str) -> bool:
@@ -84,7 +87,7 @@ def _looks_inside(stage: str) -> bool:
     return bool(stage) and stage not in ("-", ".") and not PurePosixPath(stage).is_absolute()
 
 
-def _create(store: Store, spec: JobSpec, stage_path: str, submitted_by: str) -> Job:
+def _create(store: Store, spec: JobSpec, stage_path: str, submitted_by: str, config: FarmConfig) -> Job:
     JobSpec.model_validate(spec.model_dump())  # re-check after the server's own updates
     with store.session() as session:
         return states.create_job(session, spec, stage_path=stage_path, submitted_by=submitted_by)

@@ -101,6 +101,8 @@ class OutputOut(BaseModel):
     id: int
     frame: int
     kind: str
+    location: str = Field(description="job: in the job's folder on the server (name is relative to it); "
+                          "shared: on shared storage (name is the absolute path)")
     name: str
     size: int
     sha256: str
@@ -159,6 +161,9 @@ class LeaseOut(BaseModel):
     lease_seconds: float
     heartbeat_interval: float
     task_timeout: float | None
+    output_dir: str | None = Field(None, description="write finished frames here (shared storage), then "
+                                   "report them with shared-outputs, instead of uploading them")
+    output_names: list[str] | None = None
 
 
 class HeartbeatIn(Strict):
@@ -169,6 +174,15 @@ class HeartbeatIn(Strict):
 
 class HeartbeatOut(BaseModel):
     lease_expires_at: float
+
+
+class SharedOutputIn(Strict):
+    lease_id: str
+    frame: int
+    product: int = Field(0, ge=0, lt=64)
+    name: str | None = None
+    size: int = Field(ge=0)
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
 
 
 class CompleteIn(Strict):

@@ -200,14 +200,20 @@ def task_log(request: Request, task_id: str, _token: Submitter, after: int = 0) 
 @router.get("/jobs/{job_id}/outputs", response_model=list[OutputOut])
 def outputs(request: Request, job_id: str, _token: Submitter) -> list[OutputOut]:
     with request.app.state.store.session() as session:
-        return [OutputOut(id=o.id, frame=o.frame, kind=o.kind, name=o.name, size=o.size, sha256=o.sha256)
-                for o in queries.job_outputs(session, job_id)]
+        return [OutputOut(id=o.id, frame=o.frame, kind=o.kind, location=o.location, name=o.name, size=o.size,
+                          sha256=o.sha256) for o in queries.job_outputs(session, job_id)]
 
 
 def _output_path(request: Request, job_id: str, output_id: int) -> Path:
+    config = request.app.state.config
     with request.app.state.store.session() as session:
         row = queries.get_output(session, job_id, output_id)
-    path = inside(request.app.state.config.job_dir(job_id), row.name)
+    if row.location == "shared":
+        path = Path(row.name).resolve()
+        if not any(path.is_relative_to(r) for r in config.shared_roots):  # roots may have changed since
+            raise NotFoundError(f"output {row.name} is no longer inside a shared root")
+    else:
+        path = inside(config.job_dir(job_id), row.name)
     if not path.is_file():
         raise NotFoundError(f"output {row.name} of job {job_id} is missing on disk")
     return path
@@ -224,7 +230,7 @@ def preview(request: Request, job_id: str, output_id: int, _token: Submitter) ->
     """An sRGB PNG of the output, made on first request and kept."""
     path = _output_path(request, job_id, output_id)
     job_dir = request.app.state.config.job_dir(job_id)
-    png = inside(job_dir / "previews", path.relative_to(job_dir / "outputs").as_posix() + ".png")
+    png = inside(job_dir / "previews", f"{output_id}.png")
     if not png.is_file() or png.stat().st_mtime < path.stat().st_mtime:
         write_preview(path, png)
     return FileResponse(png, media_type="image/png")

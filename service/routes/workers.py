@@ -16,7 +16,7 @@ from farm.tokens import Role, create_token, revoke_token
 from service import auth
 from service.models import (
     CompleteIn, ErrorOut, FailIn, HeartbeatIn, HeartbeatOut, LeaseIn, LeaseOut, RegisterIn, RegisterOut,
-    ReleaseIn, TaskOut, TokenIn, TokenOut, WorkerOut,
+    ReleaseIn, SharedOutputIn, TaskOut, TokenIn, TokenOut, WorkerOut,
 )
 
 router = APIRouter(responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
@@ -75,6 +75,18 @@ async def upload_output(
             max_bytes=config.max_upload_bytes)
     finally:
         spool.close()
+    return {"id": row.id, "name": row.name, "size": row.size, "sha256": row.sha256}
+
+
+@router.post("/workers/{worker_id}/tasks/{task_id}/shared-outputs", tags=["workers"], status_code=201,
+             responses=LEASE_LOST)
+def shared_output(request: Request, worker_id: str, task_id: str, body: SharedOutputIn,
+                  token: WorkerToken) -> dict[str, object]:
+    """Report a frame the worker wrote into the job's `output_dir` on shared storage."""
+    row = dispatch.record_shared_output(request.app.state.store, request.app.state.config, worker_id=worker_id,
+                                        token_id=token.id, task_id=task_id, lease_id=body.lease_id,
+                                        frame=body.frame, product=body.product, name_hint=body.name,
+                                        size=body.size, sha256=body.sha256)
     return {"id": row.id, "name": row.name, "size": row.size, "sha256": row.sha256}
 
 

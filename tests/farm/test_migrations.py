@@ -14,3 +14,23 @@ def test_migrations_match_the_models_and_are_idempotent(store: Store) -> None:
         assert diff == [], f"models and migrations differ: {diff}"
         assert MigrationContext.configure(conn).get_current_revision() is not None
     assert set(inspect(store.engine).get_table_names()) >= set(Base.metadata.tables)
+
+
+def test_upgrading_a_0001_database_keeps_its_rows(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from sqlalchemy import text
+
+    from farm.db import sqlite_url
+    from farm.migrations.run import upgrade
+
+    store = Store(sqlite_url(tmp_path / "old.db"))
+    upgrade(store.engine, "0001")
+    with store.engine.begin() as conn:
+        conn.execute(text("INSERT INTO jobs (id, name, state, priority, pool, tags, spec, stage_path, submitted_by, "
+                          "message, task_count, created_at, updated_at) VALUES ('j', 'old', 'completed', 50, "
+                          "'default', '[]', '{}', '/s.usda', 'me', '', 0, 0, 0)"))
+        conn.execute(text("INSERT INTO outputs (job_id, frame, kind, name, size, sha256, created_at) "
+                          "VALUES ('j', 1, 'frame', 'outputs/a.0001.exr', 1, 'x', 0)"))
+    store.upgrade()
+    with store.engine.connect() as conn:
+        assert conn.execute(text("SELECT location FROM outputs")).scalar_one() == "job"
+    store.dispose()

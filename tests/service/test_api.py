@@ -122,3 +122,26 @@ def test_tokens_roles_and_revocation(farm: FarmServer) -> None:
     with farm.api(made["token"]) as artist:
         denied = artist.get("/api/v1/jobs")
         assert denied.status_code == 401 and "revoked" in denied.json()["message"]
+
+
+def test_frames_can_be_written_straight_to_shared_storage(farm: FarmServer, tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda")
+    renders = farm.shared_roots[0] / "renders" / "sh010"
+    frames = farm.upload({"name": "shared", "frames": "1-3", "output_dir": str(renders),
+                          "outputs": ["sh010.$F4.exr"]}, stage).json()
+    tiles = farm.upload({"name": "shared-tiles", "frames": "5", "output_dir": str(renders),
+                         "split": {"mode": "tiles", "tiles_x": 2, "tiles_y": 2}}, stage).json()
+    farm.start_worker("w1")
+    assert farm.wait_job(frames["id"])["state"] == "completed"
+    assert farm.wait_job(tiles["id"])["state"] == "completed"
+    assert sorted(p.name for p in renders.iterdir()) == ["beauty.0005.exr", "sh010.0001.exr", "sh010.0002.exr",
+                                                          "sh010.0003.exr"]
+    outs = farm.outputs(frames["id"])
+    assert {o["location"] for o in outs} == {"shared"} and outs[0]["name"] == str(renders / "sh010.0001.exr")
+    assert not (farm.data_dir / "jobs" / frames["id"] / "outputs").exists()  # nothing was uploaded
+    with farm.api() as api:
+        got = api.get(f"/api/v1/jobs/{frames['id']}/outputs/{outs[0]['id']}")
+        assert got.status_code == 200 and got.content == (renders / "sh010.0001.exr").read_bytes()
+        outside = api.post("/api/v1/jobs", json={"name": "x", "stage": str(farm.shared_roots[0] / "s.usda"),
+                                                 "output_dir": "/tmp/elsewhere"})
+    assert outside.status_code == 422 and "output_dir /tmp/elsewhere is outside" in outside.json()["message"]
