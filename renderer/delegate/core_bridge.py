@@ -110,5 +110,24 @@ class CoreSink:
             fields["orthographic"] = fields.pop("projection") == "orthographic"
         self.scene.set_camera(make_struct(self.core.Camera, fields))
 
+    # Volumes (renderer/delegate/volumes.py builds the records; grids are core handles)
+
+    def load_grid(self, path: str, grid: str):
+        return self.core.load_vdb_grid(path, grid)
+
+    def add_volume(self, volume) -> int:
+        shader = make_struct(self.core.VolumeShader, dataclasses.asdict(volume.shader))
+        return int(self.scene.add_volume(
+            shader, _matrix(volume.xform), density=volume.density,
+            temperature=volume.temperature, emission=volume.emission, color=volume.color,
+            bounds=volume.bounds, prim_id=volume.prim_id))
+
+    def set_volume_transform(self, volume: int, xform: np.ndarray) -> None:
+        self.scene.set_volume_transform(volume, _matrix(xform))
+
+    def set_blackbody_table(self, table: np.ndarray, max_kelvin: float) -> None:
+        self.scene.set_blackbody_table(np.ascontiguousarray(table, dtype=np.float32),
+                                       float(max_kelvin))
+
     def commit(self) -> None:
         self.scene.commit()

@@ -40,11 +40,12 @@ from renderer.delegate.mesh import (
     reader_for,
 )
 from renderer.delegate.types import SceneSink
+from renderer.delegate.volumes import VolumeAdapter, is_volume
 from renderer.errors import PrimProblem
 
 # Prim types with no renderable meaning yet: reported once per type.
 UNSUPPORTED_GEOMETRY = ("BasisCurves", "NurbsCurves", "HermiteCurves", "Points",
-                        "NurbsPatch", "TetMesh", "Volume")
+                        "NurbsPatch", "TetMesh")
 DEFAULT_DISPLAY_COLOR = (0.18, 0.18, 0.18)
 _GEOMETRY_TYPES = {"Mesh", "Xform", "Scope", "Sphere", "Cube", "Cylinder", "Cone", "Capsule",
                    "Plane", "PointInstancer", ""}  # lin_rec709, when displayColor is not authored
@@ -109,6 +110,7 @@ class UpdateStats:
     instances_moved: int = 0
     meshes_refit: int = 0
     lights_updated: int = 0
+    volumes_moved: int = 0
 
 
 def _matrix(m) -> np.ndarray:
@@ -166,6 +168,8 @@ class StageDelegate:
         self._unsupported: Counter[str] = Counter()
         self._always_rebuild = False
         self._warned: set[tuple[str, str]] = set()
+        self._volumes = VolumeAdapter(self.stage, self.color, self._problem,
+                                      self.options.material_binding_purposes)
 
     def _problem(self, message: str, prim: str | None, skipped: bool = False) -> None:
         key = (message, prim or "")
@@ -206,6 +210,13 @@ class StageDelegate:
                     self._add_instancer(prim, time)
                 iterator.PruneChildren()
                 continue
+            if is_volume(prim):
+                if self._purpose_included(prim):
+                    path = str(prim.GetPath())
+                    self._volumes.add(self.sink, prim, time,
+                                      _matrix(self._xf.GetLocalToWorldTransform(prim)),
+                                      self._prim_id(path), self._xform_varies(prim))
+                continue
             reader = reader_for(prim)
             if reader is not None:
                 if self._purpose_included(prim):
@@ -223,7 +234,8 @@ class StageDelegate:
         for type_name, count in sorted(self._unsupported.items()):
             self._problem(f"{count} {type_name} prim(s) ignored: {type_name} is not supported "
                           "yet (docs/usd-support.md)", None)
-        if not self.instances and not any(i.instance_ids for i in self.instancers):
+        if not self.instances and not any(i.instance_ids for i in self.instancers) and \
+                not self._volumes.records:
             self._problem("the stage has no renderable geometry; rendering lights and "
                           "background only", None)
         return self.sink
@@ -546,7 +558,8 @@ class StageDelegate:
                     or any(i.xform_varies for i in self.instances)
                     or any(g.points_vary for g in self.geometries.values())
                     or any(i.varies for i in self.instancers)
-                    or any(light.varies for light in self.lights))
+                    or any(light.varies for light in self.lights)
+                    or self._volumes.time_varying())
 
     def update(self, time: Usd.TimeCode) -> UpdateStats:
         """Bring the core scene to `time`, touching only what varies."""
@@ -557,7 +570,7 @@ class StageDelegate:
             return UpdateStats()
         structure_changed = self._always_rebuild or any(
             not _same(attr.Get(time), value) for attr, value in self._structure)
-        if structure_changed:
+        if structure_changed or self._volumes.needs_rebuild(time):
             self.populate(time)
             return UpdateStats(rebuilt=True)
         self.time = time
@@ -599,6 +612,7 @@ class StageDelegate:
                 time, _matrix(self._xf.GetLocalToWorldTransform(light.reader.prim)), light.prim_id)
             self.sink.set_light(light.light_id, reading.desc)
             stats.lights_updated += 1
+        stats.volumes_moved = self._volumes.update(self.sink, self._xf)
         return stats
 
     # -- queries ------------------------------------------------------------------------
@@ -608,6 +622,7 @@ class StageDelegate:
         boxes = [b for b in boxes if b is not None]
         extra = self._instancer_bounds()
         boxes.extend(extra)
+        boxes.extend(self._volumes.world_bounds())
         if not boxes:
             return None
         return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
