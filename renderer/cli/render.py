@@ -189,6 +189,12 @@ def _run(args, progress: _Progress) -> int:
     session = RenderSession(args.stage, overrides)
     seen: set[str] = set()
     partial = False
+    if len(frames) > 1 and not args.quiet:
+        first, second = session.product_paths(frames[0]), session.product_paths(frames[1])
+        for a, b in zip(first, second):
+            if a == b:
+                _say("warning", f"{a}: the output path has no frame token ($F4, <F4>, %04d): "
+                                "every frame overwrites it")
     try:
         for n, frame in enumerate(frames, 1):
             progress.label = f"frame {frame:g} ({n}/{len(frames)})"

@@ -280,3 +280,9 @@ def test_the_progress_bar_draws_on_a_terminal(capsys):
     err = capsys.readouterr().err
     assert err.startswith("\rframe 1 (1/1) [") and " 50%" in err and err.endswith("\n")
     assert err.count("#") == 15
+
+
+def test_several_frames_into_one_untokened_path_are_warned_about(capsys, tmp_path):
+    scene = _write(tmp_path)
+    code, _, err = run(capsys, scene, "-n", 2, "-o", tmp_path / "same.exr")
+    assert code == 0 and "no frame token" in err
