@@ -112,8 +112,8 @@ class CoreSink:
 
     # Volumes (renderer/delegate/volumes.py builds the records; grids are core handles)
 
-    def load_grid(self, path: str, grid: str):
-        return self.core.load_vdb_grid(path, grid)
+    def load_grid(self, path: str, grid: str, index: int = -1):
+        return self.core.load_vdb_grid(path, grid, index)
 
     def add_volume(self, volume) -> int:
         shader = make_struct(self.core.VolumeShader, dataclasses.asdict(volume.shader))
