@@ -112,6 +112,9 @@ class RenderStats:
     warnings: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)  # skipped prims/vars: a partial render
     sync_seconds: float = 0.0  # USD -> core scene (populate or update) and BVH commit
+    delegate_seconds: float = 0.0  # of which: reading USD into core arrays (populate/update)
+    commit_seconds: float = 0.0  # of which: the core's BVH builds/refits
+    write_seconds: float = 0.0  # EXR and preview writing
     rebuilt: bool = False  # the core scene was (re)built for this frame
     instances_moved: int = 0
     meshes_refit: int = 0
@@ -233,9 +236,11 @@ class RenderSession:
 
     def __init__(self, stage_path: str | Path, overrides: RenderOverrides | None = None, *,
                  core: Any = None):
+        opened = _time.perf_counter()
         self.file = str(stage_path)
         self.overrides = overrides or RenderOverrides()
         self.stage = open_stage(stage_path)
+        self.open_seconds = 0.0  # stage open, settings, OCIO config, core import
         self._stage_problems = [
             PrimProblem(f"composition error: {e}", self.file, None, skipped=True)
             for e in self.stage.GetCompositionErrors()]
@@ -249,6 +254,7 @@ class RenderSession:
             lambda: CoreSink(self._core))
         self._stage_cameras = cam.find_cameras(self.stage)
         self._closed = False
+        self.open_seconds = _time.perf_counter() - opened
 
     # -- settings -----------------------------------------------------------------------
 
@@ -372,7 +378,9 @@ class RenderSession:
         elif self.overrides.preview:
             warnings.append("no preview is written for a tile render")
 
+        t_delegate = _time.perf_counter()
         update: UpdateStats = self.delegate.update(time)
+        stats.delegate_seconds = _time.perf_counter() - t_delegate
         stats.rebuilt = update.rebuilt
         stats.instances_moved = update.instances_moved
         stats.meshes_refit = update.meshes_refit
@@ -396,6 +404,7 @@ class RenderSession:
             t0 = _time.perf_counter()
             sink.set_camera(view.render_camera or view.camera)
             sink.commit()
+            stats.commit_seconds += _time.perf_counter() - t0
             sync += _time.perf_counter() - t0
             aovs = []
             for product in products:
@@ -410,6 +419,7 @@ class RenderSession:
             stats.samples = spec.samples  # per pixel; the core's result.samples is the total
             stats.nan_count += int(getattr(result, "nan_count", 0))
             arrays = {name: np.asarray(result.aovs[name]) for name in aovs}
+            t_write = _time.perf_counter()
             for product, index in zip(products, indices):
                 image = ExrImage(
                     display_size=(view.width, view.height),
@@ -423,6 +433,7 @@ class RenderSession:
             if want_preview:
                 preview_written = write_preview(preview_path, arrays["color"],
                                                 (view.width, view.height), view.window, self.color)
+            stats.write_seconds += _time.perf_counter() - t_write
         if stats.nan_count:
             warnings.append(f"{stats.nan_count} samples were NaN or infinite and were left out "
                             "of the image (tessera:nanCount)")

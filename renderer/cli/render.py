@@ -219,11 +219,14 @@ def _run(args, progress: _Progress) -> int:
                     sys.stderr.write(f"tessera: wrote {result.preview}\n")
             if args.verbose:
                 s = result.stats
+                if n == 1:
+                    sys.stderr.write(f"tessera: stage opened in {session.open_seconds:.2f} s\n")
                 sys.stderr.write(
                     f"tessera: frame {frame:g}: {s.samples} spp, render {s.seconds:.2f} s, "
-                    f"scene sync {s.sync_seconds:.2f} s ({'rebuilt' if s.rebuilt else 'updated'}: "
-                    f"{s.instances_moved} moved, {s.meshes_refit} refit, {s.lights_updated} lights), "
-                    f"{s.nan_count} NaN samples\n")
+                    f"scene sync {s.sync_seconds:.2f} s (USD {s.delegate_seconds:.2f} s, BVH "
+                    f"{s.commit_seconds:.2f} s; {'rebuilt' if s.rebuilt else 'updated'}: "
+                    f"{s.instances_moved} moved, {s.meshes_refit} refit, {s.lights_updated} "
+                    f"lights), write {s.write_seconds:.2f} s, {s.nan_count} NaN samples\n")
     finally:
         session.close()
     return int(ExitCode.PARTIAL if partial else ExitCode.OK)

@@ -145,9 +145,9 @@ def expand_primvar(values: np.ndarray, interpolation: str, topo: Topology) -> np
     return values[topo.corner_fv]
 
 
-def face_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Unnormalised triangle normals (length = twice the area) in float64."""
-    p = np.asarray(points, dtype=np.float64)
+def face_normals(points: np.ndarray, triangles: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """Unnormalised triangle normals (length = twice the area)."""
+    p = np.asarray(points, dtype=dtype)
     a = p[triangles[:, 0]]
     e1 = p[triangles[:, 1]] - a
     e2 = p[triangles[:, 2]] - a
@@ -166,7 +166,8 @@ def smooth_normals(points: np.ndarray, topo: Topology) -> np.ndarray:
     Newell's normal) once to each of its vertices, so the result does not depend on how
     the polygon was split into triangles."""
     triangles = topo.corner_point
-    fn = face_normals(points, triangles)
+    # float32 is plenty for directions that are normalised below.
+    fn = face_normals(points, triangles, np.float32)
     first, faces, slots = topo.normal_plan()
     polygon = np.zeros((topo.face_count, 3))
     if len(first):
@@ -242,10 +243,12 @@ class MeshReader:
         return self.mesh.GetPointsAttr().ValueMightBeTimeVarying()
 
     def structure_attrs(self) -> list[Usd.Attribute]:
-        """Attributes whose change over time needs a rebuild, not a refit."""
-        attrs = [self.mesh.GetFaceVertexCountsAttr(), self.mesh.GetFaceVertexIndicesAttr(),
-                 self.mesh.GetOrientationAttr(), self.mesh.GetDoubleSidedAttr()]
+        """Attributes whose change over time needs a rebuild, not a refit (only authored
+        ones: an attribute without opinions cannot vary)."""
         authored = set(self.prim.GetAuthoredPropertyNames())
+        attrs = [self.prim.GetAttribute(name) for name in
+                 ("faceVertexCounts", "faceVertexIndices", "orientation", "doubleSided")
+                 if name in authored]
         for name in ("st", "displayColor", "displayOpacity"):
             if f"primvars:{name}" not in authored:
                 continue
@@ -261,7 +264,8 @@ class MeshReader:
         points_value = mesh.GetPointsAttr().Get(time)
         points = np.asarray(points_value if points_value is not None else [], dtype=np.float32)
         points = points.reshape(-1, 3)
-        if not np.all(np.isfinite(points)):
+        # One reduction: any NaN or infinity makes the sum non-finite.
+        if not np.isfinite(points.sum(dtype=np.float64)):
             bad = int(np.argwhere(~np.isfinite(points).all(axis=1))[0][0])
             raise PrimSkipped(f"points has NaN or infinite values (first at point {bad})")
         counts = mesh.GetFaceVertexCountsAttr().Get(time)

@@ -160,6 +160,7 @@ class StageDelegate:
         self.geometries: dict[tuple, GeometryRecord] = {}
         self._material_ids: dict[str, int] = {}
         self._materials = mat.MaterialReader(self.color, self.file)
+        self._fallbacks: dict[tuple, mat.ResolvedMaterial] = {}
         self._structure: list[tuple[Usd.Attribute, object]] = []
         self._structure_seen: set[str] = set()
         self._xform_vary_memo: dict[str, bool] = {}
@@ -320,8 +321,13 @@ class StageDelegate:
         if geometry.colors is not None:  # varying displayColor: vertex colors
             return self._materials.display_color_material(None, geometry.opacity)
         constant = geometry.constant_color or DEFAULT_DISPLAY_COLOR
-        return self._materials.display_color_material(
-            self.color.to_rendering(constant, source), geometry.opacity)
+        key = (constant, source, geometry.opacity)
+        found = self._fallbacks.get(key)
+        if found is None:  # most prims share a few display colors: convert each once
+            found = self._materials.display_color_material(
+                self.color.to_rendering(constant, source), geometry.opacity)
+            self._fallbacks[key] = found
+        return found
 
     # -- geometry -----------------------------------------------------------------------
 

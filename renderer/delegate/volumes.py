@@ -99,7 +99,7 @@ class VolumeDesc:
 class VolumeSink(Protocol):
     """The volume part of a scene sink (CoreSink and VolumeRecordingSink have it)."""
 
-    def load_grid(self, path: str, grid: str) -> Any: ...
+    def load_grid(self, path: str, grid: str, index: int = -1) -> Any: ...
     def add_volume(self, volume: VolumeDesc) -> int: ...
     def set_volume_transform(self, volume: int, xform: np.ndarray) -> None: ...
     def set_blackbody_table(self, table: np.ndarray, max_kelvin: float) -> None: ...
@@ -111,6 +111,7 @@ class GridRecord:
 
     path: str
     grid: str
+    index: int = -1
     value_type: str | None = None  # unknown without the core
     world_bounds: tuple | None = None
 
@@ -123,12 +124,12 @@ class VolumeRecordingSink(RecordingSink):
     volumes: list[VolumeDesc] = field(default_factory=list)
     grids: list[GridRecord] = field(default_factory=list)
     blackbody_table: tuple[np.ndarray, float] | None = None
-    loader: Callable[[str, str], Any] | None = None
+    loader: Callable[[str, str, int], Any] | None = None
 
-    def load_grid(self, path: str, grid: str) -> Any:
+    def load_grid(self, path: str, grid: str, index: int = -1) -> Any:
         if self.loader is not None:
-            return self.loader(path, grid)
-        record = GridRecord(path, grid)
+            return self.loader(path, grid, index)
+        record = GridRecord(path, grid, index)
         self.grids.append(record)
         return record
 
@@ -252,7 +253,7 @@ class FieldRef:
     authored_file: str  # as authored (before frame tokens and anchoring)
     grid: str  # fieldName, or the relationship name when fieldName is empty
     data_type: str
-    index: int
+    index: int  # fieldIndex, -1 when not authored: the first grid of that name
 
 
 @dataclass
@@ -474,7 +475,7 @@ class VolumeAdapter:
         for role, name in wanted.items():
             try:
                 ref = self._field_ref(prim, name, fields[name], time, frame, role)
-                grid = self._load(sink, ref, role)
+                grid = self._load(sink, ref, role, path)
             except FieldError as error:
                 skipped = role == "density"
                 consequence = "volume skipped" if skipped else \
@@ -492,6 +493,12 @@ class VolumeAdapter:
                              "constant density; volume skipped", path, True)
                 return None
             desc.bounds = bounds
+        emits = max(desc.shader.emission) > 0 or (desc.temperature is not None
+                                                  and desc.shader.blackbody > 0)
+        if emits and max(desc.shader.absorption) <= 0:
+            self.problem("the shader emits but absorptionColor is 0: a medium emits "
+                         "sigma_a x Le (docs/volumes.md), so this volume emits nothing; "
+                         "give it absorption", path, False)
         if desc.temperature is not None and desc.shader.blackbody > 0 and not self._blackbody_set:
             sink.set_blackbody_table(blackbody_table(self.color), BLACKBODY_MAX_KELVIN)
             self._blackbody_set = True
@@ -562,7 +569,8 @@ class VolumeAdapter:
         file, authored = resolve_file(asset.GetFilePathAttr(), time, frame)
         grid = str(asset.GetFieldNameAttr().Get(time) or "") or name
         data_type = str(asset.GetFieldDataTypeAttr().Get(time) or "")
-        index = int(asset.GetFieldIndexAttr().Get(time) or 0)
+        index_attr = asset.GetFieldIndexAttr()
+        index = int(index_attr.Get(time)) if index_attr.HasAuthoredValue() else -1
         ref = FieldRef(name, str(target), file, authored, grid, data_type, index)
         where = self._where(ref, role)
         if not file:
@@ -575,19 +583,16 @@ class VolumeAdapter:
             if data_type not in expected:
                 raise FieldError(f"{where}: fieldDataType is {data_type!r} but {role} needs "
                                  f"{'a vector (float3)' if role in VECTOR_ROLES else 'a scalar (float)'} grid")
-        if index > 0:
-            self.problem(f"{where}: fieldIndex {index} is not supported; the first grid "
-                         f"named {grid!r} is used", str(volume.GetPath()), False)
         return ref
 
     @staticmethod
     def _where(ref: FieldRef, role: str) -> str:
         return f"field:{ref.name} ({role}, OpenVDBAsset {ref.asset}, grid {ref.grid!r} in {ref.file})"
 
-    def _load(self, sink: Any, ref: FieldRef, role: str) -> Any:
+    def _load(self, sink: Any, ref: FieldRef, role: str, volume: str) -> Any:
         where = self._where(ref, role)
         try:
-            grid = sink.load_grid(ref.file, ref.grid)
+            grid = sink.load_grid(ref.file, ref.grid, ref.index)
         except FileNotFoundError as error:
             raise FieldError(f"{where}: the file cannot be opened ({error})") from None
         except KeyError as error:
@@ -604,6 +609,10 @@ class VolumeAdapter:
                              f"a {expected} grid")
         if getattr(grid, "active_voxels", 1) == 0:
             raise FieldError(f"{where}: the grid is empty (no active voxels)")
+        nans = int(getattr(grid, "nan_voxels", 0) or 0)
+        if nans:
+            # The core has already made them inactive (empty); say so, once per field.
+            self.problem(f"{where}: {nans} NaN voxel(s) are treated as empty", volume, False)
         return grid
 
     def _extent(self, prim: Usd.Prim, time: Usd.TimeCode):
