@@ -22,6 +22,11 @@ endif()
 find_package(nanobind CONFIG REQUIRED)
 find_package(embree 3 REQUIRED)
 find_package(TBB REQUIRED)
+# OpenVDB's own find module insists on Boost components the headers do not need; the
+# library and Imath are all the core links (NanoVDB is header-only).
+find_library(OPENVDB_LIBRARY openvdb REQUIRED)
+find_library(IMATH_LIBRARY NAMES Imath Imath-3_1 REQUIRED)
+find_path(OPENVDB_INCLUDE_DIR openvdb/openvdb.h REQUIRED)
 
 set(CORE renderer/core)
 add_library(tessera_kernel STATIC
@@ -43,9 +48,14 @@ add_library(tessera_kernel STATIC
   ${CORE}/film/film.cpp
   ${CORE}/integrator/path_tracer.cpp
   ${CORE}/integrator/render.cpp
+  ${CORE}/volumes/grid.cpp
+  ${CORE}/volumes/volume.cpp
+  ${CORE}/volumes/tracking.cpp
+  ${CORE}/volumes/vdb_io.cpp
 )
 target_include_directories(tessera_kernel PUBLIC ${CORE})
-target_link_libraries(tessera_kernel PUBLIC embree TBB::tbb)
+target_include_directories(tessera_kernel SYSTEM PUBLIC ${OPENVDB_INCLUDE_DIR})
+target_link_libraries(tessera_kernel PUBLIC embree TBB::tbb ${OPENVDB_LIBRARY} ${IMATH_LIBRARY})
 # -fno-math-errno lets sqrt/fma inline; it changes no result. No -march=native and no
 # -ffast-math: every worker of a farm must compute bit-identical pixels.
 target_compile_options(tessera_kernel PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)

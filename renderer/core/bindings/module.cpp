@@ -7,6 +7,7 @@
 #include <nanobind/stl/map.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/pair.h>
+#include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
@@ -21,6 +22,8 @@
 #include "integrator/render.h"
 #include "lights/light.h"
 #include "materials/preview_surface.h"
+#include "volumes/grid.h"
+#include "volumes/volume.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -119,6 +122,15 @@ using namespace tessera;
 NB_MODULE(_core, m) {
   m.doc() = "Tessera's C++ path-tracing core (Embree, TBB).";
   nb::exception<Cancelled>(m, "Cancelled");
+  nb::register_exception_translator([](const std::exception_ptr &p, void *) {
+    try {
+      std::rethrow_exception(p);
+    } catch (const VdbFileNotFound &e) {
+      PyErr_SetString(PyExc_FileNotFoundError, e.what());
+    } catch (const GridNotFound &e) {
+      PyErr_SetString(PyExc_KeyError, e.what());
+    }
+  });
 
   nb::enum_<LightKind>(m, "LightKind")
       .value("distant", LightKind::distant)
@@ -191,6 +203,60 @@ NB_MODULE(_core, m) {
       .scalar("threads", &RenderSettings::threads)
       .finish();
 
+  nb::class_<VolumeShader> vs(m, "VolumeShader");
+  Fields<VolumeShader>(vs)
+      .scalar("density", &VolumeShader::density)
+      .vec3("scattering", &VolumeShader::scattering)
+      .vec3("absorption", &VolumeShader::absorption)
+      .vec3("emission", &VolumeShader::emission)
+      .scalar("blackbody", &VolumeShader::blackbody)
+      .scalar("temperature_scale", &VolumeShader::temperature_scale)
+      .scalar("anisotropy", &VolumeShader::anisotropy)
+      .finish();
+
+  nb::class_<VolumeGrid>(m, "VolumeGrid")
+      .def_prop_ro("value_type",
+                   [](const VolumeGrid &g) { return g.value_type() == VolumeGrid::ValueType::vec3 ? "vec3" : "float"; })
+      .def_prop_ro("name", &VolumeGrid::name)
+      .def_prop_ro("file", &VolumeGrid::file)
+      .def_prop_ro("active_voxels", &VolumeGrid::active_voxels)
+      .def_prop_ro("nan_voxels", &VolumeGrid::nan_voxels)
+      .def_prop_ro("memory_bytes", &VolumeGrid::memory_bytes)
+      .def_prop_ro("max_value", &VolumeGrid::max_value)
+      .def_prop_ro("world_bounds", [](const VolumeGrid &g) {
+        Vec3 lo, hi;
+        g.local_bounds(&lo, &hi);
+        return std::make_tuple(std::array<float, 3>{lo.x, lo.y, lo.z}, std::array<float, 3>{hi.x, hi.y, hi.z});
+      });
+
+  m.def("load_vdb_grid", &load_vdb_grid, "path"_a, "name"_a, "index"_a = -1,
+        nb::call_guard<nb::gil_scoped_release>(),
+        "Loads (or returns the cached) grid `name` of an OpenVDB file, held as NanoVDB.");
+  m.def(
+      "write_vdb",
+      [](const std::string &path, nb::list grids) {
+        std::vector<DenseGrid> dense;
+        for (nb::handle item : grids) {
+          auto t = nb::cast<nb::tuple>(item);
+          if (t.size() != 4) throw std::invalid_argument("each grid is (name, array, voxel_size, origin)");
+          auto arr = nb::cast<nb::ndarray<const float, nb::c_contig, nb::device::cpu>>(t[1]);
+          DenseGrid d;
+          d.name = nb::cast<std::string>(t[0]);
+          if (arr.ndim() != 3 && !(arr.ndim() == 4 && arr.shape(3) == 3))
+            throw std::invalid_argument("a dense grid is (X, Y, Z) or (X, Y, Z, 3) float32");
+          for (int a = 0; a < 3; ++a) d.dims[a] = int(arr.shape(a));
+          d.channels = arr.ndim() == 4 ? 3 : 1;
+          d.values.assign(arr.data(), arr.data() + arr.size());
+          d.voxel_size = nb::cast<float>(t[2]);
+          auto o = nb::cast<std::array<float, 3>>(t[3]);
+          d.origin = Vec3(o[0], o[1], o[2]);
+          dense.push_back(std::move(d));
+        }
+        nb::gil_scoped_release release;
+        write_vdb(path, dense);
+      },
+      "path"_a, "grids"_a, "Writes [(name, dense float32 array, voxel_size, origin)] as a VDB file.");
+
   nb::class_<Scene>(m, "Scene")
       .def(nb::init<>())
       .def(
@@ -242,6 +308,40 @@ NB_MODULE(_core, m) {
           "set_instance_transform",
           [](Scene &s, uint32_t id, Matrix xform) { s.set_instance_transform(id, xform.data()); }, "instance"_a,
           "xform"_a)
+      .def(
+          "add_volume",
+          [](Scene &s, const VolumeShader &shader, Matrix xform, std::shared_ptr<VolumeGrid> density,
+             std::shared_ptr<VolumeGrid> temperature, std::shared_ptr<VolumeGrid> emission,
+             std::shared_ptr<VolumeGrid> color,
+             std::optional<std::tuple<std::array<float, 3>, std::array<float, 3>>> bounds, int32_t prim_id) {
+            VolumeInstance v;
+            v.shader = shader;
+            v.density = std::move(density);
+            v.temperature = std::move(temperature);
+            v.emission = std::move(emission);
+            v.color = std::move(color);
+            v.prim_id = prim_id;
+            if (bounds) {
+              auto [lo, hi] = *bounds;
+              v.has_box = true;
+              v.box_lo = Vec3(lo[0], lo[1], lo[2]);
+              v.box_hi = Vec3(hi[0], hi[1], hi[2]);
+            }
+            return s.add_volume(std::move(v), xform.data());
+          },
+          "shader"_a, "xform"_a, "density"_a = nb::none(), "temperature"_a = nb::none(), "emission"_a = nb::none(),
+          "color"_a = nb::none(), "bounds"_a = nb::none(), "prim_id"_a = -1)
+      .def(
+          "set_volume_transform",
+          [](Scene &s, uint32_t id, Matrix xform) { s.set_volume_transform(id, xform.data()); }, "volume"_a,
+          "xform"_a)
+      .def(
+          "set_blackbody_table",
+          [](Scene &s, Points table, float max_kelvin) {
+            s.set_blackbody_table(to_vec3(table.data(), table.shape(0)), max_kelvin);
+          },
+          "table"_a, "max_kelvin"_a)
+      .def_prop_ro("volume_count", [](const Scene &s) { return s.volumes().size(); })
       .def("add_light", &Scene::add_light)
       .def("set_light", &Scene::set_light)
       .def("set_camera", &Scene::set_camera)

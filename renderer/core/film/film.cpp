@@ -12,6 +12,7 @@ const std::vector<AovInfo> &aov_table() {
       {Aov::prim_id, "primId", 1},      {Aov::instance_id, "instanceId", 1},
       {Aov::sample_count, "sampleCount", 1}, {Aov::emission, "emission", 3},
       {Aov::direct, "direct", 3},       {Aov::indirect, "indirect", 3},
+      {Aov::volume, "volume", 3},
   };
   return table;
 }
@@ -31,6 +32,7 @@ void PixelAccumulator::add(const PathSample &s) {
   emission_ += s.emission;
   direct_ += s.direct;
   indirect_ += s.indirect;
+  volume_ += s.volume;
   albedo_ += s.albedo;
   alpha_ += s.alpha;
   if (s.hit && (!closest_.hit || s.depth < closest_.depth)) closest_ = s;
@@ -52,6 +54,7 @@ void PixelAccumulator::resolve(Aov aov, float *out) const {
     case Aov::emission: put3(emission_ * inv); return;
     case Aov::direct: put3(direct_ * inv); return;
     case Aov::indirect: put3(indirect_ * inv); return;
+    case Aov::volume: put3(volume_ * inv); return;
   }
 }
 

@@ -24,6 +24,7 @@ enum class Aov : uint8_t {
   emission,      // emitters seen directly
   direct,        // light that arrives after one scattering event
   indirect,      // everything after more than one
+  volume,        // paths whose first event was in a volume (emission or scattering)
 };
 
 struct AovInfo {
@@ -40,7 +41,7 @@ AovInfo find_aov(const std::string &name);
 // What one camera sample produced.
 struct PathSample {
   Vec3 L{0};
-  Vec3 emission{0}, direct{0}, indirect{0};
+  Vec3 emission{0}, direct{0}, indirect{0}, volume{0};
   float alpha = 0;
   bool hit = false;
   float depth = kInf;
@@ -56,7 +57,7 @@ class PixelAccumulator {
   void resolve(Aov aov, float *out) const;
 
  private:
-  Vec3 L_{0}, emission_{0}, direct_{0}, indirect_{0}, albedo_{0};
+  Vec3 L_{0}, emission_{0}, direct_{0}, indirect_{0}, volume_{0}, albedo_{0};
   float alpha_ = 0;
   uint32_t count_ = 0;
   PathSample closest_;

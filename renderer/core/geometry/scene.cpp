@@ -180,6 +180,28 @@ void Scene::set_instance_transform(uint32_t id, const double *xform) {
   lights_dirty_ = top_dirty_ = true;
 }
 
+uint32_t Scene::add_volume(VolumeInstance v, const double *xform) {
+  if (!v.density && !v.has_box) throw std::invalid_argument("a volume needs a density grid or bounds");
+  if (v.density && v.density->value_type() != VolumeGrid::ValueType::float_scalar)
+    throw std::invalid_argument("the density grid '" + v.density->name() + "' must hold floats");
+  if (v.temperature && v.temperature->value_type() != VolumeGrid::ValueType::float_scalar)
+    throw std::invalid_argument("the temperature grid '" + v.temperature->name() + "' must hold floats");
+  if (v.emission && v.emission->value_type() != VolumeGrid::ValueType::float_scalar)
+    throw std::invalid_argument("the emission grid '" + v.emission->name() + "' must hold floats");
+  if (v.color && v.color->value_type() != VolumeGrid::ValueType::vec3)
+    throw std::invalid_argument("the color grid '" + v.color->name() + "' must hold vec3s");
+  v.set_transform(xform);
+  volumes_.push_back(std::move(v));
+  return uint32_t(volumes_.size() - 1);
+}
+
+void Scene::set_volume_transform(uint32_t id, const double *xform) { volumes_.at(id).set_transform(xform); }
+
+void Scene::set_blackbody_table(std::vector<Vec3> rgb, float max_kelvin) {
+  blackbody_.rgb = std::move(rgb);
+  blackbody_.max_kelvin = max_kelvin;
+}
+
 uint32_t Scene::add_light(const Light &l) {
   authored_lights_.push_back(l);
   lights_dirty_ = true;

@@ -14,6 +14,8 @@
 #include "materials/preview_surface.h"
 #include "math/vec.h"
 #include "sampling/alias_table.h"
+#include "volumes/tracking.h"
+#include "volumes/volume.h"
 
 namespace tessera {
 
@@ -80,6 +82,11 @@ class Scene {
   uint32_t add_light(const Light &l);
   void set_light(uint32_t id, const Light &l);
   void set_camera(const Camera &c) { camera_ = c; }
+  uint32_t add_volume(VolumeInstance v, const double *xform);
+  void set_volume_transform(uint32_t id, const double *xform);
+  void set_blackbody_table(std::vector<Vec3> rgb, float max_kelvin);
+  VolumeSet volume_set() const { return {&volumes_, &blackbody_}; }
+  const std::vector<VolumeInstance> &volumes() const { return volumes_; }
   void commit();
 
   // Queries (valid after commit).
@@ -115,6 +122,8 @@ class Scene {
   std::vector<PreviewSurface> materials_;
   std::vector<Light> authored_lights_;
   Camera camera_;
+  std::vector<VolumeInstance> volumes_;
+  BlackbodyTable blackbody_;
   bool lights_dirty_ = true, top_dirty_ = true;
 
   std::vector<LightInstance> lights_;

@@ -3,7 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
+#include "sampling/rng.h"
 #include "sampling/warp.h"
+#include "volumes/phase.h"
+#include "volumes/tracking.h"
 
 namespace tessera {
 
@@ -31,8 +34,9 @@ Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m) {
   return Frame::from_normal(normalize(n));
 }
 
-void record(PathSample &s, int bounce, Vec3 v) {
+void record(PathSample &s, int bounce, Vec3 v, bool volume = false) {
   s.L += v;
+  if (volume) s.volume += v;
   if (bounce == 0)
     s.emission += v;
   else if (bounce == 1)
@@ -50,12 +54,17 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
   // The previous bounce's weights split by lobe, for UsdLux diffuse/specular multipliers
   // on emitters found by BSDF sampling; beta = beta_before * (w_diffuse + w_specular).
   Vec3 beta_before(1), w_diffuse(0), w_specular(1);
+  // Tracking weight of the current ray segment through volumes (part of beta).
+  Vec3 segment_weight(1);
   bool delta_bounce = true;
   float bsdf_pdf = 0;
   Vec3 prev_p = ray.o;
   const LightInstance *lights = scene.lights().data();
   const AliasTable &table = scene.light_table();
   int passes_through_lights = 0;
+  const VolumeSet volumes = scene.volume_set();
+  Rng rng(sampler.stream_seed(0x766f6c75U));
+  bool volume_path = false;  // the first scattering event was in a volume
 
   for (int depth = 0;; ++depth) {
     Hit hit = scene.intersect(ray, depth == 0);
@@ -68,10 +77,71 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
         float light_pdf_sa = table.pmf(index) * light_pdf(l, prev_p, ray.d, dist);
         w = power_heuristic(bsdf_pdf, light_pdf_sa);
       }
-      Vec3 weight = depth == 0 ? Vec3(1)
-                               : beta_before * (w_diffuse * l.diffuse + w_specular * l.specular);
-      record(out, depth, weight * Le * w);
+      Vec3 weight = depth == 0 ? beta
+                               : beta_before * (w_diffuse * l.diffuse + w_specular * l.specular) * segment_weight;
+      record(out, depth, weight * Le * w, volume_path);
     };
+
+    if (!volumes.empty()) {
+      Vec3 emitted(0);
+      const float t_end = hit.kind == Hit::none ? kInf : hit.t;
+      MediumEvent ev = sample_free_flight(volumes, ray.o, ray.d, ray.tmin, t_end, rng, &emitted);
+      if (!is_black(emitted)) record(out, depth, beta * emitted, volume_path || depth == 0);
+      if (ev.kind == MediumEvent::absorb) break;
+      beta = beta * ev.weight;
+      segment_weight = segment_weight * ev.weight;
+      if (ev.kind == MediumEvent::scatter) {
+        if (depth == 0) {
+          volume_path = true;
+          out.alpha = 1;
+        }
+        if (depth >= settings.max_depth) break;
+        const Vec3 wo = -ray.d;
+        sampler.start_dimension(kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth));
+        const float u_light = sampler.get_1d();
+        const Vec2 u_light_pos = sampler.get_2d();
+        sampler.get_1d();
+        const Vec2 u_phase = sampler.get_2d();
+        const float u_roulette = sampler.get_1d();
+        // Next-event estimation from inside the medium, MIS against phase sampling.
+        if (!table.empty()) {
+          float pmf;
+          uint32_t index = table.sample(u_light, &pmf);
+          const LightInstance &l = lights[index];
+          LightSample ls;
+          if (sample_light(l, ev.p, u_light_pos, &ls) && ls.pdf > 0 && !is_black(ls.Li)) {
+            const float phase = henyey_greenstein(dot(wo, ls.wi), ev.anisotropy);
+            float tmax = std::isinf(ls.dist) ? kInf : ls.dist * (1 - 1e-4f);
+            if (phase > 0 && !scene.occluded(ev.p, ls.wi, tmax)) {
+              Vec3 T = transmittance(volumes, ev.p, ls.wi, 0, tmax, rng);
+              float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, phase);
+              record(out, depth + 1, beta * ls.Li * T * (phase * l.diffuse * w / (pmf * ls.pdf)), volume_path);
+            }
+          }
+        }
+        float phase_pdf;
+        Vec3 wi = sample_henyey_greenstein(wo, ev.anisotropy, u_phase, &phase_pdf);
+        beta_before = beta;
+        w_diffuse = Vec3(1);  // the phase function is sampled exactly: f / pdf = 1
+        w_specular = Vec3(0);
+        delta_bounce = false;
+        bsdf_pdf = phase_pdf;
+        prev_p = ev.p;
+        if (depth + 1 >= settings.roulette_depth) {
+          float q = std::max(0.0f, 1 - max_component(beta));
+          if (u_roulette < q) break;
+          beta = beta / (1 - q);
+          beta_before = beta_before / (1 - q);
+        }
+        ray.o = ev.p;
+        ray.d = wi;
+        ray.tmin = 0;
+        ray.tmax = kInf;
+        passes_through_lights = 0;
+        segment_weight = Vec3(1);
+        continue;
+      }
+    }
 
     if (hit.kind == Hit::none) {
       for (uint32_t index : scene.infinite_lights()) {
@@ -102,7 +172,7 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
       if (index >= 0) {
         emitted(lights[index], uint32_t(index), mat.emissive_color, hit.t);
       } else {
-        record(out, depth, beta * mat.emissive_color);
+        record(out, depth, beta * mat.emissive_color, volume_path);
       }
     }
 
@@ -141,7 +211,8 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
           float tmax = std::isinf(ls.dist) ? kInf : length(sp.p + ls.wi * ls.dist - o) * (1 - 1e-4f);
           if (!scene.occluded(o, ls.wi, tmax)) {
             float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, bsdf.pdf(ls.wi));
-            record(out, depth + 1, beta * f_lit * ls.Li * (w / (pmf * ls.pdf)));
+            Vec3 T = volumes.empty() ? Vec3(1) : transmittance(volumes, o, ls.wi, 0, tmax, rng);
+            record(out, depth + 1, beta * f_lit * ls.Li * T * (w / (pmf * ls.pdf)), volume_path);
           }
         }
       }
@@ -170,6 +241,7 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
     ray.tmin = 0;
     ray.tmax = kInf;
     passes_through_lights = 0;
+    segment_weight = Vec3(1);
   }
   return out;
 }

@@ -96,6 +96,12 @@ class Sampler {
   // consumes a variable number of samples.
   void start_dimension(uint32_t d) { dimension_ = d; }
 
+  // A seed unique to this (pixel, sample) and `tag`, for streams of variable length.
+  uint64_t stream_seed(uint32_t tag) const {
+    uint32_t a = hash_combine(pixel_seed_, index_);
+    return (uint64_t(hash_combine(a, tag)) << 32) | hash_combine(a ^ 0x68e31da4U, tag);
+  }
+
  private:
   uint32_t index_;
   uint32_t pixel_seed_;

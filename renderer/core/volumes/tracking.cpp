@@ -1,0 +1,145 @@
+#include "volumes/tracking.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace tessera {
+
+namespace {
+
+struct Interval {
+  float t0, t1, sigma_bar;
+};
+
+// Elementary intervals of constant total majorant: the sum over overlapping volumes.
+void gather_intervals(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, std::vector<Interval> &out) {
+  thread_local std::vector<MajorantSegment> segments;
+  segments.clear();
+  out.clear();
+  size_t volumes_hit = 0;
+  for (const VolumeInstance &v : *set.volumes) {
+    size_t before = segments.size();
+    v.majorant_segments(o, d, tmin, tmax, segments);
+    volumes_hit += segments.size() > before;
+  }
+  if (segments.empty()) return;
+  if (volumes_hit == 1) {
+    for (const MajorantSegment &s : segments) out.push_back({s.t0, s.t1, s.sigma_bar});
+    return;
+  }
+  thread_local std::vector<float> cuts;
+  cuts.clear();
+  for (const MajorantSegment &s : segments) cuts.push_back(s.t0), cuts.push_back(s.t1);
+  std::sort(cuts.begin(), cuts.end());
+  cuts.erase(std::unique(cuts.begin(), cuts.end()), cuts.end());
+  for (size_t i = 0; i + 1 < cuts.size(); ++i) {
+    float mid = 0.5f * (cuts[i] + cuts[i + 1]), sigma = 0;
+    for (const MajorantSegment &s : segments)
+      if (s.t0 <= mid && mid < s.t1) sigma += s.sigma_bar;
+    if (sigma > 0) out.push_back({cuts[i], cuts[i + 1], sigma});
+  }
+}
+
+struct PointMedium {
+  Vec3 sigma_a{0}, sigma_s{0}, emitted{0};
+  float anisotropy = 0;
+};
+
+PointMedium medium_at(const VolumeSet &set, Vec3 p, Rng &rng, bool need_phase) {
+  PointMedium m;
+  float best = -1;
+  for (const VolumeInstance &v : *set.volumes) {
+    Vec3 lo = v.world_lo(), hi = v.world_hi();
+    if (p.x < lo.x || p.y < lo.y || p.z < lo.z || p.x > hi.x || p.y > hi.y || p.z > hi.z) continue;
+    MediumCoefficients c = v.at(p, *set.blackbody);
+    m.sigma_a += c.sigma_a;
+    m.sigma_s += c.sigma_s;
+    m.emitted += c.emitted;
+    if (need_phase) {
+      // Overlapping volumes: the phase function of one, chosen by its share of scattering
+      // (reservoir sampling keeps this a single pass).
+      float w = luminance(c.sigma_s);
+      if (w > 0) {
+        best = best < 0 ? w : best + w;
+        if (rng.uniform() * best < w) m.anisotropy = v.shader.anisotropy;
+      }
+    }
+  }
+  return m;
+}
+
+float average(Vec3 v) { return (v.x + v.y + v.z) / 3; }
+
+}  // namespace
+
+MediumEvent sample_free_flight(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, Rng &rng,
+                               Vec3 *emitted) {
+  MediumEvent ev;
+  thread_local std::vector<Interval> intervals;
+  gather_intervals(set, o, d, tmin, tmax, intervals);
+  Vec3 w(1);
+  for (const Interval &iv : intervals) {
+    float t = iv.t0;
+    const float inv_sigma = 1 / iv.sigma_bar;
+    for (;;) {
+      t -= std::log1p(-rng.uniform()) * inv_sigma;
+      if (t >= iv.t1) break;
+      const Vec3 p = o + d * t;
+      PointMedium m = medium_at(set, p, rng, true);
+      *emitted += w * m.emitted * inv_sigma;
+      const Vec3 sigma_n = vmax(Vec3(0), Vec3(iv.sigma_bar) - m.sigma_a - m.sigma_s);
+      // History-aware probabilities: proportional to each event's weighted coefficient.
+      const float pa = average(m.sigma_a * w), ps = average(m.sigma_s * w), pn = average(sigma_n * w);
+      const float c = pa + ps + pn;
+      if (!(c > 0)) {
+        ev.kind = MediumEvent::absorb;
+        return ev;
+      }
+      const float xi = rng.uniform() * c;
+      if (xi < pa) {
+        ev.kind = MediumEvent::absorb;
+        ev.t = t;
+        ev.p = p;
+        return ev;
+      }
+      if (xi < pa + ps) {
+        ev.kind = MediumEvent::scatter;
+        ev.t = t;
+        ev.p = p;
+        ev.weight = w * m.sigma_s * (c / (iv.sigma_bar * ps));
+        ev.anisotropy = m.anisotropy;
+        return ev;
+      }
+      w = w * sigma_n * (c / (iv.sigma_bar * pn));
+    }
+  }
+  ev.weight = w;
+  return ev;
+}
+
+Vec3 transmittance(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, Rng &rng) {
+  thread_local std::vector<Interval> intervals;
+  gather_intervals(set, o, d, tmin, tmax, intervals);
+  Vec3 T(1);
+  for (const Interval &iv : intervals) {
+    float t = iv.t0;
+    const float inv_sigma = 1 / iv.sigma_bar;
+    for (;;) {
+      t -= std::log1p(-rng.uniform()) * inv_sigma;
+      if (t >= iv.t1) break;
+      PointMedium m = medium_at(set, o + d * t, rng, false);
+      T = T * vmax(Vec3(0), Vec3(1) - (m.sigma_a + m.sigma_s) * inv_sigma);
+      const float mx = max_component(T);
+      if (mx <= 0) return Vec3(0);
+      if (mx < 0.1f) {
+        // Russian roulette keeps long, dense shadow rays cheap without bias.
+        const float q = 1 - mx;
+        if (rng.uniform() < q) return Vec3(0);
+        T = T / (1 - q);
+      }
+    }
+  }
+  return T;
+}
+
+}  // namespace tessera

@@ -1,0 +1,213 @@
+"""Volumes in the core: transmittance, emission and scattering against analytic answers,
+VDB grids written by the test (nothing downloaded), tile identity with volumes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from renderer import _core as core
+from tests.core import scenes
+
+
+def _backlit_scene(add_volume, samples=256, size=8, max_depth=0, backdrop=1.0):
+    """Orthographic camera looking down (-Y) through the volume at an emissive plane."""
+    scene = core.Scene()
+    glow = scene.add_material(core.PreviewSurface(diffuse_color=(0, 0, 0), emissive_color=(backdrop,) * 3))
+    points, tris = scenes.quad(20.0)
+    scenes.add_mesh(scene, points, tris, glow)
+    add_volume(scene)
+    scene.set_camera(scenes.looking_down_camera(5.0, aperture=10.0))  # 1 x 1 scene units
+    scene.commit()
+    s = scenes.settings(size, size, samples=samples, max_depth=max_depth, filter="box", filter_width=1e-3)
+    return scenes.render(scene, s, ["color", "volume"])
+
+
+def _binomial_check(values: np.ndarray, expected: np.ndarray, n: int) -> None:
+    """Pixel estimates of a probability (delta tracking passes or stops each sample)."""
+    sigma = np.sqrt(np.maximum(expected * (1 - expected), 1e-4) / n)
+    z = np.abs(values - expected) / sigma
+    assert z.max() < 5.5, (z.max(), values.ravel()[:8], expected.ravel()[:8])
+    # and on average, far tighter
+    assert abs((values - expected).mean()) < 5 * sigma.mean() / math.sqrt(values.size)
+
+
+def test_homogeneous_slab_transmittance_is_beer_lambert():
+    sigma, depth = 1.3, 0.8
+    box = ((-2.0, 0.5, -2.0), (2.0, 0.5 + depth, 2.0))
+    shader = core.VolumeShader(density=sigma, scattering=(0, 0, 0), absorption=(1, 1, 1))
+    r = _backlit_scene(lambda s: s.add_volume(shader, np.eye(4), bounds=box), samples=512)
+    t = r.aovs["color"][..., 0]
+    _binomial_check(t, np.full_like(t, math.exp(-sigma * depth)), 512)
+
+
+def test_chromatic_absorption_is_unbiased_per_channel():
+    depth = 1.0
+    sigma = np.array([0.3, 1.0, 2.5])
+    box = ((-2.0, 0.5, -2.0), (2.0, 0.5 + depth, 2.0))
+    shader = core.VolumeShader(density=1.0, scattering=(0, 0, 0), absorption=tuple(sigma))
+    n = 1024
+    r = _backlit_scene(lambda s: s.add_volume(shader, np.eye(4), bounds=box), samples=n)
+    rgb = r.aovs["color"][..., :3].reshape(-1, 3).mean(axis=0)
+    expected = np.exp(-sigma * depth)
+    # Spectral tracking's estimates are weighted, not binary: compare means with a
+    # tolerance from the spread over pixels.
+    per_pixel = r.aovs["color"][..., :3].reshape(-1, 3)
+    stderr = per_pixel.std(axis=0, ddof=1) / math.sqrt(per_pixel.shape[0])
+    assert np.all(np.abs(rgb - expected) < 5 * stderr + 1e-3), (rgb, expected, stderr)
+
+
+def _smooth_density(n=24, seed=3) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = np.linspace(0, 1, n)
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    d = np.zeros_like(X)
+    for _ in range(4):
+        c = rng.uniform(0.3, 0.7, 3)
+        d += 2.0 * np.exp(-((X - c[0]) ** 2 + (Y - c[1]) ** 2 + (Z - c[2]) ** 2) / 0.03)
+    d[d < 0.05] = 0
+    return d.astype(np.float32)
+
+
+def _trilinear(dense, p):
+    """Trilinear lookup at index positions p (N, 3), zero outside: OpenVDB's BoxSampler."""
+    i0 = np.floor(p).astype(int)
+    f = p - i0
+    out = np.zeros(len(p))
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                idx = i0 + (dx, dy, dz)
+                ok = np.all((idx >= 0) & (idx < dense.shape), axis=1)
+                w = (f[:, 0] if dx else 1 - f[:, 0]) * (f[:, 1] if dy else 1 - f[:, 1]) * (f[:, 2] if dz else 1 - f[:, 2])
+                vals = np.zeros(len(p))
+                vals[ok] = dense[idx[ok, 0], idx[ok, 1], idx[ok, 2]]
+                out += w * vals
+    return out
+
+
+def test_heterogeneous_vdb_transmittance_matches_numerical_ray_march(tmp_path):
+    dense = _smooth_density()
+    voxel, origin = 0.05, np.array([-0.6, 0.3, -0.6])
+    path = str(tmp_path / "blob.vdb")
+    core.write_vdb(path, [("density", dense, voxel, tuple(origin))])
+    grid = core.load_vdb_grid(path, "density")
+    assert grid.active_voxels == int((dense != 0).sum())
+    scale = 3.0
+    shader = core.VolumeShader(density=scale, scattering=(0, 0, 0), absorption=(1, 1, 1))
+    n, size = 512, 8
+    r = _backlit_scene(lambda s: s.add_volume(shader, np.eye(4), density=grid), samples=n, size=size)
+    # Pixel centres of the 1x1 orthographic view, rays straight down.
+    xs = (np.arange(size) + 0.5) / size - 0.5
+    expected = np.zeros((size, size))
+    ys = np.linspace(0, 3, 6001)
+    for row in range(size):
+        for col in range(size):
+            x, z = xs[col], xs[row]  # image up is world -Z for this camera, so rows run along +Z
+            pts = np.stack([np.full_like(ys, x), ys, np.full_like(ys, z)], 1)
+            density = _trilinear(dense, (pts - origin) / voxel)
+            expected[row, col] = math.exp(-scale * np.trapezoid(density, ys))
+    assert expected.min() < 0.6  # the test sees real attenuation
+    _binomial_check(r.aovs["color"][..., 0], expected, n)
+
+
+def test_volume_furnace_albedo_one_leaves_dome_radiance_unchanged(tmp_path):
+    dense = _smooth_density(seed=5)
+    path = str(tmp_path / "cloud.vdb")
+    core.write_vdb(path, [("density", dense, 0.08, (-1.0, -1.0, -1.0))])
+    grid = core.load_vdb_grid(path, "density")
+    scene = core.Scene()
+    scene.add_volume(core.VolumeShader(density=8.0, scattering=(1, 1, 1), anisotropy=0.4), np.eye(4), density=grid)
+    scene.add_light(core.Light(kind=core.LightKind.dome, radiance=(0.6, 0.6, 0.6), camera_visible=True))
+    scene.set_camera(core.Camera(xform=scenes.translate(0, 0, 4), focal_length=50))
+    scene.commit()
+    r = scenes.render(scene, scenes.settings(24, 24, samples=64, max_depth=256), ["color", "volume"])
+    rgb = r.aovs["color"][..., :3]
+    stderr = rgb.std(ddof=1) / math.sqrt(rgb.size)
+    assert abs(rgb.mean() - 0.6) < 5 * stderr + 1e-4, (rgb.mean(), stderr)
+    assert r.aovs["volume"][..., 0].max() > 0.3  # the volume was really seen
+    assert r.aovs["color"][..., 3].max() > 0.5
+
+
+def test_emission_only_volume_matches_analytic_integral():
+    sigma_a, depth, Le = 0.9, 1.2, 2.0
+    box = ((-2.0, 0.5, -2.0), (2.0, 0.5 + depth, 2.0))
+    shader = core.VolumeShader(density=sigma_a, scattering=(0, 0, 0), absorption=(1, 1, 1), emission=(Le, Le, Le))
+    r = _backlit_scene(lambda s: s.add_volume(shader, np.eye(4), bounds=box), samples=512, backdrop=0.0)
+    L = r.aovs["color"][..., 0]
+    expected = Le * (1 - math.exp(-sigma_a * depth))
+    stderr = L.std(ddof=1) / math.sqrt(L.size)
+    assert abs(L.mean() - expected) < 5 * stderr + 1e-3, (L.mean(), expected, stderr)
+    np.testing.assert_allclose(r.aovs["volume"][..., 0], L)  # all of it is volume light
+
+
+def test_blackbody_emission_from_a_temperature_field(tmp_path):
+    n = 8
+    temp = np.full((n, n, n), 2.0, np.float32)  # x1000 K by temperature_scale
+    dens = np.full((n, n, n), 1.0, np.float32)
+    path = str(tmp_path / "fire.vdb")
+    core.write_vdb(path, [("density", dens, 0.5, (-2.0, 0.5, -2.0)), ("temperature", temp, 0.5, (-2.0, 0.5, -2.0))])
+    table = np.array([[0, 0, 0], [1.0, 0.5, 0.25]], np.float32)  # 0 K .. 4000 K, linear
+    shader = core.VolumeShader(density=0.5, scattering=(0, 0, 0), absorption=(1, 1, 1), blackbody=2.0,
+                               temperature_scale=1000.0)
+
+    def add(s):
+        s.set_blackbody_table(table, 4000.0)
+        s.add_volume(shader, np.eye(4), density=core.load_vdb_grid(path, "density"),
+                     temperature=core.load_vdb_grid(path, "temperature"))
+
+    r = _backlit_scene(add, samples=64, backdrop=0.0)
+    rgb = r.aovs["color"][..., :3].reshape(-1, 3).mean(axis=0)
+    # Le = 2 x table(2000 K) = (1, 0.5, 0.25) in the plateau: the channel ratios survive.
+    assert rgb[0] > 0.2
+    np.testing.assert_allclose(rgb / rgb[0], [1.0, 0.5, 0.25], rtol=0.02)
+
+
+def test_tiles_with_volumes_are_bit_identical(tmp_path):
+    dense = _smooth_density(seed=9)
+    path = str(tmp_path / "c.vdb")
+    core.write_vdb(path, [("density", dense, 0.08, (-1.0, -1.0, -1.0))])
+    scene = core.Scene()
+    scene.add_volume(core.VolumeShader(density=5.0, scattering=(0.8, 0.7, 0.6), absorption=(0.1, 0.2, 0.3)),
+                     scenes.translate(0.2, 0, 0), density=core.load_vdb_grid(path, "density"))
+    scene.add_light(core.Light(kind=core.LightKind.distant, xform=scenes.rotate_x(-40), radiance=(3, 3, 3),
+                               angle=2.0, normalize=True))
+    scene.add_light(core.Light(kind=core.LightKind.dome, radiance=(0.2, 0.25, 0.3), camera_visible=True))
+    scene.set_camera(core.Camera(xform=scenes.translate(0, 0, 4), focal_length=50))
+    scene.commit()
+    s = scenes.settings(30, 22, samples=4, max_depth=8)
+    full = scenes.render(scene, s, ["color", "volume"])
+    for window in [(0, 0, 13, 22), (13, 0, 30, 9), (13, 9, 30, 22)]:
+        x0, y0, x1, y1 = window
+        tile = scenes.render(scene, s, ["color", "volume"], window=window)
+        for aov in ("color", "volume"):
+            np.testing.assert_array_equal(tile.aovs[aov], full.aovs[aov][y0:y1, x0:x1])
+
+
+def test_bad_grids_are_reported(tmp_path):
+    path = str(tmp_path / "g.vdb")
+    core.write_vdb(path, [("density", np.ones((2, 2, 2), np.float32), 1.0, (0, 0, 0)),
+                          ("vel", np.ones((2, 2, 2, 3), np.float32), 1.0, (0, 0, 0))])
+    with pytest.raises(FileNotFoundError, match="missing.vdb"):
+        core.load_vdb_grid(str(tmp_path / "missing.vdb"), "density")
+    with pytest.raises(KeyError, match="it has: density, vel"):
+        core.load_vdb_grid(path, "temperature")
+    scene = core.Scene()
+    with pytest.raises(ValueError, match="must hold floats"):
+        scene.add_volume(core.VolumeShader(), np.eye(4), density=core.load_vdb_grid(path, "vel"))
+    empty = str(tmp_path / "empty.vdb")
+    core.write_vdb(empty, [("density", np.zeros((2, 2, 2), np.float32), 1.0, (0, 0, 0))])
+    with pytest.raises(ValueError, match="empty"):
+        core.load_vdb_grid(empty, "density")
+
+
+def test_nan_voxels_are_counted_and_emptied(tmp_path):
+    d = np.ones((4, 4, 4), np.float32)
+    d[1, 2, 3] = np.nan
+    path = str(tmp_path / "nan.vdb")
+    core.write_vdb(path, [("density", d, 1.0, (0, 0, 0))])
+    grid = core.load_vdb_grid(path, "density")
+    assert grid.nan_voxels == 1
+    assert grid.max_value == 1.0
