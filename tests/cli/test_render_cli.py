@@ -209,8 +209,11 @@ def test_a_comma_list_overrides_several_products_in_order(capsys, tmp_path):
 def test_resolution_samples_and_seed_overrides_reach_the_file(capsys, tmp_path):
     scene = _write(tmp_path)
     out = tmp_path / "o.exr"
-    assert run(capsys, scene, "-r", 20, 10, "--samples", 3, "--seed", 9, "-o", out)[0] == 0
+    assert run(capsys, scene, "-r", 20, 10, "--samples", 3, "--seed", 9, "-o", out,
+               "--compression", "dwaa", "-j", 1, "--max-depth", 2)[0] == 0
     spec, _ = read_exr(out)
+    assert spec.getattribute("compression").startswith("dwaa")
+    assert spec.getattribute("tessera:maxDepth") == 2
     assert (spec.full_width, spec.full_height) == (20, 10)
     assert spec.getattribute("tessera:samples") == 3
     assert spec.getattribute("tessera:seed") == 9

@@ -183,3 +183,32 @@ def test_products_with_their_own_resolution_render_separately(tmp_path):
         a, b = session.render_frame(1).outputs
     assert (read_exr(a)[0].full_width, read_exr(b)[0].full_width) == (16, 8)
     assert Usd  # imported for the schema registration side effect
+
+
+def test_non_square_pixels_squeeze_the_image_by_the_pixel_aspect_ratio(tmp_path):
+    from renderer._usd import Gf, UsdGeom
+
+    def ball_extent(pixel_aspect):
+        stage = new_stage(tmp_path / f"pa{pixel_aspect}.usda")
+        UsdGeom.Sphere.Define(stage, "/Ball").CreateRadiusAttr(1.0)
+        cam = UsdGeom.Camera.Define(stage, "/Camera")
+        cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 10))
+        cam.CreateHorizontalApertureAttr(20.0)
+        cam.CreateVerticalApertureAttr(20.0)
+        settings = render_settings(stage, resolution=(64, 32), samples=4, products=[
+            ("P", str(tmp_path / f"pa{pixel_aspect}.exr"), [("color", "color", "color4f")])])
+        settings.CreatePixelAspectRatioAttr(pixel_aspect)
+        stage.GetRootLayer().Save()
+        with RenderSession(tmp_path / f"pa{pixel_aspect}.usda") as session:
+            [exr] = session.render_frame(1).outputs
+        spec, px = read_exr(exr)
+        assert spec.getattribute("PixelAspectRatio") == pytest.approx(pixel_aspect)
+        alpha = px[..., list(spec.channelnames).index("A")]
+        return alpha.sum(axis=0).max(), alpha.sum(axis=1).max()  # height, width in pixels
+
+    tall, wide = ball_extent(1.0)
+    assert wide == pytest.approx(tall, rel=0.1)
+    tall2, wide2 = ball_extent(2.0)
+    # Pixels twice as wide as tall: the round ball covers half as many columns as rows.
+    assert wide2 == pytest.approx(tall2 / 2, rel=0.1)
+    assert tall2 == pytest.approx(tall, rel=0.1)
