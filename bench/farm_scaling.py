@@ -99,7 +99,7 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
             # reporting). Immune to how busy the machine is while rendering.
             tasks = sorted(api.get(f"/api/v1/jobs/{job_id}/tasks").json(), key=lambda t: t["started_at"])
             outside = [t["finished_at"] - t["started_at"] - t["render_seconds"] for t in tasks[1:]]
-            gaps = [b["started_at"] - a["finished_at"] for a, b in zip(tasks, tasks[1:])]
+            gaps = [b["started_at"] - a["finished_at"] for a, b in zip(tasks, tasks[1:], strict=False)]
             STEADY[spec["name"]] = (sum(outside) + sum(gaps)) / max(len(outside), 1)
         return wall, state["task_count"]
     finally:

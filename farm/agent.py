@@ -26,7 +26,12 @@ import httpx
 from farm.bundles import BundleLimits, materialize, sha256_file
 from farm.client import FarmClient
 from farm.errors import (
-    BundleError, FarmError, LeaseLostError, RenderCancelledError, RenderCrashError, RenderError,
+    BundleError,
+    FarmError,
+    LeaseLostError,
+    RenderCancelledError,
+    RenderCrashError,
+    RenderError,
 )
 from farm.outputs import inside, product_output_name
 from farm.render_runner import RenderRunner
@@ -224,14 +229,14 @@ class WorkerAgent:
             elif self._stop.is_set():
                 self._report(lambda: self.client.release(wid, task_id, lease_id, self._log.drain()))
             else:
-                self._report(lambda: self.client.fail(wid, task_id, lease_id, "cancelled", exc.message, self._log.drain()))
+                self._fail(wid, task_id, lease_id, "cancelled", exc.message)
         except RenderCrashError as exc:
             done.set()
             self._warm_job = None
-            self._report(lambda: self.client.fail(wid, task_id, lease_id, "crash", exc.message, self._log.drain()))
+            self._fail(wid, task_id, lease_id, "crash", exc.message)
         except (RenderError, BundleError) as exc:
             done.set()
-            self._report(lambda: self.client.fail(wid, task_id, lease_id, "error", exc.message, self._log.drain()))
+            self._fail(wid, task_id, lease_id, "error", exc.message)
         except LeaseLostError as exc:
             done.set()
             self.runner.cancel("lease lost")
@@ -239,8 +244,7 @@ class WorkerAgent:
         except Exception as exc:  # a bug or an I/O error here must not end the worker
             done.set()
             log.exception("task %s failed in the worker", task_id)
-            self._report(lambda: self.client.fail(wid, task_id, lease_id, "error", f"worker error: {exc!r}",
-                                                  self._log.drain()))
+            self._fail(wid, task_id, lease_id, "error", f"worker error: {exc!r}")
         finally:
             done.set()
             beater.join(timeout=5)
@@ -257,6 +261,9 @@ class WorkerAgent:
         os.replace(tmp, target)
         self.client.shared_output(wid, offer["task_id"], offer["lease_id"], frame, product, hint,
                                   target.stat().st_size, sha256_file(target))
+
+    def _fail(self, wid: str, task_id: str, lease_id: str, reason: str, message: str) -> None:
+        self._report(lambda: self.client.fail(wid, task_id, lease_id, reason, message, self._log.drain()))
 
     def _report(self, call) -> None:  # type: ignore[no-untyped-def]
         try:

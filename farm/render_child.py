@@ -61,6 +61,7 @@ def serve(inp: TextIO, out: TextIO) -> int:
                 # The products' own names are kept only as names; the files go to one
                 # scratch path per product, which the worker uploads under job output names.
                 from pxr import Usd
+
                 from renderer.settings import read_render_spec
 
                 spec = read_render_spec(session.stage, session.file, overrides.get("settings_prim"), Usd.TimeCode.Default())

@@ -15,8 +15,21 @@ from farm.errors import PayloadTooLargeError
 from farm.tokens import Role, create_token, revoke_token
 from service import auth
 from service.models import (
-    CompleteIn, ErrorOut, FailIn, HeartbeatIn, HeartbeatOut, LeaseIn, LeaseOut, RegisterIn, RegisterOut,
-    ReleaseIn, SharedOutputIn, TaskOut, TokenIn, TokenOut, WorkerOut,
+    CompleteIn,
+    ErrorOut,
+    FailIn,
+    HeartbeatIn,
+    HeartbeatOut,
+    LeaseIn,
+    LeaseOut,
+    RegisterIn,
+    RegisterOut,
+    ReleaseIn,
+    SharedOutputIn,
+    TaskOut,
+    TokenIn,
+    TokenOut,
+    WorkerOut,
 )
 
 router = APIRouter(responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})

@@ -1,8 +1,7 @@
 """Open Job Description export (validated by openjd-model) and import of that shape."""
 
 import pytest
-from openjd.model import create_job, decode_job_template
-from openjd.model import ParameterValue, ParameterValueType
+from openjd.model import ParameterValue, ParameterValueType, create_job, decode_job_template
 
 from farm.errors import JobSpecError
 from farm.openjd import export_template, import_template

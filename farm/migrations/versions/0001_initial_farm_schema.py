@@ -1,7 +1,7 @@
 """initial farm schema
 
 Revision ID: 0001
-Revises: 
+Revises:
 Create Date: 2026-12-14 03:58:50.612226
 """
 
@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import sqlalchemy as sa
 from alembic import op
-
 
 revision = '0001'
 down_revision = None
