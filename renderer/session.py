@@ -18,8 +18,12 @@ result = session.render_frame(
     tile=None,            # (tiles_x, tiles_y, index): only that tile of the data window
     progress=None)        # callable(fraction 0..1) -> bool; False cancels
 result.outputs            # list[pathlib.Path]: one EXR per RenderProduct
-result.stats              # RenderStats: samples, seconds, nan_count, warnings, errors...
+result.stats              # RenderStats: samples (per pixel), seconds (core render time),
+                          # nan_count, warnings, errors (skipped prims), partial, and the
+                          # sync/delegate/commit/write seconds and change-tracking counts
 dataclasses.asdict(result.stats)  # the same as plain data (JSON-able)
+result.preview            # the PNG when RenderOverrides.preview was given, else None
+session.open_seconds      # stage open + settings + OCIO + core import
 session.close()
 ```
 
