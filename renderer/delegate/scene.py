@@ -88,12 +88,24 @@ class Template:
 
 
 @dataclass
+class InstancerGroup:
+    """The core instances of one prototype mesh placed by one instancer."""
+
+    template: Template
+    selection: np.ndarray  # instancer indices of the instances (visible, this prototype)
+    instance_ids: list[int]
+
+
+@dataclass
 class InstancerRecord:
     prim: Usd.Prim
-    templates: list[list[Template]]  # per prototype index
-    instance_ids: list[int]  # core instance ids, in (instance, template) order
+    groups: list[InstancerGroup]
     signature: tuple  # (protoIndices, mask) at populate time
     varies: bool
+
+    @property
+    def instance_ids(self) -> list[int]:
+        return [i for g in self.groups for i in g.instance_ids]
 
 
 @dataclass
@@ -165,6 +177,7 @@ class StageDelegate:
         self._structure_seen: set[str] = set()
         self._xform_vary_memo: dict[str, bool] = {}
         self._proto_templates: dict[str, list[Template]] = {}
+        self._shared_ids: dict[str, int] = {}
         self._native_instance_index: dict[str, dict[str, int]] = {}
         self._unsupported: Counter[str] = Counter()
         self._always_rebuild = False
@@ -492,7 +505,7 @@ class StageDelegate:
                 templates.append([])
                 continue
             templates.append(self._templates(proto, time, depth))
-        return [_matrix(m) for m in matrices], indices, mask, templates
+        return np.asarray(matrices, dtype=np.float64).reshape(-1, 4, 4), indices, mask, templates
 
     def _add_instancer(self, prim: Usd.Prim, time: Usd.TimeCode) -> None:
         placements = self._instancer_placements(prim, time, 0)
@@ -503,42 +516,62 @@ class StageDelegate:
             return
         matrices, indices, mask, templates = placements
         world = _matrix(self._xf.GetLocalToWorldTransform(prim))
-        ids: list[int] = []
-        for i, proto_index in enumerate(indices):
-            if mask and not mask[i]:
+        proto = np.asarray(indices, dtype=np.int64)
+        visible = np.flatnonzero(np.asarray(mask, dtype=bool)) if mask else np.arange(len(proto))
+        groups: list[InstancerGroup] = []
+        for proto_index, proto_templates in enumerate(templates):
+            selection = visible[proto[visible] == proto_index]
+            if not len(selection):
                 continue
-            for template in templates[proto_index]:
-                xform = template.rel @ matrices[i] @ world
-                prim_id = self._prim_id(f"{prim.GetPath()}[{i}]{template.path}")
-                instance = self.sink.add_instance(template.geometry.geometry_id, xform, prim_id,
-                                                  i, template.geometry.double_sided, False)
-                ids.append(instance)
-        self.instancers.append(InstancerRecord(prim, templates, ids, (tuple(indices), tuple(mask)),
-                                               varies))
+            placed = matrices[selection]
+            for template in proto_templates:
+                # All instances of this prototype mesh at once: rel @ instance @ world.
+                xforms = template.rel @ placed @ world
+                # primId names the prototype prim; instanceId says which instance.
+                prim_id = self._shared_prim_id(template.path)
+                ids = self._add_instances(template.geometry, xforms, prim_id, selection)
+                groups.append(InstancerGroup(template, selection, ids))
+        self.instancers.append(InstancerRecord(
+            prim, groups, (proto.tobytes(), np.asarray(mask, dtype=bool).tobytes()), varies))
+
+    def _shared_prim_id(self, path: str) -> int:
+        found = self._shared_ids.get(path)
+        if found is None:
+            found = self._shared_ids[path] = self._prim_id(path)
+        return found
+
+    def _add_instances(self, geometry: GeometryRecord, xforms: np.ndarray, prim_id: int,
+                       instance_ids: np.ndarray) -> list[int]:
+        batch = getattr(self.sink, "add_instances", None)
+        if batch is not None:
+            return list(batch(geometry.geometry_id, xforms, prim_id, instance_ids,
+                              geometry.double_sided))
+        return [self.sink.add_instance(geometry.geometry_id, xform, prim_id, int(i),
+                                       geometry.double_sided, False)
+                for xform, i in zip(xforms, instance_ids)]
 
     def _update_instancer(self, record: InstancerRecord, time: Usd.TimeCode) -> int | None:
         """Move an instancer's instances; None when the instance set changed."""
         pi = UsdGeom.PointInstancer(record.prim)
         indices = pi.GetProtoIndicesAttr().Get(time)
-        indices = tuple(int(i) for i in indices) if indices is not None else ()
-        mask = tuple(pi.ComputeMaskAtTime(time) or [])
-        if (indices, mask) != record.signature:
+        proto = np.asarray(indices if indices is not None else [], dtype=np.int64)
+        mask = np.asarray(pi.ComputeMaskAtTime(time) or [], dtype=bool)
+        if (proto.tobytes(), mask.tobytes()) != record.signature:
             return None
         matrices = pi.ComputeInstanceTransformsAtTime(
             time, time, UsdGeom.PointInstancer.ExcludeProtoXform,
             UsdGeom.PointInstancer.IgnoreMask)
-        if len(matrices) != len(indices):
+        if len(matrices) != len(proto):
             return None
+        matrices = np.asarray(matrices, dtype=np.float64).reshape(-1, 4, 4)
         world = _matrix(self._xf.GetLocalToWorldTransform(record.prim))
-        k = 0
-        for i, proto_index in enumerate(indices):
-            if mask and not mask[i]:
-                continue
-            m = _matrix(matrices[i])
-            for template in record.templates[proto_index]:
-                self.sink.set_instance_transform(record.instance_ids[k], template.rel @ m @ world)
-                k += 1
-        return k
+        moved = 0
+        for group in record.groups:
+            xforms = group.template.rel @ matrices[group.selection] @ world
+            for instance, xform in zip(group.instance_ids, xforms):
+                self.sink.set_instance_transform(instance, xform)
+            moved += len(group.instance_ids)
+        return moved
 
     # -- lights -------------------------------------------------------------------------
 
