@@ -56,6 +56,7 @@ AOV_SOURCES: dict[str, str] = {
     "instanceid": "instanceId",
     "samplecount": "sampleCount", "samples": "sampleCount",
     "emission": "emission", "direct": "direct", "indirect": "indirect",
+    "volume": "volume",
 }
 # Light path expressions that mean "all light reaching the camera": the beauty.
 BEAUTY_LPES = {"c.*", "c.*[<l.>o]", "c[<l.>o]", "c.*<l.>", "c.*l", "c.*[lo]"}
@@ -63,12 +64,14 @@ BEAUTY_LPES = {"c.*", "c.*[<l.>o]", "c[<l.>o]", "c.*<l.>", "c.*l", "c.*[lo]"}
 AOV_COMPONENTS: dict[str, int] = {
     "color": 4, "alpha": 1, "depth": 1, "normal": 3, "position": 3, "albedo": 3,
     "primId": 1, "instanceId": 1, "sampleCount": 1, "emission": 3, "direct": 3, "indirect": 3,
+    "volume": 3,
 }
 # What kind of values an AOV holds, which decides its EXR channel suffixes.
 AOV_KIND: dict[str, str] = {
     "color": "color", "alpha": "scalar", "depth": "depth", "normal": "vector",
     "position": "vector", "albedo": "color", "primId": "scalar", "instanceId": "scalar",
     "sampleCount": "scalar", "emission": "color", "direct": "color", "indirect": "color",
+    "volume": "color",
 }
 
 
