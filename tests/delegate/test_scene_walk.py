@@ -313,3 +313,41 @@ def test_unsupported_prim_types_are_counted_once():
     delegate, sink = populate(stage)
     [problem] = [p for p in delegate.problems if "BasisCurves" in p.message]
     assert problem.message.startswith("3 BasisCurves")
+
+
+def test_an_animated_gprim_size_is_a_refit():
+    stage = new_stage()
+    sphere = UsdGeom.Sphere.Define(stage, "/Ball")
+    sphere.CreateRadiusAttr().Set(1.0, 1)
+    sphere.CreateRadiusAttr().Set(2.0, 2)
+    delegate, sink = populate(stage, time=Usd.TimeCode(1))
+    stats = delegate.update(Usd.TimeCode(2))
+    assert not stats.rebuilt and stats.meshes_refit == 1
+    assert np.allclose(np.linalg.norm(sink.meshes[0].points, axis=1), 2.0, rtol=1e-6)
+
+
+def test_an_animated_prototype_rebuilds_every_frame():
+    stage = new_stage()
+    pi = _point_instancer(stage, [(0, 0, 0)], [0])
+    op = UsdGeom.Xformable(stage.GetPrimAtPath("/PI/Protos/A")).GetOrderedXformOps()[0]
+    op.Set(Gf.Vec3d(0, 1, 0), 1)
+    op.Set(Gf.Vec3d(0, 3, 0), 2)
+    delegate, sink = populate(stage, time=Usd.TimeCode(1))
+    assert delegate.time_varying()
+    stats = delegate.update(Usd.TimeCode(2))
+    assert stats.rebuilt
+    assert np.allclose(world_points(delegate.sink, 0)[:, 1], 3.0)
+    del pi, sink
+
+
+def test_a_point_instancer_whose_instance_count_changes_is_rebuilt():
+    stage = new_stage()
+    pi = _point_instancer(stage, [(0, 0, 0)], [0])
+    pi.GetPositionsAttr().Set([(0, 0, 0)], 1)
+    pi.GetPositionsAttr().Set([(0, 0, 0), (2, 0, 0)], 2)
+    pi.GetProtoIndicesAttr().Set([0], 1)
+    pi.GetProtoIndicesAttr().Set([0, 1], 2)
+    delegate, sink = populate(stage, time=Usd.TimeCode(1))
+    assert len(sink.instances) == 1
+    stats = delegate.update(Usd.TimeCode(2))
+    assert stats.rebuilt and len(delegate.sink.instances) == 2
