@@ -180,3 +180,21 @@ def test_light_sampling_pdf_matches_light_pdf(kind, kw):
     assert ok.mean() > 0.99
     pdf2 = core.light_pdf(light, p[ok], np.ascontiguousarray(wi[ok]))
     np.testing.assert_allclose(pdf2, pdf[ok], rtol=2e-3)
+
+
+def test_cylinder_light_treated_as_line_keeps_its_far_field():
+    """Far from the light, the line and the cylinder it replaces light the same."""
+    radius, length, d, L = 0.05, 1.0, 6.0, 40.0
+
+    def light(line):
+        return core.Light(kind=core.LightKind.cylinder, xform=scenes.translate(0, d, 0), radiance=(L, L, L),
+                          radius=radius, length=length, treat_as_point=line)
+
+    cylinder, line = _receiver_radiance(light(False)), _receiver_radiance(light(True))
+    # Analytic far field of the line: integral of 2 r L sin(theta) cos(theta_r) / r^2 dx.
+    x = (np.arange(20000) + 0.5) / 20000 * length - length / 2
+    r2 = x**2 + d**2
+    sin_t = d / np.sqrt(r2)
+    irradiance = float((2 * radius * L * sin_t * (d / np.sqrt(r2)) / r2).sum() * length / 20000)
+    _check(line, irradiance)
+    assert abs(cylinder[0] - line[0]) < 0.01 * line[0]

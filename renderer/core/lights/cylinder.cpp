@@ -1,5 +1,7 @@
 // UsdLux CylinderLight: the lateral surface of a cylinder along the light's X axis,
-// emitting outwards (no end caps), sampled uniformly by area.
+// emitting outwards (no end caps), sampled uniformly by area. treatAsLine turns it into
+// a line light with the cylinder's far field: intensity per unit length k sin(theta)
+// with k = 2 r L (its projected width times its radiance).
 #include <cmath>
 
 #include "lights/light.h"
@@ -14,16 +16,42 @@ bool prepare_cylinder(const Light &a, const Transform &xf, LightInstance *l) {
   float ry = length(xf.vector(Vec3(0, 1, 0))), rz = length(xf.vector(Vec3(0, 0, 1)));
   l->radius = a.radius * 0.5f * (ry + rz);
   float half_len = length(l->u);
-  if (!(half_len > 0) || !(l->radius > 0)) return false;
+  if (!(half_len > 0) || (!(l->radius > 0) && !a.treat_as_point)) return false;
   Frame f = Frame::from_normal(l->u / half_len);
   l->v = f.s;
   l->n = f.t;
   l->area = 2 * kPi * l->radius * 2 * half_len;
   l->L = a.normalize ? a.radiance / l->area : a.radiance;
+  if (a.treat_as_point) {
+    l->delta = true;
+    // Line of intensity k sin(theta) per unit length; a zero-radius light reads
+    // `radiance` as k (normalised: power pi L, like every normalised light).
+    if (l->radius > 0)
+      l->L = l->L * (2 * l->radius);
+    else
+      l->L = a.normalize ? a.radiance / (kPi * 2 * half_len) : a.radiance;
+  }
   return true;
 }
 
 bool sample_cylinder(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
+  if (l.delta) {
+    // Line light: a point uniform on the segment; the estimate is divided by its pdf
+    // (1 / length) here, so the sample is returned as a delta.
+    Vec3 q = l.p0 + l.u * (2 * u.x - 1);
+    Vec3 to = q - p;
+    float d2 = length_squared(to);
+    if (!(d2 > 0)) return false;
+    float dist = std::sqrt(d2);
+    Vec3 wi = to / dist;
+    float sin_t = length(cross(normalize(l.u), wi));
+    out->wi = wi;
+    out->dist = dist;
+    out->Li = l.L * (sin_t * 2 * length(l.u) / d2);
+    out->pdf = 1;
+    out->delta = true;
+    return true;
+  }
   float phi = 2 * kPi * u.y;
   Vec3 radial = l.v * std::cos(phi) + l.n * std::sin(phi);
   Vec3 q = l.p0 + l.u * (2 * u.x - 1) + radial * l.radius;

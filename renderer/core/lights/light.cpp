@@ -97,7 +97,7 @@ bool intersect_light(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float t
     case LightKind::sphere: return !l.delta && intersect_sphere(l, o, d, tmin, tmax, t);
     case LightKind::rect: return intersect_rect(l, o, d, tmin, tmax, t);
     case LightKind::disk: return intersect_disk(l, o, d, tmin, tmax, t);
-    case LightKind::cylinder: return intersect_cylinder(l, o, d, tmin, tmax, t);
+    case LightKind::cylinder: return !l.delta && intersect_cylinder(l, o, d, tmin, tmax, t);
     default: return false;
   }
 }
@@ -108,9 +108,12 @@ float light_power(const LightInstance &l, float scene_radius) {
   switch (l.kind) {
     case LightKind::sphere:
       return l.delta ? 4 * kPi * y : kPi * y * l.area;
+    case LightKind::cylinder:
+      // A line of intensity k sin(theta) per unit length radiates k pi^2 per unit length.
+      if (l.delta) return y * kPi * kPi * 2 * length(l.u);
+      return kPi * y * l.area;
     case LightKind::rect:
     case LightKind::disk:
-    case LightKind::cylinder:
     case LightKind::triangle: return kPi * y * l.area * (l.two_sided ? 2 : 1);
     case LightKind::distant:
       return y * (l.delta ? 1.0f : kPi * (1 - l.cos_max * l.cos_max)) * disk_area;
