@@ -215,12 +215,15 @@ class WorkerAgent:
                     if offer.get("output_dir"):
                         self._write_shared(offer, wid, frame, product, hint, Path(path))
                     else:
-                        self.client.upload_output(wid, task_id, lease_id, frame, product, hint, Path(path))
+                        # Retried while the server is unreachable (a restart): uploads replace.
+                        self._retrying(lambda p=Path(path), n=product, h=hint, f=frame: self.client.upload_output(
+                            wid, task_id, lease_id, f, n, h, p))
                     Path(path).unlink(missing_ok=True)
                 state["progress"] = (i + 1) / len(frames)
             done.set()
             self._log(f"[worker] task took {time.perf_counter() - started:.3f} s, {render_seconds:.3f} s of it rendering")
-            self.client.complete(wid, task_id, lease_id, render_seconds, self._log.drain())
+            lines = self._log.drain()
+            self._retrying(lambda: self.client.complete(wid, task_id, lease_id, render_seconds, lines))
         except RenderCancelledError as exc:
             done.set()
             self._warm_job = None
@@ -259,8 +262,9 @@ class WorkerAgent:
         tmp = target.with_name(f".{target.name}.{offer['lease_id']}.partial")
         shutil.copyfile(path, tmp)
         os.replace(tmp, target)
-        self.client.shared_output(wid, offer["task_id"], offer["lease_id"], frame, product, hint,
-                                  target.stat().st_size, sha256_file(target))
+        size, digest = target.stat().st_size, sha256_file(target)
+        self._retrying(lambda: self.client.shared_output(wid, offer["task_id"], offer["lease_id"], frame, product,
+                                                         hint, size, digest))
 
     def _fail(self, wid: str, task_id: str, lease_id: str, reason: str, message: str) -> None:
         self._report(lambda: self.client.fail(wid, task_id, lease_id, reason, message, self._log.drain()))

@@ -20,6 +20,7 @@ class FarmConfig:
     heartbeat_interval: float = 5.0  # told to workers; well below lease_seconds
     offline_after: float = 60.0  # a worker silent this long is shown offline
     sweep_interval: float = 2.0
+    event_retention: float = 7 * 24 * 3600.0  # seconds the SSE feed can be replayed
     max_upload_bytes: int = 2 * GiB
     max_bundle_bytes: int = 8 * GiB  # total uncompressed size of a zip bundle
     max_bundle_files: int = 20_000

@@ -12,11 +12,11 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from sqlalchemy import select
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from farm import states
-from farm.db import Blocklist, Job, Task, TaskFailure, Worker
+from farm.db import Blocklist, Event, Job, Task, TaskFailure, Worker
 from farm.states import JobState, TaskState, WorkerState
 
 CANDIDATES = 64  # rows examined per lease call; the filters rarely reject that many
@@ -86,11 +86,14 @@ class SweepResult:
     expired: int = 0
     timed_out: int = 0
     offline: int = 0
+    events_pruned: int = 0
 
 
-def sweep(session: Session, *, offline_after: float, now: float | None = None) -> SweepResult:
+def sweep(session: Session, *, offline_after: float, event_retention: float | None = None,
+          now: float | None = None) -> SweepResult:
     """Requeue tasks whose lease expired or that ran past their timeout; mark workers
-    that stopped talking offline."""
+    that stopped talking offline; drop events older than the retention (the feed is for
+    live clients and reconnects, the tables keep the history)."""
     now = time.time() if now is None else now
     result = SweepResult()
     expired = session.scalars(
@@ -113,4 +116,7 @@ def sweep(session: Session, *, offline_after: float, now: float | None = None) -
     for worker in silent:
         states.worker_offline(session, worker, now)
         result.offline += 1
+    if event_retention:
+        pruned = session.execute(delete(Event).where(Event.at < now - event_retention))
+        result.events_pruned = pruned.rowcount or 0
     return result

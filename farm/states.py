@@ -27,10 +27,10 @@ import secrets
 import time
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
-from farm.db import Blocklist, Event, FrameAssembly, Job, Task, TaskFailure, Worker
+from farm.db import Blocklist, Event, FrameAssembly, Job, LogChunk, Output, Task, TaskFailure, Worker
 from farm.errors import InvalidTransitionError, LeaseLostError, NotFoundError
 from farm.spec import JobSpec
 from farm.split import plan_tasks
@@ -487,13 +487,47 @@ def frame_assembled(session: Session, job_id: str, frame: int, *, ok: bool, mess
 
 def register_worker(session: Session, *, name: str, hostname: str, pools: list[str], tags: list[str],
                     token_id: str, now: float | None = None) -> Worker:
+    """A worker (re)joins. The same name with the same token is the same worker, so its
+    blocklists and history follow it across restarts; whatever its previous process held
+    is requeued now rather than when the old leases expire."""
     now = time.time() if now is None else now
-    worker = Worker(id=new_id(), name=name, hostname=hostname, pools=sorted(set(pools)) or ["default"],
-                    tags=sorted(set(tags)), state=WorkerState.idle, warm_job_id=None,
-                    token_id=token_id, registered_at=now, last_seen_at=now)
-    session.add(worker)
+    worker = session.scalars(
+        select(Worker).where(Worker.name == name, Worker.token_id == token_id).with_for_update()
+    ).first()
+    if worker is None:
+        worker = Worker(id=new_id(), name=name, token_id=token_id, registered_at=now)
+        session.add(worker)
+    else:
+        held = session.scalars(
+            select(Task).where(Task.worker_id == worker.id, Task.state == TaskState.active).with_for_update()
+        ).all()
+        for task in held:
+            _record_failure(session, task, worker.id, "lease-expired",
+                            f"worker {name} restarted while holding the task", now)
+    worker.hostname = hostname
+    worker.pools = sorted(set(pools)) or ["default"]
+    worker.tags = sorted(set(tags))
+    worker.state = WorkerState.idle
+    worker.warm_job_id = None
+    worker.last_seen_at = now
+    session.flush()
     _emit(session, "worker", None, worker_id=worker.id, state=worker.state, name=name)
     return worker
+
+
+def delete_job(session: Session, job_id: str) -> None:
+    """Remove a finished job and everything recorded about it (the caller removes its
+    folder). Live jobs must be cancelled first, so no worker is left holding a lease."""
+    job = _job(session, job_id, lock=True)
+    if job.state not in JobState.terminal:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}; cancel it before deleting it")
+    task_ids = select(Task.id).where(Task.job_id == job_id)
+    for table in (LogChunk, TaskFailure):
+        session.execute(delete(table).where(table.task_id.in_(task_ids)))
+    for table in (Task, Output, FrameAssembly, Blocklist):
+        session.execute(delete(table).where(table.job_id == job_id))
+    session.delete(job)
+    _emit(session, "job", job_id, state="deleted", message="deleted")
 
 
 def worker_seen(session: Session, worker: Worker, now: float | None = None) -> None:

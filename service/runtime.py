@@ -41,7 +41,8 @@ class Background:
         while not self._stop.wait(self.config.sweep_interval):
             try:
                 with self.store.lease_lock, self.store.session() as session:
-                    result = sweep(session, offline_after=self.config.offline_after)
+                    result = sweep(session, offline_after=self.config.offline_after,
+                                   event_retention=self.config.event_retention)
                 if result.expired or result.timed_out:
                     log.info("sweep: %s", result)
                     self._assemble.set()

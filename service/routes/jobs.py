@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, UploadFile
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, StreamingResponse
+from fastapi.responses import FileResponse, Response, StreamingResponse
 from pydantic import ValidationError
 
 from farm import openjd, queries, states
@@ -171,6 +171,16 @@ def cancel(request: Request, job_id: str, _token: Submitter) -> JobOut:
 def retry(request: Request, job_id: str, _token: Submitter) -> JobOut:
     """Requeue the job's failed and cancelled tasks with fresh retries."""
     return _control(request, job_id, states.retry_job)
+
+
+@router.delete("/jobs/{job_id}", status_code=204, responses={409: {"model": ErrorOut}})
+def delete(request: Request, job_id: str, _token: Submitter) -> Response:
+    """Delete a finished (completed, failed or cancelled) job with its tasks, logs and files
+    in the job folder. Frames written to shared storage stay."""
+    with request.app.state.store.session() as session:
+        states.delete_job(session, job_id)
+    shutil.rmtree(request.app.state.config.job_dir(job_id), ignore_errors=True)
+    return Response(status_code=204)
 
 
 @router.get("/tasks/{task_id}", response_model=TaskOut, responses={404: {"model": ErrorOut}})

@@ -181,3 +181,48 @@ def test_silent_workers_are_marked_offline(store: Store) -> None:
     with store.session() as s:
         assert scheduler.sweep(s, offline_after=30, now=time.time() + 60).offline == 1
         assert s.get(Worker, w).state == "offline"
+
+
+def test_a_restarted_worker_keeps_its_identity_and_its_old_lease_is_requeued(store: Store) -> None:
+    job = make_job(store, frames="1-4", max_retries=5)
+    w = make_worker(store, "node7")
+    held = lease(store, w)
+    with store.session() as s:
+        again = states.register_worker(s, name="node7", hostname="h2", pools=[], tags=["x"], token_id="t").id
+    assert again == w
+    with store.session() as s:
+        task = s.get(Task, held[0])
+        assert (task.state, task.attempts) == ("queued", 1) and "restarted" in task.last_error
+        assert s.get(Worker, w).hostname == "h2"
+    with store.session() as s:
+        other = states.register_worker(s, name="node7", hostname="h", pools=[], tags=[], token_id="other").id
+    assert other != w  # the same name under another token is another worker
+    assert job_state(store, job) == "active"
+
+
+def test_only_finished_jobs_are_deleted_and_nothing_of_them_remains(store: Store) -> None:
+    job = make_job(store, frames="1-2")
+    w = make_worker(store)
+    task_id, lease_id, _ = lease(store, w)
+    with store.session() as s:
+        states.fail_task(s, task_id, w, lease_id, reason="error", message="x")
+    with store.session() as s, pytest.raises(InvalidTransitionError, match="cancel it"):
+        states.delete_job(s, job)
+    with store.session() as s:
+        states.cancel_job(s, job)
+    with store.session() as s:
+        states.delete_job(s, job)
+    with store.session() as s:
+        from farm.db import TaskFailure
+
+        assert s.get(Job, job) is None
+        assert s.scalars(select(Task).where(Task.job_id == job)).all() == []
+        assert s.scalars(select(TaskFailure).where(TaskFailure.job_id == job)).all() == []
+
+
+def test_old_events_are_pruned(store: Store) -> None:
+    make_job(store)
+    with store.session() as s:
+        result = scheduler.sweep(s, offline_after=60, event_retention=3600, now=time.time() + 7200)
+        assert result.events_pruned >= 1
+        assert s.scalars(select(Event)).all() == []

@@ -54,6 +54,12 @@ def test_submit_list_filter_detail_and_control(farm: FarmServer, tmp_path: Path)
         again = api.post("/api/v1/jobs/openjd", json=template, params={"priority": 10})
         assert again.status_code == 201, again.text
         assert again.json()["task_count"] == 4 and again.json()["priority"] == 10
+        live = api.delete(f"/api/v1/jobs/{job_a['id']}")
+        assert live.status_code == 409 and "cancel it" in live.json()["message"]
+        api.post(f"/api/v1/jobs/{job_a['id']}/cancel").raise_for_status()
+        assert api.delete(f"/api/v1/jobs/{job_a['id']}").status_code == 204
+        assert api.get(f"/api/v1/jobs/{job_a['id']}").status_code == 404
+        assert api.get("/api/v1/jobs").json()["total"] == 2
 
 
 def test_an_uploaded_tile_job_renders_assembles_and_streams_events(farm: FarmServer, tmp_path: Path) -> None:
