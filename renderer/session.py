@@ -309,6 +309,11 @@ class RenderSession:
             path = Path(expand_frame_tokens(template, frame))
             if not path.suffix:
                 path = path.with_suffix(".exr")
+            if path.suffix.lower() != ".exr":
+                # Products hold scene-linear, multi-channel data: OpenEXR only. A
+                # display-referred image is what --preview is for.
+                raise OutputError("render products are written as OpenEXR (.exr); use "
+                                  "--preview for a PNG", file=str(path))
             if tile is not None:
                 path = tile_output_path(path, tile)
             paths.append(path)

@@ -289,3 +289,10 @@ def test_several_frames_into_one_untokened_path_are_warned_about(capsys, tmp_pat
     scene = _write(tmp_path)
     code, _, err = run(capsys, scene, "-n", 2, "-o", tmp_path / "same.exr")
     assert code == 0 and "no frame token" in err
+
+
+def test_a_non_exr_product_path_is_refused_before_rendering(capsys, tmp_path):
+    scene = _write(tmp_path)
+    code, _, err = run(capsys, scene, "-o", tmp_path / "beauty.png")
+    assert code == ExitCode.OUTPUT and "OpenEXR" in err and "--preview" in err
+    assert not (tmp_path / "beauty.png").exists()
