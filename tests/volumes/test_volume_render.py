@@ -399,3 +399,35 @@ def test_every_bad_volume_is_reported_and_the_rest_renders(tmp_path):
     # The rest of the frame rendered: the emitter is seen, unobstructed (the NaN volume
     # is off to the side), exactly.
     np.testing.assert_array_equal(_channel(spec, data), 1.0)
+
+
+def test_blackbody_emission_follows_the_table_of_the_temperature(tmp_path):
+    """A slab at a constant 6.5 (x temperatureScale 1000 = 6500 K) emits blackbodyScale x
+    table(6500 K) per unit sigma_a: L = scale x table(T) x (1 - exp(-tau)). The temperature
+    grid extends beyond the density so the temperature is constant wherever there is
+    medium."""
+    from renderer.color import ColorManager
+    from renderer.delegate.volumes import BLACKBODY_MAX_KELVIN, blackbody_table
+
+    voxel, n, sigma_a, scale = 0.05, 11, 1.0, 2.0
+    density = np.ones((40, n, 40), dtype=np.float32)
+    temperature = np.full((44, n + 4, 44), 6.5, dtype=np.float32)
+    core.write_vdb(str(tmp_path / "fire.vdb"), [
+        ("density", density, voxel, (-1.0, 0.0, -1.0)),
+        ("temperature", temperature, voxel, (-1.1, -0.1, -1.1))])
+    stage = new_stage(tmp_path / "fire.usda")
+    _down_camera(stage, width=1.0)
+    vol = volume(stage, "/World/Fire", {"density": "./fire.vdb", "temperature": "./fire.vdb"})
+    bind(vol.GetPrim(), volume_material(
+        stage, "/Looks/Fire", densityScale=sigma_a, scatteringColor=(0.0, 0.0, 0.0),
+        absorptionColor=(1.0, 1.0, 1.0), blackbodyScale=scale, temperatureScale=1000.0))
+    result, spec, data = _render(tmp_path, stage, samples=64)
+    table = blackbody_table(ColorManager("lin_rec709_scene"))
+    # The core interpolates linearly between entries.
+    x = 6500.0 / BLACKBODY_MAX_KELVIN * (len(table) - 1)
+    i = int(x)
+    rgb = table[i] * (1 - (x - i)) + table[i + 1] * (x - i)
+    tau = sigma_a * (n * voxel)  # (n - 1) voxels between centres + a half-voxel ramp per face
+    for channel, value in zip("RGB", rgb):
+        _check_mean(_channel(spec, data, channel), scale * float(value) * (1 - math.exp(-tau)),
+                    f"blackbody {channel}")
