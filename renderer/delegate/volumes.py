@@ -227,7 +227,7 @@ def blackbody_table(color: ColorManager, entries: int = BLACKBODY_ENTRIES,
     (entries - 1), in the rendering space: UsdLux's colorTemperature tint (ColorManager
     .blackbody, luminance 1) times the blackbody's luminance relative to 6500 K. So
     blackbodyScale = 1 at 6500 K emits white of luminance 1 per unit density, and cooler
-    gas is as much dimmer as Planck's law says (1500 K: about 3e-4)."""
+    gas is as much dimmer as Planck's law says (1500 K: 2.5e-6, docs/volumes.md)."""
     kelvin = np.linspace(0.0, max_kelvin, entries)
     relative = blackbody_luminance(kelvin) / blackbody_luminance(
         np.array([BLACKBODY_REFERENCE_KELVIN]))[0]
