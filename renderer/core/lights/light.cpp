@@ -62,8 +62,8 @@ float light_pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
     case LightKind::sphere: return pdf_sphere(l, p, wi, dist);
     case LightKind::rect: return pdf_rect(l, p, wi, dist);
     case LightKind::disk:
-    case LightKind::triangle:
       return area_pdf_to_solid_angle(l.area, dist, l.two_sided ? abs_dot(l.n, wi) : -dot(l.n, wi));
+    case LightKind::triangle: return pdf_triangle(l, p, wi, dist);
     case LightKind::cylinder: {
       Vec3 q = p + wi * dist - l.p0;
       Vec3 radial = q - l.u * (dot(q, l.u) / dot(l.u, l.u));

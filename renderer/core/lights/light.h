@@ -96,6 +96,7 @@ float pdf_distant(const LightInstance &, Vec3);
 bool sample_dome(const LightInstance &, Vec3, Vec2, LightSample *);
 
 bool sample_triangle(const LightInstance &, Vec3, Vec2, LightSample *);
+float pdf_triangle(const LightInstance &, Vec3, Vec3, float);
 
 // Area-measure sampling converted to solid angle: shared by disk, cylinder and triangles.
 float area_pdf_to_solid_angle(float area, float dist, float cos_light);
