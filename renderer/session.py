@@ -254,7 +254,8 @@ class RenderSession:
         self._core = core or load_core()
         self.delegate = StageDelegate(
             self.stage, self.file, self.color,
-            DelegateOptions(list(spec.included_purposes), list(spec.material_binding_purposes)),
+            DelegateOptions(list(spec.included_purposes), list(spec.material_binding_purposes),
+                            spec.subdivision_level),
             lambda: CoreSink(self._core))
         self._stage_cameras = cam.find_cameras(self.stage)
         self._closed = False

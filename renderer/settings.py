@@ -32,6 +32,7 @@ TESSERA_DEFAULTS: dict[str, object] = {
     "tessera:pixelFilter": "gaussian",
     "tessera:pixelFilterWidth": 2.0,
     "tessera:compression": "zip",
+    "tessera:subdivisionLevel": 0,
 }
 PIXEL_FILTERS = ("gaussian", "blackman-harris", "box")
 EXR_COMPRESSIONS = (
@@ -164,6 +165,7 @@ class RenderSpec:
     pixel_filter: str
     pixel_filter_width: float
     compression: str
+    subdivision_level: int = 0
     problems: list[PrimProblem] = field(default_factory=list)
 
 
@@ -386,6 +388,7 @@ def read_render_spec(
         pixel_filter=pixel_filter,
         pixel_filter_width=float(_tessera(prim, "tessera:pixelFilterWidth", time)),
         compression=compression,
+        subdivision_level=int(_tessera(prim, "tessera:subdivisionLevel", time)),
         problems=problems,
     )
     _validate(spec, file)
@@ -398,6 +401,9 @@ def _validate(spec: RenderSpec, file: str) -> None:
         raise SceneError(f"tessera:samples must be at least 1, not {spec.samples}", file=file, prim=where)
     if spec.max_depth < 0:
         raise SceneError(f"tessera:maxDepth must not be negative ({spec.max_depth})", file=file, prim=where)
+    if not 0 <= spec.subdivision_level <= 4:
+        raise SceneError(f"tessera:subdivisionLevel must be 0 to 4, not {spec.subdivision_level}",
+                         file=file, prim=where)
     if not spec.pixel_filter_width > 0:
         raise SceneError("tessera:pixelFilterWidth must be positive", file=file, prim=where)
     for product in spec.products:

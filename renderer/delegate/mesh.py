@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from renderer._usd import Usd, UsdGeom
+from renderer.delegate.subdiv import MAX_LEVEL, Refinement, refine
 from renderer.delegate.types import MeshData
 
 GPRIM_TYPES = (UsdGeom.Sphere, UsdGeom.Cube, UsdGeom.Cylinder, UsdGeom.Cone,
@@ -206,6 +207,16 @@ class MeshGeometry:
     double_sided: bool
     warnings: list[str]
     normals_computed: bool  # smooth normals derived from points (recompute on deform)
+    tri_base_face: np.ndarray | None = None  # authored face of each triangle (subdivision)
+    base_face_count: int | None = None
+
+    @property
+    def material_faces(self) -> tuple[np.ndarray, int]:
+        """(authored face of each triangle, authored face count): what GeomSubsets and
+        uniform bindings index, whether or not the mesh was refined."""
+        if self.tri_base_face is None:
+            return self.topo.tri_face, self.topo.face_count
+        return self.tri_base_face, int(self.base_face_count)
 
 
 def _primvar(api: UsdGeom.PrimvarsAPI, name: str,
@@ -219,7 +230,8 @@ def _primvar(api: UsdGeom.PrimvarsAPI, name: str,
 
 
 def _read_primvar(pv: UsdGeom.Primvar, time: Usd.TimeCode, topo: Topology, dtype,
-                  width: int) -> np.ndarray:
+                  width: int, refinement: Refinement | None = None,
+                  base_topo: Topology | None = None) -> np.ndarray:
     values = pv.ComputeFlattened(time)
     if values is None:
         raise ValueError("has no value")
@@ -228,16 +240,32 @@ def _read_primvar(pv: UsdGeom.Primvar, time: Usd.TimeCode, topo: Topology, dtype
         array = array.reshape(-1, width)
     if not np.all(np.isfinite(array)):
         raise ValueError("has NaN or infinite values")
-    return expand_primvar(array, pv.GetInterpolation(), topo).astype(np.float32)
+    interpolation = pv.GetInterpolation()
+    if refinement is not None and interpolation != "constant":
+        # Check the length against the authored topology, then refine the values.
+        expand_primvar(array, interpolation, base_topo)
+        array = refinement.primvar(array, interpolation)
+    return expand_primvar(array, interpolation, topo).astype(np.float32)
+
+
+SUBDIVISION_LEVEL_PRIMVAR = "tessera:subdivisionLevel"
 
 
 class MeshReader:
-    """Reads one UsdGeom.Mesh prim; knows which of its attributes vary in time."""
+    """Reads one UsdGeom.Mesh prim; knows which of its attributes vary in time.
 
-    def __init__(self, prim: Usd.Prim):
+    A `catmullClark` mesh is refined `subdivision_level` times (the RenderSettings'
+    `tessera:subdivisionLevel`, or the mesh's own constant primvar
+    `primvars:tessera:subdivisionLevel`); level 0, the default, renders the control
+    cage with smooth normals, as Hydra does."""
+
+    def __init__(self, prim: Usd.Prim, subdivision_level: int = 0):
         self.prim = prim
         self.mesh = UsdGeom.Mesh(prim)
         self.primvars = UsdGeom.PrimvarsAPI(prim)
+        self.default_level = subdivision_level
+        self._refinement: Refinement | None = None
+        self._base_point_count = 0
 
     def points_vary(self) -> bool:
         return self.mesh.GetPointsAttr().ValueMightBeTimeVarying()
@@ -273,17 +301,28 @@ class MeshReader:
         counts = np.asarray(counts if counts is not None else [], dtype=np.int64)
         indices = np.asarray(indices if indices is not None else [], dtype=np.int64)
         left = mesh.GetOrientationAttr().Get(time) == UsdGeom.Tokens.leftHanded
-        topo = triangulate_cached(counts, indices, len(points), left)
+        topo = triangulate_cached(counts, indices, len(points), left)  # validates too
         warnings: list[str] = []
         authored = set(self.prim.GetAuthoredPropertyNames())
         if topo.dropped_faces:
             warnings.append(f"{topo.dropped_faces} faces with fewer than 3 vertices ignored")
+        scheme = mesh.GetSubdivisionSchemeAttr().Get(time)
+        level = self._level(time, scheme, authored, warnings)
+        base_topo, refinement = topo, None
+        self._base_point_count = len(points)
+        if level > 0 and len(topo.tri_face):
+            refinement = refine(counts, indices, len(points), level)
+            points = refinement.points(points)
+            topo = triangulate(refinement.counts, refinement.indices, refinement.point_count, left)
+        self._refinement = refinement
         normals = None
         computed = False
         pv = _primvar(self.primvars, "normals", authored)
         source = pv
         try:
-            if pv is not None:
+            if refinement is not None:
+                pass  # subdivision surfaces ignore authored normals (UsdGeomMesh)
+            elif pv is not None:
                 normals = _read_primvar(pv, time, topo, np.float32, 3)
             elif "normals" in authored and mesh.GetNormalsAttr().HasValue():
                 attr = mesh.GetNormalsAttr()
@@ -296,9 +335,6 @@ class MeshReader:
             warnings.append(f"{'primvars:normals' if source is pv else 'normals'} {error}; "
                             "ignored (normals derived from points)")
             normals = None
-        if normals is not None and left:
-            pass  # authored normals point to the front as authored; winding only was flipped
-        scheme = mesh.GetSubdivisionSchemeAttr().Get(time)
         triangles = topo.corner_point
         if normals is None and scheme != UsdGeom.Tokens.none and len(triangles):
             normals = smooth_normals(points, topo)
@@ -307,7 +343,7 @@ class MeshReader:
         st = _primvar(self.primvars, "st", authored)
         if st is not None:
             try:
-                uvs = _read_primvar(st, time, topo, np.float32, 2)
+                uvs = _read_primvar(st, time, topo, np.float32, 2, refinement, base_topo)
             except ValueError as error:
                 warnings.append(f"primvars:st {error}; ignored")
         colors, color_attr, constant = None, None, None
@@ -322,7 +358,11 @@ class MeshReader:
                     # One color for the whole prim: no per-corner array needed.
                     constant = (float(values[0, 0]), float(values[0, 1]), float(values[0, 2]))
                 else:
-                    colors = expand_primvar(values, dc.GetInterpolation(), topo).astype(np.float32)
+                    interpolation = dc.GetInterpolation()
+                    if refinement is not None:
+                        expand_primvar(values, interpolation, base_topo)  # length check
+                        values = refinement.primvar(values, interpolation)
+                    colors = expand_primvar(values, interpolation, topo).astype(np.float32)
                 color_attr = dc.GetAttr()
             except ValueError as error:
                 warnings.append(f"primvars:displayColor {error}; ignored")
@@ -335,19 +375,43 @@ class MeshReader:
                 if len({float(v) for v in values}) > 1:
                     warnings.append("varying displayOpacity is not supported; its first value "
                                     "is used for the whole prim")
-        return MeshGeometry(points, topo, normals, uvs, colors, color_attr, constant, opacity,
-                            bool(mesh.GetDoubleSidedAttr().Get(time)), warnings, computed)
+        geometry = MeshGeometry(points, topo, normals, uvs, colors, color_attr, constant, opacity,
+                                bool(mesh.GetDoubleSidedAttr().Get(time)), warnings, computed)
+        if refinement is not None:
+            geometry.tri_base_face = refinement.base_face[topo.tri_face]
+            geometry.base_face_count = base_topo.face_count
+        return geometry
+
+    def _level(self, time: Usd.TimeCode, scheme: str, authored: set[str],
+               warnings: list[str]) -> int:
+        level = self.default_level
+        name = f"primvars:{SUBDIVISION_LEVEL_PRIMVAR}"
+        if name in authored:
+            value = self.prim.GetAttribute(name).Get(time)
+            if value is not None:
+                level = int(value)
+        if level <= 0:
+            return 0
+        if scheme != UsdGeom.Tokens.catmullClark:
+            return 0  # none/bilinear/loop meshes are not refined
+        if level > MAX_LEVEL:
+            warnings.append(f"subdivision level {level} clamped to {MAX_LEVEL}")
+            level = MAX_LEVEL
+        return level
 
     def read_points(self, time: Usd.TimeCode, topo: Topology,
                     recompute_normals: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """Points (and derived normals) at another time, for a refit."""
         value = self.mesh.GetPointsAttr().Get(time)
         points = np.asarray(value if value is not None else [], dtype=np.float32).reshape(-1, 3)
-        if len(points) != topo.point_count:
-            raise PrimSkipped(
-                f"point count changes over time ({topo.point_count} -> {len(points)})")
+        expected = self._base_point_count if self._refinement is not None else topo.point_count
+        if len(points) != expected:
+            raise PrimSkipped(f"point count changes over time ({expected} -> {len(points)})")
         if not np.all(np.isfinite(points)):
             raise PrimSkipped("points has NaN or infinite values at this time")
+        if self._refinement is not None:
+            refined = self._refinement.points(points)
+            return refined, smooth_normals(refined, topo)
         normals = None
         pv = _primvar(self.primvars, "normals")
         if pv is not None and pv.ValueMightBeTimeVarying():
@@ -640,9 +704,9 @@ class GprimReader:
         return geometry.points, geometry.normals
 
 
-def reader_for(prim: Usd.Prim) -> MeshReader | GprimReader | None:
+def reader_for(prim: Usd.Prim, subdivision_level: int = 0) -> MeshReader | GprimReader | None:
     if prim.IsA(UsdGeom.Mesh):
-        return MeshReader(prim)
+        return MeshReader(prim, subdivision_level)
     if is_gprim(prim):
         return GprimReader(prim)
     return None

@@ -55,6 +55,7 @@ _GEOMETRY_TYPES = {"Mesh", "Xform", "Scope", "Sphere", "Cube", "Cylinder", "Cone
 class DelegateOptions:
     included_purposes: list[str] = field(default_factory=lambda: ["default", "render"])
     material_binding_purposes: list[str] = field(default_factory=lambda: ["full", ""])
+    subdivision_level: int = 0  # tessera:subdivisionLevel: refine catmullClark meshes
 
 
 @dataclass
@@ -231,7 +232,7 @@ class StageDelegate:
                                       _matrix(self._xf.GetLocalToWorldTransform(prim)),
                                       self._prim_id(path), self._xform_varies(prim))
                 continue
-            reader = reader_for(prim)
+            reader = reader_for(prim, self.options.subdivision_level)
             if reader is not None:
                 if self._purpose_included(prim):
                     self._add_prim_instance(prim, reader, time)
@@ -361,14 +362,15 @@ class StageDelegate:
         if len(geometry.topo.tri_face) == 0:
             self._problem("the mesh has no faces to render; ignored", path)
             return None
-        face_material = np.zeros(geometry.topo.face_count, dtype=np.int64)
+        tri_face, face_count = geometry.material_faces  # authored faces (subdivision-safe)
+        face_material = np.zeros(face_count, dtype=np.int64)
         resolved = [self._resolve_material(prim, path, geometry, time)]
         for subset in mat.material_subsets(prim):
             indices = subset.GetIndicesAttr().Get(time)
             if indices is None:
                 continue
             indices = np.asarray(indices, dtype=np.int64)
-            if len(indices) and (indices.min() < 0 or indices.max() >= geometry.topo.face_count):
+            if len(indices) and (indices.min() < 0 or indices.max() >= face_count):
                 self._problem("GeomSubset indices out of range; subset ignored",
                               str(subset.GetPath()))
                 continue
@@ -392,7 +394,7 @@ class StageDelegate:
                     source if geometry.constant_color else "lin_rec709_scene")
                 colors = np.broadcast_to(np.float32(constant), (len(geometry.topo.tri_face), 3, 3))
                 colors = np.ascontiguousarray(colors, dtype=np.float32)
-        material_ids = np.asarray(ids, dtype=np.uint32)[face_material[geometry.topo.tri_face]]
+        material_ids = np.asarray(ids, dtype=np.uint32)[face_material[tri_face]]
         data = build_mesh_data(geometry, material_ids, colors)
         geometry_id = self.sink.add_mesh(data)
         record = GeometryRecord(geometry_id, path, reader, geometry.topo,
@@ -456,7 +458,7 @@ class StageDelegate:
                 if self._instancer_varies(prim):
                     self._always_rebuild = True
                 continue
-            reader = reader_for(prim)
+            reader = reader_for(prim, self.options.subdivision_level)
             if reader is not None and self._purpose_included(prim):
                 record = self._geometry(prim, reader, time, str(prim.GetPath()))
                 if record is not None:
