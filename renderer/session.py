@@ -208,9 +208,9 @@ def _tf_message(text: str) -> str:
     """The human part of a Tf error ("Error in 'Func' at line N in file F : 'msg'")."""
     import re
 
-    messages = re.findall(r" : '(.*?)'\s*$", text, flags=re.MULTILINE)
+    messages = re.findall(r" : '(.*?)'\s*(?=\n\s*Error in|\Z)", text, flags=re.DOTALL)
     if messages:
-        return messages[0]
+        return " ".join(messages[0].split())
     lines = [line.strip() for line in text.splitlines() if line.strip()]
     return lines[-1] if lines else "cannot be parsed"
 

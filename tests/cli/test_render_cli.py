@@ -296,3 +296,11 @@ def test_a_non_exr_product_path_is_refused_before_rendering(capsys, tmp_path):
     code, _, err = run(capsys, scene, "-o", tmp_path / "beauty.png")
     assert code == ExitCode.OUTPUT and "OpenEXR" in err and "--preview" in err
     assert not (tmp_path / "beauty.png").exists()
+
+
+def test_a_usda_syntax_error_is_reported_with_its_line_and_column(capsys, tmp_path):
+    bad = tmp_path / "typo.usda"
+    bad.write_text('#usda 1.0\ndef Xform "A" { float a = 1 float b = 2 }\n')
+    code, _, err = run(capsys, bad)
+    assert code == ExitCode.BAD_USD
+    assert f"{bad}:2:" in err and "Expected }" in err
