@@ -193,8 +193,10 @@ class WorkerAgent:
         try:
             stage = self._stage_for(offer)
             overrides = dict(offer.get("overrides") or {})
-            if payload.get("kind") == "samples":
-                overrides["samples"], overrides["seed"] = int(payload["samples"]), int(payload["seed"])
+            # A pass's samples and seed go with each render, so all passes of a job share
+            # one warm scene.
+            pass_samples = int(payload["samples"]) if payload.get("kind") == "samples" else None
+            pass_seed = int(payload["seed"]) if payload.get("kind") == "samples" else None
             if self.config.threads:
                 overrides["threads"] = self.config.threads
             workdir = self.config.cache_dir / "work" / job_id
@@ -206,7 +208,8 @@ class WorkerAgent:
             render_seconds = 0.0  # inside the renderer only: the farm's overhead is the rest
             for i, frame in enumerate(frames):
                 result = self.runner.render(
-                    frame, tile, progress=lambda f, i=i: state.__setitem__("progress", (i + f) / len(frames)))
+                    frame, tile, progress=lambda f, i=i: state.__setitem__("progress", (i + f) / len(frames)),
+                    samples=pass_samples, seed=pass_seed)
                 render_seconds += result.seconds
                 if state["lost"]:
                     raise RenderCancelledError("lease lost")

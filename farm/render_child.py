@@ -82,6 +82,13 @@ def serve(inp: TextIO, out: TextIO) -> int:
                         _emit(out, event="progress", fraction=fraction)
                     return not _stop_requested
 
+                # Sample passes of one job differ only in samples and seed: they change the
+                # render settings, not the scene, so the warm session is reused.
+                if request.get("samples") is not None or request.get("seed") is not None:
+                    session.overrides = dataclasses.replace(
+                        session.overrides,
+                        samples=request.get("samples", session.overrides.samples),
+                        seed=request.get("seed", session.overrides.seed))
                 tile = tuple(request["tile"]) if request.get("tile") else None
                 result = session.render_frame(float(request["frame"]), tile=tile, progress=progress)
                 if _stop_requested:

@@ -8,7 +8,7 @@ goes on with a fresh subprocess.
 
 Protocol: JSON lines. The worker writes requests on the child's stdin:
     {"op": "open", "stage": path, "overrides": {...}, "workdir": path}
-    {"op": "render", "frame": F, "tile": [tx, ty, i] | null}
+    {"op": "render", "frame": F, "tile": [tx, ty, i] | null, "samples": n?, "seed": s?}
 and reads events on the child's stdout:
     {"event": "opened", "seconds": s, "products": [name, ...]}
     {"event": "progress", "fraction": f}
@@ -127,10 +127,18 @@ class RenderRunner:
         self.products = list(reply.get("products") or [])
         return False
 
-    def render(self, frame: float, tile: list[int] | None, progress: Callable[[float], None] | None = None) -> RenderResult:
+    def render(self, frame: float, tile: list[int] | None, progress: Callable[[float], None] | None = None, *,
+               samples: int | None = None, seed: int | None = None) -> RenderResult:
+        """Render one frame (or tile); `samples`/`seed` override the open session's for
+        this and later renders (sample passes)."""
         if not self._alive():
             raise RenderCrashError("render subprocess is not running")
-        self._send({"op": "render", "frame": frame, "tile": tile})
+        request: dict[str, Any] = {"op": "render", "frame": frame, "tile": tile}
+        if samples is not None:
+            request["samples"] = samples
+        if seed is not None:
+            request["seed"] = seed
+        self._send(request)
         reply = self._wait_for(("done",), progress=progress)
         return RenderResult(outputs=list(reply["outputs"]), seconds=float(reply.get("seconds", 0.0)),
                             stats=dict(reply.get("stats") or {}))

@@ -63,18 +63,18 @@ def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: f
         select(TaskFailure.task_id, TaskFailure.worker_id).where(TaskFailure.task_id.in_(task_ids))
     ):
         failed_on.setdefault(task_id, set()).add(worker_id)
-    live_workers: set[str] | None = None
+    live_workers: dict[str, set[str]] = {}  # job -> other workers able to take its tasks
     for task, job in rows:
         if not set(job.tags or []) <= worker_tags:
             continue
         failed = failed_on.get(task.id, set())
         if worker.id in failed:
-            if live_workers is None:
-                live_workers = set(session.scalars(
+            if job.id not in live_workers:
+                live_workers[job.id] = set(session.scalars(
                     select(Worker.id).where(Worker.state != WorkerState.offline, Worker.id != worker.id,
                                             Worker.id.not_in(select(Blocklist.worker_id).where(Blocklist.job_id == job.id)))
                 ))
-            if live_workers - failed:
+            if live_workers[job.id] - failed:
                 continue  # someone who has not failed it yet can take it
         lease_id = states.assign_task(session, task, worker, lease_seconds=lease_seconds, now=now)
         return Lease(task=task, job=job, lease_id=lease_id, expires_at=task.lease_expires_at or now)

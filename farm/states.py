@@ -264,7 +264,8 @@ def retry_job(session: Session, job_id: str, now: float | None = None) -> Job:
         .values(state="pending", message="", updated_at=now)
     )
     session.query(Blocklist).filter(Blocklist.job_id == job_id).delete()
-    job.state = JobState.active if job.started_at else JobState.queued
+    if job.state != JobState.paused:  # a paused job stays paused with its tasks requeued
+        job.state = JobState.active if job.started_at else JobState.queued
     job.message = ""
     _emit(session, "job", job.id, state=job.state, message=f"requeued {len(tasks)} task(s)")
     _settle_job(session, job, now)

@@ -100,6 +100,9 @@ def main() -> int:
             emit(event="opened", seconds=0.0, products=["beauty.exr"])
         elif req["op"] == "render":
             frame = float(req["frame"])
+            for key in ("samples", "seed"):  # a sample pass: the same scene, other settings
+                if req.get(key) is not None:
+                    overrides[key] = req[key]
             started = time.perf_counter()
             ballast = bytearray(int(behaviour.get("allocate_mb", 0)) * 1024 * 1024)  # noqa: F841
             seconds = float(behaviour.get("fake_seconds", 0.0))

@@ -73,6 +73,8 @@ def test_an_uploaded_tile_job_renders_assembles_and_streams_events(farm: FarmSer
         farm.start_worker("w1")
         done = farm.wait_job(job["id"])
         assert done["state"] == "completed", done
+        cached = farm.data_dir / "workers" / "w1" / "bundles" / job["spec"]["bundle"]
+        assert (cached / "tree" / "tiles.usda").read_bytes() == stage.read_bytes()  # by hash, in the cache
         assert done["progress"]["percent"] == 100 and done["progress"]["frames_done"] == 2
         outs = farm.outputs(job["id"])
         assert [o["name"] for o in outs] == ["outputs/beauty.0001.exr", "outputs/beauty.0002.exr"]

@@ -101,5 +101,8 @@ def test_sample_passes_merge_to_the_sum_of_their_samples(tmp_path: Path) -> None
         # An 8-sample estimate of the same image: close to a 64-sample one on average.
         error = np.abs(merged[..., rgb] - reference[..., rgb]).mean()
         assert error < 0.1 * max(reference[..., rgb].mean(), 1e-3), error
+        logs = [c["text"] for t in farm.tasks(job["id"])
+                for c in farm.api().get(f"/api/v1/tasks/{t['id']}/log").json()["chunks"]]
+        assert sum("scene warm" in text for text in logs) == 2  # passes differ in settings only
     finally:
         farm.close()
