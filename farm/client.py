@@ -68,6 +68,9 @@ class FarmClient:
                                               params={k: v for k, v in params.items() if v is not None}))
         return None if response.status_code == 204 or not response.content else response.json()
 
+    def patch(self, path: str, body: Any) -> Any:
+        return self._check(self.http.patch(f"/api/v1{path}", json=body)).json()
+
     # -- submitters ---------------------------------------------------------------------
 
     def submit(self, spec: dict[str, Any]) -> dict[str, Any]:

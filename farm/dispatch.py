@@ -65,6 +65,9 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, wa
         states.worker_seen(session, worker)
         # The worker reports what it really has loaded (its subprocess may have died).
         worker.warm_job_id = warm_job_id
+        if not worker.enabled:
+            states.worker_idle(session, worker)
+            return None
         got = scheduler.lease_next(session, worker, lease_seconds=config.lease_seconds)
         if got is None:
             states.worker_idle(session, worker)

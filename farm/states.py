@@ -273,23 +273,49 @@ def retry_job(session: Session, job_id: str, now: float | None = None) -> Job:
 
 
 def retry_task(session: Session, task_id: str, now: float | None = None) -> Task:
+    """Requeue one task with fresh retries: a failed or cancelled one, or a completed one
+    to render it again. A completed tile or pass brings the rest of its frame with it:
+    the parts of an assembled frame are gone, so the frame is rendered and assembled anew."""
     now = time.time() if now is None else now
     task = _task(session, task_id)
-    if task.state not in (TaskState.failed, TaskState.cancelled):
-        raise InvalidTransitionError(f"task {task_id} is {task.state}; only failed or cancelled tasks are retried")
+    if task.state not in (TaskState.failed, TaskState.cancelled, TaskState.completed):
+        raise InvalidTransitionError(f"task {task_id} is {task.state}; it is already queued or running")
     job = _job(session, task.job_id, lock=True)
-    _requeue_fresh(session, task, now)
+    again = [task]
+    if task.frame_key is not None and task.state == TaskState.completed:
+        again = list(session.scalars(
+            select(Task).where(Task.job_id == job.id, Task.frame_key == task.frame_key,
+                               Task.state == TaskState.completed).with_for_update()
+        ))
+    for one in again:
+        _requeue_fresh(session, one, now)
     if task.frame_key is not None:
         session.execute(
             update(FrameAssembly).where(FrameAssembly.job_id == job.id, FrameAssembly.frame == task.frame_key)
             .values(state="pending", message="", updated_at=now)
         )
-    if job.state in (JobState.failed, JobState.cancelled):
+    if job.state in JobState.terminal:
         job.state = JobState.active if job.started_at else JobState.queued
         job.message = ""
-        _emit(session, "job", job.id, state=job.state, message=f"requeued task {task_id}")
+        job.finished_at = None
+        _emit(session, "job", job.id, state=job.state, message=f"requeued {len(again)} task(s)")
     _settle_job(session, job, now)
     return task
+
+
+def set_priority(session: Session, job_id: str, priority: int, now: float | None = None) -> Job:
+    """Change a live job's priority (takes effect at the next lease)."""
+    now = time.time() if now is None else now
+    job = _job(session, job_id, lock=True)
+    if not 0 <= priority <= 100:
+        raise InvalidTransitionError(f"priority {priority} is outside 0-100")
+    if job.state in JobState.terminal:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}; its priority no longer matters")
+    job.priority = priority
+    job.spec = {**job.spec, "priority": priority}
+    job.updated_at = now
+    _emit(session, "job", job.id, state=job.state, message=f"priority {priority}", priority=priority)
+    return job
 
 
 def _requeue_fresh(session: Session, task: Task, now: float) -> None:
@@ -545,6 +571,17 @@ def worker_idle(session: Session, worker: Worker, now: float | None = None) -> N
     if worker.state != WorkerState.idle:
         worker.state = WorkerState.idle
         _emit(session, "worker", None, worker_id=worker.id, state=worker.state)
+
+
+def set_worker_enabled(session: Session, worker_id: str, enabled: bool) -> Worker:
+    """Disable (drain) or enable a worker: a disabled worker finishes its task and then
+    gets no more until it is enabled again."""
+    worker = session.get(Worker, worker_id, with_for_update=True)
+    if worker is None:
+        raise NotFoundError(f"no worker {worker_id!r}")
+    worker.enabled = enabled
+    _emit(session, "worker", None, worker_id=worker.id, state=worker.state, enabled=enabled)
+    return worker
 
 
 def worker_offline(session: Session, worker: Worker, now: float | None = None) -> None:

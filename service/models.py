@@ -116,12 +116,17 @@ class WorkerOut(BaseModel):
     tags: list[str]
     state: str
     warm_job_id: str | None
+    enabled: bool
     last_seen_at: float
 
     @classmethod
     def of(cls, w: Worker) -> WorkerOut:
         return cls(id=w.id, name=w.name, hostname=w.hostname, pools=w.pools, tags=w.tags, state=w.state,
-                   warm_job_id=w.warm_job_id, last_seen_at=w.last_seen_at)
+                   warm_job_id=w.warm_job_id, enabled=w.enabled, last_seen_at=w.last_seen_at)
+
+
+class JobPatch(Strict):
+    priority: int = Field(ge=0, le=100)
 
 
 class RegisterIn(Strict):

@@ -38,6 +38,12 @@ def parser() -> argparse.ArgumentParser:
     lg.add_argument("task")
     rt = sub.add_parser("retry-task", help="requeue one failed or cancelled task")
     rt.add_argument("task")
+    pr = sub.add_parser("priority", help="change a live job's priority")
+    pr.add_argument("job")
+    pr.add_argument("priority", type=int)
+    for name in ("disable-worker", "enable-worker"):
+        wk = sub.add_parser(name, help=f"{name.split('-')[0]} a worker (admin)")
+        wk.add_argument("worker")
     sub.add_parser("workers", help="list workers")
     tk = sub.add_parser("token", help="create a token (admin)")
     tk.add_argument("name")
@@ -95,6 +101,12 @@ def main(argv: list[str]) -> int:
                 stamp = time.strftime("%H:%M:%S", time.localtime(chunk["at"]))
                 for line in chunk["text"].splitlines():
                     print(f"{stamp} {line}")
+        elif c == "priority":
+            job = client.patch(f"/jobs/{args.job}", {"priority": args.priority})
+            print(f"{job['id']} priority {job['priority']}")
+        elif c in ("disable-worker", "enable-worker"):
+            worker = client.post(f"/workers/{args.worker}/{c.split('-')[0]}")
+            print(f"{worker['id']} {worker['name']} {'enabled' if worker['enabled'] else 'disabled'}")
         elif c == "retry-task":
             task = client.post(f"/tasks/{args.task}/retry")
             print(f"{task['id']} {task['state']}")
@@ -121,7 +133,8 @@ def main(argv: list[str]) -> int:
             if args.json:
                 print(json.dumps(workers, indent=2))
             else:
-                _table([[w["id"], w["name"], w["hostname"], w["state"], ",".join(w["pools"]), w["warm_job_id"] or ""]
+                _table([[w["id"], w["name"], w["hostname"], w["state"] + ("" if w["enabled"] else " (disabled)"),
+                         ",".join(w["pools"]), w["warm_job_id"] or ""]
                         for w in workers], ["ID", "NAME", "HOST", "STATE", "POOLS", "WARM JOB"])
         elif c == "token":
             token = client.post("/tokens", {"name": args.name, "role": args.role})

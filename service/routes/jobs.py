@@ -23,7 +23,7 @@ from farm.progress import job_progress
 from farm.spec import JobSpec
 from farm.submit import submit_job, submit_upload
 from service import auth
-from service.models import ErrorOut, JobOut, JobPage, LogLine, OutputOut, TaskLog, TaskOut
+from service.models import ErrorOut, JobOut, JobPatch, JobPage, LogLine, OutputOut, TaskLog, TaskOut
 
 router = APIRouter(tags=["jobs"], responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
 Submitter = Annotated[Token, Depends(auth.submitter)]
@@ -171,6 +171,14 @@ def cancel(request: Request, job_id: str, _token: Submitter) -> JobOut:
 def retry(request: Request, job_id: str, _token: Submitter) -> JobOut:
     """Requeue the job's failed and cancelled tasks with fresh retries."""
     return _control(request, job_id, states.retry_job)
+
+
+@router.patch("/jobs/{job_id}", response_model=JobOut, responses={409: {"model": ErrorOut}})
+def patch_job(request: Request, job_id: str, body: JobPatch, _token: Submitter) -> JobOut:
+    """Change a live job's priority."""
+    with request.app.state.store.session() as session:
+        states.set_priority(session, job_id, body.priority)
+    return _job_out(request, job_id)
 
 
 @router.delete("/jobs/{job_id}", status_code=204, responses={409: {"model": ErrorOut}})

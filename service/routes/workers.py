@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
-from farm import dispatch, queries
+from farm import dispatch, queries, states
 from farm.db import Token
 from farm.errors import PayloadTooLargeError
 from farm.tokens import Role, create_token, revoke_token
@@ -139,6 +139,19 @@ def sign_off(request: Request, worker_id: str, token: WorkerToken) -> Response:
 def list_workers(request: Request, _token: Annotated[Token, Depends(auth.submitter)]) -> list[WorkerOut]:
     with request.app.state.store.session() as session:
         return [WorkerOut.of(w) for w in queries.workers(session)]
+
+
+@router.post("/workers/{worker_id}/disable", response_model=WorkerOut, tags=["workers"])
+def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> WorkerOut:
+    """Drain a worker: it finishes its task and takes no more until enabled."""
+    with request.app.state.store.session() as session:
+        return WorkerOut.of(states.set_worker_enabled(session, worker_id, False))
+
+
+@router.post("/workers/{worker_id}/enable", response_model=WorkerOut, tags=["workers"])
+def enable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> WorkerOut:
+    with request.app.state.store.session() as session:
+        return WorkerOut.of(states.set_worker_enabled(session, worker_id, True))
 
 
 @router.get("/bundles/{bundle_hash}", response_class=FileResponse, tags=["workers"])

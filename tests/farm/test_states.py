@@ -1,6 +1,7 @@
 """The task/job state machine on SQLite and PostgreSQL."""
 
 import time
+from pathlib import Path
 
 import pytest
 from sqlalchemy import select
@@ -226,3 +227,44 @@ def test_old_events_are_pruned(store: Store) -> None:
         result = scheduler.sweep(s, offline_after=60, event_retention=3600, now=time.time() + 7200)
         assert result.events_pruned >= 1
         assert s.scalars(select(Event)).all() == []
+
+
+def test_a_completed_tile_is_rerendered_with_the_rest_of_its_frame(store: Store) -> None:
+    job = make_job(store, frames="1-2", split={"mode": "tiles", "tiles_x": 2, "tiles_y": 1})
+    w = make_worker(store)
+    while (got := lease(store, w)) is not None:
+        with store.session() as s:
+            states.complete_task(s, got[0], w, got[1], render_seconds=1.0)
+    for frame in (1, 2):
+        with store.session() as s:
+            states.frame_assembled(s, job, frame, ok=True)
+    assert job_state(store, job) == "completed"
+    with store.session() as s:
+        first_tile = s.scalars(select(Task).where(Task.job_id == job).order_by(Task.index)).first()
+        states.retry_task(s, first_tile.id)
+    assert task_states(store, job) == ["queued", "queued", "completed", "completed"]
+    assert job_state(store, job) == "active"
+
+
+def test_priority_changes_and_drained_workers(store: Store) -> None:
+    low = make_job(store, name="low", frames="1-2")
+    time.sleep(0.01)
+    high = make_job(store, name="high", frames="1-2")
+    with store.session() as s:
+        states.set_priority(s, low, 99)
+        with pytest.raises(InvalidTransitionError):
+            states.set_priority(s, low, 101)
+    w = make_worker(store)
+    got = lease(store, w)
+    with store.session() as s:
+        assert states._task(s, got[0]).job_id == low
+        states.set_worker_enabled(s, w, False)
+    from farm.config import FarmConfig
+    from farm.dispatch import lease as dispatch_lease
+
+    config = FarmConfig(data_dir=Path("/tmp/unused"))
+    assert dispatch_lease(store, config, worker_id=w, token_id="t", warm_job_id=None) is None
+    with store.session() as s:
+        states.set_worker_enabled(s, w, True)
+    offer = dispatch_lease(store, config, worker_id=w, token_id="t", warm_job_id=None)
+    assert offer is not None and offer.job_id == low != high  # the bumped job still goes first

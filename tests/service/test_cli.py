@@ -88,3 +88,25 @@ def test_serve_runs_a_local_worker_pool(tmp_path: Path) -> None:
         farm.close()
     with open(tmp_path / "data" / "serve.log") as log:
         assert "admin token tsr_" in log.read()
+
+
+def test_wrangler_commands_priority_rerender_and_drain(farm: FarmServer, tmp_path: Path) -> None:
+    stage = write_fake_stage(farm.shared_roots[0] / "s.usda", fake_seconds=0.1)
+    job_id = tessera(farm, "submit", str(stage), "--shared", "-f", "1-2").stdout.strip()
+    assert tessera(farm, "jobs", "priority", job_id, "90").stdout.strip() == f"{job_id} priority 90"
+    worker = farm.start_worker("w1")
+    assert farm.wait_job(job_id)["state"] == "completed"
+    first = farm.tasks(job_id)[0]
+    assert tessera(farm, "jobs", "retry-task", first["id"]).stdout.split()[1] == "queued"  # render frame 1 again
+    assert farm.wait_job(job_id)["state"] == "completed"
+    with farm.api() as api:
+        (w,) = api.get("/api/v1/workers").json()
+    assert "disabled" in tessera(farm, "jobs", "disable-worker", w["id"]).stdout
+    second = tessera(farm, "submit", str(stage), "--shared", "-f", "3").stdout.strip()
+    import time
+
+    time.sleep(1.5)  # several idle lease polls of the drained worker
+    assert farm.job(second)["state"] == "queued"
+    assert "enabled" in tessera(farm, "jobs", "enable-worker", w["id"]).stdout
+    assert farm.wait_job(second)["state"] == "completed"
+    assert worker.poll() is None
