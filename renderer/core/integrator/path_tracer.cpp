@@ -34,6 +34,15 @@ Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m) {
   return Frame::from_normal(normalize(n));
 }
 
+// Russian roulette on the path throughput; survivors are reweighted (unbiased).
+bool survives_roulette(float u, Vec3 *beta, Vec3 *beta_before) {
+  const float q = std::max(0.0f, 1 - max_component(*beta));
+  if (u < q) return false;
+  *beta = *beta / (1 - q);
+  *beta_before = *beta_before / (1 - q);
+  return true;
+}
+
 void record(PathSample &s, int bounce, Vec3 v, bool volume = false) {
   s.L += v;
   if (volume) s.volume += v;
@@ -127,12 +136,7 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
         delta_bounce = false;
         bsdf_pdf = phase_pdf;
         prev_p = ev.p;
-        if (depth + 1 >= settings.roulette_depth) {
-          float q = std::max(0.0f, 1 - max_component(beta));
-          if (u_roulette < q) break;
-          beta = beta / (1 - q);
-          beta_before = beta_before / (1 - q);
-        }
+        if (depth + 1 >= settings.roulette_depth && !survives_roulette(u_roulette, &beta, &beta_before)) break;
         ray.o = ev.p;
         ray.d = wi;
         ray.tmin = 0;
@@ -230,12 +234,7 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
     bsdf_pdf = bs.pdf;
     prev_p = sp.p;
 
-    if (depth + 1 >= settings.roulette_depth) {
-      float q = std::max(0.0f, 1 - max_component(beta));
-      if (u_roulette < q) break;
-      beta = beta / (1 - q);
-      beta_before = beta_before / (1 - q);
-    }
+    if (depth + 1 >= settings.roulette_depth && !survives_roulette(u_roulette, &beta, &beta_before)) break;
     ray.o = offset_origin(sp.p, sp.ng, bs.wi);
     ray.d = bs.wi;
     ray.tmin = 0;

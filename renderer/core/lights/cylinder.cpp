@@ -54,19 +54,7 @@ bool sample_cylinder(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   }
   float phi = 2 * kPi * u.y;
   Vec3 radial = l.v * std::cos(phi) + l.n * std::sin(phi);
-  Vec3 q = l.p0 + l.u * (2 * u.x - 1) + radial * l.radius;
-  Vec3 to = q - p;
-  float dist = length(to);
-  if (!(dist > 0)) return false;
-  Vec3 wi = to / dist;
-  float cos_l = -dot(radial, wi);
-  if (cos_l <= 0) return false;
-  out->wi = wi;
-  out->dist = dist;
-  out->Li = l.L;
-  out->pdf = area_pdf_to_solid_angle(l.area, dist, cos_l);
-  out->delta = false;
-  return out->pdf > 0;
+  return area_sample(l, p, l.p0 + l.u * (2 * u.x - 1) + radial * l.radius, radial, false, out);
 }
 
 bool intersect_cylinder(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {

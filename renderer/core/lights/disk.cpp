@@ -20,19 +20,7 @@ bool prepare_disk(const Light &a, const Transform &xf, LightInstance *l) {
 
 bool sample_disk(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   Vec2 d = sample_concentric_disk(u);
-  Vec3 q = l.p0 + l.u * d.x + l.v * d.y;
-  Vec3 to = q - p;
-  float dist = length(to);
-  if (!(dist > 0)) return false;
-  Vec3 wi = to / dist;
-  float cos_l = -dot(l.n, wi);
-  if (cos_l <= 0) return false;
-  out->wi = wi;
-  out->dist = dist;
-  out->Li = l.L;
-  out->pdf = area_pdf_to_solid_angle(l.area, dist, cos_l);
-  out->delta = false;
-  return out->pdf > 0;
+  return area_sample(l, p, l.p0 + l.u * d.x + l.v * d.y, l.n, false, out);
 }
 
 bool intersect_disk(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {

@@ -12,6 +12,21 @@ float area_pdf_to_solid_angle(float area, float dist, float cos_light) {
   return dist * dist / (cos_light * area);
 }
 
+bool area_sample(const LightInstance &l, Vec3 p, Vec3 q, Vec3 n, bool two_sided, LightSample *out) {
+  Vec3 to = q - p;
+  float dist = length(to);
+  if (!(dist > 0)) return false;
+  Vec3 wi = to / dist;
+  float cos_l = two_sided ? abs_dot(n, wi) : -dot(n, wi);
+  if (cos_l <= 0) return false;
+  out->wi = wi;
+  out->dist = dist;
+  out->Li = l.L;
+  out->pdf = area_pdf_to_solid_angle(l.area, dist, cos_l);
+  out->delta = false;
+  return out->pdf > 0;
+}
+
 bool is_infinite(const LightInstance &l) {
   return l.kind == LightKind::distant || l.kind == LightKind::dome;
 }

@@ -100,5 +100,8 @@ float pdf_triangle(const LightInstance &, Vec3, Vec3, float);
 
 // Area-measure sampling converted to solid angle: shared by disk, cylinder and triangles.
 float area_pdf_to_solid_angle(float area, float dist, float cos_light);
+// Fills a light sample for point q, drawn uniformly on the light's area, with surface
+// normal n there (both sides emit when two_sided).
+bool area_sample(const LightInstance &l, Vec3 p, Vec3 q, Vec3 n, bool two_sided, LightSample *out);
 
 }  // namespace tessera

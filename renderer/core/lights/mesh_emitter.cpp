@@ -92,19 +92,7 @@ bool sample_triangle(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
     return true;
   }
   Vec2 bc = sample_uniform_triangle(u);
-  Vec3 q = l.p0 * (1 - bc.x - bc.y) + l.p1 * bc.x + l.p2 * bc.y;
-  Vec3 to = q - p;
-  float dist = length(to);
-  if (!(dist > 0)) return false;
-  Vec3 wi = to / dist;
-  float cos_l = l.two_sided ? abs_dot(l.n, wi) : -dot(l.n, wi);
-  if (cos_l <= 0) return false;
-  out->wi = wi;
-  out->dist = dist;
-  out->Li = l.L;
-  out->pdf = area_pdf_to_solid_angle(l.area, dist, cos_l);
-  out->delta = false;
-  return out->pdf > 0;
+  return area_sample(l, p, l.p0 * (1 - bc.x - bc.y) + l.p1 * bc.x + l.p2 * bc.y, l.n, l.two_sided, out);
 }
 
 float pdf_triangle(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
