@@ -208,13 +208,14 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
       const LightInstance &l = lights[index];
       LightSample ls;
       if (sample_light(l, sp.p, u_light_pos, &ls) && ls.pdf > 0 && !is_black(ls.Li)) {
-        BsdfValue f = bsdf.eval(ls.wi);
+        float bsdf_pdf_light;
+        BsdfValue f = bsdf.eval(ls.wi, &bsdf_pdf_light);
         Vec3 f_lit = f.diffuse * l.diffuse + f.specular * l.specular;
         if (!is_black(f_lit)) {
           Vec3 o = offset_origin(sp.p, sp.ng, ls.wi);
           float tmax = std::isinf(ls.dist) ? kInf : length(sp.p + ls.wi * ls.dist - o) * (1 - 1e-4f);
           if (!scene.occluded(o, ls.wi, tmax)) {
-            float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, bsdf.pdf(ls.wi));
+            float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, bsdf_pdf_light);
             Vec3 T = volumes.empty() ? Vec3(1) : transmittance(volumes, o, ls.wi, 0, tmax, rng);
             record(out, depth + 1, beta * f_lit * ls.Li * T * (w / (pmf * ls.pdf)), volume_path);
           }

@@ -15,6 +15,7 @@ PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color,
     : frame_(frame), ng_(ng), spec_{roughness_to_alpha(m.roughness)},
       coat_ggx_{roughness_to_alpha(m.clearcoat_roughness)} {
   wo_ = frame_.to_local(wo_world);
+  wo_world_ = wo_world;
   const float ior = std::max(1.0f + 1e-4f, m.ior);
   ior_ = ior;
   const float metallic = clamp01(m.metallic);
@@ -46,6 +47,8 @@ PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color,
   const float fc = coat_albedo(co);
   const float base_w = 1 - fc;
   const Vec3 es = specular_albedo(co);
+  coat_albedo_o_ = fc;
+  diffuse_o_ = (Vec3(1) - es) * diffuse_norm_;
   w_coat_ = fc;
   w_spec_ = base_w * (1 - transmission_) * luminance(es);
   w_diff_ = base_w * (1 - transmission_) * luminance(diffuse_ * (Vec3(1) - es));
@@ -77,78 +80,47 @@ bool PreviewSurfaceBsdf::has_non_delta_lobe() const {
          ((w_spec_ > 0 || w_trans_ > 0) && !spec_.effectively_smooth());
 }
 
-BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi) const {
+BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
+  // Values and the sampling density share their half vectors, so they are computed
+  // together: NEE and sampling need both for MIS.
   BsdfValue v{};
+  float pdf = 0;
+  if (pdf_out) *pdf_out = 0;
   if (wo.z == 0 || wi.z == 0) return v;
   const float ci_abs = std::fabs(wi.z), co_abs = std::fabs(wo.z);
   // The coat attenuates everything beneath it, on the way in and on the way out.
-  const float atten = (1 - coat_albedo(co_abs)) * (1 - coat_albedo(ci_abs));
+  const float atten = (1 - coat_albedo_o_) * (1 - coat_albedo(ci_abs));
+  (void)co_abs;
 
   if (same_hemisphere(wo, wi)) {
     // Opaque lobes are two-sided: evaluate in the hemisphere of wo.
     Vec3 o = wo, i = wi;
     if (o.z < 0) o.z = -o.z, i.z = -i.z;
-    Vec3 h = normalize(o + i);
+    const Vec3 h = normalize(o + i);
+    const float jac = 1 / (4 * std::max(1e-12f, dot(o, h)));
     if (coat_ > 0 && !coat_ggx_.effectively_smooth()) {
       float f = coat_ * fresnel_schlick(coat_f0_, dot(o, h)) * coat_ggx_.D(h) *
                 coat_ggx_.G2(o, i) / (4 * o.z);  // x cos(theta_i) / (4 cos_o cos_i)
       v.specular += Vec3(f);
+      pdf += w_coat_ * coat_ggx_.visible_normal_pdf(o, h) * jac;
     }
     const float opaque = 1 - transmission_;
     if (opaque > 0 && has_specular_ && !spec_.effectively_smooth()) {
       Vec3 F = fresnel_schlick(spec_f0_, dot(o, h));
       v.specular += F * (atten * opaque * spec_.D(h) * spec_.G2(o, i) / (4 * o.z));
+      pdf += w_spec_ * spec_.visible_normal_pdf(o, h) * jac;
     }
     if (opaque > 0 && !is_black(diffuse_)) {
       // Lambert receives exactly what the specular lobe does not reflect, at both ends;
       // dividing by 1 - E_avg makes it reciprocal and energy-conserving.
-      Vec3 t_o = Vec3(1) - specular_albedo(o.z);
       Vec3 t_i = Vec3(1) - specular_albedo(i.z);
-      v.diffuse += diffuse_ * t_o * t_i * diffuse_norm_ * (atten * opaque * kInvPi * i.z);
+      v.diffuse += diffuse_ * diffuse_o_ * t_i * (atten * opaque * kInvPi * i.z);
     }
+    if (w_diff_ > 0) pdf += w_diff_ * cosine_hemisphere_pdf(i.z);
   }
 
   if (transmission_ > 0 && !spec_.effectively_smooth()) {
     // Rough dielectric (Walter et al. 2007), the side of wo picks the relative ior.
-    const float cos_o = wo.z, cos_i = wi.z;
-    const bool reflect = cos_o * cos_i > 0;
-    float etap = 1;
-    if (!reflect) etap = cos_o > 0 ? ior_ : 1 / ior_;
-    Vec3 wm = wi * etap + wo;
-    if (length_squared(wm) == 0) return v;
-    wm = normalize(wm);
-    if (wm.z < 0) wm = -wm;
-    if (dot(wm, wi) * cos_i < 0 || dot(wm, wo) * cos_o < 0) return v;
-    const float F = fresnel_dielectric(dot(wo, wm), ior_);
-    const float k = atten * transmission_;
-    if (reflect) {
-      v.specular += Vec3(k * spec_.D(wm) * spec_.G2(wo, wi) * F / (4 * co_abs));
-    } else {
-      float denom = sqr(dot(wi, wm) + dot(wo, wm) / etap) * cos_i * cos_o;
-      float f = spec_.D(wm) * (1 - F) * spec_.G2(wo, wi) * std::fabs(dot(wi, wm) * dot(wo, wm) / denom);
-      // Radiance is compressed entering a denser medium (1/eta^2).
-      f /= sqr(etap);
-      v.specular += Vec3(k * f * ci_abs);
-    }
-  }
-  return v;
-}
-
-float PreviewSurfaceBsdf::pdf_local(Vec3 wo, Vec3 wi) const {
-  if (wo.z == 0 || wi.z == 0) return 0;
-  float pdf = 0;
-  if (same_hemisphere(wo, wi)) {
-    Vec3 o = wo, i = wi;
-    if (o.z < 0) o.z = -o.z, i.z = -i.z;
-    Vec3 h = normalize(o + i);
-    float jac = 1 / (4 * std::max(1e-12f, dot(o, h)));
-    if (w_coat_ > 0 && !coat_ggx_.effectively_smooth())
-      pdf += w_coat_ * coat_ggx_.visible_normal_pdf(o, h) * jac;
-    if (w_spec_ > 0 && !spec_.effectively_smooth())
-      pdf += w_spec_ * spec_.visible_normal_pdf(o, h) * jac;
-    if (w_diff_ > 0) pdf += w_diff_ * cosine_hemisphere_pdf(i.z);
-  }
-  if (w_trans_ > 0 && !spec_.effectively_smooth()) {
     const float cos_o = wo.z, cos_i = wi.z;
     const bool reflect = cos_o * cos_i > 0;
     float etap = 1;
@@ -159,30 +131,42 @@ float PreviewSurfaceBsdf::pdf_local(Vec3 wo, Vec3 wi) const {
       if (wm.z < 0) wm = -wm;
       if (!(dot(wm, wi) * cos_i < 0 || dot(wm, wo) * cos_o < 0)) {
         const float F = fresnel_dielectric(dot(wo, wm), ior_);
-        Vec3 wo_up = wo.z < 0 ? -wo : wo;
-        float vn = spec_.visible_normal_pdf(wo_up, wm);
+        const float k = atten * transmission_;
+        const float vn = spec_.visible_normal_pdf(wo.z < 0 ? -wo : wo, wm);
         if (reflect) {
+          v.specular += Vec3(k * spec_.D(wm) * spec_.G2(wo, wi) * F / (4 * std::fabs(wo.z)));
           pdf += w_trans_ * F * vn / (4 * std::fabs(dot(wo, wm)));
         } else {
-          float dwm_dwi = std::fabs(dot(wi, wm)) / sqr(dot(wi, wm) + dot(wo, wm) / etap);
-          pdf += w_trans_ * (1 - F) * vn * dwm_dwi;
+          const float s = dot(wi, wm) + dot(wo, wm) / etap;
+          float denom = sqr(s) * cos_i * cos_o;
+          float f = spec_.D(wm) * (1 - F) * spec_.G2(wo, wi) * std::fabs(dot(wi, wm) * dot(wo, wm) / denom);
+          // Radiance is compressed entering a denser medium (1/eta^2).
+          f /= sqr(etap);
+          v.specular += Vec3(k * f * ci_abs);
+          pdf += w_trans_ * (1 - F) * vn * std::fabs(dot(wi, wm)) / sqr(s);
         }
       }
     }
   }
-  return pdf;
+  if (pdf_out) *pdf_out = pdf;
+  return v;
 }
 
-BsdfValue PreviewSurfaceBsdf::eval(Vec3 wi_world) const {
+BsdfValue PreviewSurfaceBsdf::eval(Vec3 wi_world, float *pdf) const {
   Vec3 wi = frame_.to_local(wi_world);
-  // Shading normals must not let light through the geometric surface (or block refraction).
-  const bool geo_reflect = dot(wi_world, ng_) * dot(frame_.to_world(wo_), ng_) > 0;
-  BsdfValue v = eval_local(wo_, wi);
+  BsdfValue v = eval_local(wo_, wi, pdf);
+  // Shading normals must not let light through the geometric surface (or block
+  // refraction): the geometric and shading sides of wi must agree.
+  const bool geo_reflect = dot(wi_world, ng_) * dot(wo_world_, ng_) > 0;
   if (geo_reflect != same_hemisphere(wo_, wi)) return BsdfValue{};
   return v;
 }
 
-float PreviewSurfaceBsdf::pdf(Vec3 wi_world) const { return pdf_local(wo_, frame_.to_local(wi_world)); }
+float PreviewSurfaceBsdf::pdf(Vec3 wi_world) const {
+  float p;
+  eval_local(wo_, frame_.to_local(wi_world), &p);
+  return p;
+}
 
 bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
   const Vec3 wo = wo_;
@@ -271,10 +255,10 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     }
   }
   if (wi.z == 0) return false;
-  const float pdf = pdf_local(wo, wi);
-  if (!(pdf > 0)) return false;
   out->wi = frame_.to_world(wi);
-  BsdfValue v = eval(out->wi);
+  float pdf;
+  BsdfValue v = eval(out->wi, &pdf);
+  if (!(pdf > 0)) return false;
   out->weight_diffuse = v.diffuse / pdf;
   out->weight_specular = v.specular / pdf;
   out->pdf = pdf;

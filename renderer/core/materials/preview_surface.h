@@ -60,7 +60,8 @@ class PreviewSurfaceBsdf {
   PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color, const Frame &frame, Vec3 ng,
                      Vec3 wo_world);
 
-  BsdfValue eval(Vec3 wi_world) const;
+  // f |cos theta_i|; with `pdf`, also the density of sample() choosing wi.
+  BsdfValue eval(Vec3 wi_world, float *pdf = nullptr) const;
   float pdf(Vec3 wi_world) const;
   bool sample(float u_lobe, Vec2 u, BsdfSample *out) const;
   // Directional albedo estimate at wo (for the albedo AOV and denoisers).
@@ -68,9 +69,8 @@ class PreviewSurfaceBsdf {
   bool has_non_delta_lobe() const;
 
  private:
-  // Local-frame evaluation of the non-delta lobes.
-  BsdfValue eval_local(Vec3 wo, Vec3 wi) const;
-  float pdf_local(Vec3 wo, Vec3 wi) const;
+  // Local-frame value and sampling density of the non-delta lobes.
+  BsdfValue eval_local(Vec3 wo, Vec3 wi, float *pdf) const;
   // Energy the coat reflects at |cos theta| (its directional albedo, times its weight).
   float coat_albedo(float cos_theta) const;
   // Directional albedo of the base's specular lobe, per channel.
@@ -79,6 +79,9 @@ class PreviewSurfaceBsdf {
   Frame frame_;
   Vec3 ng_;
   Vec3 wo_;        // local
+  Vec3 wo_world_;
+  float coat_albedo_o_ = 0;  // coat albedo at wo
+  Vec3 diffuse_o_;           // (1 - E_spec(wo)) / (1 - E_avg): the diffuse term's wo factor
   Vec3 diffuse_;   // diffuse reflectance (already zero for metals)
   Vec3 spec_f0_;
   GGX spec_, coat_ggx_;
