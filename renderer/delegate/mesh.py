@@ -266,8 +266,23 @@ class MeshReader:
         self.default_level = subdivision_level
         self._refinement: Refinement | None = None
         self._base_point_count = 0
+        self.skinning = None  # a delegate.skel.SkinnedMesh when UsdSkel deforms the mesh
+
+    def _points(self, time: Usd.TimeCode, warnings: list[str] | None) -> np.ndarray:
+        """The mesh's points at a time: as authored, or skinned (skeleton space)."""
+        value = self.mesh.GetPointsAttr().Get(time)
+        if self.skinning is not None and value is not None:
+            skinned = self.skinning.skin(value, time)
+            if skinned is not None:
+                return skinned
+            if warnings is not None:
+                warnings.append("UsdSkel could not skin the mesh (check jointIndices/"
+                                "jointWeights); rendered undeformed")
+        return np.asarray(value if value is not None else [], dtype=np.float32).reshape(-1, 3)
 
     def points_vary(self) -> bool:
+        if self.skinning is not None and self.skinning.varies():
+            return True
         return self.mesh.GetPointsAttr().ValueMightBeTimeVarying()
 
     def structure_attrs(self) -> list[Usd.Attribute]:
@@ -289,9 +304,8 @@ class MeshReader:
 
     def read(self, time: Usd.TimeCode) -> MeshGeometry:
         mesh = self.mesh
-        points_value = mesh.GetPointsAttr().Get(time)
-        points = np.asarray(points_value if points_value is not None else [], dtype=np.float32)
-        points = points.reshape(-1, 3)
+        early: list[str] = []
+        points = self._points(time, early)
         # One reduction: any NaN or infinity makes the sum non-finite.
         if not np.isfinite(points.sum(dtype=np.float64)):
             bad = int(np.argwhere(~np.isfinite(points).all(axis=1))[0][0])
@@ -302,7 +316,9 @@ class MeshReader:
         indices = np.asarray(indices if indices is not None else [], dtype=np.int64)
         left = mesh.GetOrientationAttr().Get(time) == UsdGeom.Tokens.leftHanded
         topo = triangulate_cached(counts, indices, len(points), left)  # validates too
-        warnings: list[str] = []
+        warnings: list[str] = early
+        if self.skinning is not None:
+            warnings.extend(self.skinning.warnings())
         authored = set(self.prim.GetAuthoredPropertyNames())
         if topo.dropped_faces:
             warnings.append(f"{topo.dropped_faces} faces with fewer than 3 vertices ignored")
@@ -402,8 +418,7 @@ class MeshReader:
     def read_points(self, time: Usd.TimeCode, topo: Topology,
                     recompute_normals: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """Points (and derived normals) at another time, for a refit."""
-        value = self.mesh.GetPointsAttr().Get(time)
-        points = np.asarray(value if value is not None else [], dtype=np.float32).reshape(-1, 3)
+        points = self._points(time, None)
         expected = self._base_point_count if self._refinement is not None else topo.point_count
         if len(points) != expected:
             raise PrimSkipped(f"point count changes over time ({expected} -> {len(points)})")

@@ -39,6 +39,7 @@ from renderer.delegate.mesh import (
     build_mesh_data,
     reader_for,
 )
+from renderer.delegate.skel import SkelBindings, is_skel_root
 from renderer.delegate.types import SceneSink
 from renderer.delegate.volumes import VolumeAdapter, is_volume
 from renderer.errors import PrimProblem
@@ -174,6 +175,7 @@ class StageDelegate:
         self._material_ids: dict[str, int] = {}
         self._materials = mat.MaterialReader(self.color, self.file)
         self._fallbacks: dict[tuple, mat.ResolvedMaterial] = {}
+        self._skel = SkelBindings()
         self._structure: list[tuple[Usd.Attribute, object]] = []
         self._structure_seen: set[str] = set()
         self._xform_vary_memo: dict[str, bool] = {}
@@ -220,6 +222,9 @@ class StageDelegate:
             if not self._renderable(prim, time):
                 iterator.PruneChildren()
                 continue
+            if is_skel_root(prim):  # resolve skinning, then walk its children as usual
+                for message in self._skel.populate(prim):
+                    self._problem(message, str(prim.GetPath()))
             if prim.IsA(UsdGeom.PointInstancer):
                 if self._purpose_included(prim):
                     self._add_instancer(prim, time)
@@ -406,18 +411,26 @@ class StageDelegate:
     def _add_prim_instance(self, prim: Usd.Prim, reader, time: Usd.TimeCode) -> None:
         share_key = None
         instance_id = 0
+        skinned = self._skel.get(prim) if isinstance(reader, MeshReader) else None
         if prim.IsInstanceProxy():
             share_key = str(prim.GetPrimInPrototype().GetPath())
             per_proto = self._native_instance_index.setdefault(share_key, {})
             instance_id = per_proto.setdefault(str(prim.GetPath()), len(per_proto))
+        placed = prim
+        if skinned is not None:
+            # Skinned points are in skeleton space: the Skeleton places them, and each
+            # instance has its own pose, so nothing is shared.
+            reader.skinning = skinned
+            share_key = None
+            placed = skinned.skel_prim
         record = self._geometry(prim, reader, time, share_key)
         if record is None:
             return
-        xform = _matrix(self._xf.GetLocalToWorldTransform(prim))
+        xform = _matrix(self._xf.GetLocalToWorldTransform(placed))
         instance = self.sink.add_instance(record.geometry_id, xform, self._prim_id(str(prim.GetPath())),
                                           instance_id, record.double_sided, False)
-        self.instances.append(InstanceRecord(instance, record, prim, xform,
-                                             self._xform_varies(prim)))
+        self.instances.append(InstanceRecord(instance, record, placed, xform,
+                                             self._xform_varies(placed)))
 
     # -- point instancers ---------------------------------------------------------------
 
