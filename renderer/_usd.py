@@ -20,22 +20,25 @@ _paths = [p for p in os.environ.get("PXR_PLUGINPATH_NAME", "").split(os.pathsep)
 if str(SCHEMA_PLUGIN_DIR) not in _paths:
     os.environ["PXR_PLUGINPATH_NAME"] = os.pathsep.join([str(SCHEMA_PLUGIN_DIR), *_paths])
 
-from pxr import Gf, Plug, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, Vt
+from pxr import Ar, Gf, Plug, Sdf, Sdr, Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol, Vt
 
 if _pxr_was_loaded:  # the environment variable came too late for this process
     Plug.Registry().RegisterPlugins(str(SCHEMA_PLUGIN_DIR))
 
 __all__ = [
     "SCHEMA_PLUGIN_DIR",
+    "Ar",
     "Gf",
     "Plug",
     "Sdf",
+    "Sdr",
     "Tf",
     "Usd",
     "UsdGeom",
     "UsdLux",
     "UsdRender",
     "UsdShade",
+    "UsdVol",
     "Vt",
     "schema_loaded",
 ]
