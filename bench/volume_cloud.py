@@ -104,9 +104,7 @@ def cloud_density(n: int, seed: int = 7) -> np.ndarray:
 
 def write_usd(folder: Path, scene: CloudScene, density: np.ndarray, samples: int) -> Path:
     from renderer import _core
-    from renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
-
-    from pxr import UsdVol
+    from renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol
 
     _core.write_vdb(str(folder / "cloud.vdb"),
                     [("density", density, scene.voxel_size, tuple(map(float, scene.origin)))])

@@ -27,18 +27,17 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from renderer._usd import SCHEMA_PLUGIN_DIR, Sdf, Usd, UsdGeom, UsdShade
+from renderer._usd import SCHEMA_PLUGIN_DIR, Ar, Sdf, Sdr, Usd, UsdGeom, UsdShade, UsdVol
 from renderer.color import ColorManager
 from renderer.delegate.types import RecordingSink
 from renderer.frames import expand_frame_tokens, has_frame_token
-
-from pxr import Ar, UsdVol  # noqa: E402  (after renderer._usd: the plugin path is set)
 
 RENDER_CONTEXT = "tessera"
 SHADER_ID = "TesseraVolume"
@@ -167,8 +166,6 @@ def register_shader_definitions() -> None:
     global _registered
     if _registered:
         return
-    from pxr import Sdr
-
     registry = Sdr.Registry()
     if registry.GetShaderNodeByIdentifier(SHADER_ID) is None:
         stage = Usd.Stage.Open(str(SHADER_DEFINITIONS))
@@ -186,8 +183,6 @@ def shader_defaults() -> dict[str, Any]:
     """The TesseraVolume inputs' defaults as Sdr reports them (the definition is the one
     source of truth for defaults; VolumeShaderDesc's agree, tests check)."""
     register_shader_definitions()
-    from pxr import Sdr
-
     node = Sdr.Registry().GetShaderNodeByIdentifier(SHADER_ID)
     return {name: node.GetShaderInput(name).GetDefaultValue()
             for name in node.GetShaderInputNames()}
@@ -651,7 +646,7 @@ class VolumeAdapter:
             value = attr.Get()
             if value is not None and expand_sequence_path(value.path, 0.0) != value.path:
                 return True
-        return True if self._shader_varies(record) else False
+        return self._shader_varies(record)
 
     def _shader_varies(self, record: VolumeRecord) -> bool:
         from renderer.delegate.materials import bound_material
@@ -729,7 +724,18 @@ def is_volume(prim: Usd.Prim) -> bool:
     return prim.IsA(UsdVol.Volume)
 
 
-__all__ = ["VolumeAdapter", "VolumeDesc", "VolumeShaderDesc", "VolumeRecordingSink",
-           "GridRecord", "register_shader_definitions", "shader_defaults", "blackbody_table",
-           "read_volume_shader", "resolve_file", "expand_sequence_path", "is_volume",
-           "SHADER_ID"]
+__all__ = [
+    "SHADER_ID",
+    "GridRecord",
+    "VolumeAdapter",
+    "VolumeDesc",
+    "VolumeRecordingSink",
+    "VolumeShaderDesc",
+    "blackbody_table",
+    "expand_sequence_path",
+    "is_volume",
+    "read_volume_shader",
+    "register_shader_definitions",
+    "resolve_file",
+    "shader_defaults",
+]

@@ -17,14 +17,18 @@ import pytest
 from stagekit import bind, new_stage, quad
 from volkit import messages, populate, volume, volume_material
 
-from renderer._usd import Gf, Sdf, Usd
+from renderer._usd import Gf, Sdf, Sdr, Usd, UsdVol
 from renderer.color import ColorManager
-from renderer.delegate.volumes import (BLACKBODY_MAX_KELVIN, SHADER_ID, VolumeShaderDesc,
-                                       blackbody_luminance, blackbody_table,
-                                       expand_sequence_path, register_shader_definitions,
-                                       shader_defaults)
-
-from pxr import Sdr
+from renderer.delegate.volumes import (
+    BLACKBODY_MAX_KELVIN,
+    SHADER_ID,
+    VolumeShaderDesc,
+    blackbody_luminance,
+    blackbody_table,
+    expand_sequence_path,
+    register_shader_definitions,
+    shader_defaults,
+)
 
 
 @dataclass
@@ -408,8 +412,6 @@ def test_nan_voxels_are_reported_and_the_volume_kept(tmp_path):
 
 def test_field_target_that_is_not_an_openvdb_asset(tmp_path):
     stage = new_stage(tmp_path / "s.usda")
-    from pxr import UsdVol
-
     vol = UsdVol.Volume.Define(stage, "/V")
     UsdVol.Field3DAsset.Define(stage, "/V/density").CreateFilePathAttr(Sdf.AssetPath("a.f3d"))
     vol.CreateFieldRelationship("density", "/V/density")

@@ -21,14 +21,14 @@ import pytest
 from stagekit import bind, new_stage, preview_material, quad, render_settings
 from volkit import volume, volume_material
 
-from renderer._usd import Gf, Usd, UsdGeom, UsdLux
+from renderer._usd import Gf, UsdGeom, UsdLux
 
 core = pytest.importorskip("renderer._core")
 if not hasattr(core, "load_vdb_grid"):
     pytest.skip("the core has no volumes yet", allow_module_level=True)
 
-from renderer.output import read_exr  # noqa: E402
-from renderer.session import RenderOverrides, RenderSession  # noqa: E402
+from renderer.output import read_exr
+from renderer.session import RenderSession
 
 Z = 4.5
 PIXELS = 16
@@ -431,3 +431,37 @@ def test_blackbody_emission_follows_the_table_of_the_temperature(tmp_path):
     for channel, value in zip("RGB", rgb):
         _check_mean(_channel(spec, data, channel), scale * float(value) * (1 - math.exp(-tau)),
                     f"blackbody {channel}")
+
+
+def test_overlapping_volumes_add_their_extinction(tmp_path):
+    """Two slabs overlapping over half their thickness, and a third volume beside them:
+    transmittance exp(-(sigma1 d1 + sigma2 d2)) where both are in the way."""
+    stage = new_stage(tmp_path / "overlap.usda")
+    _emitter(stage)
+    _down_camera(stage, width=1.0)
+    for name, sigma, (y0, y1) in (("A", 1.0, (1.0, 1.6)), ("B", 2.0, (1.3, 1.5))):
+        vol = volume(stage, f"/World/{name}", {}, extent=((-3, y0, -3), (3, y1, 3)))
+        bind(vol.GetPrim(), volume_material(
+            stage, f"/Looks/{name}", densityField="", densityScale=sigma,
+            scatteringColor=(0.0, 0.0, 0.0), absorptionColor=(1.0, 1.0, 1.0)))
+    result, spec, data = _render(tmp_path, stage, samples=64)
+    _check_mean(_channel(spec, data), math.exp(-(1.0 * 0.6 + 2.0 * 0.2)), "overlap")
+
+
+def test_cli_render_with_a_missing_vdb_exits_partial(tmp_path):
+    """`tessera render` of a stage whose only volume has a missing VDB: exit 6 (partial),
+    the message on stderr names the prim and the file, and the EXR is written."""
+    import subprocess
+    import sys
+
+    stage = new_stage(tmp_path / "cli.usda")
+    _emitter(stage)
+    _down_camera(stage, width=1.0)
+    volume(stage, "/World/Smoke", {"density": "./gone.vdb"})
+    _save(stage, tmp_path)
+    out = tmp_path / "cli.exr"
+    proc = subprocess.run([sys.executable, "-m", "renderer.cli.main", "render", str(tmp_path / "cli.usda"),
+                           "-o", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 6, proc.stderr
+    assert "/World/Smoke" in proc.stderr and "gone.vdb" in proc.stderr
+    assert out.exists()

@@ -11,12 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from renderer._usd import Gf, Sdf, Usd, UsdShade
+from renderer._usd import Gf, Sdf, Usd, UsdShade, UsdVol
 from renderer.color import ColorManager
 from renderer.delegate import DelegateOptions, StageDelegate
 from renderer.delegate.volumes import VolumeRecordingSink
-
-from pxr import UsdVol  # noqa: E402
 
 # TesseraVolume input types (schemas/tessera/shaders/shaderDefs.usda)
 INPUT_TYPES = {
@@ -76,7 +74,10 @@ def volume_material(stage: Usd.Stage, path: str, **inputs) -> UsdShade.Material:
     return material
 
 
-def populate(stage: Usd.Stage, time=Usd.TimeCode.Default(), color: ColorManager | None = None,
+DEFAULT = Usd.TimeCode.Default()
+
+
+def populate(stage: Usd.Stage, time=DEFAULT, color: ColorManager | None = None,
              loader=None, file: str = "test.usda"):
     """A StageDelegate over a VolumeRecordingSink (grids recorded, or loaded by
     `loader`)."""
