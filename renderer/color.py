@@ -142,6 +142,23 @@ class ColorManager:
         display = self.config.getDefaultDisplay()
         return DisplayView(display, self.config.getDefaultView(display))
 
+    def display_view(self, display: str | None = None, view: str | None = None) -> DisplayView:
+        """A display/view of the config (defaults where not given); UsageError naming
+        the choices when the config has no such display or view."""
+        from renderer.errors import UsageError
+
+        displays = list(self.config.getDisplays())
+        display = display or self.config.getDefaultDisplay()
+        if display not in displays:
+            raise UsageError(f"the OCIO config has no display {display!r}; displays: "
+                             + ", ".join(displays))
+        views = list(self.config.getViews(display))
+        view = view or self.config.getDefaultView(display)
+        if view not in views:
+            raise UsageError(f"display {display!r} has no view {view!r}; views: "
+                             + ", ".join(views))
+        return DisplayView(display, view)
+
     def to_display(
         self, rgba: np.ndarray, display_view: DisplayView | None = None
     ) -> np.ndarray:

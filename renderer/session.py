@@ -106,6 +106,8 @@ class RenderOverrides:
     max_depth: int | None = None
     compression: str | None = None
     preview: str | None = None  # a PNG path (frame tokens allowed) for the first product
+    preview_display: str | None = None  # OCIO display of the preview (default: the config's)
+    preview_view: str | None = None  # OCIO view of the preview (default: the display's)
 
 
 @dataclass
@@ -251,6 +253,8 @@ class RenderSession:
         spec = self._spec(Usd.TimeCode.Default())
         self._check_camera(spec)
         self.color = ColorManager(spec.rendering_color_space)
+        self.preview_display_view = self.color.display_view(
+            self.overrides.preview_display, self.overrides.preview_view)
         self._core = core or load_core()
         self.delegate = StageDelegate(
             self.stage, self.file, self.color,
@@ -442,7 +446,8 @@ class RenderSession:
                 outputs[index] = write_exr(paths[index], image)
             if want_preview:
                 preview_written = write_preview(preview_path, arrays["color"],
-                                                (view.width, view.height), view.window, self.color)
+                                                (view.width, view.height), view.window, self.color,
+                                                self.preview_display_view)
             stats.write_seconds += _time.perf_counter() - t_write
         if stats.nan_count:
             warnings.append(f"{stats.nan_count} samples were NaN or infinite and were left out "

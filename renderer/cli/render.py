@@ -42,6 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "frame tokens $F, $F4, <F4>, %%04d, $FF")
     out.add_argument("--preview", metavar="PNG",
                      help="also write a display-referred 8-bit preview (frame tokens allowed)")
+    out.add_argument("--display", metavar="NAME",
+                     help="OCIO display of the preview (default: the config's default display)")
+    out.add_argument("--view", metavar="NAME",
+                     help="OCIO view of the preview (default: the display's default view, e.g. "
+                          "'Un-tone-mapped' for no tone mapping)")
     out.add_argument("--compression", metavar="NAME",
                      help="EXR compression (zip, piz, dwaa, none, ...), overriding the settings")
     settings = p.add_argument_group("render settings (override the stage's)")
@@ -185,7 +190,8 @@ def _run(args, progress: _Progress) -> int:
         settings_prim=args.settings, camera=args.camera,
         resolution=tuple(args.resolution) if args.resolution else None,
         samples=args.samples, seed=args.seed, threads=args.threads, output_paths=outputs,
-        max_depth=args.max_depth, compression=args.compression, preview=args.preview)
+        max_depth=args.max_depth, compression=args.compression, preview=args.preview,
+        preview_display=args.display, preview_view=args.view)
     session = RenderSession(args.stage, overrides)
     seen: set[str] = set()
     partial = False
