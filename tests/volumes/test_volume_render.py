@@ -465,3 +465,50 @@ def test_cli_render_with_a_missing_vdb_exits_partial(tmp_path):
     assert proc.returncode == 6, proc.stderr
     assert "/World/Smoke" in proc.stderr and "gone.vdb" in proc.stderr
     assert out.exists()
+
+
+def _sun_down(stage, irradiance: float):
+    sun = UsdLux.DistantLight.Define(stage, "/World/Sun")
+    sun.CreateIntensityAttr(irradiance)
+    sun.CreateAngleAttr(0.0)  # a delta light: its irradiance is its intensity
+    sun.AddRotateXOp().Set(-90.0)  # emits along -Y
+    return sun
+
+
+def test_surface_inside_fog_is_lit_and_seen_through_it(tmp_path):
+    """A Lambertian floor inside an absorbing fog box, lit by a sun straight down:
+    L = rho / pi x E x exp(-sigma h_light) x exp(-sigma h_camera) (shadow ray by ratio
+    tracking, camera ray by delta tracking)."""
+    rho, irradiance, sigma = 0.8, math.pi, 0.5
+    stage = new_stage(tmp_path / "room.usda")
+    floor = quad(stage, "/World/Floor", size=8.0, y=0.0)
+    bind(floor.GetPrim(), preview_material(stage, "/Looks/Floor", diffuseColor=(rho,) * 3,
+                                           useSpecularWorkflow=1, specularColor=(0.0, 0.0, 0.0),
+                                           roughness=1.0))
+    _sun_down(stage, irradiance)
+    _down_camera(stage, width=1.0)
+    fog = volume(stage, "/World/Fog", {}, extent=((-3, -1.0, -3), (3, 1.0, 3)))
+    bind(fog.GetPrim(), volume_material(stage, "/Looks/Fog", densityField="", densityScale=sigma,
+                                        scatteringColor=(0.0, 0.0, 0.0),
+                                        absorptionColor=(1.0, 1.0, 1.0)))
+    result, spec, data = _render(tmp_path, stage, samples=64, max_depth=1)
+    _check_mean(_channel(spec, data), rho * math.exp(-2 * sigma * 1.0), "floor in fog")
+
+
+def test_single_scattering_of_a_sunlit_slab_matches_the_analytic_integral(tmp_path):
+    """An isotropic scattering slab over black, sun straight down, camera straight down,
+    single scattering only (max depth 1): L = E p sigma_s / (2 sigma_t) (1 - exp(-2
+    sigma_t d)) with p = 1 / (4 pi)."""
+    irradiance, d = 2.0, 0.4
+    sigma_s, sigma_a = 1.5, 0.5
+    stage = new_stage(tmp_path / "ss.usda")
+    _sun_down(stage, irradiance)
+    _down_camera(stage, width=1.0)
+    slab = volume(stage, "/World/Slab", {}, extent=((-4, 0.0, -4), (4, d, 4)))
+    bind(slab.GetPrim(), volume_material(stage, "/Looks/Slab", densityField="", densityScale=1.0,
+                                         scatteringColor=(sigma_s,) * 3,
+                                         absorptionColor=(sigma_a,) * 3))
+    result, spec, data = _render(tmp_path, stage, samples=128, max_depth=1)
+    sigma_t = sigma_s + sigma_a
+    expected = irradiance / (4 * math.pi) * sigma_s / (2 * sigma_t) * (1 - math.exp(-2 * sigma_t * d))
+    _check_mean(_channel(spec, data), expected, "single scattering")
