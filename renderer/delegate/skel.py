@@ -5,9 +5,9 @@ resolves which meshes are bound to which skeleton and animation. A skinned mesh'
 are then computed per frame by UsdSkelSkinningQuery.ComputeSkinnedPoints (the skinning
 method the mesh asks for: classicLinear or dualQuaternion), in skeleton space; its world
 transform is the Skeleton's, as UsdSkel specifies (the mesh's own transform does not
-apply). An animated skeleton makes the mesh deform: the scene refits it each frame.
-
-Not supported (warned): blend shapes (the mesh renders without them).
+apply). Blend shapes (with in-betweens) are applied first, with the weights of the
+skeleton's animation, as UsdSkel orders them. An animated skeleton or animated blend
+shape weights make the mesh deform: the scene refits it each frame.
 """
 
 from __future__ import annotations
@@ -34,22 +34,43 @@ class SkinnedMesh:
 
     def varies(self) -> bool:
         anim = self.skeleton.GetAnimQuery()
-        return bool(anim and anim.JointTransformsMightBeTimeVarying())
+        if not anim:
+            return False
+        if anim.JointTransformsMightBeTimeVarying():
+            return True
+        return bool(self.skinning.HasBlendShapes() and anim.BlendShapeWeightsMightBeTimeVarying())
+
+    def _apply_blend_shapes(self, points, time: Usd.TimeCode) -> None:
+        """Add the weighted blend shape offsets to `points` (a VtArray, in place)."""
+        anim = self.skeleton.GetAnimQuery()
+        if not anim or not self.skinning.HasBlendShapes():
+            return
+        weights = anim.ComputeBlendShapeWeights(time)
+        if weights is None:
+            return
+        mapper = self.skinning.GetBlendShapeMapper()
+        if mapper and not mapper.IsNull():
+            weights = mapper.Remap(weights)
+        query = UsdSkel.BlendShapeQuery(UsdSkel.BindingAPI(self.skinning.GetPrim()))
+        sub_weights, shape_indices, sub_indices = query.ComputeSubShapeWeights(weights)
+        query.ComputeDeformedPoints(sub_weights, shape_indices, sub_indices,
+                                    query.ComputeBlendShapePointIndices(),
+                                    query.ComputeSubShapePointOffsets(), points)
 
     def skin(self, points, time: Usd.TimeCode) -> np.ndarray | None:
-        """Skinned points (skeleton space) from the mesh's points at `time`, or None
-        when UsdSkel cannot skin them (then the mesh renders undeformed)."""
+        """Deformed points (skeleton space) from the mesh's points at `time`: blend
+        shapes, then skinning. None when UsdSkel cannot skin them (then the mesh renders
+        undeformed)."""
         transforms = self.skeleton.ComputeSkinningTransforms(time)
         if transforms is None or points is None:
             return None
-        skinned = type(points)(points)  # ComputeSkinnedPoints works in place
-        if not self.skinning.ComputeSkinnedPoints(transforms, skinned, time):
+        deformed = type(points)(points)  # UsdSkel deforms in place
+        self._apply_blend_shapes(deformed, time)
+        if not self.skinning.ComputeSkinnedPoints(transforms, deformed, time):
             return None
-        return np.asarray(skinned, dtype=np.float32).reshape(-1, 3)
+        return np.asarray(deformed, dtype=np.float32).reshape(-1, 3)
 
     def warnings(self) -> list[str]:
-        if self.skinning.HasBlendShapes():
-            return ["UsdSkel blend shapes are not supported; the mesh renders without them"]
         return []
 
 

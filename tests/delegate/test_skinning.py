@@ -63,3 +63,23 @@ def test_blended_weights_give_linear_blend_skinning():
     # Half root (identity), half elbow (rotated): the average of both positions.
     assert np.allclose(p[2], 0.5 * np.array([1, 2, 0]) + 0.5 * np.array([-1, 2, 0]), atol=1e-5)
     assert np.allclose(p[3], 0.5 * np.array([0, 2, 0]) + 0.5 * np.array([-1, 1, 0]), atol=1e-5)
+
+
+def test_blend_shapes_are_applied_with_the_animations_weights():
+    stage = new_stage()
+    mesh = _character(stage)
+    anim = UsdSkel.Animation(stage.GetPrimAtPath("/Char/Skel/Anim"))
+    anim.CreateBlendShapesAttr(["bulge"])
+    anim.CreateBlendShapeWeightsAttr().Set([0.0], 1)
+    anim.GetBlendShapeWeightsAttr().Set([0.5], 2)
+    shape = UsdSkel.BlendShape.Define(stage, "/Char/Arm/bulge")
+    shape.CreateOffsetsAttr([(0, 0, 2)])
+    shape.CreatePointIndicesAttr([1])
+    binding = UsdSkel.BindingAPI(mesh.GetPrim())
+    binding.CreateBlendShapesAttr(["bulge"])
+    binding.CreateBlendShapeTargetsRel().SetTargets([shape.GetPath()])
+    delegate, sink = populate(stage, time=Usd.TimeCode(1))
+    assert world_points(sink, 0)[1] == pytest.approx([11, 0, 0])
+    delegate.update(Usd.TimeCode(2))
+    # Half the offset (0, 0, 2) on point 1, which only the root joint moves (not at all).
+    assert world_points(sink, 0)[1] == pytest.approx([11, 0, 1], abs=1e-5)
