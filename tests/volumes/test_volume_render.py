@@ -512,3 +512,32 @@ def test_single_scattering_of_a_sunlit_slab_matches_the_analytic_integral(tmp_pa
     sigma_t = sigma_s + sigma_a
     expected = irradiance / (4 * math.pi) * sigma_s / (2 * sigma_t) * (1 - math.exp(-2 * sigma_t * d))
     _check_mean(_channel(spec, data), expected, "single scattering")
+
+
+@pytest.mark.parametrize("from_below", [True, False], ids=["forward", "backward"])
+def test_henyey_greenstein_anisotropy_scatters_forward_for_positive_g(tmp_path, from_below):
+    """Single scattering with g = 0.6. Sun from below, camera above: the light scatters
+    by 0 degrees and every path is d long, L = E p(0) sigma_s d exp(-sigma_t d) with
+    p(0) = (1 + g) / (4 pi (1 - g)^2). Sun from above: 180 degrees, p(180) = (1 - g) /
+    (4 pi (1 + g)^2), and the integral of the backscattering slab."""
+    irradiance, d, g = 2.0, 0.4, 0.6
+    sigma_s, sigma_a = 1.5, 0.5
+    stage = new_stage(tmp_path / "hg.usda")
+    sun = UsdLux.DistantLight.Define(stage, "/World/Sun")
+    sun.CreateIntensityAttr(irradiance)
+    sun.CreateAngleAttr(0.0)
+    sun.AddRotateXOp().Set(90.0 if from_below else -90.0)  # emits along +Y / -Y
+    _down_camera(stage, width=1.0)
+    slab = volume(stage, "/World/Slab", {}, extent=((-4, 0.0, -4), (4, d, 4)))
+    bind(slab.GetPrim(), volume_material(stage, "/Looks/Slab", densityField="", densityScale=1.0,
+                                         scatteringColor=(sigma_s,) * 3,
+                                         absorptionColor=(sigma_a,) * 3, anisotropy=g))
+    result, spec, data = _render(tmp_path, stage, samples=128, max_depth=1)
+    sigma_t = sigma_s + sigma_a
+    if from_below:
+        p = (1 + g) / (4 * math.pi * (1 - g) ** 2)
+        expected = irradiance * p * sigma_s * d * math.exp(-sigma_t * d)
+    else:
+        p = (1 - g) / (4 * math.pi * (1 + g) ** 2)
+        expected = irradiance * p * sigma_s / (2 * sigma_t) * (1 - math.exp(-2 * sigma_t * d))
+    _check_mean(_channel(spec, data), expected, "forward" if from_below else "backward")
