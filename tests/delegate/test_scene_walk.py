@@ -351,3 +351,19 @@ def test_a_point_instancer_whose_instance_count_changes_is_rebuilt():
     assert len(sink.instances) == 1
     stats = delegate.update(Usd.TimeCode(2))
     assert stats.rebuilt and len(delegate.sink.instances) == 2
+
+
+def test_lights_inside_instanceable_prims_are_lit_per_instance():
+    stage = new_stage()
+    UsdGeom.Xform.Define(stage, "/Lamp")
+    bulb = UsdLux.SphereLight.Define(stage, "/Lamp/Bulb")
+    bulb.AddTranslateOp().Set(Gf.Vec3d(0, 2, 0))
+    stage.GetPrimAtPath("/Lamp").SetSpecifier(Sdf.SpecifierClass)
+    for i in range(2):
+        inst = UsdGeom.Xform.Define(stage, f"/Lamp{i}")
+        inst.GetPrim().GetInherits().AddInherit("/Lamp")
+        inst.AddTranslateOp().Set(Gf.Vec3d(5 * i, 0, 0))
+        inst.GetPrim().SetInstanceable(True)
+    delegate, sink = populate(stage)
+    positions = sorted(tuple(np.round(light.xform[3, :3], 6)) for light in sink.lights)
+    assert positions == [(0.0, 2.0, 0.0), (5.0, 2.0, 0.0)]
