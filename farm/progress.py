@@ -25,6 +25,7 @@ class JobProgress:
     frames_done: int
     eta_seconds: float | None
     frames: dict[int, float] = field(default_factory=dict)  # frame -> percent
+    assembly: dict[int, str] = field(default_factory=dict)  # frame -> assembly state (tiles, passes)
 
 
 def job_progress(session: Session, job: Job, now: float | None = None) -> JobProgress:
@@ -68,4 +69,4 @@ def job_progress(session: Session, job: Job, now: float | None = None) -> JobPro
     else:
         eta = None
     return JobProgress(percent=round(percent, 2), tasks=counts, frames_total=len(frame_work),
-                       frames_done=frames_done, eta_seconds=eta, frames=frames)
+                       frames_done=frames_done, eta_seconds=eta, frames=frames, assembly=assembled)

@@ -57,6 +57,12 @@ class JobOut(BaseModel):
         )
 
 
+class FrameOut(BaseModel):
+    frame: int
+    percent: float
+    assembly: str | None = Field(None, description="tile and pass jobs: pending | done | failed | cancelled")
+
+
 class JobPage(BaseModel):
     jobs: list[JobOut]
     total: int

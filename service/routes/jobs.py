@@ -23,7 +23,7 @@ from farm.progress import job_progress
 from farm.spec import JobSpec
 from farm.submit import submit_job, submit_upload
 from service import auth
-from service.models import ErrorOut, JobOut, JobPatch, JobPage, LogLine, OutputOut, TaskLog, TaskOut
+from service.models import ErrorOut, FrameOut, JobOut, JobPatch, JobPage, LogLine, OutputOut, TaskLog, TaskOut
 
 router = APIRouter(tags=["jobs"], responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
 Submitter = Annotated[Token, Depends(auth.submitter)]
@@ -126,6 +126,14 @@ def list_jobs(
 @router.get("/jobs/{job_id}", response_model=JobOut, responses={404: {"model": ErrorOut}})
 def get_job(request: Request, job_id: str, _token: Submitter) -> JobOut:
     return _job_out(request, job_id)
+
+
+@router.get("/jobs/{job_id}/frames", response_model=list[FrameOut])
+def job_frames(request: Request, job_id: str, _token: Submitter) -> list[FrameOut]:
+    """Per-frame progress (and assembly state for tile and sample-pass jobs)."""
+    with request.app.state.store.session() as session:
+        p = job_progress(session, queries.get_job(session, job_id))
+    return [FrameOut(frame=f, percent=round(v, 2), assembly=p.assembly.get(f)) for f, v in sorted(p.frames.items())]
 
 
 @router.get("/jobs/{job_id}/tasks", response_model=list[TaskOut])

@@ -73,6 +73,9 @@ def test_an_uploaded_tile_job_renders_assembles_and_streams_events(farm: FarmSer
         farm.start_worker("w1")
         done = farm.wait_job(job["id"])
         assert done["state"] == "completed", done
+        frames = api.get(f"/api/v1/jobs/{job['id']}/frames").json()
+        assert frames == [{"frame": 1, "percent": 100.0, "assembly": "done"},
+                          {"frame": 2, "percent": 100.0, "assembly": "done"}]
         cached = farm.data_dir / "workers" / "w1" / "bundles" / job["spec"]["bundle"]
         assert (cached / "tree" / "tiles.usda").read_bytes() == stage.read_bytes()  # by hash, in the cache
         assert done["progress"]["percent"] == 100 and done["progress"]["frames_done"] == 2
