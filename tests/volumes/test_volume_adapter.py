@@ -17,7 +17,7 @@ import pytest
 from stagekit import bind, new_stage, quad
 from volkit import messages, populate, volume, volume_material
 
-from renderer._usd import Gf, Sdf, Sdr, Usd, UsdVol
+from renderer._usd import Gf, Sdf, Sdr, Usd, UsdGeom, UsdVol
 from renderer.color import ColorManager
 from renderer.delegate.volumes import (
     BLACKBODY_MAX_KELVIN,
@@ -417,3 +417,18 @@ def test_field_target_that_is_not_an_openvdb_asset(tmp_path):
     vol.CreateFieldRelationship("density", "/V/density")
     delegate, sink = populate(stage)
     assert "only OpenVDBAsset fields are supported" in str(_problem(delegate, "Field3DAsset"))
+
+
+def test_instanceable_prims_render_their_volume_at_each_instance(tmp_path):
+    vdb = touch(tmp_path / "a.vdb")
+    stage = new_stage(tmp_path / "s.usda")
+    volume(stage, "/Proto/Puff", {"density": vdb})
+    stage.GetPrimAtPath("/Proto").SetSpecifier(Sdf.SpecifierClass)
+    for i, x in enumerate((-2.0, 3.0)):
+        inst = stage.DefinePrim(f"/World/Cloud{i}", "Xform")
+        inst.GetInherits().AddInherit("/Proto")
+        inst.SetInstanceable(True)
+        UsdGeom.Xformable(inst).AddTranslateOp().Set(Gf.Vec3d(x, 0, 0))
+    delegate, sink = populate(stage)
+    assert sorted(v.xform[3, 0] for v in sink.volumes) == [-2.0, 3.0]
+    assert all(v.density.path == vdb for v in sink.volumes)
