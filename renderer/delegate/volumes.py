@@ -724,6 +724,21 @@ def is_volume(prim: Usd.Prim) -> bool:
     return prim.IsA(UsdVol.Volume)
 
 
+def volume_files(stage: Usd.Stage, frames: list[float]) -> dict[str, list[str]]:
+    """The VDB files the stage's OpenVDBAsset prims name at `frames`, by asset prim path
+    (resolved, or anchored when they do not exist). For tools that gather a job's
+    assets: UsdUtils.ComputeAllDependencies follows time samples but cannot resolve a
+    frame-token path such as smoke.$F4.vdb."""
+    found: dict[str, list[str]] = {}
+    for prim in stage.Traverse():
+        if not prim.IsA(UsdVol.OpenVDBAsset):
+            continue
+        attr = UsdVol.OpenVDBAsset(prim).GetFilePathAttr()
+        files = {resolve_file(attr, Usd.TimeCode(f), f)[0] for f in frames}
+        found[str(prim.GetPath())] = sorted(f for f in files if f)
+    return found
+
+
 __all__ = [
     "SHADER_ID",
     "GridRecord",

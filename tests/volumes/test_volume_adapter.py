@@ -432,3 +432,15 @@ def test_instanceable_prims_render_their_volume_at_each_instance(tmp_path):
     delegate, sink = populate(stage)
     assert sorted(v.xform[3, 0] for v in sink.volumes) == [-2.0, 3.0]
     assert all(v.density.path == vdb for v in sink.volumes)
+
+
+def test_volume_files_lists_every_frame_of_a_sequence(tmp_path):
+    from renderer.delegate.volumes import volume_files
+
+    stage = new_stage(tmp_path / "s.usda")
+    volume(stage, "/V", {"density": "./smoke.$F4.vdb"})
+    volume(stage, "/W", {"density": {"filePath": {1.0: "./a.vdb", 2.0: "./b.vdb"}}})
+    stage.GetRootLayer().Save()
+    files = volume_files(stage, [1.0, 2.0])
+    assert files["/V/density"] == [str(tmp_path / "smoke.0001.vdb"), str(tmp_path / "smoke.0002.vdb")]
+    assert files["/W/density"] == [str(tmp_path / "a.vdb"), str(tmp_path / "b.vdb")]
