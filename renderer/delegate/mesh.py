@@ -219,6 +219,17 @@ class MeshGeometry:
         return self.tri_base_face, int(self.base_face_count)
 
 
+def _inherited_primvar(api: UsdGeom.PrimvarsAPI, name: str,
+                       authored: set[str] | None = None) -> UsdGeom.Primvar | None:
+    """The prim's own primvar, else a constant one inherited from an ancestor (USD's
+    primvar inheritance: e.g. displayColor authored on an asset's root Xform)."""
+    own = _primvar(api, name, authored)
+    if own is not None:
+        return own
+    pv = api.FindPrimvarWithInheritance(name)
+    return pv if pv and pv.HasValue() else None
+
+
 def _primvar(api: UsdGeom.PrimvarsAPI, name: str,
              authored: set[str] | None = None) -> UsdGeom.Primvar | None:
     # Checking the authored names first skips building Primvar objects for primvars
@@ -363,7 +374,7 @@ class MeshReader:
             except ValueError as error:
                 warnings.append(f"primvars:st {error}; ignored")
         colors, color_attr, constant = None, None, None
-        dc = _primvar(self.primvars, "displayColor", authored)
+        dc = _inherited_primvar(self.primvars, "displayColor", authored)
         if dc is not None:
             try:
                 values = np.asarray(dc.ComputeFlattened(time), dtype=np.float32).reshape(-1, 3)
@@ -383,7 +394,7 @@ class MeshReader:
             except ValueError as error:
                 warnings.append(f"primvars:displayColor {error}; ignored")
         opacity = None
-        do = _primvar(self.primvars, "displayOpacity", authored)
+        do = _inherited_primvar(self.primvars, "displayOpacity", authored)
         if do is not None:
             values = do.ComputeFlattened(time)
             if values is not None and len(values):
@@ -694,7 +705,7 @@ class GprimReader:
         uvs = t.uvs[topo.corner_point].astype(np.float32)
         warnings: list[str] = []
         color_attr, constant, opacity = None, None, None
-        dc = _primvar(self.primvars, "displayColor")
+        dc = _inherited_primvar(self.primvars, "displayColor")
         if dc is not None:
             values = np.asarray(dc.ComputeFlattened(time), dtype=np.float32).reshape(-1, 3)
             if dc.GetInterpolation() != "constant" and len(values) > 1:
@@ -702,7 +713,7 @@ class GprimReader:
             if len(values) and np.all(np.isfinite(values[0])):
                 constant = (float(values[0, 0]), float(values[0, 1]), float(values[0, 2]))
                 color_attr = dc.GetAttr()
-        do = _primvar(self.primvars, "displayOpacity")
+        do = _inherited_primvar(self.primvars, "displayOpacity")
         if do is not None:
             values = do.ComputeFlattened(time)
             if values is not None and len(values):

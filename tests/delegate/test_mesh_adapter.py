@@ -272,3 +272,26 @@ def test_a_mesh_without_faces_is_ignored_with_a_warning():
     assert sink.meshes == [] and sink.instances == []
     assert any(p.prim == "/Empty" and "no faces" in p.message and not p.skipped
                for p in delegate.problems)
+
+
+def test_display_color_is_inherited_from_an_ancestor_and_per_instance():
+    from renderer._usd import Sdf as _Sdf
+
+    stage = new_stage()
+    proto = UsdGeom.Xform.Define(stage, "/Proto")
+    quad(stage, "/Proto/Leaf")
+    UsdGeom.Sphere.Define(stage, "/Proto/Ball")
+    stage.GetPrimAtPath("/Proto").SetSpecifier(_Sdf.SpecifierClass)
+    for i, color in enumerate([(1, 0, 0), (0, 0, 1)]):
+        inst = UsdGeom.Xform.Define(stage, f"/Inst{i}")
+        inst.GetPrim().GetInherits().AddInherit("/Proto")
+        inst.GetPrim().SetInstanceable(True)
+        UsdGeom.PrimvarsAPI(inst).CreatePrimvar(
+            "displayColor", _Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant).Set([color])
+    del proto
+    delegate, sink = populate(stage)
+    by_path = {delegate.prim_paths[i.prim_id]: i for i in sink.instances}
+    for path, color in (("/Inst0/Leaf", (1, 0, 0)), ("/Inst1/Leaf", (0, 0, 1)),
+                        ("/Inst1/Ball", (0, 0, 1))):
+        mesh = sink.meshes[by_path[path].geometry]
+        assert sink.materials[int(mesh.material_ids[0])].diffuse_color == pytest.approx(color)
