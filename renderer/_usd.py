@@ -15,7 +15,8 @@ from pathlib import Path
 
 SCHEMA_PLUGIN_DIR = Path(__file__).resolve().parents[1] / "schemas" / "tessera"
 
-_pxr_was_loaded = "pxr.Usd" in sys.modules
+# Any pxr module (even Ar or Tf alone) may have read PXR_PLUGINPATH_NAME already.
+_pxr_was_loaded = any(name.startswith("pxr.") for name in sys.modules)
 _paths = [p for p in os.environ.get("PXR_PLUGINPATH_NAME", "").split(os.pathsep) if p]
 if str(SCHEMA_PLUGIN_DIR) not in _paths:
     os.environ["PXR_PLUGINPATH_NAME"] = os.pathsep.join([str(SCHEMA_PLUGIN_DIR), *_paths])
