@@ -350,7 +350,8 @@ def assign_task(session: Session, task: Task, worker: Worker, *, lease_seconds: 
     worker.last_seen_at = now
     _task_changed(session, task, now)
     job = _job(session, task.job_id)
-    _settle_job(session, job, now)
+    if job.state != JobState.active:  # only the first lease of a job changes its state
+        _settle_job(session, job, now)
     return task.lease_id
 
 
