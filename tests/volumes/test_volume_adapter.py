@@ -17,7 +17,7 @@ import pytest
 from stagekit import bind, new_stage, quad
 from volkit import messages, populate, volume, volume_material
 
-from renderer._usd import Gf, Sdf, Sdr, Usd, UsdGeom, UsdVol
+from renderer._usd import Gf, Sdf, Sdr, Usd, UsdGeom, UsdShade, UsdVol
 from renderer.color import ColorManager
 from renderer.delegate.volumes import (
     BLACKBODY_MAX_KELVIN,
@@ -444,3 +444,20 @@ def test_volume_files_lists_every_frame_of_a_sequence(tmp_path):
     files = volume_files(stage, [1.0, 2.0])
     assert files["/V/density"] == [str(tmp_path / "smoke.0001.vdb"), str(tmp_path / "smoke.0002.vdb")]
     assert files["/W/density"] == [str(tmp_path / "a.vdb"), str(tmp_path / "b.vdb")]
+
+
+def test_animated_shader_input_rebuilds_on_frames_where_it_differs(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    vol = volume(stage, "/V", {"density": touch(tmp_path / "a.vdb")})
+    material = volume_material(stage, "/Looks/M")
+    scale = UsdShade.Shader(stage.GetPrimAtPath("/Looks/M/Volume")).CreateInput(
+        "densityScale", Sdf.ValueTypeNames.Float)
+    scale.Set(1.0, 1.0)
+    scale.Set(1.0, 2.0)
+    scale.Set(3.0, 3.0)
+    bind(vol.GetPrim(), material)
+    delegate, sink = populate(stage, Usd.TimeCode(1))
+    assert delegate.time_varying()
+    assert not delegate.update(Usd.TimeCode(2)).rebuilt  # same value: nothing to do
+    assert delegate.update(Usd.TimeCode(3)).rebuilt
+    assert delegate.sink.volumes[0].shader.density == 3.0
