@@ -48,8 +48,15 @@ def export_template(spec: JobSpec, *, stage: str | None = None) -> dict[str, Any
     """A validated OpenJD job template equivalent to `spec`."""
     frames = spec.frame_list()
     output = (spec.outputs or [DEFAULT_OUTPUT])[0]
+    stage = stage or spec.stage
+    stage_param: dict[str, Any] = {"name": "Stage", "type": "PATH", "objectType": "FILE", "dataFlow": "IN",
+                                   "description": f"the USD stage (on the farm: {stage})"}
+    # OpenJD joins PATH defaults to the template's folder, so only a relative stage (a
+    # bundle's) can be a default; an absolute one is given with `-p Stage=...`.
+    if not stage.startswith("/"):
+        stage_param["default"] = stage
     params: list[dict[str, Any]] = [
-        {"name": "Stage", "type": "PATH", "objectType": "FILE", "dataFlow": "IN", "default": stage or spec.stage},
+        stage_param,
         {"name": "OutputDir", "type": "PATH", "objectType": "DIRECTORY", "dataFlow": "OUT", "default": "./out"},
     ]
     task_params: list[dict[str, Any]] = []

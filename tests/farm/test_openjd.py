@@ -16,7 +16,7 @@ def test_export_validates_and_imports_back_to_the_same_job(split: dict) -> None:
                    overrides={"camera": "/World/Cam", "resolution": (64, 32), "seed": 3}, outputs=["b.$F4.exr"])
     template = export_template(spec)
     decode_job_template(template=template)
-    back = import_template(template)
+    back = import_template(template, {"Stage": "/show/sh010.usda"})
     assert back.frame_list() == spec.frame_list()
     assert back.split == spec.split
     assert back.overrides == spec.overrides
@@ -48,3 +48,7 @@ def test_templates_of_another_shape_are_refused() -> None:
 def test_job_parameters_fill_the_stage() -> None:
     template = export_template(JobSpec(name="t", stage="/a.usda"))
     assert import_template(template, {"Stage": "/b.usda"}).stage == "/b.usda"
+    with pytest.raises(JobSpecError, match="Stage has no value"):
+        import_template(template)  # absolute paths cannot be OpenJD PATH defaults
+    bundled = export_template(JobSpec(name="t", stage="shot/main.usda"))
+    assert import_template(bundled).stage == "shot/main.usda"

@@ -51,7 +51,8 @@ def test_submit_list_filter_detail_and_control(farm: FarmServer, tmp_path: Path)
         assert api.get("/api/v1/jobs/nope").status_code == 404
         template = api.get(f"/api/v1/jobs/{job_a['id']}/openjd").json()
         assert template["specificationVersion"] == "jobtemplate-2023-09"
-        again = api.post("/api/v1/jobs/openjd", json=template, params={"priority": 10})
+        again = api.post("/api/v1/jobs/openjd", json=template,
+                         params={"priority": 10, "parameters": json.dumps({"Stage": str(stage)})})
         assert again.status_code == 201, again.text
         assert again.json()["task_count"] == 4 and again.json()["priority"] == 10
         live = api.delete(f"/api/v1/jobs/{job_a['id']}")

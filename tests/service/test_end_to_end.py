@@ -1,6 +1,8 @@
 """End to end with the real renderer: farm jobs rendered by `renderer.session` in the
 workers' render subprocesses, compared with bare `tessera render` of the same work."""
 
+import json
+import os
 import subprocess
 from pathlib import Path
 
@@ -106,3 +108,26 @@ def test_sample_passes_merge_to_the_sum_of_their_samples(tmp_path: Path) -> None
         assert sum("scene warm" in text for text in logs) == 2  # passes differ in settings only
     finally:
         farm.close()
+
+
+def test_an_exported_openjd_template_runs_with_openjd_run(tmp_path: Path) -> None:
+    """`openjd run` (openjd-cli) executes the exported template: tiles rendered by
+    `tessera render`, assembled by the Assemble step, equal to a whole-frame render."""
+    openjd = Path(PYTHON).with_name("openjd")
+    if not openjd.exists():
+        pytest.skip("openjd-cli is not installed (pip install openjd-cli)")
+    from farm.openjd import export_template
+    from farm.spec import JobSpec
+
+    spec = JobSpec(name="ojd", stage=str(STAGE), frames="3", split={"mode": "tiles", "tiles_x": 2, "tiles_y": 2},
+                   overrides={"samples": 2, "resolution": (32, 24)})
+    template = tmp_path / "template.json"
+    template.write_text(json.dumps(export_template(spec)))
+    env = dict(os.environ, PATH=f"{Path(PYTHON).parent}:{os.environ['PATH']}")  # tessera, python of the venv
+    run = subprocess.run([str(openjd), "run", str(template), "--step", "Assemble", "--run-dependencies",
+                          "-p", f"Stage={STAGE}", "-p", f"OutputDir={tmp_path / 'out'}"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    _s, assembled = read(tmp_path / "out" / "beauty.0003.exr")
+    _s, full = read(bare_render(tmp_path, 3, "--samples", "2", "-r", "32", "24"))
+    assert np.array_equal(assembled.view(np.uint64), full.view(np.uint64))
