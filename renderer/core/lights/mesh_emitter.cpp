@@ -14,6 +14,9 @@ namespace {
 // Below this solid angle spherical sampling loses precision; above it, the triangle
 // covers so much of the sphere that its parametrisation degenerates (pbrt-v4's bounds).
 constexpr float kMinSphericalArea = 3e-4f, kMaxSphericalArea = 6.22f;
+// A triangle whose area over squared distance is below this looks nearly the same from
+// every point of it, where area sampling is as good and skips the trigonometry.
+constexpr float kNearTriangle = 0.1f;
 
 float angle_between(Vec3 a, Vec3 b) {
   if (dot(a, b) < 0) return kPi - 2 * std::asin(std::min(1.0f, length(a + b) / 2));
@@ -30,6 +33,8 @@ struct SphericalTriangle {
 
 SphericalTriangle spherical_triangle(const LightInstance &l, Vec3 p) {
   SphericalTriangle s;
+  const Vec3 centroid = (l.p0 + l.p1 + l.p2) / 3.0f;
+  if (l.area < kNearTriangle * length_squared(centroid - p)) return s;
   Vec3 da = l.p0 - p, db = l.p1 - p, dc = l.p2 - p;
   float la = length(da), lb = length(db), lc = length(dc);
   if (!(la > 0 && lb > 0 && lc > 0)) return s;
