@@ -6,6 +6,7 @@ protocol-compatible stand-in (tests/farm/fake_render_child.py), whose output is
 deterministic like the real renderer's; test_end_to_end.py renders for real.
 """
 
+import json
 import os
 import signal
 import time
@@ -13,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
-from farmtest import FarmServer, write_fake_stage
+import pytest
+from farmtest import FarmServer, create_database, write_fake_stage
 
 
 def pixels(path: Path) -> np.ndarray:
@@ -76,19 +78,43 @@ def test_kill_9_of_a_worker_mid_task_requeues_and_the_output_matches(farm: FarmS
         assert np.array_equal(disturbed[name], undisturbed[name])
 
 
-def test_kill_and_restart_of_the_service_mid_job_loses_nothing(farm: FarmServer, tmp_path: Path) -> None:
-    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=0.6)
-    job = farm.upload({"name": "restart", "frames": "1-8"}, stage).json()
-    farm.start_worker("w1")
-    farm.wait_task(job["id"], lambda t: t["index"] == 2 and t["state"] == "completed", timeout=60)
-    farm.stop(signal.SIGKILL)
-    time.sleep(1.0)
-    farm.start()  # same data dir and port; the worker reconnects on its own
-    done = farm.wait_job(job["id"], timeout=90)
-    assert done["state"] == "completed", done
-    assert [o["frame"] for o in farm.outputs(job["id"])] == list(range(1, 9))
-    first_log = log_text(farm, farm.tasks(job["id"])[0]["id"])
-    assert "fake renderer opened" in first_log  # logs written before the kill survived it
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_kill_and_restart_of_the_service_mid_job_loses_nothing(backend: str, tmp_path: Path,
+                                                               request: pytest.FixtureRequest) -> None:
+    db_url = create_database(request.getfixturevalue("pg_server")) if backend == "postgresql" else None
+    farm = FarmServer(data_dir=tmp_path / "data", db_url=db_url).start()
+    try:
+        stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=0.6)
+        job = farm.upload({"name": "restart", "frames": "1-8"}, stage).json()
+        farm.start_worker("w1")
+        farm.wait_task(job["id"], lambda t: t["index"] == 2 and t["state"] == "completed", timeout=60)
+        with farm.api() as api:
+            seen = [json.loads(line[6:])["id"] for line in _sse_lines(api, job["id"], 3)]
+        farm.stop(signal.SIGKILL)
+        time.sleep(1.0)
+        farm.start()  # same data dir, database and port; the worker reconnects on its own
+        done = farm.wait_job(job["id"], timeout=90)
+        assert done["state"] == "completed", done
+        assert [o["frame"] for o in farm.outputs(job["id"])] == list(range(1, 9))
+        first_log = log_text(farm, farm.tasks(job["id"])[0]["id"])
+        assert "fake renderer opened" in first_log  # logs written before the kill survived it
+        with farm.api() as api:  # the event feed resumes after the last id a client saw
+            resumed = [json.loads(line[6:]) for line in _sse_lines(api, job["id"], 3, after=seen[-1])]
+        assert resumed[0]["id"] > seen[-1]
+    finally:
+        farm.close()
+
+
+def _sse_lines(api, job_id: str, count: int, after: int = 0) -> list[str]:  # type: ignore[no-untyped-def]
+    lines = []
+    with api.stream("GET", "/api/v1/events", params={"job_id": job_id},
+                    headers={"Last-Event-ID": str(after)}) as stream:
+        for line in stream.iter_lines():
+            if line.startswith("data: "):
+                lines.append(line)
+                if len(lines) == count:
+                    break
+    return lines
 
 
 def test_a_task_that_always_crashes_fails_after_its_retries_and_the_rest_completes(farm: FarmServer, tmp_path: Path) -> None:
