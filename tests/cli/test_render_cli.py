@@ -326,3 +326,21 @@ def test_preview_display_and_view_can_be_chosen(capsys, tmp_path):
     assert oiio.ImageBuf(str(tmp_path / "p.png")).spec().getattribute("tessera:view") == "Un-tone-mapped"
     code, _, err = run(capsys, scene, "--preview", tmp_path / "q.png", "--view", "Nope")
     assert code == ExitCode.USAGE and "Un-tone-mapped" in err
+
+
+def test_the_showcase_example_renders_cleanly_and_its_second_frame_only_moves_the_block(
+        capsys, tmp_path):
+    from renderer.session import RenderOverrides, RenderSession
+
+    scene = REPO / "examples" / "showcase.usda"
+    code, _, err = run(capsys, scene, "-r", 48, 27, "--samples", 2, "-o",
+                       f"{tmp_path}/b.$F4.exr,{tmp_path}/d.$F4.exr")
+    assert code == 0 and "warning" not in err, err
+    spec, _ = read_exr(tmp_path / "d.0001.exr")
+    assert {"Z", "N.X", "P.X", "albedo.R", "primId", "instanceId"} <= set(spec.channelnames)
+    with RenderSession(scene, RenderOverrides(resolution=(16, 9), samples=1, output_paths=[
+            str(tmp_path / "s.$F4.exr"), str(tmp_path / "t.$F4.exr")])) as session:
+        session.render_frame(1)
+        second = session.render_frame(2)
+    assert not second.stats.rebuilt
+    assert (second.stats.instances_moved, second.stats.meshes_refit) == (1, 0)
