@@ -247,6 +247,7 @@ class RenderSession:
         self.overrides = overrides or RenderOverrides()
         self.stage = open_stage(stage_path)
         self.open_seconds = 0.0  # stage open, settings, OCIO config, core import
+        self.first_render_at: float | None = None  # perf_counter() when the core first rendered
         self._stage_problems = [
             PrimProblem(f"composition error: {e}", self.file, None, skipped=True)
             for e in self.stage.GetCompositionErrors()]
@@ -475,6 +476,8 @@ class RenderSession:
                 fraction = (group + (done / total if total else 1.0)) / groups
                 keep_going = progress(min(max(fraction, 0.0), 1.0))
                 return keep_going is not False
+        if self.first_render_at is None:
+            self.first_render_at = _time.perf_counter()  # "time to first pixel" for benches
         try:
             return core.render(sink.scene, settings, window=view.core_window(), aovs=aovs,
                                progress=callback)

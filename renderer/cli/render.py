@@ -9,12 +9,14 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 import traceback
 from dataclasses import dataclass
 
 from renderer.errors import ExitCode, TesseraError, UsageError, exit_code_for
 
 PROG = "tessera render"
+_STARTED = [0.0]  # perf_counter() at main(): -v reports the time to the first pixel from it
 
 
 class _Parser(argparse.ArgumentParser):
@@ -140,6 +142,7 @@ def _say(kind: str, message: str) -> None:
 
 
 def main(argv: list[str]) -> int:
+    _STARTED[0] = time.perf_counter()
     verbose = 0
     try:
         args = build_parser().parse_args(argv)
@@ -226,7 +229,9 @@ def _run(args, progress: _Progress) -> int:
             if args.verbose:
                 s = result.stats
                 if n == 1:
-                    sys.stderr.write(f"tessera: stage opened in {session.open_seconds:.2f} s\n")
+                    first = (session.first_render_at or _STARTED[0]) - _STARTED[0]
+                    sys.stderr.write(f"tessera: stage opened in {session.open_seconds:.2f} s, "
+                                     f"first pixel {first:.2f} s after start\n")
                 sys.stderr.write(
                     f"tessera: frame {frame:g}: {s.samples} spp, render {s.seconds:.2f} s, "
                     f"scene sync {s.sync_seconds:.2f} s (USD {s.delegate_seconds:.2f} s, BVH "
