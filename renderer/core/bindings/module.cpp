@@ -22,6 +22,7 @@
 #include "integrator/render.h"
 #include "lights/light.h"
 #include "materials/preview_surface.h"
+#include "sampling/sobol.h"
 #include "volumes/grid.h"
 #include "volumes/volume.h"
 
@@ -421,6 +422,23 @@ NB_MODULE(_core, m) {
     for (const AovInfo &a : aov_table()) v.emplace_back(a.name, a.channels);
     return v;
   });
+
+  m.def(
+      "sampler_points",
+      [](uint32_t px, uint32_t py, uint32_t count, float frame, uint32_t seed, uint32_t dimensions) {
+        std::vector<float> out(size_t(count) * dimensions * 2);
+        for (uint32_t i = 0; i < count; ++i) {
+          Sampler s(px, py, i, frame, seed);
+          for (uint32_t d = 0; d < dimensions; ++d) {
+            Vec2 u = s.get_2d();
+            out[(size_t(i) * dimensions + d) * 2] = u.x;
+            out[(size_t(i) * dimensions + d) * 2 + 1] = u.y;
+          }
+        }
+        return to_numpy(std::move(out), {count, dimensions, 2});
+      },
+      "pixel_x"_a, "pixel_y"_a, "count"_a, "frame"_a = 1.0f, "seed"_a = 0, "dimensions"_a = 4,
+      "The renderer's 2D sample points for one pixel: (count, dimensions, 2).");
 
   // Statistical-test entry points: BSDF queries in a local frame with normal +z.
   m.def(
