@@ -303,6 +303,10 @@ class RenderSession:
                 raise SceneError(f"not a Camera prim (it is a {prim.GetTypeName() or 'typeless prim'}; "
                                  f"{given})", file=self.file, prim=path)
 
+    def render_spec(self, frame: float) -> RenderSpec:
+        """The render settings (with the overrides) that apply at a frame."""
+        return self._spec(Usd.TimeCode(float(frame)))
+
     def product_paths(self, frame: float, spec: RenderSpec | None = None,
                       tile: tuple[int, int, int] | None = None) -> list[Path]:
         """The EXR paths the products of a frame are written to."""

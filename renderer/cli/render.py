@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     tiles.add_argument("--tile-index", type=int, metavar="N",
                        help="the tile to render, row-major from the top-left (0-based)")
     report = p.add_argument_group("reporting")
+    report.add_argument("--dry-run", action="store_true",
+                        help="check the stage and print what would be rendered (frames, files, "
+                             "products, channels, camera, resolution), then exit")
     report.add_argument("--alf-progress", action="store_true",
                         help="print 'ALF_PROGRESS nn%%' lines on stdout for farm wrappers")
     report.add_argument("-v", "--verbose", action="count", default=0,
@@ -136,6 +139,34 @@ def _tile(args) -> tuple[int, int, int] | None:
     return (args.tile_count[0], args.tile_count[1], args.tile_index)
 
 
+def _print_plan(session, frames: list[float], tile) -> None:
+    """--dry-run: what a render of these frames would write, on stdout."""
+    from renderer.output import channel_names
+    from renderer.settings import AOV_KIND
+
+    spec = session.render_spec(frames[0])
+    print(f"stage: {session.file}")
+    print(f"settings: {spec.settings_path or '(none: defaults)'}")
+    print(f"samples: {spec.samples}, max depth: {spec.max_depth}, seed: {spec.seed}, "
+          f"filter: {spec.pixel_filter} {spec.pixel_filter_width:g}")
+    print(f"rendering color space: {session.color.rendering_space}")
+    for product in spec.products:
+        view = product.view
+        size = f"{view.resolution[0]}x{view.resolution[1]}" if view.resolution else "1280 wide"
+        print(f"product {product.path or '(default)'}: {size}, camera "
+              f"{view.camera_path or '(first or default)'}, compression {product.compression}")
+        primary, alpha = False, False
+        for var in product.vars:
+            names = channel_names(var, var.aov == "color" and not primary, alpha)
+            if var.aov == "color" and not primary:
+                primary, alpha = True, len(names) == 4
+            storage = "half" if var.data_type.half else "float"
+            print(f"  {var.layer}: {var.aov} ({AOV_KIND[var.aov]}) -> {','.join(names)} {storage}")
+    for frame in frames:
+        paths = session.product_paths(frame, tile=tile)
+        print(f"frame {frame:g}: " + " ".join(str(p) for p in paths))
+
+
 def _say(kind: str, message: str) -> None:
     sys.stderr.write(f"tessera: {kind}: {message}\n")
     sys.stderr.flush()
@@ -198,6 +229,12 @@ def _run(args, progress: _Progress) -> int:
     session = RenderSession(args.stage, overrides)
     seen: set[str] = set()
     partial = False
+    if args.dry_run:
+        try:
+            _print_plan(session, frames, tile)
+        finally:
+            session.close()
+        return int(ExitCode.OK)
     if len(frames) > 1 and not args.quiet:
         first, second = session.product_paths(frames[0]), session.product_paths(frames[1])
         for a, b in zip(first, second):

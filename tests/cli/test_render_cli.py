@@ -344,3 +344,12 @@ def test_the_showcase_example_renders_cleanly_and_its_second_frame_only_moves_th
         second = session.render_frame(2)
     assert not second.stats.rebuilt
     assert (second.stats.instances_moved, second.stats.meshes_refit) == (1, 0)
+
+
+def test_dry_run_prints_the_plan_and_writes_nothing(capsys, tmp_path):
+    scene = _write(tmp_path)
+    code, out, _ = run(capsys, scene, "--dry-run", "-f", 5, "-n", 2, "-o", tmp_path / "r.$F4.exr")
+    assert code == 0
+    assert "/Render/Beauty: 16x12" in out and "color: color (color) -> R,G,B,A float" in out
+    assert f"frame 5: {tmp_path}/r.0005.exr" in out and f"frame 6: {tmp_path}/r.0006.exr" in out
+    assert not list(tmp_path.glob("r.*.exr"))
