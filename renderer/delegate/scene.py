@@ -638,7 +638,8 @@ class StageDelegate:
                 if "changes over time" in str(error):
                     self.populate(time)
                     return UpdateStats(rebuilt=True)
-                self._problem(f"{error}; its previous shape is kept", record.path, skipped=True)
+                self._problem(f"frame {time.GetValue():g}: {error}; its previous shape is kept",
+                              record.path, skipped=True)
                 continue
             self.sink.set_mesh_points(record.geometry_id, points, normals)
             record.bounds = (points.min(axis=0), points.max(axis=0)) if len(points) else None

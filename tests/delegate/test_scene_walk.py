@@ -367,3 +367,16 @@ def test_lights_inside_instanceable_prims_are_lit_per_instance():
     delegate, sink = populate(stage)
     positions = sorted(tuple(np.round(light.xform[3, :3], 6)) for light in sink.lights)
     assert positions == [(0.0, 2.0, 0.0), (5.0, 2.0, 0.0)]
+
+
+def test_a_deforming_mesh_with_nan_points_on_one_frame_keeps_its_last_shape():
+    stage = new_stage()
+    q = quad(stage, "/Q")
+    good = q.GetPointsAttr().Get()
+    q.GetPointsAttr().Set(good, 1)
+    q.GetPointsAttr().Set([(float("nan"), 0, 0)] * 4, 2)
+    delegate, sink = populate(stage, time=Usd.TimeCode(1))
+    stats = delegate.update(Usd.TimeCode(2))
+    assert stats.meshes_refit == 0 and np.allclose(sink.meshes[0].points, good)
+    [problem] = [p for p in delegate.problems if p.skipped]
+    assert problem.prim == "/Q" and problem.message.startswith("frame 2:")
