@@ -404,7 +404,8 @@ class RenderSession:
         stats.instances_moved = update.instances_moved
         stats.meshes_refit = update.meshes_refit
         stats.lights_updated = update.lights_updated
-        problems = list(self._stage_problems) + list(spec.problems) + list(self.delegate.problems)
+        problems = (list(self._stage_problems) + list(spec.problems) +
+                    list(self.delegate.problems) + list(self.delegate.frame_problems))
 
         groups: dict[tuple, list[int]] = {}
         for i, product in enumerate(spec.products):

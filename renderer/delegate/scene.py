@@ -166,6 +166,7 @@ class StageDelegate:
 
     def _reset(self) -> None:
         self.problems: list[PrimProblem] = []
+        self.frame_problems: list[PrimProblem] = []  # problems of the last update only
         self.prim_paths: list[str] = [""]  # primId 0: no prim (background)
         self.cameras: list[Usd.Prim] = []
         self.instances: list[InstanceRecord] = []
@@ -622,6 +623,7 @@ class StageDelegate:
             return UpdateStats(rebuilt=True)
         if self.time == time:
             return UpdateStats()
+        self.frame_problems = []
         structure_changed = self._always_rebuild or any(
             not _same(attr.Get(time), value) for attr, value in self._structure)
         if structure_changed or self._volumes.needs_rebuild(time):
@@ -638,8 +640,10 @@ class StageDelegate:
                 if "changes over time" in str(error):
                     self.populate(time)
                     return UpdateStats(rebuilt=True)
-                self._problem(f"frame {time.GetValue():g}: {error}; its previous shape is kept",
-                              record.path, skipped=True)
+                # Reported for this frame only (frame_problems), not for the whole session.
+                self.frame_problems.append(PrimProblem(
+                    f"frame {time.GetValue():g}: {error}; its previous shape is kept",
+                    self.file, record.path, skipped=True))
                 continue
             self.sink.set_mesh_points(record.geometry_id, points, normals)
             record.bounds = (points.min(axis=0), points.max(axis=0)) if len(points) else None

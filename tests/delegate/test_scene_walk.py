@@ -378,5 +378,8 @@ def test_a_deforming_mesh_with_nan_points_on_one_frame_keeps_its_last_shape():
     delegate, sink = populate(stage, time=Usd.TimeCode(1))
     stats = delegate.update(Usd.TimeCode(2))
     assert stats.meshes_refit == 0 and np.allclose(sink.meshes[0].points, good)
-    [problem] = [p for p in delegate.problems if p.skipped]
+    [problem] = [p for p in delegate.frame_problems if p.skipped]
     assert problem.prim == "/Q" and problem.message.startswith("frame 2:")
+    q.GetPointsAttr().Set(good, 3)
+    delegate.update(Usd.TimeCode(3))
+    assert delegate.frame_problems == []  # frame 3 is fine again
