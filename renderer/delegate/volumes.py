@@ -438,6 +438,9 @@ class VolumeAdapter:
         self.problem = problem
         self.binding_purposes = binding_purposes
         self.records: list[VolumeRecord] = []
+        # Volumes skipped on this frame, with what they named: a sequence with one bad
+        # frame must come back on the next frame (needs_rebuild looks at these too).
+        self.skipped: list[tuple[Usd.Prim, tuple]] = []
         self._blackbody_set = False
 
     # -- populate -----------------------------------------------------------------------
@@ -446,17 +449,24 @@ class VolumeAdapter:
             prim_id: int, xform_varies: bool) -> VolumeRecord | None:
         """Add one Volume prim to the sink; None if it is skipped (the problem is
         reported)."""
-        path = str(prim.GetPath())
         if not accepts_volumes(sink):
             self.problem("volumes are not supported by this scene sink; volume ignored",
-                         path, False)
+                         str(prim.GetPath()), False)
             return None
+        signature = self._signature(prim, time, _frame_of(time, self.stage))
+        record = self._add(sink, prim, time, xform, prim_id, xform_varies, signature)
+        if record is None:
+            self.skipped.append((prim, signature))
+        return record
+
+    def _add(self, sink: Any, prim: Usd.Prim, time: Usd.TimeCode, xform: np.ndarray,
+             prim_id: int, xform_varies: bool, signature: tuple) -> VolumeRecord | None:
+        path = str(prim.GetPath())
         reading = self._shader(prim, time)
         for warning in reading.warnings:
             self.problem(warning, path, False)
         fields = UsdVol.Volume(prim).GetFieldPaths()
         frame = _frame_of(time, self.stage)
-        refs: dict[str, FieldRef] = {}
         field_names = {str(k) for k in fields}
         for name in sorted(field_names):
             if name in VELOCITY_FIELDS:
@@ -479,7 +489,6 @@ class VolumeAdapter:
                 if skipped:
                     return None
                 continue
-            refs[role] = ref
             setattr(desc, role, grid)
         if desc.density is None:
             bounds = self._extent(prim, time)
@@ -498,8 +507,6 @@ class VolumeAdapter:
             sink.set_blackbody_table(blackbody_table(self.color), BLACKBODY_MAX_KELVIN)
             self._blackbody_set = True
         volume_id = sink.add_volume(desc)
-        signature = (tuple(sorted((role, r.file, r.grid) for role, r in refs.items())),
-                     dataclasses.astuple(desc.shader))
         record = VolumeRecord(volume_id, prim, path, desc.xform, xform_varies, signature,
                               self._local_bounds(desc, prim, time))
         self.records.append(record)
@@ -633,10 +640,13 @@ class VolumeAdapter:
 
     def time_varying(self) -> bool:
         return any(r.xform_varies for r in self.records) or any(
-            self._might_change(r) for r in self.records)
+            self._might_change(prim) for prim in self._tracked())
 
-    def _might_change(self, record: VolumeRecord) -> bool:
-        for target in UsdVol.Volume(record.prim).GetFieldPaths().values():
+    def _tracked(self) -> list[Usd.Prim]:
+        return [r.prim for r in self.records] + [prim for prim, _ in self.skipped]
+
+    def _might_change(self, prim: Usd.Prim) -> bool:
+        for target in UsdVol.Volume(prim).GetFieldPaths().values():
             asset = UsdVol.OpenVDBAsset(self.stage.GetPrimAtPath(target))
             if not asset:
                 continue
@@ -646,12 +656,12 @@ class VolumeAdapter:
             value = attr.Get()
             if value is not None and expand_sequence_path(value.path, 0.0) != value.path:
                 return True
-        return self._shader_varies(record)
+        return self._shader_varies(prim)
 
-    def _shader_varies(self, record: VolumeRecord) -> bool:
+    def _shader_varies(self, prim: Usd.Prim) -> bool:
         from renderer.delegate.materials import bound_material
 
-        material = bound_material(record.prim, self.binding_purposes)
+        material = bound_material(prim, self.binding_purposes)
         if not material:
             return False
         shader, _ = volume_shader_of(material)
@@ -668,10 +678,11 @@ class VolumeAdapter:
         """Whether a volume's files, grids or shader differ at `time` from what the core
         holds (the core has no incremental update for them)."""
         frame = _frame_of(time, self.stage)
-        for record in self.records:
-            if not self._might_change(record):
+        held = [(r.prim, r.signature) for r in self.records] + self.skipped
+        for prim, signature in held:
+            if not self._might_change(prim):
                 continue
-            if self._signature(record.prim, time, frame) != record.signature:
+            if self._signature(prim, time, frame) != signature:
                 return True
         return False
 

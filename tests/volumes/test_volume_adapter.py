@@ -461,3 +461,19 @@ def test_animated_shader_input_rebuilds_on_frames_where_it_differs(tmp_path):
     assert not delegate.update(Usd.TimeCode(2)).rebuilt  # same value: nothing to do
     assert delegate.update(Usd.TimeCode(3)).rebuilt
     assert delegate.sink.volumes[0].shader.density == 3.0
+
+
+def test_a_missing_frame_of_a_sequence_skips_that_frame_only(tmp_path):
+    for k in (1, 3):
+        touch(tmp_path / f"smoke.{k:04d}.vdb")
+    stage = new_stage(tmp_path / "s.usda")
+    volume(stage, "/V", {"density": "./smoke.$F4.vdb"})
+    stage.GetRootLayer().Save()
+    delegate, sink = populate(stage, Usd.TimeCode(1))
+    assert len(sink.volumes) == 1
+    assert delegate.update(Usd.TimeCode(2)).rebuilt
+    assert delegate.sink.volumes == []
+    assert "smoke.0002.vdb" in str(_problem(delegate, "does not exist"))
+    assert delegate.update(Usd.TimeCode(3)).rebuilt  # the skipped volume is still tracked
+    assert delegate.sink.volumes[0].density.path == str(tmp_path / "smoke.0003.vdb")
+    assert not [p for p in delegate.problems if p.skipped]
