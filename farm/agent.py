@@ -105,16 +105,18 @@ class WorkerAgent:
 
     def run(self) -> int:
         self.register()
+        offer: dict[str, Any] | None = None
         try:
             while not self._stop.is_set():
                 if self.config.max_tasks is not None and self.tasks_done >= self.config.max_tasks:
                     break
-                warm = self._warm_job if self.runner.warm_key else None
-                offer = self._retrying(lambda: self.client.lease(self.worker_id or "", warm))
+                if offer is None:
+                    warm = self._warm_job if self.runner.warm_key else None
+                    offer = self._retrying(lambda: self.client.lease(self.worker_id or "", warm))
                 if offer is None:
                     self._stop.wait(self.config.poll_interval)
                     continue
-                self.run_task(offer)
+                offer = self.run_task(offer)  # the next task, when completing leased one
                 self.tasks_done += 1
         finally:
             self.runner.close()
@@ -160,7 +162,12 @@ class WorkerAgent:
             raise BundleError(f"stage {offer['stage']!r} is outside its bundle")
         return str(stage)
 
-    def run_task(self, offer: dict[str, Any]) -> None:
+    def _wants_more(self) -> bool:
+        limit = self.config.max_tasks
+        return not self._stop.is_set() and (limit is None or self.tasks_done + 1 < limit)
+
+    def run_task(self, offer: dict[str, Any]) -> dict[str, Any] | None:
+        """Render one task and report it; returns the next task if the completion leased one."""
         task_id, lease_id, job_id = offer["task_id"], offer["lease_id"], offer["job_id"]
         wid = self.worker_id or ""
         payload = offer["payload"]
@@ -226,7 +233,10 @@ class WorkerAgent:
             done.set()
             self._log(f"[worker] task took {time.perf_counter() - started:.3f} s, {render_seconds:.3f} s of it rendering")
             lines = self._log.drain()
-            self._retrying(lambda: self.client.complete(wid, task_id, lease_id, render_seconds, lines))
+            reply = self._retrying(lambda: self.client.complete(
+                wid, task_id, lease_id, render_seconds, lines, lease_next=self._wants_more(),
+                warm_job_id=self._warm_job if self.runner.warm_key else None))
+            return (reply or {}).get("next")
         except RenderCancelledError as exc:
             done.set()
             self._warm_job = None
@@ -254,6 +264,7 @@ class WorkerAgent:
         finally:
             done.set()
             beater.join(timeout=5)
+        return None
 
     def _write_shared(self, offer: dict[str, Any], wid: str, frame: int, product: int, hint: str | None,
                       path: Path) -> None:

@@ -122,9 +122,11 @@ class FarmClient:
                          {"lease_id": lease_id, "frame": frame, "product": product, "name": name,
                           "size": size, "sha256": sha256})
 
-    def complete(self, worker_id: str, task_id: str, lease_id: str, render_seconds: float, log: list[str]) -> Any:
+    def complete(self, worker_id: str, task_id: str, lease_id: str, render_seconds: float, log: list[str],
+                 lease_next: bool = False, warm_job_id: str | None = None) -> Any:
         return self.post(f"/workers/{worker_id}/tasks/{task_id}/complete",
-                         {"lease_id": lease_id, "render_seconds": render_seconds, "log": log})
+                         {"lease_id": lease_id, "render_seconds": render_seconds, "log": log,
+                          "lease_next": lease_next, "warm_job_id": warm_job_id})
 
     def fail(self, worker_id: str, task_id: str, lease_id: str, reason: str, message: str, log: list[str]) -> Any:
         return self.post(f"/workers/{worker_id}/tasks/{task_id}/fail",

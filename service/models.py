@@ -200,6 +200,13 @@ class CompleteIn(Strict):
     lease_id: str
     render_seconds: float | None = Field(None, ge=0)
     log: list[str] = Field(default_factory=list, max_length=10_000)
+    lease_next: bool = Field(False, description="also lease the worker's next task in the same request")
+    warm_job_id: str | None = None
+
+
+class CompleteOut(BaseModel):
+    task: TaskOut
+    next: LeaseOut | None = Field(None, description="the next task, when lease_next was asked and one is ready")
 
 
 class FailIn(Strict):

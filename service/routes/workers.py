@@ -16,6 +16,7 @@ from farm.tokens import Role, create_token, revoke_token
 from service import auth
 from service.models import (
     CompleteIn,
+    CompleteOut,
     ErrorOut,
     FailIn,
     HeartbeatIn,
@@ -103,14 +104,20 @@ def shared_output(request: Request, worker_id: str, task_id: str, body: SharedOu
     return {"id": row.id, "name": row.name, "size": row.size, "sha256": row.sha256}
 
 
-@router.post("/workers/{worker_id}/tasks/{task_id}/complete", response_model=TaskOut, tags=["workers"],
+@router.post("/workers/{worker_id}/tasks/{task_id}/complete", response_model=CompleteOut, tags=["workers"],
              responses=LEASE_LOST)
-def complete(request: Request, worker_id: str, task_id: str, body: CompleteIn, token: WorkerToken) -> TaskOut:
-    task = dispatch.complete(request.app.state.store, worker_id=worker_id, token_id=token.id, task_id=task_id,
+def complete(request: Request, worker_id: str, task_id: str, body: CompleteIn, token: WorkerToken) -> CompleteOut:
+    """Complete a task; with `lease_next`, the next task comes back in the same round trip
+    (one request less per task: the farm's overhead is per request)."""
+    store, config = request.app.state.store, request.app.state.config
+    task = dispatch.complete(store, worker_id=worker_id, token_id=token.id, task_id=task_id,
                              lease_id=body.lease_id, render_seconds=body.render_seconds, log=body.log)
     if task.frame_key is not None:
         request.app.state.background.poke_assembler()
-    return TaskOut.of(task)
+    offer = None
+    if body.lease_next:
+        offer = dispatch.lease(store, config, worker_id=worker_id, token_id=token.id, warm_job_id=body.warm_job_id)
+    return CompleteOut(task=TaskOut.of(task), next=LeaseOut(**offer.__dict__) if offer else None)
 
 
 @router.post("/workers/{worker_id}/tasks/{task_id}/fail", response_model=TaskOut, tags=["workers"],
