@@ -59,9 +59,11 @@ target_link_libraries(tessera_kernel PUBLIC embree TBB::tbb ${OPENVDB_LIBRARY} $
 # -fno-math-errno lets sqrt/fma inline; it changes no result. No -march=native and no
 # -ffast-math: every worker of a farm must compute bit-identical pixels.
 target_compile_options(tessera_kernel PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)
+# -DTESSERA_NO_IPO=ON keeps every function's symbol (for callgrind/perf profiles).
+option(TESSERA_NO_IPO "build the kernel without link-time optimisation" OFF)
 include(CheckIPOSupported)
 check_ipo_supported(RESULT TESSERA_IPO OUTPUT TESSERA_IPO_MESSAGE)
-if(TESSERA_IPO)
+if(TESSERA_IPO AND NOT TESSERA_NO_IPO)
   # Link-time optimisation inlines the small per-light and per-lobe functions across files.
   set_property(TARGET tessera_kernel PROPERTY INTERPROCEDURAL_OPTIMIZATION TRUE)
 endif()

@@ -12,12 +12,24 @@
 
 namespace tessera {
 
+// Bit reversal one byte at a time: four table lookups instead of five mask-and-shift
+// rounds (it sits on the hottest path, several times per sample dimension).
+struct ByteReversalTable {
+  uint8_t byte[256];
+  constexpr ByteReversalTable() : byte{} {
+    for (int i = 0; i < 256; ++i) {
+      int r = 0;
+      for (int b = 0; b < 8; ++b)
+        if (i & (1 << b)) r |= 1 << (7 - b);
+      byte[i] = uint8_t(r);
+    }
+  }
+};
+inline constexpr ByteReversalTable kByteReversal{};
+
 inline uint32_t reverse_bits(uint32_t x) {
-  x = ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
-  x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
-  x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
-  x = ((x >> 8) & 0x00FF00FFU) | ((x & 0x00FF00FFU) << 8);
-  return (x >> 16) | (x << 16);
+  return (uint32_t(kByteReversal.byte[x & 0xFF]) << 24) | (uint32_t(kByteReversal.byte[(x >> 8) & 0xFF]) << 16) |
+         (uint32_t(kByteReversal.byte[(x >> 16) & 0xFF]) << 8) | uint32_t(kByteReversal.byte[x >> 24]);
 }
 
 // Laine-Karras style permutation: each output bit depends only on the input bits below it.
@@ -87,8 +99,11 @@ class Sampler {
   Vec2 get_2d() {
     uint32_t dim_seed = hash_combine(pixel_seed_, dimension_++);
     uint32_t shuffled = nested_uniform_scramble(index_, hash_u32(dim_seed ^ 0xa511e9b3U));
-    uint32_t x = reverse_bits(laine_karras_permutation(shuffled, hash_u32(dim_seed ^ 0x63d83595U)));
-    uint32_t y = nested_uniform_scramble(sobol_dimension1(shuffled), hash_u32(dim_seed ^ 0x3d2b9f21U));
+    // The two coordinates' scramble seeds: one hash, and an odd-multiplier bijection of it.
+    uint32_t seed_x = hash_u32(dim_seed ^ 0x63d83595U);
+    uint32_t seed_y = (seed_x ^ 0x3d2b9f21U) * 0x2c1b3c6dU;
+    uint32_t x = reverse_bits(laine_karras_permutation(shuffled, seed_x));
+    uint32_t y = nested_uniform_scramble(sobol_dimension1(shuffled), seed_y);
     return {to_unit_float(x), to_unit_float(y)};
   }
 
