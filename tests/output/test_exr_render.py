@@ -212,3 +212,22 @@ def test_non_square_pixels_squeeze_the_image_by_the_pixel_aspect_ratio(tmp_path)
     # Pixels twice as wide as tall: the round ball covers half as many columns as rows.
     assert wide2 == pytest.approx(tall2 / 2, rel=0.1)
     assert tall2 == pytest.approx(tall, rel=0.1)
+
+
+def test_the_farms_tile_assembly_reproduces_the_full_frame_bit_for_bit(tmp_path):
+    """Contract with farm/assembly.py: tiles written by the session and pasted by the farm
+    equal the whole frame, channel by channel, bit by bit."""
+    assembly = pytest.importorskip("farm.assembly")
+    from pathlib import Path
+
+    path = _scene(tmp_path)
+    with RenderSession(path, RenderOverrides(output_paths=[str(tmp_path / "whole.exr")])) as s:
+        [whole] = s.render_frame(1).outputs
+        tiles = [s.render_frame(1, tile=(2, 3, i)).outputs[0] for i in range(6)]
+    out = Path(tmp_path / "assembled.exr")
+    assembly.assemble_tiles(tiles, out)
+    a_spec, a = read_exr(whole)
+    b_spec, b = read_exr(out)
+    assert list(a_spec.channelnames) == list(b_spec.channelnames)
+    assert (b_spec.x, b_spec.y, b_spec.width, b_spec.height) == (0, 0, 24, 16)
+    assert np.array_equal(a.view(np.uint32), b.view(np.uint32))
