@@ -5,7 +5,7 @@ from __future__ import annotations
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from farm.db import Job, Task, Worker
+from farm.db import Job, Task, TaskFailure, Worker
 from farm.states import JobState, TaskState
 
 
@@ -38,6 +38,18 @@ def render(session: Session, extra: dict[str, float] | None = None) -> str:
     retries = session.scalar(select(func.coalesce(func.sum(Task.attempts), 0))) or 0
     out += ["# HELP tessera_task_failed_attempts Failed attempts over all tasks.",
             "# TYPE tessera_task_failed_attempts gauge", _line("tessera_task_failed_attempts", int(retries))]
+    reasons = dict(session.execute(select(TaskFailure.reason, func.count()).group_by(TaskFailure.reason)).all())
+    out += ["# HELP tessera_task_failures_total Failed attempts by reason (error, crash, timeout, lease-expired).",
+            "# TYPE tessera_task_failures_total counter"]
+    out += [_line("tessera_task_failures_total", reasons.get(r, 0), reason=r)
+            for r in sorted({"error", "crash", "timeout", "lease-expired", "cancelled", *reasons})]
+    queued = session.execute(
+        select(Job.pool, func.count()).join(Task, Task.job_id == Job.id)
+        .where(Task.state == TaskState.queued, Job.state.in_([JobState.queued, JobState.active])).group_by(Job.pool)
+    ).all()
+    out += ["# HELP tessera_pool_queued_tasks Tasks waiting for a worker, per pool.",
+            "# TYPE tessera_pool_queued_tasks gauge"]
+    out += [_line("tessera_pool_queued_tasks", n, pool=pool) for pool, n in sorted(queued)]
     for name, value in (extra or {}).items():
         out += [f"# TYPE {name} counter", _line(name, value)]
     return "\n".join(out) + "\n"

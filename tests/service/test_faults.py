@@ -12,6 +12,7 @@ import signal
 import time
 from pathlib import Path
 
+import httpx
 import numpy as np
 import OpenImageIO as oiio
 import pytest
@@ -129,6 +130,8 @@ def test_a_task_that_always_crashes_fails_after_its_retries_and_the_rest_complet
     assert "SIGSEGV" in tasks[3]["last_error"]
     assert all(tasks[f]["state"] == "completed" for f in (1, 2, 4, 5))
     assert sorted(o["frame"] for o in farm.outputs(job["id"])) == [1, 2, 4, 5]
+    metrics = httpx.get(f"{farm.url}/metrics").text
+    assert 'tessera_task_failures_total{reason="crash"} 3' in metrics
     with farm.api() as api:  # the wrangler fixes the scene and requeues: it fails again, visibly
         assert api.post(f"/api/v1/tasks/{tasks[3]['id']}/retry").json()["state"] == "queued"
 
