@@ -56,7 +56,7 @@ def submit_with_upload(
     except json.JSONDecodeError as exc:
         raise JobSpecError(f"spec is not valid JSON: {exc}") from None
     if isinstance(data, dict):
-        data.setdefault("stage", file.filename or "-")
+        data.setdefault("stage", "-")  # "-": the bundle's only top-level USD file
     try:
         job_spec = JobSpec.model_validate(data)
     except ValidationError as exc:

@@ -108,6 +108,22 @@ def test_an_uploaded_tile_job_renders_assembles_and_streams_events(farm: FarmSer
         assert 'tessera_tasks{state="completed"} 8' in metrics
 
 
+def test_a_zip_bundle_without_a_stage_name_uses_its_only_top_level_stage(farm: FarmServer, tmp_path: Path) -> None:
+    import zipfile
+
+    bundle = tmp_path / "shot.zip"
+    with zipfile.ZipFile(bundle, "w") as zf:
+        zf.write(write_fake_stage(tmp_path / "main.usda"), "main.usda")
+        zf.writestr("layers/anim.usda", "#usda 1.0\n")
+    job = farm.upload({"name": "zip", "frames": "1"}, bundle)
+    assert job.status_code == 201, job.text
+    assert job.json()["spec"]["stage"] == "main.usda"
+    with zipfile.ZipFile(bundle, "a") as zf:
+        zf.writestr("other.usda", "#usda 1.0\n")
+    ambiguous = farm.upload({"name": "zip", "frames": "1"}, bundle)
+    assert ambiguous.status_code == 422 and "main.usda, other.usda" in ambiguous.json()["message"]
+
+
 def test_a_chunked_frame_job_and_a_sample_pass_job_complete(farm: FarmServer, tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "s.usda")
     chunked = farm.upload({"name": "chunks", "frames": "1-5", "split": {"chunk_size": 2},
