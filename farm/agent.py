@@ -24,7 +24,7 @@ from typing import Any
 import httpx
 
 from farm.bundles import BundleLimits, materialize, sha256_file
-from farm.client import FarmClient
+from farm.client import ApiError, FarmClient
 from farm.errors import (
     BundleError,
     FarmError,
@@ -134,10 +134,12 @@ class WorkerAgent:
         while True:
             try:
                 return call()
-            except httpx.TransportError as exc:
-                if self._stop.is_set():
+            except (httpx.TransportError, ApiError) as exc:
+                # Unreachable, or a 5xx (its database restarting): wait it out. A 4xx is
+                # an answer, not an outage, and goes to the caller.
+                if self._stop.is_set() or (isinstance(exc, ApiError) and exc.status < 500):
                     raise
-                log.warning("server unreachable (%s); retrying in %.1f s", exc, delay)
+                log.warning("server unavailable (%s); retrying in %.1f s", exc, delay)
                 time.sleep(delay)
                 delay = min(delay * 2, 10.0)
 
