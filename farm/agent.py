@@ -220,6 +220,14 @@ class WorkerAgent:
                     frame, tile, progress=lambda f, i=i: state.__setitem__("progress", (i + f) / len(frames)),
                     samples=pass_samples, seed=pass_seed)
                 render_seconds += result.seconds
+                stats = result.stats
+                self._log(f"[render] frame {frame}{f' tile {tile[2]}' if tile else ''}: {result.seconds:.3f} s"
+                          + "".join(f", {k} {stats[k]:.3g}" if isinstance(stats[k], float) else f", {k} {stats[k]}"
+                                    for k in ("samples", "nan_count", "sync_seconds") if k in stats))
+                for warning in stats.get("warnings") or []:
+                    self._log(f"[render] warning: {warning}")
+                for error in stats.get("errors") or []:
+                    self._log(f"[render] skipped (partial render): {error}")
                 if state["lost"]:
                     raise RenderCancelledError("lease lost")
                 for product, path in enumerate(result.outputs):
