@@ -125,6 +125,17 @@ class CoreSink:
     def set_volume_transform(self, volume: int, xform: np.ndarray) -> None:
         self.scene.set_volume_transform(volume, _matrix(xform))
 
+    def set_volume(self, volume_id: int, volume) -> None:
+        """Replace a volume's shader and grids; `volume` None leaves it empty."""
+        if volume is None:
+            self.scene.set_volume(volume_id, self.core.VolumeShader(), _matrix(np.eye(4)))
+            return
+        shader = make_struct(self.core.VolumeShader, dataclasses.asdict(volume.shader))
+        self.scene.set_volume(
+            volume_id, shader, _matrix(volume.xform), density=volume.density,
+            temperature=volume.temperature, emission=volume.emission, color=volume.color,
+            bounds=volume.bounds, prim_id=volume.prim_id)
+
     def set_blackbody_table(self, table: np.ndarray, max_kelvin: float) -> None:
         self.scene.set_blackbody_table(np.ascontiguousarray(table, dtype=np.float32),
                                        float(max_kelvin))

@@ -671,7 +671,10 @@ class StageDelegate:
                 time, _matrix(self._xf.GetLocalToWorldTransform(light.reader.prim)), light.prim_id)
             self.sink.set_light(light.light_id, reading.desc)
             stats.lights_updated += 1
-        stats.volumes_moved = self._volumes.update(self.sink, self._xf)
+        stats.volumes_moved = self._volumes.update(
+            self.sink, self._xf,
+            lambda message, prim, skipped=False: self.frame_problems.append(
+                PrimProblem(f"frame {time.GetValue():g}: {message}", self.file, prim, skipped)))
         return stats
 
     # -- queries ------------------------------------------------------------------------

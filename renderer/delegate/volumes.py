@@ -101,6 +101,7 @@ class VolumeSink(Protocol):
     def load_grid(self, path: str, grid: str, index: int = -1) -> Any: ...
     def add_volume(self, volume: VolumeDesc) -> int: ...
     def set_volume_transform(self, volume: int, xform: np.ndarray) -> None: ...
+    def set_volume(self, volume_id: int, volume: VolumeDesc | None) -> None: ...
     def set_blackbody_table(self, table: np.ndarray, max_kelvin: float) -> None: ...
 
 
@@ -140,6 +141,10 @@ class VolumeRecordingSink(RecordingSink):
     def set_volume_transform(self, volume: int, xform: np.ndarray) -> None:
         self.volumes[volume].xform = np.array(xform)
         self.calls.append(("set_volume_transform", volume))
+
+    def set_volume(self, volume_id: int, volume: VolumeDesc | None) -> None:
+        self.volumes[volume_id] = volume
+        self.calls.append(("set_volume", volume_id))
 
     def set_blackbody_table(self, table: np.ndarray, max_kelvin: float) -> None:
         self.blackbody_table = (np.array(table), float(max_kelvin))
@@ -258,8 +263,9 @@ class VolumeRecord:
     path: str
     xform: np.ndarray
     xform_varies: bool
-    signature: tuple  # (files and grids, shader) the core holds; a change rebuilds
+    signature: tuple  # (files and grids, shader) the core holds; a change refills it
     local_bounds: tuple[np.ndarray, np.ndarray] | None
+    prim_id: int = -1
 
 
 class FieldError(Exception):
@@ -442,6 +448,7 @@ class VolumeAdapter:
         # frame must come back on the next frame (needs_rebuild looks at these too).
         self.skipped: list[tuple[Usd.Prim, tuple]] = []
         self._blackbody_set = False
+        self._updates_in_place = False  # set once a sink that can replace volumes is seen
 
     # -- populate -----------------------------------------------------------------------
 
@@ -453,14 +460,30 @@ class VolumeAdapter:
             self.problem("volumes are not supported by this scene sink; volume ignored",
                          str(prim.GetPath()), False)
             return None
+        self._updates_in_place = hasattr(sink, "set_volume")
         signature = self._signature(prim, time, _frame_of(time, self.stage))
         record = self._add(sink, prim, time, xform, prim_id, xform_varies, signature)
+        if record is not None:
+            record.prim_id = prim_id
         if record is None:
             self.skipped.append((prim, signature))
         return record
 
     def _add(self, sink: Any, prim: Usd.Prim, time: Usd.TimeCode, xform: np.ndarray,
              prim_id: int, xform_varies: bool, signature: tuple) -> VolumeRecord | None:
+        desc = self._describe(sink, prim, time, xform, prim_id)
+        if desc is None:
+            return None
+        volume_id = sink.add_volume(desc)
+        record = VolumeRecord(volume_id, prim, str(prim.GetPath()), desc.xform, xform_varies,
+                              signature, self._local_bounds(desc, prim, time))
+        self.records.append(record)
+        return record
+
+    def _describe(self, sink: Any, prim: Usd.Prim, time: Usd.TimeCode, xform: np.ndarray,
+                  prim_id: int) -> VolumeDesc | None:
+        """The core's description of a Volume at `time` (grids loaded through the sink);
+        None when it cannot render (the problem is reported)."""
         path = str(prim.GetPath())
         reading = self._shader(prim, time)
         for warning in reading.warnings:
@@ -506,11 +529,7 @@ class VolumeAdapter:
         if desc.temperature is not None and desc.shader.blackbody > 0 and not self._blackbody_set:
             sink.set_blackbody_table(blackbody_table(self.color), BLACKBODY_MAX_KELVIN)
             self._blackbody_set = True
-        volume_id = sink.add_volume(desc)
-        record = VolumeRecord(volume_id, prim, path, desc.xform, xform_varies, signature,
-                              self._local_bounds(desc, prim, time))
-        self.records.append(record)
-        return record
+        return desc
 
     def _shader(self, prim: Usd.Prim, time: Usd.TimeCode) -> ShaderReading:
         from renderer.delegate.materials import bound_material
@@ -675,10 +694,13 @@ class VolumeAdapter:
         return False
 
     def needs_rebuild(self, time: Usd.TimeCode) -> bool:
-        """Whether a volume's files, grids or shader differ at `time` from what the core
-        holds (the core has no incremental update for them)."""
+        """Whether the scene must be rebuilt for `time`: a volume skipped so far could now
+        be added, or (with a sink that cannot replace volumes) a held volume's files, grids
+        or shader differ. Held volumes are otherwise refilled in place by `update`."""
         frame = _frame_of(time, self.stage)
-        held = [(r.prim, r.signature) for r in self.records] + self.skipped
+        held = list(self.skipped)
+        if not self._updates_in_place:
+            held += [(r.prim, r.signature) for r in self.records]
         for prim, signature in held:
             if not self._might_change(prim):
                 continue
@@ -707,9 +729,21 @@ class VolumeAdapter:
         finally:
             self.problem = problem
 
-    def update(self, sink: Any, xf: UsdGeom.XformCache) -> int:
-        """Move the volumes whose transform changed; returns how many moved."""
+    def update(self, sink: Any, xf: UsdGeom.XformCache,
+               frame_problem: Callable[[str, str | None, bool], None] | None = None) -> int:
+        """Refill the volumes whose files, grids or shader changed (the next frame of a VDB
+        sequence) and move those whose transform changed; returns how many changed.
+        Problems met while refilling belong to this frame: they go to `frame_problem`."""
         moved = 0
+        time = xf.GetTime()
+        frame = _frame_of(time, self.stage)
+        session_problem = self.problem
+        if frame_problem is not None:
+            self.problem = frame_problem
+        try:
+            moved += self._refill(sink, xf, time, frame)
+        finally:
+            self.problem = session_problem
         for record in self.records:
             if not record.xform_varies:
                 continue
@@ -719,6 +753,25 @@ class VolumeAdapter:
                 sink.set_volume_transform(record.volume_id, xform)
                 moved += 1
         return moved
+
+    def _refill(self, sink: Any, xf: UsdGeom.XformCache, time: Usd.TimeCode, frame: float) -> int:
+        refilled = 0
+        if hasattr(sink, "set_volume"):
+            for record in self.records:
+                if not self._might_change(record.prim):
+                    continue
+                signature = self._signature(record.prim, time, frame)
+                if signature == record.signature:
+                    continue
+                xform = np.array(xf.GetLocalToWorldTransform(record.prim), dtype=np.float64)
+                desc = self._describe(sink, record.prim, time, xform, record.prim_id)
+                sink.set_volume(record.volume_id, desc)  # None: empty until a later frame
+                record.signature = signature
+                record.xform = xform
+                if desc is not None:
+                    record.local_bounds = self._local_bounds(desc, record.prim, time)
+                refilled += 1
+        return refilled
 
     def world_bounds(self) -> list[tuple[np.ndarray, np.ndarray]]:
         from renderer.delegate.scene import transform_bounds

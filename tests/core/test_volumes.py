@@ -211,3 +211,26 @@ def test_nan_voxels_are_counted_and_emptied(tmp_path):
     grid = core.load_vdb_grid(path, "density")
     assert grid.nan_voxels == 1
     assert grid.max_value == 1.0
+
+
+def test_set_volume_replaces_and_empties_a_volume_in_place():
+    sigma, depth = 1.0, 0.8
+    box = ((-2.0, 0.5, -2.0), (2.0, 0.5 + depth, 2.0))
+    absorbing = core.VolumeShader(density=sigma, scattering=(0, 0, 0), absorption=(1, 1, 1))
+    scene = core.Scene()
+    glow = scene.add_material(core.PreviewSurface(diffuse_color=(0, 0, 0), emissive_color=(1, 1, 1)))
+    points, tris = scenes.quad(20.0)
+    scenes.add_mesh(scene, points, tris, glow)
+    v = scene.add_volume(absorbing, np.eye(4), bounds=box)
+    scene.set_camera(scenes.looking_down_camera(5.0, aperture=10.0))
+    scene.commit()
+    s = scenes.settings(8, 8, samples=256, max_depth=0, filter="box", filter_width=1e-3)
+    before = scenes.render(scene, s).aovs["color"][..., 0]
+    _binomial_check(before, np.full_like(before, math.exp(-sigma * depth)), 256)
+    thicker = core.VolumeShader(density=2 * sigma, scattering=(0, 0, 0), absorption=(1, 1, 1))
+    scene.set_volume(v, thicker, np.eye(4), bounds=box)
+    after = scenes.render(scene, s).aovs["color"][..., 0]
+    _binomial_check(after, np.full_like(after, math.exp(-2 * sigma * depth)), 256)
+    scene.set_volume(v, core.VolumeShader(), np.eye(4))  # neither grid nor bounds: empty
+    assert np.all(scenes.render(scene, s).aovs["color"][..., 0] == 1.0)
+    assert scene.volume_count == 1

@@ -180,7 +180,8 @@ def test_frame_tokens_are_expanded_relative_to_the_layer(tmp_path):
     assert sink.volumes[0].density.path == str(tmp_path / "seq" / "smoke.0001.vdb")
     assert delegate.time_varying()
     stats = delegate.update(Usd.TimeCode(2))
-    assert stats.rebuilt  # another file: the core scene is rebuilt on that frame
+    # Another file: the volume is refilled in place, the rest of the scene is kept.
+    assert not stats.rebuilt and stats.volumes_moved == 1
     assert delegate.sink.volumes[0].density.path == str(tmp_path / "seq" / "smoke.0002.vdb")
 
 
@@ -202,8 +203,8 @@ def test_time_sampled_file_path_is_a_sequence(tmp_path):
     assert sink.volumes[0].density.path == a
     assert delegate.update(Usd.TimeCode(1.5)).rebuilt is False  # held sample: still a.vdb
     stats = delegate.update(Usd.TimeCode(2))
-    assert stats.rebuilt and delegate.sink.volumes[0].density.path == b
-    assert len(delegate.sink.meshes) == 1  # the rebuild kept the rest of the stage
+    assert not stats.rebuilt and delegate.sink.volumes[0].density.path == b
+    assert len(delegate.sink.meshes) == 1  # the rest of the stage was left alone
 
 
 def test_moving_volume_is_moved_not_rebuilt(tmp_path):
@@ -458,8 +459,9 @@ def test_animated_shader_input_rebuilds_on_frames_where_it_differs(tmp_path):
     bind(vol.GetPrim(), material)
     delegate, sink = populate(stage, Usd.TimeCode(1))
     assert delegate.time_varying()
-    assert not delegate.update(Usd.TimeCode(2)).rebuilt  # same value: nothing to do
-    assert delegate.update(Usd.TimeCode(3)).rebuilt
+    assert delegate.update(Usd.TimeCode(2)).volumes_moved == 0  # same value: nothing to do
+    stats = delegate.update(Usd.TimeCode(3))
+    assert not stats.rebuilt and stats.volumes_moved == 1  # the shader is replaced in place
     assert delegate.sink.volumes[0].shader.density == 3.0
 
 
@@ -471,9 +473,9 @@ def test_a_missing_frame_of_a_sequence_skips_that_frame_only(tmp_path):
     stage.GetRootLayer().Save()
     delegate, sink = populate(stage, Usd.TimeCode(1))
     assert len(sink.volumes) == 1
-    assert delegate.update(Usd.TimeCode(2)).rebuilt
-    assert delegate.sink.volumes == []
-    assert "smoke.0002.vdb" in str(_problem(delegate, "does not exist"))
-    assert delegate.update(Usd.TimeCode(3)).rebuilt  # the skipped volume is still tracked
+    assert not delegate.update(Usd.TimeCode(2)).rebuilt
+    assert delegate.sink.volumes == [None]  # held empty for that frame
+    assert [p for p in delegate.frame_problems if p.skipped and "smoke.0002.vdb" in p.message]
+    delegate.update(Usd.TimeCode(3))  # the volume is still tracked and refilled
     assert delegate.sink.volumes[0].density.path == str(tmp_path / "smoke.0003.vdb")
-    assert not [p for p in delegate.problems if p.skipped]
+    assert not [p for p in delegate.problems + delegate.frame_problems if p.skipped]

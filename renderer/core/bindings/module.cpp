@@ -115,6 +115,28 @@ PreviewSurfaceBsdf local_bsdf(const PreviewSurface &m, const float *wo) {
   return PreviewSurfaceBsdf(m, m.diffuse_color, f, Vec3(0, 0, 1), Vec3(wo[0], wo[1], wo[2]));
 }
 
+
+// The volume the bindings' add_volume / set_volume describe.
+VolumeInstance make_volume(const VolumeShader &shader, std::shared_ptr<VolumeGrid> density,
+                           std::shared_ptr<VolumeGrid> temperature, std::shared_ptr<VolumeGrid> emission,
+                           std::shared_ptr<VolumeGrid> color,
+                           std::optional<std::tuple<std::array<float, 3>, std::array<float, 3>>> bounds,
+                           int32_t prim_id) {
+  VolumeInstance v;
+  v.shader = shader;
+  v.density = std::move(density);
+  v.temperature = std::move(temperature);
+  v.emission = std::move(emission);
+  v.color = std::move(color);
+  v.prim_id = prim_id;
+  if (bounds) {
+    auto [lo, hi] = *bounds;
+    v.has_box = true;
+    v.box_lo = Vec3(lo[0], lo[1], lo[2]);
+    v.box_hi = Vec3(hi[0], hi[1], hi[2]);
+  }
+  return v;
+}
 }  // namespace
 }  // namespace tessera
 
@@ -315,23 +337,23 @@ NB_MODULE(_core, m) {
              std::shared_ptr<VolumeGrid> temperature, std::shared_ptr<VolumeGrid> emission,
              std::shared_ptr<VolumeGrid> color,
              std::optional<std::tuple<std::array<float, 3>, std::array<float, 3>>> bounds, int32_t prim_id) {
-            VolumeInstance v;
-            v.shader = shader;
-            v.density = std::move(density);
-            v.temperature = std::move(temperature);
-            v.emission = std::move(emission);
-            v.color = std::move(color);
-            v.prim_id = prim_id;
-            if (bounds) {
-              auto [lo, hi] = *bounds;
-              v.has_box = true;
-              v.box_lo = Vec3(lo[0], lo[1], lo[2]);
-              v.box_hi = Vec3(hi[0], hi[1], hi[2]);
-            }
-            return s.add_volume(std::move(v), xform.data());
+            return s.add_volume(make_volume(shader, density, temperature, emission, color, bounds, prim_id),
+                                xform.data());
           },
           "shader"_a, "xform"_a, "density"_a = nb::none(), "temperature"_a = nb::none(), "emission"_a = nb::none(),
           "color"_a = nb::none(), "bounds"_a = nb::none(), "prim_id"_a = -1)
+      .def(
+          "set_volume",
+          [](Scene &s, uint32_t id, const VolumeShader &shader, Matrix xform, std::shared_ptr<VolumeGrid> density,
+             std::shared_ptr<VolumeGrid> temperature, std::shared_ptr<VolumeGrid> emission,
+             std::shared_ptr<VolumeGrid> color,
+             std::optional<std::tuple<std::array<float, 3>, std::array<float, 3>>> bounds, int32_t prim_id) {
+            s.set_volume(id, make_volume(shader, density, temperature, emission, color, bounds, prim_id),
+                         xform.data());
+          },
+          "volume"_a, "shader"_a, "xform"_a, "density"_a = nb::none(), "temperature"_a = nb::none(),
+          "emission"_a = nb::none(), "color"_a = nb::none(), "bounds"_a = nb::none(), "prim_id"_a = -1,
+          "Replaces a volume's shader and grids; with neither density nor bounds it holds no medium.")
       .def(
           "set_volume_transform",
           [](Scene &s, uint32_t id, Matrix xform) { s.set_volume_transform(id, xform.data()); }, "volume"_a,

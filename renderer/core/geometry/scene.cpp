@@ -180,8 +180,8 @@ void Scene::set_instance_transform(uint32_t id, const double *xform) {
   lights_dirty_ = top_dirty_ = true;
 }
 
-uint32_t Scene::add_volume(VolumeInstance v, const double *xform) {
-  if (!v.density && !v.has_box) throw std::invalid_argument("a volume needs a density grid or bounds");
+namespace {
+void check_volume_grids(const VolumeInstance &v) {
   if (v.density && v.density->value_type() != VolumeGrid::ValueType::float_scalar)
     throw std::invalid_argument("the density grid '" + v.density->name() + "' must hold floats");
   if (v.temperature && v.temperature->value_type() != VolumeGrid::ValueType::float_scalar)
@@ -190,9 +190,22 @@ uint32_t Scene::add_volume(VolumeInstance v, const double *xform) {
     throw std::invalid_argument("the emission grid '" + v.emission->name() + "' must hold floats");
   if (v.color && v.color->value_type() != VolumeGrid::ValueType::vec3)
     throw std::invalid_argument("the color grid '" + v.color->name() + "' must hold vec3s");
+}
+}  // namespace
+
+uint32_t Scene::add_volume(VolumeInstance v, const double *xform) {
+  if (v.empty()) throw std::invalid_argument("a volume needs a density grid or bounds");
+  check_volume_grids(v);
   v.set_transform(xform);
   volumes_.push_back(std::move(v));
   return uint32_t(volumes_.size() - 1);
+}
+
+void Scene::set_volume(uint32_t id, VolumeInstance v, const double *xform) {
+  if (id >= volumes_.size()) throw std::invalid_argument("unknown volume id");
+  check_volume_grids(v);
+  v.set_transform(xform);
+  volumes_[id] = std::move(v);
 }
 
 void Scene::set_volume_transform(uint32_t id, const double *xform) { volumes_.at(id).set_transform(xform); }

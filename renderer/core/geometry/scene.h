@@ -84,6 +84,9 @@ class Scene {
   void set_camera(const Camera &c) { camera_ = c; }
   uint32_t add_volume(VolumeInstance v, const double *xform);
   void set_volume_transform(uint32_t id, const double *xform);
+  // Replaces a volume's shader and grids (the next frame of a VDB sequence); an empty
+  // VolumeInstance keeps the id but holds no medium.
+  void set_volume(uint32_t id, VolumeInstance v, const double *xform);
   void set_blackbody_table(std::vector<Vec3> rgb, float max_kelvin);
   VolumeSet volume_set() const { return {&volumes_, &blackbody_}; }
   const std::vector<VolumeInstance> &volumes() const { return volumes_; }

@@ -50,6 +50,11 @@ void VolumeInstance::set_transform(const double *l2w) {
     compose((*grids[g])->index_to_local(), l2w, m);
     index_to_world_[g] = Transform::from_usd(m);
   }
+  if (empty()) {
+    world_lo_ = Vec3(kInf);
+    world_hi_ = Vec3(-kInf);
+    return;
+  }
   Vec3 lo = box_lo, hi = box_hi;
   if (density) density->local_bounds(&lo, &hi);
   Vec3 wl(kInf), wh(-kInf);

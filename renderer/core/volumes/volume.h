@@ -46,6 +46,9 @@ class VolumeInstance {
   std::shared_ptr<VolumeGrid> density, temperature, emission, color;
   bool has_box = false;
   Vec3 box_lo{0}, box_hi{0};  // local space, for a constant density
+  // A volume with neither a density grid nor a box holds no medium (e.g. a sequence
+  // frame whose file is missing): it keeps its id so a later frame can refill it.
+  bool empty() const { return !density && !has_box; }
 
   void set_transform(const double *local_to_world_usd);
   // World-space bounds of where the medium can be non-zero.
@@ -55,7 +58,9 @@ class VolumeInstance {
   MediumCoefficients at(Vec3 world_p, const BlackbodyTable &bb) const;
   // Appends majorant segments of [tmin, tmax] along the ray (unit d) with sigma_bar > 0.
   void majorant_segments(Vec3 o, Vec3 d, float tmin, float tmax, std::vector<MajorantSegment> &out) const;
-  float max_sigma_t_per_density() const { return shader.density * max_component(shader.scattering + shader.absorption); }
+  float max_sigma_t_per_density() const {
+    return empty() ? 0.0f : shader.density * max_component(shader.scattering + shader.absorption);
+  }
 
  private:
   Transform local_to_world_;
