@@ -89,6 +89,19 @@ class CoreSink:
     def set_instance_transform(self, instance: int, xform: np.ndarray) -> None:
         self.scene.set_instance_transform(instance, _matrix(xform))
 
+    def add_instances(self, geometry: int, xforms: np.ndarray, prim_id: int,
+                      instance_ids: np.ndarray, double_sided: bool = True) -> list[int]:
+        """Many instances of one geometry in one call (point instancers)."""
+        ids = self.scene.add_instances(
+            geometry, np.ascontiguousarray(xforms, dtype=np.float64).reshape(-1, 4, 4), prim_id,
+            np.ascontiguousarray(instance_ids, dtype=np.int32), double_sided=double_sided)
+        return [int(i) for i in ids]
+
+    def set_instance_transforms(self, instances: list[int], xforms: np.ndarray) -> None:
+        self.scene.set_instance_transforms(
+            np.ascontiguousarray(instances, dtype=np.uint32),
+            np.ascontiguousarray(xforms, dtype=np.float64).reshape(-1, 4, 4))
+
     def _light(self, light: LightDesc):
         fields = dataclasses.asdict(light)
         fields["kind"] = getattr(self.core.LightKind, light.kind)

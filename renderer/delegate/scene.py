@@ -584,8 +584,12 @@ class StageDelegate:
         moved = 0
         for group in record.groups:
             xforms = group.template.rel @ matrices[group.selection] @ world
-            for instance, xform in zip(group.instance_ids, xforms):
-                self.sink.set_instance_transform(instance, xform)
+            batch = getattr(self.sink, "set_instance_transforms", None)
+            if batch is not None:
+                batch(group.instance_ids, xforms)
+            else:
+                for instance, xform in zip(group.instance_ids, xforms):
+                    self.sink.set_instance_transform(instance, xform)
             moved += len(group.instance_ids)
         return moved
 

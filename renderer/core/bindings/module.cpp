@@ -328,6 +328,29 @@ NB_MODULE(_core, m) {
           "mesh"_a, "xform"_a, "prim_id"_a = -1, "instance_id"_a = -1, "double_sided"_a = true,
           "left_handed"_a = false)
       .def(
+          "add_instances",
+          [](Scene &s, uint32_t mesh, nb::ndarray<const double, nb::shape<-1, 4, 4>, nb::c_contig, nb::device::cpu> xforms,
+             int32_t prim_id, nb::ndarray<const int32_t, nb::shape<-1>, nb::c_contig, nb::device::cpu> instance_ids,
+             bool double_sided, bool left_handed) {
+            const size_t n = xforms.shape(0);
+            if (instance_ids.shape(0) != n) throw std::invalid_argument("xforms and instance_ids disagree");
+            std::vector<uint32_t> ids(n);
+            for (size_t i = 0; i < n; ++i)
+              ids[i] = s.add_instance(mesh, xforms.data() + 16 * i, prim_id, instance_ids.data()[i], double_sided,
+                                      left_handed);
+            return to_numpy(std::move(ids), {n});
+          },
+          "mesh"_a, "xforms"_a, "prim_id"_a, "instance_ids"_a, "double_sided"_a = true, "left_handed"_a = false,
+          "Many instances of one mesh (a point instancer's prototype): returns their ids.")
+      .def(
+          "set_instance_transforms",
+          [](Scene &s, nb::ndarray<const uint32_t, nb::shape<-1>, nb::c_contig, nb::device::cpu> ids,
+             nb::ndarray<const double, nb::shape<-1, 4, 4>, nb::c_contig, nb::device::cpu> xforms) {
+            if (ids.shape(0) != xforms.shape(0)) throw std::invalid_argument("ids and xforms disagree");
+            for (size_t i = 0; i < ids.shape(0); ++i) s.set_instance_transform(ids.data()[i], xforms.data() + 16 * i);
+          },
+          "ids"_a, "xforms"_a)
+      .def(
           "set_instance_transform",
           [](Scene &s, uint32_t id, Matrix xform) { s.set_instance_transform(id, xform.data()); }, "instance"_a,
           "xform"_a)
