@@ -131,3 +131,27 @@ def test_an_exported_openjd_template_runs_with_openjd_run(tmp_path: Path) -> Non
     _s, assembled = read(tmp_path / "out" / "beauty.0003.exr")
     _s, full = read(bare_render(tmp_path, 3, "--samples", "2", "-r", "32", "24"))
     assert np.array_equal(assembled.view(np.uint64), full.view(np.uint64))
+
+
+def test_every_render_product_of_a_tile_job_is_assembled(tmp_path: Path) -> None:
+    """Two RenderProducts (one in a sub-folder of its productName): each is assembled
+    under its own file name, inside the job folder, bit-identical to a bare render."""
+    stage = SCENES / "two_products.usda"
+    farm = FarmServer(data_dir=tmp_path / "data", render_command=None).start()
+    try:
+        job = farm.upload({"name": "aovs", "frames": "3", "split": {"mode": "tiles", "tiles_x": 2, "tiles_y": 2},
+                           "overrides": {"samples": 2}}, stage).json()
+        farm.start_worker("w1")
+        assert farm.wait_job(job["id"], timeout=300)["state"] == "completed"
+        names = [o["name"] for o in farm.outputs(job["id"])]
+        assert names == ["outputs/aux.0003.exr", "outputs/beauty.0003.exr"]  # folders of productName dropped
+        bare = [tmp_path / "beauty.exr", tmp_path / "aux.exr"]
+        subprocess.run([PYTHON, "-m", "renderer.cli.main", "render", str(stage), "-f", "3", "--samples", "2", "-q",
+                        "-o", ",".join(map(str, bare))], cwd=REPO, check=True, timeout=300)
+        for name, reference in (("beauty.0003.exr", bare[0]), ("aux.0003.exr", bare[1])):
+            got_spec, got = read(farm.data_dir / "jobs" / job["id"] / "outputs" / name)
+            ref_spec, ref = read(reference)
+            assert tuple(got_spec.channelnames) == tuple(ref_spec.channelnames)
+            assert np.array_equal(got.view(np.uint64), ref.view(np.uint64)), name
+    finally:
+        farm.close()
