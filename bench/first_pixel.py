@@ -34,8 +34,10 @@ marks["stage opened"] = time.time() - t0
 w, h = 320, 240
 result = session.render_frame(1.0, tile=(w, h, (h // 2) * w + w // 2))
 marks["first pixel"] = time.time() - t0
-marks["of which sync (delegate + BVH)"] = result.stats.sync_seconds
-marks["of which render"] = result.stats.seconds
+marks["  sync: USD read into core arrays"] = result.stats.delegate_seconds
+marks["  sync: BVH builds (core commit)"] = result.stats.commit_seconds
+marks["  render of the pixel"] = result.stats.seconds
+marks["  EXR write"] = result.stats.write_seconds
 session.close()
 print(json.dumps(marks))
 """
