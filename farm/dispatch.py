@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from sqlalchemy import delete, select
+from sqlalchemy import delete, func, select
+from sqlalchemy.orm import Session
 
 from farm import scheduler, states
 from farm.config import FarmConfig
@@ -23,7 +24,8 @@ from farm.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 from farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
 from farm.outputs import inside, product_output_name, register_output, shared_output_dir
 
-MAX_LOG_CHUNK = 64 * 1024
+MAX_LOG_CHUNK = 64 * 1024  # per request
+MAX_TASK_LOG = 8 * 1024 * 1024  # per task
 _HINT_UNSAFE = re.compile(r"[^A-Za-z0-9_.\-$<>%]+")
 
 
@@ -88,10 +90,20 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, wa
         )
 
 
-def _append_log(session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:  # type: ignore[no-untyped-def]
+def _append_log(session: Session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:
+    """Keep a task's log, up to MAX_TASK_LOG characters over all its attempts: a render
+    printing a warning per pixel must not fill the database."""
     text = "\n".join(lines)
-    if text:
-        session.add(LogChunk(task_id=task_id, worker_id=worker_id, at=time.time(), text=text[-MAX_LOG_CHUNK:]))
+    if not text:
+        return
+    stored = session.scalar(select(func.coalesce(func.sum(func.length(LogChunk.text)), 0))
+                            .where(LogChunk.task_id == task_id)) or 0
+    if stored >= MAX_TASK_LOG:
+        return
+    text = text[-MAX_LOG_CHUNK:]
+    if stored + len(text) >= MAX_TASK_LOG:
+        text = text[: max(MAX_TASK_LOG - stored, 0)] + f"\n[log truncated at {MAX_TASK_LOG} characters]"
+    session.add(LogChunk(task_id=task_id, worker_id=worker_id, at=time.time(), text=text))
 
 
 def heartbeat(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,

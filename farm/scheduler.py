@@ -3,8 +3,9 @@
 Order: job priority (high first), then affinity (the job whose scene the worker has warm
 in its render subprocess), then job age (oldest first), then task index. Filters: the
 job's pool is one of the worker's pools, the worker carries every tag of the job, the
-worker is not blocklisted from the job, and a task that already failed on this worker is
-left for another worker while one that has not failed it is online ("retry elsewhere").
+worker is not blocklisted from the job, the job runs fewer tasks than its `max_workers`,
+and a task that already failed on this worker is left for another worker while one that
+has not failed it is online ("retry elsewhere").
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from sqlalchemy import delete, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
 from farm import states
@@ -64,9 +65,18 @@ def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: f
     ):
         failed_on.setdefault(task_id, set()).add(worker_id)
     live_workers: dict[str, set[str]] = {}  # job -> other workers able to take its tasks
+    running: dict[str, int] = {}  # job -> tasks active now, for jobs with max_workers
     for task, job in rows:
         if not set(job.tags or []) <= worker_tags:
             continue
+        limit = job.spec.get("max_workers")
+        if limit:
+            if job.id not in running:
+                running[job.id] = session.scalar(
+                    select(func.count()).select_from(Task).where(Task.job_id == job.id, Task.state == TaskState.active)
+                ) or 0
+            if running[job.id] >= limit:
+                continue
         failed = failed_on.get(task.id, set())
         if worker.id in failed:
             if job.id not in live_workers:

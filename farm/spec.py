@@ -139,6 +139,9 @@ class JobSpec(BaseModel):
     task_timeout: Annotated[float, Field(gt=0, le=7 * 24 * 3600)] | None = Field(
         None, description="seconds a task may run before it is failed"
     )
+    max_workers: Annotated[int, Field(ge=1, le=100_000)] | None = Field(
+        None, description="at most this many tasks of the job run at once (licenses, storage bandwidth)"
+    )
     pool: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]{1,64}$")] = "default"
     tags: list[Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-:]{1,64}$")]] = Field(
         default_factory=list, description="a worker must carry every tag to take a task"

@@ -48,3 +48,18 @@ def test_pools_and_tags_filter_workers(store: Store) -> None:
     assert got is not None
     with store.session() as s:
         assert states._task(s, got[0]).job_id == gpu
+
+
+def test_max_workers_caps_a_jobs_running_tasks(store: Store) -> None:
+    capped = make_job(store, name="license", frames="1-4", max_workers=1, priority=90)
+    other = make_job(store, name="other", frames="1-4")
+    a, b = make_worker(store, "a"), make_worker(store, "b")
+    first = lease(store, a)
+    second = lease(store, b)
+    with store.session() as s:
+        assert states._task(s, first[0]).job_id == capped
+        assert states._task(s, second[0]).job_id == other  # the capped job is full
+        states.complete_task(s, first[0], a, first[1], render_seconds=1.0)
+    third = lease(store, a)
+    with store.session() as s:
+        assert states._task(s, third[0]).job_id == capped  # a slot freed up
