@@ -174,13 +174,21 @@ class WorkerAgent:
         wid = self.worker_id or ""
         payload = offer["payload"]
         frames = [int(f) for f in offer["frames"]]
-        state = {"progress": 0.0, "lost": False, "expires": time.time() + float(offer["lease_seconds"])}
+        state: dict[str, Any] = {"progress": 0.0, "lost": False, "stalled": False, "progress_at": None,
+                                 "expires": time.time() + float(offer["lease_seconds"])}
+        stall = float(offer.get("stall_timeout") or 0)
         done = threading.Event()
         self._log.drain()
         self._log(f"[worker {self.config.name}] task {task_id} ({offer['job_name']}) lease {lease_id}")
 
         def beat() -> None:
-            while not done.wait(float(offer.get("heartbeat_interval") or self.heartbeat_interval)):
+            interval = float(offer.get("heartbeat_interval") or self.heartbeat_interval)
+            while not done.wait(min(interval, stall / 4) if stall else interval):
+                since = state["progress_at"]
+                if stall and since is not None and time.time() - since > stall:
+                    state["stalled"] = True  # no progress: a hung render holds a machine for nothing
+                    self.runner.cancel(f"no progress for {stall:g} s")
+                    return
                 try:
                     reply = self.client.heartbeat(wid, task_id, lease_id, state["progress"], self._log.drain())
                     state["expires"] = float(reply["lease_expires_at"])
@@ -215,10 +223,15 @@ class WorkerAgent:
             self._log(f"[worker] scene {'warm' if warm else 'loaded'} for job {job_id}")
             tile = payload.get("tile") if payload.get("kind") == "tile" else None
             render_seconds = 0.0  # inside the renderer only: the farm's overhead is the rest
+            def progress(fraction: float, i: int) -> None:
+                state["progress"] = (i + fraction) / len(frames)
+                state["progress_at"] = time.time()
+
             for i, frame in enumerate(frames):
-                result = self.runner.render(
-                    frame, tile, progress=lambda f, i=i: state.__setitem__("progress", (i + f) / len(frames)),
-                    samples=pass_samples, seed=pass_seed)
+                state["progress_at"] = time.time()  # the stall clock runs while rendering only
+                result = self.runner.render(frame, tile, progress=lambda f, i=i: progress(f, i),
+                                            samples=pass_samples, seed=pass_seed)
+                state["progress_at"] = None
                 render_seconds += result.seconds
                 stats = result.stats
                 self._log(f"[render] frame {frame}{f' tile {tile[2]}' if tile else ''}: {result.seconds:.3f} s"
@@ -250,7 +263,9 @@ class WorkerAgent:
         except RenderCancelledError as exc:
             done.set()
             self._warm_job = None
-            if state["lost"]:
+            if state["stalled"]:
+                self._fail(wid, task_id, lease_id, "timeout", f"the render made no progress for {stall:g} s")
+            elif state["lost"]:
                 log.info("task %s stopped: %s", task_id, exc.message)
             elif self._stop.is_set():
                 self._report(lambda: self.client.release(wid, task_id, lease_id, self._log.drain()))

@@ -43,6 +43,7 @@ class LeaseOffer:
     lease_seconds: float
     heartbeat_interval: float
     task_timeout: float | None
+    stall_timeout: float | None
     output_dir: str | None  # write finished frames here (shared storage) instead of uploading
     output_names: list[str] | None
 
@@ -85,6 +86,7 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, wa
             frames=list(got.task.frames), payload=dict(got.task.payload), stage=job.stage_path, bundle=bundle,
             overrides=dict(job.spec.get("overrides") or {}), lease_seconds=config.lease_seconds,
             heartbeat_interval=config.heartbeat_interval, task_timeout=job.spec.get("task_timeout"),
+            stall_timeout=job.spec.get("stall_timeout"),
             output_dir=job.spec.get("output_dir") if got.task.frame_key is None else None,
             output_names=job.spec.get("outputs"),
         )

@@ -128,6 +128,9 @@ class JobSpec(BaseModel):
         "folder, with frame tokens ($F4, <F4>, %04d); default: the products' own file names",
         max_length=32,
     )
+    stall_timeout: Annotated[float, Field(gt=0, le=7 * 24 * 3600)] | None = Field(
+        None, description="seconds a render may go without progress before it is stopped and failed"
+    )
     output_dir: Annotated[str, Field(max_length=4096)] | None = Field(
         None,
         description="absolute folder on shared storage (inside a shared root) where finished frames "

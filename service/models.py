@@ -172,6 +172,7 @@ class LeaseOut(BaseModel):
     lease_seconds: float
     heartbeat_interval: float
     task_timeout: float | None
+    stall_timeout: float | None = None
     output_dir: str | None = Field(None, description="write finished frames here (shared storage), then "
                                    "report them with shared-outputs, instead of uploading them")
     output_names: list[str] | None = None

@@ -10,6 +10,7 @@ behaviour comes from the stage's customLayerData:
     ignore_sigterm  keep rendering after SIGTERM (to test the kill after the grace period)
     pid_dir         write <pid_dir>/<pid>.pid while alive (tests find and kill it)
     allocate_mb     allocate this much memory while rendering (out-of-memory tests)
+    stall_frames    frames on which it hangs without reporting progress
 The end-to-end tests render with the real renderer, not with this.
 """
 
@@ -107,6 +108,9 @@ def main() -> int:
             ballast = bytearray(int(behaviour.get("allocate_mb", 0)) * 1024 * 1024)  # noqa: F841
             seconds = float(behaviour.get("fake_seconds", 0.0))
             steps = max(1, int(seconds / 0.05))
+            if int(frame) in list(behaviour.get("stall_frames", [])):
+                while not stop:  # hung: no progress, until SIGTERM
+                    time.sleep(0.05)
             for i in range(steps):
                 if stop:
                     emit(event="error", kind="cancelled", message="SIGTERM")

@@ -184,3 +184,18 @@ def test_cancel_during_a_render_stops_the_subprocess_within_the_grace_period(far
         # Heartbeat (0.5 s) + SIGTERM; or + the 2 s grace and SIGKILL for a render ignoring it.
         assert elapsed < (3.5 if ignore_sigterm else 1.5), elapsed
         assert [t["state"] for t in farm.tasks(job["id"])] == ["cancelled"] * 3
+
+
+def test_a_render_that_stops_making_progress_is_stopped_and_failed(farm: FarmServer, tmp_path: Path) -> None:
+    piddir = tmp_path / "pids"
+    stage = write_fake_stage(tmp_path / "s.usda", stall_frames=[2], fake_seconds=0.2, pid_dir=str(piddir))
+    job = farm.upload({"name": "stall", "frames": "1-3", "stall_timeout": 1.0, "max_retries": 0}, stage).json()
+    farm.start_worker("w1")
+    done = farm.wait_job(job["id"], timeout=60)
+    tasks = {t["frames"][0]: t for t in farm.tasks(job["id"])}
+    assert done["state"] == "failed"
+    assert tasks[2]["state"] == "failed" and "no progress for 1 s" in tasks[2]["last_error"]
+    assert tasks[1]["state"] == tasks[3]["state"] == "completed"
+    files = sorted(piddir.glob("*.pid"), key=lambda p: p.stat().st_mtime)
+    assert len(files) == 2  # the hung render subprocess, then a fresh one for frame 3
+    assert not alive(int(files[0].stem)) and alive(int(files[1].stem))
