@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 namespace tessera {
 
@@ -11,22 +12,52 @@ struct Interval {
   float t0, t1, sigma_bar;
 };
 
+// The majorant intervals of a ray: walked lazily when one volume is crossed (the usual
+// case), merged into elementary intervals of summed majorants when several overlap.
+class Intervals {
+ public:
+  Intervals(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax) {
+    const VolumeInstance *only = nullptr;
+    int crossed = 0;
+    for (const VolumeInstance &v : *set.volumes)
+      if (v.overlaps(o, d, tmin, tmax)) {
+        only = &v;
+        ++crossed;
+      }
+    if (crossed == 1) {
+      lazy_.emplace(*only, o, d, tmin, tmax);
+    } else if (crossed > 1) {
+      gather_intervals(set, o, d, tmin, tmax, merged_);
+    }
+  }
+  bool next(Interval *out) {
+    if (lazy_) {
+      MajorantSegment s;
+      if (!lazy_->next(&s)) return false;
+      *out = {s.t0, s.t1, s.sigma_bar};
+      return true;
+    }
+    if (index_ >= merged_.size()) return false;
+    *out = merged_[index_++];
+    return true;
+  }
+
+ private:
+  static void gather_intervals(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax,
+                               std::vector<Interval> &out);
+  std::optional<MajorantIterator> lazy_;
+  std::vector<Interval> merged_;
+  size_t index_ = 0;
+};
+
 // Elementary intervals of constant total majorant: the sum over overlapping volumes.
-void gather_intervals(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, std::vector<Interval> &out) {
+void Intervals::gather_intervals(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax,
+                                 std::vector<Interval> &out) {
   thread_local std::vector<MajorantSegment> segments;
   segments.clear();
   out.clear();
-  size_t volumes_hit = 0;
-  for (const VolumeInstance &v : *set.volumes) {
-    size_t before = segments.size();
-    v.majorant_segments(o, d, tmin, tmax, segments);
-    volumes_hit += segments.size() > before;
-  }
+  for (const VolumeInstance &v : *set.volumes) v.majorant_segments(o, d, tmin, tmax, segments);
   if (segments.empty()) return;
-  if (volumes_hit == 1) {
-    for (const MajorantSegment &s : segments) out.push_back({s.t0, s.t1, s.sigma_bar});
-    return;
-  }
   thread_local std::vector<float> cuts;
   cuts.clear();
   for (const MajorantSegment &s : segments) cuts.push_back(s.t0), cuts.push_back(s.t1);
@@ -75,10 +106,10 @@ float average(Vec3 v) { return (v.x + v.y + v.z) / 3; }
 MediumEvent sample_free_flight(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, Rng &rng,
                                Vec3 *emitted) {
   MediumEvent ev;
-  thread_local std::vector<Interval> intervals;
-  gather_intervals(set, o, d, tmin, tmax, intervals);
+  Intervals intervals(set, o, d, tmin, tmax);
   Vec3 w(1);
-  for (const Interval &iv : intervals) {
+  Interval iv;
+  while (intervals.next(&iv)) {
     float t = iv.t0;
     const float inv_sigma = 1 / iv.sigma_bar;
     for (;;) {
@@ -118,10 +149,10 @@ MediumEvent sample_free_flight(const VolumeSet &set, Vec3 o, Vec3 d, float tmin,
 }
 
 Vec3 transmittance(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, Rng &rng) {
-  thread_local std::vector<Interval> intervals;
-  gather_intervals(set, o, d, tmin, tmax, intervals);
+  Intervals intervals(set, o, d, tmin, tmax);
   Vec3 T(1);
-  for (const Interval &iv : intervals) {
+  Interval iv;
+  while (intervals.next(&iv)) {
     float t = iv.t0;
     const float inv_sigma = 1 / iv.sigma_bar;
     for (;;) {

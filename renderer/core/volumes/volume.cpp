@@ -101,23 +101,36 @@ MediumCoefficients VolumeInstance::at(Vec3 p, const BlackbodyTable &bb) const {
   return c;
 }
 
+bool VolumeInstance::overlaps(Vec3 o, Vec3 d, float tmin, float tmax) const {
+  if (!(max_sigma_t_per_density() > 0)) return false;
+  return clip_to_box(o, d, world_lo_, world_hi_, &tmin, &tmax);
+}
+
 void VolumeInstance::majorant_segments(Vec3 o, Vec3 d, float tmin, float tmax,
                                        std::vector<MajorantSegment> &out) const {
-  const float per_density = max_sigma_t_per_density();
-  if (!(per_density > 0)) return;
+  MajorantIterator it(*this, o, d, tmin, tmax);
+  MajorantSegment seg;
+  while (it.next(&seg)) out.push_back(seg);
+}
+
+MajorantIterator::MajorantIterator(const VolumeInstance &v, Vec3 o, Vec3 d, float tmin, float tmax) {
+  per_density_ = v.max_sigma_t_per_density();
+  if (!(per_density_ > 0)) return;
   float t0 = tmin, t1 = tmax;
-  if (!clip_to_box(o, d, world_lo_, world_hi_, &t0, &t1)) return;
-  if (!density) {
+  if (!clip_to_box(o, d, v.world_lo_, v.world_hi_, &t0, &t1)) return;
+  if (!v.density) {
     // Constant density in a box: one segment over the box (in local space).
-    Vec3 lo_ = local_to_world_.inverse_point(o), ld = local_to_world_.inverse_vector(d);
-    float a = t0, b = t1;
-    if (!clip_to_box(lo_, ld, box_lo, box_hi, &a, &b)) return;
-    out.push_back({a, b, per_density});
+    Vec3 lo = v.local_to_world_.inverse_point(o), ld = v.local_to_world_.inverse_vector(d);
+    if (!clip_to_box(lo, ld, v.box_lo, v.box_hi, &t0, &t1)) return;
+    box_ = {t0, t1, per_density_};
+    box_pending_ = true;
+    done_ = false;
     return;
   }
   // DDA through the blocks, in block coordinates (an affine map keeps the ray's t).
-  const VolumeGrid &g = *density;
-  const Transform &xf = index_to_world_[0];
+  const VolumeGrid &g = *v.density;
+  grid_ = &g;
+  const Transform &xf = v.index_to_world_[0];
   const float B = float(VolumeGrid::kBlock);
   // Index position p lies in block floor((p - origin) / B); a voxel v reaches positions
   // in (v-1, v+1), whose blocks build_majorant counted it in.
@@ -127,40 +140,72 @@ void VolumeInstance::majorant_segments(Vec3 o, Vec3 d, float tmin, float tmax,
   Vec3 hi(float(g.block_dims[0]), float(g.block_dims[1]), float(g.block_dims[2]));
   if (!clip_to_box(ob, db, Vec3(0), hi, &t0, &t1)) return;
   Vec3 p = ob + db * t0;
-  int cell[3], step[3];
-  float next[3], delta[3];
   for (int a = 0; a < 3; ++a) {
-    cell[a] = std::clamp(int(std::floor(p[a])), 0, g.block_dims[a] - 1);
+    cell_[a] = std::clamp(int(std::floor(p[a])), 0, g.block_dims[a] - 1);
     if (db[a] > 0) {
-      step[a] = 1;
-      next[a] = t0 + (float(cell[a] + 1) - p[a]) / db[a];
-      delta[a] = 1 / db[a];
+      step_[a] = 1;
+      next_[a] = t0 + (float(cell_[a] + 1) - p[a]) / db[a];
+      delta_[a] = 1 / db[a];
     } else if (db[a] < 0) {
-      step[a] = -1;
-      next[a] = t0 + (float(cell[a]) - p[a]) / db[a];
-      delta[a] = -1 / db[a];
+      step_[a] = -1;
+      next_[a] = t0 + (float(cell_[a]) - p[a]) / db[a];
+      delta_[a] = -1 / db[a];
     } else {
-      step[a] = 0;
-      next[a] = kInf;
-      delta[a] = kInf;
+      step_[a] = 0;
+      next_[a] = kInf;
+      delta_[a] = kInf;
     }
   }
-  float t = t0;
-  while (t < t1) {
-    int axis = next[0] < next[1] ? (next[0] < next[2] ? 0 : 2) : (next[1] < next[2] ? 1 : 2);
-    float t_exit = std::min(next[axis], t1);
-    float sigma = g.block_value(cell[0], cell[1], cell[2]) * per_density;
-    if (sigma > 0 && t_exit > t) {
-      if (!out.empty() && out.back().t1 == t && out.back().sigma_bar == sigma)
-        out.back().t1 = t_exit;
-      else
-        out.push_back({t, t_exit, sigma});
+  t_ = t0;
+  t1_ = t1;
+  done_ = false;
+}
+
+bool MajorantIterator::next_cell(MajorantSegment *out) {
+  while (!done_ && t_ < t1_) {
+    const int axis = next_[0] < next_[1] ? (next_[0] < next_[2] ? 0 : 2) : (next_[1] < next_[2] ? 1 : 2);
+    const float t_exit = std::min(next_[axis], t1_);
+    const float sigma = grid_->block_value(cell_[0], cell_[1], cell_[2]) * per_density_;
+    const float t_enter = t_;
+    t_ = t_exit;
+    cell_[axis] += step_[axis];
+    if (cell_[axis] < 0 || cell_[axis] >= grid_->block_dims[axis]) done_ = true;
+    next_[axis] += delta_[axis];
+    if (sigma > 0 && t_exit > t_enter) {
+      *out = {t_enter, t_exit, sigma};
+      return true;
     }
-    t = t_exit;
-    cell[axis] += step[axis];
-    if (cell[axis] < 0 || cell[axis] >= g.block_dims[axis]) break;
-    next[axis] += delta[axis];
   }
+  done_ = true;
+  return false;
+}
+
+bool MajorantIterator::next(MajorantSegment *out) {
+  if (box_pending_) {
+    box_pending_ = false;
+    done_ = true;
+    *out = box_;
+    return true;
+  }
+  if (!grid_) return false;
+  // Merge runs of equal majorants: fewer restarts of the exponential steps.
+  MajorantSegment seg;
+  if (!have_pending_) {
+    if (!next_cell(&pending_)) return false;
+    have_pending_ = true;
+  }
+  while (next_cell(&seg)) {
+    if (seg.t0 == pending_.t1 && seg.sigma_bar == pending_.sigma_bar) {
+      pending_.t1 = seg.t1;
+      continue;
+    }
+    *out = pending_;
+    pending_ = seg;
+    return true;
+  }
+  have_pending_ = false;
+  *out = pending_;
+  return true;
 }
 
 }  // namespace tessera

@@ -39,6 +39,29 @@ struct BlackbodyTable {
   Vec3 lookup(float kelvin) const;
 };
 
+class VolumeInstance;
+
+// Walks a ray's majorant segments through one volume lazily, so tracking that stops early
+// (a scattering event, an opaque shadow) never pays for the rest of the DDA.
+class MajorantIterator {
+ public:
+  MajorantIterator(const VolumeInstance &v, Vec3 o, Vec3 d, float tmin, float tmax);
+  // The next segment with sigma_bar > 0 (consecutive equal cells merged); false at the end.
+  bool next(MajorantSegment *out);
+
+ private:
+  bool next_cell(MajorantSegment *out);
+  const VolumeGrid *grid_ = nullptr;
+  float per_density_ = 0;
+  bool done_ = true, box_pending_ = false;
+  MajorantSegment box_{0, 0, 0};
+  float t_ = 0, t1_ = 0;
+  int cell_[3] = {0, 0, 0}, step_[3] = {0, 0, 0};
+  float next_[3] = {0, 0, 0}, delta_[3] = {0, 0, 0};
+  bool have_pending_ = false;
+  MajorantSegment pending_{0, 0, 0};
+};
+
 class VolumeInstance {
  public:
   VolumeShader shader;
@@ -58,11 +81,13 @@ class VolumeInstance {
   MediumCoefficients at(Vec3 world_p, const BlackbodyTable &bb) const;
   // Appends majorant segments of [tmin, tmax] along the ray (unit d) with sigma_bar > 0.
   void majorant_segments(Vec3 o, Vec3 d, float tmin, float tmax, std::vector<MajorantSegment> &out) const;
+  bool overlaps(Vec3 o, Vec3 d, float tmin, float tmax) const;
   float max_sigma_t_per_density() const {
     return empty() ? 0.0f : shader.density * max_component(shader.scattering + shader.absorption);
   }
 
  private:
+  friend class MajorantIterator;
   Transform local_to_world_;
   Transform index_to_world_[4];  // density, temperature, emission, color
   Vec3 world_lo_{0}, world_hi_{0};
