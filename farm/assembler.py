@@ -13,7 +13,7 @@ import re
 import shutil
 from pathlib import Path
 
-from sqlalchemy import delete, select
+from sqlalchemy import case, delete, func, select
 
 from farm import states
 from farm.assembly import assemble_tiles, merge_passes
@@ -29,18 +29,19 @@ _PART = re.compile(r"/p(?P<product>\d+)\.(?P<frame>-?\d+)--(?P<hint>[^/]+)$")
 
 
 def ready_frames(store: Store) -> list[tuple[str, int]]:
+    """Pending frames whose every part is completed: one grouped query, however many
+    frames are waiting."""
+    not_done = func.sum(case((Task.state != TaskState.completed, 1), else_=0))
     with store.session() as session:
-        pending = session.execute(
-            select(FrameAssembly.job_id, FrameAssembly.frame).where(FrameAssembly.state == "pending")
+        rows = session.execute(
+            select(FrameAssembly.job_id, FrameAssembly.frame)
+            .join(Task, (Task.job_id == FrameAssembly.job_id) & (Task.frame_key == FrameAssembly.frame))
+            .where(FrameAssembly.state == "pending")
+            .group_by(FrameAssembly.job_id, FrameAssembly.frame)
+            .having(not_done == 0)
+            .order_by(FrameAssembly.job_id, FrameAssembly.frame)
         ).all()
-        ready = []
-        for job_id, frame in pending:
-            states_of = session.scalars(
-                select(Task.state).where(Task.job_id == job_id, Task.frame_key == frame)
-            ).all()
-            if states_of and all(s == TaskState.completed for s in states_of):
-                ready.append((job_id, frame))
-        return ready
+        return [(job_id, int(frame)) for job_id, frame in rows]
 
 
 def assemble_frame(store: Store, config: FarmConfig, job_id: str, frame: int) -> list[Path]:
