@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from sqlalchemy import select
+from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
 from farm.db import FrameAssembly, Job, Task
@@ -70,3 +70,79 @@ def job_progress(session: Session, job: Job, now: float | None = None) -> JobPro
         eta = None
     return JobProgress(percent=round(percent, 2), tasks=counts, frames_total=len(frame_work),
                        frames_done=frames_done, eta_seconds=eta, frames=frames, assembly=assembled)
+
+
+def jobs_progress(session: Session, jobs: list[Job], now: float | None = None) -> dict[str, JobProgress]:
+    """The summary of `job_progress` (no per-frame detail) for many jobs at once, from
+    grouped queries: listing a page of big jobs must not load every task row."""
+    now = time.time() if now is None else now
+    ids = [j.id for j in jobs]
+    if not ids:
+        return {}
+    counts: dict[str, dict[str, int]] = {i: {s: 0 for s in TaskState.all} for i in ids}
+    for job_id, state, n in session.execute(
+        select(Task.job_id, Task.state, func.count()).where(Task.job_id.in_(ids)).group_by(Task.job_id, Task.state)
+    ):
+        counts[job_id][state] = int(n)
+    active = Task.state == TaskState.active
+    unfinished = Task.state.in_([TaskState.queued, TaskState.active])
+    completed = Task.state == TaskState.completed
+    rows = session.execute(
+        select(
+            Task.job_id,
+            func.sum(case((unfinished, 1.0 - Task.progress), else_=0.0)),
+            func.sum(case((active, Task.progress), else_=0.0)),
+            func.avg(case((completed & Task.started_at.is_not(None) & Task.finished_at.is_not(None),
+                           Task.finished_at - Task.started_at), else_=None)),
+            func.avg(case((active & (Task.progress > 0) & Task.started_at.is_not(None),
+                           Task.progress / _at_least(now - Task.started_at, 1e-3)), else_=None)),
+            func.max(Task.index),
+            func.sum(case((completed, 1), else_=0)),
+            func.max(case((completed, Task.index), else_=-1)),
+        ).where(Task.job_id.in_(ids)).group_by(Task.job_id)
+    ).all()
+    assembled: dict[str, int] = dict(session.execute(
+        select(FrameAssembly.job_id, func.count()).where(FrameAssembly.job_id.in_(ids), FrameAssembly.state == "done")
+        .group_by(FrameAssembly.job_id)
+    ).all())
+    stats = {r[0]: r[1:] for r in rows}
+    result: dict[str, JobProgress] = {}
+    for job in jobs:
+        c = counts[job.id]
+        total_tasks = sum(c.values()) or 1
+        remaining, active_progress, mean_duration, mean_rate, last_index, done_count, last_done = \
+            stats.get(job.id, (0.0, 0.0, None, None, -1, 0, -1))
+        remaining, active_progress = float(remaining or 0.0), float(active_progress or 0.0)
+        frames = _frame_count(job)
+        split = job.spec.get("split") or {}
+        if split.get("mode", "frames") != "frames":
+            frames_done = int(assembled.get(job.id, 0))
+        else:
+            chunk = int(split.get("chunk_size") or 1)
+            done = int(done_count or 0)
+            last_chunk = frames - chunk * int(last_index or 0)
+            frames_done = (done - 1) * chunk + last_chunk if last_done == last_index and done else done * chunk
+        concurrency = max(c[TaskState.active], 1)
+        if remaining <= 0:
+            eta: float | None = 0.0
+        elif mean_duration is not None:
+            eta = remaining * float(mean_duration) / concurrency
+        elif mean_rate:
+            eta = remaining / float(mean_rate) / concurrency
+        else:
+            eta = None
+        percent = 100.0 * (c[TaskState.completed] + active_progress) / total_tasks
+        result[job.id] = JobProgress(percent=round(percent, 2), tasks=c, frames_total=frames,
+                                     frames_done=min(frames_done, frames), eta_seconds=eta)
+    return result
+
+
+def _at_least(expression, floor: float):  # type: ignore[no-untyped-def]
+    """max(expression, floor) in SQL that SQLite and PostgreSQL both speak."""
+    return case((expression > floor, expression), else_=floor)
+
+
+def _frame_count(job: Job) -> int:
+    from farm.frames import parse_frame_range
+
+    return len(parse_frame_range(job.spec.get("frames", "1")))

@@ -19,7 +19,7 @@ from farm.assembly import write_preview
 from farm.db import Token
 from farm.errors import JobSpecError, NotFoundError, PayloadTooLargeError
 from farm.outputs import inside
-from farm.progress import job_progress
+from farm.progress import job_progress, jobs_progress
 from farm.spec import JobSpec
 from farm.submit import submit_job, submit_upload
 from service import auth
@@ -120,7 +120,8 @@ def list_jobs(
 ) -> JobPage:
     with request.app.state.store.session() as session:
         rows, total = queries.list_jobs(session, queries.JobFilter(state, pool, name, submitted_by, limit, offset))
-        return JobPage(jobs=[JobOut.of(j, job_progress(session, j)) for j in rows], total=total)
+        progress = jobs_progress(session, rows)
+        return JobPage(jobs=[JobOut.of(j, progress[j.id]) for j in rows], total=total)
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut, responses={404: {"model": ErrorOut}})

@@ -37,3 +37,35 @@ def test_eta_before_any_task_finished_extrapolates_running_tasks(store: Store) -
         states.renew_lease(s, task_id, w, lease_id, progress=0.25, lease_seconds=30, now=5.0)
         p = job_progress(s, s.get(Job, job_id), now=5.0)
     assert p.eta_seconds == pytest.approx(1.75 / (0.25 / 5.0))  # 1.75 tasks left at 0.05 task/s
+
+
+@pytest.mark.parametrize("spec", [
+    {"frames": "1-7", "split": {"chunk_size": 3}},
+    {"frames": "1-3"},
+    {"frames": "1-2", "split": {"mode": "tiles", "tiles_x": 2, "tiles_y": 1}},
+])
+def test_the_grouped_summary_matches_the_detailed_roll_up(store: Store, spec: dict) -> None:
+    from farm.progress import jobs_progress
+
+    job_id = make_job(store, **spec)
+    w = make_worker(store)
+    t0 = 1000.0
+    for i in range(2):
+        task_id, lease_id, _ = lease(store, w, now=t0 + 10 * i)
+        with store.session() as s:
+            states.complete_task(s, task_id, w, lease_id, render_seconds=9.0, now=t0 + 10 * (i + 1))
+    if spec.get("split", {}).get("mode") == "tiles":
+        with store.session() as s:
+            states.frame_assembled(s, job_id, 1, ok=True, now=t0 + 21)
+    got = lease(store, w, now=t0 + 20)
+    if got:
+        with store.session() as s:
+            states.renew_lease(s, got[0], w, got[1], progress=0.4, lease_seconds=30, now=t0 + 24)
+    with store.session() as s:
+        job = s.get(Job, job_id)
+        detailed = job_progress(s, job, now=t0 + 25)
+        summary = jobs_progress(s, [job], now=t0 + 25)[job_id]
+    assert summary.percent == pytest.approx(detailed.percent)
+    assert summary.tasks == detailed.tasks
+    assert (summary.frames_total, summary.frames_done) == (detailed.frames_total, detailed.frames_done)
+    assert summary.eta_seconds == pytest.approx(detailed.eta_seconds)
