@@ -57,7 +57,7 @@ class LocalPool:
 
     def _spawn(self, i: int) -> subprocess.Popen[bytes]:
         argv = [sys.executable, "-m", "farm.cli.worker", "--server", self.server, "--name", f"local-{i}",
-                "--cache-dir", str(self.cache / str(i)), "--poll", "0.5"]
+                "--cache-dir", str(self.cache / str(i)), "--poll", "0.25"]
         if self.threads:
             argv += ["--threads", str(self.threads)]
         env = dict(os.environ, TESSERA_TOKEN=self.token)  # not on the command line: ps shows argv
