@@ -199,3 +199,20 @@ def test_a_render_that_stops_making_progress_is_stopped_and_failed(farm: FarmSer
     files = sorted(piddir.glob("*.pid"), key=lambda p: p.stat().st_mtime)
     assert len(files) == 2  # the hung render subprocess, then a fresh one for frame 3
     assert not alive(int(files[0].stem)) and alive(int(files[1].stem))
+
+
+def test_a_task_past_its_timeout_is_failed_and_its_render_killed(farm: FarmServer, tmp_path: Path) -> None:
+    piddir = tmp_path / "pids"
+    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, pid_dir=str(piddir))
+    job = farm.upload({"name": "slow", "frames": "1", "task_timeout": 1.5, "max_retries": 0}, stage).json()
+    farm.start_worker("w1")
+    farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["progress"] > 0)
+    (child,) = pids(piddir)
+    done = farm.wait_job(job["id"], timeout=30)
+    assert done["state"] == "failed"
+    (task,) = farm.tasks(job["id"])
+    assert task["last_error"].startswith("timeout: task ran longer than 1.5 s")
+    deadline = time.time() + 5
+    while alive(child) and time.time() < deadline:
+        time.sleep(0.05)
+    assert not alive(child)
