@@ -175,7 +175,8 @@ class WorkerAgent:
         payload = offer["payload"]
         frames = [int(f) for f in offer["frames"]]
         state: dict[str, Any] = {"progress": 0.0, "lost": False, "stalled": False, "progress_at": None,
-                                 "expires": time.time() + float(offer["lease_seconds"])}
+                                 # Local (monotonic) clock: the server's clock is not the worker's.
+                                 "expires": time.monotonic() + float(offer["lease_seconds"])}
         stall = float(offer.get("stall_timeout") or 0)
         done = threading.Event()
         self._log.drain()
@@ -190,8 +191,11 @@ class WorkerAgent:
                     self.runner.cancel(f"no progress for {stall:g} s")
                     return
                 try:
-                    reply = self.client.heartbeat(wid, task_id, lease_id, state["progress"], self._log.drain())
-                    state["expires"] = float(reply["lease_expires_at"])
+                    # A heartbeat must not outlive the lease it renews: short timeout.
+                    sent = time.monotonic()
+                    self.client.heartbeat(wid, task_id, lease_id, state["progress"], self._log.drain(),
+                                          timeout=max(1.0, float(offer["lease_seconds"]) / 3))
+                    state["expires"] = sent + float(offer["lease_seconds"])
                 except LeaseLostError as exc:
                     state["lost"] = True
                     self.runner.cancel(f"lease lost: {exc.message}")
@@ -199,7 +203,7 @@ class WorkerAgent:
                 except (httpx.HTTPError, FarmError) as exc:
                     # Unreachable server: keep rendering while the lease would still be
                     # valid; past its expiry the server has requeued the task.
-                    if time.time() > state["expires"]:
+                    if time.monotonic() > state["expires"]:
                         state["lost"] = True
                         self.runner.cancel(f"lease expired while the server was unreachable ({exc})")
                         return

@@ -63,9 +63,10 @@ class FarmClient:
     def get(self, path: str, **params: Any) -> Any:
         return self._check(self.http.get(f"/api/v1{path}", params={k: v for k, v in params.items() if v is not None})).json()
 
-    def post(self, path: str, body: Any = None, **params: Any) -> Any:
+    def post(self, path: str, body: Any = None, *, timeout: float | None = None, **params: Any) -> Any:
+        extra = {"timeout": timeout} if timeout is not None else {}
         response = self._check(self.http.post(f"/api/v1{path}", json=body if body is not None else {},
-                                              params={k: v for k, v in params.items() if v is not None}))
+                                              params={k: v for k, v in params.items() if v is not None}, **extra))
         return None if response.status_code == 204 or not response.content else response.json()
 
     def patch(self, path: str, body: Any) -> Any:
@@ -103,9 +104,10 @@ class FarmClient:
     def lease(self, worker_id: str, warm_job_id: str | None) -> dict[str, Any] | None:
         return self.post(f"/workers/{worker_id}/lease", {"warm_job_id": warm_job_id})
 
-    def heartbeat(self, worker_id: str, task_id: str, lease_id: str, progress: float | None, log: list[str]) -> dict[str, Any]:
+    def heartbeat(self, worker_id: str, task_id: str, lease_id: str, progress: float | None, log: list[str],
+                  timeout: float | None = None) -> dict[str, Any]:
         return self.post(f"/workers/{worker_id}/tasks/{task_id}/heartbeat",
-                         {"lease_id": lease_id, "progress": progress, "log": log})
+                         {"lease_id": lease_id, "progress": progress, "log": log}, timeout=timeout)
 
     def upload_output(self, worker_id: str, task_id: str, lease_id: str, frame: int, product: int,
                       name: str | None, path: Path) -> dict[str, Any]:

@@ -216,3 +216,26 @@ def test_a_task_past_its_timeout_is_failed_and_its_render_killed(farm: FarmServe
     while alive(child) and time.time() < deadline:
         time.sleep(0.05)
     assert not alive(child)
+
+
+def test_a_worker_cut_off_from_the_server_stops_its_render_when_its_lease_runs_out(farm: FarmServer,
+                                                                                   tmp_path: Path) -> None:
+    piddir = tmp_path / "pids"
+    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, pid_dir=str(piddir))
+    job = farm.upload({"name": "partition", "frames": "1"}, stage).json()
+    worker = farm.start_worker("w1")
+    farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["progress"] > 0)
+    (child,) = pids(piddir)
+    assert farm.proc is not None
+    os.kill(farm.proc.pid, signal.SIGSTOP)  # the server stops answering (a network partition)
+    try:
+        start = time.monotonic()
+        while alive(child) and time.monotonic() - start < 15:
+            time.sleep(0.05)
+        elapsed = time.monotonic() - start
+    finally:
+        os.kill(farm.proc.pid, signal.SIGCONT)
+    assert not alive(child), "a worker that cannot renew its lease kept rendering"
+    assert elapsed < farm.lease_seconds + 3.0  # the lease (3 s), a heartbeat timeout, the grace
+    assert worker.poll() is None  # the worker itself waits for the server to come back
+    farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["attempts"] == 1, timeout=30)
