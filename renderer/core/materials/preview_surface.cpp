@@ -96,8 +96,11 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const
     // Opaque lobes are two-sided: evaluate in the hemisphere of wo.
     Vec3 o = wo, i = wi;
     if (o.z < 0) o.z = -o.z, i.z = -i.z;
-    const Vec3 h = normalize(o + i);
-    const float jac = 1 / (4 * std::max(1e-12f, dot(o, h)));
+    // The half vector only matters to glossy lobes; a pure Lambertian skips it.
+    const bool glossy = (coat_ > 0 && !coat_ggx_.effectively_smooth()) ||
+                        (has_specular_ && transmission_ < 1 && !spec_.effectively_smooth());
+    const Vec3 h = glossy ? normalize(o + i) : Vec3(0, 0, 1);
+    const float jac = glossy ? 1 / (4 * std::max(1e-12f, dot(o, h))) : 0.0f;
     if (coat_ > 0 && !coat_ggx_.effectively_smooth()) {
       float f = coat_ * fresnel_schlick(coat_f0_, dot(o, h)) * coat_ggx_.D(h) *
                 coat_ggx_.G2(o, i) / (4 * o.z);  // x cos(theta_i) / (4 cos_o cos_i)
