@@ -96,3 +96,21 @@ def test_unknown_aov_and_bad_window_are_value_errors(scene):
         scenes.render(scene, scenes.settings(8, 8), ["beauty"])
     with pytest.raises(ValueError, match="window"):
         scenes.render(scene, scenes.settings(8, 8), ["color"], window=(0, 0, 9, 8))
+
+
+def test_non_finite_samples_never_reach_the_film_and_are_counted():
+    scene = core.Scene()
+    bad = scene.add_material(core.PreviewSurface(diffuse_color=(0.5, 0.5, 0.5), emissive_color=(float("inf"), 0, 0)))
+    good = scene.add_material(scenes.lambert(0.5))
+    points, tris = scenes.quad(1.0)
+    scenes.add_mesh(scene, points, tris, bad, xform=scenes.translate(-0.6, 0, 0))
+    scenes.add_mesh(scene, points, tris, good, xform=scenes.translate(0.6, 0, 0))
+    scene.add_light(core.Light(kind=core.LightKind.dome, radiance=(1, 1, 1), camera_visible=True))
+    scene.set_camera(scenes.looking_down_camera(3.0, aperture=30.0, orthographic=True))
+    scene.commit()
+    r = scenes.render(scene, scenes.settings(24, 12, samples=4), AOVS)
+    assert r.nan_count > 0
+    for aov in ("color", "normal", "position", "albedo"):
+        assert np.all(np.isfinite(r.aovs[aov])), aov
+    # Pixels that saw only the good quad and the dome are untouched by the bad samples.
+    assert r.aovs["color"][..., :3].max() < 10

@@ -298,7 +298,8 @@ void Scene::build_lights() {
     if (!emissive) continue;
     for (uint32_t t = 0; t < m.triangle_count(); ++t) {
       const PreviewSurface &mat = materials_[m.material_ids[t]];
-      if (!mat.is_emissive()) continue;
+      // A non-finite emission would poison light selection for the whole scene.
+      if (!mat.is_emissive() || !is_finite(mat.emissive_color)) continue;
       LightInstance l{};
       l.kind = LightKind::triangle;
       l.p0 = inst.xf.point(m.points[m.triangles[3 * t]]);

@@ -8,13 +8,15 @@ namespace tessera {
 AliasTable::AliasTable(const std::vector<float> &weights) {
   const size_t n = weights.size();
   if (n == 0) return;
+  // Negative, NaN or infinite weights count as zero: one bad light must not disable the rest.
+  auto usable = [](float w) { return std::isfinite(w) && w > 0 ? w : 0.0f; };
   double total = 0;
-  for (float w : weights) total += std::max(0.0f, w);
+  for (float w : weights) total += usable(w);
   bins_.resize(n);
   // A table of all-zero weights samples uniformly rather than dividing by zero.
   std::vector<double> scaled(n);
   for (size_t i = 0; i < n; ++i) {
-    double p = total > 0 ? std::max(0.0f, weights[i]) / total : 1.0 / double(n);
+    double p = total > 0 ? usable(weights[i]) / total : 1.0 / double(n);
     bins_[i].pmf = float(p);
     scaled[i] = p * double(n);
   }
