@@ -54,9 +54,15 @@ class AgentConfig:
     render_command: list[str] | None = None
     grace_seconds: float = 10.0
     poll_interval: float = 1.0
+    long_poll: float = 5.0  # seconds an idle lease request waits on the server for work
     memory_limit_mb: int | None = None
     threads: int | None = None
     max_tasks: int | None = None  # stop after this many tasks (tests, drain)
+
+
+class _Interrupted(BaseException):
+    """Raised by the signal handler into an idle long-poll (not an Exception: nothing on
+    the way may swallow it)."""
 
 
 class _TaskLog:
@@ -87,14 +93,19 @@ class WorkerAgent:
         self.runner = RenderRunner(self._log, command=config.render_command, grace_seconds=config.grace_seconds,
                                    memory_limit_mb=config.memory_limit_mb)
         self._warm_job: str | None = None
+        self._in_long_poll = False
         self.tasks_done = 0
 
     # -- lifecycle ------------------------------------------------------------------
 
     def shutdown(self) -> None:
-        """Stop after handing back the current task (safe from a signal handler)."""
+        """Stop after handing back the current task. Called from the signal handler: when
+        the main thread is waiting in an idle long-poll, that wait is interrupted too (a
+        task leased in that instant comes back through its lease's expiry)."""
         self._stop.set()
         self.runner.cancel("worker shutting down")
+        if self._in_long_poll:
+            raise _Interrupted()
 
     def register(self) -> None:
         reply = self._retrying(lambda: self.client.register(self.config.name, socket.gethostname(),
@@ -112,13 +123,29 @@ class WorkerAgent:
                     break
                 if offer is None:
                     warm = self._warm_job if self.runner.warm_key else None
-                    offer = self._retrying(lambda: self.client.lease(self.worker_id or "", warm))
-                if offer is None:
-                    self._stop.wait(self.config.poll_interval)
-                    continue
+                    asked = time.monotonic()
+                    try:
+                        self._in_long_poll = True
+                        offer = self._retrying(lambda: self.client.lease(self.worker_id or "", warm,
+                                                                         wait=self.config.long_poll))
+                    except _Interrupted:
+                        break
+                    finally:
+                        self._in_long_poll = False
+                    if offer is None and time.monotonic() - asked < self.config.long_poll / 2:
+                        # Answered at once (a server without long-polls): poll instead.
+                        self._stop.wait(self.config.poll_interval)
+                    if offer is None:
+                        continue
+                if self._stop.is_set():
+                    break  # asked to stop while the lease request waited: hand the task back
                 offer = self.run_task(offer)  # the next task, when completing leased one
                 self.tasks_done += 1
         finally:
+            if offer is not None and self._stop.is_set() and self.worker_id:
+                held = offer
+                self._report(lambda: self.client.release(self.worker_id or "", held["task_id"], held["lease_id"],
+                                                         ["[worker] shutting down before starting the task"]))
             self.runner.close()
             try:
                 if self.worker_id:

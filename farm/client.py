@@ -101,8 +101,9 @@ class FarmClient:
     def register(self, name: str, hostname: str, pools: list[str], tags: list[str]) -> dict[str, Any]:
         return self.post("/workers/register", {"name": name, "hostname": hostname, "pools": pools, "tags": tags})
 
-    def lease(self, worker_id: str, warm_job_id: str | None) -> dict[str, Any] | None:
-        return self.post(f"/workers/{worker_id}/lease", {"warm_job_id": warm_job_id})
+    def lease(self, worker_id: str, warm_job_id: str | None, wait: float = 0.0) -> dict[str, Any] | None:
+        return self.post(f"/workers/{worker_id}/lease", {"warm_job_id": warm_job_id}, wait=wait or None,
+                         timeout=wait + 30.0)
 
     def heartbeat(self, worker_id: str, task_id: str, lease_id: str, progress: float | None, log: list[str],
                   timeout: float | None = None) -> dict[str, Any]:

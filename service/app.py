@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from contextlib import asynccontextmanager
 from typing import Any
 
@@ -13,6 +14,7 @@ from service import errors
 from service.limits import BodyLimit
 from service.routes import jobs, ops, workers
 from service.runtime import Background
+from service.wakeup import WorkSignal
 
 API_VERSION = "1"
 
@@ -24,6 +26,7 @@ def create_app(config: FarmConfig, store: Store | None = None, *, background: bo
     async def lifespan(app: FastAPI):  # type: ignore[no-untyped-def]
         config.data_dir.mkdir(parents=True, exist_ok=True)
         store.upgrade()
+        app.state.work.bind(asyncio.get_running_loop())
         if background:
             app.state.background.start()
         yield
@@ -39,7 +42,8 @@ def create_app(config: FarmConfig, store: Store | None = None, *, background: bo
     )
     app.state.store = store
     app.state.config = config
-    app.state.background = Background(store, config)
+    app.state.work = WorkSignal()
+    app.state.background = Background(store, config, on_work=app.state.work.notify)
     app.state.counters: dict[str, float] = {}  # type: ignore[misc]
     errors.install(app)
     app.include_router(jobs.router, prefix="/api/v1")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 
 from farm.assembler import assemble_ready
 from farm.config import FarmConfig
@@ -14,9 +15,10 @@ log = logging.getLogger("tessera.service")
 
 
 class Background:
-    def __init__(self, store: Store, config: FarmConfig) -> None:
+    def __init__(self, store: Store, config: FarmConfig, on_work: Callable[[], None] = lambda: None) -> None:
         self.store = store
         self.config = config
+        self._on_work = on_work  # requeued tasks wake idle workers
         self._stop = threading.Event()
         self._assemble = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -46,6 +48,7 @@ class Background:
                 if result.expired or result.timed_out:
                     log.info("sweep: %s", result)
                     self._assemble.set()
+                    self._on_work()
             except Exception:  # the sweeper must survive a database hiccup
                 log.exception("lease sweep failed")
 

@@ -29,7 +29,9 @@ router = APIRouter(tags=["jobs"], responses={401: {"model": ErrorOut}, 403: {"mo
 Submitter = Annotated[Token, Depends(auth.submitter)]
 
 
-def _job_out(request: Request, job_id: str) -> JobOut:
+def _job_out(request: Request, job_id: str, *, new_work: bool = False) -> JobOut:
+    if new_work:
+        request.app.state.work.notify()  # wake idle workers waiting in a lease request
     with request.app.state.store.session() as session:
         job = queries.get_job(session, job_id)
         return JobOut.of(job, job_progress(session, job))
@@ -39,7 +41,7 @@ def _job_out(request: Request, job_id: str) -> JobOut:
 def submit(request: Request, spec: JobSpec, token: Submitter) -> JobOut:
     """Submit a job whose stage is on shared storage (or an earlier upload, by `bundle`)."""
     job = submit_job(request.app.state.store, request.app.state.config, spec, submitted_by=token.name)
-    return _job_out(request, job.id)
+    return _job_out(request, job.id, new_work=True)
 
 
 @router.post("/jobs/upload", status_code=201, response_model=JobOut,
@@ -77,7 +79,7 @@ def submit_with_upload(
                             submitted_by=token.name)
     finally:
         shutil.rmtree(incoming, ignore_errors=True)
-    return _job_out(request, job.id)
+    return _job_out(request, job.id, new_work=True)
 
 
 def _pydantic_message(exc: ValidationError) -> str:
@@ -108,7 +110,7 @@ def submit_openjd(
         except ValidationError as exc:
             raise JobSpecError(_pydantic_message(exc)) from None
     job = submit_job(request.app.state.store, request.app.state.config, spec, submitted_by=token.name)
-    return _job_out(request, job.id)
+    return _job_out(request, job.id, new_work=True)
 
 
 @router.get("/jobs", response_model=JobPage)
@@ -156,7 +158,7 @@ def export_openjd(request: Request, job_id: str, _token: Submitter) -> dict[str,
 def _control(request: Request, job_id: str, transition) -> JobOut:  # type: ignore[no-untyped-def]
     with request.app.state.store.session() as session:
         transition(session, job_id)
-    return _job_out(request, job_id)
+    return _job_out(request, job_id, new_work=transition in (states.resume_job, states.retry_job))
 
 
 @router.post("/jobs/{job_id}/pause", response_model=JobOut, responses={409: {"model": ErrorOut}})
@@ -187,7 +189,7 @@ def patch_job(request: Request, job_id: str, body: JobPatch, _token: Submitter) 
     """Change a live job's priority."""
     with request.app.state.store.session() as session:
         states.set_priority(session, job_id, body.priority)
-    return _job_out(request, job_id)
+    return _job_out(request, job_id, new_work=True)
 
 
 @router.delete("/jobs/{job_id}", status_code=204, responses={409: {"model": ErrorOut}})
@@ -209,7 +211,9 @@ def get_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
 @router.post("/tasks/{task_id}/retry", response_model=TaskOut, responses={409: {"model": ErrorOut}})
 def retry_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
     with request.app.state.store.session() as session:
-        return TaskOut.of(states.retry_task(session, task_id))
+        task = TaskOut.of(states.retry_task(session, task_id))
+    request.app.state.work.notify()
+    return task
 
 
 @router.get("/tasks/{task_id}/log", response_model=TaskLog)

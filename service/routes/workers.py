@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import tempfile
+import time
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, Response
@@ -49,12 +50,28 @@ def register(request: Request, body: RegisterIn, token: WorkerToken) -> Register
 
 @router.post("/workers/{worker_id}/lease", response_model=LeaseOut, tags=["workers"],
              responses={204: {"description": "nothing to do now"}})
-def lease(request: Request, worker_id: str, body: LeaseIn, token: WorkerToken) -> LeaseOut | Response:
-    offer = dispatch.lease(request.app.state.store, request.app.state.config, worker_id=worker_id,
-                           token_id=token.id, warm_job_id=body.warm_job_id)
-    if offer is None:
-        return Response(status_code=204)
-    return LeaseOut(**offer.__dict__)
+async def lease(request: Request, worker_id: str, body: LeaseIn, token: WorkerToken,
+                wait: Annotated[float, Query(ge=0, le=60, description="long-poll: seconds to wait for work")] = 0,
+                ) -> LeaseOut | Response:
+    """The next task for this worker, or 204. With `wait`, an idle worker's request is held
+    until work appears (or the time is up) instead of the worker polling."""
+    work = request.app.state.work
+    deadline = time.monotonic() + wait
+    while True:
+        event = work.current()  # before looking: a notification during the look still wakes us
+        offer = await run_in_threadpool(dispatch.lease, request.app.state.store, request.app.state.config,
+                                        worker_id=worker_id, token_id=token.id, warm_job_id=body.warm_job_id)
+        if offer is not None:
+            return LeaseOut(**offer.__dict__)
+        # Wait for a notification, re-looking every 2 s; in 0.5 s slices so that a worker
+        # that went away (or a server shutting down) does not keep the request open.
+        recheck = time.monotonic() + 2.0
+        while not (event is not None and event.is_set()) and time.monotonic() < min(recheck, deadline):
+            if await request.is_disconnected():
+                return Response(status_code=204)
+            await work.wait(event, max(0.0, min(0.5, deadline - time.monotonic())))
+        if time.monotonic() >= deadline:
+            return Response(status_code=204)
 
 
 @router.post("/workers/{worker_id}/tasks/{task_id}/heartbeat", response_model=HeartbeatOut, tags=["workers"],
@@ -112,6 +129,7 @@ def complete(request: Request, worker_id: str, task_id: str, body: CompleteIn, t
     store, config = request.app.state.store, request.app.state.config
     task = dispatch.complete(store, worker_id=worker_id, token_id=token.id, task_id=task_id,
                              lease_id=body.lease_id, render_seconds=body.render_seconds, log=body.log)
+    request.app.state.work.notify()  # a max_workers slot may have freed
     if task.frame_key is not None:
         request.app.state.background.poke_assembler()
     offer = None
@@ -123,17 +141,21 @@ def complete(request: Request, worker_id: str, task_id: str, body: CompleteIn, t
 @router.post("/workers/{worker_id}/tasks/{task_id}/fail", response_model=TaskOut, tags=["workers"],
              responses=LEASE_LOST)
 def fail(request: Request, worker_id: str, task_id: str, body: FailIn, token: WorkerToken) -> TaskOut:
-    return TaskOut.of(dispatch.fail(request.app.state.store, request.app.state.config, worker_id=worker_id,
-                                    token_id=token.id, task_id=task_id, lease_id=body.lease_id,
-                                    reason=body.reason, message=body.message, log=body.log))
+    task = dispatch.fail(request.app.state.store, request.app.state.config, worker_id=worker_id,
+                         token_id=token.id, task_id=task_id, lease_id=body.lease_id,
+                         reason=body.reason, message=body.message, log=body.log)
+    request.app.state.work.notify()  # requeued for another worker
+    return TaskOut.of(task)
 
 
 @router.post("/workers/{worker_id}/tasks/{task_id}/release", response_model=TaskOut, tags=["workers"],
              responses=LEASE_LOST)
 def release(request: Request, worker_id: str, task_id: str, body: ReleaseIn, token: WorkerToken) -> TaskOut:
     """Hand a task back without spending a retry (the worker is shutting down)."""
-    return TaskOut.of(dispatch.release(request.app.state.store, worker_id=worker_id, token_id=token.id,
-                                       task_id=task_id, lease_id=body.lease_id, log=body.log))
+    task = dispatch.release(request.app.state.store, worker_id=worker_id, token_id=token.id,
+                            task_id=task_id, lease_id=body.lease_id, log=body.log)
+    request.app.state.work.notify()
+    return TaskOut.of(task)
 
 
 @router.post("/workers/{worker_id}/sign-off", status_code=204, tags=["workers"])
@@ -158,7 +180,9 @@ def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, De
 @router.post("/workers/{worker_id}/enable", response_model=WorkerOut, tags=["workers"])
 def enable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> WorkerOut:
     with request.app.state.store.session() as session:
-        return WorkerOut.of(states.set_worker_enabled(session, worker_id, True))
+        worker = WorkerOut.of(states.set_worker_enabled(session, worker_id, True))
+    request.app.state.work.notify()
+    return worker
 
 
 @router.get("/bundles/{bundle_hash}", response_class=FileResponse, tags=["workers"])

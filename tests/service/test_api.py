@@ -173,3 +173,16 @@ def test_frames_can_be_written_straight_to_shared_storage(farm: FarmServer, tmp_
         outside = api.post("/api/v1/jobs", json={"name": "x", "stage": str(farm.shared_roots[0] / "s.usda"),
                                                  "output_dir": "/tmp/elsewhere"})
     assert outside.status_code == 422 and "output_dir /tmp/elsewhere is outside" in outside.json()["message"]
+
+
+def test_an_idle_worker_waiting_in_a_long_poll_starts_new_work_at_once(farm: FarmServer, tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda")
+    farm.start_worker("idle", "--poll", "30")  # polling alone would take up to 30 s
+    import time as _time
+
+    _time.sleep(6.5)  # registered, one long-poll (5 s) ran out, waiting in the next
+    job = farm.upload({"name": "prompt", "frames": "1"}, stage).json()
+    done = farm.wait_job(job["id"], timeout=20)
+    (task,) = farm.tasks(job["id"])
+    assert done["state"] == "completed"
+    assert task["started_at"] - done["created_at"] < 1.0
