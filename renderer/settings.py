@@ -28,6 +28,7 @@ from renderer.errors import PrimProblem, SceneError
 TESSERA_DEFAULTS: dict[str, object] = {
     "tessera:samples": 64,
     "tessera:maxDepth": 8,
+    "tessera:clampIndirect": 0.0,
     "tessera:seed": 0,
     "tessera:pixelFilter": "gaussian",
     "tessera:pixelFilterWidth": 2.0,
@@ -166,6 +167,7 @@ class RenderSpec:
     pixel_filter_width: float
     compression: str
     subdivision_level: int = 0
+    clamp_indirect: float = 0.0  # 0: off
     problems: list[PrimProblem] = field(default_factory=list)
 
 
@@ -389,6 +391,7 @@ def read_render_spec(
         pixel_filter_width=float(_tessera(prim, "tessera:pixelFilterWidth", time)),
         compression=compression,
         subdivision_level=int(_tessera(prim, "tessera:subdivisionLevel", time)),
+        clamp_indirect=float(_tessera(prim, "tessera:clampIndirect", time)),
         problems=problems,
     )
     _validate(spec, file)
@@ -406,6 +409,9 @@ def _validate(spec: RenderSpec, file: str) -> None:
                          file=file, prim=where)
     if not spec.pixel_filter_width > 0:
         raise SceneError("tessera:pixelFilterWidth must be positive", file=file, prim=where)
+    if not spec.clamp_indirect >= 0:
+        raise SceneError(f"tessera:clampIndirect must be 0 (off) or positive, not {spec.clamp_indirect}",
+                         file=file, prim=where)
     for product in spec.products:
         view = product.view
         if view.resolution is not None and (view.resolution[0] < 1 or view.resolution[1] < 1):

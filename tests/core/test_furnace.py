@@ -69,3 +69,27 @@ def test_inside_emissive_diffuse_sphere_radiance_is_emission_over_one_minus_albe
     scene.commit()
     r = scenes.render(scene, scenes.settings(32, 32, samples=16, max_depth=64), ["color"])
     _assert_mean(r.aovs["color"][..., :3], 0.25 / (1 - albedo))
+
+
+def test_indirect_clamp_bounds_indirect_light_and_leaves_direct_light_alone():
+    """A small bright light over a white box: indirect fireflies are capped, direct light
+    (one scattering event) is not touched, and clamp 0 changes nothing."""
+    scene = core.Scene()
+    white = scene.add_material(scenes.lambert(0.8))
+    points, tris = scenes.quad(2.0)
+    scenes.add_mesh(scene, points, tris, white)
+    scenes.add_mesh(scene, points, tris, white, xform=scenes.rotate_x(90) @ scenes.translate(0, 1, -1))
+    scene.add_light(core.Light(kind=core.LightKind.sphere, xform=scenes.translate(0, 1.5, 0), radiance=(400, 400, 400),
+                               radius=0.05))
+    scene.set_camera(core.Camera(xform=scenes.translate(0, 1, 4), focal_length=35))
+    scene.commit()
+    aovs = ["color", "direct", "indirect"]
+    base = scenes.render(scene, scenes.settings(24, 24, samples=16, max_depth=6), aovs)
+    off = scenes.render(scene, scenes.settings(24, 24, samples=16, max_depth=6, clamp_indirect=0.0), aovs)
+    clamped = scenes.render(scene, scenes.settings(24, 24, samples=16, max_depth=6, clamp_indirect=0.05), aovs)
+    np.testing.assert_array_equal(base.aovs["color"], off.aovs["color"])
+    np.testing.assert_array_equal(base.aovs["direct"], clamped.aovs["direct"])
+    # Each indirect contribution (at most two per bounce: NEE and an emitter hit) is capped.
+    assert clamped.aovs["indirect"].max() <= 0.05 * 2 * (6 - 1) + 1e-6
+    assert clamped.aovs["indirect"].max() < 0.5 * base.aovs["indirect"].max()
+    assert clamped.aovs["indirect"].mean() < base.aovs["indirect"].mean()

@@ -43,7 +43,11 @@ bool survives_roulette(float u, Vec3 *beta, Vec3 *beta_before) {
   return true;
 }
 
-void record(PathSample &s, int bounce, Vec3 v, bool volume = false) {
+void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect) {
+  if (clamp_indirect > 0 && bounce >= 2) {
+    const float m = max_component(v);
+    if (m > clamp_indirect) v = v * (clamp_indirect / m);
+  }
   s.L += v;
   if (volume) s.volume += v;
   if (bounce == 0)
@@ -88,14 +92,14 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
       }
       Vec3 weight = depth == 0 ? beta
                                : beta_before * (w_diffuse * l.diffuse + w_specular * l.specular) * segment_weight;
-      record(out, depth, weight * Le * w, volume_path);
+      record(out, depth, weight * Le * w, volume_path, settings.clamp_indirect);
     };
 
     if (!volumes.empty()) {
       Vec3 emitted(0);
       const float t_end = hit.kind == Hit::none ? kInf : hit.t;
       MediumEvent ev = sample_free_flight(volumes, ray.o, ray.d, ray.tmin, t_end, rng, &emitted);
-      if (!is_black(emitted)) record(out, depth, beta * emitted, volume_path || depth == 0);
+      if (!is_black(emitted)) record(out, depth, beta * emitted, volume_path || depth == 0, settings.clamp_indirect);
       if (ev.kind == MediumEvent::absorb) break;
       beta = beta * ev.weight;
       segment_weight = segment_weight * ev.weight;
@@ -124,7 +128,7 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
             if (phase > 0 && !scene.occluded(ev.p, ls.wi, tmax)) {
               Vec3 T = transmittance(volumes, ev.p, ls.wi, 0, tmax, rng);
               float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, phase);
-              record(out, depth + 1, beta * ls.Li * T * (phase * l.diffuse * w / (pmf * ls.pdf)), volume_path);
+              record(out, depth + 1, beta * ls.Li * T * (phase * l.diffuse * w / (pmf * ls.pdf)), volume_path, settings.clamp_indirect);
             }
           }
         }
@@ -176,7 +180,7 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
       if (index >= 0) {
         emitted(lights[index], uint32_t(index), mat.emissive_color, hit.t);
       } else {
-        record(out, depth, beta * mat.emissive_color, volume_path);
+        record(out, depth, beta * mat.emissive_color, volume_path, settings.clamp_indirect);
       }
     }
 
@@ -217,7 +221,7 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
           if (!scene.occluded(o, ls.wi, tmax)) {
             float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, bsdf_pdf_light);
             Vec3 T = volumes.empty() ? Vec3(1) : transmittance(volumes, o, ls.wi, 0, tmax, rng);
-            record(out, depth + 1, beta * f_lit * ls.Li * T * (w / (pmf * ls.pdf)), volume_path);
+            record(out, depth + 1, beta * f_lit * ls.Li * T * (w / (pmf * ls.pdf)), volume_path, settings.clamp_indirect);
           }
         }
       }

@@ -14,6 +14,10 @@ struct IntegratorSettings {
   // max_depth counts the emitter vertex too, so it equals this + 1.
   int max_depth = 8;
   int roulette_depth = 3;  // first bounce at which Russian roulette may end a path
+  // Largest channel value one indirect contribution may add (0: no clamp). Biased, as in
+  // Cycles' "clamp indirect" or Arnold's sample clamp: it trades caustic fireflies for
+  // a little lost energy.
+  float clamp_indirect = 0;
 };
 
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sampler &sampler,

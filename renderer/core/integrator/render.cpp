@@ -35,6 +35,7 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
   const CameraModel camera(scene.camera(), settings.width, settings.height);
   IntegratorSettings integ;
   integ.max_depth = std::max(0, settings.max_depth);
+  integ.clamp_indirect = std::max(0.0f, settings.clamp_indirect);
 
   RenderResult result;
   result.width = window.width();
