@@ -10,7 +10,9 @@ Every worker renders with one thread and the bare renders use `-j 1`, so "1 work
 - overhead per task: (1-worker farm time - bare time) / tasks, also as a share of the
   bare render time per task. It includes scene loads, leases, heartbeats, uploads,
   assembly and the database; the bare time includes one scene load.
-Asserts nothing; the issue's targets are overhead < 2 % per task and scaling > 0.9.
+Each configuration runs `--repeat` times and the fastest run counts: on a shared machine
+the slow runs measure the neighbours. Asserts nothing; the issue's targets are overhead
+< 2 % per task and scaling > 0.9.
 """
 
 from __future__ import annotations
@@ -100,7 +102,8 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
             tasks = sorted(api.get(f"/api/v1/jobs/{job_id}/tasks").json(), key=lambda t: t["started_at"])
             outside = [t["finished_at"] - t["started_at"] - t["render_seconds"] for t in tasks[1:]]
             gaps = [b["started_at"] - a["finished_at"] for a, b in zip(tasks, tasks[1:], strict=False)]
-            STEADY[spec["name"]] = (sum(outside) + sum(gaps)) / max(len(outside), 1)
+            steady = (sum(outside) + sum(gaps)) / max(len(outside), 1)
+            STEADY[spec["name"]] = min(steady, STEADY.get(spec["name"], steady))
         return wall, state["task_count"]
     finally:
         proc.send_signal(signal.SIGTERM)
@@ -131,26 +134,36 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--height", type=int, default=192)
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--tile-samples", type=int, default=512)
+    p.add_argument("--repeat", type=int, default=2,
+                   help="runs of each configuration; the fastest counts (the machine may be shared)")
     args = p.parse_args(argv)
+
+    def best(measure):  # type: ignore[no-untyped-def]
+        runs = [measure() for _ in range(args.repeat)]
+        return min(runs, key=lambda r: r[0] if isinstance(r, tuple) else r)
+
+    def farm_best(workers: int, spec: dict) -> tuple[float, int]:
+        def once() -> tuple[float, int]:
+            with tempfile.TemporaryDirectory() as d:
+                return farm_run(workers, spec, Path(d))
+        return best(once)
     res = ["-r", str(args.width), str(args.height)]
     print(f"stage {STAGE.relative_to(REPO)} at {args.width}x{args.height}; cores: {os.cpu_count()}")
 
     overrides = {"resolution": [args.width, args.height], "samples": args.samples}
     frames_spec = {"name": "bench-16-frames", "frames": "1-16", "overrides": overrides}
-    b16 = bare([*res, "--samples", str(args.samples), "--frame-range", "1-16"])
-    with tempfile.TemporaryDirectory() as d1, tempfile.TemporaryDirectory() as d2:
-        t1, n = farm_run(1, frames_spec, Path(d1))
-        t2, _ = farm_run(2, frames_spec, Path(d2))
+    b16 = best(lambda: bare([*res, "--samples", str(args.samples), "--frame-range", "1-16"]))
+    t1, n = farm_best(1, frames_spec)
+    t2, _ = farm_best(2, frames_spec)
     report(f"16 frames, {args.samples} samples, one task per frame", b16, t1, t2, n, STEADY["bench-16-frames"])
 
     tile_overrides = {"resolution": [args.width, args.height], "samples": args.tile_samples}
     tiles_spec = {"name": "bench-4x4-tiles", "frames": "1", "split": {"mode": "tiles", "tiles_x": 4, "tiles_y": 4},
                   "overrides": tile_overrides}
-    bfull = bare([*res, "--samples", str(args.tile_samples), "-f", "1"])
+    bfull = best(lambda: bare([*res, "--samples", str(args.tile_samples), "-f", "1"]))
     btiles = bare_tiles([*res, "--samples", str(args.tile_samples), "-f", "1"], (4, 4))
-    with tempfile.TemporaryDirectory() as d1, tempfile.TemporaryDirectory() as d2:
-        t1, n = farm_run(1, tiles_spec, Path(d1))
-        t2, _ = farm_run(2, tiles_spec, Path(d2))
+    t1, n = farm_best(1, tiles_spec)
+    t2, _ = farm_best(2, tiles_spec)
     report(f"one frame as 4x4 tiles, {args.tile_samples} samples (assembled on the server)", bfull, t1, t2, n,
            STEADY["bench-4x4-tiles"],
            extra=f"   (16 bare tile processes: {btiles:.2f} s)")
