@@ -6,6 +6,7 @@ service/ only parse and serialise.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import shutil
@@ -151,12 +152,14 @@ def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.{lease_id}.upload")
     size = 0
+    digest = hashlib.sha256()  # hashed on the way in: a 200 MB EXR is not read twice
     try:
         with open(tmp, "wb") as out:
             while chunk := body.read(1 << 20):
                 size += len(chunk)
                 if size > max_bytes:
                     raise PayloadTooLargeError(f"output upload larger than {max_bytes} bytes")
+                digest.update(chunk)
                 out.write(chunk)
         with store.session() as session:
             # The lease may have been lost while the bytes were in flight.
@@ -165,7 +168,7 @@ def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id
                 raise LeaseLostError(f"worker {worker_id} lost task {task_id} during the upload")
             os.replace(tmp, target)
             return register_output(session, job_dir, job_id=task.job_id, task_id=task_id, frame=frame,
-                                   kind=kind, path=target)
+                                   kind=kind, path=target, size=size, sha256=digest.hexdigest())
     finally:
         tmp.unlink(missing_ok=True)
 
