@@ -482,6 +482,9 @@ class StageDelegate:
             elif is_light(prim):
                 self._problem("lights inside point-instancer prototypes are ignored",
                               str(prim.GetPath()))
+            elif is_volume(prim):
+                self._problem("volumes inside point-instancer prototypes are ignored",
+                              str(prim.GetPath()))
         self._proto_templates[key] = templates
         return templates
 

@@ -479,3 +479,19 @@ def test_a_missing_frame_of_a_sequence_skips_that_frame_only(tmp_path):
     delegate.update(Usd.TimeCode(3))  # the volume is still tracked and refilled
     assert delegate.sink.volumes[0].density.path == str(tmp_path / "smoke.0003.vdb")
     assert not [p for p in delegate.problems + delegate.frame_problems if p.skipped]
+
+
+def test_volumes_inside_point_instancer_prototypes_are_reported(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    pi = UsdGeom.PointInstancer.Define(stage, "/PI")
+    proto = UsdGeom.Xform.Define(stage, "/PI/Protos/Smoke")
+    volume(stage, "/PI/Protos/Smoke/V", {"density": touch(tmp_path / "a.vdb")})
+    pi.CreatePrototypesRel().SetTargets([proto.GetPath()])
+    pi.CreateProtoIndicesAttr([0, 0])
+    pi.CreatePositionsAttr([Gf.Vec3f(0, 0, 0), Gf.Vec3f(2, 0, 0)])
+    quad(stage, "/Ground", size=4.0)
+    stage.GetRootLayer().Save()
+    delegate, sink = populate(stage)
+    assert "volumes inside point-instancer prototypes are ignored" in str(
+        _problem(delegate, "point-instancer prototypes"))
+    assert sink.volumes == []
