@@ -1,7 +1,7 @@
 """Assembling a frame from its parts: tiles (pasted by data window) or sample passes
 (merged by weight), into one EXR with every channel, subimage and metadata of the parts.
 
-Pixels travel as float64 for half and float channels, which represents both exactly, so
+Pixels travel as float32 for half and float channels, which represents both exactly, so
 a frame assembled from tiles is bit-identical to the same frame rendered whole (the
 renderer's tiles are deterministic, DESIGN.md principle 1). OIIO converts integer
 channels through float when a file mixes integer and float channels, which is exact only
@@ -51,12 +51,15 @@ def _formats(spec: oiio.ImageSpec) -> list[str]:
 
 
 def _read_format(spec: oiio.ImageSpec) -> str:
+    # float32 holds every half and float value exactly, at half the memory of double.
     formats = set(_formats(spec))
-    if formats <= {"half", "float", "double"}:
+    if "double" in formats:
         return "double"
+    if formats <= {"half", "float"}:
+        return "float"
     if len(formats) == 1:
         return formats.pop()  # uniform integer file: exact in its own type
-    return "double"  # mixed integer + float: exact below 2**24, checked on read
+    return "float"  # mixed integer + float: exact below 2**24, checked on read
 
 
 def read_parts(path: Path) -> list[Part]:
@@ -73,7 +76,7 @@ def read_parts(path: Path) -> list[Part]:
             pixels = inp.read_image(subimage, 0, 0, spec.nchannels, fmt)
             if pixels is None:
                 raise AssemblyError(f"cannot read pixels of {path}: {inp.geterror()}")
-            if fmt == "double":
+            if fmt in ("float", "double"):
                 for c, channel_format in enumerate(_formats(spec)):
                     if channel_format.startswith(("uint", "int")):
                         exact = inp.read_image(subimage, 0, c, c + 1, channel_format)
@@ -118,21 +121,21 @@ def _write(path: Path, specs: list[oiio.ImageSpec], images: list[np.ndarray]) ->
 
 def assemble_tiles(tile_paths: list[Path], out_path: Path) -> None:
     """Paste tiles (each with the full display window and its own data window) into one
-    full-frame image."""
+    full-frame image. Tiles are read one at a time: the peak memory is the frame plus one
+    tile, whatever the tile count."""
     if not tile_paths:
         raise AssemblyError("no tiles to assemble")
-    tiles = [read_parts(p) for p in tile_paths]
-    first = tiles[0]
-    specs: list[oiio.ImageSpec] = []
-    images: list[np.ndarray] = []
-    for s, template in enumerate(p.spec for p in first):
-        spec = _output_spec(template)
-        image = np.zeros((spec.height, spec.width, spec.nchannels), dtype=first[s].pixels.dtype)
-        covered = np.zeros((spec.height, spec.width), dtype=np.int32)
-        for path, parts in zip(tile_paths, tiles, strict=True):
-            if len(parts) != len(first):
-                raise AssemblyError(f"{path} has {len(parts)} subimages, {tile_paths[0]} has {len(first)}")
-            part = parts[s]
+    first = read_parts(tile_paths[0])
+    templates = [p.spec for p in first]
+    specs = [_output_spec(t) for t in templates]
+    images = [np.zeros((sp.height, sp.width, sp.nchannels), dtype=part.pixels.dtype) for sp, part in zip(specs, first, strict=True)]
+    covered = [np.zeros((sp.height, sp.width), dtype=np.int32) for sp in specs]
+    tile_specs: list[list[oiio.ImageSpec]] = [[] for _ in specs]
+    for index, path in enumerate(tile_paths):
+        parts = first if index == 0 else read_parts(path)
+        if len(parts) != len(templates):
+            raise AssemblyError(f"{path} has {len(parts)} subimages, {tile_paths[0]} has {len(templates)}")
+        for s, (part, template, spec) in enumerate(zip(parts, templates, specs, strict=True)):
             ps = part.spec
             if (ps.full_x, ps.full_y, ps.full_width, ps.full_height) != (template.full_x, template.full_y, template.full_width, template.full_height):
                 raise AssemblyError(f"{path}: display window differs from {tile_paths[0]}")
@@ -141,16 +144,17 @@ def assemble_tiles(tile_paths: list[Path], out_path: Path) -> None:
             x0, y0 = ps.x - spec.x, ps.y - spec.y
             if x0 < 0 or y0 < 0 or x0 + ps.width > spec.width or y0 + ps.height > spec.height:
                 raise AssemblyError(f"{path}: data window lies outside the display window")
-            image[y0 : y0 + ps.height, x0 : x0 + ps.width] = part.pixels
-            covered[y0 : y0 + ps.height, x0 : x0 + ps.width] += 1
-        if covered.min() != 1 or covered.max() != 1:
-            missing = int((covered == 0).sum())
+            images[s][y0 : y0 + ps.height, x0 : x0 + ps.width] = part.pixels
+            covered[s][y0 : y0 + ps.height, x0 : x0 + ps.width] += 1
+            tile_specs[s].append(ps)
+        del parts
+    for s, spec in enumerate(specs):
+        if covered[s].min() != 1 or covered[s].max() != 1:
+            missing = int((covered[s] == 0).sum())
             raise AssemblyError(f"tiles do not cover the frame exactly once ({missing} pixels missing, "
-                                f"{int((covered > 1).sum())} covered twice)")
+                                f"{int((covered[s] > 1).sum())} covered twice)")
         spec.attribute("tessera:assembledTiles", len(tile_paths))
-        _sum_metadata(spec, [parts[s].spec for parts in tiles])
-        specs.append(spec)
-        images.append(image)
+        _sum_metadata(spec, tile_specs[s])
     _write(out_path, specs, images)
 
 
@@ -182,7 +186,9 @@ def merge_passes(pass_paths: list[Path], weights: list[float], out_path: Path) -
         spec.attribute("tessera:mergedPasses", len(pass_paths))
         _sum_metadata(spec, [parts[s].spec for parts in passes], ("tessera:samples",))
         specs.append(spec)
-        images.append(merged.astype(base.pixels.dtype) if base.pixels.dtype != np.float64 else merged)
+        # Floating channels are written from the float64 sum (one rounding, to the file's
+        # half or float); a uniform integer file keeps its integer type.
+        images.append(merged.astype(base.pixels.dtype) if base.pixels.dtype.kind in "ui" else merged)
     _write(out_path, specs, images)
 
 
