@@ -30,7 +30,17 @@ from typing import Any
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
-from farm.db import Blocklist, Event, FrameAssembly, Job, LogChunk, Output, Task, TaskFailure, Worker
+from farm.db import (
+    Blocklist,
+    Event,
+    FrameAssembly,
+    Job,
+    LogChunk,
+    Output,
+    Task,
+    TaskFailure,
+    Worker,
+)
 from farm.errors import InvalidTransitionError, LeaseLostError, NotFoundError
 from farm.spec import JobSpec
 from farm.split import plan_tasks

@@ -23,7 +23,17 @@ from farm.progress import job_progress, jobs_progress
 from farm.spec import JobSpec
 from farm.submit import submit_job, submit_upload
 from service import auth
-from service.models import ErrorOut, FrameOut, JobOut, JobPatch, JobPage, LogLine, OutputOut, TaskLog, TaskOut
+from service.models import (
+    ErrorOut,
+    FrameOut,
+    JobOut,
+    JobPage,
+    JobPatch,
+    LogLine,
+    OutputOut,
+    TaskLog,
+    TaskOut,
+)
 
 router = APIRouter(tags=["jobs"], responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
 Submitter = Annotated[Token, Depends(auth.submitter)]
