@@ -186,3 +186,23 @@ def test_an_idle_worker_waiting_in_a_long_poll_starts_new_work_at_once(farm: Far
     (task,) = farm.tasks(job["id"])
     assert done["state"] == "completed"
     assert task["started_at"] - done["created_at"] < 1.0
+
+
+def test_a_usdz_package_is_accepted_and_rendered(farm: FarmServer, tmp_path: Path) -> None:
+    from pxr import Sdf, UsdUtils
+
+    folder = tmp_path / "pkg"
+    folder.mkdir()
+    (folder / "wood.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    layer = Sdf.Layer.CreateNew(str(folder / "main.usda"))
+    layer.customLayerData = {"fake_seconds": 0.1}
+    prim = Sdf.PrimSpec(layer, "World", Sdf.SpecifierDef, "Xform")
+    Sdf.AttributeSpec(prim, "tex", Sdf.ValueTypeNames.Asset).default = Sdf.AssetPath("wood.png")
+    layer.Save()
+    package = tmp_path / "shot.usdz"
+    assert UsdUtils.CreateNewUsdzPackage(str(folder / "main.usda"), str(package))
+    job = farm.upload({"name": "usdz", "frames": "1-2"}, package)
+    assert job.status_code == 201, job.text
+    assert job.json()["spec"]["stage"] == "shot.usdz"
+    farm.start_worker("w1")
+    assert farm.wait_job(job.json()["id"])["state"] == "completed"
