@@ -109,7 +109,7 @@ def _held(session: Session, task_id: str, worker_id: str, lease_id: str) -> Task
     if task.state != TaskState.active or task.worker_id != worker_id or task.lease_id != lease_id:
         why = {
             TaskState.cancelled: "the task was cancelled",
-            TaskState.queued: "the lease expired and the task was requeued",
+            TaskState.queued: "the task was requeued (its lease expired, or its job was paused)",
         }.get(task.state, f"the task is {task.state} and leased elsewhere")
         raise LeaseLostError(f"worker {worker_id} no longer holds task {task_id}: {why}")
     return task
@@ -210,13 +210,26 @@ def create_job(
     return job
 
 
-def pause_job(session: Session, job_id: str, now: float | None = None) -> Job:
-    """Stop leasing the job's tasks; tasks already running finish."""
+def pause_job(session: Session, job_id: str, now: float | None = None, *, stop_running: bool = False) -> Job:
+    """Stop leasing the job's tasks. Tasks already running finish, or with `stop_running`
+    go back to the queue without spending a retry (their workers stop the render at the
+    next heartbeat: the machines are wanted elsewhere now)."""
     now = time.time() if now is None else now
     job = _job(session, job_id, lock=True)
     if job.state in JobState.terminal:
         raise InvalidTransitionError(f"job {job_id} is {job.state}; only a live job can be paused")
     _set_job_state(session, job, JobState.paused, now)
+    if stop_running:
+        running = session.scalars(
+            select(Task).where(Task.job_id == job_id, Task.state == TaskState.active).with_for_update()
+        ).all()
+        for task in running:
+            task.state = TaskState.queued
+            task.worker_id = None
+            task.lease_id = None
+            task.lease_expires_at = None
+            task.progress = 0.0
+            _task_changed(session, task, now, message="requeued by pause")
     return job
 
 

@@ -24,8 +24,11 @@ def parser() -> argparse.ArgumentParser:
     ls.add_argument("--pool")
     ls.add_argument("--name")
     ls.add_argument("--limit", type=int, default=50)
+    ps = sub.add_parser("pause", help="stop leasing new tasks")
+    ps.add_argument("job")
+    ps.add_argument("--stop-running", action="store_true", help="also stop and requeue running tasks")
     for name, helptext in (("show", "job detail with progress"), ("tasks", "tasks of a job"),
-                           ("pause", "stop leasing new tasks"), ("resume", "resume a paused job"),
+                           ("resume", "resume a paused job"),
                            ("cancel", "cancel (running renders are stopped)"), ("retry", "requeue failed tasks"),
                            ("outputs", "list output files"), ("export", "print the OpenJD template"),
                            ("wait", "wait until the job finishes")):
@@ -78,7 +81,12 @@ def main(argv: list[str]) -> int:
                          _eta(j["progress"]["eta_seconds"]), j["priority"], j["pool"], j["task_count"]]
                         for j in page["jobs"]], ["ID", "NAME", "STATE", "DONE", "ETA", "PRI", "POOL", "TASKS"])
         elif c in ("show", "pause", "resume", "cancel", "retry"):
-            job = client.get(f"/jobs/{args.job}") if c == "show" else client.post(f"/jobs/{args.job}/{c}")
+            if c == "show":
+                job = client.get(f"/jobs/{args.job}")
+            elif c == "pause":
+                job = client.post(f"/jobs/{args.job}/pause", stop_running=args.stop_running or None)
+            else:
+                job = client.post(f"/jobs/{args.job}/{c}")
             if args.json or c != "show":
                 print(json.dumps(job, indent=2) if args.json else f"{job['id']} {job['state']}")
             else:

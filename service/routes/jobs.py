@@ -172,9 +172,13 @@ def _control(request: Request, job_id: str, transition) -> JobOut:  # type: igno
 
 
 @router.post("/jobs/{job_id}/pause", response_model=JobOut, responses={409: {"model": ErrorOut}})
-def pause(request: Request, job_id: str, _token: Submitter) -> JobOut:
-    """Stop leasing the job's tasks; running tasks finish."""
-    return _control(request, job_id, states.pause_job)
+def pause(request: Request, job_id: str, _token: Submitter,
+          stop_running: Annotated[bool, Query(description="also stop running tasks and requeue them "
+                                                          "without spending a retry")] = False) -> JobOut:
+    """Stop leasing the job's tasks; running tasks finish (or stop, with stop_running)."""
+    with request.app.state.store.session() as session:
+        states.pause_job(session, job_id, stop_running=stop_running)
+    return _job_out(request, job_id)
 
 
 @router.post("/jobs/{job_id}/resume", response_model=JobOut, responses={409: {"model": ErrorOut}})

@@ -268,3 +268,17 @@ def test_priority_changes_and_drained_workers(store: Store) -> None:
         states.set_worker_enabled(s, w, True)
     offer = dispatch_lease(store, config, worker_id=w, token_id="t", warm_job_id=None)
     assert offer is not None and offer.job_id == low != high  # the bumped job still goes first
+
+
+def test_pause_with_stop_running_requeues_running_tasks_without_spending_retries(store: Store) -> None:
+    job = make_job(store, frames="1-2", max_retries=0)
+    w = make_worker(store)
+    task_id, lease_id, _ = lease(store, w)
+    with store.session() as s:
+        states.pause_job(s, job, stop_running=True)
+    with store.session() as s, pytest.raises(LeaseLostError):
+        states.renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
+    with store.session() as s:
+        task = s.get(Task, task_id)
+        assert (task.state, task.attempts) == ("queued", 0)
+    assert job_state(store, job) == "paused" and lease(store, w) is None

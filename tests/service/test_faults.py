@@ -239,3 +239,20 @@ def test_a_worker_cut_off_from_the_server_stops_its_render_when_its_lease_runs_o
     assert elapsed < farm.lease_seconds + 3.0  # the lease (3 s), a heartbeat timeout, the grace
     assert worker.poll() is None  # the worker itself waits for the server to come back
     farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["attempts"] == 1, timeout=30)
+
+
+def test_pause_with_stop_running_stops_the_render_and_requeues_the_task(farm: FarmServer, tmp_path: Path) -> None:
+    piddir = tmp_path / "pids"
+    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, pid_dir=str(piddir))
+    job = farm.upload({"name": "pause", "frames": "1", "max_retries": 0}, stage).json()
+    farm.start_worker("w1")
+    farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["progress"] > 0)
+    (child,) = pids(piddir)
+    with farm.api() as api:
+        assert api.post(f"/api/v1/jobs/{job['id']}/pause", params={"stop_running": True}).json()["state"] == "paused"
+    start = time.monotonic()
+    while alive(child) and time.monotonic() - start < 10:
+        time.sleep(0.05)
+    assert not alive(child) and time.monotonic() - start < 3.0
+    (task,) = farm.tasks(job["id"])
+    assert (task["state"], task["attempts"]) == ("queued", 0)
