@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+import os
+import time
+from pathlib import Path
 
 import numpy as np
+
+# Debian's LLVM for Mitsuba's llvm_* variants (DESIGN.md).
+os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-19.so")
 
 
 def relative_mse(image: np.ndarray, reference: np.ndarray, epsilon: float = 1e-2) -> float:
@@ -17,7 +24,7 @@ def time_to_reach(errors: list[tuple[float, float]], target: float) -> float:
     """Interpolated (log-log) time at which a renderer's error reaches `target`, from its
     (seconds, relMSE) measurements at increasing sample counts; extrapolated as 1/N beyond."""
     pts = sorted(errors)
-    for (t0, e0), (t1, e1) in zip(pts, pts[1:]):
+    for (t0, e0), (t1, e1) in itertools.pairwise(pts):
         if e0 >= target >= e1:
             if e0 == e1:
                 return t0
@@ -49,3 +56,43 @@ def save_png(path, rgb: np.ndarray) -> None:
     out = oiio.ImageBuf(oiio.ImageSpec(w, h, 3, "uint8"))
     out.set_pixels(oiio.ROI(0, w, 0, h, 0, 1, 0, 3), (np.clip(srgb[..., :3], 0, 1) * 255 + 0.5).astype(np.uint8))
     out.write(str(path))
+
+
+def render_tessera(usd: Path, out: Path, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
+    """RGB of a Tessera render of `usd` through the render entry point, and the core's
+    render seconds (stage loading and EXR writing excluded)."""
+    from renderer.output import read_exr
+    from renderer.session import RenderOverrides, RenderSession
+
+    with RenderSession(str(usd), RenderOverrides(samples=samples, seed=seed,
+                                                 output_paths=[str(out)])) as session:
+        result = session.render_frame(1.0)
+    if result.stats.errors or result.stats.warnings:
+        print("tessera:", *result.stats.errors, *result.stats.warnings, sep="\n  ")
+    _, pixels = read_exr(result.outputs[0])
+    return pixels[..., :3], result.stats.seconds
+
+
+class MitsubaRenderer:
+    """A Mitsuba 3 scene loaded once; renders time only the render itself."""
+
+    def __init__(self, variant: str, scene_dict_factory):
+        import mitsuba as mi
+
+        mi.set_variant(variant)
+        self.mi = mi
+        self.variant = variant
+        self.scene = mi.load_dict(scene_dict_factory())
+        self.warm: set[int] = set()
+
+    def render(self, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
+        import drjit as dr
+
+        if samples not in self.warm and self.variant.startswith("llvm"):
+            # The first call at a sample count compiles the kernel; time the second.
+            dr.eval(self.mi.render(self.scene, spp=samples, seed=seed + 1000))
+            self.warm.add(samples)
+        start = time.perf_counter()
+        image = self.mi.render(self.scene, spp=samples, seed=seed)
+        pixels = np.array(image)  # forces evaluation
+        return pixels[..., :3], time.perf_counter() - start

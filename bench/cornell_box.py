@@ -12,55 +12,20 @@ relative MSE. Asserts nothing: the figures are for the issue notes.
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import print_table, relative_mse, save_png, time_to_reach
+from bench.common import (
+    MitsubaRenderer,
+    print_table,
+    relative_mse,
+    render_tessera,
+    save_png,
+    time_to_reach,
+)
 from bench.cornell_scene import RenderConfig, cornell_box, mitsuba_scene_dict, write_usd
-
-os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-19.so")
-
-
-def render_tessera(usd: Path, out: Path, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
-    import OpenImageIO as oiio
-
-    from renderer.session import RenderOverrides, RenderSession
-
-    session = RenderSession(str(usd), RenderOverrides(samples=samples, seed=seed, output_paths=[str(out)]))
-    try:
-        result = session.render_frame(1.0)
-    finally:
-        session.close()
-    image = oiio.ImageBuf(str(result.outputs[0]))
-    pixels = image.get_pixels(oiio.FLOAT)[..., :3]
-    return pixels, result.stats.seconds
-
-
-class MitsubaRenderer:
-    def __init__(self, variant: str, folder: Path, config: RenderConfig, sampler: str = "independent"):
-        import mitsuba as mi
-
-        mi.set_variant(variant)
-        self.mi = mi
-        self.variant = variant
-        self.scene = mi.load_dict(mitsuba_scene_dict(folder, cornell_box(), config, sampler))
-        self.warm: set[int] = set()
-
-    def render(self, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
-        import drjit as dr
-
-        if samples not in self.warm and self.variant.startswith("llvm"):
-            # The first call at a sample count compiles the kernel; time the second.
-            dr.eval(self.mi.render(self.scene, spp=samples, seed=seed + 1000))
-            self.warm.add(samples)
-        start = time.perf_counter()
-        image = self.mi.render(self.scene, spp=samples, seed=seed)
-        pixels = np.array(image)  # forces evaluation
-        return pixels[..., :3], time.perf_counter() - start
 
 
 def main() -> None:
@@ -80,7 +45,7 @@ def main() -> None:
 
     # References: Tessera 256 spp x passes with distinct seeds; Mitsuba likewise.
     tess_ref = np.mean([render_tessera(usd, work / f"ref{i}.exr", 256, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
-    llvm = MitsubaRenderer("llvm_ad_rgb", work, config)
+    llvm = MitsubaRenderer("llvm_ad_rgb", lambda: mitsuba_scene_dict(work, cornell_box(), config))
     mi_ref = np.mean([llvm.render(256, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
     save_png(work / "reference_tessera.png", tess_ref)
     save_png(work / "reference_mitsuba.png", mi_ref)
@@ -103,7 +68,7 @@ def main() -> None:
             if spp == measure_spp:
                 rows.append([name, spp, secs, pixels * spp / secs / 1e6, curve[-1][1]])
         curves[name] = curve
-    scalar = MitsubaRenderer("scalar_rgb", work, config)
+    scalar = MitsubaRenderer("scalar_rgb", lambda: mitsuba_scene_dict(work, cornell_box(), config))
     img, secs = scalar.render(measure_spp, seed=1)
     rows.append(["mitsuba scalar_rgb", measure_spp, secs, pixels * measure_spp / secs / 1e6, relative_mse(img, mi_ref)])
 

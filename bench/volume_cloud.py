@@ -26,13 +26,19 @@ import math
 import os
 import struct
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import print_table, relative_mse, save_png, time_to_reach
+from bench.common import (
+    MitsubaRenderer,
+    print_table,
+    relative_mse,
+    render_tessera,
+    save_png,
+    time_to_reach,
+)
 
 os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-19.so")
 
@@ -187,19 +193,6 @@ def write_usd(folder: Path, scene: CloudScene, density: np.ndarray, samples: int
     return path
 
 
-def render_tessera(usd: Path, out: Path, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
-    from renderer.output import read_exr
-    from renderer.session import RenderOverrides, RenderSession
-
-    with RenderSession(str(usd), RenderOverrides(samples=samples, seed=seed,
-                                                 output_paths=[str(out)])) as session:
-        result = session.render_frame(1.0)
-    if result.stats.errors or result.stats.warnings:
-        print("tessera:", *result.stats.errors, *result.stats.warnings, sep="\n  ")
-    _, pixels = read_exr(result.outputs[0])
-    return pixels[..., :3], result.stats.seconds
-
-
 # -- Mitsuba ----------------------------------------------------------------------------
 
 
@@ -263,28 +256,6 @@ def mitsuba_scene(folder: Path, scene: CloudScene, density: np.ndarray) -> dict:
     }
 
 
-class MitsubaRenderer:
-    def __init__(self, folder: Path, scene: CloudScene, density: np.ndarray):
-        import mitsuba as mi
-
-        mi.set_variant("llvm_ad_rgb")
-        self.mi = mi
-        self.scene = mi.load_dict(mitsuba_scene(folder, scene, density))
-        self.warm: set[int] = set()
-
-    def render(self, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
-        import drjit as dr
-
-        if samples not in self.warm:
-            # The first call at a sample count compiles the kernel; time the second.
-            dr.eval(self.mi.render(self.scene, spp=samples, seed=seed + 1000))
-            self.warm.add(samples)
-        start = time.perf_counter()
-        image = self.mi.render(self.scene, spp=samples, seed=seed)
-        pixels = np.array(image)  # forces evaluation
-        return pixels[..., :3], time.perf_counter() - start
-
-
 # -- the run -----------------------------------------------------------------------------
 
 
@@ -311,7 +282,7 @@ def main() -> None:
 
     tess_ref = np.mean([render_tessera(usd, work / f"tref{i}.exr", ref_spp, seed=100 + i)[0]
                         for i in range(ref_passes)], axis=0)
-    mitsuba = MitsubaRenderer(work, scene, density)
+    mitsuba = MitsubaRenderer("llvm_ad_rgb", lambda: mitsuba_scene(work, scene, density))
     mi_ref = np.mean([mitsuba.render(ref_spp, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
     save_png(work / "reference_tessera.png", tess_ref)
     save_png(work / "reference_mitsuba.png", mi_ref)
