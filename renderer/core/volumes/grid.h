@@ -51,6 +51,8 @@ class VolumeGrid {
 
  private:
   friend std::shared_ptr<VolumeGrid> load_vdb_grid(const std::string &, const std::string &, int);
+  template <class GridT, class Magnitude>
+  friend void hold_grid(GridT &, VolumeGrid &, const std::string &, ValueType, Magnitude);
   struct Nano;
   std::unique_ptr<Nano> nano_;
   ValueType type_ = ValueType::float_scalar;

@@ -70,7 +70,44 @@ void copy_transform(const openvdb::GridBase &grid, double out[16]) {
   out[15] = 1;
 }
 
+template <class GridT, class FromDense>
+typename GridT::Ptr dense_to_grid(const DenseGrid &d, openvdb::math::Transform::Ptr xf, FromDense value_at) {
+  auto g = GridT::create(typename GridT::ValueType(openvdb::zeroVal<typename GridT::ValueType>()));
+  g->setName(d.name);
+  g->setTransform(xf);
+  auto acc = g->getAccessor();
+  const size_t ny = d.dims[1], nz = d.dims[2];
+  for (size_t i = 0; i < size_t(d.dims[0]); ++i)
+    for (size_t j = 0; j < ny; ++j)
+      for (size_t k = 0; k < nz; ++k) {
+        auto v = value_at(&d.values[((i * ny + j) * nz + k) * size_t(d.channels)]);
+        if (v != openvdb::zeroVal<typename GridT::ValueType>()) acc.setValue(openvdb::Coord(int(i), int(j), int(k)), v);
+      }
+  return g;
+}
+
+bool finite_value(float v) { return std::isfinite(v); }
+bool finite_value(const openvdb::Vec3s &v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
+
 }  // namespace
+
+// The grid as the renderer holds it: NaN voxels emptied (they would poison every lookup
+// near them; they are counted for the warning), majorants built, NanoVDB made.
+template <class GridT, class Magnitude>
+void hold_grid(GridT &g, VolumeGrid &out, const std::string &path, VolumeGrid::ValueType type, Magnitude magnitude) {
+  uint64_t nans = 0;
+  for (auto it = g.beginValueOn(); it; ++it)
+    if (!finite_value(*it)) {
+      ++nans;
+      it.setValue(openvdb::zeroVal<typename GridT::ValueType>());
+    }
+  out.nan_voxels_ = nans;
+  out.active_voxels_ = g.activeVoxelCount();
+  if (out.active_voxels_ == 0) throw std::invalid_argument("grid '" + out.name_ + "' in " + path + " is empty");
+  build_majorant(g, out, magnitude);
+  out.type_ = type;
+  out.nano_ = std::make_unique<VolumeGrid::Nano>(nanovdb::openToNanoVDB(g));
+}
 
 std::shared_ptr<VolumeGrid> load_vdb_grid(const std::string &path, const std::string &name, int index) {
   std::call_once(vdb_init, [] { openvdb::initialize(); });
@@ -112,34 +149,11 @@ std::shared_ptr<VolumeGrid> load_vdb_grid(const std::string &path, const std::st
   grid->file_ = path;
   copy_transform(*base, grid->index_to_local_);
   if (auto fg = openvdb::gridPtrCast<openvdb::FloatGrid>(base)) {
-    // NaN voxels would poison every lookup near them: count them and make them empty.
-    uint64_t nans = 0;
-    for (auto it = fg->beginValueOn(); it; ++it)
-      if (!std::isfinite(*it)) {
-        ++nans;
-        it.setValue(0.0f);
-      }
-    grid->nan_voxels_ = nans;
-    grid->active_voxels_ = fg->activeVoxelCount();
-    if (grid->active_voxels_ == 0) throw std::invalid_argument("grid '" + name + "' in " + path + " is empty");
-    build_majorant(*fg, *grid, [](float v) { return std::fabs(v); });
-    grid->type_ = VolumeGrid::ValueType::float_scalar;
-    grid->nano_ = std::make_unique<VolumeGrid::Nano>(nanovdb::openToNanoVDB(*fg));
+    hold_grid(*fg, *grid, path, VolumeGrid::ValueType::float_scalar, [](float v) { return std::fabs(v); });
   } else if (auto vg = openvdb::gridPtrCast<openvdb::Vec3SGrid>(base)) {
-    uint64_t nans = 0;
-    for (auto it = vg->beginValueOn(); it; ++it) {
-      openvdb::Vec3s v = *it;
-      if (!std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2])) {
-        ++nans;
-        it.setValue(openvdb::Vec3s(0, 0, 0));
-      }
-    }
-    grid->nan_voxels_ = nans;
-    grid->active_voxels_ = vg->activeVoxelCount();
-    if (grid->active_voxels_ == 0) throw std::invalid_argument("grid '" + name + "' in " + path + " is empty");
-    build_majorant(*vg, *grid, [](const openvdb::Vec3s &v) { return std::max({std::fabs(v[0]), std::fabs(v[1]), std::fabs(v[2])}); });
-    grid->type_ = VolumeGrid::ValueType::vec3;
-    grid->nano_ = std::make_unique<VolumeGrid::Nano>(nanovdb::openToNanoVDB(*vg));
+    hold_grid(*vg, *grid, path, VolumeGrid::ValueType::vec3, [](const openvdb::Vec3s &v) {
+      return std::max({std::fabs(v[0]), std::fabs(v[1]), std::fabs(v[2])});
+    });
   } else {
     throw std::invalid_argument("grid '" + name + "' in " + path + " has value type " + base->valueType() +
                                 "; Tessera reads float and vec3s grids");
@@ -162,33 +176,10 @@ void write_vdb(const std::string &path, const std::vector<DenseGrid> &grids) {
   for (const DenseGrid &d : grids) {
     auto xf = openvdb::math::Transform::createLinearTransform(d.voxel_size);
     xf->postTranslate(openvdb::Vec3d(d.origin.x, d.origin.y, d.origin.z));
-    const size_t nx = d.dims[0], ny = d.dims[1], nz = d.dims[2];
-    if (d.channels == 1) {
-      auto g = openvdb::FloatGrid::create(0.0f);
-      g->setName(d.name);
-      g->setTransform(xf);
-      auto acc = g->getAccessor();
-      for (size_t i = 0; i < nx; ++i)
-        for (size_t j = 0; j < ny; ++j)
-          for (size_t k = 0; k < nz; ++k) {
-            float v = d.values[(i * ny + j) * nz + k];
-            if (v != 0) acc.setValue(openvdb::Coord(int(i), int(j), int(k)), v);
-          }
-      out.push_back(g);
-    } else {
-      auto g = openvdb::Vec3SGrid::create(openvdb::Vec3s(0, 0, 0));
-      g->setName(d.name);
-      g->setTransform(xf);
-      auto acc = g->getAccessor();
-      for (size_t i = 0; i < nx; ++i)
-        for (size_t j = 0; j < ny; ++j)
-          for (size_t k = 0; k < nz; ++k) {
-            const float *v = &d.values[((i * ny + j) * nz + k) * 3];
-            if (v[0] != 0 || v[1] != 0 || v[2] != 0)
-              acc.setValue(openvdb::Coord(int(i), int(j), int(k)), openvdb::Vec3s(v[0], v[1], v[2]));
-          }
-      out.push_back(g);
-    }
+    if (d.channels == 1)
+      out.push_back(dense_to_grid<openvdb::FloatGrid>(d, xf, [](const float *v) { return v[0]; }));
+    else
+      out.push_back(dense_to_grid<openvdb::Vec3SGrid>(d, xf, [](const float *v) { return openvdb::Vec3s(v[0], v[1], v[2]); }));
   }
   openvdb::io::File file(path);
   file.write(out);
