@@ -238,7 +238,7 @@ class FarmServer:
 
 def real_renderer_problem() -> str | None:
     """None if `tessera render` renders the test scene, else why not (the end-to-end
-    tests then skip with that message)."""
+    tests then fail with that message before starting any farm)."""
     with tempfile.TemporaryDirectory() as tmp:
         proc = subprocess.run(
             [PYTHON, "-m", "renderer.cli.main", "render", str(SCENES / "sphere.usda"), "-f", "1",

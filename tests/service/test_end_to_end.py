@@ -16,9 +16,11 @@ STAGE = SCENES / "sphere.usda"
 
 @pytest.fixture(scope="module", autouse=True)
 def renderer_works() -> None:
+    """The renderer has landed: if it cannot render the test scene these tests fail (with
+    the renderer's own message) rather than skip, so CI cannot pass without them."""
     problem = real_renderer_problem()
     if problem:
-        pytest.skip(problem)
+        pytest.fail(problem)
 
 
 def read(path: Path) -> tuple[oiio.ImageSpec, np.ndarray]:
