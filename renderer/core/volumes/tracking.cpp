@@ -103,73 +103,79 @@ float average(Vec3 v) { return (v.x + v.y + v.z) / 3; }
 
 }  // namespace
 
-MediumEvent sample_free_flight(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, Rng &rng,
-                               Vec3 *emitted) {
-  MediumEvent ev;
+// Tentative collisions along the ray: exponential steps against each interval's
+// majorant. `on_collision(t, sigma_bar)` returns false to stop; so does this.
+template <class OnCollision>
+bool for_each_collision(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, Rng &rng,
+                        OnCollision on_collision) {
   Intervals intervals(set, o, d, tmin, tmax);
-  Vec3 w(1);
   Interval iv;
   while (intervals.next(&iv)) {
     float t = iv.t0;
-    const float inv_sigma = 1 / iv.sigma_bar;
     for (;;) {
-      t -= std::log1p(-rng.uniform()) * inv_sigma;
+      t -= std::log1p(-rng.uniform()) / iv.sigma_bar;
       if (t >= iv.t1) break;
-      const Vec3 p = o + d * t;
-      PointMedium m = medium_at(set, p, rng, true);
-      *emitted += w * m.emitted * inv_sigma;
-      const Vec3 sigma_n = vmax(Vec3(0), Vec3(iv.sigma_bar) - m.sigma_a - m.sigma_s);
-      // History-aware probabilities: proportional to each event's weighted coefficient.
-      const float pa = average(m.sigma_a * w), ps = average(m.sigma_s * w), pn = average(sigma_n * w);
-      const float c = pa + ps + pn;
-      if (!(c > 0)) {
-        ev.kind = MediumEvent::absorb;
-        return ev;
-      }
-      const float xi = rng.uniform() * c;
-      if (xi < pa) {
-        ev.kind = MediumEvent::absorb;
-        ev.t = t;
-        ev.p = p;
-        return ev;
-      }
-      if (xi < pa + ps) {
-        ev.kind = MediumEvent::scatter;
-        ev.t = t;
-        ev.p = p;
-        ev.weight = w * m.sigma_s * (c / (iv.sigma_bar * ps));
-        ev.anisotropy = m.anisotropy;
-        return ev;
-      }
-      w = w * sigma_n * (c / (iv.sigma_bar * pn));
+      if (!on_collision(t, iv.sigma_bar)) return false;
     }
   }
-  ev.weight = w;
+  return true;
+}
+
+MediumEvent sample_free_flight(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, Rng &rng,
+                               Vec3 *emitted) {
+  MediumEvent ev;
+  Vec3 w(1);
+  const bool escaped = for_each_collision(set, o, d, tmin, tmax, rng, [&](float t, float sigma_bar) {
+    const Vec3 p = o + d * t;
+    const PointMedium m = medium_at(set, p, rng, true);
+    *emitted += w * m.emitted / sigma_bar;
+    const Vec3 sigma_n = vmax(Vec3(0), Vec3(sigma_bar) - m.sigma_a - m.sigma_s);
+    // History-aware probabilities: proportional to each event's weighted coefficient.
+    const float pa = average(m.sigma_a * w), ps = average(m.sigma_s * w), pn = average(sigma_n * w);
+    const float c = pa + ps + pn;
+    const float xi = rng.uniform() * c;
+    if (!(c > 0) || xi < pa) {
+      ev.kind = MediumEvent::absorb;
+      ev.t = t;
+      ev.p = p;
+      return false;
+    }
+    if (xi < pa + ps) {
+      ev.kind = MediumEvent::scatter;
+      ev.t = t;
+      ev.p = p;
+      ev.weight = w * m.sigma_s * (c / (sigma_bar * ps));
+      ev.anisotropy = m.anisotropy;
+      return false;
+    }
+    w = w * sigma_n * (c / (sigma_bar * pn));
+    return true;
+  });
+  if (escaped) ev.weight = w;
   return ev;
 }
 
 Vec3 transmittance(const VolumeSet &set, Vec3 o, Vec3 d, float tmin, float tmax, Rng &rng) {
-  Intervals intervals(set, o, d, tmin, tmax);
   Vec3 T(1);
-  Interval iv;
-  while (intervals.next(&iv)) {
-    float t = iv.t0;
-    const float inv_sigma = 1 / iv.sigma_bar;
-    for (;;) {
-      t -= std::log1p(-rng.uniform()) * inv_sigma;
-      if (t >= iv.t1) break;
-      PointMedium m = medium_at(set, o + d * t, rng, false);
-      T = T * vmax(Vec3(0), Vec3(1) - (m.sigma_a + m.sigma_s) * inv_sigma);
-      const float mx = max_component(T);
-      if (mx <= 0) return Vec3(0);
-      if (mx < 0.1f) {
-        // Russian roulette keeps long, dense shadow rays cheap without bias.
-        const float q = 1 - mx;
-        if (rng.uniform() < q) return Vec3(0);
-        T = T / (1 - q);
-      }
+  for_each_collision(set, o, d, tmin, tmax, rng, [&](float t, float sigma_bar) {
+    const PointMedium m = medium_at(set, o + d * t, rng, false);
+    T = T * vmax(Vec3(0), Vec3(1) - (m.sigma_a + m.sigma_s) / sigma_bar);
+    const float mx = max_component(T);
+    if (mx <= 0) {
+      T = Vec3(0);
+      return false;
     }
-  }
+    if (mx < 0.1f) {
+      // Russian roulette keeps long, dense shadow rays cheap without bias.
+      const float q = 1 - mx;
+      if (rng.uniform() < q) {
+        T = Vec3(0);
+        return false;
+      }
+      T = T / (1 - q);
+    }
+    return true;
+  });
   return T;
 }
 
