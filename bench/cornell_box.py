@@ -44,7 +44,8 @@ def main() -> None:
     pixels = res * res
 
     # References: Tessera 256 spp x passes with distinct seeds; Mitsuba likewise.
-    tess_ref = np.mean([render_tessera(usd, work / f"ref{i}.exr", 256, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
+    tess_ref = np.mean([render_tessera(usd, work / f"ref{i}.exr", 256, seed=100 + i)[0]
+                        for i in range(ref_passes)], axis=0)
     llvm = MitsubaRenderer("llvm_ad_rgb", lambda: mitsuba_scene_dict(work, cornell_box(), config))
     mi_ref = np.mean([llvm.render(256, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
     save_png(work / "reference_tessera.png", tess_ref)

@@ -60,15 +60,9 @@ def serve(inp: TextIO, out: TextIO) -> int:
                 ))
                 # The products' own names are kept only as names; the files go to one
                 # scratch path per product, which the worker uploads under job output names.
-                from pxr import Usd
-
-                from renderer.settings import read_render_spec
-
-                spec = read_render_spec(session.stage, session.file, overrides.get("settings_prim"), Usd.TimeCode.Default())
-                products = [_SAFE.sub("_", os.path.basename(p.name)) or f"product{i}.exr"
-                            for i, p in enumerate(spec.products)]
-                session.overrides = dataclasses.replace(
-                    session.overrides, output_paths=[str(workdir / f"p{i}.$F4.exr") for i in range(len(products))])
+                products = [_SAFE.sub("_", os.path.basename(name)) or f"product{i}.exr"
+                            for i, name in enumerate(session.product_names())]
+                session.set_overrides(output_paths=[str(workdir / f"p{i}.$F4.exr") for i in range(len(products))])
                 _emit(out, event="opened", seconds=time.perf_counter() - started, products=products)
             elif op == "render":
                 if session is None:
@@ -85,10 +79,8 @@ def serve(inp: TextIO, out: TextIO) -> int:
                 # Sample passes of one job differ only in samples and seed: they change the
                 # render settings, not the scene, so the warm session is reused.
                 if request.get("samples") is not None or request.get("seed") is not None:
-                    session.overrides = dataclasses.replace(
-                        session.overrides,
-                        samples=request.get("samples", session.overrides.samples),
-                        seed=request.get("seed", session.overrides.seed))
+                    session.set_overrides(samples=request.get("samples", session.overrides.samples),
+                                          seed=request.get("seed", session.overrides.seed))
                 tile = tuple(request["tile"]) if request.get("tile") else None
                 result = session.render_frame(float(request["frame"]), tile=tile, progress=progress)
                 if _stop_requested:

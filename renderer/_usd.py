@@ -21,7 +21,7 @@ _paths = [p for p in os.environ.get("PXR_PLUGINPATH_NAME", "").split(os.pathsep)
 if str(SCHEMA_PLUGIN_DIR) not in _paths:
     os.environ["PXR_PLUGINPATH_NAME"] = os.pathsep.join([str(SCHEMA_PLUGIN_DIR), *_paths])
 
-from pxr import Ar, Gf, Plug, Sdf, Sdr, Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol, Vt
+from pxr import Ar, Gf, Plug, Sdf, Sdr, Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol, Vt  # noqa: E402 (after the plugin path)
 
 if _pxr_was_loaded:  # the environment variable came too late for this process
     Plug.Registry().RegisterPlugins(str(SCHEMA_PLUGIN_DIR))

@@ -58,7 +58,7 @@ class ColorManager:
         try:
             self.config = _load_config(self.config_source)
         except ocio.Exception as error:
-            raise SceneError(f"cannot load the OCIO config: {error}", file=self.config_source)
+            raise SceneError(f"cannot load the OCIO config: {error}", file=self.config_source) from error
         requested = rendering_space or "scene_linear"
         space = self.config.getColorSpace(requested)
         if space is None:

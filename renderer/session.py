@@ -268,6 +268,31 @@ class RenderSession:
 
     # -- settings -----------------------------------------------------------------------
 
+    # Overrides that change only how a frame is sampled or where it is written: the
+    # scene stays warm (the farm's sample passes change samples and seed between renders).
+    PER_RENDER_OVERRIDES = ("samples", "seed", "output_paths", "max_depth", "threads")
+
+    def set_overrides(self, **changes: Any) -> None:
+        """Change per-render overrides (`PER_RENDER_OVERRIDES`) of an open session; the
+        next `render_frame` uses them. Anything else needs a new session."""
+        unknown = sorted(set(changes) - set(self.PER_RENDER_OVERRIDES))
+        if unknown:
+            raise UsageError(f"{', '.join(unknown)} cannot change on an open session "
+                             f"(only {', '.join(self.PER_RENDER_OVERRIDES)})")
+        previous, self.overrides = self.overrides, dataclasses.replace(self.overrides, **changes)
+        try:
+            self._spec(Usd.TimeCode.Default())  # validate now, not at the next frame
+        except Exception:
+            self.overrides = previous  # a refused change leaves the session as it was
+            raise
+
+    def product_names(self, time: float | None = None) -> list[str]:
+        """The RenderProducts' `productName` templates (frame tokens unexpanded), in the
+        order `output_paths` overrides them."""
+        code = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+        spec = read_render_spec(self.stage, self.file, self.overrides.settings_prim, code)
+        return [str(p.name) for p in spec.products]
+
     def _spec(self, time: Usd.TimeCode) -> RenderSpec:
         o = self.overrides
         if o.resolution is not None and (len(o.resolution) != 2 or min(o.resolution) < 1):

@@ -264,7 +264,7 @@ def read_render_var(prim: Usd.Prim, file: str, time: Usd.TimeCode) -> RenderVarS
     try:
         data_type = parse_data_type(token)
     except ValueError as error:
-        raise SceneError(str(error), file=file, prim=str(prim.GetPath()))
+        raise SceneError(str(error), file=file, prim=str(prim.GetPath())) from error
     aov = _aov_for(source_name, source_type)
     if aov is None:
         raise SceneError(

@@ -597,8 +597,8 @@ def tessellate_cube(size: float) -> Tessellation:
 
 def tessellate_plane(width: float, length: float) -> Tessellation:
     """USD Plane with axis Z: width along X, length along Y, facing +Z."""
-    w, l = 0.5 * width, 0.5 * length
-    points = np.array([[-w, -l, 0], [w, -l, 0], [w, l, 0], [-w, l, 0]], dtype=np.float64)
+    w, h = 0.5 * width, 0.5 * length
+    points = np.array([[-w, -h, 0], [w, -h, 0], [w, h, 0], [-w, h, 0]], dtype=np.float64)
     return Tessellation(points, np.tile([0.0, 0.0, 1.0], (4, 1)),
                         np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float64),
                         np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int64))

@@ -86,9 +86,6 @@ def test_bad_usage_exits_2(capsys, tmp_path):
     assert run(capsys, scene, "-o", "a.exr,b.exr")[0] == 2  # two paths, one product
 
 
-pytest.importorskip("renderer._core")
-
-
 def test_an_unwritable_output_folder_exits_5(capsys, tmp_path):
     scene = _write(tmp_path)
     blocker = tmp_path / "file"
@@ -353,3 +350,22 @@ def test_dry_run_prints_the_plan_and_writes_nothing(capsys, tmp_path):
     assert "/Render/Beauty: 16x12" in out and "color: color (color) -> R,G,B,A float" in out
     assert f"frame 5: {tmp_path}/r.0005.exr" in out and f"frame 6: {tmp_path}/r.0006.exr" in out
     assert not list(tmp_path.glob("r.*.exr"))
+
+
+def test_session_per_render_overrides_and_product_names(tmp_path):
+    """The farm's warm sessions change samples/seed/output paths between renders, and list
+    the products' names; other overrides need a new session."""
+    from renderer.errors import UsageError
+    from renderer.session import RenderSession
+
+    stage = Path(__file__).resolve().parents[2] / "examples" / "cornell_box.usda"
+    with RenderSession(stage) as session:
+        names = session.product_names()
+        assert names and all(isinstance(n, str) for n in names)
+        session.set_overrides(samples=2, seed=3, output_paths=[str(tmp_path / "a.$F4.exr")])
+        assert session.overrides.samples == 2 and session.overrides.seed == 3
+        with pytest.raises(UsageError, match="camera"):
+            session.set_overrides(camera="/Other")
+        with pytest.raises(UsageError):
+            session.set_overrides(samples=0)
+        assert session.overrides.samples == 2  # the refused change left it as it was

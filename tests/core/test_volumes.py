@@ -81,7 +81,8 @@ def _trilinear(dense, p):
             for dz in (0, 1):
                 idx = i0 + (dx, dy, dz)
                 ok = np.all((idx >= 0) & (idx < dense.shape), axis=1)
-                w = (f[:, 0] if dx else 1 - f[:, 0]) * (f[:, 1] if dy else 1 - f[:, 1]) * (f[:, 2] if dz else 1 - f[:, 2])
+                w = ((f[:, 0] if dx else 1 - f[:, 0]) * (f[:, 1] if dy else 1 - f[:, 1])
+                     * (f[:, 2] if dz else 1 - f[:, 2]))
                 vals = np.zeros(len(p))
                 vals[ok] = dense[idx[ok, 0], idx[ok, 1], idx[ok, 2]]
                 out += w * vals

@@ -3,11 +3,10 @@ blend skinning, placement by the Skeleton, and refits as the animation plays."""
 
 import numpy as np
 import pytest
+from pxr import UsdSkel  # noqa: E402
 from stagekit import new_stage, populate, world_points
 
 from renderer._usd import Gf, Usd, UsdGeom
-
-UsdSkel = pytest.importorskip("pxr.UsdSkel")
 
 
 def _character(stage, weights=(1, 1, 1, 1), joints=(0, 0, 1, 1), per_point=1):

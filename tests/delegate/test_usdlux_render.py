@@ -20,9 +20,6 @@ from stagekit import bind, new_stage, preview_material, quad, render_settings
 
 from renderer._usd import Gf, UsdGeom, UsdLux
 from renderer.output import read_exr
-
-pytest.importorskip("renderer._core")
-
 from renderer.session import RenderOverrides, RenderSession
 
 RHO = 0.8

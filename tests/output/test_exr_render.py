@@ -9,9 +9,6 @@ from stagekit import cornell_like, new_stage, render_settings
 
 from renderer.color import ColorManager
 from renderer.output import read_exr
-
-core = pytest.importorskip("renderer._core")
-
 from renderer.session import RenderOverrides, RenderSession
 
 
@@ -217,8 +214,9 @@ def test_non_square_pixels_squeeze_the_image_by_the_pixel_aspect_ratio(tmp_path)
 def test_the_farms_tile_assembly_reproduces_the_full_frame_bit_for_bit(tmp_path):
     """Contract with farm/assembly.py: tiles written by the session and pasted by the farm
     equal the whole frame, channel by channel, bit by bit."""
-    assembly = pytest.importorskip("farm.assembly")
     from pathlib import Path
+
+    from farm import assembly
 
     path = _scene(tmp_path)
     with RenderSession(path, RenderOverrides(output_paths=[str(tmp_path / "whole.exr")])) as s:

@@ -116,8 +116,8 @@ def test_an_exported_openjd_template_runs_with_openjd_run(tmp_path: Path) -> Non
     """`openjd run` (openjd-cli) executes the exported template: tiles rendered by
     `tessera render`, assembled by the Assemble step, equal to a whole-frame render."""
     openjd = Path(PYTHON).with_name("openjd")
-    if not openjd.exists():
-        pytest.skip("openjd-cli is not installed (pip install openjd-cli)")
+    # openjd-cli is a test requirement (pyproject.toml): missing, this must fail, not skip.
+    assert openjd.exists(), "openjd-cli is not installed in the venv (make test installs it)"
     from farm.openjd import export_template
     from farm.spec import JobSpec
 

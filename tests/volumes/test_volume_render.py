@@ -21,12 +21,8 @@ import pytest
 from stagekit import bind, new_stage, preview_material, quad, render_settings
 from volkit import volume, volume_material
 
+from renderer import _core as core
 from renderer._usd import Gf, UsdGeom, UsdLux
-
-core = pytest.importorskip("renderer._core")
-if not hasattr(core, "load_vdb_grid"):
-    pytest.skip("the core has no volumes yet", allow_module_level=True)
-
 from renderer.output import read_exr
 from renderer.session import RenderSession
 
