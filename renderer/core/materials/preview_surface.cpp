@@ -87,10 +87,9 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const
   float pdf = 0;
   if (pdf_out) *pdf_out = 0;
   if (wo.z == 0 || wi.z == 0) return v;
-  const float ci_abs = std::fabs(wi.z), co_abs = std::fabs(wo.z);
+  const float ci_abs = std::fabs(wi.z);
   // The coat attenuates everything beneath it, on the way in and on the way out.
   const float atten = (1 - coat_albedo_o_) * (1 - coat_albedo(ci_abs));
-  (void)co_abs;
 
   if (same_hemisphere(wo, wi)) {
     // Opaque lobes are two-sided: evaluate in the hemisphere of wo.
