@@ -96,3 +96,17 @@ class MitsubaRenderer:
         image = self.mi.render(self.scene, spp=samples, seed=seed)
         pixels = np.array(image)  # forces evaluation
         return pixels[..., :3], time.perf_counter() - start
+
+
+def print_equal_error(curves: dict[str, list[tuple[float, float]]], peer: str, ladder: list[int],
+                      measure_spp: int, agreement: float, mean_ratio: float) -> None:
+    """The issue's figures from error curves: the time Tessera needs to reach the peer's
+    error at `measure_spp`, the references' agreement, and the curves themselves."""
+    peer_seconds, target = curves[peer][ladder.index(measure_spp)]
+    tessera_seconds = time_to_reach(curves["tessera"], target)
+    print(f"\nequal error (relMSE {target:.4g}, {peer} at {measure_spp} spp): Tessera {tessera_seconds:.3f} s "
+          f"vs {peer_seconds:.3f} s -> time ratio {tessera_seconds / peer_seconds:.2f} (target <= 0.5)")
+    print(f"references agree: relMSE(tessera_ref, peer_ref) = {agreement:.2e}, mean ratio {mean_ratio:.4f}")
+    print("error curves (seconds, relMSE):")
+    for name, curve in curves.items():
+        print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))

@@ -19,11 +19,11 @@ import numpy as np
 
 from bench.common import (
     MitsubaRenderer,
+    print_equal_error,
     print_table,
     relative_mse,
     render_tessera,
     save_png,
-    time_to_reach,
 )
 from bench.cornell_scene import RenderConfig, cornell_box, mitsuba_scene_dict, write_usd
 
@@ -78,15 +78,7 @@ def main() -> None:
     t_rate = rows[0][3]
     for r in rows[1:]:
         print(f"samples/s ratio tessera / {r[0]}: {t_rate / r[3]:.2f}x")
-    target = curves["mitsuba llvm_ad_rgb"][ladder.index(measure_spp)][1]
-    t_mi = curves["mitsuba llvm_ad_rgb"][ladder.index(measure_spp)][0]
-    t_tess = time_to_reach(curves["tessera"], target)
-    print(f"\nequal error (relMSE {target:.4g}, Mitsuba llvm at {measure_spp} spp): "
-          f"Tessera {t_tess:.3f} s vs Mitsuba {t_mi:.3f} s -> time ratio {t_tess / t_mi:.2f} (target <= 0.5)")
-    print(f"references agree: relMSE(tessera_ref, mitsuba_ref) = {agreement:.2e}, mean ratio {mean_ratio:.4f}")
-    print("error curves (seconds, relMSE):")
-    for name, curve in curves.items():
-        print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
+    print_equal_error(curves, "mitsuba llvm_ad_rgb", ladder, measure_spp, agreement, mean_ratio)
     print(f"images in {work}")
 
 

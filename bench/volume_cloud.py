@@ -33,11 +33,11 @@ import numpy as np
 
 from bench.common import (
     MitsubaRenderer,
+    print_equal_error,
     print_table,
     relative_mse,
     render_tessera,
     save_png,
-    time_to_reach,
 )
 
 os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-19.so")
@@ -306,17 +306,9 @@ def main() -> None:
                 ["renderer", "spp", "seconds", "Msamples/s", "relMSE"], rows)
     print(f"samples/s ratio tessera / mitsuba: {rows[0][3] / rows[1][3]:.2f}x")
     mi_name = "mitsuba llvm_ad_rgb volpath"
-    target = curves[mi_name][ladder.index(measure_spp)][1]
-    t_mi = curves[mi_name][ladder.index(measure_spp)][0]
-    t_tess = time_to_reach(curves["tessera"], target)
-    print(f"\nequal error (relMSE {target:.4g}, Mitsuba at {measure_spp} spp): Tessera {t_tess:.3f} s "
-          f"vs Mitsuba {t_mi:.3f} s -> time ratio {t_tess / t_mi:.2f} (target <= 0.5)")
-    print(f"references ({ref_passes} x {ref_spp} spp each) agree: relMSE(tessera_ref, mitsuba_ref) "
-          f"= {agreement:.2e}, mean ratio {mean_ratio:.4f}")
-    print(f"mean radiance tessera {tess_ref.mean():.4f}, mitsuba {mi_ref.mean():.4f}")
-    print("error curves (seconds, relMSE):")
-    for name, curve in curves.items():
-        print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
+    print_equal_error(curves, mi_name, ladder, measure_spp, agreement, mean_ratio)
+    print(f"references: {ref_passes} x {ref_spp} spp each; mean radiance tessera {tess_ref.mean():.4f}, "
+          f"mitsuba {mi_ref.mean():.4f}")
     print(f"images in {work}")
 
 
