@@ -131,11 +131,7 @@ def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id
     """Store one EXR a task produced: a final frame (mode frames) or a part to assemble."""
     with store.session() as session:
         _worker(session, worker_id, token_id)
-        task = session.get(Task, task_id)
-        if task is None:
-            raise NotFoundError(f"no task {task_id!r}")
-        if task.state != states.TaskState.active or task.worker_id != worker_id or task.lease_id != lease_id:
-            raise LeaseLostError(f"worker {worker_id} no longer holds task {task_id}")
+        task = states.held_task(session, task_id, worker_id, lease_id)
         if frame not in task.frames:
             raise ForbiddenError(f"task {task_id} does not render frame {frame}")
         job = session.get(Job, task.job_id)
@@ -179,11 +175,7 @@ def record_shared_output(store: Store, config: FarmConfig, *, worker_id: str, to
     """A worker wrote a finished frame into the job's output_dir on shared storage."""
     with store.session() as session:
         _worker(session, worker_id, token_id)
-        task = session.get(Task, task_id, with_for_update=True)
-        if task is None:
-            raise NotFoundError(f"no task {task_id!r}")
-        if task.state != states.TaskState.active or task.worker_id != worker_id or task.lease_id != lease_id:
-            raise LeaseLostError(f"worker {worker_id} no longer holds task {task_id}")
+        task = states.held_task(session, task_id, worker_id, lease_id)
         if frame not in task.frames:
             raise ForbiddenError(f"task {task_id} does not render frame {frame}")
         job = session.get(Job, task.job_id)

@@ -103,8 +103,9 @@ def _task(session: Session, task_id: str) -> Task:
     return task
 
 
-def _held(session: Session, task_id: str, worker_id: str, lease_id: str) -> Task:
-    """The task, if this worker still holds this lease; else LeaseLostError."""
+def held_task(session: Session, task_id: str, worker_id: str, lease_id: str) -> Task:
+    """The task (row-locked), if this worker still holds this lease; else LeaseLostError.
+    Every worker report about a task goes through this one check."""
     task = _task(session, task_id)
     if task.state != TaskState.active or task.worker_id != worker_id or task.lease_id != lease_id:
         why = {
@@ -385,7 +386,7 @@ def renew_lease(
     """A heartbeat: extend the lease and record progress. Raises LeaseLostError when the
     worker must stop (cancelled, expired, timed out, reassigned)."""
     now = time.time() if now is None else now
-    task = _held(session, task_id, worker_id, lease_id)
+    task = held_task(session, task_id, worker_id, lease_id)
     task.lease_expires_at = now + lease_seconds
     if progress is not None:
         progress = min(max(float(progress), 0.0), 1.0)
@@ -405,7 +406,7 @@ def complete_task(
     """active → completed (its outputs are registered by the caller in the same
     transaction)."""
     now = time.time() if now is None else now
-    task = _held(session, task_id, worker_id, lease_id)
+    task = held_task(session, task_id, worker_id, lease_id)
     task.state = TaskState.completed
     task.progress = 1.0
     task.lease_id = None
@@ -424,7 +425,7 @@ def fail_task(
 ) -> Task:
     """active → queued (to be retried, preferably elsewhere) or failed (retries spent)."""
     now = time.time() if now is None else now
-    task = _held(session, task_id, worker_id, lease_id)
+    task = held_task(session, task_id, worker_id, lease_id)
     _record_failure(session, task, worker_id, reason, message, now)
     return task
 
@@ -432,7 +433,7 @@ def fail_task(
 def release_task(session: Session, task_id: str, worker_id: str, lease_id: str, now: float | None = None) -> Task:
     """active → queued without spending a retry: the worker is shutting down cleanly."""
     now = time.time() if now is None else now
-    task = _held(session, task_id, worker_id, lease_id)
+    task = held_task(session, task_id, worker_id, lease_id)
     task.state = TaskState.queued
     task.worker_id = None
     task.lease_id = None
