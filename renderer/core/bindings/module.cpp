@@ -219,6 +219,7 @@ NB_MODULE(_core, m) {
       .scalar("height", &RenderSettings::height)
       .scalar("samples", &RenderSettings::samples)
       .scalar("max_depth", &RenderSettings::max_depth)
+      .scalar("roulette_depth", &RenderSettings::roulette_depth)
       .scalar("clamp_indirect", &RenderSettings::clamp_indirect)
       .scalar("seed", &RenderSettings::seed)
       .scalar("frame", &RenderSettings::frame)

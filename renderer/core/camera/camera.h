@@ -28,6 +28,8 @@ class CameraModel {
   CameraModel(const Camera &c, int width, int height);
   // (x, y) in continuous pixel coordinates of the full image, y pointing down.
   Ray generate(float x, float y, Vec2 u_lens) const;
+  // Whether generate() uses its lens sample (depth of field on a perspective camera).
+  bool has_lens() const { return !c_.orthographic && lens_radius_ > 0; }
   // Distance along the view axis (camera-space -Z) of a world-space point.
   float view_depth(Vec3 p) const { return -xf_.inverse_point(p).z; }
   const Transform &transform() const { return xf_; }

@@ -76,7 +76,8 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
   const AliasTable &table = scene.light_table();
   int passes_through_lights = 0;
   const VolumeSet volumes = scene.volume_set();
-  Rng rng(sampler.stream_seed(0x766f6c75U));
+  // Volumes' free-flight stream; a scene without volumes never draws from it.
+  Rng rng(volumes.empty() ? 0 : sampler.stream_seed(0x766f6c75U));
   bool volume_path = false;  // the first scattering event was in a volume
 
   for (int depth = 0;; ++depth) {
@@ -198,16 +199,14 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
     }
     if (depth >= settings.max_depth) break;
 
-    sampler.start_dimension(kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth));
-    const float u_light = sampler.get_1d();
-    const Vec2 u_light_pos = sampler.get_2d();
-    const float u_lobe = sampler.get_1d();
-    const Vec2 u_bsdf = sampler.get_2d();
-    const float u_roulette = sampler.get_1d();
+    // This bounce's dimensions sit at fixed offsets; each is drawn only where it is used.
+    const uint32_t dim = kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth);
 
     // Next-event estimation.
     if (!table.empty() && bsdf.has_non_delta_lobe()) {
       float pmf;
+      const float u_light = table.size() > 1 ? sampler.sample_1d(dim) : 0.5f;
+      const Vec2 u_light_pos = sampler.sample_2d(dim + 1);
       uint32_t index = table.sample(u_light, &pmf);
       const LightInstance &l = lights[index];
       LightSample ls;
@@ -228,7 +227,8 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
     }
 
     BsdfSample bs;
-    if (!bsdf.sample(u_lobe, u_bsdf, &bs)) break;
+    const float u_lobe = bsdf.uses_lobe_sample() ? sampler.sample_1d(dim + 2) : 0.5f;
+    if (!bsdf.sample(u_lobe, sampler.sample_2d(dim + 3), &bs)) break;
     Vec3 weight = bs.weight();
     if (is_black(weight) || !is_finite(weight)) break;
     beta_before = beta;
@@ -239,7 +239,8 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
     bsdf_pdf = bs.pdf;
     prev_p = sp.p;
 
-    if (depth + 1 >= settings.roulette_depth && !survives_roulette(u_roulette, &beta, &beta_before)) break;
+    if (depth + 1 >= settings.roulette_depth && !survives_roulette(sampler.sample_1d(dim + 4), &beta, &beta_before))
+      break;
     ray.o = offset_origin(sp.p, sp.ng, bs.wi);
     ray.d = bs.wi;
     ray.tmin = 0;

@@ -35,6 +35,7 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
   const CameraModel camera(scene.camera(), settings.width, settings.height);
   IntegratorSettings integ;
   integ.max_depth = std::max(0, settings.max_depth);
+  integ.roulette_depth = std::max(1, settings.roulette_depth);
   integ.clamp_indirect = std::max(0.0f, settings.clamp_indirect);
 
   RenderResult result;
@@ -62,10 +63,12 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
     for (int py = py0; py < py1; ++py) {
       for (int px = px0; px < px1; ++px) {
         PixelAccumulator acc;
+        const uint32_t pixel_seed = Sampler::pixel_seed(uint32_t(px), uint32_t(py), settings.frame, settings.seed);
         for (int s = 0; s < settings.samples; ++s) {
-          Sampler sampler(uint32_t(px), uint32_t(py), uint32_t(s), settings.frame, settings.seed);
-          Vec2 offset = filter.sample(sampler.get_2d());
-          Vec2 u_lens = sampler.get_2d();
+          Sampler sampler(pixel_seed, uint32_t(s));
+          Vec2 offset = filter.sample(sampler.sample_2d(0));
+          // A pinhole ignores its lens sample: leave dimension 1 undrawn.
+          Vec2 u_lens = camera.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
           Ray ray = camera.generate(float(px) + 0.5f + offset.x, float(py) + 0.5f + offset.y, u_lens);
           PathSample ps = trace_path(scene, camera, ray, sampler, integ);
           if (!is_finite(ps.L)) {

@@ -17,6 +17,7 @@ struct RenderSettings {
   int width = 640, height = 480;
   int samples = 16;
   int max_depth = 8;
+  int roulette_depth = 3;  // first bounce at which Russian roulette may end a path
   float clamp_indirect = 0;  // 0: off (see IntegratorSettings)
   uint32_t seed = 0;
   float frame = 1;

@@ -34,6 +34,14 @@ PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color,
   coat_ = clamp01(m.clearcoat);
   coat_f0_ = f0_from_ior(ior);
   has_specular_ = max_component(spec_f0_) > 0;
+  if (!has_specular_ && coat_ == 0 && transmission_ == 0) {
+    // What the general code below computes for a plain Lambertian, without computing it.
+    lambert_only_ = true;
+    diffuse_norm_ = diffuse_o_ = Vec3(1);
+    w_coat_ = w_spec_ = w_trans_ = 0;
+    w_diff_ = 1;
+    return;
+  }
   if (!has_specular_) {
     diffuse_norm_ = Vec3(1);
   } else if (spec_.effectively_smooth()) {
@@ -156,7 +164,17 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const
 
 BsdfValue PreviewSurfaceBsdf::eval(Vec3 wi_world, float *pdf) const {
   Vec3 wi = frame_.to_local(wi_world);
-  BsdfValue v = eval_local(wo_, wi, pdf);
+  BsdfValue v;
+  if (lambert_only_) {
+    // eval_local's opaque branch with every layering factor equal to one.
+    const bool lit = same_hemisphere(wo_, wi);
+    const float cos_i = std::fabs(wi.z);
+    v.diffuse = lit ? diffuse_ * (kInvPi * cos_i) : Vec3(0);
+    v.specular = Vec3(0);
+    if (pdf) *pdf = lit ? cos_i * kInvPi : 0.0f;
+  } else {
+    v = eval_local(wo_, wi, pdf);
+  }
   // Shading normals must not let light through the geometric surface (or block
   // refraction): the geometric and shading sides of wi must agree.
   const bool geo_reflect = dot(wi_world, ng_) * dot(wo_world_, ng_) > 0;
@@ -180,6 +198,21 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
   const float side = wo.z < 0 ? -1.0f : 1.0f;
   Vec3 wi;
   LobeKind lobe;
+  if (lambert_only_) {
+    // Cosine sampling is exact for a Lambertian: f |cos| / pdf is the reflectance.
+    wi = sample_cosine_hemisphere(u);
+    wi.z *= side;
+    if (wi.z == 0) return false;
+    out->wi = frame_.to_world(wi);
+    // A shading normal must not send the path through the geometric surface.
+    const bool geo_reflect = dot(out->wi, ng_) * dot(wo_world_, ng_) > 0;
+    out->weight_diffuse = geo_reflect ? diffuse_ : Vec3(0);
+    out->weight_specular = Vec3(0);
+    out->pdf = std::fabs(wi.z) * kInvPi;
+    out->delta = false;
+    out->lobe = LobeKind::diffuse;
+    return true;
+  }
   // Pick a lobe by its estimated reflectance at wo; reuse the remainder of u_lobe.
   if (u_lobe < w_coat_) {
     lobe = LobeKind::coat;

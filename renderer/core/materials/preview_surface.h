@@ -67,6 +67,8 @@ class PreviewSurfaceBsdf {
   // Directional albedo estimate at wo (for the albedo AOV and denoisers).
   Vec3 albedo() const;
   bool has_non_delta_lobe() const;
+  // Whether sample() reads u_lobe (a lone Lambert lobe has nothing to choose).
+  bool uses_lobe_sample() const { return !lambert_only_; }
 
  private:
   // Local-frame value and sampling density of the non-delta lobes.
@@ -94,6 +96,9 @@ class PreviewSurfaceBsdf {
   bool has_specular_ = true;  // 1 / (1 - average specular albedo), per channel
   // Lobe selection probabilities at wo: coat, specular, diffuse, dielectric.
   float w_coat_, w_spec_, w_diff_, w_trans_;
+  // Nothing but the Lambert lobe (no coat, no specular, opaque): eval and sample take a
+  // short path that skips the layering arithmetic, which is all zeros then.
+  bool lambert_only_ = false;
 };
 
 }  // namespace tessera

@@ -75,6 +75,27 @@ inline uint32_t sobol_dimension1(uint32_t index) {
          kSobolDimension1.byte[2][(index >> 16) & 0xFF] ^ kSobolDimension1.byte[3][index >> 24];
 }
 
+// reverse_bits(sobol_dimension1(i)), tabulated the same way (bit reversal is linear over
+// GF(2) too): Owen scrambling works on reversed bits, so this saves a reversal per sample.
+struct SobolDimension1ReversedTable {
+  uint32_t byte[4][256];
+  constexpr SobolDimension1ReversedTable() : byte{} {
+    for (int b = 0; b < 4; ++b)
+      for (int i = 0; i < 256; ++i) {
+        uint32_t x = kSobolDimension1.byte[b][i], r = 0;
+        for (int bit = 0; bit < 32; ++bit)
+          if (x & (1U << bit)) r |= 1U << (31 - bit);
+        byte[b][i] = r;
+      }
+  }
+};
+inline constexpr SobolDimension1ReversedTable kSobolDimension1Reversed{};
+
+inline uint32_t sobol_dimension1_reversed(uint32_t index) {
+  return kSobolDimension1Reversed.byte[0][index & 0xFF] ^ kSobolDimension1Reversed.byte[1][(index >> 8) & 0xFF] ^
+         kSobolDimension1Reversed.byte[2][(index >> 16) & 0xFF] ^ kSobolDimension1Reversed.byte[3][index >> 24];
+}
+
 inline float to_unit_float(uint32_t x) {
   // 24 significant bits: the result is always < 1.
   return float(x >> 8) * 0x1p-24f;
@@ -82,28 +103,40 @@ inline float to_unit_float(uint32_t x) {
 
 class Sampler {
  public:
-  Sampler(uint32_t pixel_x, uint32_t pixel_y, uint32_t sample_index, float frame, uint32_t seed)
-      : index_(sample_index) {
+  // The per-pixel part of the seed: hashed once per pixel, shared by its samples.
+  static uint32_t pixel_seed(uint32_t pixel_x, uint32_t pixel_y, float frame, uint32_t seed) {
     uint32_t h = hash_combine(hash_u32(seed), pixel_x);
     h = hash_combine(h, pixel_y);
-    pixel_seed_ = hash_combine(h, float_bits(frame));
+    return hash_combine(h, float_bits(frame));
   }
 
+  Sampler(uint32_t pixel_x, uint32_t pixel_y, uint32_t sample_index, float frame, uint32_t seed)
+      : Sampler(pixel_seed(pixel_x, pixel_y, frame, seed), sample_index) {}
+  Sampler(uint32_t pixel_seed, uint32_t sample_index)
+      : index_(sample_index), reversed_index_(reverse_bits(sample_index)), pixel_seed_(pixel_seed) {}
+
+  // The next dimension (or pair) in sequence.
+  float get_1d() { return sample_1d(dimension_++); }
+  Vec2 get_2d() { return sample_2d(dimension_++); }
+
+  // Dimension `dim` directly: a value depends only on its dimension, so a caller can leave
+  // out the dimensions it does not need without shifting the ones it does.
   // nested_uniform_scramble(sobol_dimension0(i)) = reverse(LK(i)): two bit reversals saved.
-  float get_1d() {
-    uint32_t dim_seed = hash_combine(pixel_seed_, dimension_++);
-    uint32_t shuffled = nested_uniform_scramble(index_, hash_u32(dim_seed ^ 0xa511e9b3U));
+  float sample_1d(uint32_t dim) const {
+    uint32_t dim_seed = hash_combine(pixel_seed_, dim);
+    uint32_t shuffled = shuffled_index(dim_seed);
     return to_unit_float(reverse_bits(laine_karras_permutation(shuffled, dim_seed)));
   }
 
-  Vec2 get_2d() {
-    uint32_t dim_seed = hash_combine(pixel_seed_, dimension_++);
-    uint32_t shuffled = nested_uniform_scramble(index_, hash_u32(dim_seed ^ 0xa511e9b3U));
+  Vec2 sample_2d(uint32_t dim) const {
+    uint32_t dim_seed = hash_combine(pixel_seed_, dim);
+    uint32_t shuffled = shuffled_index(dim_seed);
     // The two coordinates' scramble seeds: one hash, and an odd-multiplier bijection of it.
     uint32_t seed_x = hash_u32(dim_seed ^ 0x63d83595U);
     uint32_t seed_y = (seed_x ^ 0x3d2b9f21U) * 0x2c1b3c6dU;
     uint32_t x = reverse_bits(laine_karras_permutation(shuffled, seed_x));
-    uint32_t y = nested_uniform_scramble(sobol_dimension1(shuffled), seed_y);
+    // nested_uniform_scramble(sobol_dimension1(shuffled), seed_y), one reversal fewer.
+    uint32_t y = reverse_bits(laine_karras_permutation(sobol_dimension1_reversed(shuffled), seed_y));
     return {to_unit_float(x), to_unit_float(y)};
   }
 
@@ -118,7 +151,14 @@ class Sampler {
   }
 
  private:
+  // The sample index shuffled per dimension: nested_uniform_scramble(index_, ...), with
+  // the index's bit reversal done once per sample instead of once per dimension.
+  uint32_t shuffled_index(uint32_t dim_seed) const {
+    return reverse_bits(laine_karras_permutation(reversed_index_, hash_u32(dim_seed ^ 0xa511e9b3U)));
+  }
+
   uint32_t index_;
+  uint32_t reversed_index_;
   uint32_t pixel_seed_;
   uint32_t dimension_ = 0;
 };
