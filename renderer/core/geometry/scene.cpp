@@ -162,6 +162,7 @@ uint32_t Scene::add_instance(uint32_t mesh, const double *xform, int32_t prim_id
   Instance inst;
   inst.mesh = mesh;
   inst.xf = Transform::from_usd(xform);
+  inst.identity = inst.xf.is_identity();
   inst.prim_id = prim_id;
   inst.instance_id = instance_id;
   inst.double_sided = double_sided;
@@ -175,6 +176,7 @@ void Scene::set_instance_transform(uint32_t id, const double *xform) {
   Instance &inst = instances_.at(id);
   bool left_handed = inst.flip != (inst.xf.det < 0);
   inst.xf = Transform::from_usd(xform);
+  inst.identity = inst.xf.is_identity();
   inst.flip = left_handed != (inst.xf.det < 0);
   inst.dirty = true;
   lights_dirty_ = top_dirty_ = true;
@@ -433,9 +435,11 @@ SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {
   const Mesh &m = *meshes_[inst.mesh];
   const uint32_t t = hit.triangle;
   const float b1 = hit.b1, b2 = hit.b2, b0 = 1 - b1 - b2;
-  const Vec3 p0 = inst.xf.point(m.points[m.triangles[3 * t]]);
-  const Vec3 p1 = inst.xf.point(m.points[m.triangles[3 * t + 1]]);
-  const Vec3 p2 = inst.xf.point(m.points[m.triangles[3 * t + 2]]);
+  // Most prims of a flattened stage sit at the origin: skip their transforms.
+  auto to_world = [&](Vec3 p) { return inst.identity ? p : inst.xf.point(p); };
+  const Vec3 p0 = to_world(m.points[m.triangles[3 * t]]);
+  const Vec3 p1 = to_world(m.points[m.triangles[3 * t + 1]]);
+  const Vec3 p2 = to_world(m.points[m.triangles[3 * t + 2]]);
   SurfacePoint sp;
   // Interpolating the vertices is more precise than o + t d far from the origin.
   sp.p = p0 * b0 + p1 * b1 + p2 * b2;
@@ -445,7 +449,7 @@ SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {
   sp.ns = ng;
   if (!m.normals.empty()) {
     Vec3 n = m.normals[3 * t] * b0 + m.normals[3 * t + 1] * b1 + m.normals[3 * t + 2] * b2;
-    n = inst.xf.normal(n);
+    if (!inst.identity) n = inst.xf.normal(n);
     float len = length(n);
     if (len > 0 && std::isfinite(len)) {
       n = n / len;

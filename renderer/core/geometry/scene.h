@@ -38,6 +38,7 @@ struct Mesh {
 struct Instance {
   uint32_t mesh = 0;
   Transform xf;
+  bool identity = true;  // xf is the identity (its points need no transforming)
   int32_t prim_id = -1, instance_id = -1;
   bool double_sided = true;
   bool flip = false;  // front face is clockwise: leftHanded XOR negative determinant

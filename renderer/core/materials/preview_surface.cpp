@@ -8,18 +8,40 @@ namespace tessera {
 
 namespace {
 bool same_hemisphere(Vec3 a, Vec3 b) { return a.z * b.z > 0; }
+
+// No coat, no specular lobe (a black specularColor: the metallic workflow always has one,
+// from ior), opaque: nothing but Lambert, whatever the base colour.
+bool is_plain_lambert(const PreviewSurface &m) {
+  return m.use_specular_workflow && max_component(m.specular_color) <= 0 && m.clearcoat <= 0 &&
+         (m.is_cutout() || m.opacity >= 1);
+}
 }  // namespace
 
 PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color, const Frame &frame,
                                        Vec3 ng, Vec3 wo_world)
-    : frame_(frame), ng_(ng), spec_{roughness_to_alpha(m.roughness)},
-      coat_ggx_{roughness_to_alpha(m.clearcoat_roughness)} {
+    : frame_(frame), ng_(ng) {
   wo_ = frame_.to_local(wo_world);
   wo_world_ = wo_world;
+  Vec3 base = vmax(Vec3(0), vmin(Vec3(1), base_color));
+  if (is_plain_lambert(m)) {
+    // What the general code below computes for a plain Lambertian, without computing it.
+    lambert_only_ = true;
+    diffuse_ = base;
+    spec_f0_ = Vec3(0);
+    spec_ = coat_ggx_ = GGX{1};
+    coat_ = coat_f0_ = transmission_ = 0;
+    ior_ = 1.5f;
+    has_specular_ = false;
+    diffuse_norm_ = diffuse_o_ = Vec3(1);
+    w_coat_ = w_spec_ = w_trans_ = 0;
+    w_diff_ = 1;
+    return;
+  }
+  spec_ = GGX{roughness_to_alpha(m.roughness)};
+  coat_ggx_ = GGX{roughness_to_alpha(m.clearcoat_roughness)};
   const float ior = std::max(1.0f + 1e-4f, m.ior);
   ior_ = ior;
   const float metallic = clamp01(m.metallic);
-  Vec3 base = vmax(Vec3(0), vmin(Vec3(1), base_color));
   if (m.use_specular_workflow) {
     // Specular workflow: specularColor is F0 (normal incidence), metallic is ignored.
     spec_f0_ = vmax(Vec3(0), vmin(Vec3(1), m.specular_color));
@@ -34,14 +56,6 @@ PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color,
   coat_ = clamp01(m.clearcoat);
   coat_f0_ = f0_from_ior(ior);
   has_specular_ = max_component(spec_f0_) > 0;
-  if (!has_specular_ && coat_ == 0 && transmission_ == 0) {
-    // What the general code below computes for a plain Lambertian, without computing it.
-    lambert_only_ = true;
-    diffuse_norm_ = diffuse_o_ = Vec3(1);
-    w_coat_ = w_spec_ = w_trans_ = 0;
-    w_diff_ = 1;
-    return;
-  }
   if (!has_specular_) {
     diffuse_norm_ = Vec3(1);
   } else if (spec_.effectively_smooth()) {

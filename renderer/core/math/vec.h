@@ -39,12 +39,12 @@ inline Vec3 &operator*=(Vec3 &a, float s) { return a = a * s; }
 inline float dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 inline float abs_dot(Vec3 a, Vec3 b) { return std::fabs(dot(a, b)); }
 
-// a*b - c*d without catastrophic cancellation (Kahan's algorithm with fma).
+// a*b - c*d without catastrophic cancellation. The product of two floats is exact in
+// double, so one double subtraction gives the difference within an ulp of float: as
+// precise as Kahan's fma algorithm, and cheaper on the baseline x86-64 target, where
+// std::fma is a libm call rather than an instruction.
 inline float difference_of_products(float a, float b, float c, float d) {
-  float cd = c * d;
-  float err = std::fma(-c, d, cd);
-  float dop = std::fma(a, b, -cd);
-  return dop + err;
+  return float(double(a) * double(b) - double(c) * double(d));
 }
 
 inline Vec3 cross(Vec3 a, Vec3 b) {
@@ -122,6 +122,12 @@ struct Transform {
             inv[0][2] * n.x + inv[1][2] * n.y + inv[2][2] * n.z};
   }
   Vec3 column(int c) const { return {m[0][c], m[1][c], m[2][c]}; }
+  bool is_identity() const {
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c)
+        if (m[r][c] != (r == c ? 1.0f : 0.0f)) return false;
+    return true;
+  }
 
   // From a USD GfMatrix4d laid out row-major with row vectors (translation in row 3).
   static Transform from_usd(const double *rowmajor16);
