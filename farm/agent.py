@@ -1,11 +1,18 @@
 """The worker agent: pulls tasks over HTTP, renders them in a warm subprocess, reports.
 
 A worker holds no database credentials; it needs the server URL and a worker token.
-One task at a time per agent (run several agents to use several cores per machine, or
-let one render use all threads). The heartbeat thread renews the lease and carries
+One render at a time per agent (run several agents to use several cores per machine, or
+let one render use all threads). A task's heartbeat thread renews its lease and carries
 progress and log lines; a 409 (lease lost: cancelled, expired, reassigned) or a lease
 that ran out while the server was unreachable stops the render at once, so there is
 never a second live copy of a task.
+
+Reporting overlaps rendering: when a render ends, the agent leases its next task (one
+short request) and starts rendering it, while the reporter thread uploads the finished
+task's outputs and then completes it. The finished task keeps its lease (and its
+heartbeat) until the server has stored every output and accepted the completion, so a
+task still counts as done only once its outputs are stored; a lease lost meanwhile makes
+the server refuse the upload or the completion, and the agent drops that task.
 """
 
 from __future__ import annotations
@@ -13,10 +20,12 @@ from __future__ import annotations
 import json
 import logging
 import os
+import queue
 import shutil
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,6 +91,53 @@ class _TaskLog:
             return lines
 
 
+@dataclass
+class _Held:
+    """A task this worker holds a lease on: rendering it, or reporting it."""
+
+    offer: dict[str, Any]
+    expires: float  # local monotonic clock: the server's clock is not the worker's
+    progress: float = 0.0
+    progress_at: float | None = None  # the stall clock runs while rendering only
+    rendering: bool = True
+    lost: bool = False
+    stalled: bool = False
+    done: threading.Event = field(default_factory=threading.Event)  # reported (or given up)
+
+
+class _Reporter:
+    """One thread that runs report calls (uploads, then the completion) in order, so a
+    finished task's reporting overlaps the next task's render."""
+
+    def __init__(self) -> None:
+        self._queue: queue.Queue[Callable[[], None] | None] = queue.Queue()
+        self._thread = threading.Thread(target=self._loop, name="tessera-reporter", daemon=True)
+        self._thread.start()
+
+    def submit(self, call: Callable[[], None]) -> None:
+        self._queue.put(call)
+
+    def drain(self) -> None:
+        """Wait until everything submitted so far is reported."""
+        self._queue.join()
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join(timeout=60)
+
+    def _loop(self) -> None:
+        while True:
+            call = self._queue.get()
+            try:
+                if call is None:
+                    return
+                call()
+            except Exception:  # each call handles its own errors; this is a bug
+                log.exception("reporting a task failed")
+            finally:
+                self._queue.task_done()
+
+
 class WorkerAgent:
     def __init__(self, config: AgentConfig) -> None:
         self.config = config
@@ -94,6 +150,7 @@ class WorkerAgent:
                                    memory_limit_mb=config.memory_limit_mb)
         self._warm_job: str | None = None
         self._in_long_poll = False
+        self._reporter = _Reporter()
         self.tasks_done = 0
 
     # -- lifecycle ------------------------------------------------------------------
@@ -122,12 +179,17 @@ class WorkerAgent:
                 if self.config.max_tasks is not None and self.tasks_done >= self.config.max_tasks:
                     break
                 if offer is None:
+                    # Idle: finish reporting first (a job's max_workers slot frees only when
+                    # its task completes), and have a render subprocess started, its
+                    # renderer imported, before work arrives.
+                    self._reporter.drain()
+                    self.runner.prestart()
                     warm = self._warm_job if self.runner.warm_key else None
                     asked = time.monotonic()
                     try:
                         self._in_long_poll = True
-                        offer = self._retrying(lambda: self.client.lease(self.worker_id or "", warm,
-                                                                         wait=self.config.long_poll))
+                        offer = self._retrying(lambda w=warm: self.client.lease(self.worker_id or "", w,
+                                                                           wait=self.config.long_poll))
                     except _Interrupted:
                         break
                     finally:
@@ -139,9 +201,11 @@ class WorkerAgent:
                         continue
                 if self._stop.is_set():
                     break  # asked to stop while the lease request waited: hand the task back
-                offer = self.run_task(offer)  # the next task, when completing leased one
+                offer = self.run_task(offer)  # the next task, leased when the render ended
                 self.tasks_done += 1
         finally:
+            self._reporter.drain()  # finished renders are still completed
+            self._reporter.close()
             if offer is not None and self._stop.is_set() and self.worker_id:
                 held = offer
                 self._report(lambda: self.client.release(self.worker_id or "", held["task_id"], held["lease_id"],
@@ -196,48 +260,48 @@ class WorkerAgent:
         return not self._stop.is_set() and (limit is None or self.tasks_done + 1 < limit)
 
     def run_task(self, offer: dict[str, Any]) -> dict[str, Any] | None:
-        """Render one task and report it; returns the next task if the completion leased one."""
+        """Render one task and hand its report to the reporter thread; returns the next
+        task, leased as soon as the render ended."""
         task_id, lease_id, job_id = offer["task_id"], offer["lease_id"], offer["job_id"]
         wid = self.worker_id or ""
         payload = offer["payload"]
         frames = [int(f) for f in offer["frames"]]
-        state: dict[str, Any] = {"progress": 0.0, "lost": False, "stalled": False, "progress_at": None,
-                                 # Local (monotonic) clock: the server's clock is not the worker's.
-                                 "expires": time.monotonic() + float(offer["lease_seconds"])}
+        held = _Held(offer=offer, expires=time.monotonic() + float(offer["lease_seconds"]))
         stall = float(offer.get("stall_timeout") or 0)
-        done = threading.Event()
         self._log.drain()
         self._log(f"[worker {self.config.name}] task {task_id} ({offer['job_name']}) lease {lease_id}")
 
         def beat() -> None:
             interval = float(offer.get("heartbeat_interval") or self.heartbeat_interval)
-            while not done.wait(min(interval, stall / 4) if stall else interval):
-                since = state["progress_at"]
+            while not held.done.wait(min(interval, stall / 4) if stall else interval):
+                since = held.progress_at
                 if stall and since is not None and time.time() - since > stall:
-                    state["stalled"] = True  # no progress: a hung render holds a machine for nothing
+                    held.stalled = True  # no progress: a hung render holds a machine for nothing
                     self.runner.cancel(f"no progress for {stall:g} s")
                     return
                 try:
-                    # A heartbeat must not outlive the lease it renews: short timeout.
+                    # A heartbeat must not outlive the lease it renews: short timeout. While
+                    # the task is being reported the log belongs to the next task's render.
                     sent = time.monotonic()
-                    self.client.heartbeat(wid, task_id, lease_id, state["progress"], self._log.drain(),
+                    self.client.heartbeat(wid, task_id, lease_id, held.progress,
+                                          self._log.drain() if held.rendering else [],
                                           timeout=max(1.0, float(offer["lease_seconds"]) / 3))
-                    state["expires"] = sent + float(offer["lease_seconds"])
+                    held.expires = sent + float(offer["lease_seconds"])
                 except LeaseLostError as exc:
-                    state["lost"] = True
-                    self.runner.cancel(f"lease lost: {exc.message}")
+                    self._lose(held, f"lease lost: {exc.message}")
                     return
                 except (httpx.HTTPError, FarmError) as exc:
-                    # Unreachable server: keep rendering while the lease would still be
-                    # valid; past its expiry the server has requeued the task.
-                    if time.monotonic() > state["expires"]:
-                        state["lost"] = True
-                        self.runner.cancel(f"lease expired while the server was unreachable ({exc})")
+                    # Unreachable server: keep going while the lease would still be valid;
+                    # past its expiry the server has requeued the task.
+                    if time.monotonic() > held.expires:
+                        self._lose(held, f"lease expired while the server was unreachable ({exc})")
                         return
 
         beater = threading.Thread(target=beat, name=f"heartbeat-{task_id}", daemon=True)
         beater.start()
         started = time.perf_counter()
+        outbox = self.config.cache_dir / "outbox" / task_id  # outputs waiting for upload
+        handed_over = False
         try:
             stage = self._stage_for(offer)
             overrides = dict(offer.get("overrides") or {})
@@ -255,14 +319,18 @@ class WorkerAgent:
             tile = payload.get("tile") if payload.get("kind") == "tile" else None
             render_seconds = 0.0  # inside the renderer only: the farm's overhead is the rest
             def progress(fraction: float, i: int) -> None:
-                state["progress"] = (i + fraction) / len(frames)
-                state["progress_at"] = time.time()
+                held.progress = (i + fraction) / len(frames)
+                held.progress_at = time.time()
 
+            uploads: list[Callable[[], None]] = []  # of the frame just rendered
             for i, frame in enumerate(frames):
-                state["progress_at"] = time.time()  # the stall clock runs while rendering only
+                for upload in uploads:  # the previous frame's, while this one renders
+                    self._reporter.submit(upload)
+                uploads = []
+                held.progress_at = time.time()
                 result = self.runner.render(frame, tile, progress=lambda f, i=i: progress(f, i),
                                             samples=pass_samples, seed=pass_seed)
-                state["progress_at"] = None
+                held.progress_at = None
                 render_seconds += result.seconds
                 stats = result.stats
                 self._log(f"[render] frame {frame}{f' tile {tile[2]}' if tile else ''}: {result.seconds:.3f} s"
@@ -272,55 +340,112 @@ class WorkerAgent:
                     self._log(f"[render] warning: {warning}")
                 for error in stats.get("errors") or []:
                     self._log(f"[render] skipped (partial render): {error}")
-                if state["lost"]:
+                if held.lost:
                     raise RenderCancelledError("lease lost")
+                # Out of the render's way (the next tile of this frame reuses the path),
+                # then uploaded by the reporter while the next frame or task renders.
+                outbox.mkdir(parents=True, exist_ok=True)
                 for product, path in enumerate(result.outputs):
                     hint = self.runner.products[product] if product < len(self.runner.products) else None
-                    if offer.get("output_dir"):
-                        self._write_shared(offer, wid, frame, product, hint, Path(path))
-                    else:
-                        # Retried while the server is unreachable (a restart): uploads replace.
-                        self._retrying(lambda p=Path(path), n=product, h=hint, f=frame: self.client.upload_output(
-                            wid, task_id, lease_id, f, n, h, p))
-                    Path(path).unlink(missing_ok=True)
-                state["progress"] = (i + 1) / len(frames)
-            done.set()
-            self._log(f"[worker] task took {time.perf_counter() - started:.3f} s, {render_seconds:.3f} s of it rendering")
+                    waiting = outbox / f"{frame}.{product}.exr"
+                    os.replace(path, waiting)
+                    uploads.append(lambda f=frame, n=product, h=hint, p=waiting: self._upload(held, f, n, h, p))
+                held.progress = (i + 1) / len(frames)
+            held.rendering = False
             lines = self._log.drain()
-            reply = self._retrying(lambda: self.client.complete(
-                wid, task_id, lease_id, render_seconds, lines, lease_next=self._wants_more(),
-                warm_job_id=self._warm_job if self.runner.warm_key else None))
-            return (reply or {}).get("next")
+            lines.append(f"[worker] task rendered in {time.perf_counter() - started:.3f} s, "
+                         f"{render_seconds:.3f} s of it in the renderer")
+            # The next task first (one short request: the core does not wait for this
+            # task's report), then the report, which overlaps the next render.
+            following = None
+            try:
+                if self._wants_more():
+                    following = self._retrying(lambda: self.client.lease(
+                        wid, self._warm_job if self.runner.warm_key else None))
+            finally:
+                for upload in uploads:
+                    self._reporter.submit(upload)
+                self._reporter.submit(lambda: self._complete(held, render_seconds, lines, outbox))
+                handed_over = True
+            return following
         except RenderCancelledError as exc:
-            done.set()
             self._warm_job = None
-            if state["stalled"]:
+            if held.stalled:
                 self._fail(wid, task_id, lease_id, "timeout", f"the render made no progress for {stall:g} s")
-            elif state["lost"]:
+            elif held.lost:
                 log.info("task %s stopped: %s", task_id, exc.message)
             elif self._stop.is_set():
                 self._report(lambda: self.client.release(wid, task_id, lease_id, self._log.drain()))
             else:
                 self._fail(wid, task_id, lease_id, "cancelled", exc.message)
         except RenderCrashError as exc:
-            done.set()
             self._warm_job = None
             self._fail(wid, task_id, lease_id, "crash", exc.message)
         except (RenderError, BundleError) as exc:
-            done.set()
             self._fail(wid, task_id, lease_id, "error", exc.message)
         except LeaseLostError as exc:
-            done.set()
             self.runner.cancel("lease lost")
             log.info("task %s: lease lost: %s", task_id, exc.message)
         except Exception as exc:  # a bug or an I/O error here must not end the worker
-            done.set()
             log.exception("task %s failed in the worker", task_id)
-            self._fail(wid, task_id, lease_id, "error", f"worker error: {exc!r}")
+            if not handed_over:
+                self._fail(wid, task_id, lease_id, "error", f"worker error: {exc!r}")
         finally:
-            done.set()
-            beater.join(timeout=5)
+            held.rendering = False
+            if not handed_over:  # failed, stopped or lost: nothing of it is reported any more
+                held.lost = True
+                held.done.set()
+                self._reporter.submit(lambda: self._finish(held, outbox))
         return None
+
+    def _lose(self, held: _Held, reason: str) -> None:
+        """The server no longer counts this worker's copy of the task: stop it."""
+        held.lost = True
+        if held.rendering:
+            self.runner.cancel(reason)
+
+    def _finish(self, held: _Held, outbox: Path) -> None:
+        held.done.set()  # ends its heartbeat
+        shutil.rmtree(outbox, ignore_errors=True)
+
+    def _upload(self, held: _Held, frame: int, product: int, hint: str | None, path: Path) -> None:
+        """Store one output of a rendered task (reporter thread); a failure here fails
+        the task, and its later reports are skipped."""
+        offer = held.offer
+        if held.lost or held.done.is_set():
+            return
+        try:
+            if offer.get("output_dir"):
+                self._write_shared(offer, self.worker_id or "", frame, product, hint, path)
+            else:
+                # Retried while the server is unreachable (a restart): uploads replace.
+                self._retrying(lambda: self.client.upload_output(self.worker_id or "", offer["task_id"],
+                                                                 offer["lease_id"], frame, product, hint, path))
+        except LeaseLostError as exc:
+            held.lost = True
+            log.info("task %s: lease lost during its upload: %s", offer["task_id"], exc.message)
+        except Exception as exc:
+            log.exception("task %s: upload failed", offer["task_id"])
+            held.lost = True  # nothing more is reported for it
+            self._fail(self.worker_id or "", offer["task_id"], offer["lease_id"], "error",
+                       f"worker error while uploading frame {frame}: {exc!r}")
+        finally:
+            path.unlink(missing_ok=True)
+
+    def _complete(self, held: _Held, render_seconds: float, lines: list[str], outbox: Path) -> None:
+        """Complete a task whose outputs are all stored (reporter thread)."""
+        offer = held.offer
+        try:
+            if held.lost:
+                return
+            self._retrying(lambda: self.client.complete(self.worker_id or "", offer["task_id"], offer["lease_id"],
+                                                        render_seconds, lines))
+        except LeaseLostError as exc:
+            log.info("task %s: lease lost before its completion: %s", offer["task_id"], exc.message)
+        except FarmError as exc:
+            log.warning("could not complete task %s: %s", offer["task_id"], exc.message)
+        finally:
+            self._finish(held, outbox)
 
     def _write_shared(self, offer: dict[str, Any], wid: str, frame: int, product: int, hint: str | None,
                       path: Path) -> None:

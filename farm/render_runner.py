@@ -15,7 +15,9 @@ and reads events on the child's stdout:
     {"event": "done", "outputs": [path, ...], "seconds": s, "stats": {...}}
     {"event": "error", "kind": "...", "message": "..."}
 Anything the child writes on stderr is forwarded line by line into the task's log.
-Cancel: SIGTERM, then SIGKILL after the grace period.
+Cancel: SIGTERM, then SIGKILL after the grace period. An idle worker starts the next
+subprocess ahead of work (`prestart`): it imports the renderer before it reads its first
+request, so a new job's first task does not wait for Python and the renderer to load.
 """
 
 from __future__ import annotations
@@ -72,6 +74,7 @@ class RenderRunner:
         self._log = log
         self._proc: subprocess.Popen[str] | None = None
         self._key: str | None = None
+        self._spare = False  # started by prestart(), no scene opened yet
         self.products: list[str] = []
         self._cancel_reason: str | None = None
         self._lock = threading.Lock()
@@ -115,12 +118,23 @@ class RenderRunner:
         for line in proc.stderr:
             self._log(line.rstrip("\n"))
 
+    def prestart(self) -> None:
+        """Start a render subprocess ahead of work, so that it imports the renderer while
+        the worker is idle; the next `open` uses it. No-op while one is running."""
+        if self._alive():
+            return
+        self.close()  # reap a dead one
+        self._start()
+        self._spare = True
+
     def open(self, key: str, stage: str, overrides: dict[str, Any], workdir: str) -> bool:
         """Make sure a child has this job's scene open; True if it was already warm."""
         if self._alive() and self._key == key:
             return True
-        self.close()
-        self._start()
+        if not (self._alive() and self._spare):
+            self.close()
+            self._start()
+        self._spare = False
         self._send({"op": "open", "stage": stage, "overrides": overrides, "workdir": workdir})
         reply = self._wait_for(("opened",), progress=None)
         self._key = key
@@ -167,7 +181,7 @@ class RenderRunner:
                 pass
 
     def close(self) -> None:
-        proc, self._proc, self._key = self._proc, None, None
+        proc, self._proc, self._key, self._spare = self._proc, None, None, False
         if proc is None:
             return
         if proc.poll() is None:
