@@ -20,7 +20,9 @@ from farm import states
 from farm.db import Blocklist, Event, Job, Task, TaskFailure, Worker
 from farm.states import JobState, TaskState, WorkerState
 
-CANDIDATES = 64  # rows examined per lease call; the filters rarely reject that many
+# Rows examined per lease call: a few first (the filters rarely reject the first queued
+# task, and loading rows is most of a lease's cost), then up to the last batch's size.
+CANDIDATE_BATCHES = (4, 64)
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,17 @@ class Lease:
 
 def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: float | None = None) -> Lease | None:
     now = time.time() if now is None else now
+    for limit in CANDIDATE_BATCHES:
+        lease, examined = _lease_among(session, worker, limit=limit, lease_seconds=lease_seconds, now=now)
+        if lease is not None or examined < limit:
+            return lease
+    return None
+
+
+def _lease_among(session: Session, worker: Worker, *, limit: int, lease_seconds: float,
+                 now: float) -> tuple[Lease | None, int]:
+    """Lease the first acceptable task among the first `limit` candidates in scheduling
+    order; also returns how many candidates there were."""
     blocked = select(Blocklist.job_id).where(Blocklist.worker_id == worker.id)
     query = (
         select(Task, Job)
@@ -49,14 +62,14 @@ def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: f
             Job.created_at.asc(),
             Task.index.asc(),
         )
-        .limit(CANDIDATES)
+        .limit(limit)
         # PostgreSQL: two service replicas never hand out the same row; SQLite ignores it
         # (the store's lease lock serialises there).
         .with_for_update(skip_locked=True, of=Task)
     )
     rows = session.execute(query).all()
     if not rows:
-        return None
+        return None, 0
     worker_tags = set(worker.tags or [])
     task_ids = [task.id for task, _ in rows]
     failed_on: dict[str, set[str]] = {}
@@ -80,15 +93,16 @@ def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: f
         failed = failed_on.get(task.id, set())
         if worker.id in failed:
             if job.id not in live_workers:
+                blocklisted = select(Blocklist.worker_id).where(Blocklist.job_id == job.id)
                 live_workers[job.id] = set(session.scalars(
                     select(Worker.id).where(Worker.state != WorkerState.offline, Worker.id != worker.id,
-                                            Worker.id.not_in(select(Blocklist.worker_id).where(Blocklist.job_id == job.id)))
+                                            Worker.id.not_in(blocklisted))
                 ))
             if live_workers[job.id] - failed:
                 continue  # someone who has not failed it yet can take it
         lease_id = states.assign_task(session, task, worker, lease_seconds=lease_seconds, now=now)
-        return Lease(task=task, job=job, lease_id=lease_id, expires_at=task.lease_expires_at or now)
-    return None
+        return Lease(task=task, job=job, lease_id=lease_id, expires_at=task.lease_expires_at or now), len(rows)
+    return None, len(rows)
 
 
 @dataclass
@@ -107,7 +121,8 @@ def sweep(session: Session, *, offline_after: float, event_retention: float | No
     now = time.time() if now is None else now
     result = SweepResult()
     expired = session.scalars(
-        select(Task).where(Task.state == TaskState.active, Task.lease_expires_at < now).with_for_update(skip_locked=True)
+        select(Task).where(Task.state == TaskState.active, Task.lease_expires_at < now)
+        .with_for_update(skip_locked=True)
     ).all()
     for task in expired:
         states.expire_lease(session, task, now)

@@ -87,10 +87,10 @@ def _emit(session: Session, kind: str, job_id: str | None, task_id: str | None =
 
 
 def _job(session: Session, job_id: str, *, lock: bool = False) -> Job:
-    query = select(Job).where(Job.id == job_id)
     if lock:
-        query = query.with_for_update()
-    job = session.scalars(query).one_or_none()
+        job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).one_or_none()
+    else:
+        job = session.get(Job, job_id)  # no SQL when this session already loaded the job
     if job is None:
         raise NotFoundError(f"no job {job_id!r}")
     return job
@@ -148,23 +148,23 @@ def _settle_job(session: Session, job: Job, now: float) -> None:
             select(Task.state, func.count()).where(Task.job_id == job.id).group_by(Task.state)
         ).all()
     )
-    pending_assembly = session.scalar(
-        select(func.count()).select_from(FrameAssembly).where(
-            FrameAssembly.job_id == job.id, FrameAssembly.state == "pending"
-        )
-    )
-    failed_assembly = session.scalar(
-        select(func.count()).select_from(FrameAssembly).where(
-            FrameAssembly.job_id == job.id, FrameAssembly.state == "failed"
-        )
-    )
     if job.state == JobState.paused and (counts.get(TaskState.active) or counts.get(TaskState.queued)):
         return  # a paused job stays paused while anything is left to run
     if counts.get(TaskState.active):
-        state = JobState.active
-    elif counts.get(TaskState.queued):
-        state = JobState.active if job.started_at is not None else JobState.queued
-    elif pending_assembly:
+        _set_job_state(session, job, JobState.active, now)
+        return
+    if counts.get(TaskState.queued):
+        _set_job_state(session, job, JobState.active if job.started_at is not None else JobState.queued, now)
+        return
+    assemblies = dict(  # only once no task is left to run
+        session.execute(
+            select(FrameAssembly.state, func.count()).where(FrameAssembly.job_id == job.id)
+            .group_by(FrameAssembly.state)
+        ).all()
+    )
+    pending_assembly = assemblies.get("pending", 0)
+    failed_assembly = assemblies.get("failed", 0)
+    if pending_assembly:
         state = JobState.active
     elif counts.get(TaskState.failed) or failed_assembly:
         failed = counts.get(TaskState.failed, 0)
@@ -253,7 +253,8 @@ def cancel_job(session: Session, job_id: str, now: float | None = None) -> Job:
     if job.state in JobState.terminal:
         raise InvalidTransitionError(f"job {job_id} is already {job.state}")
     tasks = session.scalars(
-        select(Task).where(Task.job_id == job_id, Task.state.in_([TaskState.queued, TaskState.active])).with_for_update()
+        select(Task).where(Task.job_id == job_id, Task.state.in_([TaskState.queued, TaskState.active]))
+        .with_for_update()
     ).all()
     for task in tasks:
         task.state = TaskState.cancelled
@@ -277,7 +278,8 @@ def retry_job(session: Session, job_id: str, now: float | None = None) -> Job:
     if job.state not in (JobState.failed, JobState.cancelled, JobState.active, JobState.paused, JobState.queued):
         raise InvalidTransitionError(f"job {job_id} is {job.state}; nothing to retry")
     tasks = session.scalars(
-        select(Task).where(Task.job_id == job_id, Task.state.in_([TaskState.failed, TaskState.cancelled])).with_for_update()
+        select(Task).where(Task.job_id == job_id, Task.state.in_([TaskState.failed, TaskState.cancelled]))
+        .with_for_update()
     ).all()
     if not tasks:
         raise InvalidTransitionError(f"job {job_id} has no failed or cancelled tasks")
