@@ -5,7 +5,10 @@ Every layer (sublayers, references, payloads, in every variant) and every asset 
 lie under an allowed root; an unresolved path that is absolute or climbs out with `..`
 is refused too (a missing texture inside the bundle is the renderer's warning to give,
 not a security matter). The check opens untrusted USD, so the service runs it in a
-subprocess (`python -m farm.assets`): a parser crash costs a 4xx, not the service.
+subprocess (`python -m farm.assets`): a parser crash costs a 4xx, not the service. Each
+check gets a fresh process, started ahead of need (`prestart_checker`, and again after
+each check) so that a submission does not wait for Python and USD to load; the process
+reads one stage path on stdin, reports and exits.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path, PurePosixPath
 
 from farm.errors import AssetOutsideRootsError, BundleError
@@ -55,6 +59,48 @@ def violations(report: dict[str, list[str]], stage: Path, roots: list[Path]) -> 
     return sorted(set(bad))
 
 
+class _Checkers:
+    """One-shot checker processes, each started (and its USD imported) before it is needed."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._spare: subprocess.Popen[str] | None = None
+
+    @staticmethod
+    def _spawn() -> subprocess.Popen[str]:
+        return subprocess.Popen([sys.executable, "-m", "farm.assets"], stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def prestart(self) -> None:
+        with self._lock:
+            if self._spare is None or self._spare.poll() is not None:
+                self._spare = self._spawn()
+
+    def take(self) -> subprocess.Popen[str]:
+        with self._lock:
+            proc, self._spare = self._spare, None
+        return proc if proc is not None and proc.poll() is None else self._spawn()
+
+    def stop(self) -> None:
+        with self._lock:
+            proc, self._spare = self._spare, None
+        if proc is not None:
+            proc.kill()
+            proc.communicate()
+
+
+_checkers = _Checkers()
+
+
+def prestart_checker() -> None:
+    """Start the next dependency checker now (the service does at start)."""
+    _checkers.prestart()
+
+
+def stop_checker() -> None:
+    _checkers.stop()
+
+
 def check_stage(stage: Path, roots: list[Path], timeout: float = 120.0) -> dict[str, list[str]]:
     """Raise AssetOutsideRootsError (or BundleError for unreadable USD) unless every file
     the stage depends on lies under one of `roots`."""
@@ -62,17 +108,19 @@ def check_stage(stage: Path, roots: list[Path], timeout: float = 120.0) -> dict[
     if not any(stage.is_relative_to(r.resolve()) for r in roots):
         raise AssetOutsideRootsError(f"stage {stage} is outside the allowed roots",
                                      detail={"outside": [str(stage)]})
+    proc = _checkers.take()
     try:
-        proc = subprocess.run(
-            [sys.executable, "-m", "farm.assets", str(stage)],
-            capture_output=True, text=True, timeout=timeout,
-        )
+        stdout, stderr = proc.communicate(str(stage) + "\n", timeout=timeout)
     except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
         raise BundleError(f"reading the dependencies of {stage.name} took longer than {timeout:g} s") from None
-    if proc.returncode != 0 or not proc.stdout.strip():
-        tail = proc.stderr.strip().splitlines()[-3:]
+    finally:
+        _checkers.prestart()  # the next submission's checker loads while this one is judged
+    if proc.returncode != 0 or not stdout.strip():
+        tail = stderr.strip().splitlines()[-3:]
         raise BundleError(f"{stage.name} could not be read as USD: {' '.join(tail) or f'exit {proc.returncode}'}")
-    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    report = json.loads(stdout.strip().splitlines()[-1])
     if "error" in report:
         raise BundleError("; ".join(report["error"]))
     bad = violations(report, stage, roots)
@@ -86,5 +134,14 @@ def check_stage(stage: Path, roots: list[Path], timeout: float = 120.0) -> dict[
 
 
 if __name__ == "__main__":
+    if len(sys.argv) > 1:
+        path = sys.argv[1]
+    else:  # started ahead of need: load USD, then wait for the stage path
+        import pxr.Sdf
+        import pxr.UsdUtils  # noqa: F401
+
+        path = sys.stdin.readline().strip()
+        if not path:
+            sys.exit(0)  # the service went away before asking
     # USD prints diagnostics on stderr; only the last stdout line is the report.
-    print(json.dumps(dependency_report(sys.argv[1])))
+    print(json.dumps(dependency_report(path)))

@@ -8,6 +8,7 @@ from typing import Any
 
 from fastapi import FastAPI
 
+from farm import assets
 from farm.config import FarmConfig
 from farm.db import Store
 from service import errors
@@ -29,9 +30,11 @@ def create_app(config: FarmConfig, store: Store | None = None, *, background: bo
         app.state.work.bind(asyncio.get_running_loop())
         if background:
             app.state.background.start()
+            assets.prestart_checker()  # the first submission's dependency check starts warm
         yield
         if background:
             app.state.background.stop()
+            assets.stop_checker()
 
     app = FastAPI(
         title="Tessera render farm",
