@@ -5,7 +5,10 @@ workers, against bare `tessera render` of the same work.
 
 Every worker renders with one thread and the bare renders use `-j 1`, so "1 worker" and
 "bare" do the same work on one core and "2 workers" can use two. Printed:
-- wall time from submit to the job's completion (workers already registered and idle);
+- wall time from submit to the job's completion (workers already registered and idle),
+  taken from the job's `finished_at` (the server runs on this machine, same clock), so
+  the bench can poll the job slowly: polling it every 50 ms cost the service about a
+  tenth of a core, taken from the renders being timed;
 - scaling: (1-worker time / 2-worker time) / 2, i.e. efficiency per added worker;
 - overhead per task: (1-worker farm time - bare time) / tasks, also as a share of the
   bare render time per task. It includes scene loads, leases, heartbeats, uploads,
@@ -82,7 +85,7 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
                            timeout=60)
         while len([w for w in api.get("/api/v1/workers").json() if w["state"] == "idle"]) < workers:
             time.sleep(0.1)
-        start = time.perf_counter()
+        start = time.time()
         with open(STAGE, "rb") as f:
             job = api.post("/api/v1/jobs/upload", data={"spec": json.dumps(spec)}, files={"file": (STAGE.name, f)})
         job.raise_for_status()
@@ -91,14 +94,17 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
             state = api.get(f"/api/v1/jobs/{job_id}").json()
             if state["state"] in ("completed", "failed", "cancelled"):
                 break
-            time.sleep(0.05)
-        wall = time.perf_counter() - start
+            time.sleep(0.5)
+        wall = (state.get("finished_at") or time.time()) - start
         if state["state"] != "completed":
             raise RuntimeError(f"bench job {state['state']}: {state['message']}")
         if workers == 1:
             # From the task records: the gap between one task's end and the next one's
             # lease, plus each task's time outside the renderer (scene prep, uploads,
-            # reporting). Immune to how busy the machine is while rendering.
+            # reporting). Immune to how busy the machine is while rendering. The sum
+            # telescopes to (last finish - first finish - renders after the first), so
+            # it stays right when a task's report overlaps the next render (the gap is
+            # then negative).
             tasks = sorted(api.get(f"/api/v1/jobs/{job_id}/tasks").json(), key=lambda t: t["started_at"])
             outside = [t["finished_at"] - t["started_at"] - t["render_seconds"] for t in tasks[1:]]
             gaps = [b["started_at"] - a["finished_at"] for a, b in zip(tasks, tasks[1:], strict=False)]
