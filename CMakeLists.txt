@@ -68,6 +68,7 @@ if(TESSERA_IPO AND NOT TESSERA_NO_IPO)
   set_property(TARGET tessera_kernel PROPERTY INTERPROCEDURAL_OPTIMIZATION TRUE)
 endif()
 
-nanobind_add_module(_core NB_STATIC ${CORE}/bindings/module.cpp)
+# NOSTRIP keeps the symbol table, so profilers and debuggers name the core's functions.
+nanobind_add_module(_core NB_STATIC NOSTRIP ${CORE}/bindings/module.cpp)
 target_link_libraries(_core PRIVATE tessera_kernel)
 install(TARGETS _core LIBRARY DESTINATION renderer)

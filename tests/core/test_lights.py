@@ -198,3 +198,23 @@ def test_cylinder_light_treated_as_line_keeps_its_far_field():
     irradiance = float((2 * radius * L * sin_t * (d / np.sqrt(r2)) / r2).sum() * length / 20000)
     _check(line, irradiance)
     assert abs(cylinder[0] - line[0]) < 0.01 * line[0]
+
+
+@pytest.mark.parametrize("visible", [True, False])
+def test_camera_rays_see_area_lights_only_when_camera_visible(visible):
+    # Camera rays are traced in packets (the user-geometry callback gets many rays at
+    # once); 21 samples leave a partial last packet. A sphere light fills the middle of
+    # an orthographic view over a dome: there the pixels show the light's radiance when
+    # it is camera-visible, plus the dome behind it (lights do not stop rays, see
+    # docs/rendering.md), and only the dome when it is not.
+    scene = core.Scene()
+    scene.add_light(core.Light(kind=core.LightKind.sphere, xform=scenes.translate(0, 0, 0), radiance=(3, 3, 3),
+                               radius=1.0, camera_visible=visible))
+    scene.add_light(core.Light(kind=core.LightKind.dome, radiance=(0.25, 0.25, 0.25), camera_visible=True))
+    scene.set_camera(scenes.looking_down_camera(5.0, aperture=30.0))
+    scene.commit()
+    r = scenes.render(scene, scenes.settings(12, 12, samples=21), ["color", "alpha"])
+    rgb = r.aovs["color"][..., :3]
+    centre, corner = rgb[5:7, 5:7], rgb[0, 0]
+    np.testing.assert_allclose(centre, 3.25 if visible else 0.25, rtol=1e-5)
+    np.testing.assert_allclose(corner, 0.25, rtol=1e-5)

@@ -51,22 +51,28 @@ static void area_light_bounds(const RTCBoundsFunctionArguments *args) {
 }
 
 void light_geometry_intersect(const RTCIntersectFunctionNArguments *args) {
-  if (!args->valid[0]) return;
   auto *data = static_cast<const LightGeometryData *>(args->geometryUserPtr);
   auto *ctx = reinterpret_cast<const TraceContext *>(args->context);
   const LightInstance &l = (*data->lights)[(*data->area)[args->primID]];
   if (ctx->camera_ray && !l.camera_visible) return;
-  auto *rh = reinterpret_cast<RTCRayHit *>(args->rayhit);
-  Vec3 o(rh->ray.org_x, rh->ray.org_y, rh->ray.org_z);
-  Vec3 d(rh->ray.dir_x, rh->ray.dir_y, rh->ray.dir_z);
-  float t;
-  if (!intersect_light(l, o, d, rh->ray.tnear, rh->ray.tfar, &t)) return;
-  rh->ray.tfar = t;
-  rh->hit.geomID = args->geomID;
-  rh->hit.primID = args->primID;
-  rh->hit.instID[0] = args->context->instID[0];
-  rh->hit.u = rh->hit.v = 0;
-  rh->hit.Ng_x = rh->hit.Ng_y = 0, rh->hit.Ng_z = 1;
+  // N rays (1 for single rays, the packet width for packets), each in its own lane.
+  const unsigned N = args->N;
+  RTCRayN *ray = RTCRayHitN_RayN(args->rayhit, N);
+  RTCHitN *hit = RTCRayHitN_HitN(args->rayhit, N);
+  for (unsigned i = 0; i < N; ++i) {
+    if (!args->valid[i]) continue;
+    Vec3 o(RTCRayN_org_x(ray, N, i), RTCRayN_org_y(ray, N, i), RTCRayN_org_z(ray, N, i));
+    Vec3 d(RTCRayN_dir_x(ray, N, i), RTCRayN_dir_y(ray, N, i), RTCRayN_dir_z(ray, N, i));
+    float t;
+    if (!intersect_light(l, o, d, RTCRayN_tnear(ray, N, i), RTCRayN_tfar(ray, N, i), &t)) continue;
+    RTCRayN_tfar(ray, N, i) = t;
+    RTCHitN_geomID(hit, N, i) = args->geomID;
+    RTCHitN_primID(hit, N, i) = args->primID;
+    RTCHitN_instID(hit, N, i, 0) = args->context->instID[0];
+    RTCHitN_u(hit, N, i) = RTCHitN_v(hit, N, i) = 0;
+    RTCHitN_Ng_x(hit, N, i) = RTCHitN_Ng_y(hit, N, i) = 0;
+    RTCHitN_Ng_z(hit, N, i) = 1;
+  }
 }
 
 // Lights cast no shadows: shadow rays pass through them.
@@ -397,20 +403,53 @@ Hit Scene::intersect(const Ray &ray, bool camera_ray) const {
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(top_, &ctx.base, &rh);
+  return make_hit(rh.hit.geomID, rh.hit.instID[0], rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar);
+}
+
+Hit Scene::make_hit(unsigned geom_id, unsigned inst_id, unsigned prim_id, float u, float v, float t) const {
   Hit h;
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return h;
-  h.t = rh.ray.tfar;
-  if (rh.hit.instID[0] != RTC_INVALID_GEOMETRY_ID) {
+  if (geom_id == RTC_INVALID_GEOMETRY_ID) return h;
+  h.t = t;
+  if (inst_id != RTC_INVALID_GEOMETRY_ID) {
     h.kind = Hit::surface;
-    h.instance = rh.hit.instID[0] - 1;
-    h.triangle = rh.hit.primID;
-    h.b1 = rh.hit.u;
-    h.b2 = rh.hit.v;
+    h.instance = inst_id - 1;
+    h.triangle = prim_id;
+    h.b1 = u;
+    h.b2 = v;
   } else {
     h.kind = Hit::light;
-    h.light_index = area_lights_[rh.hit.primID];
+    h.light_index = area_lights_[prim_id];
   }
   return h;
+}
+
+void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const {
+  TraceContext ctx;
+  rtcInitIntersectContext(&ctx.base);
+  ctx.base.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  ctx.scene = this;
+  ctx.camera_ray = camera_ray;
+  alignas(64) RTCRayHit16 rh;
+  alignas(64) int valid[kPacketSize];
+  for (int i = 0; i < kPacketSize; ++i) {
+    // Unused lanes repeat the first ray, masked off.
+    const Ray &r = rays[i < count ? i : 0];
+    valid[i] = i < count ? -1 : 0;
+    rh.ray.org_x[i] = r.o.x, rh.ray.org_y[i] = r.o.y, rh.ray.org_z[i] = r.o.z;
+    rh.ray.dir_x[i] = r.d.x, rh.ray.dir_y[i] = r.d.y, rh.ray.dir_z[i] = r.d.z;
+    rh.ray.tnear[i] = r.tmin;
+    rh.ray.tfar[i] = r.tmax;
+    rh.ray.mask[i] = 0xFFFFFFFF;
+    rh.ray.flags[i] = 0;
+    rh.ray.time[i] = 0;
+    rh.ray.id[i] = unsigned(i);
+    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+  }
+  rtcIntersect16(valid, top_, &ctx.base, &rh);
+  for (int i = 0; i < count; ++i)
+    hits[i] = make_hit(rh.hit.geomID[i], rh.hit.instID[0][i], rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
+                       rh.ray.tfar[i]);
 }
 
 bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {

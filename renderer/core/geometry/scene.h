@@ -95,6 +95,10 @@ class Scene {
 
   // Queries (valid after commit).
   Hit intersect(const Ray &ray, bool camera_ray) const;
+  // Up to kPacketSize rays at once (Embree's packet traversal, for coherent rays such as
+  // one pixel's camera rays): hits[i] is what intersect(rays[i], camera_ray) would find.
+  static constexpr int kPacketSize = 16;
+  void intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const;
   bool occluded(Vec3 o, Vec3 d, float tmax) const;
   SurfacePoint surface_point(const Ray &ray, const Hit &hit) const;
 
@@ -137,6 +141,9 @@ class Scene {
   AliasTable light_table_;
   Vec3 bounds_lo_{0}, bounds_hi_{0};
   float scene_radius_ = 1;
+
+  // Embree's answer as a Hit (geometry 0 holds the area lights, instance i is ID i + 1).
+  Hit make_hit(unsigned geom_id, unsigned inst_id, unsigned prim_id, float u, float v, float t) const;
 
   friend void light_geometry_intersect(const struct RTCIntersectFunctionNArguments *);
   friend void mesh_cutout_filter(const struct RTCFilterFunctionNArguments *);

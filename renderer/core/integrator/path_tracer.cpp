@@ -61,7 +61,7 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
 }  // namespace
 
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sampler &sampler,
-                      const IntegratorSettings &settings) {
+                      const IntegratorSettings &settings, const Hit *camera_hit) {
   PathSample out;
   Vec3 beta(1);
   // The previous bounce's weights split by lobe, for UsdLux diffuse/specular multipliers
@@ -81,7 +81,8 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
   bool volume_path = false;  // the first scattering event was in a volume
 
   for (int depth = 0;; ++depth) {
-    Hit hit = scene.intersect(ray, depth == 0);
+    Hit hit = camera_hit ? *camera_hit : scene.intersect(ray, depth == 0);
+    camera_hit = nullptr;
 
     // Emission found by the ray, weighted against having sampled it as a light.
     auto emitted = [&](const LightInstance &l, uint32_t index, Vec3 Le, float dist) {

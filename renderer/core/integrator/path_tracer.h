@@ -20,8 +20,9 @@ struct IntegratorSettings {
   float clamp_indirect = 0;
 };
 
+// `camera_hit`, when given, is what the camera ray hits (traced in a packet beforehand).
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sampler &sampler,
-                      const IntegratorSettings &settings);
+                      const IntegratorSettings &settings, const Hit *camera_hit = nullptr);
 
 // Sampler dimensions: 0 pixel filter, 1 lens, then kDimensionsPerBounce per bounce.
 constexpr uint32_t kFirstPathDimension = 2;

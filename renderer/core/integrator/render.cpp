@@ -64,19 +64,29 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
       for (int px = px0; px < px1; ++px) {
         PixelAccumulator acc;
         const uint32_t pixel_seed = Sampler::pixel_seed(uint32_t(px), uint32_t(py), settings.frame, settings.seed);
-        for (int s = 0; s < settings.samples; ++s) {
-          Sampler sampler(pixel_seed, uint32_t(s));
-          Vec2 offset = filter.sample(sampler.sample_2d(0));
-          // A pinhole ignores its lens sample: leave dimension 1 undrawn.
-          Vec2 u_lens = camera.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
-          Ray ray = camera.generate(float(px) + 0.5f + offset.x, float(py) + 0.5f + offset.y, u_lens);
-          PathSample ps = trace_path(scene, camera, ray, sampler, integ);
-          if (!is_finite(ps.L)) {
-            ++local_nans;
-            acc.add_invalid();
-            continue;
+        // A pixel's camera rays are nearly parallel: Embree traces them a packet at a time.
+        for (int s0 = 0; s0 < settings.samples; s0 += Scene::kPacketSize) {
+          const int count = std::min(Scene::kPacketSize, settings.samples - s0);
+          Ray rays[Scene::kPacketSize];
+          Hit hits[Scene::kPacketSize];
+          for (int i = 0; i < count; ++i) {
+            const Sampler sampler(pixel_seed, uint32_t(s0 + i));
+            Vec2 offset = filter.sample(sampler.sample_2d(0));
+            // A pinhole ignores its lens sample: leave dimension 1 undrawn.
+            Vec2 u_lens = camera.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
+            rays[i] = camera.generate(float(px) + 0.5f + offset.x, float(py) + 0.5f + offset.y, u_lens);
           }
-          acc.add(ps);
+          scene.intersect_packet(rays, count, true, hits);
+          for (int i = 0; i < count; ++i) {
+            Sampler sampler(pixel_seed, uint32_t(s0 + i));
+            PathSample ps = trace_path(scene, camera, rays[i], sampler, integ, &hits[i]);
+            if (!is_finite(ps.L)) {
+              ++local_nans;
+              acc.add_invalid();
+              continue;
+            }
+            acc.add(ps);
+          }
         }
         const size_t i = size_t(py - window.y0) * result.width + size_t(px - window.x0);
         for (const AovInfo &a : aovs) acc.resolve(a.aov, &result.aovs[a.name][i * a.channels]);

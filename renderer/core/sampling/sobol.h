@@ -12,24 +12,13 @@
 
 namespace tessera {
 
-// Bit reversal one byte at a time: four table lookups instead of five mask-and-shift
-// rounds (it sits on the hottest path, several times per sample dimension).
-struct ByteReversalTable {
-  uint8_t byte[256];
-  constexpr ByteReversalTable() : byte{} {
-    for (int i = 0; i < 256; ++i) {
-      int r = 0;
-      for (int b = 0; b < 8; ++b)
-        if (i & (1 << b)) r |= 1 << (7 - b);
-      byte[i] = uint8_t(r);
-    }
-  }
-};
-inline constexpr ByteReversalTable kByteReversal{};
-
+// Bit reversal: a byte swap, then nibbles, pairs and bits swapped in place. Fifteen
+// register operations that inline everywhere (it runs several times per dimension).
 inline uint32_t reverse_bits(uint32_t x) {
-  return (uint32_t(kByteReversal.byte[x & 0xFF]) << 24) | (uint32_t(kByteReversal.byte[(x >> 8) & 0xFF]) << 16) |
-         (uint32_t(kByteReversal.byte[(x >> 16) & 0xFF]) << 8) | uint32_t(kByteReversal.byte[x >> 24]);
+  x = __builtin_bswap32(x);
+  x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
+  x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
+  return ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
 }
 
 // Laine-Karras style permutation: each output bit depends only on the input bits below it.
