@@ -7,9 +7,9 @@ progress and log lines; a 409 (lease lost: cancelled, expired, reassigned) or a 
 that ran out while the server was unreachable stops the render at once, so there is
 never a second live copy of a task.
 
-Reporting overlaps rendering: when a render ends, the agent leases its next task (one
-short request) and starts rendering it, while the reporter thread uploads the finished
-task's outputs and then completes it. The finished task keeps its lease (and its
+Reporting overlaps rendering: as a task's last render is about to end (by its progress)
+the agent leases its next task, starts rendering it as soon as the render has ended, and
+the reporter thread meanwhile uploads the finished task's outputs and then completes it. The finished task keeps its lease (and its
 heartbeat) until the server has stored every output and accepted the completion, so a
 task still counts as done only once its outputs are stored; a lease lost meanwhile makes
 the server refuse the upload or the completion, and the agent drops that task.
@@ -26,6 +26,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,11 @@ from farm.outputs import inside, product_output_name
 from farm.render_runner import RenderRunner
 
 log = logging.getLogger("tessera.worker")
+
+# The next task is leased when the last render of a task has about this long left (by
+# its progress so far), so the lease's round trip does not keep the core waiting; a task
+# leased this early waits at most this long for its worker.
+LEASE_AHEAD_SECONDS = 0.05
 
 # Limits a worker applies to bundles it downloads: the server checked them on upload,
 # these only keep a compromised server from filling a worker's disk.
@@ -151,6 +157,7 @@ class WorkerAgent:
         self._warm_job: str | None = None
         self._in_long_poll = False
         self._reporter = _Reporter()
+        self._lease_ahead = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tessera-lease")
         self.tasks_done = 0
 
     # -- lifecycle ------------------------------------------------------------------
@@ -206,6 +213,7 @@ class WorkerAgent:
         finally:
             self._reporter.drain()  # finished renders are still completed
             self._reporter.close()
+            self._lease_ahead.shutdown(wait=True)
             if offer is not None and self._stop.is_set() and self.worker_id:
                 held = offer
                 self._report(lambda: self.client.release(self.worker_id or "", held["task_id"], held["lease_id"],
@@ -261,7 +269,7 @@ class WorkerAgent:
 
     def run_task(self, offer: dict[str, Any]) -> dict[str, Any] | None:
         """Render one task and hand its report to the reporter thread; returns the next
-        task, leased as soon as the render ended."""
+        task, leased as the render was ending."""
         task_id, lease_id, job_id = offer["task_id"], offer["lease_id"], offer["job_id"]
         wid = self.worker_id or ""
         payload = offer["payload"]
@@ -302,6 +310,7 @@ class WorkerAgent:
         started = time.perf_counter()
         outbox = self.config.cache_dir / "outbox" / task_id  # outputs waiting for upload
         handed_over = False
+        ahead: Future[dict[str, Any] | None] | None = None  # the next task's lease, in flight
         try:
             stage = self._stage_for(offer)
             overrides = dict(offer.get("overrides") or {})
@@ -318,9 +327,18 @@ class WorkerAgent:
             self._log(f"[worker] scene {'warm' if warm else 'loaded'} for job {job_id}")
             tile = payload.get("tile") if payload.get("kind") == "tile" else None
             render_seconds = 0.0  # inside the renderer only: the farm's overhead is the rest
+            warm_job = job_id
+
             def progress(fraction: float, i: int) -> None:
+                nonlocal ahead
                 held.progress = (i + fraction) / len(frames)
                 held.progress_at = time.time()
+                if ahead is None and i == len(frames) - 1 and fraction > 0 and self._wants_more():
+                    elapsed = time.perf_counter() - render_started
+                    if elapsed * (1.0 - fraction) / fraction <= LEASE_AHEAD_SECONDS:
+                        # The next task's lease, asked for while the last render finishes.
+                        ahead = self._lease_ahead.submit(
+                            self._retrying, lambda: self.client.lease(wid, warm_job))
 
             uploads: list[Callable[[], None]] = []  # of the frame just rendered
             for i, frame in enumerate(frames):
@@ -328,6 +346,7 @@ class WorkerAgent:
                     self._reporter.submit(upload)
                 uploads = []
                 held.progress_at = time.time()
+                render_started = time.perf_counter()
                 result = self.runner.render(frame, tile, progress=lambda f, i=i: progress(f, i),
                                             samples=pass_samples, seed=pass_seed)
                 held.progress_at = None
@@ -355,11 +374,14 @@ class WorkerAgent:
             lines = self._log.drain()
             lines.append(f"[worker] task rendered in {time.perf_counter() - started:.3f} s, "
                          f"{render_seconds:.3f} s of it in the renderer")
-            # The next task first (one short request: the core does not wait for this
-            # task's report), then the report, which overlaps the next render.
+            # The next task first (asked for as the render was ending, or now: the core
+            # does not wait for this task's report), then the report, which overlaps the
+            # next render.
             following = None
             try:
-                if self._wants_more():
+                if ahead is not None:
+                    following, ahead = ahead.result(), None
+                elif self._wants_more():
                     following = self._retrying(lambda: self.client.lease(
                         wid, self._warm_job if self.runner.warm_key else None))
             finally:
@@ -396,6 +418,11 @@ class WorkerAgent:
                 held.lost = True
                 held.done.set()
                 self._reporter.submit(lambda: self._finish(held, outbox))
+        if ahead is not None:
+            try:  # leased already: run it next rather than leave its lease to expire
+                return ahead.result()
+            except Exception:
+                log.exception("leasing the next task failed")
         return None
 
     def _lose(self, held: _Held, reason: str) -> None:

@@ -85,6 +85,10 @@ class RenderRunner:
     def warm_key(self) -> str | None:
         return self._key if self._alive() else None
 
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._alive() and self._proc is not None else None
+
     def _alive(self) -> bool:
         return self._proc is not None and self._proc.poll() is None
 

@@ -1,7 +1,13 @@
-"""The worker agent rides out server outages instead of exiting."""
+"""The worker agent rides out server outages instead of exiting, and reports a finished
+task while the next one renders."""
+
+import sys
+import threading
+from pathlib import Path
 
 import httpx
 import pytest
+from farmtest import write_fake_stage
 
 from farm.agent import AgentConfig, WorkerAgent
 from farm.errors import ForbiddenError
@@ -34,3 +40,101 @@ def test_a_4xx_is_an_answer_not_an_outage(tmp_path) -> None:  # type: ignore[no-
                           tmp_path)
     with pytest.raises(ForbiddenError, match="submitter"):
         agent.register()
+
+
+FAKE_RENDER = [sys.executable, str(Path(__file__).with_name("fake_render_child.py"))]
+
+
+def _offer(task: str, stage: Path) -> dict:
+    return {"task_id": task, "lease_id": f"lease-{task}", "job_id": "job", "job_name": "j", "frames": [1],
+            "payload": {"kind": "frames"}, "stage": str(stage), "bundle": None, "overrides": {},
+            "lease_seconds": 30.0, "heartbeat_interval": 5.0, "task_timeout": None, "stall_timeout": None,
+            "output_dir": None, "output_names": None}
+
+
+class _FakeFarm:
+    """The worker endpoints, answered in-process; records every request in order."""
+
+    def __init__(self, next_offer: dict | None, upload_status: int = 201) -> None:
+        self.next_offer = next_offer
+        self.upload_status = upload_status
+        self.seen: list[tuple[str, str]] = []  # (what, task)
+        self.release_uploads = threading.Event()
+        self.release_uploads.set()
+
+    def __call__(self, request: httpx.Request) -> httpx.Response:
+        parts = request.url.path.split("/")
+        what = parts[-1] if parts[-1] in ("lease", "outputs", "complete", "heartbeat") else request.url.path
+        task = parts[-2] if what in ("outputs", "complete", "heartbeat") else ""
+        if what == "outputs":
+            request.read()
+            self.release_uploads.wait(10)
+        self.seen.append((what, task))
+        if what == "lease":
+            return httpx.Response(200, json=self.next_offer) if self.next_offer else httpx.Response(204)
+        if what == "outputs":
+            if self.upload_status == 409:
+                return httpx.Response(409, json={"error": "LeaseLostError", "message": "the task was requeued"})
+            return httpx.Response(201, json={"id": 1, "name": "x", "size": 1, "sha256": "0"})
+        if what == "complete":
+            return httpx.Response(200, json={"task": {}, "next": None})
+        return httpx.Response(200, json={"lease_expires_at": 0.0})
+
+
+def _agent(tmp_path: Path, farm: _FakeFarm) -> WorkerAgent:
+    agent = WorkerAgent(AgentConfig(server="http://farm", token="t", cache_dir=tmp_path / "cache",
+                                    render_command=FAKE_RENDER))
+    agent.client.http = httpx.Client(base_url="http://farm", transport=httpx.MockTransport(farm))
+    agent.worker_id = "w1"
+    return agent
+
+
+def test_the_next_task_is_leased_before_the_finished_one_is_reported(tmp_path: Path) -> None:
+    """The render of the next task does not wait for the upload; the completion waits for
+    every upload of its task."""
+    stage = write_fake_stage(tmp_path / "s.usda")
+    farm = _FakeFarm(next_offer=_offer("t2", stage))
+    farm.release_uploads.clear()  # uploads hang until the next task is in hand
+    agent = _agent(tmp_path, farm)
+    try:
+        following = agent.run_task(_offer("t1", stage))
+        assert following is not None and following["task_id"] == "t2"
+        assert ("complete", "t1") not in farm.seen  # still uploading
+        farm.release_uploads.set()
+        agent._reporter.drain()
+        order = [s for s in farm.seen if s[0] != "heartbeat"]
+        assert order == [("lease", ""), ("outputs", "t1"), ("complete", "t1")]
+        assert not any((tmp_path / "cache" / "outbox").glob("*/*"))  # uploaded files are gone
+    finally:
+        agent._reporter.close()
+        agent.runner.close()
+
+
+def test_a_task_whose_lease_is_lost_during_its_upload_is_not_completed(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda")
+    farm = _FakeFarm(next_offer=None, upload_status=409)
+    agent = _agent(tmp_path, farm)
+    try:
+        assert agent.run_task(_offer("t1", stage)) is None
+        agent._reporter.drain()
+        assert ("outputs", "t1") in farm.seen
+        assert ("complete", "t1") not in farm.seen
+        assert not any((tmp_path / "cache" / "outbox").glob("*/*"))
+    finally:
+        agent._reporter.close()
+        agent.runner.close()
+
+
+def test_a_next_task_leased_while_a_render_was_failing_is_run_not_dropped(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", fail_frames=[1])
+    farm = _FakeFarm(next_offer=_offer("t2", stage))
+    agent = _agent(tmp_path, farm)
+    try:
+        following = agent.run_task(_offer("t1", stage))
+        agent._reporter.drain()
+        assert following is not None and following["task_id"] == "t2"  # its lease is not left to expire
+        assert ("/api/v1/workers/w1/tasks/t1/fail", "") in farm.seen
+        assert not any(what in ("outputs", "complete") for what, _ in farm.seen)
+    finally:
+        agent._reporter.close()
+        agent.runner.close()

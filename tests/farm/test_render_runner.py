@@ -148,3 +148,19 @@ def test_the_render_dies_with_its_worker(tmp_path: Path) -> None:
         if parent.poll() is None:
             parent.kill()
             parent.wait()
+
+
+def test_a_prestarted_subprocess_serves_the_next_open(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", pid_dir=str(tmp_path / "pids"))
+    r, _ = runner()
+    try:
+        r.prestart()
+        started = r.pid
+        assert started is not None and r.warm_key is None  # running, but no scene is warm yet
+        assert r.open("j", str(stage), {}, str(tmp_path / "w")) is False
+        assert pids(tmp_path / "pids") == {started}  # the prestarted process opened the scene
+        r.prestart()  # a running subprocess is kept
+        assert r.open("j", str(stage), {}, str(tmp_path / "w")) is True
+        assert r.pid == started and r.render(1, None).outputs
+    finally:
+        r.close()
