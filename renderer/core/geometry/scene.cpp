@@ -318,6 +318,7 @@ void Scene::build_lights() {
       if (!(len > 0)) continue;
       l.n = (inst.flip ? -c : c) / len;
       l.area = 0.5f * len;
+      l.u = (l.p0 + l.p1 + l.p2) / 3.0f;
       l.L = mat.emissive_color;
       l.two_sided = inst.double_sided;
       l.instance = i;

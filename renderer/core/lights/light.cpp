@@ -7,11 +7,6 @@
 
 namespace tessera {
 
-float area_pdf_to_solid_angle(float area, float dist, float cos_light) {
-  if (area <= 0 || cos_light <= 0) return 0;
-  return dist * dist / (cos_light * area);
-}
-
 bool area_sample(const LightInstance &l, Vec3 p, Vec3 q, Vec3 n, bool two_sided, LightSample *out) {
   Vec3 to = q - p;
   float dist = length(to);

@@ -37,7 +37,7 @@ struct LightInstance {
   //  sphere: p0 centre, radius.            rect/disk: p0 centre, u/v half-axes, n normal.
   //  cylinder: p0 centre, u half-axis (length), radius, v/n unit radial frame.
   //  distant: n direction towards the light, cos_max of the cone (1 for delta).
-  //  triangle: p0 p1 p2, n normal.
+  //  triangle: p0 p1 p2, n normal, u centroid.
   Vec3 p0, p1, p2, u, v, n;
   float radius = 0, area = 0, cos_max = 1, solid_angle = 0;
   // Emissive triangles remember where they came from, for MIS on hits.
@@ -99,7 +99,10 @@ bool sample_triangle(const LightInstance &, Vec3, Vec2, LightSample *);
 float pdf_triangle(const LightInstance &, Vec3, Vec3, float);
 
 // Area-measure sampling converted to solid angle: shared by disk, cylinder and triangles.
-float area_pdf_to_solid_angle(float area, float dist, float cos_light);
+inline float area_pdf_to_solid_angle(float area, float dist, float cos_light) {
+  if (area <= 0 || cos_light <= 0) return 0;
+  return dist * dist / (cos_light * area);
+}
 // Fills a light sample for point q, drawn uniformly on the light's area, with surface
 // normal n there (both sides emit when two_sided).
 bool area_sample(const LightInstance &l, Vec3 p, Vec3 q, Vec3 n, bool two_sided, LightSample *out);

@@ -33,8 +33,7 @@ struct SphericalTriangle {
 
 SphericalTriangle spherical_triangle(const LightInstance &l, Vec3 p) {
   SphericalTriangle s;
-  const Vec3 centroid = (l.p0 + l.p1 + l.p2) / 3.0f;
-  if (l.area < kNearTriangle * length_squared(centroid - p)) return s;
+  if (l.area < kNearTriangle * length_squared(l.u - p)) return s;  // l.u: the centroid
   Vec3 da = l.p0 - p, db = l.p1 - p, dc = l.p2 - p;
   float la = length(da), lb = length(db), lc = length(dc);
   if (!(la > 0 && lb > 0 && lc > 0)) return s;

@@ -7,19 +7,29 @@
 
 namespace tessera {
 
+// sin and cos of |a| <= pi/4 by minimax polynomials (Cephes' sinf/cosf kernels, within
+// an ulp or two). Plain arithmetic: the same bits on every CPU, where libm's sincosf picks
+// an FMA or an SSE variant at run time, and several times cheaper.
+inline void sincos_quarter_turn(float a, float *s, float *c) {
+  const float z = a * a;
+  *s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * a + a;
+  *c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
+}
+
 // Shirley-Chiu concentric map: low distortion, keeps stratification.
 inline Vec2 sample_concentric_disk(Vec2 u) {
   float ox = 2 * u.x - 1, oy = 2 * u.y - 1;
   if (ox == 0 && oy == 0) return {0, 0};
-  float r, theta;
+  // theta is pi/4 * (oy/ox) in the left and right wedges, pi/2 - pi/4 * (ox/oy) in the
+  // top and bottom ones: either way a quarter-turn angle a, with cos/sin swapped for the
+  // second (cos(pi/2 - a) = sin a).
+  float s, c;
   if (std::fabs(ox) > std::fabs(oy)) {
-    r = ox;
-    theta = (kPi / 4) * (oy / ox);
-  } else {
-    r = oy;
-    theta = (kPi / 2) - (kPi / 4) * (ox / oy);
+    sincos_quarter_turn((kPi / 4) * (oy / ox), &s, &c);
+    return {ox * c, ox * s};
   }
-  return {r * std::cos(theta), r * std::sin(theta)};
+  sincos_quarter_turn((kPi / 4) * (ox / oy), &s, &c);
+  return {oy * s, oy * c};
 }
 
 // Malley's method: pdf = cos(theta) / pi.
