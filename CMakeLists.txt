@@ -59,6 +59,9 @@ target_link_libraries(tessera_kernel PUBLIC embree TBB::tbb ${OPENVDB_LIBRARY} $
 # -fno-math-errno lets sqrt/fma inline; it changes no result. No -march=native and no
 # -ffast-math: every worker of a farm must compute bit-identical pixels.
 target_compile_options(tessera_kernel PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)
+# The kernel lives inside the Python module and exports nothing of its own: hidden
+# symbols are called directly (not through the PLT) and can be inlined across files.
+set_target_properties(tessera_kernel PROPERTIES CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # GCC's default growth limits stop inlining the small vector helpers (normalize,
   # Frame::to_world) into the path tracer's large functions; as calls, their Vec3
