@@ -25,6 +25,7 @@ from typing import Any, TextIO
 _SAFE = re.compile(r"[^A-Za-z0-9_.\-$<>%]+")
 
 _stop_requested = False
+PROGRESS_INTERVAL = 0.02  # seconds
 
 
 def _on_sigterm(_signum: int, _frame: object) -> None:
@@ -68,11 +69,15 @@ def serve(inp: TextIO, out: TextIO) -> int:
                 if session is None:
                     raise RuntimeError("render before open")
                 started = time.perf_counter()
-                last = [-1.0]
+                last = [-1.0, 0.0]  # fraction and time of the last progress event
 
-                def progress(fraction: float) -> bool:
-                    if fraction - last[0] >= 0.01 or fraction >= 1.0:
-                        last[0] = fraction
+                def progress(fraction: float, last: list[float] = last) -> bool:
+                    # Whole percents, at most every PROGRESS_INTERVAL: the worker's heartbeat
+                    # and stall clock need no more, and each event costs both processes.
+                    now = time.perf_counter()
+                    if (fraction >= 1.0 > last[0]) or (fraction - last[0] >= 0.01
+                                                       and now - last[1] >= PROGRESS_INTERVAL):
+                        last[0], last[1] = fraction, now
                         _emit(out, event="progress", fraction=fraction)
                     return not _stop_requested
 
