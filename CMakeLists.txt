@@ -59,9 +59,11 @@ target_link_libraries(tessera_kernel PUBLIC embree TBB::tbb ${OPENVDB_LIBRARY} $
 # -fno-math-errno lets sqrt/fma inline; it changes no result. No -march=native and no
 # -ffast-math: every worker of a farm must compute bit-identical pixels.
 target_compile_options(tessera_kernel PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)
-# The kernel lives inside the Python module and exports nothing of its own: hidden
-# symbols are called directly (not through the PLT) and can be inlined across files.
-set_target_properties(tessera_kernel PROPERTIES CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+# The kernel lives inside the Python module, where nothing replaces its functions: with
+# -fno-semantic-interposition its calls skip the PLT and inline across files. (Hidden
+# visibility would do the same, but OpenVDB's grid registry needs its template
+# instantiations visible.)
+target_compile_options(tessera_kernel PRIVATE -fno-semantic-interposition)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # GCC's default growth limits stop inlining the small vector helpers (normalize,
   # Frame::to_world) into the path tracer's large functions; as calls, their Vec3
