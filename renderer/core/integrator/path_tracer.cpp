@@ -117,16 +117,12 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
         }
         if (depth >= settings.max_depth) break;
         const Vec3 wo = -ray.d;
-        sampler.start_dimension(kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth));
-        const float u_light = sampler.get_1d();
-        const Vec2 u_light_pos = sampler.get_2d();
-        sampler.get_1d();
-        const Vec2 u_phase = sampler.get_2d();
-        const float u_roulette = sampler.get_1d();
+        const uint32_t dim = kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth);
         // Next-event estimation from inside the medium, MIS against phase sampling.
         if (!table.empty()) {
           float pmf;
-          uint32_t index = table.sample(u_light, &pmf);
+          Vec2 u_light_pos = sampler.sample_2d(dim + 1);
+          uint32_t index = table.sample(u_light_pos.x, &pmf, &u_light_pos.x);
           const LightInstance &l = lights[index];
           LightSample ls;
           if (sample_light(l, ev.p, u_light_pos, &ls) && ls.pdf > 0 && !is_black(ls.Li)) {
@@ -140,14 +136,15 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
           }
         }
         float phase_pdf;
-        Vec3 wi = sample_henyey_greenstein(wo, ev.anisotropy, u_phase, &phase_pdf);
+        Vec3 wi = sample_henyey_greenstein(wo, ev.anisotropy, sampler.sample_2d(dim + 3), &phase_pdf);
         beta_before = beta;
         w_diffuse = Vec3(1);  // the phase function is sampled exactly: f / pdf = 1
         w_specular = Vec3(0);
         delta_bounce = false;
         bsdf_pdf = phase_pdf;
         prev_p = ev.p;
-        if (depth + 1 >= settings.roulette_depth && !survives_roulette(u_roulette, &beta, &beta_before)) break;
+        if (depth + 1 >= settings.roulette_depth && !survives_roulette(sampler.sample_1d(dim + 4), &beta, &beta_before))
+          break;
         ray.o = ev.p;
         ray.d = wi;
         ray.tmin = 0;
@@ -208,12 +205,13 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sa
     // This bounce's dimensions sit at fixed offsets; each is drawn only where it is used.
     const uint32_t dim = kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth);
 
-    // Next-event estimation.
+    // Next-event estimation. The light is chosen with the position sample's first
+    // coordinate, which is then remapped for the position: one 2D draw stratifies the
+    // choice and the point together.
     if (!table.empty() && bsdf.has_non_delta_lobe()) {
       float pmf;
-      const float u_light = table.size() > 1 ? sampler.sample_1d(dim) : 0.5f;
-      const Vec2 u_light_pos = sampler.sample_2d(dim + 1);
-      uint32_t index = table.sample(u_light, &pmf);
+      Vec2 u_light_pos = sampler.sample_2d(dim + 1);
+      uint32_t index = table.sample(u_light_pos.x, &pmf, &u_light_pos.x);
       const LightInstance &l = lights[index];
       LightSample ls;
       if (sample_light(l, sp.p, u_light_pos, &ls) && ls.pdf > 0 && !is_black(ls.Li)) {

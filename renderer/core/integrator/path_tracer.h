@@ -24,7 +24,9 @@ struct IntegratorSettings {
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sampler &sampler,
                       const IntegratorSettings &settings, const Hit *camera_hit = nullptr);
 
-// Sampler dimensions: 0 pixel filter, 1 lens, then kDimensionsPerBounce per bounce.
+// Sampler dimensions: 0 pixel filter, 1 lens, then kDimensionsPerBounce per bounce: +1
+// light choice and position (one 2D draw), +2 lobe choice, +3 BSDF or phase direction,
+// +4 roulette; +0 and +5 are spare.
 constexpr uint32_t kFirstPathDimension = 2;
 constexpr uint32_t kDimensionsPerBounce = 6;
 

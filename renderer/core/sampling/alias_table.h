@@ -16,6 +16,10 @@ class AliasTable {
   size_t size() const { return bins_.size(); }
   // Returns the index; `u` in [0,1). pmf(index) is the normalised weight.
   uint32_t sample(float u, float *pmf_out) const;
+  // The same choice, plus `u` remapped to [0,1) within the part of [0,1) that chose the
+  // index: uniform and independent of the choice, so it can be reused (for a light
+  // sample's first coordinate, say) instead of drawing another dimension.
+  uint32_t sample(float u, float *pmf_out, float *u_rest) const;
   float pmf(uint32_t i) const { return bins_[i].pmf; }
 
  private:
