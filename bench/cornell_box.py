@@ -1,7 +1,10 @@
 """Cornell box: Tessera against Mitsuba 3 (llvm_ad_rgb and scalar_rgb) in the same run.
 
 Same geometry, materials, light, camera, resolution, box pixel filter and path depth
-(Mitsuba's max_depth counts the emitter vertex: it is Tessera's + 1). Prints samples per
+(Mitsuba's max_depth counts the emitter vertex: it is Tessera's + 1). Russian roulette
+starts at the same vertex (Mitsuba's rr_depth 3); each renderer keeps its own survival
+rule (Tessera sqrt(max throughput) as Cycles, Mitsuba min(max throughput, 0.95)), so a
+Tessera sample is a little longer on average. Prints samples per
 second of each and their ratio, the relative MSE of each against its own high-sample
 reference, the two references' agreement, and the time each needs to reach the same
 relative MSE. Asserts nothing: the figures are for the issue notes.
