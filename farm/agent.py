@@ -9,7 +9,8 @@ never a second live copy of a task.
 
 Reporting overlaps rendering: as a task's last render is about to end (by its progress)
 the agent leases its next task, starts rendering it as soon as the render has ended, and
-the reporter thread meanwhile uploads the finished task's outputs and then completes it. The finished task keeps its lease (and its
+the reporter thread meanwhile uploads the finished task's outputs and completes it (one
+request: the server stores every output, then completes the task). The finished task keeps its lease (and its
 heartbeat) until the server has stored every output and accepted the completion, so a
 task still counts as done only once its outputs are stored; a lease lost meanwhile makes
 the server refuse the upload or the completion, and the agent drops that task.
@@ -340,7 +341,9 @@ class WorkerAgent:
                         ahead = self._lease_ahead.submit(
                             self._retrying, lambda: self.client.lease(wid, warm_job))
 
-            uploads: list[Callable[[], None]] = []  # of the frame just rendered
+            shared = bool(offer.get("output_dir"))  # frames go to shared storage, one by one
+            uploads: list[Callable[[], None]] = []  # shared: the frame just rendered
+            outputs: list[tuple[int, int, str | None, Path]] = []  # otherwise: all, in one report
             for i, frame in enumerate(frames):
                 for upload in uploads:  # the previous frame's, while this one renders
                     self._reporter.submit(upload)
@@ -368,7 +371,10 @@ class WorkerAgent:
                     hint = self.runner.products[product] if product < len(self.runner.products) else None
                     waiting = outbox / f"{frame}.{product}.exr"
                     os.replace(path, waiting)
-                    uploads.append(lambda f=frame, n=product, h=hint, p=waiting: self._upload(held, f, n, h, p))
+                    if shared:
+                        uploads.append(lambda f=frame, n=product, h=hint, p=waiting: self._upload(held, f, n, h, p))
+                    else:
+                        outputs.append((frame, product, hint, waiting))
                 held.progress = (i + 1) / len(frames)
             held.rendering = False
             lines = self._log.drain()
@@ -387,7 +393,7 @@ class WorkerAgent:
             finally:
                 for upload in uploads:
                     self._reporter.submit(upload)
-                self._reporter.submit(lambda: self._complete(held, render_seconds, lines, outbox))
+                self._reporter.submit(lambda: self._complete(held, render_seconds, lines, outbox, outputs))
                 handed_over = True
             return following
         except RenderCancelledError as exc:
@@ -436,8 +442,9 @@ class WorkerAgent:
         shutil.rmtree(outbox, ignore_errors=True)
 
     def _upload(self, held: _Held, frame: int, product: int, hint: str | None, path: Path) -> None:
-        """Store one output of a rendered task (reporter thread); a failure here fails
-        the task, and its later reports are skipped."""
+        """Put one frame of a rendered task on shared storage and tell the server
+        (reporter thread); a failure here fails the task, and its later reports are
+        skipped."""
         offer = held.offer
         if held.lost or held.done.is_set():
             return
@@ -459,18 +466,22 @@ class WorkerAgent:
         finally:
             path.unlink(missing_ok=True)
 
-    def _complete(self, held: _Held, render_seconds: float, lines: list[str], outbox: Path) -> None:
-        """Complete a task whose outputs are all stored (reporter thread)."""
+    def _complete(self, held: _Held, render_seconds: float, lines: list[str], outbox: Path,
+                  outputs: list[tuple[int, int, str | None, Path]]) -> None:
+        """Upload a rendered task's outputs and complete it, in one request (reporter
+        thread; shared-storage frames were written by `_upload` before)."""
         offer = held.offer
+        wid, task_id, lease_id = self.worker_id or "", offer["task_id"], offer["lease_id"]
         try:
             if held.lost:
                 return
-            self._retrying(lambda: self.client.complete(self.worker_id or "", offer["task_id"], offer["lease_id"],
-                                                        render_seconds, lines))
+            # Retried while the server is unreachable (a restart): stored outputs are replaced.
+            self._retrying(lambda: self.client.report(wid, task_id, lease_id, render_seconds, lines, outputs))
         except LeaseLostError as exc:
-            log.info("task %s: lease lost before its completion: %s", offer["task_id"], exc.message)
-        except FarmError as exc:
-            log.warning("could not complete task %s: %s", offer["task_id"], exc.message)
+            log.info("task %s: lease lost before its completion: %s", task_id, exc.message)
+        except (FarmError, OSError) as exc:
+            log.warning("could not report task %s: %s", task_id, exc)
+            self._fail(wid, task_id, lease_id, "error", f"worker error while reporting the task: {exc}")
         finally:
             self._finish(held, outbox)
 

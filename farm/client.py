@@ -61,7 +61,8 @@ class FarmClient:
         raise exc
 
     def get(self, path: str, **params: Any) -> Any:
-        return self._check(self.http.get(f"/api/v1{path}", params={k: v for k, v in params.items() if v is not None})).json()
+        query = {k: v for k, v in params.items() if v is not None}
+        return self._check(self.http.get(f"/api/v1{path}", params=query)).json()
 
     def post(self, path: str, body: Any = None, *, timeout: float | None = None, **params: Any) -> Any:
         extra = {"timeout": timeout} if timeout is not None else {}
@@ -130,6 +131,23 @@ class FarmClient:
         return self.post(f"/workers/{worker_id}/tasks/{task_id}/complete",
                          {"lease_id": lease_id, "render_seconds": render_seconds, "log": log,
                           "lease_next": lease_next, "warm_job_id": warm_job_id})
+
+    def report(self, worker_id: str, task_id: str, lease_id: str, render_seconds: float, log: list[str],
+               outputs: list[tuple[int, int, str | None, Path]]) -> Any:
+        """Upload a task's outputs and complete it in one request."""
+        body = {"lease_id": lease_id, "render_seconds": render_seconds, "log": log,
+                "outputs": [{"frame": f, "product": p, "name": n} for f, p, n, _ in outputs]}
+        opened = [open(path, "rb") for *_, path in outputs]
+        try:
+            response = self.http.post(
+                f"/api/v1/workers/{worker_id}/tasks/{task_id}/report", data={"report": json.dumps(body)},
+                files=[("output", (path.name, f, "application/octet-stream"))
+                       for (*_, path), f in zip(outputs, opened, strict=True)],
+                timeout=None)
+        finally:
+            for f in opened:
+                f.close()
+        return self._check(response).json()
 
     def fail(self, worker_id: str, task_id: str, lease_id: str, reason: str, message: str, log: list[str]) -> Any:
         return self.post(f"/workers/{worker_id}/tasks/{task_id}/fail",

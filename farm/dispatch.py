@@ -63,7 +63,8 @@ def register(store: Store, *, token_id: str, name: str, hostname: str, pools: li
         return states.register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags, token_id=token_id)
 
 
-def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, warm_job_id: str | None) -> LeaseOffer | None:
+def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
+          warm_job_id: str | None) -> LeaseOffer | None:
     with store.lease_lock, store.session() as session:
         worker = _worker(session, worker_id, token_id)
         states.worker_seen(session, worker)
@@ -138,7 +139,8 @@ def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id
         assert job is not None
         job_dir = config.job_dir(job.id)
         if task.frame_key is None:
-            target = inside(job_dir / "outputs", product_output_name(job.spec.get("outputs"), product, name_hint, frame))
+            name = product_output_name(job.spec.get("outputs"), product, name_hint, frame)
+            target = inside(job_dir / "outputs", name)
             kind = "frame"
         else:
             # The product's own name rides along in the part's file name for the assembler.
@@ -197,6 +199,20 @@ def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease
         states.worker_seen(session, worker)
         _append_log(session, task_id, worker_id, log)
         return states.complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+
+
+def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
+           outputs: list[tuple[int, int, str | None, BinaryIO]], render_seconds: float | None, log: list[str],
+           max_bytes: int) -> Task:
+    """Store every output of a task, then complete it: a worker's whole report in one
+    request. Each output is stored under the lease check of `receive_output`; the task
+    completes only once all of them are stored (LeaseLostError, and no completion, if
+    the lease is lost on the way)."""
+    for frame, product, name_hint, body in outputs:
+        receive_output(store, config, worker_id=worker_id, token_id=token_id, task_id=task_id, lease_id=lease_id,
+                       frame=frame, product=product, name_hint=name_hint, body=body, max_bytes=max_bytes)
+    return complete(store, worker_id=worker_id, token_id=token_id, task_id=task_id, lease_id=lease_id,
+                    render_seconds=render_seconds, log=log)
 
 
 def fail(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str, reason: str,

@@ -20,7 +20,7 @@ class BodyLimit:
         self.json_limit = json_limit
 
     def limit_for(self, path: str) -> int:
-        if path.endswith("/jobs/upload") or path.endswith("/outputs"):
+        if path.endswith("/jobs/upload") or path.endswith("/outputs") or path.endswith("/report"):
             return self.upload_limit
         return self.json_limit
 

@@ -205,6 +205,20 @@ class CompleteIn(Strict):
     warm_job_id: str | None = None
 
 
+class ReportedOutput(Strict):
+    frame: int
+    product: int = Field(0, ge=0, lt=64)
+    name: str | None = Field(None, description="the product's file name, only a hint")
+
+
+class ReportIn(Strict):
+    lease_id: str
+    render_seconds: float | None = Field(None, ge=0)
+    log: list[str] = Field(default_factory=list, max_length=10_000)
+    outputs: list[ReportedOutput] = Field(default_factory=list, max_length=4096,
+                                          description="one entry per `output` file part, in the same order")
+
+
 class CompleteOut(BaseModel):
     task: TaskOut
     next: LeaseOut | None = Field(None, description="the next task, when lease_next was asked and one is ready")

@@ -6,13 +6,14 @@ import tempfile
 import time
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request, Response
+from fastapi import APIRouter, Depends, File, Form, Query, Request, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
+from pydantic import ValidationError
 
 from farm import dispatch, queries, states
 from farm.db import Token
-from farm.errors import PayloadTooLargeError
+from farm.errors import JobSpecError, PayloadTooLargeError
 from farm.tokens import Role, create_token, revoke_token
 from service import auth
 from service.models import (
@@ -27,6 +28,7 @@ from service.models import (
     RegisterIn,
     RegisterOut,
     ReleaseIn,
+    ReportIn,
     SharedOutputIn,
     TaskOut,
     TokenIn,
@@ -136,6 +138,34 @@ def complete(request: Request, worker_id: str, task_id: str, body: CompleteIn, t
     if body.lease_next:
         offer = dispatch.lease(store, config, worker_id=worker_id, token_id=token.id, warm_job_id=body.warm_job_id)
     return CompleteOut(task=TaskOut.of(task), next=LeaseOut(**offer.__dict__) if offer else None)
+
+
+@router.post("/workers/{worker_id}/tasks/{task_id}/report", response_model=TaskOut, tags=["workers"],
+             responses={**LEASE_LOST, 413: {"model": ErrorOut}, 422: {"model": ErrorOut}})
+def report(
+    request: Request, worker_id: str, task_id: str, token: WorkerToken,
+    report: Annotated[str, Form(description="ReportIn as JSON: the completion and what each output part is")],
+    output: Annotated[list[UploadFile] | None, File(description="the task's EXRs, in the order of `outputs`")] = None,
+) -> TaskOut:
+    """Store a task's outputs and complete it in one request (multipart/form-data): what
+    `PUT .../outputs` for each output and then `POST .../complete` do, one round trip
+    instead of one per output plus one."""
+    try:
+        body = ReportIn.model_validate_json(report)
+    except ValidationError as exc:
+        raise JobSpecError(f"invalid report: {exc.errors()[0].get('msg', 'invalid')}") from None
+    files = output or []
+    if len(files) != len(body.outputs):
+        raise JobSpecError(f"the report lists {len(body.outputs)} outputs but carries {len(files)} files")
+    store, config = request.app.state.store, request.app.state.config
+    parts = [(o.frame, o.product, o.name, f.file) for o, f in zip(body.outputs, files, strict=True)]
+    task = dispatch.report(store, config, worker_id=worker_id, token_id=token.id, task_id=task_id,
+                           lease_id=body.lease_id, render_seconds=body.render_seconds, log=body.log,
+                           outputs=parts, max_bytes=config.max_upload_bytes)
+    request.app.state.work.notify()  # a max_workers slot may have freed
+    if task.frame_key is not None:
+        request.app.state.background.poke_assembler()
+    return TaskOut.of(task)
 
 
 @router.post("/workers/{worker_id}/tasks/{task_id}/fail", response_model=TaskOut, tags=["workers"],

@@ -59,25 +59,24 @@ class _FakeFarm:
         self.next_offer = next_offer
         self.upload_status = upload_status
         self.seen: list[tuple[str, str]] = []  # (what, task)
+        self.reported: list[bytes] = []
         self.release_uploads = threading.Event()
         self.release_uploads.set()
 
     def __call__(self, request: httpx.Request) -> httpx.Response:
         parts = request.url.path.split("/")
-        what = parts[-1] if parts[-1] in ("lease", "outputs", "complete", "heartbeat") else request.url.path
-        task = parts[-2] if what in ("outputs", "complete", "heartbeat") else ""
-        if what == "outputs":
-            request.read()
+        what = parts[-1] if parts[-1] in ("lease", "report", "heartbeat") else request.url.path
+        task = parts[-2] if what in ("report", "heartbeat") else ""
+        if what == "report":
+            self.reported.append(request.read())
             self.release_uploads.wait(10)
         self.seen.append((what, task))
         if what == "lease":
             return httpx.Response(200, json=self.next_offer) if self.next_offer else httpx.Response(204)
-        if what == "outputs":
+        if what == "report":
             if self.upload_status == 409:
                 return httpx.Response(409, json={"error": "LeaseLostError", "message": "the task was requeued"})
-            return httpx.Response(201, json={"id": 1, "name": "x", "size": 1, "sha256": "0"})
-        if what == "complete":
-            return httpx.Response(200, json={"task": {}, "next": None})
+            return httpx.Response(200, json={})
         return httpx.Response(200, json={"lease_expires_at": 0.0})
 
 
@@ -90,8 +89,8 @@ def _agent(tmp_path: Path, farm: _FakeFarm) -> WorkerAgent:
 
 
 def test_the_next_task_is_leased_before_the_finished_one_is_reported(tmp_path: Path) -> None:
-    """The render of the next task does not wait for the upload; the completion waits for
-    every upload of its task."""
+    """The render of the next task does not wait for the upload; the report carries the
+    completion with the task's outputs."""
     stage = write_fake_stage(tmp_path / "s.usda")
     farm = _FakeFarm(next_offer=_offer("t2", stage))
     farm.release_uploads.clear()  # uploads hang until the next task is in hand
@@ -99,26 +98,28 @@ def test_the_next_task_is_leased_before_the_finished_one_is_reported(tmp_path: P
     try:
         following = agent.run_task(_offer("t1", stage))
         assert following is not None and following["task_id"] == "t2"
-        assert ("complete", "t1") not in farm.seen  # still uploading
+        assert ("report", "t1") not in farm.seen  # still uploading
         farm.release_uploads.set()
         agent._reporter.drain()
         order = [s for s in farm.seen if s[0] != "heartbeat"]
-        assert order == [("lease", ""), ("outputs", "t1"), ("complete", "t1")]
+        assert order == [("lease", ""), ("report", "t1")]
+        (body,) = farm.reported
+        assert b'"outputs": [{"frame": 1, "product": 0, "name": "beauty.exr"}]' in body
+        assert body.count(b'name="output"') == 1 and b"lease-t1" in body
         assert not any((tmp_path / "cache" / "outbox").glob("*/*"))  # uploaded files are gone
     finally:
         agent._reporter.close()
         agent.runner.close()
 
 
-def test_a_task_whose_lease_is_lost_during_its_upload_is_not_completed(tmp_path: Path) -> None:
+def test_a_task_whose_lease_is_lost_during_its_report_is_dropped(tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "s.usda")
     farm = _FakeFarm(next_offer=None, upload_status=409)
     agent = _agent(tmp_path, farm)
     try:
         assert agent.run_task(_offer("t1", stage)) is None
         agent._reporter.drain()
-        assert ("outputs", "t1") in farm.seen
-        assert ("complete", "t1") not in farm.seen
+        assert [what for what, _ in farm.seen if what != "heartbeat"] == ["lease", "report"]  # no retry, no fail
         assert not any((tmp_path / "cache" / "outbox").glob("*/*"))
     finally:
         agent._reporter.close()
@@ -134,7 +135,7 @@ def test_a_next_task_leased_while_a_render_was_failing_is_run_not_dropped(tmp_pa
         agent._reporter.drain()
         assert following is not None and following["task_id"] == "t2"  # its lease is not left to expire
         assert ("/api/v1/workers/w1/tasks/t1/fail", "") in farm.seen
-        assert not any(what in ("outputs", "complete") for what, _ in farm.seen)
+        assert not any(what == "report" for what, _ in farm.seen)
     finally:
         agent._reporter.close()
         agent.runner.close()

@@ -106,7 +106,7 @@ def test_missing_wrong_and_misused_tokens(farm: FarmServer, tmp_path: Path) -> N
 def test_worker_endpoints_refuse_other_workers_and_bad_leases(farm: FarmServer) -> None:
     stage = write_fake_stage(farm.shared_roots[0] / "s.usda")
     with farm.api() as admin:
-        admin.post("/api/v1/jobs", json={"name": "a", "stage": str(stage)}).raise_for_status()
+        job = admin.post("/api/v1/jobs", json={"name": "a", "stage": str(stage)}).json()
         other_token = admin.post("/api/v1/tokens", json={"name": "w2", "role": "worker"}).json()["token"]
     with farm.api(farm.worker_token) as w1, farm.api(other_token) as w2:
         me = w1.post("/api/v1/workers/register", json={"name": "w1"}).json()["worker_id"]
@@ -122,4 +122,15 @@ def test_worker_endpoints_refuse_other_workers_and_bad_leases(farm: FarmServer) 
                            params={"lease_id": offer["lease_id"], "frame": 1, "name": "../../../x.exr"}, content=b"x")
         assert evil_name.status_code == 201  # the name is only a hint: it is flattened into the job folder
         assert evil_name.json()["name"] == "outputs/x.0001.exr"
+        url = f"/api/v1/workers/{me}/tasks/{offer['task_id']}/report"
+        one = [{"frame": 1, "product": 0, "name": "b.exr"}]
+        stale = w1.post(url, data={"report": json.dumps({"lease_id": "0" * 16, "outputs": one})},
+                        files=[("output", ("b.exr", b"x"))])
+        assert stale.status_code == 409 and stale.json()["error"] == "LeaseLostError"
+        miscounted = w1.post(url, data={"report": json.dumps({"lease_id": offer["lease_id"], "outputs": one * 2})},
+                             files=[("output", ("b.exr", b"x"))])
+        assert miscounted.status_code == 422 and "2 outputs but carries 1" in miscounted.json()["message"]
+    with farm.api() as admin:
+        task = admin.get(f"/api/v1/tasks/{offer['task_id']}").json()
+        assert task["state"] == "active" and task["job_id"] == job["id"]  # neither report completed it
     assert not (farm.data_dir / "x.exr").exists()
