@@ -14,7 +14,9 @@ Every worker renders with one thread and the bare renders use `-j 1`, so "1 work
   bare render time per task. It includes scene loads, leases, heartbeats, uploads,
   assembly and the database; the bare time includes one scene load.
 Each configuration runs `--repeat` times and the fastest run counts: on a shared machine
-the slow runs measure the neighbours. Asserts nothing; the issue's targets are overhead
+the slow runs measure the neighbours. As a reference (not part of the farm's figures) it
+also times two bare renders of 8 frames each at once: their scaling is what the machine
+gives a second process at the time, the ceiling for the farm's. Asserts nothing; the issue's targets are overhead
 < 2 % per task and scaling > 0.9.
 """
 
@@ -50,6 +52,20 @@ def bare(args: list[str]) -> float:
         start = time.perf_counter()
         subprocess.run([PY, "-m", "renderer.cli.main", "render", str(STAGE), "-q", "-j", "1",
                         "-o", f"{tmp}/bare.$F4.exr", *args], cwd=REPO, check=True)
+        return time.perf_counter() - start
+
+
+def bare_pair(args: list[str], halves: tuple[str, str]) -> float:
+    """Wall time of two bare renders at once, each doing half of the frames: what the
+    machine itself gives a second process (the ceiling of the farm's scaling on it)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        procs = [subprocess.Popen([PY, "-m", "renderer.cli.main", "render", str(STAGE), "-q", "-j", "1",
+                                   "-o", f"{tmp}/bare.$F4.exr", *args, "--frame-range", half], cwd=REPO)
+                 for half in halves]
+        for proc in procs:
+            if proc.wait() != 0:
+                raise RuntimeError("bare render failed")
         return time.perf_counter() - start
 
 
@@ -159,9 +175,12 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {"resolution": [args.width, args.height], "samples": args.samples}
     frames_spec = {"name": "bench-16-frames", "frames": "1-16", "overrides": overrides}
     b16 = best(lambda: bare([*res, "--samples", str(args.samples), "--frame-range", "1-16"]))
+    pair = best(lambda: bare_pair([*res, "--samples", str(args.samples)], ("1-8", "9-16")))
     t1, n = farm_best(1, frames_spec)
     t2, _ = farm_best(2, frames_spec)
     report(f"16 frames, {args.samples} samples, one task per frame", b16, t1, t2, n, STEADY["bench-16-frames"])
+    print(f"  reference, no farm: frames 1-8 and 9-16 as two bare renders at once: {pair:.2f} s, "
+          f"scaling {b16 / pair / 2:.3f} (what this machine gives a second process now)")
 
     tile_overrides = {"resolution": [args.width, args.height], "samples": args.tile_samples}
     tiles_spec = {"name": "bench-4x4-tiles", "frames": "1", "split": {"mode": "tiles", "tiles_x": 4, "tiles_y": 4},
