@@ -84,7 +84,8 @@ def read_parts(path: Path) -> list[Part]:
                             raise AssemblyError(
                                 f"{path}: integer channel {spec.channelnames[c]!r} has values >= 2**24 in a "
                                 "file that mixes integer and float channels; it cannot be assembled exactly")
-            parts.append(Part(spec=oiio.ImageSpec(spec), pixels=np.asarray(pixels).reshape(spec.height, spec.width, spec.nchannels)))
+            parts.append(Part(spec=oiio.ImageSpec(spec),
+                              pixels=np.asarray(pixels).reshape(spec.height, spec.width, spec.nchannels)))
             subimage += 1
     finally:
         inp.close()
@@ -128,7 +129,8 @@ def assemble_tiles(tile_paths: list[Path], out_path: Path) -> None:
     first = read_parts(tile_paths[0])
     templates = [p.spec for p in first]
     specs = [_output_spec(t) for t in templates]
-    images = [np.zeros((sp.height, sp.width, sp.nchannels), dtype=part.pixels.dtype) for sp, part in zip(specs, first, strict=True)]
+    images = [np.zeros((sp.height, sp.width, sp.nchannels), dtype=part.pixels.dtype)
+              for sp, part in zip(specs, first, strict=True)]
     covered = [np.zeros((sp.height, sp.width), dtype=np.int32) for sp in specs]
     tile_specs: list[list[oiio.ImageSpec]] = [[] for _ in specs]
     for index, path in enumerate(tile_paths):
@@ -137,7 +139,8 @@ def assemble_tiles(tile_paths: list[Path], out_path: Path) -> None:
             raise AssemblyError(f"{path} has {len(parts)} subimages, {tile_paths[0]} has {len(templates)}")
         for s, (part, template, spec) in enumerate(zip(parts, templates, specs, strict=True)):
             ps = part.spec
-            if (ps.full_x, ps.full_y, ps.full_width, ps.full_height) != (template.full_x, template.full_y, template.full_width, template.full_height):
+            display = (ps.full_x, ps.full_y, ps.full_width, ps.full_height)
+            if display != (template.full_x, template.full_y, template.full_width, template.full_height):
                 raise AssemblyError(f"{path}: display window differs from {tile_paths[0]}")
             if tuple(ps.channelnames) != tuple(template.channelnames):
                 raise AssemblyError(f"{path}: channels {ps.channelnames} differ from {template.channelnames}")
@@ -206,7 +209,8 @@ def write_preview(exr_path: Path, png_path: Path, max_size: int = 1024) -> None:
     spec = rgb.spec()
     if max(spec.full_width, spec.full_height) > max_size:
         scale = max_size / max(spec.full_width, spec.full_height)
-        rgb = oiio.ImageBufAlgo.resize(rgb, roi=oiio.ROI(0, max(1, int(spec.full_width * scale)), 0, max(1, int(spec.full_height * scale)), 0, 1, 0, 3))
+        width, height = max(1, int(spec.full_width * scale)), max(1, int(spec.full_height * scale))
+        rgb = oiio.ImageBufAlgo.resize(rgb, roi=oiio.ROI(0, width, 0, height, 0, 1, 0, 3))
     rgb = oiio.ImageBufAlgo.colorconvert(rgb, "linear", "sRGB")
     png_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = png_path.with_name(f".{png_path.name}.{os.getpid()}.tmp.png")

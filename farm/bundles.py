@@ -98,7 +98,8 @@ def check_zip(archive: Path, limits: BundleLimits) -> list[zipfile.ZipInfo]:
             _member_path(info.filename)
             total += info.file_size
             if info.file_size > 1024 * 1024 and info.file_size > limits.max_ratio * max(info.compress_size, 1):
-                raise BundleError(f"bundle entry {info.filename!r} expands {info.file_size // max(info.compress_size, 1)}x: refused as a zip bomb")
+                ratio = info.file_size // max(info.compress_size, 1)
+                raise BundleError(f"bundle entry {info.filename!r} expands {ratio}x: refused as a zip bomb")
         if total > limits.max_bytes:
             raise BundleError(f"bundle expands to {total} bytes; the limit is {limits.max_bytes}")
         return infos
@@ -134,7 +135,8 @@ def safe_extract(archive: Path, dest: Path, limits: BundleLimits) -> None:
             for link, destination in links:
                 resolved = (link.parent / destination).resolve()
                 if PurePosixPath(destination).is_absolute() or not resolved.is_relative_to(root):
-                    raise BundleError(f"bundle link {link.relative_to(root)} -> {destination!r} points outside the bundle")
+                    raise BundleError(
+                        f"bundle link {link.relative_to(root)} -> {destination!r} points outside the bundle")
                 os.symlink(destination, link)
         # A link added later could make an earlier entry's parent escape; check every path.
         for path in root.rglob("*"):

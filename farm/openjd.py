@@ -105,10 +105,11 @@ def export_template(spec: JobSpec, *, stage: str | None = None) -> dict[str, Any
         steps.append({
             "name": "Assemble",
             "dependencies": [{"dependsOn": "Render"}],
-            "parameterSpace": {"taskParameterDefinitions": [{"name": "Frame", "type": "INT", "range": _openjd_range(frames)}]},
+            "parameterSpace": {"taskParameterDefinitions": [
+                {"name": "Frame", "type": "INT", "range": _openjd_range(frames)}]},
             "script": {"actions": {"onRun": {"command": "python", "args": [
-                "-m", "farm.assembly", *mode_args, "--parts", "{{Param.OutputDir}}/parts", "--frame", "{{Task.Param.Frame}}",
-                "--out", "{{Param.OutputDir}}/" + output]}}},
+                "-m", "farm.assembly", *mode_args, "--parts", "{{Param.OutputDir}}/parts",
+                "--frame", "{{Task.Param.Frame}}", "--out", "{{Param.OutputDir}}/" + output]}}},
         })
     template = {"specificationVersion": SPEC_VERSION, "name": spec.name, "parameterDefinitions": params, "steps": steps}
     try:
@@ -134,7 +135,8 @@ def import_template(template: dict[str, Any], parameters: dict[str, str] | None 
     parameters = dict(parameters or {})
     defaults = {p.name: getattr(p, "default", None) for p in (job_template.parameterDefinitions or [])}
     render = next((s for s in job_template.steps
-                   if s.script.actions.onRun.command == "tessera" and (s.script.actions.onRun.args or [None])[0] == "render"),
+                   if s.script.actions.onRun.command == "tessera"
+                   and (s.script.actions.onRun.args or [None])[0] == "render"),
                   None)
     if render is None:
         raise JobSpecError("the template has no step whose onRun is `tessera render ...`; Tessera imports only "
@@ -205,7 +207,8 @@ def import_template(template: dict[str, Any], parameters: dict[str, str] | None 
             stage = param(arg)
             i += 1
         else:
-            raise JobSpecError(f"unsupported `tessera render` argument {arg!r} in the template (shlex: {shlex.join(args)})")
+            raise JobSpecError(
+                f"unsupported `tessera render` argument {arg!r} in the template (shlex: {shlex.join(args)})")
     if stage is None:
         raise JobSpecError("the render step names no stage")
     if spec["split"]["mode"] in ("tiles", "samples"):

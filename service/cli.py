@@ -32,7 +32,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8440)
     p.add_argument("--data-dir", type=Path, default=Path(os.environ.get("TESSERA_DATA", "tessera-data")))
-    p.add_argument("--db-url", help="SQLAlchemy URL, e.g. postgresql+psycopg://farm@db/tessera (default: SQLite in --data-dir)")
+    p.add_argument("--db-url",
+                   help="SQLAlchemy URL, e.g. postgresql+psycopg://farm@db/tessera (default: SQLite in --data-dir)")
     p.add_argument("--shared-root", action="append", type=Path, default=[],
                    help="folder on shared storage that stages and their assets may come from (repeatable)")
     p.add_argument("--workers", type=int, default=1, help="local worker agents to run (0: none)")
@@ -133,8 +134,8 @@ def main(argv: list[str]) -> int:
             fd = os.open(args.token_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
             with os.fdopen(fd, "w") as f:
                 f.write(admin_secret + "\n")
-    print(f"tessera serve: http://{args.host}:{args.port}/ (data in {config.data_dir}, db {store.engine.url.render_as_string()})",
-          flush=True)
+    print(f"tessera serve: http://{args.host}:{args.port}/ "
+          f"(data in {config.data_dir}, db {store.engine.url.render_as_string()})", flush=True)
     app = create_app(config, store)
     server = _Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning",
                                            timeout_graceful_shutdown=5))

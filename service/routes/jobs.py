@@ -100,7 +100,8 @@ def _pydantic_message(exc: ValidationError) -> str:
 @router.post("/jobs/openjd", status_code=201, response_model=JobOut, responses={422: {"model": ErrorOut}})
 def submit_openjd(
     request: Request, token: Submitter, template: dict[str, Any],
-    parameters: Annotated[str | None, Query(description="job parameters as JSON, e.g. {\"Stage\": \"/x.usda\"}")] = None,
+    parameters: Annotated[
+        str | None, Query(description="job parameters as JSON, e.g. {\"Stage\": \"/x.usda\"}")] = None,
     priority: int | None = None, pool: str | None = None,
 ) -> JobOut:
     """Submit an Open Job Description template of the shape Tessera exports."""
@@ -303,11 +304,11 @@ async def events(
         idle = 0.0
         yield "retry: 2000\n\n"
         while not await request.is_disconnected():
-            def fetch() -> list[dict[str, Any]]:
+            def fetch(after: int) -> list[dict[str, Any]]:
                 with store.session() as session:
                     return [{"id": e.id, "kind": e.kind, "at": e.at, "job_id": e.job_id, "task_id": e.task_id,
-                             "data": e.data} for e in queries.events_after(session, cursor, job_id)]
-            batch = await run_in_threadpool(fetch)
+                             "data": e.data} for e in queries.events_after(session, after, job_id)]
+            batch = await run_in_threadpool(fetch, cursor)
             for event in batch:
                 cursor = event["id"]
                 yield f"id: {event['id']}\nevent: {event['kind']}\ndata: {json.dumps(event)}\n\n"

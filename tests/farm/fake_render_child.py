@@ -52,7 +52,9 @@ def tile_window(width: int, height: int, tile: list[int] | None) -> tuple[int, i
     return ix * width // tx, iy * height // ty, (ix + 1) * width // tx, (iy + 1) * height // ty
 
 
-def write_exr(path: Path, width: int, height: int, window: tuple[int, int, int, int], pixels: np.ndarray, meta: dict) -> None:
+def write_exr(
+    path: Path, width: int, height: int, window: tuple[int, int, int, int], pixels: np.ndarray, meta: dict,
+) -> None:
     x0, y0, x1, y1 = window
     spec = oiio.ImageSpec(x1 - x0, y1 - y0, 5, "half")
     spec.x, spec.y = x0, y0

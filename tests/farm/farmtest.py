@@ -153,7 +153,8 @@ class FarmServer:
         else:
             raise RuntimeError("tessera serve did not come up")
         if not self.worker_token:
-            self.worker_token = self.api().post("/api/v1/tokens", json={"name": "test-workers", "role": "worker"}).json()["token"]
+            response = self.api().post("/api/v1/tokens", json={"name": "test-workers", "role": "worker"})
+            self.worker_token = response.json()["token"]
         return self
 
     def stop(self, sig: int = signal.SIGTERM) -> None:
@@ -247,4 +248,5 @@ def real_renderer_problem() -> str | None:
         )
         if proc.returncode == 0 and Path(f"{tmp}/probe.exr").exists():
             return None
-        return f"the real renderer cannot render yet (exit {proc.returncode}): {(proc.stderr or proc.stdout).strip()[-600:]}"
+        output = (proc.stderr or proc.stdout).strip()[-600:]
+        return f"the real renderer cannot render yet (exit {proc.returncode}): {output}"

@@ -66,7 +66,8 @@ def test_submit_list_filter_detail_and_control(farm: FarmServer, tmp_path: Path)
 def test_an_uploaded_tile_job_renders_assembles_and_streams_events(farm: FarmServer, tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "tiles.usda", fake_seconds=0.2)
     with farm.api() as api:
-        response = farm.upload({"name": "tiles", "frames": "1-2", "split": {"mode": "tiles", "tiles_x": 2, "tiles_y": 2},
+        response = farm.upload({"name": "tiles", "frames": "1-2",
+                                "split": {"mode": "tiles", "tiles_x": 2, "tiles_y": 2},
                                 "overrides": {"resolution": [20, 10]}}, stage)
         assert response.status_code == 201, response.text
         job = response.json()
@@ -128,7 +129,8 @@ def test_a_chunked_frame_job_and_a_sample_pass_job_complete(farm: FarmServer, tm
     stage = write_fake_stage(tmp_path / "s.usda")
     chunked = farm.upload({"name": "chunks", "frames": "1-5", "split": {"chunk_size": 2},
                            "outputs": ["img.$F4.exr"]}, stage).json()
-    passes = farm.upload({"name": "passes", "frames": "7", "split": {"mode": "samples", "passes": [2, 2, 4]}}, stage).json()
+    passes = farm.upload({"name": "passes", "frames": "7",
+                          "split": {"mode": "samples", "passes": [2, 2, 4]}}, stage).json()
     farm.start_worker("w1")
     assert farm.wait_job(chunked["id"])["state"] == "completed"
     assert farm.wait_job(passes["id"])["state"] == "completed"

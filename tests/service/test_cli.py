@@ -9,7 +9,9 @@ from pathlib import Path
 from farmtest import FAKE_RENDER, PYTHON, REPO, FarmServer, write_fake_stage
 
 
-def tessera(farm: FarmServer, *args: str, token: str | None = None, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+def tessera(
+    farm: FarmServer, *args: str, token: str | None = None, timeout: float = 120,
+) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, TESSERA_SERVER=farm.url, TESSERA_TOKEN=token if token is not None else farm.token)
     return subprocess.run([PYTHON, "-m", "renderer.cli.main", *args], cwd=REPO, env=env, capture_output=True,
                           text=True, timeout=timeout)
@@ -18,7 +20,8 @@ def tessera(farm: FarmServer, *args: str, token: str | None = None, timeout: flo
 def test_submit_wait_list_show_log_and_download(farm: FarmServer, tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "shot.usda", fake_seconds=0.1)
     farm.start_worker("w1")
-    done = tessera(farm, "submit", str(stage), "-f", "1-3", "--tiles", "2", "1", "-r", "16", "8", "--priority", "70", "--wait")
+    done = tessera(farm, "submit", str(stage), "-f", "1-3", "--tiles", "2", "1", "-r", "16", "8",
+                   "--priority", "70", "--wait")
     assert done.returncode == 0, done.stderr
     job_id = done.stdout.strip()
     listing = tessera(farm, "jobs", "list")

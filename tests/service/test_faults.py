@@ -118,7 +118,9 @@ def _sse_lines(api, job_id: str, count: int, after: int = 0) -> list[str]:  # ty
     return lines
 
 
-def test_a_task_that_always_crashes_fails_after_its_retries_and_the_rest_completes(farm: FarmServer, tmp_path: Path) -> None:
+def test_a_task_that_always_crashes_fails_after_its_retries_and_the_rest_completes(
+    farm: FarmServer, tmp_path: Path,
+) -> None:
     stage = write_fake_stage(tmp_path / "s.usda", crash_frames=[3], fake_seconds=0.1)
     job = farm.upload({"name": "crashy", "frames": "1-5", "max_retries": 2}, stage).json()
     farm.start_worker("w1")
