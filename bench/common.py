@@ -86,11 +86,12 @@ class MitsubaRenderer:
         self.warm: set[int] = set()
 
     def render(self, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
-        import drjit as dr
-
         if samples not in self.warm and self.variant.startswith("llvm"):
-            # The first call at a sample count compiles the kernel; time the second.
-            dr.eval(self.mi.render(self.scene, spp=samples, seed=seed + 1000))
+            # The first call at a sample count compiles the kernel, and the second still
+            # runs at about half its steady speed (measured: 0.39 s, then 0.19-0.20 s for
+            # every later call, at 128x128 and 64 spp): warm up twice, time the third.
+            for extra in (1000, 2000):
+                np.array(self.mi.render(self.scene, spp=samples, seed=seed + extra))
             self.warm.add(samples)
         start = time.perf_counter()
         image = self.mi.render(self.scene, spp=samples, seed=seed)

@@ -9,7 +9,7 @@ second of each and their ratio, the relative MSE of each against its own high-sa
 reference, the two references' agreement, and the time each needs to reach the same
 relative MSE. Asserts nothing: the figures are for the issue notes.
 
-    .venv/bin/python -m bench.cornell_box [--quick]
+    .venv/bin/python -m bench.cornell_box [--quick] [--repeat N]
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="smaller references, fewer points")
     parser.add_argument("--resolution", type=int, default=128)
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs per point; the fastest counts")
     args = parser.parse_args()
     res = args.resolution
     ref_passes = 4 if args.quick else 16
@@ -58,8 +59,11 @@ def main() -> None:
 
     rows, curves = [], {}
     tess_curve = []
+    # Each point is timed `repeat` times (same seed, same image) and the fastest counts, for
+    # both renderers alike: on a shared machine the slower runs measure the neighbours.
     for spp in ladder:
-        img, secs = render_tessera(usd, work / f"t{spp}.exr", spp, seed=1)
+        runs = [render_tessera(usd, work / f"t{spp}.exr", spp, seed=1) for _ in range(args.repeat)]
+        img, secs = runs[0][0], min(r[1] for r in runs)
         tess_curve.append((secs, relative_mse(img, tess_ref)))
         if spp == measure_spp:
             rows.append(["tessera", spp, secs, pixels * spp / secs / 1e6, tess_curve[-1][1]])
@@ -67,13 +71,15 @@ def main() -> None:
     for name, renderer in [("mitsuba llvm_ad_rgb", llvm)]:
         curve = []
         for spp in ladder:
-            img, secs = renderer.render(spp, seed=1)
+            runs = [renderer.render(spp, seed=1) for _ in range(args.repeat)]
+            img, secs = runs[0][0], min(r[1] for r in runs)
             curve.append((secs, relative_mse(img, mi_ref)))
             if spp == measure_spp:
                 rows.append([name, spp, secs, pixels * spp / secs / 1e6, curve[-1][1]])
         curves[name] = curve
     scalar = MitsubaRenderer("scalar_rgb", lambda: mitsuba_scene_dict(work, cornell_box(), config))
-    img, secs = scalar.render(measure_spp, seed=1)
+    runs = [scalar.render(measure_spp, seed=1) for _ in range(args.repeat)]
+    img, secs = runs[0][0], min(r[1] for r in runs)
     rows.append(["mitsuba scalar_rgb", measure_spp, secs, pixels * measure_spp / secs / 1e6, relative_mse(img, mi_ref)])
 
     print(f"Cornell box {res}x{res}, max depth 8 bounces (Mitsuba max_depth 9), box filter, 2 cores")
