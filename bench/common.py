@@ -34,6 +34,14 @@ def time_to_reach(errors: list[tuple[float, float]], target: float) -> float:
     return t_last * e_last / target
 
 
+def best_of(repeat: int, render, *args, **kwargs) -> tuple[np.ndarray, float]:
+    """`render(*args, **kwargs)` (which returns an image and its seconds) run `repeat`
+    times with the same seed, so the same image: that image and the fastest time. On a
+    shared machine the slower runs measure the neighbours; both renderers are timed so."""
+    runs = [render(*args, **kwargs) for _ in range(max(1, repeat))]
+    return runs[0][0], min(seconds for _, seconds in runs)
+
+
 def print_table(title: str, header: list[str], rows: list[list]) -> None:
     print(f"\n{title}")
     widths = [max(len(str(h)), *(len(_fmt(r[i])) for r in rows)) for i, h in enumerate(header)]

@@ -22,6 +22,7 @@ import numpy as np
 
 from bench.common import (
     MitsubaRenderer,
+    best_of,
     print_equal_error,
     print_table,
     relative_mse,
@@ -59,11 +60,8 @@ def main() -> None:
 
     rows, curves = [], {}
     tess_curve = []
-    # Each point is timed `repeat` times (same seed, same image) and the fastest counts, for
-    # both renderers alike: on a shared machine the slower runs measure the neighbours.
     for spp in ladder:
-        runs = [render_tessera(usd, work / f"t{spp}.exr", spp, seed=1) for _ in range(args.repeat)]
-        img, secs = runs[0][0], min(r[1] for r in runs)
+        img, secs = best_of(args.repeat, render_tessera, usd, work / f"t{spp}.exr", spp, seed=1)
         tess_curve.append((secs, relative_mse(img, tess_ref)))
         if spp == measure_spp:
             rows.append(["tessera", spp, secs, pixels * spp / secs / 1e6, tess_curve[-1][1]])
@@ -71,15 +69,13 @@ def main() -> None:
     for name, renderer in [("mitsuba llvm_ad_rgb", llvm)]:
         curve = []
         for spp in ladder:
-            runs = [renderer.render(spp, seed=1) for _ in range(args.repeat)]
-            img, secs = runs[0][0], min(r[1] for r in runs)
+            img, secs = best_of(args.repeat, renderer.render, spp, seed=1)
             curve.append((secs, relative_mse(img, mi_ref)))
             if spp == measure_spp:
                 rows.append([name, spp, secs, pixels * spp / secs / 1e6, curve[-1][1]])
         curves[name] = curve
     scalar = MitsubaRenderer("scalar_rgb", lambda: mitsuba_scene_dict(work, cornell_box(), config))
-    runs = [scalar.render(measure_spp, seed=1) for _ in range(args.repeat)]
-    img, secs = runs[0][0], min(r[1] for r in runs)
+    img, secs = best_of(args.repeat, scalar.render, measure_spp, seed=1)
     rows.append(["mitsuba scalar_rgb", measure_spp, secs, pixels * measure_spp / secs / 1e6, relative_mse(img, mi_ref)])
 
     print(f"Cornell box {res}x{res}, max depth 8 bounces (Mitsuba max_depth 9), box filter, 2 cores")

@@ -33,6 +33,7 @@ import numpy as np
 
 from bench.common import (
     MitsubaRenderer,
+    best_of,
     print_equal_error,
     print_table,
     relative_mse,
@@ -263,6 +264,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="smaller references, fewer points")
     parser.add_argument("--resolution", type=int, default=160, help="image width")
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs per point; the fastest counts")
     args = parser.parse_args()
     scene = CloudScene(width=args.resolution, height=args.resolution * 3 // 4)
     ref_spp, ref_passes = (256, 2) if args.quick else (512, 4)
@@ -294,7 +296,7 @@ def main() -> None:
                                     ("mitsuba llvm_ad_rgb volpath", lambda s: mitsuba.render(s, seed=1), mi_ref)):
         curve = []
         for spp in ladder:
-            image, seconds = render(spp)
+            image, seconds = best_of(args.repeat, render, spp)
             curve.append((seconds, relative_mse(image, reference)))
             if spp == measure_spp:
                 rows.append([name, spp, seconds, pixels * spp / seconds / 1e6, curve[-1][1]])
