@@ -498,7 +498,7 @@ class RenderSession:
         settings = render_settings(
             core, width=width, height=height, pixel_aspect=view.pixel_aspect,
             samples=spec.samples, max_depth=spec.max_depth, seed=spec.seed, frame=float(frame),
-            clamp_indirect=spec.clamp_indirect,
+            clamp_indirect=spec.clamp_indirect, roulette_depth=spec.roulette_depth,
             filter=spec.pixel_filter, filter_width=spec.pixel_filter_width,
             threads=int(self.overrides.threads or 0))
         callback = None
@@ -533,6 +533,7 @@ class RenderSession:
             "tessera:sampleTotal": int(getattr(result, "samples", 0)),
             "tessera:maxDepth": spec.max_depth,
             "tessera:clampIndirect": spec.clamp_indirect,
+            "tessera:rouletteDepth": spec.roulette_depth,
             "tessera:seed": spec.seed,
             "tessera:pixelFilter": spec.pixel_filter,
             "tessera:pixelFilterWidth": spec.pixel_filter_width,

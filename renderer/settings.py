@@ -28,6 +28,7 @@ from renderer.errors import PrimProblem, SceneError
 TESSERA_DEFAULTS: dict[str, object] = {
     "tessera:samples": 64,
     "tessera:maxDepth": 8,
+    "tessera:rouletteDepth": 3,
     "tessera:clampIndirect": 0.0,
     "tessera:seed": 0,
     "tessera:pixelFilter": "gaussian",
@@ -168,6 +169,7 @@ class RenderSpec:
     compression: str
     subdivision_level: int = 0
     clamp_indirect: float = 0.0  # 0: off
+    roulette_depth: int = 3  # first bounce at which Russian roulette may end a path
     problems: list[PrimProblem] = field(default_factory=list)
 
 
@@ -392,6 +394,7 @@ def read_render_spec(
         compression=compression,
         subdivision_level=int(_tessera(prim, "tessera:subdivisionLevel", time)),
         clamp_indirect=float(_tessera(prim, "tessera:clampIndirect", time)),
+        roulette_depth=int(_tessera(prim, "tessera:rouletteDepth", time)),
         problems=problems,
     )
     _validate(spec, file)
@@ -409,6 +412,9 @@ def _validate(spec: RenderSpec, file: str) -> None:
                          file=file, prim=where)
     if not spec.pixel_filter_width > 0:
         raise SceneError("tessera:pixelFilterWidth must be positive", file=file, prim=where)
+    if spec.roulette_depth < 1:
+        raise SceneError(f"tessera:rouletteDepth must be at least 1, not {spec.roulette_depth}",
+                         file=file, prim=where)
     if not spec.clamp_indirect >= 0:
         raise SceneError(f"tessera:clampIndirect must be 0 (off) or positive, not {spec.clamp_indirect}",
                          file=file, prim=where)

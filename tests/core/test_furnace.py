@@ -53,11 +53,12 @@ def test_white_furnace_with_interreflections_returns_dome_radiance():
     assert r.nan_count == 0
 
 
-@pytest.mark.parametrize("albedo", [0.0, 0.5, 0.8])
-def test_inside_emissive_diffuse_sphere_radiance_is_emission_over_one_minus_albedo(albedo):
+@pytest.mark.parametrize("albedo, roulette_depth", [(0.0, 3), (0.5, 3), (0.8, 3), (0.8, 1), (0.8, 12)])
+def test_inside_emissive_diffuse_sphere_radiance_is_emission_over_one_minus_albedo(albedo, roulette_depth):
     """Closed sphere, uniform emission Le and albedo rho: L = Le / (1 - rho) everywhere.
 
-    Exercises emissive-triangle lights, NEE from inside a light and MIS with mesh emitters.
+    Exercises emissive-triangle lights, NEE from inside a light and MIS with mesh emitters;
+    Russian roulette from the first bounce or not before the twelfth leaves it unbiased.
     """
     scene = core.Scene()
     mat = core.PreviewSurface(diffuse_color=(albedo,) * 3, use_specular_workflow=True,
@@ -67,7 +68,8 @@ def test_inside_emissive_diffuse_sphere_radiance_is_emission_over_one_minus_albe
     scenes.add_mesh(scene, points, tris, m, normals, double_sided=True)
     scene.set_camera(core.Camera(xform=scenes.translate(0, 0, 0.3), focal_length=20))
     scene.commit()
-    r = scenes.render(scene, scenes.settings(32, 32, samples=16, max_depth=64), ["color"])
+    r = scenes.render(scene, scenes.settings(32, 32, samples=16, max_depth=64, roulette_depth=roulette_depth),
+                      ["color"])
     _assert_mean(r.aovs["color"][..., :3], 0.25 / (1 - albedo))
 
 

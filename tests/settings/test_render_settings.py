@@ -50,7 +50,8 @@ def test_settings_products_vars_and_tessera_attributes_are_read():
         products=[("Beauty", "out/beauty.$F4.exr", [("color", "Ci", "color4h"),
                                                     ("depth", "z", "float"),
                                                     ("N", "normal", "normal3f")])],
-        samples=16, maxDepth=3, seed=7, pixelFilter="blackman-harris", pixelFilterWidth=3.0)
+        samples=16, maxDepth=3, seed=7, pixelFilter="blackman-harris", pixelFilterWidth=3.0,
+        rouletteDepth=5)
     settings.CreatePixelAspectRatioAttr(2.0)
     settings.CreateDataWindowNDCAttr(Gf.Vec4f(0, 0.5, 1, 1))
     settings.CreateIncludedPurposesAttr(["default", "proxy"])
@@ -64,7 +65,7 @@ def test_settings_products_vars_and_tessera_attributes_are_read():
     assert spec.included_purposes == ["default", "proxy"]
     assert spec.material_binding_purposes == ["preview", ""]
     assert spec.rendering_color_space == "lin_rec709_scene"
-    assert (spec.samples, spec.max_depth, spec.seed) == (16, 3, 7)
+    assert (spec.samples, spec.max_depth, spec.seed, spec.roulette_depth) == (16, 3, 7, 5)
     assert (spec.pixel_filter, spec.pixel_filter_width) == ("blackman-harris", 3.0)
     [product] = spec.products
     assert product.name == "out/beauty.$F4.exr"
@@ -166,6 +167,10 @@ def test_invalid_tessera_values_are_scene_errors():
     stage = new_stage()
     render_settings(stage, samples=0)
     with pytest.raises(SceneError, match="tessera:samples"):
+        read_render_spec(stage, "s")
+    stage = new_stage()
+    render_settings(stage, rouletteDepth=0)
+    with pytest.raises(SceneError, match="tessera:rouletteDepth"):
         read_render_spec(stage, "s")
     stage = new_stage()
     render_settings(stage, pixelFilter="mitchell")
