@@ -126,17 +126,25 @@ def heartbeat(store: Store, config: FarmConfig, *, worker_id: str, token_id: str
         return float(task.lease_expires_at or 0.0)
 
 
+def _held_task_rendering(session: Session, worker_id: str, token_id: str, task_id: str, lease_id: str,
+                         frame: int) -> tuple[Task, Job]:
+    """The task this worker holds under `lease_id`, and its job, checking that the task
+    renders `frame`: what every output a worker sends must pass."""
+    _worker(session, worker_id, token_id)
+    task = states.held_task(session, task_id, worker_id, lease_id)
+    if frame not in task.frames:
+        raise ForbiddenError(f"task {task_id} does not render frame {frame}")
+    job = session.get(Job, task.job_id)
+    assert job is not None
+    return task, job
+
+
 def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str,
                    lease_id: str, frame: int, product: int, name_hint: str | None, body: BinaryIO,
                    max_bytes: int) -> Output:
     """Store one EXR a task produced: a final frame (mode frames) or a part to assemble."""
     with store.session() as session:
-        _worker(session, worker_id, token_id)
-        task = states.held_task(session, task_id, worker_id, lease_id)
-        if frame not in task.frames:
-            raise ForbiddenError(f"task {task_id} does not render frame {frame}")
-        job = session.get(Job, task.job_id)
-        assert job is not None
+        task, job = _held_task_rendering(session, worker_id, token_id, task_id, lease_id, frame)
         job_dir = config.job_dir(job.id)
         if task.frame_key is None:
             name = product_output_name(job.spec.get("outputs"), product, name_hint, frame)
@@ -176,12 +184,7 @@ def record_shared_output(store: Store, config: FarmConfig, *, worker_id: str, to
                          sha256: str) -> Output:
     """A worker wrote a finished frame into the job's output_dir on shared storage."""
     with store.session() as session:
-        _worker(session, worker_id, token_id)
-        task = states.held_task(session, task_id, worker_id, lease_id)
-        if frame not in task.frames:
-            raise ForbiddenError(f"task {task_id} does not render frame {frame}")
-        job = session.get(Job, task.job_id)
-        assert job is not None
+        task, job = _held_task_rendering(session, worker_id, token_id, task_id, lease_id, frame)
         folder = shared_output_dir(job.spec, config.shared_roots)
         if folder is None or task.frame_key is not None:
             raise ForbiddenError(f"job {job.id} does not write frames to shared storage from workers")
