@@ -242,6 +242,11 @@ void Scene::build_mesh(Mesh &m) {
   for (const Vec3 &p : m.points) lo = vmin(lo, p), hi = vmax(hi, p);
   m.bounds_lo = lo;
   m.bounds_hi = hi;
+  m.face_normals.resize(m.triangle_count());
+  for (size_t t = 0; t < m.triangle_count(); ++t) {
+    const Vec3 p0 = m.points[m.triangles[3 * t]], p1 = m.points[m.triangles[3 * t + 1]];
+    m.face_normals[t] = normalize(cross(p1 - p0, m.points[m.triangles[3 * t + 2]] - p0));
+  }
   RTCGeometry g = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
   auto *v = static_cast<float *>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
                                                          3 * sizeof(float), m.points.size()));
@@ -483,7 +488,8 @@ SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {
   SurfacePoint sp;
   // Interpolating the vertices is more precise than o + t d far from the origin.
   sp.p = p0 * b0 + p1 * b1 + p2 * b2;
-  Vec3 ng = normalize(cross(p1 - p0, p2 - p0));
+  // The same normal as the identity instance's precomputed one, bit for bit.
+  Vec3 ng = inst.identity ? m.face_normals[t] : normalize(cross(p1 - p0, p2 - p0));
   if (inst.flip) ng = -ng;
   sp.ng = ng;
   sp.ns = ng;

@@ -26,6 +26,9 @@ struct Mesh {
   std::vector<Vec3> normals;           // 3 per triangle (corners) or empty
   std::vector<Vec2> uvs;               // 3 per triangle or empty
   std::vector<Vec3> colors;            // 3 per triangle or empty
+  // Unit geometric normal per triangle, object space, refreshed with the BLAS: an
+  // identity instance's hits read it instead of a cross product and a square root.
+  std::vector<Vec3> face_normals;
   RTCScene blas = nullptr;
   Vec3 bounds_lo{0}, bounds_hi{0};     // object space, refreshed with the BLAS
   std::vector<uint32_t> used_materials;  // distinct material_ids, for the emitter scan

@@ -177,21 +177,20 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const
 }
 
 BsdfValue PreviewSurfaceBsdf::eval(Vec3 wi_world, float *pdf) const {
-  Vec3 wi = frame_.to_local(wi_world);
-  BsdfValue v;
-  if (lambert_only_) {
-    // eval_local's opaque branch with every layering factor equal to one.
-    const bool lit = same_hemisphere(wo_, wi);
-    const float cos_i = std::fabs(wi.z);
-    v.diffuse = lit ? diffuse_ * (kInvPi * cos_i) : Vec3(0);
-    v.specular = Vec3(0);
-    if (pdf) *pdf = lit ? cos_i * kInvPi : 0.0f;
-  } else {
-    v = eval_local(wo_, wi, pdf);
-  }
   // Shading normals must not let light through the geometric surface (or block
   // refraction): the geometric and shading sides of wi must agree.
   const bool geo_reflect = dot(wi_world, ng_) * dot(wo_world_, ng_) > 0;
+  if (lambert_only_) {
+    // eval_local's opaque branch with every layering factor equal to one; it needs
+    // only the cosine, not the whole local direction.
+    const float cos_i = dot(wi_world, frame_.n);
+    const bool lit = wo_.z * cos_i > 0;
+    if (pdf) *pdf = lit ? std::fabs(cos_i) * kInvPi : 0.0f;
+    if (!lit || !geo_reflect) return BsdfValue{};
+    return {diffuse_ * (kInvPi * std::fabs(cos_i)), Vec3(0)};
+  }
+  Vec3 wi = frame_.to_local(wi_world);
+  BsdfValue v = eval_local(wo_, wi, pdf);
   if (geo_reflect != same_hemisphere(wo_, wi)) return BsdfValue{};
   return v;
 }
