@@ -477,7 +477,7 @@ NB_MODULE(_core, m) {
         for (uint32_t i = 0; i < count; ++i) {
           Sampler s(px, py, i, frame, seed);
           for (uint32_t d = 0; d < dimensions; ++d) {
-            Vec2 u = s.get_2d();
+            Vec2 u = s.sample_2d(d);
             out[(size_t(i) * dimensions + d) * 2] = u.x;
             out[(size_t(i) * dimensions + d) * 2 + 1] = u.y;
           }

@@ -65,7 +65,7 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
 
 }  // namespace
 
-PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sampler &sampler,
+PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,
                       const IntegratorSettings &settings, const Hit *camera_hit) {
   PathSample out;
   Vec3 beta(1);

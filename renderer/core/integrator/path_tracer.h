@@ -21,7 +21,7 @@ struct IntegratorSettings {
 };
 
 // `camera_hit`, when given, is what the camera ray hits (traced in a packet beforehand).
-PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, Sampler &sampler,
+PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,
                       const IntegratorSettings &settings, const Hit *camera_hit = nullptr);
 
 // Sampler dimensions: 0 pixel filter, 1 lens, then kDimensionsPerBounce per bounce: +1

@@ -78,7 +78,7 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
           }
           scene.intersect_packet(rays, count, true, hits);
           for (int i = 0; i < count; ++i) {
-            Sampler sampler(pixel_seed, uint32_t(s0 + i));
+            const Sampler sampler(pixel_seed, uint32_t(s0 + i));
             PathSample ps = trace_path(scene, camera, rays[i], sampler, integ, &hits[i]);
             if (!is_finite(ps.L)) {
               ++local_nans;

@@ -14,7 +14,7 @@ namespace tessera {
 
 // Bit reversal: a byte swap, then nibbles, pairs and bits swapped in place. Fifteen
 // register operations that inline everywhere (it runs several times per dimension).
-inline uint32_t reverse_bits(uint32_t x) {
+constexpr uint32_t reverse_bits(uint32_t x) {
   x = __builtin_bswap32(x);
   x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
   x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
@@ -70,12 +70,7 @@ struct SobolDimension1ReversedTable {
   uint32_t byte[4][256];
   constexpr SobolDimension1ReversedTable() : byte{} {
     for (int b = 0; b < 4; ++b)
-      for (int i = 0; i < 256; ++i) {
-        uint32_t x = kSobolDimension1.byte[b][i], r = 0;
-        for (int bit = 0; bit < 32; ++bit)
-          if (x & (1U << bit)) r |= 1U << (31 - bit);
-        byte[b][i] = r;
-      }
+      for (int i = 0; i < 256; ++i) byte[b][i] = reverse_bits(kSobolDimension1.byte[b][i]);
   }
 };
 inline constexpr SobolDimension1ReversedTable kSobolDimension1Reversed{};
@@ -104,12 +99,8 @@ class Sampler {
   Sampler(uint32_t pixel_seed, uint32_t sample_index)
       : index_(sample_index), reversed_index_(reverse_bits(sample_index)), pixel_seed_(pixel_seed) {}
 
-  // The next dimension (or pair) in sequence.
-  float get_1d() { return sample_1d(dimension_++); }
-  Vec2 get_2d() { return sample_2d(dimension_++); }
-
-  // Dimension `dim` directly: a value depends only on its dimension, so a caller can leave
-  // out the dimensions it does not need without shifting the ones it does.
+  // Dimension `dim` (or pair `dim`): a value depends only on its dimension, so a caller
+  // leaves out the dimensions it does not need without shifting the ones it does.
   // nested_uniform_scramble(sobol_dimension0(i)) = reverse(LK(i)): two bit reversals saved.
   float sample_1d(uint32_t dim) const {
     uint32_t dim_seed = hash_combine(pixel_seed_, dim);
@@ -129,10 +120,6 @@ class Sampler {
     return {to_unit_float(x), to_unit_float(y)};
   }
 
-  // Jump to a fixed dimension so that the camera's dimensions never shift when a path
-  // consumes a variable number of samples.
-  void start_dimension(uint32_t d) { dimension_ = d; }
-
   // A seed unique to this (pixel, sample) and `tag`, for streams of variable length.
   uint64_t stream_seed(uint32_t tag) const {
     uint32_t a = hash_combine(pixel_seed_, index_);
@@ -149,7 +136,6 @@ class Sampler {
   uint32_t index_;
   uint32_t reversed_index_;
   uint32_t pixel_seed_;
-  uint32_t dimension_ = 0;
 };
 
 }  // namespace tessera
