@@ -48,6 +48,18 @@ bool survives_roulette(float u, Vec3 *beta, Vec3 *beta_before) {
   return true;
 }
 
+// Next-event estimation's light sample from p, with the light's selection probability.
+// The light is chosen with the position sample's first coordinate, which is then remapped
+// for the position: one 2D draw stratifies the choice and the point together.
+const LightInstance *sample_one_light(const Scene &scene, const Sampler &sampler, uint32_t dim, Vec3 p,
+                                      float *pmf, LightSample *ls) {
+  Vec2 u = sampler.sample_2d(dim);
+  const uint32_t index = scene.light_table().sample(u.x, pmf, &u.x);
+  const LightInstance &l = scene.lights()[index];
+  if (!sample_light(l, p, u, ls) || !(ls->pdf > 0) || is_black(ls->Li)) return nullptr;
+  return &l;
+}
+
 void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect) {
   if (clamp_indirect > 0 && bounce >= 2) {
     const float m = max_component(v);
@@ -121,11 +133,9 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, co
         // Next-event estimation from inside the medium, MIS against phase sampling.
         if (!table.empty()) {
           float pmf;
-          Vec2 u_light_pos = sampler.sample_2d(dim + 1);
-          uint32_t index = table.sample(u_light_pos.x, &pmf, &u_light_pos.x);
-          const LightInstance &l = lights[index];
           LightSample ls;
-          if (sample_light(l, ev.p, u_light_pos, &ls) && ls.pdf > 0 && !is_black(ls.Li)) {
+          if (const LightInstance *light = sample_one_light(scene, sampler, dim + 1, ev.p, &pmf, &ls)) {
+            const LightInstance &l = *light;
             const float phase = henyey_greenstein(dot(wo, ls.wi), ev.anisotropy);
             float tmax = std::isinf(ls.dist) ? kInf : ls.dist * (1 - 1e-4f);
             if (phase > 0 && !scene.occluded(ev.p, ls.wi, tmax)) {
@@ -205,16 +215,12 @@ PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, co
     // This bounce's dimensions sit at fixed offsets; each is drawn only where it is used.
     const uint32_t dim = kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth);
 
-    // Next-event estimation. The light is chosen with the position sample's first
-    // coordinate, which is then remapped for the position: one 2D draw stratifies the
-    // choice and the point together.
+    // Next-event estimation.
     if (!table.empty() && bsdf.has_non_delta_lobe()) {
       float pmf;
-      Vec2 u_light_pos = sampler.sample_2d(dim + 1);
-      uint32_t index = table.sample(u_light_pos.x, &pmf, &u_light_pos.x);
-      const LightInstance &l = lights[index];
       LightSample ls;
-      if (sample_light(l, sp.p, u_light_pos, &ls) && ls.pdf > 0 && !is_black(ls.Li)) {
+      if (const LightInstance *light = sample_one_light(scene, sampler, dim + 1, sp.p, &pmf, &ls)) {
+        const LightInstance &l = *light;
         float bsdf_pdf_light;
         BsdfValue f = bsdf.eval(ls.wi, &bsdf_pdf_light);
         Vec3 f_lit = f.diffuse * l.diffuse + f.specular * l.specular;
