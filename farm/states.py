@@ -226,10 +226,7 @@ def pause_job(session: Session, job_id: str, now: float | None = None, *, stop_r
         ).all()
         for task in running:
             task.state = TaskState.queued
-            task.worker_id = None
-            task.lease_id = None
-            task.lease_expires_at = None
-            task.progress = 0.0
+            _drop_lease(task)
             _task_changed(session, task, now, message="requeued by pause")
     return job
 
@@ -344,13 +341,18 @@ def set_priority(session: Session, job_id: str, priority: int, now: float | None
     return job
 
 
-def _requeue_fresh(session: Session, task: Task, now: float) -> None:
-    task.state = TaskState.queued
-    task.attempts = 0
-    task.progress = 0.0
+def _drop_lease(task: Task) -> None:
+    """Forget the task's worker and lease, and its progress under that lease."""
     task.worker_id = None
     task.lease_id = None
     task.lease_expires_at = None
+    task.progress = 0.0
+
+
+def _requeue_fresh(session: Session, task: Task, now: float) -> None:
+    task.state = TaskState.queued
+    task.attempts = 0
+    _drop_lease(task)
     task.finished_at = None
     task.last_error = ""
     _task_changed(session, task, now, message="requeued")
@@ -437,10 +439,7 @@ def release_task(session: Session, task_id: str, worker_id: str, lease_id: str, 
     now = time.time() if now is None else now
     task = held_task(session, task_id, worker_id, lease_id)
     task.state = TaskState.queued
-    task.worker_id = None
-    task.lease_id = None
-    task.lease_expires_at = None
-    task.progress = 0.0
+    _drop_lease(task)
     _task_changed(session, task, now, message="released by a worker shutting down")
     _settle_job(session, _job(session, task.job_id, lock=True), now)
     return task
@@ -472,10 +471,7 @@ def _record_failure(session: Session, task: Task, worker_id: str | None, reason:
                             reason=reason, message=message[-4000:], at=now))
     task.attempts += 1
     task.last_error = f"{reason}: {message}"[-4000:]
-    task.lease_id = None
-    task.lease_expires_at = None
-    task.worker_id = None
-    task.progress = 0.0
+    _drop_lease(task)
     max_retries = int(job.spec.get("max_retries", 3))
     task.state = TaskState.failed if task.attempts > max_retries else TaskState.queued
     if task.state == TaskState.failed:
