@@ -327,6 +327,7 @@ class WorkerAgent:
             self._warm_job = job_id
             self._log(f"[worker] scene {'warm' if warm else 'loaded'} for job {job_id}")
             tile = payload.get("tile") if payload.get("kind") == "tile" else None
+            probe = tile is not None and bool(offer.get("probe_tile_costs"))  # the frame's first tile
             render_seconds = 0.0  # inside the renderer only: the farm's overhead is the rest
             warm_job = job_id
 
@@ -351,7 +352,9 @@ class WorkerAgent:
                 held.progress_at = time.time()
                 render_started = time.perf_counter()
                 result = self.runner.render(frame, tile, progress=lambda f, i=i: progress(f, i),
-                                            samples=pass_samples, seed=pass_seed)
+                                            samples=pass_samples, seed=pass_seed,
+                                            on_tile_costs=(lambda costs, seconds, f=frame: self._send_tile_costs(
+                                                held, f, costs, seconds)) if probe else None)
                 held.progress_at = None
                 render_seconds += result.seconds
                 stats = result.stats
@@ -430,6 +433,24 @@ class WorkerAgent:
             except Exception:
                 log.exception("leasing the next task failed")
         return None
+
+    def _send_tile_costs(self, held: _Held, frame: int, costs: list[float], seconds: float) -> None:
+        """Send a probe's tile costs while the tile renders, on the thread that leases
+        ahead: they reach the server before this worker's next lease asks for a tile."""
+        offer = held.offer
+        self._log(f"[worker] probed the cost of {len(costs)} tiles of frame {frame} in {seconds * 1000:.1f} ms")
+
+        def send() -> None:
+            if held.lost:
+                return
+            try:
+                self.client.tile_costs(self.worker_id or "", offer["task_id"], offer["lease_id"], frame, costs)
+            except LeaseLostError:
+                pass  # the tile is stopped by its heartbeat; its frame keeps index order
+            except (FarmError, httpx.HTTPError) as exc:  # only an ordering hint: the tile goes on
+                log.warning("could not send the tile costs of task %s: %s", offer["task_id"], exc)
+
+        self._lease_ahead.submit(send)
 
     def _lose(self, held: _Held, reason: str) -> None:
         """The server no longer counts this worker's copy of the task: stop it."""

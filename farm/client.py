@@ -126,6 +126,10 @@ class FarmClient:
                          {"lease_id": lease_id, "frame": frame, "product": product, "name": name,
                           "size": size, "sha256": sha256})
 
+    def tile_costs(self, worker_id: str, task_id: str, lease_id: str, frame: int, costs: list[float]) -> Any:
+        return self.post(f"/workers/{worker_id}/tasks/{task_id}/tile-costs",
+                         {"lease_id": lease_id, "frame": frame, "costs": costs})
+
     def complete(self, worker_id: str, task_id: str, lease_id: str, render_seconds: float, log: list[str],
                  lease_next: bool = False, warm_job_id: str | None = None) -> Any:
         return self.post(f"/workers/{worker_id}/tasks/{task_id}/complete",

@@ -88,6 +88,8 @@ class Task(Base):
     started_at: Mapped[float | None] = mapped_column(Float)
     finished_at: Mapped[float | None] = mapped_column(Float)
     render_seconds: Mapped[float | None] = mapped_column(Float)
+    # Relative cost of a tile among its frame's, from a worker's probe (farm/tile_costs.py).
+    cost_estimate: Mapped[float | None] = mapped_column(Float)
     last_error: Mapped[str] = mapped_column(Text, default="")
     updated_at: Mapped[float] = mapped_column(Float)
 

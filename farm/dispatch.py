@@ -19,7 +19,7 @@ from typing import Any, BinaryIO
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from farm import scheduler, states
+from farm import scheduler, states, tile_costs
 from farm.config import FarmConfig
 from farm.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 from farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
@@ -47,6 +47,7 @@ class LeaseOffer:
     stall_timeout: float | None
     output_dir: str | None  # write finished frames here (shared storage) instead of uploading
     output_names: list[str] | None
+    probe_tile_costs: bool = False  # probe the frame's tile costs and send them (farm/tile_costs.py)
 
 
 def _worker(session, worker_id: str, token_id: str) -> Worker:  # type: ignore[no-untyped-def]
@@ -91,6 +92,7 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
             stall_timeout=job.spec.get("stall_timeout"),
             output_dir=job.spec.get("output_dir") if got.task.frame_key is None else None,
             output_names=job.spec.get("outputs"),
+            probe_tile_costs=tile_costs.wants_probe(session, got.task),
         )
 
 
@@ -193,6 +195,15 @@ def record_shared_output(store: Store, config: FarmConfig, *, worker_id: str, to
             raise ForbiddenError(f"{target} is {target.stat().st_size} bytes, the worker reported {size}")
         return register_output(session, config.job_dir(job.id), job_id=job.id, task_id=task_id, frame=frame,
                                kind="frame", path=target, shared=True, size=size, sha256=sha256)
+
+
+def record_tile_costs(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str, frame: int,
+                      costs: list[float]) -> int:
+    """A worker's probe of the tile costs of the frame its held tile belongs to; returns
+    how many tasks of the frame got an estimate."""
+    with store.session() as session:
+        task, _job = _held_task_rendering(session, worker_id, token_id, task_id, lease_id, frame)
+        return tile_costs.record(session, task, frame, costs)
 
 
 def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str,

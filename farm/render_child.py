@@ -87,6 +87,8 @@ def serve(inp: TextIO, out: TextIO) -> int:
                     session.set_overrides(samples=request.get("samples", session.overrides.samples),
                                           seed=request.get("seed", session.overrides.seed))
                 tile = tuple(request["tile"]) if request.get("tile") else None
+                if tile is not None and request.get("probe_tile_costs"):
+                    _probe_tile_costs(session, float(request["frame"]), (tile[0], tile[1]), out)
                 result = session.render_frame(float(request["frame"]), tile=tile, progress=progress)
                 if _stop_requested:
                     _emit(out, event="error", kind="cancelled", message="stopped on SIGTERM")
@@ -105,6 +107,21 @@ def serve(inp: TextIO, out: TextIO) -> int:
     if session is not None:
         session.close()
     return 0
+
+
+def _probe_tile_costs(session: Any, frame: float, tiles: tuple[int, int], out: TextIO) -> None:
+    """Estimate the cost of every tile of the frame before rendering the first one of
+    it: the scene is loaded already, so the probe costs only its ~30 ms of CPU. Optional:
+    a failure is logged and the tile renders anyway."""
+    from renderer.tile_costs import probe_tile_costs
+
+    started = time.perf_counter()
+    try:
+        costs = probe_tile_costs(session, frame, tiles)
+    except Exception as exc:
+        print(f"tile cost probe failed (tiles stay in index order): {exc!r}", file=sys.stderr)
+        return
+    _emit(out, event="tile_costs", frame=frame, costs=costs, seconds=time.perf_counter() - started)
 
 
 def _jsonable(value: Any) -> Any:

@@ -8,12 +8,17 @@ goes on with a fresh subprocess.
 
 Protocol: JSON lines. The worker writes requests on the child's stdin:
     {"op": "open", "stage": path, "overrides": {...}, "workdir": path}
-    {"op": "render", "frame": F, "tile": [tx, ty, i] | null, "samples": n?, "seed": s?}
+    {"op": "render", "frame": F, "tile": [tx, ty, i] | null, "samples": n?, "seed": s?,
+     "probe_tile_costs": true?}
 and reads events on the child's stdout:
     {"event": "opened", "seconds": s, "products": [name, ...]}
+    {"event": "tile_costs", "frame": F, "costs": [c, ...], "seconds": s}
     {"event": "progress", "fraction": f}
     {"event": "done", "outputs": [path, ...], "seconds": s, "stats": {...}}
     {"event": "error", "kind": "...", "message": "..."}
+`probe_tile_costs` asks for a cheap estimate of every tile's cost of the frame before the
+tile renders (renderer/tile_costs.py): one relative cost per tile, in index order. It is
+optional both ways: a child that does not know it ignores it and sends no `tile_costs`.
 Anything the child writes on stderr is forwarded line by line into the task's log.
 Cancel: SIGTERM, then SIGKILL after the grace period. An idle worker starts the next
 subprocess ahead of work (`prestart`): it imports the renderer before it reads its first
@@ -146,9 +151,12 @@ class RenderRunner:
         return False
 
     def render(self, frame: float, tile: list[int] | None, progress: Callable[[float], None] | None = None, *,
-               samples: int | None = None, seed: int | None = None) -> RenderResult:
+               samples: int | None = None, seed: int | None = None,
+               on_tile_costs: Callable[[list[float], float], None] | None = None) -> RenderResult:
         """Render one frame (or tile); `samples`/`seed` override the open session's for
-        this and later renders (sample passes)."""
+        this and later renders (sample passes). With `on_tile_costs` (a tile only) the child
+        probes the cost of every tile of the frame first and the callback gets them (and the
+        probe's seconds)."""
         if not self._alive():
             raise RenderCrashError("render subprocess is not running")
         request: dict[str, Any] = {"op": "render", "frame": frame, "tile": tile}
@@ -156,8 +164,10 @@ class RenderRunner:
             request["samples"] = samples
         if seed is not None:
             request["seed"] = seed
+        if on_tile_costs is not None and tile is not None:
+            request["probe_tile_costs"] = True
         self._send(request)
-        reply = self._wait_for(("done",), progress=progress)
+        reply = self._wait_for(("done",), progress=progress, on_tile_costs=on_tile_costs)
         return RenderResult(outputs=list(reply["outputs"]), seconds=float(reply.get("seconds", 0.0)),
                             stats=dict(reply.get("stats") or {}))
 
@@ -210,7 +220,8 @@ class RenderRunner:
         except (BrokenPipeError, OSError):
             self._raise_dead()
 
-    def _wait_for(self, events: tuple[str, ...], progress: Callable[[float], None] | None) -> dict[str, Any]:
+    def _wait_for(self, events: tuple[str, ...], progress: Callable[[float], None] | None,
+                  on_tile_costs: Callable[[list[float], float], None] | None = None) -> dict[str, Any]:
         assert self._proc is not None and self._proc.stdout is not None
         for line in self._proc.stdout:
             try:
@@ -224,6 +235,9 @@ class RenderRunner:
             if event == "progress":
                 if progress is not None:
                     progress(float(message.get("fraction", 0.0)))
+            elif event == "tile_costs":
+                if on_tile_costs is not None:
+                    on_tile_costs([float(c) for c in message.get("costs") or []], float(message.get("seconds", 0.0)))
             elif event == "error":
                 if message.get("kind") == "cancelled" and self._cancel_reason:
                     self._reap()

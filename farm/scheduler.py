@@ -1,7 +1,9 @@
 """Which task a worker gets next, and the sweep that reclaims silent workers' leases.
 
 Order: job priority (high first), then affinity (the job whose scene the worker has warm
-in its render subprocess), then job age (oldest first), then task index. Filters: the
+in its render subprocess), then job age (oldest first), then task order: by index, except
+that the tiles of a frame with cost estimates go costliest first (farm/tile_costs.py;
+frames stay in order, so each is assembled as early as before). Filters: the
 job's pool is one of the worker's pools, the worker carries every tag of the job, the
 worker is not blocklisted from the job, the job runs fewer tasks than its `max_workers`,
 and a task that already failed on this worker is left for another worker while one that
@@ -60,6 +62,8 @@ def _lease_among(session: Session, worker: Worker, *, limit: int, lease_seconds:
             Job.priority.desc(),
             (Job.id == (worker.warm_job_id or "")).desc(),
             Job.created_at.asc(),
+            Task.frame_key.asc(),  # NULL for every task of a frame job: index order
+            Task.cost_estimate.desc().nulls_last(),
             Task.index.asc(),
         )
         .limit(limit)

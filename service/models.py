@@ -83,13 +83,15 @@ class TaskOut(BaseModel):
     finished_at: float | None
     render_seconds: float | None
     last_error: str
+    cost_estimate: float | None = Field(None, description="a tile's relative render cost among its frame's "
+                                        "(from a worker's probe); tiles are leased costliest first")
 
     @classmethod
     def of(cls, t: Task) -> TaskOut:
         return cls(id=t.id, job_id=t.job_id, index=t.index, name=t.name, frames=t.frames, payload=t.payload,
                    state=t.state, attempts=t.attempts, worker_id=t.worker_id, progress=t.progress,
                    started_at=t.started_at, finished_at=t.finished_at, render_seconds=t.render_seconds,
-                   last_error=t.last_error)
+                   last_error=t.last_error, cost_estimate=t.cost_estimate)
 
 
 class LogLine(BaseModel):
@@ -176,6 +178,8 @@ class LeaseOut(BaseModel):
     output_dir: str | None = Field(None, description="write finished frames here (shared storage), then "
                                    "report them with shared-outputs, instead of uploading them")
     output_names: list[str] | None = None
+    probe_tile_costs: bool = Field(False, description="this is the first tile of its frame: probe the "
+                                   "frame's tile costs and send them with tile-costs")
 
 
 class HeartbeatIn(Strict):
@@ -195,6 +199,17 @@ class SharedOutputIn(Strict):
     name: str | None = None
     size: int = Field(ge=0)
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
+class TileCostsIn(Strict):
+    lease_id: str
+    frame: int
+    costs: list[float] = Field(max_length=65_536, description="one relative cost per tile of the frame, "
+                               "in tile index order")
+
+
+class TileCostsOut(BaseModel):
+    updated: int = Field(description="tasks of the frame that got an estimate")
 
 
 class CompleteIn(Strict):

@@ -31,6 +31,8 @@ from service.models import (
     ReportIn,
     SharedOutputIn,
     TaskOut,
+    TileCostsIn,
+    TileCostsOut,
     TokenIn,
     TokenOut,
     WorkerOut,
@@ -121,6 +123,18 @@ def shared_output(request: Request, worker_id: str, task_id: str, body: SharedOu
                                         frame=body.frame, product=body.product, name_hint=body.name,
                                         size=body.size, sha256=body.sha256)
     return {"id": row.id, "name": row.name, "size": row.size, "sha256": row.sha256}
+
+
+@router.post("/workers/{worker_id}/tasks/{task_id}/tile-costs", response_model=TileCostsOut, tags=["workers"],
+             responses={**LEASE_LOST, 422: {"model": ErrorOut}})
+def tile_costs(request: Request, worker_id: str, task_id: str, body: TileCostsIn, token: WorkerToken) -> TileCostsOut:
+    """The relative cost of each tile of the held tile's frame, from the worker's probe
+    (asked for by `probe_tile_costs` in the lease): the frame's queued tiles are then
+    leased costliest first."""
+    updated = dispatch.record_tile_costs(request.app.state.store, worker_id=worker_id, token_id=token.id,
+                                         task_id=task_id, lease_id=body.lease_id, frame=body.frame,
+                                         costs=body.costs)
+    return TileCostsOut(updated=updated)
 
 
 @router.post("/workers/{worker_id}/tasks/{task_id}/complete", response_model=CompleteOut, tags=["workers"],

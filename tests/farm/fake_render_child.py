@@ -11,6 +11,7 @@ behaviour comes from the stage's customLayerData:
     pid_dir         write <pid_dir>/<pid>.pid while alive (tests find and kill it)
     allocate_mb     allocate this much memory while rendering (out-of-memory tests)
     stall_frames    frames on which it hangs without reporting progress
+    tile_costs      what a tile cost probe reports, one per tile (asked by probe_tile_costs)
 The end-to-end tests render with the real renderer, not with this.
 """
 
@@ -107,6 +108,8 @@ def main() -> int:
                 if req.get(key) is not None:
                     overrides[key] = req[key]
             started = time.perf_counter()
+            if req.get("probe_tile_costs") and req.get("tile") and behaviour.get("tile_costs"):
+                emit(event="tile_costs", frame=frame, costs=[float(c) for c in behaviour["tile_costs"]], seconds=0.0)
             ballast = bytearray(int(behaviour.get("allocate_mb", 0)) * 1024 * 1024)  # noqa: F841
             seconds = float(behaviour.get("fake_seconds", 0.0))
             steps = max(1, int(seconds / 0.05))

@@ -58,8 +58,11 @@ def test_tiles_assembled_by_the_farm_are_bit_identical_to_a_full_frame_render(tm
         for name in ("tessera:camera", "tessera:samples", "tessera:colorSpace", "worldToCamera"):
             assert assembled_spec.getattribute(name) == full_spec.getattribute(name), name
         assert assembled_spec.getattribute("tessera:assembledTiles") == 16
-        workers = {t["worker_id"] for t in farm.tasks(job["id"])}
-        assert len(workers) == 2  # both workers took tiles
+        tasks = farm.tasks(job["id"])
+        assert len({t["worker_id"] for t in tasks}) == 2  # both workers took tiles
+        # The first tile's worker probed the frame before rendering it (and the probe left
+        # the pixels as they were: checked above): every tile has an estimate.
+        assert all(t["cost_estimate"] is not None for t in tasks), tasks
     finally:
         farm.close()
 
