@@ -111,17 +111,17 @@ def serve(inp: TextIO, out: TextIO) -> int:
 
 def _probe_tile_costs(session: Any, frame: float, tiles: tuple[int, int], out: TextIO) -> None:
     """Estimate the cost of every tile of the frame before rendering the first one of
-    it: the scene is loaded already, so the probe costs only its ~30 ms of CPU. Optional:
-    a failure is logged and the tile renders anyway."""
+    it: the scene is loaded already, so the probe costs only its ~20-30 ms of CPU (its
+    `seconds`; the scene's sync to the frame is the tile's). Optional: a failure is
+    logged and the tile renders anyway."""
     from renderer.tile_costs import probe_tile_costs
 
-    started = time.perf_counter()
     try:
-        costs = probe_tile_costs(session, frame, tiles)
+        probe = probe_tile_costs(session, frame, tiles)
     except Exception as exc:
         print(f"tile cost probe failed (tiles stay in index order): {exc!r}", file=sys.stderr)
         return
-    _emit(out, event="tile_costs", frame=frame, costs=costs, seconds=time.perf_counter() - started)
+    _emit(out, event="tile_costs", frame=frame, costs=probe.costs, seconds=probe.seconds)
 
 
 def _jsonable(value: Any) -> Any:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from renderer._usd import Usd
@@ -35,13 +36,21 @@ FRAME_SHARE = 0.01  # of the frame's render cost as the first pass predicts it
 MAX_SAMPLES = 16  # of the second pass (a trivially cheap scene needs no more precision)
 
 
+@dataclass(frozen=True)
+class TileCosts:
+    costs: list[float]  # relative, one per tile in index order
+    seconds: float  # wall time of the probe, without the scene's sync to the frame
+    sync_seconds: float  # bringing the scene to the frame: what the tile's render would do anyway
+
+
 def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int], *,
-                     budget_seconds: float = BUDGET_SECONDS) -> list[float]:
+                     budget_seconds: float = BUDGET_SECONDS) -> TileCosts:
     """Relative render cost of each tile (index order, as `render_frame`'s `tile`) of a
     `tiles` = (tiles_x, tiles_y) grid over the frame's data window."""
     tiles_x, tiles_y = tiles
     count = tiles_x * tiles_y
     time_code = Usd.TimeCode(float(frame))
+    started = time.perf_counter()
     spec = session.render_spec(frame)
     session.delegate.update(time_code)  # what render_frame does first; a no-op for it after this
     # The first product's view: products seen through other views are rare, and what
@@ -50,6 +59,7 @@ def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int
     sink = session.delegate.sink
     sink.set_camera(view.render_camera or view.camera)
     sink.commit()
+    synced = time.perf_counter()
 
     width, height = view.render_size or (view.width, view.height)
     dx0, dy0, dx1, dy1 = view.data_window
@@ -95,4 +105,4 @@ def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int
     more = min(MAX_SAMPLES, int((budget - spent) / spent)) if spent > 0 else MAX_SAMPLES
     if more >= 1:
         costs = [a + b for a, b in zip(costs, one_pass(more), strict=True)]
-    return costs
+    return TileCosts(costs, time.perf_counter() - synced, synced - started)

@@ -26,7 +26,7 @@ def _session(tmp_path: Path, name: str) -> RenderSession:
 
 def test_the_probe_ranks_costly_tiles_above_cheap_ones(tmp_path: Path) -> None:
     session = _session(tmp_path, "probe")
-    estimates = probe_tile_costs(session, 1.0, GRID)  # on a fresh session, as a worker's first tile does
+    estimates = probe_tile_costs(session, 1.0, GRID).costs  # on a fresh session, as a worker's first tile does
     started = time.thread_time()
     probe_tile_costs(session, 1.0, GRID)
     probe_cpu = time.thread_time() - started  # without the scene's first sync and first rays
