@@ -39,6 +39,14 @@ def test_points_depend_only_on_pixel_index_frame_and_seed():
         assert not np.array_equal(other, a)
 
 
+def test_per_pixel_seed_cache_draws_the_same_points():
+    """The renderer draws through a per-pixel cache of dimension seeds, filled on first
+    use; past its 64 dimensions it hashes directly. Both must give the uncached values."""
+    plain = core.sampler_points(3, 11, 32, 2.0, 5, 80)
+    cached = core.sampler_points(3, 11, 32, 2.0, 5, 80, cached=True)
+    np.testing.assert_array_equal(cached, plain)
+
+
 def test_dimension_pairs_and_pixels_are_decorrelated():
     """Across many pixels, the correlation between any two coordinates is only noise."""
     pts = np.concatenate([core.sampler_points(x, y, 16, 1.0, 0, 4) for x in range(32) for y in range(32)])

@@ -472,10 +472,12 @@ NB_MODULE(_core, m) {
 
   m.def(
       "sampler_points",
-      [](uint32_t px, uint32_t py, uint32_t count, float frame, uint32_t seed, uint32_t dimensions) {
+      [](uint32_t px, uint32_t py, uint32_t count, float frame, uint32_t seed, uint32_t dimensions,
+         bool cached) {
         std::vector<float> out(size_t(count) * dimensions * 2);
+        DimensionSeeds seeds(Sampler::pixel_seed(px, py, frame, seed));
         for (uint32_t i = 0; i < count; ++i) {
-          Sampler s(px, py, i, frame, seed);
+          Sampler s(seeds.pixel_seed(), i, cached ? &seeds : nullptr);
           for (uint32_t d = 0; d < dimensions; ++d) {
             Vec2 u = s.sample_2d(d);
             out[(size_t(i) * dimensions + d) * 2] = u.x;
@@ -484,8 +486,9 @@ NB_MODULE(_core, m) {
         }
         return to_numpy(std::move(out), {count, dimensions, 2});
       },
-      "pixel_x"_a, "pixel_y"_a, "count"_a, "frame"_a = 1.0f, "seed"_a = 0, "dimensions"_a = 4,
-      "The renderer's 2D sample points for one pixel: (count, dimensions, 2).");
+      "pixel_x"_a, "pixel_y"_a, "count"_a, "frame"_a = 1.0f, "seed"_a = 0, "dimensions"_a = 4, "cached"_a = false,
+      "The renderer's 2D sample points for one pixel: (count, dimensions, 2); `cached` draws them "
+      "through the per-pixel seed cache the renderer uses.");
 
   // Statistical-test entry points: BSDF queries in a local frame with normal +z.
   m.def(

@@ -63,14 +63,14 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
     for (int py = py0; py < py1; ++py) {
       for (int px = px0; px < px1; ++px) {
         PixelAccumulator acc;
-        const uint32_t pixel_seed = Sampler::pixel_seed(uint32_t(px), uint32_t(py), settings.frame, settings.seed);
+        DimensionSeeds seeds(Sampler::pixel_seed(uint32_t(px), uint32_t(py), settings.frame, settings.seed));
         // A pixel's camera rays are nearly parallel: Embree traces them a packet at a time.
         for (int s0 = 0; s0 < settings.samples; s0 += Scene::kPacketSize) {
           const int count = std::min(Scene::kPacketSize, settings.samples - s0);
           Ray rays[Scene::kPacketSize];
           Hit hits[Scene::kPacketSize];
           for (int i = 0; i < count; ++i) {
-            const Sampler sampler(pixel_seed, uint32_t(s0 + i));
+            const Sampler sampler(seeds.pixel_seed(), uint32_t(s0 + i), &seeds);
             Vec2 offset = filter.sample(sampler.sample_2d(0));
             // A pinhole ignores its lens sample: leave dimension 1 undrawn.
             Vec2 u_lens = camera.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
@@ -78,7 +78,7 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
           }
           scene.intersect_packet(rays, count, true, hits);
           for (int i = 0; i < count; ++i) {
-            const Sampler sampler(pixel_seed, uint32_t(s0 + i));
+            const Sampler sampler(seeds.pixel_seed(), uint32_t(s0 + i), &seeds);
             PathSample ps = trace_path(scene, camera, rays[i], sampler, integ, &hits[i]);
             if (!is_finite(ps.L)) {
               ++local_nans;

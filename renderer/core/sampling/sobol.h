@@ -85,6 +85,63 @@ inline float to_unit_float(uint32_t x) {
   return float(x >> 8) * 0x1p-24f;
 }
 
+// Bytes with their bits reversed.
+struct ByteReversalTable {
+  uint8_t byte[256];
+  constexpr ByteReversalTable() : byte{} {
+    for (uint32_t i = 0; i < 256; ++i) byte[i] = uint8_t(reverse_bits(i) >> 24);
+  }
+};
+inline constexpr ByteReversalTable kByteReversal{};
+
+// to_unit_float(reverse_bits(x)): the float keeps 24 bits, the reversal of x's low three
+// bytes, so three byte lookups do what the full reversal's fifteen operations did.
+inline float to_unit_float_reversed(uint32_t x) {
+  const uint32_t r = uint32_t(kByteReversal.byte[x & 0xFF]) << 16 |
+                     uint32_t(kByteReversal.byte[(x >> 8) & 0xFF]) << 8 | kByteReversal.byte[(x >> 16) & 0xFF];
+  return float(r) * 0x1p-24f;
+}
+
+// The scramble seeds of one pixel's dimensions. Every sample of a pixel uses the same
+// ones, so they are hashed on a dimension's first use in the pixel rather than at every
+// sample (four hashes per 2D draw). Dimensions past kCached are hashed every time.
+class DimensionSeeds {
+ public:
+  struct Seeds {
+    uint32_t value;    // a 1D value's scramble
+    uint32_t shuffle;  // the sample index's shuffle
+    uint32_t x, y;     // a 2D draw's two coordinates' scrambles
+  };
+  static constexpr uint32_t kCached = 64;
+
+  explicit DimensionSeeds(uint32_t pixel_seed) : pixel_seed_(pixel_seed) {}
+  uint32_t pixel_seed() const { return pixel_seed_; }
+
+  static Seeds hash(uint32_t pixel_seed, uint32_t dim) {
+    Seeds s;
+    s.value = hash_combine(pixel_seed, dim);
+    s.shuffle = hash_u32(s.value ^ 0xa511e9b3U);
+    // The two coordinates' scramble seeds: one hash, and an odd-multiplier bijection of it.
+    s.x = hash_u32(s.value ^ 0x63d83595U);
+    s.y = (s.x ^ 0x3d2b9f21U) * 0x2c1b3c6dU;
+    return s;
+  }
+
+  Seeds get(uint32_t dim) {
+    if (dim >= kCached) return hash(pixel_seed_, dim);
+    if (!(known_ >> dim & 1)) {
+      seeds_[dim] = hash(pixel_seed_, dim);
+      known_ |= uint64_t(1) << dim;
+    }
+    return seeds_[dim];
+  }
+
+ private:
+  uint32_t pixel_seed_;
+  uint64_t known_ = 0;
+  Seeds seeds_[kCached];
+};
+
 class Sampler {
  public:
   // The per-pixel part of the seed: hashed once per pixel, shared by its samples.
@@ -94,30 +151,28 @@ class Sampler {
     return hash_combine(h, float_bits(frame));
   }
 
-  Sampler(uint32_t pixel_x, uint32_t pixel_y, uint32_t sample_index, float frame, uint32_t seed)
-      : Sampler(pixel_seed(pixel_x, pixel_y, frame, seed), sample_index) {}
-  Sampler(uint32_t pixel_seed, uint32_t sample_index)
-      : index_(sample_index), reversed_index_(reverse_bits(sample_index)), pixel_seed_(pixel_seed) {}
+  // `seeds` is the pixel's cache, shared by its samples (not by threads); without one, the
+  // sampler hashes each dimension's seeds itself. Values are the same either way.
+  Sampler(uint32_t pixel_seed, uint32_t sample_index, DimensionSeeds *seeds = nullptr)
+      : index_(sample_index), reversed_index_(reverse_bits(sample_index)), pixel_seed_(pixel_seed),
+        seeds_(seeds) {}
 
   // Dimension `dim` (or pair `dim`): a value depends only on its dimension, so a caller
   // leaves out the dimensions it does not need without shifting the ones it does.
   // nested_uniform_scramble(sobol_dimension0(i)) = reverse(LK(i)): two bit reversals saved.
   float sample_1d(uint32_t dim) const {
-    uint32_t dim_seed = hash_combine(pixel_seed_, dim);
-    uint32_t shuffled = shuffled_index(dim_seed);
-    return to_unit_float(reverse_bits(laine_karras_permutation(shuffled, dim_seed)));
+    const DimensionSeeds::Seeds s = seeds(dim);
+    return to_unit_float_reversed(laine_karras_permutation(shuffled_index(s), s.value));
   }
 
   Vec2 sample_2d(uint32_t dim) const {
-    uint32_t dim_seed = hash_combine(pixel_seed_, dim);
-    uint32_t shuffled = shuffled_index(dim_seed);
-    // The two coordinates' scramble seeds: one hash, and an odd-multiplier bijection of it.
-    uint32_t seed_x = hash_u32(dim_seed ^ 0x63d83595U);
-    uint32_t seed_y = (seed_x ^ 0x3d2b9f21U) * 0x2c1b3c6dU;
-    uint32_t x = reverse_bits(laine_karras_permutation(shuffled, seed_x));
-    // nested_uniform_scramble(sobol_dimension1(shuffled), seed_y), one reversal fewer.
-    uint32_t y = reverse_bits(laine_karras_permutation(sobol_dimension1_reversed(shuffled), seed_y));
-    return {to_unit_float(x), to_unit_float(y)};
+    const DimensionSeeds::Seeds s = seeds(dim);
+    const uint32_t shuffled = shuffled_index(s);
+    // The coordinates are nested_uniform_scramble(sobol_dimension0/1(shuffled), seed),
+    // whose final reversals happen inside to_unit_float_reversed.
+    uint32_t x = laine_karras_permutation(shuffled, s.x);
+    uint32_t y = laine_karras_permutation(sobol_dimension1_reversed(shuffled), s.y);
+    return {to_unit_float_reversed(x), to_unit_float_reversed(y)};
   }
 
   // A seed unique to this (pixel, sample) and `tag`, for streams of variable length.
@@ -127,15 +182,20 @@ class Sampler {
   }
 
  private:
+  DimensionSeeds::Seeds seeds(uint32_t dim) const {
+    return seeds_ ? seeds_->get(dim) : DimensionSeeds::hash(pixel_seed_, dim);
+  }
+
   // The sample index shuffled per dimension: nested_uniform_scramble(index_, ...), with
   // the index's bit reversal done once per sample instead of once per dimension.
-  uint32_t shuffled_index(uint32_t dim_seed) const {
-    return reverse_bits(laine_karras_permutation(reversed_index_, hash_u32(dim_seed ^ 0xa511e9b3U)));
+  uint32_t shuffled_index(const DimensionSeeds::Seeds &s) const {
+    return reverse_bits(laine_karras_permutation(reversed_index_, s.shuffle));
   }
 
   uint32_t index_;
   uint32_t reversed_index_;
   uint32_t pixel_seed_;
+  DimensionSeeds *seeds_;
 };
 
 }  // namespace tessera
