@@ -29,6 +29,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -327,7 +328,9 @@ class WorkerAgent:
             self._warm_job = job_id
             self._log(f"[worker] scene {'warm' if warm else 'loaded'} for job {job_id}")
             tile = payload.get("tile") if payload.get("kind") == "tile" else None
-            probe = tile is not None and bool(offer.get("probe_tile_costs"))  # the frame's first tile
+            # The frame's first tile: probe the frame's tile costs before rendering it.
+            on_tile_costs = (partial(self._send_tile_costs, held, frames[0])
+                             if tile is not None and offer.get("probe_tile_costs") else None)
             render_seconds = 0.0  # inside the renderer only: the farm's overhead is the rest
             warm_job = job_id
 
@@ -353,8 +356,7 @@ class WorkerAgent:
                 render_started = time.perf_counter()
                 result = self.runner.render(frame, tile, progress=lambda f, i=i: progress(f, i),
                                             samples=pass_samples, seed=pass_seed,
-                                            on_tile_costs=(lambda costs, seconds, f=frame: self._send_tile_costs(
-                                                held, f, costs, seconds)) if probe else None)
+                                            on_tile_costs=on_tile_costs)
                 held.progress_at = None
                 render_seconds += result.seconds
                 stats = result.stats

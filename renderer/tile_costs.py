@@ -78,7 +78,7 @@ def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int
 
     core = session._core
 
-    def _settings(samples: int):  # type: ignore[no-untyped-def]
+    def settings_for(samples: int):  # type: ignore[no-untyped-def]
         return render_settings(
             core, width=probe_w, height=probe_h, pixel_aspect=view.pixel_aspect, samples=samples,
             max_depth=spec.max_depth, seed=spec.seed, frame=float(frame), clamp_indirect=spec.clamp_indirect,
@@ -86,17 +86,17 @@ def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int
             threads=1)
 
     def one_pass(samples: int) -> list[float]:
-        settings = _settings(samples)
+        settings = settings_for(samples)
         costs = []
         for window in windows:
-            started = time.thread_time()  # a one-thread arena runs on this thread
+            began = time.thread_time()  # a one-thread arena runs on this thread
             core.render(sink.scene, settings, window=window, aovs=["color"])
-            costs.append(time.thread_time() - started)
+            costs.append(time.thread_time() - began)
         return costs
 
     # Untimed, once over the whole reduced frame: a fresh scene's first rays pay one-off
     # costs (tens of ms) that would otherwise land on whichever tile met them first.
-    core.render(sink.scene, _settings(1), window=(0, 0, probe_w, probe_h), aovs=["color"])
+    core.render(sink.scene, settings_for(1), window=(0, 0, probe_w, probe_h), aovs=["color"])
     costs = one_pass(1)
     spent = sum(costs)
     # The first pass costs about a sample of every probe pixel: the frame, scale^-2 times
