@@ -9,7 +9,7 @@ tile window, and takes each call's CPU time on the calling thread as that tile's
 busy machine preempts the probe, which stretches wall time, but does not make one tile
 look dearer than another. It costs about `BUDGET_SECONDS` of CPU whatever the frame's
 resolution and sample count, and at most about `FRAME_SHARE` of the frame's own cost (a
-first pass at one sample sizes the second, or shows it is not worth it). The estimates
+first pass at one sample sizes the next two, or shows they are not worth it). The estimates
 are relative: only their order and ratios mean anything. The probe renders with one
 thread (a window of a few dozen pixels is too small to share) and changes nothing a
 later render reads, so tiles rendered after it stay bit-identical to a one-process render.
@@ -33,7 +33,7 @@ PROBE_PIXELS = 4096  # pixels of the reduced frame
 MIN_TILE_PIXELS = 16  # at least this many per tile, for frames cut very finely
 BUDGET_SECONDS = 0.03  # CPU time of the whole probe, about
 FRAME_SHARE = 0.01  # of the frame's render cost as the first pass predicts it
-MAX_SAMPLES = 16  # of the second pass (a trivially cheap scene needs no more precision)
+MAX_SAMPLES = 16  # of the later passes (a trivially cheap scene needs no more precision)
 
 
 @dataclass(frozen=True)
@@ -97,12 +97,17 @@ def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int
     # Untimed, once over the whole reduced frame: a fresh scene's first rays pay one-off
     # costs (tens of ms) that would otherwise land on whichever tile met them first.
     core.render(sink.scene, settings_for(1), window=(0, 0, probe_w, probe_h), aovs=["color"])
-    costs = one_pass(1)
-    spent = sum(costs)
+    first = one_pass(1)
+    spent = sum(first)
     # The first pass costs about a sample of every probe pixel: the frame, scale^-2 times
     # the pixels at spec.samples, about spent * spec.samples / scale^2.
     budget = min(budget_seconds, FRAME_SHARE * spent * spec.samples / scale**2)
-    more = min(MAX_SAMPLES, int((budget - spent) / spent)) if spent > 0 else MAX_SAMPLES
-    if more >= 1:
-        costs = [a + b for a, b in zip(costs, one_pass(more), strict=True)]
+    if spent >= budget:  # one pass is all the probe may cost
+        costs = first
+    else:
+        # Two passes as dear as the budget allows, and the cheaper of each tile's two
+        # times: an interrupt or a page fault inflates one measurement, rarely both.
+        samples = max(1, min(MAX_SAMPLES, int((budget - spent) / (2 * spent)))) if spent > 0 else MAX_SAMPLES
+        again = first if samples == 1 else one_pass(samples)
+        costs = [min(a, b) for a, b in zip(again, one_pass(samples), strict=True)]
     return TileCosts(costs, time.perf_counter() - synced, synced - started)

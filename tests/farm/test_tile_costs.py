@@ -21,7 +21,9 @@ GRID = (2, 4)  # tiles 0-3 see sky, 4-7 floor
 
 
 def _session(tmp_path: Path, name: str) -> RenderSession:
-    return RenderSession(HORIZON, RenderOverrides(threads=1, output_paths=[str(tmp_path / f"{name}.$F4.exr")]))
+    # A frame of about a second: the probe may spend ~1 % of that, enough for its two passes.
+    return RenderSession(HORIZON, RenderOverrides(threads=1, resolution=(192, 144), samples=64,
+                                                  output_paths=[str(tmp_path / f"{name}.$F4.exr")]))
 
 
 def test_the_probe_ranks_costly_tiles_above_cheap_ones(tmp_path: Path) -> None:
@@ -31,7 +33,7 @@ def test_the_probe_ranks_costly_tiles_above_cheap_ones(tmp_path: Path) -> None:
     probe_tile_costs(session, 1.0, GRID)
     probe_cpu = time.thread_time() - started  # without the scene's first sync and first rays
     session.render_frame(1.0, tile=(*GRID, 0))  # the first render's one-off costs (EXR writer) apart
-    real = []  # what each tile really costs at the scene's 16 samples (one thread: CPU time of this thread)
+    real = []  # what each tile really costs (one thread: the CPU time of this thread)
     for index in range(GRID[0] * GRID[1]):
         started = time.thread_time()
         session.render_frame(1.0, tile=(*GRID, index))
