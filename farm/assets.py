@@ -4,20 +4,25 @@ Every layer (sublayers, references, payloads, in every variant) and every asset 
 (textures, VDBs) is collected with `UsdUtils.ComputeAllDependencies`, resolved, and must
 lie under an allowed root; an unresolved path that is absolute or climbs out with `..`
 is refused too (a missing texture inside the bundle is the renderer's warning to give,
-not a security matter). The check opens untrusted USD, so the service runs it in a
-subprocess (`python -m farm.assets`): a parser crash costs a 4xx, not the service. Each
-check gets a fresh process, started ahead of need (`prestart_checker`, and again after
-each check) so that a submission does not wait for Python and USD to load; the process
-reads one stage path on stdin, reports and exits.
+not a security matter). The check opens untrusted USD, so every stage is parsed in a
+process of its own: a parser crash costs a 4xx, not the service, and a hostile layer
+cannot touch another submission's check. Those processes are forked, one per check, from
+a fork server (`python -m farm.assets --fork-server`) that has imported USD but never
+opens a stage itself: a check costs a fork (milliseconds) rather than starting Python
+and loading USD (measured: 0.23 s of CPU per submission, taken from the renders when
+the service shares its machine with workers).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import select
+import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path, PurePosixPath
 
 from farm.errors import AssetOutsideRootsError, BundleError
@@ -59,46 +64,88 @@ def violations(report: dict[str, list[str]], stage: Path, roots: list[Path]) -> 
     return sorted(set(bad))
 
 
-class _Checkers:
-    """One-shot checker processes, each started (and its USD imported) before it is needed."""
+class _ForkServer:
+    """The service's side of the fork server: one conversation at a time, restarted
+    whenever it is gone (or killed after a check overran its time)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._spare: subprocess.Popen[str] | None = None
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._pending = b""
 
-    @staticmethod
-    def _spawn() -> subprocess.Popen[str]:
-        return subprocess.Popen([sys.executable, "-m", "farm.assets"], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    def _ensure(self) -> subprocess.Popen[bytes]:
+        if self._proc is None or self._proc.poll() is not None:
+            self._proc = subprocess.Popen([sys.executable, "-m", "farm.assets", "--fork-server"],
+                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                          stderr=subprocess.DEVNULL)
+            self._pending = b""
+        return self._proc
+
+    def _read_line(self, proc: subprocess.Popen[bytes], deadline: float) -> dict | None:
+        assert proc.stdout is not None
+        fd = proc.stdout.fileno()
+        while b"\n" not in self._pending:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not select.select([fd], [], [], remaining)[0]:
+                return None
+            chunk = os.read(fd, 65536)
+            if not chunk:
+                return None  # the server died
+            self._pending += chunk
+        line, self._pending = self._pending.split(b"\n", 1)
+        return json.loads(line)
+
+    def _kill(self, child_pid: int | None) -> None:
+        if child_pid:
+            try:
+                os.kill(child_pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if self._proc is not None:
+            self._proc.kill()
+            self._proc.communicate()
+            self._proc = None
 
     def prestart(self) -> None:
         with self._lock:
-            if self._spare is None or self._spare.poll() is not None:
-                self._spare = self._spawn()
+            self._ensure()
 
-    def take(self) -> subprocess.Popen[str]:
+    def check(self, stage: str, timeout: float) -> dict | None:
+        """The child's verdict ({"returncode", "report", "stderr"}), or None on timeout."""
         with self._lock:
-            proc, self._spare = self._spare, None
-        return proc if proc is not None and proc.poll() is None else self._spawn()
+            proc = self._ensure()
+            assert proc.stdin is not None
+            deadline = time.monotonic() + timeout
+            try:
+                proc.stdin.write(stage.encode() + b"\n")
+                proc.stdin.flush()
+            except BrokenPipeError:
+                self._kill(None)
+                proc = self._ensure()
+                assert proc.stdin is not None
+                proc.stdin.write(stage.encode() + b"\n")
+                proc.stdin.flush()
+            started = self._read_line(proc, deadline)
+            verdict = self._read_line(proc, deadline) if started else None
+            if verdict is None:
+                self._kill(started.get("pid") if started else None)
+            return verdict
 
     def stop(self) -> None:
         with self._lock:
-            proc, self._spare = self._spare, None
-        if proc is not None:
-            proc.kill()
-            proc.communicate()
+            self._kill(None)
 
 
-_checkers = _Checkers()
+_fork_server = _ForkServer()
 
 
 def prestart_checker() -> None:
-    """Start the next dependency checker now (the service does at start)."""
-    _checkers.prestart()
+    """Start the fork server now, so the first submission's check does not wait for it."""
+    _fork_server.prestart()
 
 
 def stop_checker() -> None:
-    _checkers.stop()
+    _fork_server.stop()
 
 
 def check_stage(stage: Path, roots: list[Path], timeout: float = 120.0) -> dict[str, list[str]]:
@@ -108,19 +155,14 @@ def check_stage(stage: Path, roots: list[Path], timeout: float = 120.0) -> dict[
     if not any(stage.is_relative_to(r.resolve()) for r in roots):
         raise AssetOutsideRootsError(f"stage {stage} is outside the allowed roots",
                                      detail={"outside": [str(stage)]})
-    proc = _checkers.take()
-    try:
-        stdout, stderr = proc.communicate(str(stage) + "\n", timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.communicate()
-        raise BundleError(f"reading the dependencies of {stage.name} took longer than {timeout:g} s") from None
-    finally:
-        _checkers.prestart()  # the next submission's checker loads while this one is judged
-    if proc.returncode != 0 or not stdout.strip():
-        tail = stderr.strip().splitlines()[-3:]
-        raise BundleError(f"{stage.name} could not be read as USD: {' '.join(tail) or f'exit {proc.returncode}'}")
-    report = json.loads(stdout.strip().splitlines()[-1])
+    verdict = _fork_server.check(str(stage), timeout)
+    if verdict is None:
+        raise BundleError(f"reading the dependencies of {stage.name} took longer than {timeout:g} s")
+    if verdict["returncode"] != 0 or not verdict["report"].strip():
+        tail = verdict["stderr"].strip().splitlines()[-3:]
+        code = verdict["returncode"]
+        raise BundleError(f"{stage.name} could not be read as USD: {' '.join(tail) or f'exit {code}'}")
+    report = json.loads(verdict["report"].strip().splitlines()[-1])
     if "error" in report:
         raise BundleError("; ".join(report["error"]))
     bad = violations(report, stage, roots)
@@ -133,15 +175,52 @@ def check_stage(stage: Path, roots: list[Path], timeout: float = 120.0) -> dict[
     return report
 
 
-if __name__ == "__main__":
-    if len(sys.argv) > 1:
-        path = sys.argv[1]
-    else:  # started ahead of need: load USD, then wait for the stage path
-        import pxr.Sdf
-        import pxr.UsdUtils  # noqa: F401
+def _serve_forks() -> None:
+    """The fork server: USD imported once; each stage path read on stdin is checked by a
+    forked child (its report on a pipe, its stderr in a file) while this process only
+    waits, then answers two lines: {"pid"} when the child starts, then its verdict."""
+    import tempfile
 
-        path = sys.stdin.readline().strip()
+    import pxr.Sdf
+    import pxr.UsdUtils  # noqa: F401
+
+    def answer(message: dict) -> None:
+        sys.stdout.write(json.dumps(message) + "\n")
+        sys.stdout.flush()
+
+    for line in sys.stdin:
+        path = line.strip()
         if not path:
-            sys.exit(0)  # the service went away before asking
-    # USD prints diagnostics on stderr; only the last stdout line is the report.
-    print(json.dumps(dependency_report(path)))
+            continue
+        read_end, write_end = os.pipe()
+        with tempfile.TemporaryFile() as errors:
+            pid = os.fork()
+            if pid == 0:  # the child: check, report, and leave without cleaning up
+                os.close(read_end)
+                os.dup2(errors.fileno(), 2)
+                try:
+                    report = json.dumps(dependency_report(path))
+                except Exception as exc:  # noqa: BLE001 - the verdict carries it
+                    report = json.dumps({"error": [f"{type(exc).__name__}: {exc}"]})
+                os.write(write_end, report.encode())
+                os._exit(0)
+            os.close(write_end)
+            answer({"pid": pid})
+            chunks = []
+            while chunk := os.read(read_end, 65536):
+                chunks.append(chunk)
+            os.close(read_end)
+            _, status = os.waitpid(pid, 0)
+            errors.seek(0)
+            answer({"returncode": os.waitstatus_to_exitcode(status),
+                    "report": b"".join(chunks).decode(errors="replace"),
+                    "stderr": errors.read()[-4000:].decode(errors="replace")})
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["--fork-server"]:
+        _serve_forks()
+    elif len(sys.argv) > 1:  # by hand: python -m farm.assets stage.usda
+        print(json.dumps(dependency_report(sys.argv[1])))
+    else:
+        sys.exit("usage: python -m farm.assets (--fork-server | STAGE)")

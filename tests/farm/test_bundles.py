@@ -92,3 +92,35 @@ def test_a_file_that_is_not_usd_is_a_bundle_error(tmp_path: Path) -> None:
     bad.write_text("this is not usd")
     with pytest.raises(BundleError):
         check_stage(bad, [tmp_path])
+
+
+def test_checks_are_served_by_one_fork_server_that_is_replaced_when_gone(tmp_path: Path) -> None:
+    """Checks are forked from one server process (no Python and USD start-up per
+    submission; each stage is parsed in a child of its own), and a server that died is
+    replaced on the next check."""
+    from farm import assets
+
+    stage = tmp_path / "s.usda"
+    stage.write_text('#usda 1.0\ndef Xform "S" {}\n')
+    server = assets._fork_server
+    check_stage(stage, [tmp_path])
+    first = server._proc.pid
+    check_stage(stage, [tmp_path])
+    assert server._proc.pid == first  # the same server answered both
+    server._proc.kill()
+    server._proc.wait()
+    check_stage(stage, [tmp_path])  # a dead server is restarted transparently
+    assert server._proc.pid != first
+    with pytest.raises(BundleError, match="not a readable USD layer"):
+        check_stage(tmp_path / "missing.usda", [tmp_path])
+    check_stage(stage, [tmp_path])  # an error in one child leaves the server serving
+
+
+def test_a_check_that_overruns_its_time_is_killed(tmp_path: Path) -> None:
+    from farm import assets
+
+    stage = tmp_path / "s.usda"
+    stage.write_text('#usda 1.0\ndef Xform "S" {}\n')
+    with pytest.raises(BundleError, match="took longer"):
+        assets.check_stage(stage, [tmp_path], timeout=0.0)
+    check_stage(stage, [tmp_path])  # the next check gets a fresh server
