@@ -366,6 +366,15 @@ class RenderSession:
             return self._stage_cameras[0]
         return None
 
+    @property
+    def core(self):  # type: ignore[no-untyped-def]
+        """The `renderer._core` module this session renders with."""
+        return self._core
+
+    def resolve_view(self, view: ViewSpec, frame: float) -> _View:
+        """Camera, resolution and windows of `view` at `frame`, for the whole frame."""
+        return self._resolve_view(view, Usd.TimeCode(float(frame)), None, [])
+
     def _resolve_view(self, view: ViewSpec, time: Usd.TimeCode, tile, warnings: list[str]) -> _View:
         prim = self._camera_prim(view, warnings)
         if view.resolution is not None:

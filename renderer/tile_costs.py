@@ -55,7 +55,7 @@ def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int
     session.delegate.update(time_code)  # what render_frame does first; a no-op for it after this
     # The first product's view: products seen through other views are rare, and what
     # makes a tile dear (what it sees) is mostly the same for all of them.
-    view = session._resolve_view(spec.products[0].view, time_code, None, [])
+    view = session.resolve_view(spec.products[0].view, frame)
     sink = session.delegate.sink
     sink.set_camera(view.render_camera or view.camera)
     sink.commit()
@@ -76,7 +76,7 @@ def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int
         py1 = max(py0 + 1, min(probe_h, math.ceil((y1 + top) * scale)))
         windows.append((px0, py0, px1, py1))
 
-    core = session._core
+    core = session.core
 
     def settings_for(samples: int):  # type: ignore[no-untyped-def]
         return render_settings(
