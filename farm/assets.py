@@ -90,7 +90,7 @@ class _ForkServer:
                 return None
             chunk = os.read(fd, 65536)
             if not chunk:
-                return None  # the server died
+                raise EOFError("the dependency checker's fork server exited")
             self._pending += chunk
         line, self._pending = self._pending.split(b"\n", 1)
         return json.loads(line)
@@ -111,7 +111,8 @@ class _ForkServer:
             self._ensure()
 
     def check(self, stage: str, timeout: float) -> dict | None:
-        """The child's verdict ({"returncode", "report", "stderr"}), or None on timeout."""
+        """The child's verdict ({"returncode", "report", "stderr"}), or None on timeout
+        (the child and the server are killed then)."""
         with self._lock:
             proc = self._ensure()
             assert proc.stdin is not None
@@ -125,8 +126,13 @@ class _ForkServer:
                 assert proc.stdin is not None
                 proc.stdin.write(stage.encode() + b"\n")
                 proc.stdin.flush()
-            started = self._read_line(proc, deadline)
-            verdict = self._read_line(proc, deadline) if started else None
+            started = None
+            try:
+                started = self._read_line(proc, deadline)
+                verdict = self._read_line(proc, deadline) if started else None
+            except EOFError as exc:  # the server itself died: this check fails, the next restarts it
+                self._kill(started.get("pid") if started else None)
+                return {"returncode": -1, "report": "", "stderr": str(exc)}
             if verdict is None:
                 self._kill(started.get("pid") if started else None)
             return verdict
@@ -197,6 +203,11 @@ def _serve_forks() -> None:
             pid = os.fork()
             if pid == 0:  # the child: check, report, and leave without cleaning up
                 os.close(read_end)
+                # Off the server's pipes, so that the service sees the server's end
+                # (EOF) even while a child still runs.
+                devnull = os.open(os.devnull, os.O_RDWR)
+                os.dup2(devnull, 0)
+                os.dup2(devnull, 1)
                 os.dup2(errors.fileno(), 2)
                 try:
                     report = json.dumps(dependency_report(path))

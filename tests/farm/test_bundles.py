@@ -117,10 +117,35 @@ def test_checks_are_served_by_one_fork_server_that_is_replaced_when_gone(tmp_pat
 
 
 def test_a_check_that_overruns_its_time_is_killed(tmp_path: Path) -> None:
+    """A stage that never finishes reading (a FIFO nobody writes to) costs its own
+    submission a clear error after the timeout, not the next submission's check."""
     from farm import assets
 
+    hang = tmp_path / "hang.usda"
+    os.mkfifo(hang)
+    with pytest.raises(BundleError, match="took longer than 0.5 s"):
+        assets.check_stage(hang, [tmp_path], timeout=0.5)
     stage = tmp_path / "s.usda"
     stage.write_text('#usda 1.0\ndef Xform "S" {}\n')
-    with pytest.raises(BundleError, match="took longer"):
-        assets.check_stage(stage, [tmp_path], timeout=0.0)
     check_stage(stage, [tmp_path])  # the next check gets a fresh server
+
+
+def test_a_fork_server_that_dies_mid_check_fails_only_that_check(tmp_path: Path) -> None:
+    import threading
+
+    from farm import assets
+
+    hang = tmp_path / "hang.usda"
+    os.mkfifo(hang)
+    assets.prestart_checker()
+    server = assets._fork_server._proc
+    killer = threading.Timer(0.3, server.kill)
+    killer.start()
+    try:
+        with pytest.raises(BundleError, match="fork server exited"):
+            assets.check_stage(hang, [tmp_path], timeout=30)
+    finally:
+        killer.cancel()
+    stage = tmp_path / "s.usda"
+    stage.write_text('#usda 1.0\ndef Xform "S" {}\n')
+    check_stage(stage, [tmp_path])
