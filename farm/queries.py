@@ -50,12 +50,17 @@ def get_task(session: Session, task_id: str) -> Task:
     return task
 
 
-def job_tasks(session: Session, job_id: str, state: list[str] | None = None) -> list[Task]:
+def job_tasks(session: Session, job_id: str, state: list[str] | None = None, *,
+              limit: int | None = None, offset: int = 0) -> list[Task]:
+    """A job's tasks in index order; `limit` and `offset` page through a big job."""
     get_job(session, job_id)
     query = select(Task).where(Task.job_id == job_id)
     if state:
         query = query.where(Task.state.in_(state))
-    return list(session.scalars(query.order_by(Task.index)))
+    query = query.order_by(Task.index).offset(offset)
+    if limit is not None:
+        query = query.limit(limit)
+    return list(session.scalars(query))
 
 
 def task_log(session: Session, task_id: str, after_id: int = 0) -> list[LogChunk]:

@@ -152,9 +152,12 @@ def job_frames(request: Request, job_id: str, _token: Submitter) -> list[FrameOu
 
 @router.get("/jobs/{job_id}/tasks", response_model=list[TaskOut])
 def job_tasks(request: Request, job_id: str, _token: Submitter,
-              state: Annotated[list[str] | None, Query()] = None) -> list[TaskOut]:
+              state: Annotated[list[str] | None, Query()] = None,
+              limit: Annotated[int | None, Query(ge=1, le=10000, description="at most this many (default all)")] = None,
+              offset: Annotated[int, Query(ge=0, description="skip this many, in index order")] = 0,
+              ) -> list[TaskOut]:
     with request.app.state.store.session() as session:
-        return [TaskOut.of(t) for t in queries.job_tasks(session, job_id, state)]
+        return [TaskOut.of(t) for t in queries.job_tasks(session, job_id, state, limit=limit, offset=offset)]
 
 
 @router.get("/jobs/{job_id}/openjd")

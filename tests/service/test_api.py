@@ -40,6 +40,9 @@ def test_submit_list_filter_detail_and_control(farm: FarmServer, tmp_path: Path)
         assert api.get("/api/v1/jobs", params={"state": ["completed"]}).json()["total"] == 0
         tasks = api.get(f"/api/v1/jobs/{job_a['id']}/tasks").json()
         assert [t["frames"] for t in tasks] == [[1], [2], [3], [4]]
+        page_of_tasks = api.get(f"/api/v1/jobs/{job_a['id']}/tasks", params={"limit": 2, "offset": 1}).json()
+        assert [t["frames"] for t in page_of_tasks] == [[2], [3]]
+        assert api.get(f"/api/v1/jobs/{job_a['id']}/tasks", params={"limit": 0}).status_code == 422
         assert api.get(f"/api/v1/tasks/{tasks[0]['id']}").json()["state"] == "queued"
         assert api.post(f"/api/v1/jobs/{job_a['id']}/pause").json()["state"] == "paused"
         assert api.post(f"/api/v1/jobs/{job_a['id']}/pause").json()["state"] == "paused"
