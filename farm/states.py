@@ -27,7 +27,7 @@ import secrets
 import time
 from typing import Any
 
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import delete, exists, func, select, update
 from sqlalchemy.orm import Session
 
 from farm.db import (
@@ -138,22 +138,26 @@ def _set_job_state(session: Session, job: Job, state: str, now: float, message: 
     _emit(session, "job", job.id, state=state, message=job.message)
 
 
+def _any_task(session: Session, job: Job, state: str) -> bool:
+    return bool(session.scalar(select(exists().where(Task.job_id == job.id, Task.state == state))))
+
+
 def _settle_job(session: Session, job: Job, now: float) -> None:
-    """Derive a job's state from its tasks (and frame assemblies)."""
+    """Derive a job's state from its tasks (and frame assemblies). Runs at every task
+    change, so it asks whether a task in a state exists (one index probe on
+    ix_tasks_state_job) rather than counting the job's tasks: counting made each
+    completion cost O(tasks), 2 ms at 10,000 tasks."""
     if job.state == JobState.cancelled:
         return
     session.flush()
-    counts = dict(
-        session.execute(
-            select(Task.state, func.count()).where(Task.job_id == job.id).group_by(Task.state)
-        ).all()
-    )
-    if job.state == JobState.paused and (counts.get(TaskState.active) or counts.get(TaskState.queued)):
+    active = _any_task(session, job, TaskState.active)
+    queued = not active and _any_task(session, job, TaskState.queued)
+    if job.state == JobState.paused and (active or queued):
         return  # a paused job stays paused while anything is left to run
-    if counts.get(TaskState.active):
+    if active:
         _set_job_state(session, job, JobState.active, now)
         return
-    if counts.get(TaskState.queued):
+    if queued:
         _set_job_state(session, job, JobState.active if job.started_at is not None else JobState.queued, now)
         return
     assemblies = dict(  # only once no task is left to run
@@ -164,10 +168,11 @@ def _settle_job(session: Session, job: Job, now: float) -> None:
     )
     pending_assembly = assemblies.get("pending", 0)
     failed_assembly = assemblies.get("failed", 0)
+    failed = session.scalar(select(func.count()).select_from(Task)
+                            .where(Task.job_id == job.id, Task.state == TaskState.failed)) or 0
     if pending_assembly:
         state = JobState.active
-    elif counts.get(TaskState.failed) or failed_assembly:
-        failed = counts.get(TaskState.failed, 0)
+    elif failed or failed_assembly:
         message = f"{failed} task(s) failed after their retries" if failed else "frame assembly failed"
         _set_job_state(session, job, JobState.failed, now, message)
         return
