@@ -477,7 +477,7 @@ NB_MODULE(_core, m) {
         std::vector<float> out(size_t(count) * dimensions * 2);
         DimensionSeeds seeds(Sampler::pixel_seed(px, py, frame, seed));
         for (uint32_t i = 0; i < count; ++i) {
-          Sampler s(seeds.pixel_seed(), i, cached ? &seeds : nullptr);
+          const Sampler s = cached ? Sampler(seeds, i) : Sampler(seeds.pixel_seed(), i);
           for (uint32_t d = 0; d < dimensions; ++d) {
             Vec2 u = s.sample_2d(d);
             out[(size_t(i) * dimensions + d) * 2] = u.x;

@@ -70,7 +70,7 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
           Ray rays[Scene::kPacketSize];
           Hit hits[Scene::kPacketSize];
           for (int i = 0; i < count; ++i) {
-            const Sampler sampler(seeds.pixel_seed(), uint32_t(s0 + i), &seeds);
+            const Sampler sampler(seeds, uint32_t(s0 + i));
             Vec2 offset = filter.sample(sampler.sample_2d(0));
             // A pinhole ignores its lens sample: leave dimension 1 undrawn.
             Vec2 u_lens = camera.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
@@ -78,7 +78,7 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
           }
           scene.intersect_packet(rays, count, true, hits);
           for (int i = 0; i < count; ++i) {
-            const Sampler sampler(seeds.pixel_seed(), uint32_t(s0 + i), &seeds);
+            const Sampler sampler(seeds, uint32_t(s0 + i));
             PathSample ps = trace_path(scene, camera, rays[i], sampler, integ, &hits[i]);
             if (!is_finite(ps.L)) {
               ++local_nans;

@@ -153,9 +153,12 @@ class Sampler {
 
   // `seeds` is the pixel's cache, shared by its samples (not by threads); without one, the
   // sampler hashes each dimension's seeds itself. Values are the same either way.
-  Sampler(uint32_t pixel_seed, uint32_t sample_index, DimensionSeeds *seeds = nullptr)
+  Sampler(uint32_t pixel_seed, uint32_t sample_index)
       : index_(sample_index), reversed_index_(reverse_bits(sample_index)), pixel_seed_(pixel_seed),
-        seeds_(seeds) {}
+        seeds_(nullptr) {}
+  Sampler(DimensionSeeds &seeds, uint32_t sample_index)
+      : index_(sample_index), reversed_index_(reverse_bits(sample_index)), pixel_seed_(seeds.pixel_seed()),
+        seeds_(&seeds) {}
 
   // Dimension `dim` (or pair `dim`): a value depends only on its dimension, so a caller
   // leaves out the dimensions it does not need without shifting the ones it does.
