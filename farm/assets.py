@@ -106,6 +106,22 @@ class _ForkServer:
             self._proc.communicate()
             self._proc = None
 
+    def _send(self, stage: str) -> subprocess.Popen[bytes]:
+        """Ask the server to check `stage`; a server that died since its last answer is
+        replaced once."""
+        for attempt in range(2):
+            proc = self._ensure()
+            assert proc.stdin is not None
+            try:
+                proc.stdin.write(stage.encode() + b"\n")
+                proc.stdin.flush()
+                return proc
+            except BrokenPipeError:
+                if attempt:
+                    raise
+                self._kill(None)
+        raise AssertionError("unreachable")
+
     def prestart(self) -> None:
         with self._lock:
             self._ensure()
@@ -114,18 +130,8 @@ class _ForkServer:
         """The child's verdict ({"returncode", "report", "stderr"}), or None on timeout
         (the child and the server are killed then)."""
         with self._lock:
-            proc = self._ensure()
-            assert proc.stdin is not None
             deadline = time.monotonic() + timeout
-            try:
-                proc.stdin.write(stage.encode() + b"\n")
-                proc.stdin.flush()
-            except BrokenPipeError:
-                self._kill(None)
-                proc = self._ensure()
-                assert proc.stdin is not None
-                proc.stdin.write(stage.encode() + b"\n")
-                proc.stdin.flush()
+            proc = self._send(stage)
             started = None
             try:
                 started = self._read_line(proc, deadline)
