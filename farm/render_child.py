@@ -139,7 +139,22 @@ def main() -> int:
     protocol = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)
     sys.stdout = sys.stderr
+    if os.environ.get("TESSERA_RENDER_WARM_UP") == "1":
+        _warm_up()
     return serve(sys.stdin, protocol)
+
+
+def _warm_up() -> None:
+    """A spare subprocess, started while its worker is idle: pay the renderer's first-use
+    costs now rather than in the next job's first task (renderer/warm_up.py). One thread,
+    so that it does not slow the renders of other workers on the machine. Optional: a
+    failure is logged and the child serves as usual."""
+    from renderer.warm_up import warm_up
+
+    try:
+        warm_up(threads=1)
+    except Exception as exc:
+        print(f"render warm-up failed (the first task pays the first-use costs): {exc!r}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -20,9 +20,15 @@ and reads events on the child's stdout:
 tile renders (renderer/tile_costs.py): one relative cost per tile, in index order. It is
 optional both ways: a child that does not know it ignores it and sends no `tile_costs`.
 Anything the child writes on stderr is forwarded line by line into the task's log.
-Cancel: SIGTERM, then SIGKILL after the grace period. An idle worker starts the next
-subprocess ahead of work (`prestart`): it imports the renderer before it reads its first
-request, so a new job's first task does not wait for Python and the renderer to load.
+Cancel: SIGTERM, then SIGKILL after the grace period.
+
+An idle worker keeps a spare subprocess ahead of work (`prestart`), next to the one that
+holds the last job's scene: the spare imports the renderer and, with
+TESSERA_RENDER_WARM_UP=1 in its environment, renders a tiny built-in scene once
+(renderer/warm_up.py) before it reads its first request. A new job's first task then waits
+neither for Python and the renderer to load nor for the first-use costs inside them (USD
+plugins, OCIO processors, GGX tables, the EXR writer): about 0.5 s. A child that does not
+know the variable just ignores it.
 """
 
 from __future__ import annotations
@@ -77,9 +83,9 @@ class RenderRunner:
         self.memory_limit_mb = memory_limit_mb
         self.env = env
         self._log = log
-        self._proc: subprocess.Popen[str] | None = None
+        self._proc: subprocess.Popen[str] | None = None  # the one holding the `_key` job's scene
         self._key: str | None = None
-        self._spare = False  # started by prestart(), no scene opened yet
+        self._spare: subprocess.Popen[str] | None = None  # started by prestart(), no scene yet
         self.products: list[str] = []
         self._cancel_reason: str | None = None
         self._lock = threading.Lock()
@@ -93,6 +99,10 @@ class RenderRunner:
     @property
     def pid(self) -> int | None:
         return self._proc.pid if self._alive() and self._proc is not None else None
+
+    @property
+    def spare_pid(self) -> int | None:
+        return self._spare.pid if self._spare is not None and self._spare.poll() is None else None
 
     def _alive(self) -> bool:
         return self._proc is not None and self._proc.poll() is None
@@ -110,17 +120,18 @@ class RenderRunner:
             size = self.memory_limit_mb * 1024 * 1024
             resource.setrlimit(resource.RLIMIT_AS, (size, size))
 
-    def _start(self) -> None:
+    def _start(self, *, warm_up: bool = False) -> subprocess.Popen[str]:
         env = dict(os.environ if self.env is None else self.env)
         env.setdefault("PYTHONUNBUFFERED", "1")
-        self._proc = subprocess.Popen(
+        if warm_up:
+            env["TESSERA_RENDER_WARM_UP"] = "1"
+        proc = subprocess.Popen(
             self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             text=True, bufsize=1, env=env, preexec_fn=self._child_setup,
             start_new_session=True,  # a Ctrl-C on the worker's terminal is the worker's to handle
         )
-        self._cancel_reason = None
-        proc = self._proc
         threading.Thread(target=self._pump_stderr, args=(proc,), daemon=True).start()
+        return proc
 
     def _pump_stderr(self, proc: subprocess.Popen[str]) -> None:
         assert proc.stderr is not None
@@ -128,22 +139,24 @@ class RenderRunner:
             self._log(line.rstrip("\n"))
 
     def prestart(self) -> None:
-        """Start a render subprocess ahead of work, so that it imports the renderer while
-        the worker is idle; the next `open` uses it. No-op while one is running."""
-        if self._alive():
+        """Have a spare subprocess running (and warming up) ahead of work, so that the next
+        job's `open` need not start one. The current job's subprocess is kept: more tasks
+        of that job may come. No-op while a spare is alive."""
+        if self.spare_pid is not None:
             return
-        self.close()  # reap a dead one
-        self._start()
-        self._spare = True
+        self._stop(self._spare)  # reap a dead one
+        self._spare = self._start(warm_up=True)
 
     def open(self, key: str, stage: str, overrides: dict[str, Any], workdir: str) -> bool:
         """Make sure a child has this job's scene open; True if it was already warm."""
         if self._alive() and self._key == key:
             return True
-        if not (self._alive() and self._spare):
-            self.close()
-            self._start()
-        self._spare = False
+        self.close_current()
+        spare, self._spare = self._spare, None
+        self._proc = spare if spare is not None and spare.poll() is None else self._start()
+        if self._proc is not spare:
+            self._stop(spare)
+        self._cancel_reason = None
         self._send({"op": "open", "stage": stage, "overrides": overrides, "workdir": workdir})
         reply = self._wait_for(("opened",), progress=None)
         self._key = key
@@ -195,7 +208,16 @@ class RenderRunner:
                 pass
 
     def close(self) -> None:
-        proc, self._proc, self._key, self._spare = self._proc, None, None, False
+        """Stop both the current subprocess and the spare."""
+        self.close_current()
+        spare, self._spare = self._spare, None
+        self._stop(spare)
+
+    def close_current(self) -> None:
+        proc, self._proc, self._key = self._proc, None, None
+        self._stop(proc)
+
+    def _stop(self, proc: subprocess.Popen[str] | None) -> None:
         if proc is None:
             return
         if proc.poll() is None:

@@ -7,6 +7,7 @@ they are about process handling; tests/service/test_end_to_end.py renders for re
 import os
 import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from farm.errors import RenderCancelledError, RenderCrashError, RenderError
 from farm.render_runner import RenderRunner
 
 FAKE = [sys.executable, str(Path(__file__).with_name("fake_render_child.py"))]
+SCENES = Path(__file__).with_name("scenes")
 
 
 def runner(grace: float = 2.0) -> tuple[RenderRunner, list[str]]:
@@ -155,12 +157,77 @@ def test_a_prestarted_subprocess_serves_the_next_open(tmp_path: Path) -> None:
     r, _ = runner()
     try:
         r.prestart()
-        started = r.pid
-        assert started is not None and r.warm_key is None  # running, but no scene is warm yet
+        spare = r.spare_pid
+        assert spare is not None and r.pid is None and r.warm_key is None  # running, no scene yet
+        r.prestart()  # a running spare is kept
+        assert r.spare_pid == spare
         assert r.open("j", str(stage), {}, str(tmp_path / "w")) is False
-        assert pids(tmp_path / "pids") == {started}  # the prestarted process opened the scene
-        r.prestart()  # a running subprocess is kept
+        assert pids(tmp_path / "pids") == {spare}  # the prestarted process opened the scene
+        assert r.pid == spare and r.spare_pid is None
         assert r.open("j", str(stage), {}, str(tmp_path / "w")) is True
-        assert r.pid == started and r.render(1, None).outputs
+        assert r.render(1, None).outputs
+    finally:
+        r.close()
+
+
+def test_a_spare_waits_next_to_the_warm_job_and_serves_the_next_job(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", pid_dir=str(tmp_path / "pids"))
+    r, _ = runner()
+    try:
+        r.open("job-a", str(stage), {}, str(tmp_path / "w"))
+        job_a = r.pid
+        r.prestart()  # the worker goes idle: job A's scene stays warm, and a spare starts
+        spare = r.spare_pid
+        assert spare is not None and spare != job_a and r.pid == job_a
+        assert r.open("job-a", str(stage), {}, str(tmp_path / "w")) is True  # more of job A: still warm
+        assert r.pid == job_a and r.spare_pid == spare
+        assert r.open("job-b", str(stage), {}, str(tmp_path / "w")) is False
+        assert r.pid == spare and r.spare_pid is None  # job B did not wait for a process to start
+        assert r.render(1, None).outputs
+        assert job_a is not None
+        with pytest.raises(ProcessLookupError):  # job A's process is gone, not left behind
+            os.kill(job_a, 0)
+    finally:
+        r.close()
+    assert r.pid is None and r.spare_pid is None
+
+
+def test_a_dead_spare_is_replaced(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", pid_dir=str(tmp_path / "pids"))
+    r, _ = runner()
+    try:
+        r.prestart()
+        dead = r.spare_pid
+        assert dead is not None
+        os.kill(dead, signal.SIGKILL)
+        deadline = time.monotonic() + 10
+        while r.spare_pid is not None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert r.open("j", str(stage), {}, str(tmp_path / "w")) is False  # a fresh process, no crash
+        assert r.pid not in (None, dead) and r.render(1, None).outputs
+    finally:
+        r.close()
+
+
+def test_the_real_render_child_warms_up_cleanly_and_then_renders(tmp_path: Path) -> None:
+    """The spare renders renderer/warm_up.py's scene before its first request: it must
+    be a valid scene (no warning, no skipped prim), leave no file behind, and leave the
+    child able to render a job's stage."""
+    from renderer.warm_up import warm_up
+
+    before = set(Path(tempfile.gettempdir()).glob("tessera-warm-up-*"))
+    stats = warm_up(threads=1)
+    assert stats.samples > 0 and not stats.warnings and not stats.errors
+    assert set(Path(tempfile.gettempdir()).glob("tessera-warm-up-*")) == before
+
+    lines: list[str] = []
+    r = RenderRunner(lines.append, grace_seconds=5.0)
+    try:
+        r.prestart()
+        assert r.open("job", str(SCENES / "sphere.usda"), {"resolution": [24, 16], "samples": 2},
+                      str(tmp_path / "w")) is False
+        result = r.render(1, None)
+        assert Path(result.outputs[0]).stat().st_size > 0
+        assert not [line for line in lines if "warm-up failed" in line], lines
     finally:
         r.close()
