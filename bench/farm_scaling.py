@@ -5,19 +5,22 @@ workers, against bare `tessera render` of the same work.
 
 Every worker renders with one thread and the bare renders use `-j 1`, so "1 worker" and
 "bare" do the same work on one core and "2 workers" can use two. Printed:
-- wall time from submit to the job's completion (workers already registered and idle),
-  taken from the job's `finished_at` (the server runs on this machine, same clock), so
-  the bench can poll the job slowly: polling it every 50 ms cost the service about a
-  tenth of a core, taken from the renders being timed;
+- wall time from submit to the job's completion, taken from the job's `finished_at` (the
+  server runs on this machine, same clock), so the bench can poll the job slowly: polling
+  it every 50 ms cost the service about a tenth of a core, taken from the renders being
+  timed. The workers are registered and idle for `WORKER_SETTLE_SECONDS` first, as on a
+  farm whose workers are up before the job: their spare render subprocesses have
+  imported the renderer and warmed up;
 - scaling: (1-worker time / 2-worker time) / 2, i.e. efficiency per added worker;
 - overhead per task: (1-worker farm time - bare time) / tasks, also as a share of the
   bare render time per task. It includes scene loads, leases, heartbeats, uploads,
   assembly and the database; the bare time includes one scene load.
-Each configuration runs `--repeat` times and the fastest run counts: on a shared machine
-the slow runs measure the neighbours. As a reference (not part of the farm's figures) it
-also times two bare renders of 8 frames each at once: their scaling is what the machine
-gives a second process at the time, the ceiling for the farm's. Asserts nothing; the issue's targets are overhead
-< 2 % per task and scaling > 0.9.
+Each configuration runs `--repeat` times, the configurations of a job taking turns, and
+the fastest run counts: on a shared machine the slow runs measure the neighbours. As a
+reference (not part of the farm's figures) it also times two bare renders of 8 frames
+each at once: their scaling is what the machine gives a second process at the time, the
+ceiling for the farm's. Asserts nothing; the issue's targets are overhead < 2 % per task
+and scaling > 0.9.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import httpx
@@ -38,6 +42,7 @@ import httpx
 REPO = Path(__file__).resolve().parents[1]
 STAGE = REPO / "tests" / "farm" / "scenes" / "sphere.usda"
 PY = sys.executable
+WORKER_SETTLE_SECONDS = 2.0
 STEADY: dict[str, float] = {}  # job name -> steady-state farm overhead per task (s)
 
 
@@ -101,6 +106,9 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
                            timeout=60)
         while len([w for w in api.get("/api/v1/workers").json() if w["state"] == "idle"]) < workers:
             time.sleep(0.1)
+        # As on a farm, the workers are up before the job comes: give their spare render
+        # subprocesses the time to import and warm up (about 0.5 s), as they do while idle.
+        time.sleep(WORKER_SETTLE_SECONDS)
         start = time.time()
         with open(STAGE, "rb") as f:
             job = api.post("/api/v1/jobs/upload", data={"spec": json.dumps(spec)}, files={"file": (STAGE.name, f)})
@@ -160,37 +168,50 @@ def main(argv: list[str] | None = None) -> int:
                    help="runs of each configuration; the fastest counts (the machine may be shared)")
     args = p.parse_args(argv)
 
-    def best(measure):  # type: ignore[no-untyped-def]
-        runs = [measure() for _ in range(args.repeat)]
-        return min(runs, key=lambda r: r[0] if isinstance(r, tuple) else r)
+    def farm_once(workers: int, spec: dict) -> tuple[float, int]:
+        with tempfile.TemporaryDirectory() as d:
+            return farm_run(workers, spec, Path(d))
 
-    def farm_best(workers: int, spec: dict) -> tuple[float, int]:
-        def once() -> tuple[float, int]:
-            with tempfile.TemporaryDirectory() as d:
-                return farm_run(workers, spec, Path(d))
-        return best(once)
+    def interleaved(measures: dict[str, Callable[[], float | tuple[float, int]]]) -> dict[str, float]:
+        """The fastest of `--repeat` rounds of each measure, the measures taking turns
+        within each round: this machine's speed drifts by 10-15 % over minutes, and runs
+        of one configuration back to back would compare one minute with another."""
+        runs: dict[str, list[float]] = {name: [] for name in measures}
+        for _ in range(args.repeat):
+            for name, measure in measures.items():
+                value = measure()
+                runs[name].append(value[0] if isinstance(value, tuple) else value)
+        return {name: min(values) for name, values in runs.items()}
+
     res = ["-r", str(args.width), str(args.height)]
     print(f"stage {STAGE.relative_to(REPO)} at {args.width}x{args.height}; cores: {os.cpu_count()}")
 
     overrides = {"resolution": [args.width, args.height], "samples": args.samples}
     frames_spec = {"name": "bench-16-frames", "frames": "1-16", "overrides": overrides}
-    b16 = best(lambda: bare([*res, "--samples", str(args.samples), "--frame-range", "1-16"]))
-    pair = best(lambda: bare_pair([*res, "--samples", str(args.samples)], ("1-8", "9-16")))
-    t1, n = farm_best(1, frames_spec)
-    t2, _ = farm_best(2, frames_spec)
-    report(f"16 frames, {args.samples} samples, one task per frame", b16, t1, t2, n, STEADY["bench-16-frames"])
-    print(f"  reference, no farm: frames 1-8 and 9-16 as two bare renders at once: {pair:.2f} s, "
-          f"scaling {b16 / pair / 2:.3f} (what this machine gives a second process now)")
+    frame_args = [*res, "--samples", str(args.samples)]
+    best = interleaved({
+        "bare": lambda: bare([*frame_args, "--frame-range", "1-16"]),
+        "pair": lambda: bare_pair(frame_args, ("1-8", "9-16")),
+        "farm1": lambda: farm_once(1, frames_spec),
+        "farm2": lambda: farm_once(2, frames_spec),
+    })
+    report(f"16 frames, {args.samples} samples, one task per frame", best["bare"], best["farm1"], best["farm2"],
+           16, STEADY["bench-16-frames"])
+    print(f"  reference, no farm: frames 1-8 and 9-16 as two bare renders at once: {best['pair']:.2f} s, "
+          f"scaling {best['bare'] / best['pair'] / 2:.3f} (what this machine gives a second process now)")
 
     tile_overrides = {"resolution": [args.width, args.height], "samples": args.tile_samples}
     tiles_spec = {"name": "bench-4x4-tiles", "frames": "1", "split": {"mode": "tiles", "tiles_x": 4, "tiles_y": 4},
                   "overrides": tile_overrides}
-    bfull = best(lambda: bare([*res, "--samples", str(args.tile_samples), "-f", "1"]))
-    btiles = bare_tiles([*res, "--samples", str(args.tile_samples), "-f", "1"], (4, 4))
-    t1, n = farm_best(1, tiles_spec)
-    t2, _ = farm_best(2, tiles_spec)
-    report(f"one frame as 4x4 tiles, {args.tile_samples} samples (assembled on the server)", bfull, t1, t2, n,
-           STEADY["bench-4x4-tiles"],
+    tile_args = [*res, "--samples", str(args.tile_samples), "-f", "1"]
+    best = interleaved({
+        "bare": lambda: bare(tile_args),
+        "farm1": lambda: farm_once(1, tiles_spec),
+        "farm2": lambda: farm_once(2, tiles_spec),
+    })
+    btiles = bare_tiles(tile_args, (4, 4))
+    report(f"one frame as 4x4 tiles, {args.tile_samples} samples (assembled on the server)", best["bare"],
+           best["farm1"], best["farm2"], 16, STEADY["bench-4x4-tiles"],
            extra=f"   (16 bare tile processes: {btiles:.2f} s)")
     return 0
 
