@@ -14,7 +14,14 @@ Every worker renders with one thread and the bare renders use `-j 1`, so "1 work
 - scaling: (1-worker time / 2-worker time) / 2, i.e. efficiency per added worker;
 - overhead per task: (1-worker farm time - bare time) / tasks, also as a share of the
   bare render time per task. It includes scene loads, leases, heartbeats, uploads,
-  assembly and the database; the bare time includes one scene load.
+  assembly and the database; the bare time includes one scene load and its process's
+  start (Python, the renderer's import and first-use costs, about 0.5 s), which the
+  farm's warm workers do not pay, so it can come out negative;
+- outside the renderer per task: the one-worker wall time less the tasks' own render
+  time (their `render_seconds`), over the tasks: everything the farm adds, the first
+  scene load, the tile-cost probe, submission and assembly included;
+- steady-state overhead per task: the same without the first task (what a longer job pays
+  per task; see `farm_run`).
 Each configuration runs `--repeat` times, the configurations of a job taking turns, and
 the fastest run counts: on a shared machine the slow runs measure the neighbours. As a
 reference (not part of the farm's figures) it also times two bare renders of 8 frames
@@ -44,6 +51,7 @@ STAGE = REPO / "tests" / "farm" / "scenes" / "sphere.usda"
 PY = sys.executable
 WORKER_SETTLE_SECONDS = 2.0
 STEADY: dict[str, float] = {}  # job name -> steady-state farm overhead per task (s)
+OUTSIDE: dict[str, float] = {}  # job name -> one-worker wall time not spent rendering, per task (s)
 
 
 def free_port() -> int:
@@ -134,6 +142,10 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
             gaps = [b["started_at"] - a["finished_at"] for a, b in zip(tasks, tasks[1:], strict=False)]
             steady = (sum(outside) + sum(gaps)) / max(len(outside), 1)
             STEADY[spec["name"]] = min(steady, STEADY.get(spec["name"], steady))
+            # Everything but the renders, first task and per-job costs included: unlike
+            # (farm - bare), not flattered by the bare render's own process start.
+            outside_all = (wall - sum(t["render_seconds"] for t in tasks)) / len(tasks)
+            OUTSIDE[spec["name"]] = min(outside_all, OUTSIDE.get(spec["name"], outside_all))
         return wall, state["task_count"]
     finally:
         proc.send_signal(signal.SIGTERM)
@@ -144,16 +156,19 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
             proc.wait()
 
 
-def report(title: str, bare_seconds: float, t1: float, t2: float, tasks: int, steady: float, extra: str = "") -> None:
+def report(title: str, bare_seconds: float, t1: float, t2: float, tasks: int, name: str, extra: str = "") -> None:
     per_task = (t1 - bare_seconds) / tasks
     render_per_task = bare_seconds / tasks
+    steady, outside = STEADY[name], OUTSIDE[name]
     print(f"\n{title}")
     print(f"  bare tessera render (1 thread): {bare_seconds:8.2f} s{extra}")
     print(f"  farm, 1 worker:                 {t1:8.2f} s")
     print(f"  farm, 2 workers:                {t2:8.2f} s")
     print(f"  speed-up 1 -> 2 workers:        {t1 / t2:8.2f}x   scaling per added worker: {t1 / t2 / 2:.3f}")
     print(f"  overhead per task (1 worker):   {per_task * 1000:8.1f} ms = {100 * per_task / render_per_task:.1f} % "
-          f"of {render_per_task:.2f} s render per task")
+          f"of {render_per_task:.2f} s render per task (against bare, which pays its own process start)")
+    print(f"  outside the renderer per task:  {outside * 1000:8.1f} ms = {100 * outside / render_per_task:.1f} % "
+          "(1 worker: wall time - the tasks' render time, per-job costs included)")
     print(f"  steady-state overhead per task: {steady * 1000:8.1f} ms = {100 * steady / render_per_task:.1f} % "
           "(task records: lease gap + time outside the renderer)")
 
@@ -196,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         "farm2": lambda: farm_once(2, frames_spec),
     })
     report(f"16 frames, {args.samples} samples, one task per frame", best["bare"], best["farm1"], best["farm2"],
-           16, STEADY["bench-16-frames"])
+           16, "bench-16-frames")
     print(f"  reference, no farm: frames 1-8 and 9-16 as two bare renders at once: {best['pair']:.2f} s, "
           f"scaling {best['bare'] / best['pair'] / 2:.3f} (what this machine gives a second process now)")
 
@@ -211,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     })
     btiles = bare_tiles(tile_args, (4, 4))
     report(f"one frame as 4x4 tiles, {args.tile_samples} samples (assembled on the server)", best["bare"],
-           best["farm1"], best["farm2"], 16, STEADY["bench-4x4-tiles"],
+           best["farm1"], best["farm2"], 16, "bench-4x4-tiles",
            extra=f"   (16 bare tile processes: {btiles:.2f} s)")
     return 0
 
