@@ -141,44 +141,80 @@ def _held_task_rendering(session: Session, worker_id: str, token_id: str, task_i
     return task, job
 
 
+@dataclass
+class _Upload:
+    """One output of a task on its way in: where it goes, and its bytes spooled beside it."""
+
+    frame: int
+    kind: str  # "frame" (a final frame, mode frames) or "part" (to be assembled)
+    target: Path
+    tmp: Path
+    size: int = 0
+    sha256: str = ""
+
+
+def _plan_upload(task: Task, job: Job, config: FarmConfig, *, lease_id: str, frame: int, product: int,
+                 name_hint: str | None) -> _Upload:
+    job_dir = config.job_dir(job.id)
+    if task.frame_key is None:
+        name = product_output_name(job.spec.get("outputs"), product, name_hint, frame)
+        target, kind = inside(job_dir / "outputs", name), "frame"
+    else:
+        # The product's own name rides along in the part's file name for the assembler.
+        hint = _HINT_UNSAFE.sub("_", (name_hint or "").rsplit("/", 1)[-1]) or "product.exr"
+        target, kind = inside(job_dir / "parts", f"{task.id}/p{product}.{frame:04d}--{hint}"), "part"
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.{lease_id}.{product}.upload")
+    return _Upload(frame=frame, kind=kind, target=target, tmp=tmp)
+
+
+def _spool(upload: _Upload, body: BinaryIO, max_bytes: int) -> None:
+    """Copy the bytes beside their target, hashing them on the way in (a 200 MB EXR is
+    not read twice); outside any transaction, so a slow upload holds no lock."""
+    upload.target.parent.mkdir(parents=True, exist_ok=True)
+    digest = hashlib.sha256()
+    with open(upload.tmp, "wb") as out:
+        while chunk := body.read(1 << 20):
+            upload.size += len(chunk)
+            if upload.size > max_bytes:
+                raise PayloadTooLargeError(f"output upload larger than {max_bytes} bytes")
+            digest.update(chunk)
+            out.write(chunk)
+    upload.sha256 = digest.hexdigest()
+
+
+def _still_held(session: Session, worker_id: str, task_id: str, lease_id: str) -> Task:
+    """The lease may have been lost while the bytes were in flight."""
+    task = session.get(Task, task_id, with_for_update=True)
+    if task is None or task.state != states.TaskState.active or task.lease_id != lease_id:
+        raise LeaseLostError(f"worker {worker_id} lost task {task_id} during the upload")
+    return task
+
+
+def _register_uploads(session: Session, config: FarmConfig, task: Task, uploads: list[_Upload]) -> list[Output]:
+    job_dir = config.job_dir(task.job_id)
+    rows = []
+    for upload in uploads:
+        os.replace(upload.tmp, upload.target)
+        rows.append(register_output(session, job_dir, job_id=task.job_id, task_id=task.id, frame=upload.frame,
+                                    kind=upload.kind, path=upload.target, size=upload.size, sha256=upload.sha256))
+    return rows
+
+
 def receive_output(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str,
                    lease_id: str, frame: int, product: int, name_hint: str | None, body: BinaryIO,
                    max_bytes: int) -> Output:
     """Store one EXR a task produced: a final frame (mode frames) or a part to assemble."""
     with store.session() as session:
         task, job = _held_task_rendering(session, worker_id, token_id, task_id, lease_id, frame)
-        job_dir = config.job_dir(job.id)
-        if task.frame_key is None:
-            name = product_output_name(job.spec.get("outputs"), product, name_hint, frame)
-            target = inside(job_dir / "outputs", name)
-            kind = "frame"
-        else:
-            # The product's own name rides along in the part's file name for the assembler.
-            hint = _HINT_UNSAFE.sub("_", (name_hint or "").rsplit("/", 1)[-1]) or "product.exr"
-            target = inside(job_dir / "parts", f"{task.id}/p{product}.{frame:04d}--{hint}")
-            kind = "part"
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.{lease_id}.upload")
-    size = 0
-    digest = hashlib.sha256()  # hashed on the way in: a 200 MB EXR is not read twice
+        upload = _plan_upload(task, job, config, lease_id=lease_id, frame=frame, product=product,
+                              name_hint=name_hint)
     try:
-        with open(tmp, "wb") as out:
-            while chunk := body.read(1 << 20):
-                size += len(chunk)
-                if size > max_bytes:
-                    raise PayloadTooLargeError(f"output upload larger than {max_bytes} bytes")
-                digest.update(chunk)
-                out.write(chunk)
+        _spool(upload, body, max_bytes)
         with store.session() as session:
-            # The lease may have been lost while the bytes were in flight.
-            task = session.get(Task, task_id, with_for_update=True)
-            if task is None or task.state != states.TaskState.active or task.lease_id != lease_id:
-                raise LeaseLostError(f"worker {worker_id} lost task {task_id} during the upload")
-            os.replace(tmp, target)
-            return register_output(session, job_dir, job_id=task.job_id, task_id=task_id, frame=frame,
-                                   kind=kind, path=target, size=size, sha256=digest.hexdigest())
+            return _register_uploads(session, config, _still_held(session, worker_id, task_id, lease_id),
+                                     [upload])[0]
     finally:
-        tmp.unlink(missing_ok=True)
+        upload.tmp.unlink(missing_ok=True)
 
 
 def record_shared_output(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str,
@@ -218,15 +254,29 @@ def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease
 def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
            outputs: list[tuple[int, int, str | None, BinaryIO]], render_seconds: float | None, log: list[str],
            max_bytes: int) -> Task:
-    """Store every output of a task, then complete it: a worker's whole report in one
-    request. Each output is stored under the lease check of `receive_output`; the task
-    completes only once all of them are stored (LeaseLostError, and no completion, if
-    the lease is lost on the way)."""
-    for frame, product, name_hint, body in outputs:
-        receive_output(store, config, worker_id=worker_id, token_id=token_id, task_id=task_id, lease_id=lease_id,
-                       frame=frame, product=product, name_hint=name_hint, body=body, max_bytes=max_bytes)
-    return complete(store, worker_id=worker_id, token_id=token_id, task_id=task_id, lease_id=lease_id,
-                    render_seconds=render_seconds, log=log)
+    """Store every output of a task and complete it: a worker's whole report in one
+    request, and two transactions. The first checks the lease and each output's frame;
+    the bytes are then spooled with no transaction open; the second checks the lease
+    again and registers the outputs and completes the task together, so a lease lost on
+    the way leaves neither (LeaseLostError)."""
+    with store.session() as session:
+        uploads = []
+        for frame, product, name_hint, _body in outputs:
+            task, job = _held_task_rendering(session, worker_id, token_id, task_id, lease_id, frame)
+            uploads.append(_plan_upload(task, job, config, lease_id=lease_id, frame=frame, product=product,
+                                        name_hint=name_hint))
+    try:
+        for upload, (*_, body) in zip(uploads, outputs, strict=True):
+            _spool(upload, body, max_bytes)
+        with store.session() as session:
+            worker = _worker(session, worker_id, token_id)
+            _register_uploads(session, config, _still_held(session, worker_id, task_id, lease_id), uploads)
+            states.worker_seen(session, worker)
+            _append_log(session, task_id, worker_id, log)
+            return states.complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+    finally:
+        for upload in uploads:
+            upload.tmp.unlink(missing_ok=True)
 
 
 def fail(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str, reason: str,

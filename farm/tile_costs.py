@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-from sqlalchemy import func, or_, select
+from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
 from farm.db import Task
@@ -35,14 +35,12 @@ def wants_probe(session: Session, task: Task) -> bool:
     """Whether the worker just given `task` should probe its frame's tile costs: it is a
     tile, the first of its frame to be leased, and the frame has no estimates yet. (A
     probe whose worker died before sending it is asked of the frame's next lease.)"""
-    if _tile_grid(task) is None:
-        return False
-    others = session.scalar(
-        select(func.count()).select_from(Task).where(
-            Task.job_id == task.job_id, Task.frame_key == task.frame_key, Task.id != task.id,
-            or_(Task.state != TaskState.queued, Task.cost_estimate.is_not(None)))
-    )
-    return not others and task.cost_estimate is None
+    if task.cost_estimate is not None or _tile_grid(task) is None:
+        return False  # the frame was probed (every lease after the first few asks no more)
+    started_or_probed = select(Task.id).where(
+        Task.job_id == task.job_id, Task.frame_key == task.frame_key, Task.id != task.id,
+        or_(Task.state != TaskState.queued, Task.cost_estimate.is_not(None)))
+    return not session.scalar(select(started_or_probed.exists()))
 
 
 def record(session: Session, task: Task, frame: int, costs: list[float]) -> int:
