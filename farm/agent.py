@@ -75,6 +75,7 @@ class AgentConfig:
     memory_limit_mb: int | None = None
     threads: int | None = None
     max_tasks: int | None = None  # stop after this many tasks (tests, drain)
+    spare: bool = True  # keep a warmed-up spare render subprocess while idle (farm/render_runner.py)
 
 
 class _Interrupted(BaseException):
@@ -155,7 +156,7 @@ class WorkerAgent:
         self._stop = threading.Event()
         self._log = _TaskLog()
         self.runner = RenderRunner(self._log, command=config.render_command, grace_seconds=config.grace_seconds,
-                                   memory_limit_mb=config.memory_limit_mb)
+                                   memory_limit_mb=config.memory_limit_mb, spare=config.spare)
         self._warm_job: str | None = None
         self._in_long_poll = False
         self._reporter = _Reporter()

@@ -77,11 +77,13 @@ class RenderRunner:
         grace_seconds: float = 10.0,
         memory_limit_mb: int | None = None,
         env: dict[str, str] | None = None,
+        spare: bool = True,
     ) -> None:
         self.command = list(command or DEFAULT_COMMAND)
         self.grace_seconds = grace_seconds
         self.memory_limit_mb = memory_limit_mb
         self.env = env
+        self.spare = spare  # False: no spare while a job's subprocess runs (memory-tight nodes)
         self._log = log
         self._proc: subprocess.Popen[str] | None = None  # the one holding the `_key` job's scene
         self._key: str | None = None
@@ -141,8 +143,9 @@ class RenderRunner:
     def prestart(self) -> None:
         """Have a spare subprocess running (and warming up) ahead of work, so that the next
         job's `open` need not start one. The current job's subprocess is kept: more tasks
-        of that job may come. No-op while a spare is alive."""
-        if self.spare_pid is not None:
+        of that job may come. No-op while a spare is alive, and, without `spare`, while
+        the current job's subprocess is (the next job then starts its own)."""
+        if self.spare_pid is not None or (not self.spare and self._alive()):
             return
         self._stop(self._spare)  # reap a dead one
         self._spare = self._start(warm_up=True)

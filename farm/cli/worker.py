@@ -27,6 +27,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, help="render threads (default: all cores)")
     p.add_argument("--poll", type=float, default=1.0, help="seconds between lease requests when idle")
     p.add_argument("--max-tasks", type=int, help="exit after this many tasks")
+    p.add_argument("--no-spare", dest="spare", action="store_false",
+                   help="keep no spare render subprocess beside the last job's while idle (saves about 210 MB; "
+                        "a new job's first task then waits about 0.5 s for its subprocess to start)")
     p.add_argument("--render-command", default=os.environ.get("TESSERA_RENDER_COMMAND"),
                    help="command of the render subprocess (default: python -m farm.render_child)")
     p.add_argument("-v", "--verbose", action="store_true")
@@ -45,7 +48,7 @@ def main(argv: list[str]) -> int:
         server=args.server, token=args.token, name=args.name, pools=args.pools or ["default"], tags=args.tags,
         cache_dir=args.cache_dir, render_command=shlex.split(args.render_command) if args.render_command else None,
         grace_seconds=args.grace, poll_interval=args.poll, memory_limit_mb=args.memory_limit_mb,
-        threads=args.threads, max_tasks=args.max_tasks,
+        threads=args.threads, max_tasks=args.max_tasks, spare=args.spare,
     ))
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda _s, _f: agent.shutdown())

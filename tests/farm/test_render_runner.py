@@ -192,6 +192,22 @@ def test_a_spare_waits_next_to_the_warm_job_and_serves_the_next_job(tmp_path: Pa
     assert r.pid is None and r.spare_pid is None
 
 
+def test_without_spare_an_idle_worker_keeps_only_the_last_jobs_subprocess(tmp_path: Path) -> None:
+    stage = write_fake_stage(tmp_path / "s.usda", pid_dir=str(tmp_path / "pids"))
+    r = RenderRunner(lambda _line: None, command=FAKE, grace_seconds=2.0, spare=False)
+    try:
+        r.prestart()  # nothing running: start one ahead of work, as with a spare
+        first = r.spare_pid
+        assert first is not None
+        r.open("job-a", str(stage), {}, str(tmp_path / "w"))
+        r.prestart()
+        assert r.spare_pid is None and r.pid == first  # no second process beside job A's
+        assert r.open("job-b", str(stage), {}, str(tmp_path / "w")) is False
+        assert r.pid not in (None, first) and r.render(1, None).outputs
+    finally:
+        r.close()
+
+
 def test_a_dead_spare_is_replaced(tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "s.usda", pid_dir=str(tmp_path / "pids"))
     r, _ = runner()
