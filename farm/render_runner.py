@@ -154,7 +154,11 @@ class RenderRunner:
         """Make sure a child has this job's scene open; True if it was already warm."""
         if self._alive() and self._key == key:
             return True
-        self.close_current()
+        # The previous job's subprocess exits in the background (it closes its session
+        # first, about 50 ms): the new job need not wait for it.
+        previous, self._proc, self._key = self._proc, None, None
+        if previous is not None:
+            threading.Thread(target=self._stop, args=(previous,), daemon=True).start()
         spare, self._spare = self._spare, None
         self._proc = spare if spare is not None and spare.poll() is None else self._start()
         if self._proc is not spare:

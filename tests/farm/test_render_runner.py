@@ -185,8 +185,10 @@ def test_a_spare_waits_next_to_the_warm_job_and_serves_the_next_job(tmp_path: Pa
         assert r.pid == spare and r.spare_pid is None  # job B did not wait for a process to start
         assert r.render(1, None).outputs
         assert job_a is not None
-        with pytest.raises(ProcessLookupError):  # job A's process is gone, not left behind
-            os.kill(job_a, 0)
+        deadline = time.monotonic() + 10  # job A's process exits in the background
+        while time.monotonic() < deadline and os.path.exists(f"/proc/{job_a}"):
+            time.sleep(0.02)
+        assert not os.path.exists(f"/proc/{job_a}")  # gone and reaped, not left behind
     finally:
         r.close()
     assert r.pid is None and r.spare_pid is None
