@@ -21,7 +21,10 @@ Every worker renders with one thread and the bare renders use `-j 1`, so "1 work
   time (their `render_seconds`), over the tasks: everything the farm adds, the first
   scene load, the tile-cost probe, submission and assembly included;
 - steady-state overhead per task: the same without the first task (what a longer job pays
-  per task; see `farm_run`).
+  per task; see `farm_run`);
+- job after job: four one-frame jobs in a row on one worker, each task's time outside the
+  renderer. From the second job on the worker's subprocess holds the previous job's
+  scene, and the new job takes the warmed-up spare instead of starting a process.
 Each configuration runs `--repeat` times, the configurations of a job taking turns, and
 the fastest run counts: on a shared machine the slow runs measure the neighbours. As a
 reference (not part of the farm's figures) it also times two bare renders of 8 frames
@@ -33,6 +36,7 @@ and scaling > 0.9.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -41,7 +45,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import httpx
@@ -91,7 +95,10 @@ def bare_tiles(args: list[str], tiles: tuple[int, int]) -> float:
     return total
 
 
-def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
+@contextlib.contextmanager
+def farm_service(workers: int, data: Path) -> Iterator[httpx.Client]:
+    """`tessera serve` with `workers` local single-threaded workers, registered and idle
+    for `WORKER_SETTLE_SECONDS`; yields an admin client."""
     port = free_port()
     token_file = data / "token"
     proc = subprocess.Popen(
@@ -117,36 +124,7 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
         # As on a farm, the workers are up before the job comes: give their spare render
         # subprocesses the time to import and warm up (about 0.5 s), as they do while idle.
         time.sleep(WORKER_SETTLE_SECONDS)
-        start = time.time()
-        with open(STAGE, "rb") as f:
-            job = api.post("/api/v1/jobs/upload", data={"spec": json.dumps(spec)}, files={"file": (STAGE.name, f)})
-        job.raise_for_status()
-        job_id = job.json()["id"]
-        while True:
-            state = api.get(f"/api/v1/jobs/{job_id}").json()
-            if state["state"] in ("completed", "failed", "cancelled"):
-                break
-            time.sleep(0.5)
-        wall = (state.get("finished_at") or time.time()) - start
-        if state["state"] != "completed":
-            raise RuntimeError(f"bench job {state['state']}: {state['message']}")
-        if workers == 1:
-            # From the task records: the gap between one task's end and the next one's
-            # lease, plus each task's time outside the renderer (scene prep, uploads,
-            # reporting). Immune to how busy the machine is while rendering. The sum
-            # telescopes to (last finish - first finish - renders after the first), so
-            # it stays right when a task's report overlaps the next render (the gap is
-            # then negative).
-            tasks = sorted(api.get(f"/api/v1/jobs/{job_id}/tasks").json(), key=lambda t: t["started_at"])
-            outside = [t["finished_at"] - t["started_at"] - t["render_seconds"] for t in tasks[1:]]
-            gaps = [b["started_at"] - a["finished_at"] for a, b in zip(tasks, tasks[1:], strict=False)]
-            steady = (sum(outside) + sum(gaps)) / max(len(outside), 1)
-            STEADY[spec["name"]] = min(steady, STEADY.get(spec["name"], steady))
-            # Everything but the renders, first task and per-job costs included: unlike
-            # (farm - bare), not flattered by the bare render's own process start.
-            outside_all = (wall - sum(t["render_seconds"] for t in tasks)) / len(tasks)
-            OUTSIDE[spec["name"]] = min(outside_all, OUTSIDE.get(spec["name"], outside_all))
-        return wall, state["task_count"]
+        yield api
     finally:
         proc.send_signal(signal.SIGTERM)
         try:
@@ -154,6 +132,60 @@ def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def run_job(api: httpx.Client, spec: dict) -> tuple[dict, list[dict], float]:
+    """Upload the bench stage with `spec` and wait for the job: its final state, its
+    tasks in lease order and its wall time from submission to `finished_at`."""
+    start = time.time()
+    with open(STAGE, "rb") as f:
+        job = api.post("/api/v1/jobs/upload", data={"spec": json.dumps(spec)}, files={"file": (STAGE.name, f)})
+    job.raise_for_status()
+    job_id = job.json()["id"]
+    while True:
+        state = api.get(f"/api/v1/jobs/{job_id}").json()
+        if state["state"] in ("completed", "failed", "cancelled"):
+            break
+        time.sleep(0.5)
+    if state["state"] != "completed":
+        raise RuntimeError(f"bench job {state['state']}: {state['message']}")
+    tasks = sorted(api.get(f"/api/v1/jobs/{job_id}/tasks").json(), key=lambda t: t["started_at"])
+    return state, tasks, (state.get("finished_at") or time.time()) - start
+
+
+def farm_run(workers: int, spec: dict, data: Path) -> tuple[float, int]:
+    with farm_service(workers, data) as api:
+        state, tasks, wall = run_job(api, spec)
+    if workers == 1:
+        # From the task records: the gap between one task's end and the next one's
+        # lease, plus each task's time outside the renderer (scene prep, uploads,
+        # reporting). Immune to how busy the machine is while rendering. The sum
+        # telescopes to (last finish - first finish - renders after the first), so
+        # it stays right when a task's report overlaps the next render (the gap is
+        # then negative).
+        outside = [t["finished_at"] - t["started_at"] - t["render_seconds"] for t in tasks[1:]]
+        gaps = [b["started_at"] - a["finished_at"] for a, b in zip(tasks, tasks[1:], strict=False)]
+        steady = (sum(outside) + sum(gaps)) / max(len(outside), 1)
+        STEADY[spec["name"]] = min(steady, STEADY.get(spec["name"], steady))
+        # Everything but the renders, first task and per-job costs included: unlike
+        # (farm - bare), not flattered by the bare render's own process start.
+        outside_all = (wall - sum(t["render_seconds"] for t in tasks)) / len(tasks)
+        OUTSIDE[spec["name"]] = min(outside_all, OUTSIDE.get(spec["name"], outside_all))
+    return wall, state["task_count"]
+
+
+def job_after_job(overrides: dict, jobs: int = 4) -> list[float]:
+    """One worker renders `jobs` one-frame jobs one after another, idle for
+    `WORKER_SETTLE_SECONDS` between them: each job's task's time outside the renderer
+    (lease, scene load, report). From the second job on, the worker's warm subprocess
+    holds another job's scene, so the new job takes the spare."""
+    with tempfile.TemporaryDirectory() as d, farm_service(1, Path(d)) as api:
+        outside = []
+        for i in range(jobs):
+            _, tasks, _ = run_job(api, {"name": f"bench-next-{i}", "frames": "1", "overrides": overrides})
+            outside += [t["finished_at"] - t["started_at"] - t["render_seconds"] for t in tasks]
+            time.sleep(WORKER_SETTLE_SECONDS)
+        return outside
 
 
 def report(title: str, bare_seconds: float, t1: float, t2: float, tasks: int, name: str, extra: str = "") -> None:
@@ -228,6 +260,11 @@ def main(argv: list[str] | None = None) -> int:
     report(f"one frame as 4x4 tiles, {args.tile_samples} samples (assembled on the server)", best["bare"],
            best["farm1"], best["farm2"], 16, "bench-4x4-tiles",
            extra=f"   (16 bare tile processes: {btiles:.2f} s)")
+
+    outside = job_after_job({"resolution": [args.width // 2, args.height // 2], "samples": 16})
+    print("\njob after job: one worker, four one-frame jobs in a row")
+    print("  outside the renderer, each job's task: " + ", ".join(f"{o * 1000:.0f} ms" for o in outside)
+          + " (the first job's subprocess was started ahead of work; the next ones take the warm spare)")
     return 0
 
 
