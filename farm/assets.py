@@ -7,10 +7,11 @@ is refused too (a missing texture inside the bundle is the renderer's warning to
 not a security matter). The check opens untrusted USD, so every stage is parsed in a
 process of its own: a parser crash costs a 4xx, not the service, and a hostile layer
 cannot touch another submission's check. Those processes are forked, one per check, from
-a fork server (`python -m farm.assets --fork-server`) that has imported USD but never
-opens a stage itself: a check costs a fork (milliseconds) rather than starting Python
-and loading USD (measured: 0.23 s of CPU per submission, taken from the renders when
-the service shares its machine with workers).
+a fork server (`python -m farm.assets --fork-server`) that has imported USD and loaded
+its plugins (on a built-in layer) but never opens a submitted stage itself: a check
+costs a fork and the stage's own parse (about 5 ms for a small stage) rather than
+starting Python and loading USD (measured: 0.23 s of CPU per submission, taken from the
+renders when the service shares its machine with workers).
 """
 
 from __future__ import annotations
@@ -187,6 +188,35 @@ def check_stage(stage: Path, roots: list[Path], timeout: float = 120.0) -> dict[
     return report
 
 
+_WARM_UP_LAYER = """#usda 1.0
+def Xform "World"
+{
+    def Sphere "Ball"
+    {
+    }
+}
+"""
+
+
+def _warm_up_usd() -> None:
+    """Load USD's plugins (file formats, schemas, the resolver) in the fork server, so that
+    each forked check does not load them again: 22-25 ms -> 4-6 ms a check on a small
+    stage. It opens only this built-in layer, never a submitted one."""
+    import tempfile
+
+    from pxr import Sdf, Usd, UsdUtils
+
+    try:
+        with tempfile.TemporaryDirectory(prefix="tessera-checker-") as folder:
+            layer = Sdf.Layer.CreateNew(os.path.join(folder, "warm_up.usda"))
+            layer.ImportFromString(_WARM_UP_LAYER)
+            layer.Save()
+            Usd.Stage.Open(layer)
+            UsdUtils.ComputeAllDependencies(layer.realPath)
+    except Exception as exc:  # noqa: BLE001 - only slower checks follow
+        print(f"checker warm-up failed (each check loads USD's plugins): {exc!r}", file=sys.stderr)
+
+
 def _serve_forks() -> None:
     """The fork server: USD imported once; each stage path read on stdin is checked by a
     forked child (its report on a pipe, its stderr in a file) while this process only
@@ -195,6 +225,8 @@ def _serve_forks() -> None:
 
     import pxr.Sdf
     import pxr.UsdUtils  # noqa: F401
+
+    _warm_up_usd()
 
     def answer(message: dict) -> None:
         sys.stdout.write(json.dumps(message) + "\n")
