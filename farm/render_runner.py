@@ -216,13 +216,10 @@ class RenderRunner:
 
     def close(self) -> None:
         """Stop both the current subprocess and the spare."""
-        self.close_current()
-        spare, self._spare = self._spare, None
+        current, spare = self._proc, self._spare
+        self._proc, self._key, self._spare = None, None, None
+        self._stop(current)
         self._stop(spare)
-
-    def close_current(self) -> None:
-        proc, self._proc, self._key = self._proc, None, None
-        self._stop(proc)
 
     def _stop(self, proc: subprocess.Popen[str] | None) -> None:
         if proc is None:
