@@ -158,6 +158,10 @@ class WorkerAgent:
         self.runner = RenderRunner(self._log, command=config.render_command, grace_seconds=config.grace_seconds,
                                    memory_limit_mb=config.memory_limit_mb, spare=config.spare)
         self._warm_job: str | None = None
+        # A spare started during a job's last task takes one core for about 0.5 s: worth
+        # it when the render has other cores; where single-threaded workers share a
+        # machine, each on its core, it would slow a neighbour's render instead.
+        self._spare_ahead = (config.threads or os.cpu_count() or 1) > 1
         self._in_long_poll = False
         self._reporter = _Reporter()
         self._lease_ahead = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tessera-lease")
@@ -327,6 +331,10 @@ class WorkerAgent:
             key = json.dumps([job_id, stage, overrides], sort_keys=True)
             warm = self.runner.open(key, stage, overrides, str(workdir))
             self._warm_job = job_id
+            if offer.get("last_queued") and self._spare_ahead:
+                # The job's last queued task: have the next job's subprocess import and
+                # warm up beside this render rather than after it.
+                self.runner.prestart()
             self._log(f"[worker] scene {'warm' if warm else 'loaded'} for job {job_id}")
             tile = payload.get("tile") if payload.get("kind") == "tile" else None
             # The frame's first tile: probe the frame's tile costs before rendering it.

@@ -48,6 +48,9 @@ class LeaseOffer:
     output_dir: str | None  # write finished frames here (shared storage) instead of uploading
     output_names: list[str] | None
     probe_tile_costs: bool = False  # probe the frame's tile costs and send them (farm/tile_costs.py)
+    # No other task of the job is queued: the worker's next task is likely another job's,
+    # so it may start its spare render subprocess now (farm/agent.py).
+    last_queued: bool = False
 
 
 def _worker(session, worker_id: str, token_id: str) -> Worker:  # type: ignore[no-untyped-def]
@@ -93,6 +96,8 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
             output_dir=job.spec.get("output_dir") if got.task.frame_key is None else None,
             output_names=job.spec.get("outputs"),
             probe_tile_costs=tile_costs.wants_probe(session, got.task),
+            last_queued=not session.scalar(select(
+                select(Task.id).where(Task.job_id == job.id, Task.state == states.TaskState.queued).exists())),
         )
 
 

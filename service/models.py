@@ -180,6 +180,8 @@ class LeaseOut(BaseModel):
     output_names: list[str] | None = None
     probe_tile_costs: bool = Field(False, description="this is the first tile of its frame: probe the "
                                    "frame's tile costs and send them with tile-costs")
+    last_queued: bool = Field(False, description="no other task of this job is queued now: the worker's next "
+                              "task is likely another job's (a worker may prepare a render subprocess for it)")
 
 
 class HeartbeatIn(Strict):

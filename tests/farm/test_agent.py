@@ -139,3 +139,27 @@ def test_a_next_task_leased_while_a_render_was_failing_is_run_not_dropped(tmp_pa
     finally:
         agent._reporter.close()
         agent.runner.close()
+
+
+@pytest.mark.parametrize(("threads", "spare_expected"), [(None, True), (4, True), (1, False)])
+def test_a_jobs_last_queued_task_starts_the_next_jobs_spare_unless_the_worker_is_single_threaded(
+        tmp_path: Path, monkeypatch, threads: int | None, spare_expected: bool) -> None:  # type: ignore[no-untyped-def]
+    """A spare that imports beside the render of the job's last task is ready when the
+    next job's task comes right after it. A single-threaded worker shares its machine
+    with others, each on its core: a spare would take a neighbour's."""
+    monkeypatch.setattr("farm.agent.os.cpu_count", lambda: 8)
+    stage = write_fake_stage(tmp_path / "s.usda")
+    farm = _FakeFarm(next_offer=None)
+    agent = WorkerAgent(AgentConfig(server="http://farm", token="t", cache_dir=tmp_path / "cache",
+                                    render_command=FAKE_RENDER, threads=threads))
+    agent.client.http = httpx.Client(base_url="http://farm", transport=httpx.MockTransport(farm))
+    agent.worker_id = "w1"
+    try:
+        agent.run_task(_offer("t1", stage))  # not the last: no spare
+        assert agent.runner.spare_pid is None
+        agent.run_task({**_offer("t2", stage), "last_queued": True})
+        assert (agent.runner.spare_pid is not None) == spare_expected
+        assert agent.runner.pid is not None and agent.runner.pid != agent.runner.spare_pid  # the job's own stays
+    finally:
+        agent._reporter.close()
+        agent.runner.close()

@@ -78,3 +78,13 @@ def test_a_lease_lost_during_a_reports_upload_leaves_no_output_and_no_completion
         assert s.get(Task, task_id).state == "queued"
         assert not list(s.scalars(select(Output).where(Output.job_id == job_id)))  # not even the first one
     assert not [p for p in config.job_dir(job_id).rglob("*") if p.is_file()]  # nor a file, nor a spool
+
+
+def test_a_lease_says_when_no_other_task_of_its_job_is_queued(store: Store, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from farm.config import FarmConfig
+
+    config = FarmConfig(data_dir=tmp_path / "data")
+    make_job(store, frames="1-3")
+    worker = make_worker(store)
+    offers = [dispatch.lease(store, config, worker_id=worker, token_id="t", warm_job_id=None) for _ in range(3)]
+    assert [o.last_queued for o in offers if o is not None] == [False, False, True]
