@@ -4,6 +4,7 @@ task while the next one renders."""
 import sys
 import threading
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -80,9 +81,9 @@ class _FakeFarm:
         return httpx.Response(200, json={"lease_expires_at": 0.0})
 
 
-def _agent(tmp_path: Path, farm: _FakeFarm) -> WorkerAgent:
+def _agent(tmp_path: Path, farm: _FakeFarm, **config: Any) -> WorkerAgent:
     agent = WorkerAgent(AgentConfig(server="http://farm", token="t", cache_dir=tmp_path / "cache",
-                                    render_command=FAKE_RENDER))
+                                    render_command=FAKE_RENDER, **config))
     agent.client.http = httpx.Client(base_url="http://farm", transport=httpx.MockTransport(farm))
     agent.worker_id = "w1"
     return agent
@@ -149,11 +150,7 @@ def test_a_jobs_last_queued_task_starts_the_next_jobs_spare_unless_the_worker_is
     with others, each on its core: a spare would take a neighbour's."""
     monkeypatch.setattr("farm.agent.os.cpu_count", lambda: 8)
     stage = write_fake_stage(tmp_path / "s.usda")
-    farm = _FakeFarm(next_offer=None)
-    agent = WorkerAgent(AgentConfig(server="http://farm", token="t", cache_dir=tmp_path / "cache",
-                                    render_command=FAKE_RENDER, threads=threads))
-    agent.client.http = httpx.Client(base_url="http://farm", transport=httpx.MockTransport(farm))
-    agent.worker_id = "w1"
+    agent = _agent(tmp_path, _FakeFarm(next_offer=None), threads=threads)
     try:
         agent.run_task(_offer("t1", stage))  # not the last: no spare
         assert agent.runner.spare_pid is None

@@ -10,6 +10,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from farmtest import write_fake_stage
@@ -21,9 +22,9 @@ FAKE = [sys.executable, str(Path(__file__).with_name("fake_render_child.py"))]
 SCENES = Path(__file__).with_name("scenes")
 
 
-def runner(grace: float = 2.0) -> tuple[RenderRunner, list[str]]:
+def runner(grace: float = 2.0, **kw: Any) -> tuple[RenderRunner, list[str]]:
     lines: list[str] = []
-    return RenderRunner(lines.append, command=FAKE, grace_seconds=grace), lines
+    return RenderRunner(lines.append, command=FAKE, grace_seconds=grace, **kw), lines
 
 
 def pids(folder: Path) -> set[int]:
@@ -196,7 +197,7 @@ def test_a_spare_waits_next_to_the_warm_job_and_serves_the_next_job(tmp_path: Pa
 
 def test_without_spare_an_idle_worker_keeps_only_the_last_jobs_subprocess(tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "s.usda", pid_dir=str(tmp_path / "pids"))
-    r = RenderRunner(lambda _line: None, command=FAKE, grace_seconds=2.0, spare=False)
+    r, _ = runner(spare=False)
     try:
         r.prestart()  # nothing running: start one ahead of work, as with a spare
         first = r.spare_pid
