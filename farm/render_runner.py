@@ -147,8 +147,7 @@ class RenderRunner:
         the current job's subprocess is (the next job then starts its own)."""
         if self.spare_pid is not None or (not self.spare and self._alive()):
             return
-        self._stop(self._spare)  # reap a dead one
-        self._spare = self._start(warm_up=True)
+        self._spare = self._start(warm_up=True)  # a dead one was reaped by spare_pid's poll()
 
     def open(self, key: str, stage: str, overrides: dict[str, Any], workdir: str) -> bool:
         """Make sure a child has this job's scene open; True if it was already warm."""
@@ -159,10 +158,8 @@ class RenderRunner:
         previous, self._proc, self._key = self._proc, None, None
         if previous is not None:
             threading.Thread(target=self._stop, args=(previous,), daemon=True).start()
-        spare, self._spare = self._spare, None
+        spare, self._spare = self._spare, None  # a dead spare is dropped (poll() reaped it)
         self._proc = spare if spare is not None and spare.poll() is None else self._start()
-        if self._proc is not spare:
-            self._stop(spare)
         self._cancel_reason = None
         self._send({"op": "open", "stage": stage, "overrides": overrides, "workdir": workdir})
         reply = self._wait_for(("opened",), progress=None)
