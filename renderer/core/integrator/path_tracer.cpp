@@ -77,188 +77,195 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
 
 }  // namespace
 
-PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,
-                      const IntegratorSettings &settings, const Hit *camera_hit) {
-  PathSample out;
-  Vec3 beta(1);
-  // The previous bounce's weights split by lobe, for UsdLux diffuse/specular multipliers
-  // on emitters found by BSDF sampling; beta = beta_before * (w_diffuse + w_specular).
-  Vec3 beta_before(1), w_diffuse(0), w_specular(1);
-  // Tracking weight of the current ray segment through volumes (part of beta).
-  Vec3 segment_weight(1);
-  bool delta_bounce = true;
-  float bsdf_pdf = 0;
-  Vec3 prev_p = ray.o;
+PathState::PathState(const Scene &scene, const Ray &camera_ray, const Sampler &s)
+    : ray(camera_ray),
+      prev_p(camera_ray.o),
+      sampler(s),
+      // Volumes' free-flight stream; a scene without volumes never draws from it.
+      rng(scene.volumes().empty() ? 0 : s.stream_seed(0x766f6c75U)) {}
+
+bool advance_path(const Scene &scene, const CameraModel &camera, const IntegratorSettings &settings,
+                  const Hit &hit, PathState &st) {
   const LightInstance *lights = scene.lights().data();
   const AliasTable &table = scene.light_table();
-  int passes_through_lights = 0;
   const VolumeSet volumes = scene.volume_set();
-  // Volumes' free-flight stream; a scene without volumes never draws from it.
-  Rng rng(volumes.empty() ? 0 : sampler.stream_seed(0x766f6c75U));
-  bool volume_path = false;  // the first scattering event was in a volume
+  const Sampler &sampler = st.sampler;
+  Ray &ray = st.ray;
+  Vec3 &beta = st.beta, &beta_before = st.beta_before, &w_diffuse = st.w_diffuse, &w_specular = st.w_specular;
+  Vec3 &segment_weight = st.segment_weight;
+  PathSample &out = st.out;
+  Rng &rng = st.rng;
+  const int depth = st.depth;
+  // The next vertex is one bounce deeper unless the ray passed through a light.
+  ++st.depth;
 
-  for (int depth = 0;; ++depth) {
-    Hit hit = camera_hit ? *camera_hit : scene.intersect(ray, depth == 0);
-    camera_hit = nullptr;
+  // Emission found by the ray, weighted against having sampled it as a light.
+  auto emitted = [&](const LightInstance &l, uint32_t index, Vec3 Le, float dist) {
+    if (is_black(Le)) return;
+    float w = 1;
+    if (!st.delta_bounce && depth > 0) {
+      float light_pdf_sa = table.pmf(index) * light_pdf(l, st.prev_p, ray.d, dist);
+      w = power_heuristic(st.bsdf_pdf, light_pdf_sa);
+    }
+    Vec3 weight = depth == 0 ? beta
+                             : beta_before * (w_diffuse * l.diffuse + w_specular * l.specular) * segment_weight;
+    record(out, depth, weight * Le * w, st.volume_path, settings.clamp_indirect);
+  };
 
-    // Emission found by the ray, weighted against having sampled it as a light.
-    auto emitted = [&](const LightInstance &l, uint32_t index, Vec3 Le, float dist) {
-      if (is_black(Le)) return;
-      float w = 1;
-      if (!delta_bounce && depth > 0) {
-        float light_pdf_sa = table.pmf(index) * light_pdf(l, prev_p, ray.d, dist);
-        w = power_heuristic(bsdf_pdf, light_pdf_sa);
+  if (!volumes.empty()) {
+    Vec3 emitted(0);
+    const float t_end = hit.kind == Hit::none ? kInf : hit.t;
+    MediumEvent ev = sample_free_flight(volumes, ray.o, ray.d, ray.tmin, t_end, rng, &emitted);
+    if (!is_black(emitted)) record(out, depth, beta * emitted, st.volume_path || depth == 0, settings.clamp_indirect);
+    if (ev.kind == MediumEvent::absorb) return false;
+    beta = beta * ev.weight;
+    segment_weight = segment_weight * ev.weight;
+    if (ev.kind == MediumEvent::scatter) {
+      if (depth == 0) {
+        st.volume_path = true;
+        out.alpha = 1;
       }
-      Vec3 weight = depth == 0 ? beta
-                               : beta_before * (w_diffuse * l.diffuse + w_specular * l.specular) * segment_weight;
-      record(out, depth, weight * Le * w, volume_path, settings.clamp_indirect);
-    };
-
-    if (!volumes.empty()) {
-      Vec3 emitted(0);
-      const float t_end = hit.kind == Hit::none ? kInf : hit.t;
-      MediumEvent ev = sample_free_flight(volumes, ray.o, ray.d, ray.tmin, t_end, rng, &emitted);
-      if (!is_black(emitted)) record(out, depth, beta * emitted, volume_path || depth == 0, settings.clamp_indirect);
-      if (ev.kind == MediumEvent::absorb) break;
-      beta = beta * ev.weight;
-      segment_weight = segment_weight * ev.weight;
-      if (ev.kind == MediumEvent::scatter) {
-        if (depth == 0) {
-          volume_path = true;
-          out.alpha = 1;
-        }
-        if (depth >= settings.max_depth) break;
-        const Vec3 wo = -ray.d;
-        const uint32_t dim = kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth);
-        // Next-event estimation from inside the medium, MIS against phase sampling.
-        if (!table.empty()) {
-          float pmf;
-          LightSample ls;
-          if (const LightInstance *light = sample_one_light(scene, sampler, dim + 1, ev.p, &pmf, &ls)) {
-            const LightInstance &l = *light;
-            const float phase = henyey_greenstein(dot(wo, ls.wi), ev.anisotropy);
-            float tmax = std::isinf(ls.dist) ? kInf : ls.dist * (1 - 1e-4f);
-            if (phase > 0 && !scene.occluded(ev.p, ls.wi, tmax)) {
-              Vec3 T = transmittance(volumes, ev.p, ls.wi, 0, tmax, rng);
-              float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, phase);
-              record(out, depth + 1, beta * ls.Li * T * (phase * l.diffuse * w / (pmf * ls.pdf)), volume_path, settings.clamp_indirect);
-            }
-          }
-        }
-        float phase_pdf;
-        Vec3 wi = sample_henyey_greenstein(wo, ev.anisotropy, sampler.sample_2d(dim + 3), &phase_pdf);
-        beta_before = beta;
-        w_diffuse = Vec3(1);  // the phase function is sampled exactly: f / pdf = 1
-        w_specular = Vec3(0);
-        delta_bounce = false;
-        bsdf_pdf = phase_pdf;
-        prev_p = ev.p;
-        if (depth + 1 >= settings.roulette_depth && !survives_roulette(sampler.sample_1d(dim + 4), &beta, &beta_before))
-          break;
-        ray.o = ev.p;
-        ray.d = wi;
-        ray.tmin = 0;
-        ray.tmax = kInf;
-        passes_through_lights = 0;
-        segment_weight = Vec3(1);
-        continue;
-      }
-    }
-
-    if (hit.kind == Hit::none) {
-      for (uint32_t index : scene.infinite_lights()) {
-        const LightInstance &l = lights[index];
-        if (depth == 0 && !l.camera_visible) continue;
-        emitted(l, index, light_radiance(l, ray.d, kInf), kInf);
-      }
-      break;
-    }
-
-    if (hit.kind == Hit::light) {
-      const LightInstance &l = lights[hit.light_index];
-      emitted(l, hit.light_index, light_radiance(l, ray.d, hit.t), hit.t);
-      // Lights cast no shadows, so they do not stop paths either: continue behind it.
-      if (++passes_through_lights > 16) break;
-      ray.tmin = hit.t * (1 + 1e-5f) + 1e-6f;
-      --depth;
-      continue;
-    }
-
-    const SurfacePoint sp = scene.surface_point(ray, hit);
-    const PreviewSurface &mat = scene.material(sp.material);
-    const Instance &inst = scene.instance(hit.instance);
-    const Vec3 wo = -ray.d;
-
-    if (mat.is_emissive() && (sp.front || inst.double_sided)) {
-      int32_t index = scene.triangle_light(hit.instance, hit.triangle);
-      if (index >= 0) {
-        emitted(lights[index], uint32_t(index), mat.emissive_color, hit.t);
-      } else {
-        record(out, depth, beta * mat.emissive_color, volume_path, settings.clamp_indirect);
-      }
-    }
-
-    const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
-    const PreviewSurfaceBsdf bsdf(mat, base_color, shading_frame(sp, mat), sp.ng, wo);
-    if (depth == 0) {
-      out.hit = true;
-      out.alpha = 1;
-      out.depth = camera.view_depth(sp.p);
-      out.normal = sp.ns;
-      out.position = sp.p;
-      out.albedo = bsdf.albedo();
-      out.prim_id = float(inst.prim_id);
-      out.instance_id = float(inst.instance_id);
-    }
-    if (depth >= settings.max_depth) break;
-
-    // This bounce's dimensions sit at fixed offsets; each is drawn only where it is used.
-    const uint32_t dim = kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth);
-
-    // Next-event estimation.
-    if (!table.empty() && bsdf.has_non_delta_lobe()) {
-      float pmf;
-      LightSample ls;
-      if (const LightInstance *light = sample_one_light(scene, sampler, dim + 1, sp.p, &pmf, &ls)) {
-        const LightInstance &l = *light;
-        float bsdf_pdf_light;
-        BsdfValue f = bsdf.eval(ls.wi, &bsdf_pdf_light);
-        Vec3 f_lit = f.diffuse * l.diffuse + f.specular * l.specular;
-        if (!is_black(f_lit)) {
-          Vec3 o = offset_origin(sp.p, sp.ng, ls.wi);
-          float tmax = std::isinf(ls.dist) ? kInf : length(sp.p + ls.wi * ls.dist - o) * (1 - 1e-4f);
-          if (!scene.occluded(o, ls.wi, tmax)) {
-            float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, bsdf_pdf_light);
-            Vec3 T = volumes.empty() ? Vec3(1) : transmittance(volumes, o, ls.wi, 0, tmax, rng);
-            record(out, depth + 1, beta * f_lit * ls.Li * T * (w / (pmf * ls.pdf)), volume_path, settings.clamp_indirect);
+      if (depth >= settings.max_depth) return false;
+      const Vec3 wo = -ray.d;
+      const uint32_t dim = kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth);
+      // Next-event estimation from inside the medium, MIS against phase sampling.
+      if (!table.empty()) {
+        float pmf;
+        LightSample ls;
+        if (const LightInstance *light = sample_one_light(scene, sampler, dim + 1, ev.p, &pmf, &ls)) {
+          const LightInstance &l = *light;
+          const float phase = henyey_greenstein(dot(wo, ls.wi), ev.anisotropy);
+          float tmax = std::isinf(ls.dist) ? kInf : ls.dist * (1 - 1e-4f);
+          if (phase > 0 && !scene.occluded(ev.p, ls.wi, tmax)) {
+            Vec3 T = transmittance(volumes, ev.p, ls.wi, 0, tmax, rng);
+            float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, phase);
+            record(out, depth + 1, beta * ls.Li * T * (phase * l.diffuse * w / (pmf * ls.pdf)), st.volume_path,
+                   settings.clamp_indirect);
           }
         }
       }
+      float phase_pdf;
+      Vec3 wi = sample_henyey_greenstein(wo, ev.anisotropy, sampler.sample_2d(dim + 3), &phase_pdf);
+      beta_before = beta;
+      w_diffuse = Vec3(1);  // the phase function is sampled exactly: f / pdf = 1
+      w_specular = Vec3(0);
+      st.delta_bounce = false;
+      st.bsdf_pdf = phase_pdf;
+      st.prev_p = ev.p;
+      if (depth + 1 >= settings.roulette_depth && !survives_roulette(sampler.sample_1d(dim + 4), &beta, &beta_before))
+        return false;
+      ray.o = ev.p;
+      ray.d = wi;
+      ray.tmin = 0;
+      ray.tmax = kInf;
+      st.passes_through_lights = 0;
+      segment_weight = Vec3(1);
+      return true;
     }
-
-    BsdfSample bs;
-    const float u_lobe = bsdf.uses_lobe_sample() ? sampler.sample_1d(dim + 2) : 0.5f;
-    if (!bsdf.sample(u_lobe, sampler.sample_2d(dim + 3), &bs)) break;
-    Vec3 weight = bs.weight();
-    if (is_black(weight) || !is_finite(weight)) break;
-    beta_before = beta;
-    w_diffuse = bs.weight_diffuse;
-    w_specular = bs.weight_specular;
-    beta = beta * weight;
-    delta_bounce = bs.delta;
-    bsdf_pdf = bs.pdf;
-    prev_p = sp.p;
-
-    if (depth + 1 >= settings.roulette_depth && !survives_roulette(sampler.sample_1d(dim + 4), &beta, &beta_before))
-      break;
-    ray.o = offset_origin(sp.p, sp.ng, bs.wi);
-    ray.d = bs.wi;
-    ray.tmin = 0;
-    ray.tmax = kInf;
-    passes_through_lights = 0;
-    segment_weight = Vec3(1);
   }
-  return out;
+
+  if (hit.kind == Hit::none) {
+    for (uint32_t index : scene.infinite_lights()) {
+      const LightInstance &l = lights[index];
+      if (depth == 0 && !l.camera_visible) continue;
+      emitted(l, index, light_radiance(l, ray.d, kInf), kInf);
+    }
+    return false;
+  }
+
+  if (hit.kind == Hit::light) {
+    const LightInstance &l = lights[hit.light_index];
+    emitted(l, hit.light_index, light_radiance(l, ray.d, hit.t), hit.t);
+    // Lights cast no shadows, so they do not stop paths either: continue behind it.
+    if (++st.passes_through_lights > 16) return false;
+    ray.tmin = hit.t * (1 + 1e-5f) + 1e-6f;
+    st.depth = depth;
+    return true;
+  }
+
+  const SurfacePoint sp = scene.surface_point(ray, hit);
+  const PreviewSurface &mat = scene.material(sp.material);
+  const Instance &inst = scene.instance(hit.instance);
+  const Vec3 wo = -ray.d;
+
+  if (mat.is_emissive() && (sp.front || inst.double_sided)) {
+    int32_t index = scene.triangle_light(hit.instance, hit.triangle);
+    if (index >= 0) {
+      emitted(lights[index], uint32_t(index), mat.emissive_color, hit.t);
+    } else {
+      record(out, depth, beta * mat.emissive_color, st.volume_path, settings.clamp_indirect);
+    }
+  }
+
+  const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
+  const PreviewSurfaceBsdf bsdf(mat, base_color, shading_frame(sp, mat), sp.ng, wo);
+  if (depth == 0) {
+    out.hit = true;
+    out.alpha = 1;
+    out.depth = camera.view_depth(sp.p);
+    out.normal = sp.ns;
+    out.position = sp.p;
+    out.albedo = bsdf.albedo();
+    out.prim_id = float(inst.prim_id);
+    out.instance_id = float(inst.instance_id);
+  }
+  if (depth >= settings.max_depth) return false;
+
+  // This bounce's dimensions sit at fixed offsets; each is drawn only where it is used.
+  const uint32_t dim = kFirstPathDimension + kDimensionsPerBounce * uint32_t(depth);
+
+  // Next-event estimation.
+  if (!table.empty() && bsdf.has_non_delta_lobe()) {
+    float pmf;
+    LightSample ls;
+    if (const LightInstance *light = sample_one_light(scene, sampler, dim + 1, sp.p, &pmf, &ls)) {
+      const LightInstance &l = *light;
+      float bsdf_pdf_light;
+      BsdfValue f = bsdf.eval(ls.wi, &bsdf_pdf_light);
+      Vec3 f_lit = f.diffuse * l.diffuse + f.specular * l.specular;
+      if (!is_black(f_lit)) {
+        Vec3 o = offset_origin(sp.p, sp.ng, ls.wi);
+        float tmax = std::isinf(ls.dist) ? kInf : length(sp.p + ls.wi * ls.dist - o) * (1 - 1e-4f);
+        if (!scene.occluded(o, ls.wi, tmax)) {
+          float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, bsdf_pdf_light);
+          Vec3 T = volumes.empty() ? Vec3(1) : transmittance(volumes, o, ls.wi, 0, tmax, rng);
+          record(out, depth + 1, beta * f_lit * ls.Li * T * (w / (pmf * ls.pdf)), st.volume_path,
+                 settings.clamp_indirect);
+        }
+      }
+    }
+  }
+
+  BsdfSample bs;
+  const float u_lobe = bsdf.uses_lobe_sample() ? sampler.sample_1d(dim + 2) : 0.5f;
+  if (!bsdf.sample(u_lobe, sampler.sample_2d(dim + 3), &bs)) return false;
+  Vec3 weight = bs.weight();
+  if (is_black(weight) || !is_finite(weight)) return false;
+  beta_before = beta;
+  w_diffuse = bs.weight_diffuse;
+  w_specular = bs.weight_specular;
+  beta = beta * weight;
+  st.delta_bounce = bs.delta;
+  st.bsdf_pdf = bs.pdf;
+  st.prev_p = sp.p;
+
+  if (depth + 1 >= settings.roulette_depth && !survives_roulette(sampler.sample_1d(dim + 4), &beta, &beta_before))
+    return false;
+  ray.o = offset_origin(sp.p, sp.ng, bs.wi);
+  ray.d = bs.wi;
+  ray.tmin = 0;
+  ray.tmax = kInf;
+  st.passes_through_lights = 0;
+  segment_weight = Vec3(1);
+  return true;
+}
+
+PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,
+                      const IntegratorSettings &settings, const Hit *camera_hit) {
+  PathState st(scene, ray, sampler);
+  Hit hit = camera_hit ? *camera_hit : scene.intersect(st.ray, true);
+  while (advance_path(scene, camera, settings, hit, st)) hit = scene.intersect(st.ray, st.depth == 0);
+  return st.out;
 }
 
 }  // namespace tessera

@@ -5,6 +5,7 @@
 #include "camera/camera.h"
 #include "film/film.h"
 #include "geometry/scene.h"
+#include "sampling/rng.h"
 #include "sampling/sobol.h"
 
 namespace tessera {
@@ -19,6 +20,33 @@ struct IntegratorSettings {
   // a little lost energy.
   float clamp_indirect = 0;
 };
+
+// One path between two vertices: everything advance_path() carries from one ray to the
+// next. A path is a function of its (pixel, sample) alone, whichever loop drives it.
+struct PathState {
+  PathState(const Scene &scene, const Ray &camera_ray, const Sampler &sampler);
+  Ray ray;  // the ray to trace next
+  Vec3 beta{1};
+  // The previous bounce's weights split by lobe, for UsdLux diffuse/specular multipliers
+  // on emitters found by BSDF sampling; beta = beta_before * (w_diffuse + w_specular).
+  Vec3 beta_before{1}, w_diffuse{0}, w_specular{1};
+  Vec3 segment_weight{1};  // tracking weight of the current segment through volumes
+  bool delta_bounce = true;
+  bool volume_path = false;  // the first scattering event was in a volume
+  float bsdf_pdf = 0;
+  Vec3 prev_p;
+  int depth = 0;  // scattering events so far: the next vertex's bounce
+  int passes_through_lights = 0;
+  Sampler sampler;
+  Rng rng;  // volumes' free-flight stream (never drawn from without volumes)
+  PathSample out;
+};
+
+// Handles the vertex that `hit` (what st.ray found) makes: emission, next-event
+// estimation, the BSDF or phase sample and roulette. Returns false when the path ends;
+// otherwise st.ray is the next ray to trace (a camera ray still while st.depth is 0).
+bool advance_path(const Scene &scene, const CameraModel &camera, const IntegratorSettings &settings,
+                  const Hit &hit, PathState &st);
 
 // `camera_hit`, when given, is what the camera ray hits (traced in a packet beforehand).
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,
