@@ -29,7 +29,7 @@ find_library(IMATH_LIBRARY NAMES Imath Imath-3_1 REQUIRED)
 find_path(OPENVDB_INCLUDE_DIR openvdb/openvdb.h REQUIRED)
 
 set(CORE renderer/core)
-add_library(tessera_kernel STATIC
+set(TESSERA_KERNEL_SOURCES
   ${CORE}/math/transform.cpp
   ${CORE}/sampling/alias_table.cpp
   ${CORE}/sampling/pixel_filter.cpp
@@ -46,6 +46,7 @@ add_library(tessera_kernel STATIC
   ${CORE}/camera/camera.cpp
   ${CORE}/geometry/scene.cpp
   ${CORE}/film/film.cpp
+  ${CORE}/integrator/path_stream.cpp
   ${CORE}/integrator/path_tracer.cpp
   ${CORE}/integrator/render.cpp
   ${CORE}/volumes/grid.cpp
@@ -53,17 +54,12 @@ add_library(tessera_kernel STATIC
   ${CORE}/volumes/tracking.cpp
   ${CORE}/volumes/vdb_io.cpp
 )
-target_include_directories(tessera_kernel PUBLIC ${CORE})
-target_include_directories(tessera_kernel SYSTEM PUBLIC ${OPENVDB_INCLUDE_DIR})
-target_link_libraries(tessera_kernel PUBLIC embree TBB::tbb ${OPENVDB_LIBRARY} ${IMATH_LIBRARY})
+# The lanes' arithmetic must round as the scalar code's does: no fused multiply-adds
+# anywhere (the baseline target has none to fuse; the AVX-512 one would).
+set(TESSERA_FP_OPTIONS -ffp-contract=off)
 # -fno-math-errno lets sqrt/fma inline; it changes no result. No -march=native and no
 # -ffast-math: every worker of a farm must compute bit-identical pixels.
-target_compile_options(tessera_kernel PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)
-# The kernel lives inside the Python module, where nothing replaces its functions: with
-# -fno-semantic-interposition its calls skip the PLT and inline across files. (Hidden
-# visibility would do the same, but OpenVDB's grid registry needs its template
-# instantiations visible.)
-target_compile_options(tessera_kernel PRIVATE -fno-semantic-interposition)
+set(TESSERA_WARNINGS -Wall -Wextra -Wno-unused-parameter -Wno-psabi)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # GCC's default growth limits stop inlining the small vector helpers (normalize,
   # Frame::to_world) into the path tracer's large functions; as calls, their Vec3
@@ -71,19 +67,40 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # Link-time optimisation inlines again at link time, so the link takes them too.
   set(TESSERA_INLINE_PARAMS --param=inline-unit-growth=400 --param=large-function-growth=1000
       --param=max-inline-insns-single=400)
-  target_compile_options(tessera_kernel PRIVATE ${TESSERA_INLINE_PARAMS})
 endif()
 # -DTESSERA_NO_IPO=ON keeps every function's symbol (for callgrind/perf profiles).
 option(TESSERA_NO_IPO "build the kernel without link-time optimisation" OFF)
 include(CheckIPOSupported)
 check_ipo_supported(RESULT TESSERA_IPO OUTPUT TESSERA_IPO_MESSAGE)
-if(TESSERA_IPO AND NOT TESSERA_NO_IPO)
-  # Link-time optimisation inlines the small per-light and per-lobe functions across files.
-  set_property(TARGET tessera_kernel PROPERTY INTERPROCEDURAL_OPTIMIZATION TRUE)
-endif()
 
-# NOSTRIP keeps the symbol table, so profilers and debuggers name the core's functions.
-nanobind_add_module(_core NB_STATIC NOSTRIP ${CORE}/bindings/module.cpp)
-target_link_libraries(_core PRIVATE tessera_kernel)
-target_link_options(_core PRIVATE ${TESSERA_INLINE_PARAMS})
-install(TARGETS _core LIBRARY DESTINATION renderer)
+# The core is built twice from the same sources: for baseline x86-64, and for x86-64-v4
+# (AVX-512), where the path stream's lanes run 16 wide. Both compute the same bits
+# (tests/core/test_path_stream.py); renderer/_core.py imports the one the CPU can run.
+function(tessera_core_module MODULE ARCH_OPTIONS)
+  set(KERNEL tessera_kernel${MODULE})
+  add_library(${KERNEL} STATIC ${TESSERA_KERNEL_SOURCES})
+  target_include_directories(${KERNEL} PUBLIC ${CORE})
+  target_include_directories(${KERNEL} SYSTEM PUBLIC ${OPENVDB_INCLUDE_DIR})
+  target_link_libraries(${KERNEL} PUBLIC embree TBB::tbb ${OPENVDB_LIBRARY} ${IMATH_LIBRARY})
+  target_compile_options(${KERNEL} PRIVATE ${TESSERA_WARNINGS} -fno-math-errno ${TESSERA_FP_OPTIONS}
+                         ${ARCH_OPTIONS} ${TESSERA_INLINE_PARAMS})
+  # The kernel lives inside the Python module, where nothing replaces its functions: with
+  # -fno-semantic-interposition its calls skip the PLT and inline across files. (Hidden
+  # visibility would do the same, but OpenVDB's grid registry needs its template
+  # instantiations visible.)
+  target_compile_options(${KERNEL} PRIVATE -fno-semantic-interposition)
+  if(TESSERA_IPO AND NOT TESSERA_NO_IPO)
+    # Link-time optimisation inlines the small per-light and per-lobe functions across files.
+    set_property(TARGET ${KERNEL} PROPERTY INTERPROCEDURAL_OPTIMIZATION TRUE)
+  endif()
+  # NOSTRIP keeps the symbol table, so profilers and debuggers name the core's functions.
+  nanobind_add_module(${MODULE} NB_STATIC NOSTRIP ${CORE}/bindings/module.cpp)
+  target_compile_definitions(${MODULE} PRIVATE TESSERA_MODULE_NAME=${MODULE})
+  target_compile_options(${MODULE} PRIVATE ${TESSERA_FP_OPTIONS} ${ARCH_OPTIONS})
+  target_link_libraries(${MODULE} PRIVATE ${KERNEL})
+  target_link_options(${MODULE} PRIVATE ${TESSERA_INLINE_PARAMS} ${ARCH_OPTIONS} -Wno-psabi)
+  install(TARGETS ${MODULE} LIBRARY DESTINATION renderer)
+endfunction()
+
+tessera_core_module(_core_baseline "")
+tessera_core_module(_core_avx512 "-march=x86-64-v4")

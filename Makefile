@@ -58,6 +58,9 @@ core: venv
 	  -DCMAKE_BUILD_TYPE=Release -DPython_EXECUTABLE=$(abspath $(PY)) \
 	  -DCMAKE_PREFIX_PATH=$$($(PY) -m nanobind --cmake_dir)
 	cmake --build $(CMAKE_DIR)
+	@# Before the core was built for two targets it was one module, renderer/_core*.so,
+	@# which would shadow renderer/_core.py in an old checkout.
+	rm -f renderer/_core.cpython-*.so
 	cmake --install $(CMAKE_DIR) --prefix . > /dev/null
 
 clean:

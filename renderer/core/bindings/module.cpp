@@ -142,7 +142,7 @@ VolumeInstance make_volume(const VolumeShader &shader, std::shared_ptr<VolumeGri
 
 using namespace tessera;
 
-NB_MODULE(_core, m) {
+NB_MODULE(TESSERA_MODULE_NAME, m) {
   m.doc() = "Tessera's C++ path-tracing core (Embree, TBB).";
   nb::exception<Cancelled>(m, "Cancelled");
   nb::register_exception_translator([](const std::exception_ptr &p, void *) {
@@ -226,7 +226,9 @@ NB_MODULE(_core, m) {
       .scalar("filter", &RenderSettings::filter)
       .scalar("filter_width", &RenderSettings::filter_width)
       .scalar("threads", &RenderSettings::threads)
+      .scalar("path_stream", &RenderSettings::path_stream)
       .finish();
+  m.attr("wide_lanes") = kWideLanes;
 
   nb::class_<VolumeShader> vs(m, "VolumeShader");
   Fields<VolumeShader>(vs)

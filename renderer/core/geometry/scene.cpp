@@ -16,7 +16,10 @@ struct TraceContext {
   RTCIntersectContext base;
   const Scene *scene;
   bool camera_ray;
+  // Packets that mix camera and other rays mark each camera ray in its id instead.
+  bool camera_ray_per_lane = false;
 };
+constexpr unsigned kCameraRayId = 0x80000000U;
 
 // Instances live at geometry ID index + 1; ID 0 holds the area lights.
 constexpr unsigned kLightGeometryId = 0;
@@ -61,6 +64,7 @@ void light_geometry_intersect(const RTCIntersectFunctionNArguments *args) {
   RTCHitN *hit = RTCRayHitN_HitN(args->rayhit, N);
   for (unsigned i = 0; i < N; ++i) {
     if (!args->valid[i]) continue;
+    if (ctx->camera_ray_per_lane && (RTCRayN_id(ray, N, i) & kCameraRayId) && !l.camera_visible) continue;
     Vec3 o(RTCRayN_org_x(ray, N, i), RTCRayN_org_y(ray, N, i), RTCRayN_org_z(ray, N, i));
     Vec3 d(RTCRayN_dir_x(ray, N, i), RTCRayN_dir_y(ray, N, i), RTCRayN_dir_z(ray, N, i));
     float t;
@@ -429,6 +433,22 @@ Hit Scene::make_hit(unsigned geom_id, unsigned inst_id, unsigned prim_id, float 
   return h;
 }
 
+namespace {
+// One RTCRayHit16 lane from a Ray; unused lanes repeat a valid ray, masked off.
+void pack_ray(const Ray &r, int i, unsigned id, RTCRayHit16 *rh) {
+  rh->ray.org_x[i] = r.o.x, rh->ray.org_y[i] = r.o.y, rh->ray.org_z[i] = r.o.z;
+  rh->ray.dir_x[i] = r.d.x, rh->ray.dir_y[i] = r.d.y, rh->ray.dir_z[i] = r.d.z;
+  rh->ray.tnear[i] = r.tmin;
+  rh->ray.tfar[i] = r.tmax;
+  rh->ray.mask[i] = 0xFFFFFFFF;
+  rh->ray.flags[i] = 0;
+  rh->ray.time[i] = 0;
+  rh->ray.id[i] = id;
+  rh->hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+  rh->hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+}
+}  // namespace
+
 void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const {
   TraceContext ctx;
   rtcInitIntersectContext(&ctx.base);
@@ -438,24 +458,35 @@ void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *h
   alignas(64) RTCRayHit16 rh;
   alignas(64) int valid[kPacketSize];
   for (int i = 0; i < kPacketSize; ++i) {
-    // Unused lanes repeat the first ray, masked off.
-    const Ray &r = rays[i < count ? i : 0];
     valid[i] = i < count ? -1 : 0;
-    rh.ray.org_x[i] = r.o.x, rh.ray.org_y[i] = r.o.y, rh.ray.org_z[i] = r.o.z;
-    rh.ray.dir_x[i] = r.d.x, rh.ray.dir_y[i] = r.d.y, rh.ray.dir_z[i] = r.d.z;
-    rh.ray.tnear[i] = r.tmin;
-    rh.ray.tfar[i] = r.tmax;
-    rh.ray.mask[i] = 0xFFFFFFFF;
-    rh.ray.flags[i] = 0;
-    rh.ray.time[i] = 0;
-    rh.ray.id[i] = unsigned(i);
-    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
-    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+    pack_ray(rays[i < count ? i : 0], i, unsigned(i), &rh);
   }
   rtcIntersect16(valid, top_, &ctx.base, &rh);
   for (int i = 0; i < count; ++i)
     hits[i] = make_hit(rh.hit.geomID[i], rh.hit.instID[0][i], rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
                        rh.ray.tfar[i]);
+}
+
+void Scene::intersect_lanes(const Ray *rays, const bool *active, const bool *camera_ray, Hit *hits) const {
+  TraceContext ctx;
+  rtcInitIntersectContext(&ctx.base);
+  ctx.scene = this;
+  ctx.camera_ray = false;
+  ctx.camera_ray_per_lane = true;
+  alignas(64) RTCRayHit16 rh;
+  alignas(64) int valid[kPacketSize];
+  int first = 0;
+  while (first < kPacketSize - 1 && !active[first]) ++first;
+  for (int i = 0; i < kPacketSize; ++i) {
+    valid[i] = active[i] ? -1 : 0;
+    const int src = active[i] ? i : first;
+    pack_ray(rays[src], i, unsigned(i) | (camera_ray[src] ? kCameraRayId : 0U), &rh);
+  }
+  rtcIntersect16(valid, top_, &ctx.base, &rh);
+  for (int i = 0; i < kPacketSize; ++i)
+    if (active[i])
+      hits[i] = make_hit(rh.hit.geomID[i], rh.hit.instID[0][i], rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
+                         rh.ray.tfar[i]);
 }
 
 bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
@@ -473,6 +504,30 @@ bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
   r.time = 0;
   rtcOccluded1(top_, &ctx.base, &r);
   return r.tfar < 0;
+}
+
+void Scene::occluded_lanes(const Vec3 *o, const Vec3 *d, const float *tmax, const bool *active,
+                           bool *blocked) const {
+  TraceContext ctx;
+  rtcInitIntersectContext(&ctx.base);
+  ctx.scene = this;
+  ctx.camera_ray = false;
+  alignas(64) RTCRay16 r;
+  alignas(64) int valid[kPacketSize];
+  for (int i = 0; i < kPacketSize; ++i) {
+    valid[i] = active[i] ? -1 : 0;
+    r.org_x[i] = o[i].x, r.org_y[i] = o[i].y, r.org_z[i] = o[i].z;
+    r.dir_x[i] = d[i].x, r.dir_y[i] = d[i].y, r.dir_z[i] = d[i].z;
+    r.tnear[i] = 0;
+    r.tfar[i] = active[i] ? tmax[i] : 0;
+    r.mask[i] = 0xFFFFFFFF;
+    r.flags[i] = 0;
+    r.time[i] = 0;
+    r.id[i] = unsigned(i);
+  }
+  rtcOccluded16(valid, top_, &ctx.base, &r);
+  for (int i = 0; i < kPacketSize; ++i)
+    if (active[i]) blocked[i] = r.tfar[i] < 0;
 }
 
 SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {

@@ -102,11 +102,21 @@ class Scene {
   // one pixel's camera rays): hits[i] is what intersect(rays[i], camera_ray) would find.
   static constexpr int kPacketSize = 16;
   void intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const;
+  // kPacketSize rays of unrelated paths (not coherent), those with active[i] traced;
+  // camera_ray[i] as intersect()'s flag, per ray.
+  void intersect_lanes(const Ray *rays, const bool *active, const bool *camera_ray, Hit *hits) const;
   bool occluded(Vec3 o, Vec3 d, float tmax) const;
+  // occluded() for kPacketSize shadow rays at once; blocked[i] is set where active[i].
+  void occluded_lanes(const Vec3 *o, const Vec3 *d, const float *tmax, const bool *active, bool *blocked) const;
   SurfacePoint surface_point(const Ray &ray, const Hit &hit) const;
+  // surface_point(ray, hit).material, without the rest.
+  uint32_t hit_material(const Hit &hit) const {
+    return meshes_[instances_[hit.instance].mesh]->material_ids[hit.triangle];
+  }
 
   const Camera &camera() const { return camera_; }
   const PreviewSurface &material(uint32_t id) const { return materials_[id]; }
+  size_t material_count() const { return materials_.size(); }
   const std::vector<LightInstance> &lights() const { return lights_; }
   const AliasTable &light_table() const { return light_table_; }
   const std::vector<uint32_t> &infinite_lights() const { return infinite_lights_; }

@@ -60,6 +60,8 @@ const LightInstance *sample_one_light(const Scene &scene, const Sampler &sampler
   return &l;
 }
 
+}  // namespace
+
 void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect) {
   if (clamp_indirect > 0 && bounce >= 2) {
     const float m = max_component(v);
@@ -74,8 +76,6 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
   else
     s.indirect += v;
 }
-
-}  // namespace
 
 PathState::PathState(const Scene &scene, const Ray &camera_ray, const Sampler &s)
     : ray(camera_ray),

@@ -48,6 +48,10 @@ struct PathState {
 bool advance_path(const Scene &scene, const CameraModel &camera, const IntegratorSettings &settings,
                   const Hit &hit, PathState &st);
 
+// Adds contribution v of a path's bounce `bounce` (0: an emitter seen directly) to the
+// beauty and to the emission/direct/indirect (and volume) split, clamped past bounce 1.
+void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect);
+
 // `camera_hit`, when given, is what the camera ray hits (traced in a packet beforehand).
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,
                       const IntegratorSettings &settings, const Hit *camera_hit = nullptr);

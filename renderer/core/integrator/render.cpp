@@ -9,6 +9,7 @@
 #include <mutex>
 
 #include "film/film.h"
+#include "integrator/path_stream.h"
 #include "integrator/path_tracer.h"
 #include "sampling/pixel_filter.h"
 #include "sampling/sobol.h"
@@ -47,6 +48,7 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
     result.channels[a.name] = a.channels;
   }
 
+  const bool use_stream = settings.path_stream < 0 ? kWideLanes : settings.path_stream > 0;
   const int tiles_x = (result.width + kTileSize - 1) / kTileSize;
   const int tiles_y = (result.height + kTileSize - 1) / kTileSize;
   std::atomic<uint64_t> done_pixels{0}, nan_count{0};
@@ -60,6 +62,22 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
     const int px0 = window.x0 + tx * kTileSize, py0 = window.y0 + ty * kTileSize;
     const int px1 = std::min(px0 + kTileSize, window.x1), py1 = std::min(py0 + kTileSize, window.y1);
     uint64_t local_nans = 0;
+    if (use_stream) {
+      struct Sink : PixelSink {
+        RenderResult *result;
+        const std::vector<AovInfo> *aovs;
+        Window window;
+        void pixel(int px, int py, const PixelAccumulator &acc) override {
+          const size_t i = size_t(py - window.y0) * result->width + size_t(px - window.x0);
+          for (const AovInfo &a : *aovs) acc.resolve(a.aov, &result->aovs[a.name][i * a.channels]);
+        }
+      } sink;
+      sink.result = &result;
+      sink.aovs = &aovs;
+      sink.window = window;
+      local_nans = render_block_stream(scene, camera, filter, integ, settings.samples, settings.frame, settings.seed,
+                                       PixelBlock{px0, py0, px1, py1}, sink);
+    } else
     for (int py = py0; py < py1; ++py) {
       for (int px = px0; px < px1; ++px) {
         PixelAccumulator acc;

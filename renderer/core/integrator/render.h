@@ -24,7 +24,19 @@ struct RenderSettings {
   std::string filter = "gaussian";
   float filter_width = 2;
   int threads = 0;  // 0: all cores
+  // Path stream (integrator/path_stream.h) or one path at a time (trace_path): the same
+  // pixels either way. -1 picks the faster for the build: the stream where the lanes are
+  // 16 wide (AVX-512), one path at a time elsewhere.
+  int path_stream = -1;
 };
+
+// Whether this build of the core runs the path stream's lanes 16 wide.
+constexpr bool kWideLanes =
+#ifdef __AVX512F__
+    true;
+#else
+    false;
+#endif
 
 struct Window {
   int x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // half-open pixel rectangle

@@ -96,6 +96,10 @@ float pdf_distant(const LightInstance &, Vec3);
 bool sample_dome(const LightInstance &, Vec3, Vec2, LightSample *);
 
 bool sample_triangle(const LightInstance &, Vec3, Vec2, LightSample *);
+// An emissive triangle whose area is below this times the squared distance from the
+// shading point to its centroid looks nearly the same from every point of it: it is
+// sampled by area there, which is as good and skips the spherical trigonometry.
+constexpr float kNearTriangle = 0.1f;
 float pdf_triangle(const LightInstance &, Vec3, Vec3, float);
 
 // Area-measure sampling converted to solid angle: shared by disk, cylinder and triangles.

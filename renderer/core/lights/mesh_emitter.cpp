@@ -14,9 +14,6 @@ namespace {
 // Below this solid angle spherical sampling loses precision; above it, the triangle
 // covers so much of the sphere that its parametrisation degenerates (pbrt-v4's bounds).
 constexpr float kMinSphericalArea = 3e-4f, kMaxSphericalArea = 6.22f;
-// A triangle whose area over squared distance is below this looks nearly the same from
-// every point of it, where area sampling is as good and skips the trigonometry.
-constexpr float kNearTriangle = 0.1f;
 
 float angle_between(Vec3 a, Vec3 b) {
   if (dot(a, b) < 0) return kPi - 2 * std::asin(std::min(1.0f, length(a + b) / 2));

@@ -9,13 +9,12 @@ namespace tessera {
 namespace {
 bool same_hemisphere(Vec3 a, Vec3 b) { return a.z * b.z > 0; }
 
-// No coat, no specular lobe (a black specularColor: the metallic workflow always has one,
-// from ior), opaque: nothing but Lambert, whatever the base colour.
+}  // namespace
+
 bool is_plain_lambert(const PreviewSurface &m) {
   return m.use_specular_workflow && max_component(m.specular_color) <= 0 && m.clearcoat <= 0 &&
          (m.is_cutout() || m.opacity >= 1);
 }
-}  // namespace
 
 PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color, const Frame &frame,
                                        Vec3 ng, Vec3 wo_world)

@@ -34,6 +34,10 @@ struct PreviewSurface {
   bool is_cutout() const { return opacity_threshold > 0; }
 };
 
+// No coat, no specular lobe (a black specularColor: the metallic workflow always has one,
+// from ior), opaque: nothing but Lambert, whatever the base colour.
+bool is_plain_lambert(const PreviewSurface &m);
+
 enum class LobeKind : uint8_t { none, diffuse, specular, coat, reflection, transmission };
 
 struct BsdfValue {

@@ -178,6 +178,11 @@ class Sampler {
     return {to_unit_float_reversed(x), to_unit_float_reversed(y)};
   }
 
+  // What sample_1d/sample_2d start from, for code that draws many samples' values at once
+  // (integrator/path_stream.cpp): the reversed index and a dimension's seeds.
+  uint32_t reversed_index() const { return reversed_index_; }
+  DimensionSeeds::Seeds dimension_seeds(uint32_t dim) const { return seeds(dim); }
+
   // A seed unique to this (pixel, sample) and `tag`, for streams of variable length.
   uint64_t stream_seed(uint32_t tag) const {
     uint32_t a = hash_combine(pixel_seed_, index_);

@@ -1,0 +1,8 @@
+"""`renderer._core`, the compiled core: the build this CPU runs (see core_build.py)."""
+
+import importlib
+import sys
+
+from renderer.core_build import chosen_build
+
+sys.modules[__name__] = importlib.import_module(f"renderer._core_{chosen_build()}")

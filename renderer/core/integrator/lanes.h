@@ -1,0 +1,86 @@
+// Sixteen floats (or ints) processed by one instruction where the target has AVX-512,
+// by two or four where it has less: GCC's vector extensions, with the few operations
+// they lack. Every operation rounds exactly as its scalar form in math/vec.h does, in
+// the same order, so a lane computes the bits a scalar path would (the build passes
+// -ffp-contract=off, so no multiply-add is fused behind our back).
+#pragma once
+
+#include <cstdint>
+#include <cstring>
+
+#include "math/vec.h"
+
+namespace tessera::lanes {
+
+constexpr int kWidth = 16;
+typedef float F __attribute__((vector_size(4 * kWidth)));
+typedef int32_t I __attribute__((vector_size(4 * kWidth)));  // masks: -1 true, 0 false
+typedef uint32_t U __attribute__((vector_size(4 * kWidth)));
+
+inline F splat(float v) { return F{} + v; }
+inline U splat_u(uint32_t v) { return U{} + v; }
+inline F select(I m, F a, F b) { return m ? a : b; }
+inline U select(I m, U a, U b) { return m ? a : b; }
+inline I select(I m, I a, I b) { return m ? a : b; }
+inline bool any(I m) {
+  for (int i = 0; i < kWidth; ++i)
+    if (m[i]) return true;
+  return false;
+}
+inline F vsqrt(F x) {
+  F r;
+  for (int i = 0; i < kWidth; ++i) r[i] = __builtin_sqrtf(x[i]);
+  return r;
+}
+inline F vabs(F x) {
+  F r;
+  for (int i = 0; i < kWidth; ++i) r[i] = __builtin_fabsf(x[i]);
+  return r;
+}
+// std::max(a, b) and std::min(a, b): b when the comparison is false (NaN included).
+inline F vmax(F a, F b) { return a < b ? b : a; }
+inline F vmin(F a, F b) { return b < a ? b : a; }
+inline F safe_sqrt(F x) { return vsqrt(vmax(splat(0.0f), x)); }
+// float(x) for x < 2^24, as to_unit_float's shifted values are.
+inline F to_float(U x) { return __builtin_convertvector(x, F); }
+inline I is_finite(F x) {
+  U bits;
+  std::memcpy(&bits, &x, sizeof bits);
+  return (I)((bits & 0x7f800000U) != 0x7f800000U);
+}
+
+struct V3 {
+  F x, y, z;
+};
+inline V3 splat(Vec3 v) { return {splat(v.x), splat(v.y), splat(v.z)}; }
+inline V3 operator+(V3 a, V3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+inline V3 operator-(V3 a, V3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+inline V3 operator-(V3 a) { return {-a.x, -a.y, -a.z}; }
+inline V3 operator*(V3 a, V3 b) { return {a.x * b.x, a.y * b.y, a.z * b.z}; }
+inline V3 operator*(V3 a, F s) { return {a.x * s, a.y * s, a.z * s}; }
+inline V3 operator/(V3 a, F s) { return a * (1.0f / s); }
+inline F dot(V3 a, V3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+inline F length(V3 a) { return vsqrt(dot(a, a)); }
+inline F max_component(V3 a) { return vmax(a.x, vmax(a.y, a.z)); }
+inline I is_black(V3 a) { return (a.x == 0) & (a.y == 0) & (a.z == 0); }
+inline I is_finite(V3 a) { return is_finite(a.x) & is_finite(a.y) & is_finite(a.z); }
+inline V3 select(I m, V3 a, V3 b) { return {select(m, a.x, b.x), select(m, a.y, b.y), select(m, a.z, b.z)}; }
+
+inline Vec3 lane(const V3 &v, int i) { return {v.x[i], v.y[i], v.z[i]}; }
+inline void set_lane(V3 &v, int i, Vec3 s) { v.x[i] = s.x, v.y[i] = s.y, v.z[i] = s.z; }
+
+// Frame::from_normal, lane by lane.
+struct Frame3 {
+  V3 s, t, n;
+  static Frame3 from_normal(V3 n) {
+    F sign;
+    for (int i = 0; i < kWidth; ++i) sign[i] = __builtin_copysignf(1.0f, n.z[i]);
+    F a = -1.0f / (sign + n.z);
+    F b = n.x * n.y * a;
+    return {{1 + sign * n.x * n.x * a, sign * b, -sign * n.x}, {b, sign + n.y * n.y * a, -n.y}, n};
+  }
+  V3 to_local(V3 v) const { return {dot(v, s), dot(v, t), dot(v, n)}; }
+  V3 to_world(V3 v) const { return s * v.x + t * v.y + n * v.z; }
+};
+
+}  // namespace tessera::lanes

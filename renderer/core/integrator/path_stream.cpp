@@ -1,0 +1,490 @@
+#include "integrator/path_stream.h"
+
+#include <algorithm>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "integrator/lanes.h"
+#include "sampling/sobol.h"
+#include "sampling/warp.h"
+
+namespace tessera {
+
+namespace {
+
+using lanes::F;
+using lanes::Frame3;
+using lanes::I;
+using lanes::U;
+using lanes::V3;
+using lanes::kWidth;
+static_assert(kWidth == Scene::kPacketSize);
+
+// sampling/sobol.h's hashes, lane by lane (same integer operations, so the same bits).
+U reverse_bits(U x) {
+  x = (x >> 24) | ((x >> 8) & 0xFF00U) | ((x << 8) & 0xFF0000U) | (x << 24);
+  x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
+  x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
+  return ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
+}
+U laine_karras_permutation(U x, U seed) {
+  x ^= x * 0x3d20adeaU;
+  x += seed;
+  x *= (seed >> 16) | 1U;
+  x ^= x * 0x05526c56U;
+  x ^= x * 0x53a22864U;
+  return x;
+}
+F to_unit_float_reversed(U x) { return lanes::to_float(reverse_bits(x) >> 8) * 0x1p-24f; }
+U sobol_dimension1_reversed(U index) {
+  U r;
+  for (int i = 0; i < kWidth; ++i) r[i] = tessera::sobol_dimension1_reversed(index[i]);
+  return r;
+}
+
+U hash_u32(U x) {
+  x ^= x >> 16;
+  x *= 0x7feb352dU;
+  x ^= x >> 15;
+  x *= 0x846ca68bU;
+  x ^= x >> 16;
+  return x;
+}
+U hash_combine(U seed, U v) { return hash_u32(seed ^ (v + 0x9e3779b9U + (seed << 6) + (seed >> 2))); }
+
+// What Sampler::sample_1d/sample_2d compute for kWidth samples (each lane its own pixel,
+// sample and dimension), with DimensionSeeds::hash's seeds hashed here: cheaper across
+// the lanes than the per-pixel cache the scalar code looks them up in.
+struct LaneDraw {
+  U shuffled, value, x, y;
+};
+LaneDraw lane_draw(U pixel_seed, U reversed_index, I dim) {
+  LaneDraw d;
+  d.value = hash_combine(pixel_seed, (U)dim);
+  const U shuffle = hash_u32(d.value ^ 0xa511e9b3U);
+  d.x = hash_u32(d.value ^ 0x63d83595U);
+  d.y = (d.x ^ 0x3d2b9f21U) * 0x2c1b3c6dU;
+  d.shuffled = reverse_bits(laine_karras_permutation(reversed_index, shuffle));
+  return d;
+}
+F sample_1d(const LaneDraw &d) { return to_unit_float_reversed(laine_karras_permutation(d.shuffled, d.value)); }
+void sample_2d(const LaneDraw &d, F *ux, F *uy) {
+  *ux = to_unit_float_reversed(laine_karras_permutation(d.shuffled, d.x));
+  *uy = to_unit_float_reversed(laine_karras_permutation(sobol_dimension1_reversed(d.shuffled), d.y));
+}
+
+// sampling/warp.h's cosine-hemisphere sample (Shirley-Chiu concentric map), lane by lane.
+V3 sample_cosine_hemisphere(F ux, F uy) {
+  const F ox = 2.0f * ux - 1.0f, oy = 2.0f * uy - 1.0f;
+  const I wide = lanes::vabs(ox) > lanes::vabs(oy);
+  const F num = lanes::select(wide, oy, ox), den = lanes::select(wide, ox, oy);
+  const F a = (kPi / 4) * (num / den);
+  const F z = a * a;
+  const F s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * a + a;
+  const F c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z + 4.166664568298827e-2f) * z * z -
+              0.5f * z + 1.0f;
+  const I centre = (ox == 0) & (oy == 0);
+  const F dx = lanes::select(centre, lanes::splat(0.0f), lanes::select(wide, den * c, den * s));
+  const F dy = lanes::select(centre, lanes::splat(0.0f), lanes::select(wide, den * s, den * c));
+  return {dx, dy, lanes::safe_sqrt(1.0f - dx * dx - dy * dy)};
+}
+
+// path_tracer.cpp's offset_origin, lane by lane.
+V3 offset_origin(V3 p, V3 ng, V3 dir) {
+  const F m = lanes::vmax(lanes::vabs(p.x), lanes::vmax(lanes::vabs(p.y), lanes::vabs(p.z)));
+  const F eps = 1e-5f * (1.0f + m);
+  return p + ng * lanes::select(lanes::dot(dir, ng) > 0, eps, -eps);
+}
+
+F power_heuristic(F f_pdf, F g_pdf) {
+  const F f = f_pdf * f_pdf, g = g_pdf * g_pdf;
+  const I inf = lanes::vabs(f) == kInf;
+  return lanes::select(inf, lanes::splat(1.0f), lanes::select(f + g > 0, f / (f + g), lanes::splat(0.0f)));
+}
+
+constexpr int kLanes = Scene::kPacketSize;
+// Finished samples wait here until every earlier sample of the block has finished: a
+// pixel's samples must be summed in sample order. Issue stalls while the ring is full.
+constexpr uint32_t kReorder = 256;
+
+// A material whose vertices the lanes handle together: plain Lambert, not emissive, no
+// constant normal input. Every other vertex takes advance_path(), one lane at a time.
+bool lane_material(const PreviewSurface &m) {
+  return is_plain_lambert(m) && !m.is_emissive() && m.normal.x == 0 && m.normal.y == 0 && m.normal.z == 1;
+}
+
+struct Lane {
+  std::optional<PathState> path;
+  uint32_t seq = 0;  // the sample's place in the block's order
+  bool has_camera_hit = false;  // camera_hit is what path->ray hits (traced already)
+  Hit camera_hit;
+};
+
+class BlockStream {
+ public:
+  struct Done {
+    PathSample sample;
+    bool ready = false;
+  };
+  struct Seeds {
+    uint32_t pixel = ~0U;
+    std::optional<DimensionSeeds> seeds;
+  };
+
+  BlockStream(const Scene &scene, const CameraModel &camera, const PixelFilter &filter,
+              const IntegratorSettings &settings, int samples, float frame, uint32_t seed, PixelBlock block,
+              PixelSink &sink)
+      : scene_(scene), camera_(camera), filter_(filter), settings_(settings), samples_(uint32_t(samples)),
+        frame_(frame), seed_(seed), block_(block), sink_(sink),
+        total_(uint32_t(block.width()) * uint32_t(block.y1 - block.y0) * uint32_t(samples)) {
+    if (scene.volumes().empty())
+      for (size_t m = 0; m < scene.material_count(); ++m) lane_materials_.push_back(lane_material(scene.material(m)));
+  }
+
+  uint64_t run() {
+    Ray rays[kLanes];
+    bool active[kLanes], trace[kLanes], camera_ray[kLanes];
+    Hit hits[kLanes];
+    for (;;) {
+      int live = 0, traced = 0;
+      for (int i = 0; i < kLanes; ++i) {
+        Lane &lane = lanes_[i];
+        if (!lane.path) issue(i);
+        active[i] = bool(lane.path);
+        trace[i] = active[i] && !lane.has_camera_hit;
+        if (!active[i]) continue;
+        ++live;
+        if (lane.has_camera_hit) {
+          hits[i] = lane.camera_hit;
+          lane.has_camera_hit = false;
+          continue;
+        }
+        ++traced;
+        rays[i] = lane.path->ray;
+        camera_ray[i] = lane.path->depth == 0;
+      }
+      if (live == 0) break;
+      if (traced > 0) scene_.intersect_lanes(rays, trace, camera_ray, hits);
+      I together{};
+      for (int i = 0; i < kLanes; ++i) {
+        if (!active[i]) continue;
+        if (takes_lane_vertex(hits[i])) {
+          together[i] = -1;
+          continue;
+        }
+        if (!advance_path(scene_, camera_, settings_, hits[i], *lanes_[i].path)) finish(lanes_[i]);
+      }
+      if (lanes::any(together)) lane_vertex(together, hits);
+    }
+    return nans_;
+  }
+
+ private:
+  bool takes_lane_vertex(const Hit &hit) const {
+    return hit.kind == Hit::surface && !lane_materials_.empty() && lane_materials_[scene_.hit_material(hit)];
+  }
+
+  void lane_vertex(I mask, const Hit *hits);
+
+  // Starts the block's next sample on lane `index`, if there is one and the ring has room.
+  void issue(int index) {
+    Lane &lane = lanes_[index];
+    if (next_ == total_ || next_ - committed_ >= kReorder) return;
+    const uint32_t seq = next_++;
+    if (seq >= group_first_ + group_count_) trace_camera_group(seq);
+    const uint32_t pixel = seq / samples_, sample = seq % samples_;
+    const int k = int(seq - group_first_);
+    DimensionSeeds &seeds = seeds_for(pixel);
+    lane.path.emplace(scene_, group_rays_[k], Sampler(seeds, sample));
+    lane.seq = seq;
+    lane.has_camera_hit = true;
+    lane.camera_hit = group_hits_[k];
+    lane_pixel_seed_[index] = seeds.pixel_seed();
+    lane_reversed_index_[index] = lane.path->sampler.reversed_index();
+  }
+
+  // The camera rays of samples first.. of one pixel, up to a packet of them, traced as
+  // render.cpp's one-path-at-a-time loop traces them (a coherent packet of the same
+  // samples): a ray that meets an edge exactly finds the same triangle either way.
+  void trace_camera_group(uint32_t first) {
+    const uint32_t pixel = first / samples_, s0 = first % samples_;
+    const int px = block_.x0 + int(pixel % uint32_t(block_.width()));
+    const int py = block_.y0 + int(pixel / uint32_t(block_.width()));
+    group_first_ = first;
+    group_count_ = std::min(uint32_t(kLanes), samples_ - s0);
+    DimensionSeeds &seeds = seeds_for(pixel, px, py);
+    for (uint32_t k = 0; k < group_count_; ++k) {
+      const Sampler sampler(seeds, s0 + k);
+      Vec2 offset = filter_.sample(sampler.sample_2d(0));
+      // A pinhole ignores its lens sample: leave dimension 1 undrawn.
+      Vec2 u_lens = camera_.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
+      group_rays_[k] = camera_.generate(float(px) + 0.5f + offset.x, float(py) + 0.5f + offset.y, u_lens);
+    }
+    scene_.intersect_packet(group_rays_, int(group_count_), true, group_hits_);
+  }
+
+  // A pixel's scramble seeds, cached while its samples are in flight (pixels are issued
+  // in order, so a ring of the last few suffices).
+  DimensionSeeds &seeds_for(uint32_t pixel) { return *seeds_[pixel % kSeedSlots].seeds; }
+  DimensionSeeds &seeds_for(uint32_t pixel, int px, int py) {
+    Seeds &slot = seeds_[pixel % kSeedSlots];
+    if (slot.pixel != pixel) {
+      slot.seeds.emplace(Sampler::pixel_seed(uint32_t(px), uint32_t(py), frame_, seed_));
+      slot.pixel = pixel;
+    }
+    return *slot.seeds;
+  }
+
+  void finish(Lane &lane) {
+    Done &d = done_[lane.seq % kReorder];
+    d.sample = lane.path->out;
+    d.ready = true;
+    lane.path.reset();
+    while (committed_ < next_ && done_[committed_ % kReorder].ready) commit(done_[committed_ % kReorder]);
+  }
+
+  void commit(Done &d) {
+    d.ready = false;
+    if (!is_finite(d.sample.L)) {
+      ++nans_;
+      acc_.add_invalid();
+    } else {
+      acc_.add(d.sample);
+    }
+    if (++committed_ % samples_ == 0) {
+      const uint32_t pixel = committed_ / samples_ - 1;
+      sink_.pixel(block_.x0 + int(pixel % uint32_t(block_.width())), block_.y0 + int(pixel / uint32_t(block_.width())),
+                  acc_);
+      acc_ = PixelAccumulator();
+    }
+  }
+
+  // More pixels than can be in flight at once: kReorder samples span at most this many.
+  static constexpr uint32_t kSeedSlots = kReorder + 2;
+
+  const Scene &scene_;
+  const CameraModel &camera_;
+  const PixelFilter &filter_;
+  const IntegratorSettings &settings_;
+  const uint32_t samples_;
+  const float frame_;
+  const uint32_t seed_;
+  const PixelBlock block_;
+  PixelSink &sink_;
+  const uint32_t total_;
+  uint32_t next_ = 0, committed_ = 0;
+  uint64_t nans_ = 0;
+  Lane lanes_[kLanes];
+  U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
+  Ray group_rays_[kLanes];
+  Hit group_hits_[kLanes];
+  uint32_t group_first_ = 0, group_count_ = 0;
+  Done done_[kReorder];
+  Seeds seeds_[kSeedSlots];
+  PixelAccumulator acc_;
+  std::vector<bool> lane_materials_;  // empty: no vertex goes through the lanes
+};
+
+// advance_path() for a surface vertex of a lane material, on every lane of `mask` at
+// once: the same operations in the same order, so the same bits (the stream's test
+// compares it with trace_path on every AOV). Light sampling other than an emissive
+// triangle seen from afar, and AOVs, go lane by lane through the scalar code.
+void BlockStream::lane_vertex(I mask, const Hit *hits) {
+  const IntegratorSettings &set = settings_;
+  const AliasTable &table = scene_.light_table();
+  const LightInstance *lights = scene_.lights().data();
+  I depth{};
+  V3 p, ng, ns, wo, diffuse, beta;
+  for (int i = 0; i < kWidth; ++i) {
+    if (!mask[i]) continue;
+    PathState &st = *lanes_[i].path;
+    depth[i] = st.depth++;
+    const SurfacePoint sp = scene_.surface_point(st.ray, hits[i]);
+    const PreviewSurface &mat = scene_.material(sp.material);
+    const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
+    lanes::set_lane(p, i, sp.p);
+    lanes::set_lane(ng, i, sp.ng);
+    lanes::set_lane(ns, i, sp.ns);
+    lanes::set_lane(wo, i, -st.ray.d);
+    lanes::set_lane(diffuse, i, tessera::vmax(Vec3(0), tessera::vmin(Vec3(1), base_color)));
+    lanes::set_lane(beta, i, st.beta);
+    if (depth[i] == 0) {
+      const Instance &inst = scene_.instance(hits[i].instance);
+      const PreviewSurfaceBsdf bsdf(mat, base_color, Frame::from_normal(sp.ns), sp.ng, -st.ray.d);
+      PathSample &out = st.out;
+      out.hit = true;
+      out.alpha = 1;
+      out.depth = camera_.view_depth(sp.p);
+      out.normal = sp.ns;
+      out.position = sp.p;
+      out.albedo = bsdf.albedo();
+      out.prim_id = float(inst.prim_id);
+      out.instance_id = float(inst.instance_id);
+    }
+  }
+  for (int i = 0; i < kWidth; ++i)
+    if (mask[i] && depth[i] >= set.max_depth) {
+      finish(lanes_[i]);
+      mask[i] = 0;
+    }
+  if (!lanes::any(mask)) return;
+
+  const I dim = int(kFirstPathDimension) + int(kDimensionsPerBounce) * depth;
+  const Frame3 frame = Frame3::from_normal(ns);
+  const V3 wo_local = frame.to_local(wo);
+  const F wo_dot_ng = lanes::dot(wo, ng);
+
+  // Next-event estimation.
+  if (!table.empty()) {
+    F ux, uy;
+    sample_2d(lane_draw(lane_pixel_seed_, lane_reversed_index_, dim + 1), &ux, &uy);
+    F pmf{}, pdf{}, dist{}, l_diffuse{}, l_specular{};
+    V3 wi{}, Li{};
+    I ok{}, delta{};
+    // Emissive triangles sampled by area, gathered for the lanes.
+    I by_area{}, two_sided{};
+    V3 p0{}, p1{}, p2{}, n{}, L{};
+    F area{};
+    for (int i = 0; i < kWidth; ++i) {
+      if (!mask[i]) continue;
+      float u_rest;
+      const uint32_t index = table.sample(ux[i], &pmf[i], &u_rest);
+      ux[i] = u_rest;
+      const LightInstance &l = lights[index];
+      l_diffuse[i] = l.diffuse;
+      l_specular[i] = l.specular;
+      const Vec3 pi = lanes::lane(p, i);
+      if (l.kind == LightKind::triangle && l.area < kNearTriangle * length_squared(l.u - pi) &&
+          (l.two_sided || dot(pi - l.p0, l.n) > 0)) {
+        by_area[i] = -1;
+        two_sided[i] = l.two_sided ? -1 : 0;
+        lanes::set_lane(p0, i, l.p0);
+        lanes::set_lane(p1, i, l.p1);
+        lanes::set_lane(p2, i, l.p2);
+        lanes::set_lane(n, i, l.n);
+        lanes::set_lane(L, i, l.L);
+        area[i] = l.area;
+        continue;
+      }
+      LightSample ls;
+      if (!sample_light(l, pi, {ux[i], uy[i]}, &ls)) continue;
+      ok[i] = -1;
+      lanes::set_lane(wi, i, ls.wi);
+      lanes::set_lane(Li, i, ls.Li);
+      dist[i] = ls.dist;
+      pdf[i] = ls.pdf;
+      delta[i] = ls.delta ? -1 : 0;
+    }
+    if (lanes::any(by_area)) {
+      // sample_uniform_triangle, then area_sample.
+      const I lower = ux < uy;
+      const F b0 = lanes::select(lower, ux / 2.0f, ux - uy / 2.0f);
+      const F b1 = lanes::select(lower, uy - ux / 2.0f, uy / 2.0f);
+      const V3 q = p0 * (1.0f - b0 - b1) + p1 * b0 + p2 * b1;
+      const V3 to = q - p;
+      const F d = lanes::length(to);
+      const V3 w = to / d;
+      const F cos_l = lanes::select(two_sided, lanes::vabs(lanes::dot(n, w)), -lanes::dot(n, w));
+      const F pa = lanes::select((area <= 0) | (cos_l <= 0), lanes::splat(0.0f), d * d / (cos_l * area));
+      const I good = by_area & (d > 0) & (cos_l > 0) & (pa > 0);
+      ok = lanes::select(by_area, good, ok);
+      wi = lanes::select(by_area, w, wi);
+      Li = lanes::select(by_area, L, Li);
+      dist = lanes::select(by_area, d, dist);
+      pdf = lanes::select(by_area, pa, pdf);
+      delta = lanes::select(by_area, I{}, delta);
+    }
+    ok &= mask & (pdf > 0) & ~lanes::is_black(Li);
+    // The Lambert lobe's eval.
+    const F cos_i = lanes::dot(wi, frame.n);
+    const I lit = wo_local.z * cos_i > 0;
+    const F bsdf_pdf = lanes::select(lit, lanes::vabs(cos_i) * kInvPi, lanes::splat(0.0f));
+    const I geo_reflect = lanes::dot(wi, ng) * wo_dot_ng > 0;
+    const V3 f = lanes::select(lit & geo_reflect, diffuse * (kInvPi * lanes::vabs(cos_i)), V3{});
+    const V3 f_lit = f * l_diffuse + V3{} * l_specular;
+    ok &= ~lanes::is_black(f_lit);
+    if (lanes::any(ok)) {
+      const V3 o = offset_origin(p, ng, wi);
+      const F tmax = lanes::select(lanes::vabs(dist) == kInf, lanes::splat(kInf),
+                                   lanes::length(p + wi * dist - o) * (1 - 1e-4f));
+      Vec3 origins[kWidth], dirs[kWidth];
+      float tmaxes[kWidth];
+      bool shadow[kWidth], blocked[kWidth];
+      for (int i = 0; i < kWidth; ++i) {
+        shadow[i] = ok[i];
+        origins[i] = lanes::lane(o, i);
+        dirs[i] = lanes::lane(wi, i);
+        tmaxes[i] = tmax[i];
+      }
+      scene_.occluded_lanes(origins, dirs, tmaxes, shadow, blocked);
+      const F w = lanes::select(delta, lanes::splat(1.0f), power_heuristic(pmf * pdf, bsdf_pdf));
+      const V3 contribution = beta * f_lit * Li * lanes::splat(1.0f) * (w / (pmf * pdf));
+      for (int i = 0; i < kWidth; ++i)
+        if (shadow[i] && !blocked[i]) {
+          PathState &st = *lanes_[i].path;
+          record(st.out, depth[i] + 1, lanes::lane(contribution, i), st.volume_path, set.clamp_indirect);
+        }
+    }
+  }
+
+  // The Lambert lobe's sample; a lone Lambert lobe draws no lobe choice.
+  I alive = mask & (wo_local.z != 0);
+  F ux, uy;
+  sample_2d(lane_draw(lane_pixel_seed_, lane_reversed_index_, dim + 3), &ux, &uy);
+  V3 wi_local = sample_cosine_hemisphere(ux, uy);
+  wi_local.z = wi_local.z * lanes::select(wo_local.z < 0, lanes::splat(-1.0f), lanes::splat(1.0f));
+  alive &= wi_local.z != 0;
+  const V3 wi = frame.to_world(wi_local);
+  const I geo_reflect = lanes::dot(wi, ng) * wo_dot_ng > 0;
+  const V3 weight_diffuse = lanes::select(geo_reflect, diffuse, V3{});
+  const V3 weight = weight_diffuse + V3{};
+  alive &= ~lanes::is_black(weight) & lanes::is_finite(weight);
+  const F bsdf_pdf = lanes::vabs(wi_local.z) * kInvPi;
+  V3 beta_before = beta;
+  beta = beta * weight;
+  // Russian roulette (path_tracer.cpp's survives_roulette).
+  const I roulette = alive & (depth + 1 >= set.roulette_depth);
+  if (lanes::any(roulette)) {
+    const F u = sample_1d(lane_draw(lane_pixel_seed_, lane_reversed_index_, dim + 4));
+    const F q = lanes::vmax(lanes::splat(0.0f),
+                            1.0f - lanes::vsqrt(lanes::vmax(lanes::splat(0.0f), lanes::max_component(beta))));
+    alive &= ~(roulette & (u < q));
+    const F keep = 1.0f - q;
+    beta = lanes::select(roulette, beta / keep, beta);
+    beta_before = lanes::select(roulette, beta_before / keep, beta_before);
+  }
+  const V3 origin = offset_origin(p, ng, wi);
+  for (int i = 0; i < kWidth; ++i) {
+    if (!mask[i]) continue;
+    if (!alive[i]) {
+      finish(lanes_[i]);
+      continue;
+    }
+    PathState &st = *lanes_[i].path;
+    st.beta_before = lanes::lane(beta_before, i);
+    st.w_diffuse = lanes::lane(weight_diffuse, i);
+    st.w_specular = Vec3(0);
+    st.beta = lanes::lane(beta, i);
+    st.delta_bounce = false;
+    st.bsdf_pdf = bsdf_pdf[i];
+    st.prev_p = lanes::lane(p, i);
+    st.ray.o = lanes::lane(origin, i);
+    st.ray.d = lanes::lane(wi, i);
+    st.ray.tmin = 0;
+    st.ray.tmax = kInf;
+    st.passes_through_lights = 0;
+    st.segment_weight = Vec3(1);
+  }
+}
+
+}  // namespace
+
+uint64_t render_block_stream(const Scene &scene, const CameraModel &camera, const PixelFilter &filter,
+                             const IntegratorSettings &settings, int samples, float frame, uint32_t seed,
+                             PixelBlock block, PixelSink &sink) {
+  auto stream = std::make_unique<BlockStream>(scene, camera, filter, settings, samples, frame, seed, block, sink);
+  return stream->run();
+}
+
+}  // namespace tessera
