@@ -28,30 +28,12 @@ U reverse_bits(U x) {
   x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
   return ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
 }
-U laine_karras_permutation(U x, U seed) {
-  x ^= x * 0x3d20adeaU;
-  x += seed;
-  x *= (seed >> 16) | 1U;
-  x ^= x * 0x05526c56U;
-  x ^= x * 0x53a22864U;
-  return x;
-}
 F to_unit_float_reversed(U x) { return lanes::to_float(reverse_bits(x) >> 8) * 0x1p-24f; }
 U sobol_dimension1_reversed(U index) {
   U r;
   for (int i = 0; i < kWidth; ++i) r[i] = tessera::sobol_dimension1_reversed(index[i]);
   return r;
 }
-
-U hash_u32(U x) {
-  x ^= x >> 16;
-  x *= 0x7feb352dU;
-  x ^= x >> 15;
-  x *= 0x846ca68bU;
-  x ^= x >> 16;
-  return x;
-}
-U hash_combine(U seed, U v) { return hash_u32(seed ^ (v + 0x9e3779b9U + (seed << 6) + (seed >> 2))); }
 
 // What Sampler::sample_1d/sample_2d compute for kWidth samples (each lane its own pixel,
 // sample and dimension), with DimensionSeeds::hash's seeds hashed here: cheaper across
@@ -312,15 +294,7 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
     if (depth[i] == 0) {
       const Instance &inst = scene_.instance(hits[i].instance);
       const PreviewSurfaceBsdf bsdf(mat, base_color, Frame::from_normal(sp.ns), sp.ng, -st.ray.d);
-      PathSample &out = st.out;
-      out.hit = true;
-      out.alpha = 1;
-      out.depth = camera_.view_depth(sp.p);
-      out.normal = sp.ns;
-      out.position = sp.p;
-      out.albedo = bsdf.albedo();
-      out.prim_id = float(inst.prim_id);
-      out.instance_id = float(inst.instance_id);
+      record_first_hit(st.out, camera_, sp, inst, bsdf);
     }
   }
   for (int i = 0; i < kWidth; ++i)

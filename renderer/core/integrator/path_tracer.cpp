@@ -77,6 +77,18 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
     s.indirect += v;
 }
 
+void record_first_hit(PathSample &out, const CameraModel &camera, const SurfacePoint &sp, const Instance &inst,
+                      const PreviewSurfaceBsdf &bsdf) {
+  out.hit = true;
+  out.alpha = 1;
+  out.depth = camera.view_depth(sp.p);
+  out.normal = sp.ns;
+  out.position = sp.p;
+  out.albedo = bsdf.albedo();
+  out.prim_id = float(inst.prim_id);
+  out.instance_id = float(inst.instance_id);
+}
+
 PathState::PathState(const Scene &scene, const Ray &camera_ray, const Sampler &s)
     : ray(camera_ray),
       prev_p(camera_ray.o),
@@ -199,16 +211,7 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
 
   const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
   const PreviewSurfaceBsdf bsdf(mat, base_color, shading_frame(sp, mat), sp.ng, wo);
-  if (depth == 0) {
-    out.hit = true;
-    out.alpha = 1;
-    out.depth = camera.view_depth(sp.p);
-    out.normal = sp.ns;
-    out.position = sp.p;
-    out.albedo = bsdf.albedo();
-    out.prim_id = float(inst.prim_id);
-    out.instance_id = float(inst.instance_id);
-  }
+  if (depth == 0) record_first_hit(out, camera, sp, inst, bsdf);
   if (depth >= settings.max_depth) return false;
 
   // This bounce's dimensions sit at fixed offsets; each is drawn only where it is used.

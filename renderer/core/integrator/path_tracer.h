@@ -52,6 +52,10 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
 // beauty and to the emission/direct/indirect (and volume) split, clamped past bounce 1.
 void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect);
 
+// The first surface's data AOVs (depth, normal, position, albedo, ids) and coverage.
+void record_first_hit(PathSample &out, const CameraModel &camera, const SurfacePoint &sp, const Instance &inst,
+                      const PreviewSurfaceBsdf &bsdf);
+
 // `camera_hit`, when given, is what the camera ray hits (traced in a packet beforehand).
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,
                       const IntegratorSettings &settings, const Hit *camera_hit = nullptr);

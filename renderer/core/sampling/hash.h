@@ -6,8 +6,10 @@
 
 namespace tessera {
 
-// "lowbias32" by Chris Wellons: a fast 32-bit finalizer with low avalanche bias.
-inline uint32_t hash_u32(uint32_t x) {
+// "lowbias32" by Chris Wellons: a fast 32-bit finalizer with low avalanche bias. U is
+// uint32_t or a vector of them (integrator/lanes.h): the path stream hashes 16 at once.
+template <class U>
+inline U hash_u32(U x) {
   x ^= x >> 16;
   x *= 0x7feb352dU;
   x ^= x >> 15;
@@ -16,7 +18,8 @@ inline uint32_t hash_u32(uint32_t x) {
   return x;
 }
 
-inline uint32_t hash_combine(uint32_t seed, uint32_t v) {
+template <class U>
+inline U hash_combine(U seed, U v) {
   return hash_u32(seed ^ (v + 0x9e3779b9U + (seed << 6) + (seed >> 2)));
 }
 

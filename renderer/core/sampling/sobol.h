@@ -22,7 +22,9 @@ constexpr uint32_t reverse_bits(uint32_t x) {
 }
 
 // Laine-Karras style permutation: each output bit depends only on the input bits below it.
-inline uint32_t laine_karras_permutation(uint32_t x, uint32_t seed) {
+// U is uint32_t or a vector of them (integrator/lanes.h).
+template <class U>
+inline U laine_karras_permutation(U x, U seed) {
   x ^= x * 0x3d20adeaU;
   x += seed;
   x *= (seed >> 16) | 1U;
