@@ -19,7 +19,7 @@ using lanes::I;
 using lanes::U;
 using lanes::V3;
 using lanes::kWidth;
-static_assert(kWidth == Scene::kPacketSize);
+static_assert(kWidth == Scene::kPacketSize);  // a lane is a ray of an Embree packet
 
 // sampling/sobol.h's hashes, lane by lane (same integer operations, so the same bits).
 U reverse_bits(U x) {
@@ -85,7 +85,6 @@ F power_heuristic(F f_pdf, F g_pdf) {
   return lanes::select(inf, lanes::splat(1.0f), lanes::select(f + g > 0, f / (f + g), lanes::splat(0.0f)));
 }
 
-constexpr int kLanes = Scene::kPacketSize;
 // Finished samples wait here until every earlier sample of the block has finished: a
 // pixel's samples must be summed in sample order. Issue stalls while the ring is full.
 constexpr uint32_t kReorder = 256;
@@ -125,12 +124,12 @@ class BlockStream {
   }
 
   uint64_t run() {
-    Ray rays[kLanes];
-    bool active[kLanes], trace[kLanes], camera_ray[kLanes];
-    Hit hits[kLanes];
+    Ray rays[kWidth];
+    bool active[kWidth], trace[kWidth], camera_ray[kWidth];
+    Hit hits[kWidth];
     for (;;) {
       int live = 0, traced = 0;
-      for (int i = 0; i < kLanes; ++i) {
+      for (int i = 0; i < kWidth; ++i) {
         Lane &lane = lanes_[i];
         if (!lane.path) issue(i);
         active[i] = bool(lane.path);
@@ -149,7 +148,7 @@ class BlockStream {
       if (live == 0) break;
       if (traced > 0) scene_.intersect_lanes(rays, trace, camera_ray, hits);
       I together{};
-      for (int i = 0; i < kLanes; ++i) {
+      for (int i = 0; i < kWidth; ++i) {
         if (!active[i]) continue;
         if (takes_lane_vertex(hits[i])) {
           together[i] = -1;
@@ -194,15 +193,10 @@ class BlockStream {
     const int px = block_.x0 + int(pixel % uint32_t(block_.width()));
     const int py = block_.y0 + int(pixel / uint32_t(block_.width()));
     group_first_ = first;
-    group_count_ = std::min(uint32_t(kLanes), samples_ - s0);
+    group_count_ = std::min(uint32_t(kWidth), samples_ - s0);
     DimensionSeeds &seeds = seeds_for(pixel, px, py);
-    for (uint32_t k = 0; k < group_count_; ++k) {
-      const Sampler sampler(seeds, s0 + k);
-      Vec2 offset = filter_.sample(sampler.sample_2d(0));
-      // A pinhole ignores its lens sample: leave dimension 1 undrawn.
-      Vec2 u_lens = camera_.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
-      group_rays_[k] = camera_.generate(float(px) + 0.5f + offset.x, float(py) + 0.5f + offset.y, u_lens);
-    }
+    for (uint32_t k = 0; k < group_count_; ++k)
+      group_rays_[k] = generate_camera_ray(camera_, filter_, Sampler(seeds, s0 + k), px, py);
     scene_.intersect_packet(group_rays_, int(group_count_), true, group_hits_);
   }
 
@@ -257,10 +251,10 @@ class BlockStream {
   const uint32_t total_;
   uint32_t next_ = 0, committed_ = 0;
   uint64_t nans_ = 0;
-  Lane lanes_[kLanes];
+  Lane lanes_[kWidth];
   U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
-  Ray group_rays_[kLanes];
-  Hit group_hits_[kLanes];
+  Ray group_rays_[kWidth];
+  Hit group_hits_[kWidth];
   uint32_t group_first_ = 0, group_count_ = 0;
   Done done_[kReorder];
   Seeds seeds_[kSeedSlots];

@@ -5,6 +5,7 @@
 #include "camera/camera.h"
 #include "film/film.h"
 #include "geometry/scene.h"
+#include "sampling/pixel_filter.h"
 #include "sampling/rng.h"
 #include "sampling/sobol.h"
 
@@ -55,6 +56,15 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
 // The first surface's data AOVs (depth, normal, position, albedo, ids) and coverage.
 void record_first_hit(PathSample &out, const CameraModel &camera, const SurfacePoint &sp, const Instance &inst,
                       const PreviewSurfaceBsdf &bsdf);
+
+// Sample `sampler`'s camera ray through pixel (px, py): the pixel filter's offset from
+// dimension 0, the lens from dimension 1 (left undrawn by a pinhole).
+inline Ray generate_camera_ray(const CameraModel &camera, const PixelFilter &filter, const Sampler &sampler, int px,
+                               int py) {
+  const Vec2 offset = filter.sample(sampler.sample_2d(0));
+  const Vec2 u_lens = camera.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
+  return camera.generate(float(px) + 0.5f + offset.x, float(py) + 0.5f + offset.y, u_lens);
+}
 
 // `camera_hit`, when given, is what the camera ray hits (traced in a packet beforehand).
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,

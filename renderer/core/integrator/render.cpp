@@ -18,7 +18,57 @@ namespace tessera {
 
 namespace {
 constexpr int kTileSize = 16;
+
+// Writes each finished pixel's AOVs into the result.
+class FilmSink : public PixelSink {
+ public:
+  FilmSink(RenderResult &result, const std::vector<AovInfo> &aovs, Window window)
+      : result_(result), aovs_(aovs), window_(window) {}
+  void pixel(int px, int py, const PixelAccumulator &acc) override {
+    const size_t i = size_t(py - window_.y0) * result_.width + size_t(px - window_.x0);
+    for (const AovInfo &a : aovs_) acc.resolve(a.aov, &result_.aovs[a.name][i * a.channels]);
+  }
+
+ private:
+  RenderResult &result_;
+  const std::vector<AovInfo> &aovs_;
+  const Window window_;
+};
+
+// One path at a time (trace_path); returns the samples dropped for being NaN or infinite.
+uint64_t render_block_paths(const Scene &scene, const CameraModel &camera, const PixelFilter &filter,
+                            const IntegratorSettings &integ, const RenderSettings &settings, PixelBlock block,
+                            PixelSink &sink) {
+  uint64_t nans = 0;
+  for (int py = block.y0; py < block.y1; ++py) {
+    for (int px = block.x0; px < block.x1; ++px) {
+      PixelAccumulator acc;
+      DimensionSeeds seeds(Sampler::pixel_seed(uint32_t(px), uint32_t(py), settings.frame, settings.seed));
+      // A pixel's camera rays are nearly parallel: Embree traces them a packet at a time.
+      for (int s0 = 0; s0 < settings.samples; s0 += Scene::kPacketSize) {
+        const int count = std::min(Scene::kPacketSize, settings.samples - s0);
+        Ray rays[Scene::kPacketSize];
+        Hit hits[Scene::kPacketSize];
+        for (int i = 0; i < count; ++i)
+          rays[i] = generate_camera_ray(camera, filter, Sampler(seeds, uint32_t(s0 + i)), px, py);
+        scene.intersect_packet(rays, count, true, hits);
+        for (int i = 0; i < count; ++i) {
+          const Sampler sampler(seeds, uint32_t(s0 + i));
+          PathSample ps = trace_path(scene, camera, rays[i], sampler, integ, &hits[i]);
+          if (!is_finite(ps.L)) {
+            ++nans;
+            acc.add_invalid();
+            continue;
+          }
+          acc.add(ps);
+        }
+      }
+      sink.pixel(px, py, acc);
+    }
+  }
+  return nans;
 }
+}  // namespace
 
 RenderResult render(const Scene &scene, const RenderSettings &settings, Window window,
                     const std::vector<std::string> &aov_names, const ProgressFn &progress) {
@@ -61,55 +111,12 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
     const int tx = tile % tiles_x, ty = tile / tiles_x;
     const int px0 = window.x0 + tx * kTileSize, py0 = window.y0 + ty * kTileSize;
     const int px1 = std::min(px0 + kTileSize, window.x1), py1 = std::min(py0 + kTileSize, window.y1);
-    uint64_t local_nans = 0;
-    if (use_stream) {
-      struct Sink : PixelSink {
-        RenderResult *result;
-        const std::vector<AovInfo> *aovs;
-        Window window;
-        void pixel(int px, int py, const PixelAccumulator &acc) override {
-          const size_t i = size_t(py - window.y0) * result->width + size_t(px - window.x0);
-          for (const AovInfo &a : *aovs) acc.resolve(a.aov, &result->aovs[a.name][i * a.channels]);
-        }
-      } sink;
-      sink.result = &result;
-      sink.aovs = &aovs;
-      sink.window = window;
-      local_nans = render_block_stream(scene, camera, filter, integ, settings.samples, settings.frame, settings.seed,
-                                       PixelBlock{px0, py0, px1, py1}, sink);
-    } else
-    for (int py = py0; py < py1; ++py) {
-      for (int px = px0; px < px1; ++px) {
-        PixelAccumulator acc;
-        DimensionSeeds seeds(Sampler::pixel_seed(uint32_t(px), uint32_t(py), settings.frame, settings.seed));
-        // A pixel's camera rays are nearly parallel: Embree traces them a packet at a time.
-        for (int s0 = 0; s0 < settings.samples; s0 += Scene::kPacketSize) {
-          const int count = std::min(Scene::kPacketSize, settings.samples - s0);
-          Ray rays[Scene::kPacketSize];
-          Hit hits[Scene::kPacketSize];
-          for (int i = 0; i < count; ++i) {
-            const Sampler sampler(seeds, uint32_t(s0 + i));
-            Vec2 offset = filter.sample(sampler.sample_2d(0));
-            // A pinhole ignores its lens sample: leave dimension 1 undrawn.
-            Vec2 u_lens = camera.has_lens() ? sampler.sample_2d(1) : Vec2{0.5f, 0.5f};
-            rays[i] = camera.generate(float(px) + 0.5f + offset.x, float(py) + 0.5f + offset.y, u_lens);
-          }
-          scene.intersect_packet(rays, count, true, hits);
-          for (int i = 0; i < count; ++i) {
-            const Sampler sampler(seeds, uint32_t(s0 + i));
-            PathSample ps = trace_path(scene, camera, rays[i], sampler, integ, &hits[i]);
-            if (!is_finite(ps.L)) {
-              ++local_nans;
-              acc.add_invalid();
-              continue;
-            }
-            acc.add(ps);
-          }
-        }
-        const size_t i = size_t(py - window.y0) * result.width + size_t(px - window.x0);
-        for (const AovInfo &a : aovs) acc.resolve(a.aov, &result.aovs[a.name][i * a.channels]);
-      }
-    }
+    FilmSink sink(result, aovs, window);
+    const PixelBlock block{px0, py0, px1, py1};
+    const uint64_t local_nans =
+        use_stream ? render_block_stream(scene, camera, filter, integ, settings.samples, settings.frame, settings.seed,
+                                         block, sink)
+                   : render_block_paths(scene, camera, filter, integ, settings, block, sink);
     nan_count += local_nans;
     const uint64_t done = done_pixels += uint64_t(px1 - px0) * uint64_t(py1 - py0);
     if (progress) {
