@@ -3,6 +3,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <cstring>
 
 #include <stdexcept>
 #include <string>
@@ -467,7 +468,25 @@ void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *h
                        rh.ray.tfar[i]);
 }
 
-void Scene::intersect_lanes(const Ray *rays, const bool *active, const bool *camera_ray, Hit *hits) const {
+namespace {
+// The parts of an Embree packet ray that are the same for every lane query.
+template <class Packet>
+void fill_ray_lanes(const Scene::RayLanes &rays, const bool *active, Packet &r, int *valid) {
+  constexpr size_t bytes = sizeof(float) * Scene::kPacketSize;
+  std::memcpy(r.org_x, rays.ox, bytes), std::memcpy(r.org_y, rays.oy, bytes), std::memcpy(r.org_z, rays.oz, bytes);
+  std::memcpy(r.dir_x, rays.dx, bytes), std::memcpy(r.dir_y, rays.dy, bytes), std::memcpy(r.dir_z, rays.dz, bytes);
+  std::memcpy(r.tnear, rays.tmin, bytes), std::memcpy(r.tfar, rays.tmax, bytes);
+  for (int i = 0; i < Scene::kPacketSize; ++i) {
+    valid[i] = active[i] ? -1 : 0;
+    r.mask[i] = 0xFFFFFFFF;
+    r.flags[i] = 0;
+    r.time[i] = 0;
+    r.id[i] = unsigned(i);
+  }
+}
+}  // namespace
+
+void Scene::intersect_lanes(const RayLanes &rays, const bool *active, const bool *camera_ray, Hit *hits) const {
   TraceContext ctx;
   rtcInitIntersectContext(&ctx.base);
   ctx.scene = this;
@@ -475,12 +494,11 @@ void Scene::intersect_lanes(const Ray *rays, const bool *active, const bool *cam
   ctx.camera_ray_per_lane = true;
   alignas(64) RTCRayHit16 rh;
   alignas(64) int valid[kPacketSize];
-  int first = 0;
-  while (first < kPacketSize - 1 && !active[first]) ++first;
+  fill_ray_lanes(rays, active, rh.ray, valid);
   for (int i = 0; i < kPacketSize; ++i) {
-    valid[i] = active[i] ? -1 : 0;
-    const int src = active[i] ? i : first;
-    pack_ray(rays[src], i, unsigned(i) | (camera_ray[src] ? kCameraRayId : 0U), &rh);
+    if (camera_ray[i]) rh.ray.id[i] |= kCameraRayId;
+    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
   }
   rtcIntersect16(valid, top_, &ctx.base, &rh);
   for (int i = 0; i < kPacketSize; ++i)
@@ -506,25 +524,14 @@ bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
   return r.tfar < 0;
 }
 
-void Scene::occluded_lanes(const Vec3 *o, const Vec3 *d, const float *tmax, const bool *active,
-                           bool *blocked) const {
+void Scene::occluded_lanes(const RayLanes &rays, const bool *active, bool *blocked) const {
   TraceContext ctx;
   rtcInitIntersectContext(&ctx.base);
   ctx.scene = this;
   ctx.camera_ray = false;
   alignas(64) RTCRay16 r;
   alignas(64) int valid[kPacketSize];
-  for (int i = 0; i < kPacketSize; ++i) {
-    valid[i] = active[i] ? -1 : 0;
-    r.org_x[i] = o[i].x, r.org_y[i] = o[i].y, r.org_z[i] = o[i].z;
-    r.dir_x[i] = d[i].x, r.dir_y[i] = d[i].y, r.dir_z[i] = d[i].z;
-    r.tnear[i] = 0;
-    r.tfar[i] = active[i] ? tmax[i] : 0;
-    r.mask[i] = 0xFFFFFFFF;
-    r.flags[i] = 0;
-    r.time[i] = 0;
-    r.id[i] = unsigned(i);
-  }
+  fill_ray_lanes(rays, active, r, valid);
   rtcOccluded16(valid, top_, &ctx.base, &r);
   for (int i = 0; i < kPacketSize; ++i)
     if (active[i]) blocked[i] = r.tfar[i] < 0;

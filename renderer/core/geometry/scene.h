@@ -102,12 +102,20 @@ class Scene {
   // one pixel's camera rays): hits[i] is what intersect(rays[i], camera_ray) would find.
   static constexpr int kPacketSize = 16;
   void intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const;
+  // kPacketSize rays, one array per component, as Embree's packets lay them out. A lane
+  // that is not traced must still hold a finite ray (any earlier one will do).
+  struct RayLanes {
+    alignas(64) float ox[kPacketSize], oy[kPacketSize], oz[kPacketSize];
+    alignas(64) float dx[kPacketSize], dy[kPacketSize], dz[kPacketSize];
+    alignas(64) float tmin[kPacketSize], tmax[kPacketSize];
+  };
   // kPacketSize rays of unrelated paths (not coherent), those with active[i] traced;
   // camera_ray[i] as intersect()'s flag, per ray.
-  void intersect_lanes(const Ray *rays, const bool *active, const bool *camera_ray, Hit *hits) const;
+  void intersect_lanes(const RayLanes &rays, const bool *active, const bool *camera_ray, Hit *hits) const;
   bool occluded(Vec3 o, Vec3 d, float tmax) const;
-  // occluded() for kPacketSize shadow rays at once; blocked[i] is set where active[i].
-  void occluded_lanes(const Vec3 *o, const Vec3 *d, const float *tmax, const bool *active, bool *blocked) const;
+  // occluded() for kPacketSize shadow rays at once (from tmin 0 to tmax); blocked[i] is
+  // set where active[i].
+  void occluded_lanes(const RayLanes &rays, const bool *active, bool *blocked) const;
   SurfacePoint surface_point(const Ray &ray, const Hit &hit) const;
   // surface_point(ray, hit).material, without the rest.
   uint32_t hit_material(const Hit &hit) const {

@@ -27,6 +27,11 @@ inline bool any(I m) {
     if (m[i]) return true;
   return false;
 }
+inline bool all(I m) {
+  for (int i = 0; i < kWidth; ++i)
+    if (!m[i]) return false;
+  return true;
+}
 inline F vsqrt(F x) {
   F r;
   for (int i = 0; i < kWidth; ++i) r[i] = __builtin_sqrtf(x[i]);

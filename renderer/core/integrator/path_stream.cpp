@@ -1,6 +1,7 @@
 #include "integrator/path_stream.h"
 
 #include <algorithm>
+#include <cstring>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -95,11 +96,16 @@ bool lane_material(const PreviewSurface &m) {
   return is_plain_lambert(m) && !m.is_emissive() && m.normal.x == 0 && m.normal.y == 0 && m.normal.z == 1;
 }
 
-struct Lane {
-  std::optional<PathState> path;
-  uint32_t seq = 0;  // the sample's place in the block's order
-  bool has_camera_hit = false;  // camera_hit is what path->ray hits (traced already)
-  Hit camera_hit;
+// The lanes' paths, one vector per field: the part of PathState a lane vertex reads and
+// writes. The rest (sampler, volume stream, emission and AOVs) stays in each lane's
+// PathState, which also takes these fields while advance_path() runs on the lane.
+struct LaneState {
+  V3 o, d;  // the ray to trace next
+  F tmin, tmax;
+  V3 beta, beta_before, w_diffuse, w_specular, prev_p;
+  F bsdf_pdf;
+  I depth, delta_bounce;
+  V3 L, direct, indirect;  // PathSample's sums that lane vertices add to
 };
 
 class BlockStream {
@@ -121,40 +127,51 @@ class BlockStream {
         total_(uint32_t(block.width()) * uint32_t(block.y1 - block.y0) * uint32_t(samples)) {
     if (scene.volumes().empty())
       for (size_t m = 0; m < scene.material_count(); ++m) lane_materials_.push_back(lane_material(scene.material(m)));
+    // Lanes not traced still hold a finite ray.
+    state_.o = state_.d = lanes::splat(Vec3(0, 0, 1));
+    state_.tmin = lanes::splat(0.0f);
+    state_.tmax = lanes::splat(1.0f);
   }
 
   uint64_t run() {
-    Ray rays[kWidth];
-    bool active[kWidth], trace[kWidth], camera_ray[kWidth];
+    bool trace[kWidth], camera_ray[kWidth];
     Hit hits[kWidth];
     for (;;) {
       int live = 0, traced = 0;
       for (int i = 0; i < kWidth; ++i) {
-        Lane &lane = lanes_[i];
-        if (!lane.path) issue(i);
-        active[i] = bool(lane.path);
-        trace[i] = active[i] && !lane.has_camera_hit;
-        if (!active[i]) continue;
+        if (!live_[i]) issue(i);
+        trace[i] = false;
+        if (!live_[i]) continue;
         ++live;
-        if (lane.has_camera_hit) {
-          hits[i] = lane.camera_hit;
-          lane.has_camera_hit = false;
+        if (has_camera_hit_[i]) {
+          hits[i] = camera_hits_[i];
+          has_camera_hit_[i] = false;
           continue;
         }
+        trace[i] = true;
         ++traced;
-        rays[i] = lane.path->ray;
-        camera_ray[i] = lane.path->depth == 0;
+        camera_ray[i] = state_.depth[i] == 0;
       }
       if (live == 0) break;
-      if (traced > 0) scene_.intersect_lanes(rays, trace, camera_ray, hits);
+      if (traced > 0) {
+        Scene::RayLanes rays;
+        store(rays.ox, rays.oy, rays.oz, state_.o);
+        store(rays.dx, rays.dy, rays.dz, state_.d);
+        store(rays.tmin, state_.tmin);
+        store(rays.tmax, state_.tmax);
+        scene_.intersect_lanes(rays, trace, camera_ray, hits);
+      }
       I together{};
       for (int i = 0; i < kWidth; ++i) {
-        if (!active[i]) continue;
+        if (!live_[i]) continue;
         if (takes_lane_vertex(hits[i])) {
           together[i] = -1;
           continue;
         }
-        if (!advance_path(scene_, camera_, settings_, hits[i], *lanes_[i].path)) finish(lanes_[i]);
+        load_path(i);
+        const bool goes_on = advance_path(scene_, camera_, settings_, hits[i], *paths_[i]);
+        store_path(i);
+        if (!goes_on) finish(i);
       }
       if (lanes::any(together)) lane_vertex(together, hits);
     }
@@ -162,27 +179,81 @@ class BlockStream {
   }
 
  private:
+  static void store(float *x, F v) { std::memcpy(x, &v, sizeof v); }
+  static void store(float *x, float *y, float *z, const V3 &v) { store(x, v.x), store(y, v.y), store(z, v.z); }
+
   bool takes_lane_vertex(const Hit &hit) const {
     return hit.kind == Hit::surface && !lane_materials_.empty() && lane_materials_[scene_.hit_material(hit)];
   }
 
   void lane_vertex(I mask, const Hit *hits);
 
+  // Lane i's fields of state_ into its PathState, and back.
+  void load_path(int i) {
+    PathState &st = *paths_[i];
+    st.ray.o = lanes::lane(state_.o, i);
+    st.ray.d = lanes::lane(state_.d, i);
+    st.ray.tmin = state_.tmin[i];
+    st.ray.tmax = state_.tmax[i];
+    st.beta = lanes::lane(state_.beta, i);
+    st.beta_before = lanes::lane(state_.beta_before, i);
+    st.w_diffuse = lanes::lane(state_.w_diffuse, i);
+    st.w_specular = lanes::lane(state_.w_specular, i);
+    st.prev_p = lanes::lane(state_.prev_p, i);
+    st.bsdf_pdf = state_.bsdf_pdf[i];
+    st.depth = state_.depth[i];
+    st.delta_bounce = state_.delta_bounce[i] != 0;
+    st.out.L = lanes::lane(state_.L, i);
+    st.out.direct = lanes::lane(state_.direct, i);
+    st.out.indirect = lanes::lane(state_.indirect, i);
+  }
+  void store_path(int i) {
+    const PathState &st = *paths_[i];
+    lanes::set_lane(state_.o, i, st.ray.o);
+    lanes::set_lane(state_.d, i, st.ray.d);
+    state_.tmin[i] = st.ray.tmin;
+    state_.tmax[i] = st.ray.tmax;
+    lanes::set_lane(state_.beta, i, st.beta);
+    lanes::set_lane(state_.beta_before, i, st.beta_before);
+    lanes::set_lane(state_.w_diffuse, i, st.w_diffuse);
+    lanes::set_lane(state_.w_specular, i, st.w_specular);
+    lanes::set_lane(state_.prev_p, i, st.prev_p);
+    state_.bsdf_pdf[i] = st.bsdf_pdf;
+    state_.depth[i] = st.depth;
+    state_.delta_bounce[i] = st.delta_bounce ? -1 : 0;
+    lanes::set_lane(state_.L, i, st.out.L);
+    lanes::set_lane(state_.direct, i, st.out.direct);
+    lanes::set_lane(state_.indirect, i, st.out.indirect);
+  }
+
+  // record() on every lane of `m`: bounce >= 1 (lane vertices never see emitters).
+  void record_lanes(I m, I bounce, V3 v) {
+    const float clamp = settings_.clamp_indirect;
+    if (clamp > 0) {
+      const F largest = lanes::max_component(v);
+      v = lanes::select(m & (bounce >= 2) & (largest > clamp), v * (clamp / largest), v);
+    }
+    state_.L = lanes::select(m, state_.L + v, state_.L);
+    state_.direct = lanes::select(m & (bounce == 1), state_.direct + v, state_.direct);
+    state_.indirect = lanes::select(m & (bounce >= 2), state_.indirect + v, state_.indirect);
+  }
+
   // Starts the block's next sample on lane `index`, if there is one and the ring has room.
   void issue(int index) {
-    Lane &lane = lanes_[index];
     if (next_ == total_ || next_ - committed_ >= kReorder) return;
     const uint32_t seq = next_++;
     if (seq >= group_first_ + group_count_) trace_camera_group(seq);
     const uint32_t pixel = seq / samples_, sample = seq % samples_;
     const int k = int(seq - group_first_);
     DimensionSeeds &seeds = seeds_for(pixel);
-    lane.path.emplace(scene_, group_rays_[k], Sampler(seeds, sample));
-    lane.seq = seq;
-    lane.has_camera_hit = true;
-    lane.camera_hit = group_hits_[k];
+    paths_[index].emplace(scene_, group_rays_[k], Sampler(seeds, sample));
+    store_path(index);
+    live_[index] = true;
+    seq_[index] = seq;
+    has_camera_hit_[index] = true;
+    camera_hits_[index] = group_hits_[k];
     lane_pixel_seed_[index] = seeds.pixel_seed();
-    lane_reversed_index_[index] = lane.path->sampler.reversed_index();
+    lane_reversed_index_[index] = paths_[index]->sampler.reversed_index();
   }
 
   // The camera rays of samples first.. of one pixel, up to a packet of them, traced as
@@ -212,11 +283,14 @@ class BlockStream {
     return *slot.seeds;
   }
 
-  void finish(Lane &lane) {
-    Done &d = done_[lane.seq % kReorder];
-    d.sample = lane.path->out;
+  void finish(int i) {
+    Done &d = done_[seq_[i] % kReorder];
+    d.sample = paths_[i]->out;
+    d.sample.L = lanes::lane(state_.L, i);
+    d.sample.direct = lanes::lane(state_.direct, i);
+    d.sample.indirect = lanes::lane(state_.indirect, i);
     d.ready = true;
-    lane.path.reset();
+    live_[i] = false;
     while (committed_ < next_ && done_[committed_ % kReorder].ready) commit(done_[committed_ % kReorder]);
   }
 
@@ -251,7 +325,12 @@ class BlockStream {
   const uint32_t total_;
   uint32_t next_ = 0, committed_ = 0;
   uint64_t nans_ = 0;
-  Lane lanes_[kWidth];
+  LaneState state_{};
+  std::optional<PathState> paths_[kWidth];  // set while live_
+  bool live_[kWidth] = {};
+  uint32_t seq_[kWidth] = {};  // each lane's sample's place in the block's order
+  bool has_camera_hit_[kWidth] = {};  // camera_hits_[i] is what lane i's ray hits (traced already)
+  Hit camera_hits_[kWidth];
   U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
   Ray group_rays_[kWidth];
   Hit group_hits_[kWidth];
@@ -270,33 +349,36 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   const IntegratorSettings &set = settings_;
   const AliasTable &table = scene_.light_table();
   const LightInstance *lights = scene_.lights().data();
-  I depth{};
-  V3 p, ng, ns, wo, diffuse, beta;
+  LaneState &S = state_;
+  const I depth = S.depth;
+  S.depth = lanes::select(mask, depth + 1, S.depth);
+  const V3 wo = -S.d;
+  V3 p, ng, ns, diffuse;
   for (int i = 0; i < kWidth; ++i) {
     if (!mask[i]) continue;
-    PathState &st = *lanes_[i].path;
-    depth[i] = st.depth++;
-    const SurfacePoint sp = scene_.surface_point(st.ray, hits[i]);
+    Ray ray;
+    ray.d = lanes::lane(S.d, i);
+    const SurfacePoint sp = scene_.surface_point(ray, hits[i]);
     const PreviewSurface &mat = scene_.material(sp.material);
     const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
     lanes::set_lane(p, i, sp.p);
     lanes::set_lane(ng, i, sp.ng);
     lanes::set_lane(ns, i, sp.ns);
-    lanes::set_lane(wo, i, -st.ray.d);
     lanes::set_lane(diffuse, i, tessera::vmax(Vec3(0), tessera::vmin(Vec3(1), base_color)));
-    lanes::set_lane(beta, i, st.beta);
     if (depth[i] == 0) {
       const Instance &inst = scene_.instance(hits[i].instance);
-      const PreviewSurfaceBsdf bsdf(mat, base_color, Frame::from_normal(sp.ns), sp.ng, -st.ray.d);
-      record_first_hit(st.out, camera_, sp, inst, bsdf);
+      const PreviewSurfaceBsdf bsdf(mat, base_color, Frame::from_normal(sp.ns), sp.ng, -ray.d);
+      record_first_hit(paths_[i]->out, camera_, sp, inst, bsdf);
     }
   }
-  for (int i = 0; i < kWidth; ++i)
-    if (mask[i] && depth[i] >= set.max_depth) {
-      finish(lanes_[i]);
-      mask[i] = 0;
-    }
-  if (!lanes::any(mask)) return;
+  const I deepest = mask & (depth >= set.max_depth);
+  if (lanes::any(deepest)) {
+    for (int i = 0; i < kWidth; ++i)
+      if (deepest[i]) finish(i);
+    mask &= ~deepest;
+    if (!lanes::any(mask)) return;
+  }
+  const V3 beta = S.beta;
 
   const I dim = int(kFirstPathDimension) + int(kDimensionsPerBounce) * depth;
   const Frame3 frame = Frame3::from_normal(ns);
@@ -376,23 +458,25 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
       const V3 o = offset_origin(p, ng, wi);
       const F tmax = lanes::select(lanes::vabs(dist) == kInf, lanes::splat(kInf),
                                    lanes::length(p + wi * dist - o) * (1 - 1e-4f));
-      Vec3 origins[kWidth], dirs[kWidth];
-      float tmaxes[kWidth];
-      bool shadow[kWidth], blocked[kWidth];
-      for (int i = 0; i < kWidth; ++i) {
-        shadow[i] = ok[i];
-        origins[i] = lanes::lane(o, i);
-        dirs[i] = lanes::lane(wi, i);
-        tmaxes[i] = tmax[i];
+      Scene::RayLanes shadow_rays;
+      store(shadow_rays.ox, shadow_rays.oy, shadow_rays.oz, o);
+      store(shadow_rays.dx, shadow_rays.dy, shadow_rays.dz, wi);
+      store(shadow_rays.tmin, lanes::splat(0.0f));
+      // Lanes not traced get a finite ray too.
+      store(shadow_rays.tmax, lanes::select(ok, tmax, lanes::splat(0.0f)));
+      if (!lanes::all(ok)) {
+        store(shadow_rays.dx, shadow_rays.dy, shadow_rays.dz, lanes::select(ok, wi, lanes::splat(Vec3(0, 0, 1))));
+        store(shadow_rays.ox, shadow_rays.oy, shadow_rays.oz, lanes::select(ok, o, V3{}));
       }
-      scene_.occluded_lanes(origins, dirs, tmaxes, shadow, blocked);
+      bool shadow[kWidth], blocked[kWidth];
+      for (int i = 0; i < kWidth; ++i) shadow[i] = ok[i];
+      scene_.occluded_lanes(shadow_rays, shadow, blocked);
+      I unblocked = ok;
+      for (int i = 0; i < kWidth; ++i)
+        if (shadow[i] && blocked[i]) unblocked[i] = 0;
       const F w = lanes::select(delta, lanes::splat(1.0f), power_heuristic(pmf * pdf, bsdf_pdf));
       const V3 contribution = beta * f_lit * Li * lanes::splat(1.0f) * (w / (pmf * pdf));
-      for (int i = 0; i < kWidth; ++i)
-        if (shadow[i] && !blocked[i]) {
-          PathState &st = *lanes_[i].path;
-          record(st.out, depth[i] + 1, lanes::lane(contribution, i), st.volume_path, set.clamp_indirect);
-        }
+      record_lanes(unblocked, depth + 1, contribution);
     }
   }
 
@@ -410,39 +494,38 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   alive &= ~lanes::is_black(weight) & lanes::is_finite(weight);
   const F bsdf_pdf = lanes::vabs(wi_local.z) * kInvPi;
   V3 beta_before = beta;
-  beta = beta * weight;
+  V3 beta_after = beta * weight;
   // Russian roulette (path_tracer.cpp's survives_roulette).
   const I roulette = alive & (depth + 1 >= set.roulette_depth);
   if (lanes::any(roulette)) {
     const F u = sample_1d(lane_draw(lane_pixel_seed_, lane_reversed_index_, dim + 4));
     const F q = lanes::vmax(lanes::splat(0.0f),
-                            1.0f - lanes::vsqrt(lanes::vmax(lanes::splat(0.0f), lanes::max_component(beta))));
+                            1.0f - lanes::vsqrt(lanes::vmax(lanes::splat(0.0f), lanes::max_component(beta_after))));
     alive &= ~(roulette & (u < q));
     const F keep = 1.0f - q;
-    beta = lanes::select(roulette, beta / keep, beta);
+    beta_after = lanes::select(roulette, beta_after / keep, beta_after);
     beta_before = lanes::select(roulette, beta_before / keep, beta_before);
   }
-  const V3 origin = offset_origin(p, ng, wi);
+  // The lanes that go on; the others end here.
+  S.beta = lanes::select(alive, beta_after, S.beta);
+  S.beta_before = lanes::select(alive, beta_before, S.beta_before);
+  S.w_diffuse = lanes::select(alive, weight_diffuse, S.w_diffuse);
+  S.w_specular = lanes::select(alive, V3{}, S.w_specular);
+  S.delta_bounce = lanes::select(alive, I{}, S.delta_bounce);
+  S.bsdf_pdf = lanes::select(alive, bsdf_pdf, S.bsdf_pdf);
+  S.prev_p = lanes::select(alive, p, S.prev_p);
+  S.o = lanes::select(alive, offset_origin(p, ng, wi), S.o);
+  S.d = lanes::select(alive, wi, S.d);
+  S.tmin = lanes::select(alive, lanes::splat(0.0f), S.tmin);
+  S.tmax = lanes::select(alive, lanes::splat(kInf), S.tmax);
   for (int i = 0; i < kWidth; ++i) {
     if (!mask[i]) continue;
     if (!alive[i]) {
-      finish(lanes_[i]);
+      finish(i);
       continue;
     }
-    PathState &st = *lanes_[i].path;
-    st.beta_before = lanes::lane(beta_before, i);
-    st.w_diffuse = lanes::lane(weight_diffuse, i);
-    st.w_specular = Vec3(0);
-    st.beta = lanes::lane(beta, i);
-    st.delta_bounce = false;
-    st.bsdf_pdf = bsdf_pdf[i];
-    st.prev_p = lanes::lane(p, i);
-    st.ray.o = lanes::lane(origin, i);
-    st.ray.d = lanes::lane(wi, i);
-    st.ray.tmin = 0;
-    st.ray.tmax = kInf;
-    st.passes_through_lights = 0;
-    st.segment_weight = Vec3(1);
+    paths_[i]->passes_through_lights = 0;
+    paths_[i]->segment_weight = Vec3(1);
   }
 }
 
