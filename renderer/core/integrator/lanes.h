@@ -32,6 +32,17 @@ inline bool all(I m) {
     if (!m[i]) return false;
   return true;
 }
+// The lanes set in m as bits (lane i is bit i), and fn(i) for each of them: no branch
+// per lane, which matters where masks are random.
+inline uint32_t bits(I m) {
+  uint32_t b = 0;
+  for (int i = 0; i < kWidth; ++i) b |= uint32_t(m[i] & 1) << i;
+  return b;
+}
+template <class Fn>
+inline void for_each(I m, Fn &&fn) {
+  for (uint32_t b = bits(m); b; b &= b - 1) fn(__builtin_ctz(b));
+}
 inline F vsqrt(F x) {
   F r;
   for (int i = 0; i < kWidth; ++i) r[i] = __builtin_sqrtf(x[i]);

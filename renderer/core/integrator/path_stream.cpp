@@ -86,6 +86,29 @@ F power_heuristic(F f_pdf, F g_pdf) {
   return lanes::select(inf, lanes::splat(1.0f), lanes::select(f + g > 0, f / (f + g), lanes::splat(0.0f)));
 }
 
+// AliasTable::sample(u, &pmf, &u_rest) on the lanes of `mask`: the same operations, so
+// the same choices and remapped values.
+U sample_alias_table(const AliasTable &table, I mask, F u, F *pmf, F *u_rest) {
+  const uint32_t n = uint32_t(table.size());
+  const F scaled = u * float(n);
+  U index = (U)__builtin_convertvector(scaled, I);
+  index = index < n - 1 ? index : n - 1;
+  const F frac = scaled - lanes::to_float(index);
+  F q{};
+  U alias{};
+  lanes::for_each(mask, [&](int i) {
+    const AliasTable::Bin &b = table.bin(index[i]);
+    q[i] = b.q;
+    alias[i] = b.alias;
+  });
+  const I keep = frac < q;
+  const U chosen = lanes::select(keep, index, alias);
+  const F rest = lanes::select(keep, frac / q, (frac - q) / (1 - q));
+  lanes::for_each(mask, [&](int i) { (*pmf)[i] = table.bin(chosen[i]).pmf; });
+  *u_rest = lanes::vmin(lanes::vmax(rest, lanes::splat(0.0f)), lanes::splat(0x1.fffffep-1f));
+  return chosen;
+}
+
 // Finished samples wait here until every earlier sample of the block has finished: a
 // pixel's samples must be summed in sample order. Issue stalls while the ring is full.
 constexpr uint32_t kReorder = 256;
@@ -354,8 +377,7 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   S.depth = lanes::select(mask, depth + 1, S.depth);
   const V3 wo = -S.d;
   V3 p, ng, ns, diffuse;
-  for (int i = 0; i < kWidth; ++i) {
-    if (!mask[i]) continue;
+  lanes::for_each(mask, [&](int i) {
     Ray ray;
     ray.d = lanes::lane(S.d, i);
     const SurfacePoint sp = scene_.surface_point(ray, hits[i]);
@@ -370,11 +392,10 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
       const PreviewSurfaceBsdf bsdf(mat, base_color, Frame::from_normal(sp.ns), sp.ng, -ray.d);
       record_first_hit(paths_[i]->out, camera_, sp, inst, bsdf);
     }
-  }
+  });
   const I deepest = mask & (depth >= set.max_depth);
   if (lanes::any(deepest)) {
-    for (int i = 0; i < kWidth; ++i)
-      if (deepest[i]) finish(i);
+    lanes::for_each(deepest, [&](int i) { finish(i); });
     mask &= ~deepest;
     if (!lanes::any(mask)) return;
   }
@@ -396,12 +417,9 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
     I by_area{}, two_sided{};
     V3 p0{}, p1{}, p2{}, n{}, L{};
     F area{};
-    for (int i = 0; i < kWidth; ++i) {
-      if (!mask[i]) continue;
-      float u_rest;
-      const uint32_t index = table.sample(ux[i], &pmf[i], &u_rest);
-      ux[i] = u_rest;
-      const LightInstance &l = lights[index];
+    const U chosen = sample_alias_table(table, mask, ux, &pmf, &ux);
+    lanes::for_each(mask, [&](int i) {
+      const LightInstance &l = lights[chosen[i]];
       l_diffuse[i] = l.diffuse;
       l_specular[i] = l.specular;
       const Vec3 pi = lanes::lane(p, i);
@@ -415,17 +433,17 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
         lanes::set_lane(n, i, l.n);
         lanes::set_lane(L, i, l.L);
         area[i] = l.area;
-        continue;
+        return;
       }
       LightSample ls;
-      if (!sample_light(l, pi, {ux[i], uy[i]}, &ls)) continue;
+      if (!sample_light(l, pi, {ux[i], uy[i]}, &ls)) return;
       ok[i] = -1;
       lanes::set_lane(wi, i, ls.wi);
       lanes::set_lane(Li, i, ls.Li);
       dist[i] = ls.dist;
       pdf[i] = ls.pdf;
       delta[i] = ls.delta ? -1 : 0;
-    }
+    });
     if (lanes::any(by_area)) {
       // sample_uniform_triangle, then area_sample.
       const I lower = ux < uy;
@@ -468,12 +486,11 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
         store(shadow_rays.dx, shadow_rays.dy, shadow_rays.dz, lanes::select(ok, wi, lanes::splat(Vec3(0, 0, 1))));
         store(shadow_rays.ox, shadow_rays.oy, shadow_rays.oz, lanes::select(ok, o, V3{}));
       }
-      bool shadow[kWidth], blocked[kWidth];
+      bool shadow[kWidth], blocked[kWidth] = {};
       for (int i = 0; i < kWidth; ++i) shadow[i] = ok[i];
       scene_.occluded_lanes(shadow_rays, shadow, blocked);
       I unblocked = ok;
-      for (int i = 0; i < kWidth; ++i)
-        if (shadow[i] && blocked[i]) unblocked[i] = 0;
+      for (int i = 0; i < kWidth; ++i) unblocked[i] &= blocked[i] ? 0 : -1;
       const F w = lanes::select(delta, lanes::splat(1.0f), power_heuristic(pmf * pdf, bsdf_pdf));
       const V3 contribution = beta * f_lit * Li * lanes::splat(1.0f) * (w / (pmf * pdf));
       record_lanes(unblocked, depth + 1, contribution);
@@ -518,15 +535,11 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   S.d = lanes::select(alive, wi, S.d);
   S.tmin = lanes::select(alive, lanes::splat(0.0f), S.tmin);
   S.tmax = lanes::select(alive, lanes::splat(kInf), S.tmax);
-  for (int i = 0; i < kWidth; ++i) {
-    if (!mask[i]) continue;
-    if (!alive[i]) {
-      finish(i);
-      continue;
-    }
+  lanes::for_each(alive, [&](int i) {
     paths_[i]->passes_through_lights = 0;
     paths_[i]->segment_weight = Vec3(1);
-  }
+  });
+  lanes::for_each(mask & ~alive, [&](int i) { finish(i); });
 }
 
 }  // namespace

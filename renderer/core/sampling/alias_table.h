@@ -22,12 +22,16 @@ class AliasTable {
   uint32_t sample(float u, float *pmf_out, float *u_rest) const;
   float pmf(uint32_t i) const { return bins_[i].pmf; }
 
- private:
   struct Bin {
     float q = 0;    // probability of keeping this bin
     float pmf = 0;  // normalised weight of this index
     uint32_t alias = 0;
   };
+  // For code that samples many values at once with sample()'s operations
+  // (integrator/path_stream.cpp's lanes).
+  const Bin &bin(uint32_t i) const { return bins_[i]; }
+
+ private:
   std::vector<Bin> bins_;
 };
 
