@@ -87,6 +87,23 @@ def test_the_stream_gives_the_bits_of_one_path_at_a_time(scene, kw):
     _assert_same_bits(one, stream)
 
 
+@pytest.mark.parametrize("camera", [
+    # A pinhole (camera rays made across the lanes) off the axes, shifted film, near clip.
+    {"xform": scenes.rotate_x(-8) @ scenes.translate(0.2, 1.1, 3.4), "focal_length": 24,
+     "horizontal_aperture_offset": 1.5, "vertical_aperture_offset": -0.8, "near": 1.2},
+    {"focal_length": 28, "f_stop": 2.0, "focus_distance": 3.0},  # depth of field: lane by lane
+    {"orthographic": True, "horizontal_aperture": 30.0, "vertical_aperture": 22.5},
+])
+def test_camera_rays_of_the_stream_are_those_of_one_path_at_a_time(camera):
+    scene = _box_scene(core)
+    camera.setdefault("xform", scenes.translate(0, 1, 3.5))
+    scene.set_camera(core.Camera(**camera))
+    scene.commit()
+    one, stream = _render(core, scene, 0), _render(core, scene, 1)
+    assert np.any(one["depth"] < np.inf) and np.any(one["indirect"] > 0)
+    _assert_same_bits(one, stream)
+
+
 def test_a_tile_of_the_stream_is_the_frame_of_one_path_at_a_time(scene):
     frame = _render(core, scene, 0)
     tile = _render(core, scene, 1, window=(13, 5, 31, 22))

@@ -12,6 +12,7 @@ CameraModel::CameraModel(const Camera &c, int width, int height)
   }
 }
 
+// integrator/path_stream.cpp's generate_pinhole repeats the pinhole case's operations.
 Ray CameraModel::generate(float x, float y, Vec2 u_lens) const {
   const float sx = x / float(width_), sy = y / float(height_);
   // Film coordinates on the aperture (tenths of a scene unit), +Y up.

@@ -33,6 +33,12 @@ class CameraModel {
   // Distance along the view axis (camera-space -Z) of a world-space point.
   float view_depth(Vec3 p) const { return -xf_.inverse_point(p).z; }
   const Transform &transform() const { return xf_; }
+  // What generate() reads, for code that makes many rays at once with its operations
+  // (integrator/path_stream.cpp, for a pinhole: perspective without a lens).
+  bool is_pinhole() const { return !c_.orthographic && !(lens_radius_ > 0); }
+  const Camera &camera() const { return c_; }
+  int width() const { return width_; }
+  int height() const { return height_; }
 
  private:
   Camera c_;

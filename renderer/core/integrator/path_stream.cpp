@@ -73,6 +73,32 @@ V3 sample_cosine_hemisphere(F ux, F uy) {
   return {dx, dy, lanes::safe_sqrt(1.0f - dx * dx - dy * dy)};
 }
 
+// CameraModel::generate for a pinhole camera (is_pinhole()), lane by lane.
+void generate_pinhole(const CameraModel &camera, F x, F y, Ray *rays) {
+  const Camera &c = camera.camera();
+  const Transform &xf = camera.transform();
+  const F sx = x / float(camera.width()), sy = y / float(camera.height());
+  const F fx = c.horizontal_aperture_offset + (sx - 0.5f) * c.horizontal_aperture;
+  const F fy = c.vertical_aperture_offset + (0.5f - sy) * c.vertical_aperture;
+  V3 d{fx, fy, lanes::splat(-c.focal_length)};
+  d = d / lanes::length(d);
+  const F inv_z = 1.0f / lanes::vmax(lanes::splat(1e-8f), -d.z);
+  const F tmin = c.near * inv_z, tmax = c.far * inv_z;
+  const Vec3 o = xf.point(Vec3(0));
+  const V3 wd{xf.m[0][0] * d.x + xf.m[0][1] * d.y + xf.m[0][2] * d.z,
+              xf.m[1][0] * d.x + xf.m[1][1] * d.y + xf.m[1][2] * d.z,
+              xf.m[2][0] * d.x + xf.m[2][1] * d.y + xf.m[2][2] * d.z};
+  const F scale = lanes::length(wd);
+  const V3 dir = wd / scale;
+  const F ray_tmin = tmin * scale, ray_tmax = tmax * scale;
+  for (int i = 0; i < kWidth; ++i) {
+    rays[i].o = o;
+    rays[i].d = lanes::lane(dir, i);
+    rays[i].tmin = ray_tmin[i];
+    rays[i].tmax = ray_tmax[i];
+  }
+}
+
 // path_tracer.cpp's offset_origin, lane by lane.
 V3 offset_origin(V3 p, V3 ng, V3 dir) {
   const F m = lanes::vmax(lanes::vabs(p.x), lanes::vmax(lanes::vabs(p.y), lanes::vabs(p.z)));
@@ -289,8 +315,22 @@ class BlockStream {
     group_first_ = first;
     group_count_ = std::min(uint32_t(kWidth), samples_ - s0);
     DimensionSeeds &seeds = seeds_for(pixel, px, py);
-    for (uint32_t k = 0; k < group_count_; ++k)
-      group_rays_[k] = generate_camera_ray(camera_, filter_, Sampler(seeds, s0 + k), px, py);
+    if (camera_.is_pinhole()) {
+      // generate_camera_ray's operations across the lanes.
+      U index;
+      for (int k = 0; k < kWidth; ++k) index[k] = s0 + uint32_t(k);
+      F ux, uy, x, y;
+      sample_2d(lane_draw(lanes::splat_u(seeds.pixel_seed()), reverse_bits(index), I{}), &ux, &uy);
+      for (int k = 0; k < kWidth; ++k) {
+        const Vec2 offset = filter_.sample({ux[k], uy[k]});
+        x[k] = offset.x;
+        y[k] = offset.y;
+      }
+      generate_pinhole(camera_, (float(px) + 0.5f) + x, (float(py) + 0.5f) + y, group_rays_);
+    } else {
+      for (uint32_t k = 0; k < group_count_; ++k)
+        group_rays_[k] = generate_camera_ray(camera_, filter_, Sampler(seeds, s0 + k), px, py);
+    }
     scene_.intersect_packet(group_rays_, int(group_count_), true, group_hits_);
   }
 
