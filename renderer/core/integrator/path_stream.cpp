@@ -30,11 +30,6 @@ U reverse_bits(U x) {
   return ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
 }
 F to_unit_float_reversed(U x) { return lanes::to_float(reverse_bits(x) >> 8) * 0x1p-24f; }
-U sobol_dimension1_reversed(U index) {
-  U r;
-  for (int i = 0; i < kWidth; ++i) r[i] = tessera::sobol_dimension1_reversed(index[i]);
-  return r;
-}
 
 // What Sampler::sample_1d/sample_2d compute for kWidth samples (each lane its own pixel,
 // sample and dimension), with DimensionSeeds::hash's seeds hashed here: cheaper across

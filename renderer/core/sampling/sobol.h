@@ -42,45 +42,22 @@ inline uint32_t nested_uniform_scramble(uint32_t x, uint32_t seed) {
 // of the primitive polynomial x + 1 (direction numbers v_k = v_{k-1} ^ (v_{k-1} >> 1)).
 inline uint32_t sobol_dimension0(uint32_t index) { return reverse_bits(index); }
 
-// The generator matrix applied one byte of the index at a time: the shuffled indices
-// below use all 32 bits, so a bit-by-bit loop would run 32 times per sample.
-struct SobolDimension1Table {
-  uint32_t byte[4][256];
-  constexpr SobolDimension1Table() : byte{} {
-    uint32_t v[32] = {};
-    v[0] = 0x80000000U;
-    for (int k = 1; k < 32; ++k) v[k] = v[k - 1] ^ (v[k - 1] >> 1);
-    for (int b = 0; b < 4; ++b)
-      for (int i = 0; i < 256; ++i) {
-        uint32_t r = 0;
-        for (int bit = 0; bit < 8; ++bit)
-          if (i & (1 << bit)) r ^= v[8 * b + bit];
-        byte[b][i] = r;
-      }
-  }
-};
-inline constexpr SobolDimension1Table kSobolDimension1{};
-
-inline uint32_t sobol_dimension1(uint32_t index) {
-  return kSobolDimension1.byte[0][index & 0xFF] ^ kSobolDimension1.byte[1][(index >> 8) & 0xFF] ^
-         kSobolDimension1.byte[2][(index >> 16) & 0xFF] ^ kSobolDimension1.byte[3][index >> 24];
+// reverse_bits(sobol_dimension1(i)), the form Owen scrambling works on. Dimension 1's
+// generator matrix is Pascal's triangle mod 2, so by Lucas's theorem bit m of the
+// reversed value is the XOR of the index bits k whose positions (as 5-bit numbers) hold
+// every bit of m: a superset-sum transform, five shift-mask-XOR steps. U is uint32_t or a
+// vector of them (integrator/lanes.h); no table lookups, so the lanes need no gathers.
+template <class U>
+inline U sobol_dimension1_reversed(U index) {
+  index ^= (index >> 1) & 0x55555555U;
+  index ^= (index >> 2) & 0x33333333U;
+  index ^= (index >> 4) & 0x0F0F0F0FU;
+  index ^= (index >> 8) & 0x00FF00FFU;
+  index ^= (index >> 16) & 0x0000FFFFU;
+  return index;
 }
 
-// reverse_bits(sobol_dimension1(i)), tabulated the same way (bit reversal is linear over
-// GF(2) too): Owen scrambling works on reversed bits, so this saves a reversal per sample.
-struct SobolDimension1ReversedTable {
-  uint32_t byte[4][256];
-  constexpr SobolDimension1ReversedTable() : byte{} {
-    for (int b = 0; b < 4; ++b)
-      for (int i = 0; i < 256; ++i) byte[b][i] = reverse_bits(kSobolDimension1.byte[b][i]);
-  }
-};
-inline constexpr SobolDimension1ReversedTable kSobolDimension1Reversed{};
-
-inline uint32_t sobol_dimension1_reversed(uint32_t index) {
-  return kSobolDimension1Reversed.byte[0][index & 0xFF] ^ kSobolDimension1Reversed.byte[1][(index >> 8) & 0xFF] ^
-         kSobolDimension1Reversed.byte[2][(index >> 16) & 0xFF] ^ kSobolDimension1Reversed.byte[3][index >> 24];
-}
+inline uint32_t sobol_dimension1(uint32_t index) { return reverse_bits(sobol_dimension1_reversed(index)); }
 
 inline float to_unit_float(uint32_t x) {
   // 24 significant bits: the result is always < 1.
