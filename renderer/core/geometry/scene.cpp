@@ -537,6 +537,8 @@ void Scene::occluded_lanes(const RayLanes &rays, const bool *active, bool *block
     if (active[i]) blocked[i] = r.tfar[i] < 0;
 }
 
+// integrator/path_stream.cpp's lane_vertex repeats this for identity instances of meshes
+// with no per-corner data.
 SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {
   const Instance &inst = instances_[hit.instance];
   const Mesh &m = *meshes_[inst.mesh];

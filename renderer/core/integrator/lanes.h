@@ -80,6 +80,8 @@ inline F length(V3 a) { return vsqrt(dot(a, a)); }
 inline F max_component(V3 a) { return vmax(a.x, vmax(a.y, a.z)); }
 inline I is_black(V3 a) { return (a.x == 0) & (a.y == 0) & (a.z == 0); }
 inline I is_finite(V3 a) { return is_finite(a.x) & is_finite(a.y) & is_finite(a.z); }
+inline V3 vmax(V3 a, V3 b) { return {vmax(a.x, b.x), vmax(a.y, b.y), vmax(a.z, b.z)}; }
+inline V3 vmin(V3 a, V3 b) { return {vmin(a.x, b.x), vmin(a.y, b.y), vmin(a.z, b.z)}; }
 inline V3 select(I m, V3 a, V3 b) { return {select(m, a.x, b.x), select(m, a.y, b.y), select(m, a.z, b.z)}; }
 
 inline Vec3 lane(const V3 &v, int i) { return {v.x[i], v.y[i], v.z[i]}; }

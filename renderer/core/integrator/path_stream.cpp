@@ -411,22 +411,61 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   const I depth = S.depth;
   S.depth = lanes::select(mask, depth + 1, S.depth);
   const V3 wo = -S.d;
-  V3 p, ng, ns, diffuse;
+  // The surface points. A hit on an identity instance of a mesh without per-corner data
+  // (most of a flattened stage) is gathered here and interpolated across the lanes, as
+  // Scene::surface_point computes it; any other hit takes surface_point itself.
+  alignas(64) float corners[9][kWidth] = {}, normal[3][kWidth] = {}, base[3][kWidth] = {};
+  alignas(64) float b1[kWidth] = {}, b2[kWidth] = {};
+  V3 general_p{}, general_ng{};
+  I general{};
   lanes::for_each(mask, [&](int i) {
-    Ray ray;
-    ray.d = lanes::lane(S.d, i);
-    const SurfacePoint sp = scene_.surface_point(ray, hits[i]);
-    const PreviewSurface &mat = scene_.material(sp.material);
-    const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
-    lanes::set_lane(p, i, sp.p);
-    lanes::set_lane(ng, i, sp.ng);
-    lanes::set_lane(ns, i, sp.ns);
-    lanes::set_lane(diffuse, i, tessera::vmax(Vec3(0), tessera::vmin(Vec3(1), base_color)));
-    if (depth[i] == 0) {
-      const Instance &inst = scene_.instance(hits[i].instance);
-      const PreviewSurfaceBsdf bsdf(mat, base_color, Frame::from_normal(sp.ns), sp.ng, -ray.d);
-      record_first_hit(paths_[i]->out, camera_, sp, inst, bsdf);
+    const Hit &h = hits[i];
+    const Instance &inst = scene_.instance(h.instance);
+    const Mesh &m = scene_.mesh(inst.mesh);
+    const PreviewSurface &mat = scene_.material(m.material_ids[h.triangle]);
+    Vec3 base_color = mat.diffuse_color, n;
+    if (inst.identity && m.normals.empty() && m.uvs.empty() && m.colors.empty()) {
+      const uint32_t *corner = &m.triangles[3 * h.triangle];
+      for (int k = 0; k < 3; ++k) {
+        const Vec3 &q = m.points[corner[k]];
+        corners[3 * k][i] = q.x, corners[3 * k + 1][i] = q.y, corners[3 * k + 2][i] = q.z;
+      }
+      b1[i] = h.b1, b2[i] = h.b2;
+      n = inst.flip ? -m.face_normals[h.triangle] : m.face_normals[h.triangle];
+      if (mat.use_vertex_color) base_color = Vec3(1);  // SurfacePoint's default vertex colour
+    } else {
+      Ray ray;
+      ray.d = lanes::lane(S.d, i);
+      const SurfacePoint sp = scene_.surface_point(ray, h);
+      general[i] = -1;
+      lanes::set_lane(general_p, i, sp.p);
+      lanes::set_lane(general_ng, i, sp.ng);
+      n = sp.ns;
+      if (mat.use_vertex_color) base_color = sp.vertex_color;
     }
+    // The shading normal (the geometric one on the gathered lanes).
+    normal[0][i] = n.x, normal[1][i] = n.y, normal[2][i] = n.z;
+    base[0][i] = base_color.x, base[1][i] = base_color.y, base[2][i] = base_color.z;
+  });
+  auto load = [](const float *x) {
+    F v;
+    std::memcpy(&v, x, sizeof v);
+    return v;
+  };
+  auto load3 = [&](float (*x)[kWidth]) { return V3{load(x[0]), load(x[1]), load(x[2])}; };
+  const F w1 = load(b1), w2 = load(b2), w0 = 1.0f - w1 - w2;
+  const V3 ns = load3(normal);
+  const V3 p = lanes::select(general, general_p,
+                             load3(corners) * w0 + load3(corners + 3) * w1 + load3(corners + 6) * w2);
+  const V3 ng = lanes::select(general, general_ng, ns);
+  const V3 diffuse = lanes::select(mask, lanes::vmax(V3{}, lanes::vmin(lanes::splat(Vec3(1)), load3(base))), V3{});
+  // The first vertex's AOVs. A lane material's albedo is its clamped diffuse colour, as
+  // PreviewSurfaceBsdf::albedo() gives for a plain Lambertian.
+  lanes::for_each(mask & (depth == 0), [&](int i) {
+    SurfacePoint sp;
+    sp.p = lanes::lane(p, i);
+    sp.ns = lanes::lane(ns, i);
+    record_first_hit(paths_[i]->out, camera_, sp, scene_.instance(hits[i].instance), lanes::lane(diffuse, i));
   });
   const I deepest = mask & (depth >= set.max_depth);
   if (lanes::any(deepest)) {

@@ -55,7 +55,7 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
 
 // The first surface's data AOVs (depth, normal, position, albedo, ids) and coverage.
 void record_first_hit(PathSample &out, const CameraModel &camera, const SurfacePoint &sp, const Instance &inst,
-                      const PreviewSurfaceBsdf &bsdf);
+                      Vec3 albedo);
 
 // Sample `sampler`'s camera ray through pixel (px, py): the pixel filter's offset from
 // dimension 0, the lens from dimension 1 (left undrawn by a pinhole).
