@@ -20,7 +20,7 @@ AOVS = ["color", "depth", "normal", "position", "albedo", "primId", "instanceId"
         "emission", "direct", "indirect"]
 
 
-def _box_scene(core_module, emitter_albedo: float = 0.0):
+def _box_scene(core_module, emitter_albedo: float = 0.0, dome: bool = True):
     """Lambert walls, one with vertex colours, a rotated (non-identity) instance, a
     glossy sphere and a glass one (lane by lane), an emissive quad near the ceiling
     (solid-angle sampling near it, area sampling far), a rect light and a dome."""
@@ -50,7 +50,8 @@ def _box_scene(core_module, emitter_albedo: float = 0.0):
     scene.add_instance(lamp, scenes.translate(0, 1.98, 0), prim_id=5, double_sided=False)
     scene.add_light(c.Light(kind=c.LightKind.rect, xform=scenes.facing_down(1.5, x=0.7), radiance=(3, 3, 3),
                             width=0.2, height=0.2))
-    scene.add_light(c.Light(kind=c.LightKind.dome, radiance=(0.05, 0.06, 0.08), camera_visible=True))
+    if dome:
+        scene.add_light(c.Light(kind=c.LightKind.dome, radiance=(0.05, 0.06, 0.08), camera_visible=True))
     scene.set_camera(c.Camera(xform=scenes.translate(0, 1, 3.5), focal_length=28))
     scene.commit()
     return scene
@@ -115,6 +116,13 @@ def test_a_tile_of_the_stream_is_the_frame_of_one_path_at_a_time(scene):
 
 def test_the_stream_does_not_depend_on_the_thread_count(scene):
     _assert_same_bits(_render(core, scene, 1, threads=1), _render(core, scene, 1, threads=2))
+
+
+def test_without_infinite_lights_a_miss_ends_the_path_with_the_same_bits():
+    scene = _box_scene(core, dome=False)
+    one = _render(core, scene, 0)
+    assert np.any(one["depth"] == np.inf)  # some camera rays leave the box
+    _assert_same_bits(one, _render(core, scene, 1))
 
 
 def test_a_reflective_emitter_takes_the_scalar_path_with_the_same_bits():

@@ -182,8 +182,9 @@ class BlockStream {
     Hit hits[kWidth];
     for (;;) {
       int live = 0, traced = 0;
+      I fresh{};
       for (int i = 0; i < kWidth; ++i) {
-        if (!live_[i]) issue(i);
+        if (!live_[i] && issue(i)) fresh[i] = -1;
         trace[i] = false;
         if (!live_[i]) continue;
         ++live;
@@ -197,6 +198,7 @@ class BlockStream {
         camera_ray[i] = state_.depth[i] == 0;
       }
       if (live == 0) break;
+      if (lanes::any(fresh)) start_paths(fresh);
       if (traced > 0) {
         Scene::RayLanes rays;
         store(rays.ox, rays.oy, rays.oz, state_.o);
@@ -210,6 +212,10 @@ class BlockStream {
         if (!live_[i]) continue;
         if (takes_lane_vertex(hits[i])) {
           together[i] = -1;
+          continue;
+        }
+        if (misses_end_paths_ && hits[i].kind == Hit::none) {
+          finish(i);  // what advance_path() does with a miss when nothing lies beyond
           continue;
         }
         load_path(i);
@@ -282,22 +288,46 @@ class BlockStream {
     state_.indirect = lanes::select(m & (bounce >= 2), state_.indirect + v, state_.indirect);
   }
 
-  // Starts the block's next sample on lane `index`, if there is one and the ring has room.
-  void issue(int index) {
-    if (next_ == total_ || next_ - committed_ >= kReorder) return;
+  // Starts the block's next sample on lane `index`, if there is one and the ring has room;
+  // start_paths() then sets its fields of state_.
+  bool issue(int index) {
+    if (next_ == total_ || next_ - committed_ >= kReorder) return false;
     const uint32_t seq = next_++;
     if (seq >= group_first_ + group_count_) trace_camera_group(seq);
     const uint32_t pixel = seq / samples_, sample = seq % samples_;
     const int k = int(seq - group_first_);
     DimensionSeeds &seeds = seeds_for(pixel);
-    paths_[index].emplace(scene_, group_rays_[k], Sampler(seeds, sample));
-    store_path(index);
+    const Ray &ray = group_rays_[k];
+    paths_[index].emplace(scene_, ray, Sampler(seeds, sample));
+    lanes::set_lane(state_.o, index, ray.o);
+    lanes::set_lane(state_.d, index, ray.d);
+    state_.tmin[index] = ray.tmin;
+    state_.tmax[index] = ray.tmax;
     live_[index] = true;
     seq_[index] = seq;
     has_camera_hit_[index] = true;
     camera_hits_[index] = group_hits_[k];
     lane_pixel_seed_[index] = seeds.pixel_seed();
     lane_reversed_index_[index] = paths_[index]->sampler.reversed_index();
+    return true;
+  }
+
+  // A new path's state on the lanes of `fresh` (issued, rays set): PathState's initial
+  // values, which store_path() would copy one lane at a time.
+  void start_paths(I fresh) {
+    LaneState &S = state_;
+    const V3 one = lanes::splat(Vec3(1));
+    S.beta = lanes::select(fresh, one, S.beta);
+    S.beta_before = lanes::select(fresh, one, S.beta_before);
+    S.w_diffuse = lanes::select(fresh, V3{}, S.w_diffuse);
+    S.w_specular = lanes::select(fresh, one, S.w_specular);
+    S.prev_p = lanes::select(fresh, S.o, S.prev_p);
+    S.bsdf_pdf = lanes::select(fresh, F{}, S.bsdf_pdf);
+    S.depth = lanes::select(fresh, I{}, S.depth);
+    S.delta_bounce = lanes::select(fresh, I{} - 1, S.delta_bounce);
+    S.L = lanes::select(fresh, V3{}, S.L);
+    S.direct = lanes::select(fresh, V3{}, S.direct);
+    S.indirect = lanes::select(fresh, V3{}, S.indirect);
   }
 
   // The camera rays of samples first.. of one pixel, up to a packet of them, traced as
@@ -397,6 +427,7 @@ class BlockStream {
   Seeds seeds_[kSeedSlots];
   PixelAccumulator acc_;
   std::vector<bool> lane_materials_;  // empty: no vertex goes through the lanes
+  const bool misses_end_paths_ = scene_.infinite_lights().empty() && scene_.volumes().empty();
 };
 
 // advance_path() for a surface vertex of a lane material, on every lane of `mask` at
