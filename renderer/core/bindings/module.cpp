@@ -22,6 +22,7 @@
 #include "integrator/render.h"
 #include "lights/light.h"
 #include "materials/preview_surface.h"
+#include "math/polynomial_trig.h"
 #include "sampling/sobol.h"
 #include "volumes/grid.h"
 #include "volumes/volume.h"
@@ -581,4 +582,45 @@ NB_MODULE(TESSERA_MODULE_NAME, m) {
         return to_numpy(std::move(pdf), {n});
       },
       "light"_a, "p"_a, "wi"_a, "Solid-angle pdf of sampling wi from p (0 where wi misses the light).");
+  m.def(
+      "emissive_triangle_sample",
+      [](Samples3 corners, bool two_sided, Samples3 p, Samples2 u) {
+        if (corners.shape(0) != 3) throw std::invalid_argument("corners must be 3 points");
+        const std::vector<Vec3> c = to_vec3(corners.data(), 3);
+        LightInstance l{};  // what Scene::build_lights makes of one emissive triangle
+        l.kind = LightKind::triangle;
+        l.p0 = c[0], l.p1 = c[1], l.p2 = c[2];
+        const Vec3 n = cross(l.p1 - l.p0, l.p2 - l.p0);
+        l.n = n / length(n);
+        l.area = 0.5f * length(n);
+        l.u = (l.p0 + l.p1 + l.p2) / 3.0f;
+        l.L = Vec3(1);
+        l.two_sided = two_sided;
+        const size_t count = p.shape(0);
+        std::vector<float> wi(3 * count, 0), pdf(count, 0), dist(count, 0);
+        for (size_t i = 0; i < count; ++i) {
+          LightSample s;
+          const Vec3 pi(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
+          if (!sample_light(l, pi, {u.data()[2 * i], u.data()[2 * i + 1]}, &s)) continue;
+          wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
+          pdf[i] = s.pdf;
+          dist[i] = s.dist;
+        }
+        return std::make_tuple(to_numpy(std::move(wi), {count, 3}), to_numpy(std::move(pdf), {count}),
+                               to_numpy(std::move(dist), {count}));
+      },
+      "corners"_a, "two_sided"_a, "p"_a, "u"_a,
+      "(wi, pdf, dist) of an emissive triangle's light samples from each p (pdf 0: none).");
+  m.def(
+      "polynomial_trig",
+      [](Floats x) {
+        const size_t n = x.shape(0);
+        std::vector<float> s(n), c(n), a(n);
+        for (size_t i = 0; i < n; ++i) {
+          sincos_nonnegative<ScalarMath>(x.data()[i], &s[i], &c[i]);
+          a[i] = asin_unit<ScalarMath>(std::min(1.0f, std::fabs(x.data()[i])));
+        }
+        return std::make_tuple(to_numpy(std::move(s), {n}), to_numpy(std::move(c), {n}), to_numpy(std::move(a), {n}));
+      },
+      "x"_a, "(sin x, cos x, asin min(1, |x|)) by math/polynomial_trig.h, for x >= 0.");
 }

@@ -6,7 +6,8 @@
 #include <optional>
 #include <vector>
 
-#include "integrator/lanes.h"
+#include "lights/spherical_triangle.h"
+#include "math/lanes.h"
 #include "sampling/sobol.h"
 #include "sampling/warp.h"
 
@@ -518,8 +519,9 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
     F pmf{}, pdf{}, dist{}, l_diffuse{}, l_specular{};
     V3 wi{}, Li{};
     I ok{}, delta{};
-    // Emissive triangles sampled by area, gathered for the lanes.
-    I by_area{}, two_sided{};
+    // Emissive triangles (mesh_emitter.cpp's sample_triangle), gathered for the lanes:
+    // sampled by area from afar, by solid angle near.
+    I by_area{}, near{}, two_sided{};
     V3 p0{}, p1{}, p2{}, n{}, L{};
     F area{};
     const U chosen = sample_alias_table(table, mask, ux, &pmf, &ux);
@@ -528,9 +530,9 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
       l_diffuse[i] = l.diffuse;
       l_specular[i] = l.specular;
       const Vec3 pi = lanes::lane(p, i);
-      if (l.kind == LightKind::triangle && l.area < kNearTriangle * length_squared(l.u - pi) &&
-          (l.two_sided || dot(pi - l.p0, l.n) > 0)) {
-        by_area[i] = -1;
+      if (l.kind == LightKind::triangle) {
+        if (!(l.two_sided || dot(pi - l.p0, l.n) > 0)) return;  // its back faces p
+        (l.area < kNearTriangle * length_squared(l.u - pi) ? by_area : near)[i] = -1;
         two_sided[i] = l.two_sided ? -1 : 0;
         lanes::set_lane(p0, i, l.p0);
         lanes::set_lane(p1, i, l.p1);
@@ -549,6 +551,19 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
       pdf[i] = ls.pdf;
       delta[i] = ls.delta ? -1 : 0;
     });
+    if (lanes::any(near)) {
+      const SphericalTriangle<lanes::LaneMath> st = spherical_triangle<lanes::LaneMath>(p0, p1, p2, p);
+      const I solid_angle = near & st.valid;
+      F d;
+      I found;
+      const V3 w = sample_spherical_triangle<lanes::LaneMath>(st, ux, uy, p0, n, p, &d, &found);
+      ok = lanes::select(solid_angle, found, ok);
+      wi = lanes::select(solid_angle, w, wi);
+      Li = lanes::select(solid_angle, L, Li);
+      dist = lanes::select(solid_angle, d, dist);
+      pdf = lanes::select(solid_angle, 1 / st.area, pdf);
+      by_area |= near & ~st.valid;  // too small or too large a solid angle
+    }
     if (lanes::any(by_area)) {
       // sample_uniform_triangle, then area_sample.
       const I lower = ux < uy;

@@ -7,7 +7,7 @@
 namespace tessera {
 
 // "lowbias32" by Chris Wellons: a fast 32-bit finalizer with low avalanche bias. U is
-// uint32_t or a vector of them (integrator/lanes.h): the path stream hashes 16 at once.
+// uint32_t or a vector of them (math/lanes.h): the path stream hashes 16 at once.
 template <class U>
 inline U hash_u32(U x) {
   x ^= x >> 16;

@@ -22,7 +22,7 @@ constexpr uint32_t reverse_bits(uint32_t x) {
 }
 
 // Laine-Karras style permutation: each output bit depends only on the input bits below it.
-// U is uint32_t or a vector of them (integrator/lanes.h).
+// U is uint32_t or a vector of them (math/lanes.h).
 template <class U>
 inline U laine_karras_permutation(U x, U seed) {
   x ^= x * 0x3d20adeaU;
@@ -46,7 +46,7 @@ inline uint32_t sobol_dimension0(uint32_t index) { return reverse_bits(index); }
 // generator matrix is Pascal's triangle mod 2, so by Lucas's theorem bit m of the
 // reversed value is the XOR of the index bits k whose positions (as 5-bit numbers) hold
 // every bit of m: a superset-sum transform, five shift-mask-XOR steps. U is uint32_t or a
-// vector of them (integrator/lanes.h); no table lookups, so the lanes need no gathers.
+// vector of them (math/lanes.h); no table lookups, so the lanes need no gathers.
 template <class U>
 inline U sobol_dimension1_reversed(U index) {
   index ^= (index >> 1) & 0x55555555U;

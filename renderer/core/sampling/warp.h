@@ -3,18 +3,10 @@
 
 #include <cmath>
 
+#include "math/polynomial_trig.h"
 #include "math/vec.h"
 
 namespace tessera {
-
-// sin and cos of |a| <= pi/4 by minimax polynomials (Cephes' sinf/cosf kernels, within
-// an ulp or two). Plain arithmetic: the same bits on every CPU, where libm's sincosf picks
-// an FMA or an SSE variant at run time, and several times cheaper.
-inline void sincos_quarter_turn(float a, float *s, float *c) {
-  const float z = a * a;
-  *s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * a + a;
-  *c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
-}
 
 // Shirley-Chiu concentric map: low distortion, keeps stratification.
 inline Vec2 sample_concentric_disk(Vec2 u) {

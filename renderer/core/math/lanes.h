@@ -84,6 +84,18 @@ inline V3 vmax(V3 a, V3 b) { return {vmax(a.x, b.x), vmax(a.y, b.y), vmax(a.z, b
 inline V3 vmin(V3 a, V3 b) { return {vmin(a.x, b.x), vmin(a.y, b.y), vmin(a.z, b.z)}; }
 inline V3 select(I m, V3 a, V3 b) { return {select(m, a.x, b.x), select(m, a.y, b.y), select(m, a.z, b.z)}; }
 
+// math/vec.h's difference_of_products (in double precision) and cross, lane by lane.
+typedef double D __attribute__((vector_size(8 * kWidth)));
+inline F difference_of_products(F a, F b, F c, F d) {
+  const D ad = __builtin_convertvector(a, D), bd = __builtin_convertvector(b, D);
+  const D cd = __builtin_convertvector(c, D), dd = __builtin_convertvector(d, D);
+  return __builtin_convertvector(ad * bd - cd * dd, F);
+}
+inline V3 cross(V3 a, V3 b) {
+  return {difference_of_products(a.y, b.z, a.z, b.y), difference_of_products(a.z, b.x, a.x, b.z),
+          difference_of_products(a.x, b.y, a.y, b.x)};
+}
+
 inline Vec3 lane(const V3 &v, int i) { return {v.x[i], v.y[i], v.z[i]}; }
 inline void set_lane(V3 &v, int i, Vec3 s) { v.x[i] = s.x, v.y[i] = s.y, v.z[i] = s.z; }
 
@@ -99,6 +111,24 @@ struct Frame3 {
   }
   V3 to_local(V3 v) const { return {dot(v, s), dot(v, t), dot(v, n)}; }
   V3 to_world(V3 v) const { return s * v.x + t * v.y + n * v.z; }
+};
+
+// math/polynomial_trig.h's policy for the lanes: kWidth values at once.
+struct LaneMath {
+  using F = lanes::F;
+  using Mask = lanes::I;
+  using Int = lanes::I;
+  using V = lanes::V3;
+  static F sqrt(F x) { return vsqrt(x); }
+  static F abs(F x) { return vabs(x); }
+  static Int truncate(F x) { return __builtin_convertvector(x, I); }
+  static F to_float(Int i) { return __builtin_convertvector(i, F); }
+  static F select(Mask m, F a, F b) { return lanes::select(m, a, b); }
+  static V select(Mask m, V a, V b) { return lanes::select(m, a, b); }
+  static Mask is_finite(F x) { return lanes::is_finite(x); }
+  static F dot(V a, V b) { return lanes::dot(a, b); }
+  static V cross(V a, V b) { return lanes::cross(a, b); }
+  static F difference_of_products(F a, F b, F c, F d) { return lanes::difference_of_products(a, b, c, d); }
 };
 
 }  // namespace tessera::lanes
