@@ -8,6 +8,10 @@
 #include <cstdint>
 #include <cstring>
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 #include "math/vec.h"
 
 namespace tessera::lanes {
@@ -22,23 +26,23 @@ inline U splat_u(uint32_t v) { return U{} + v; }
 inline F select(I m, F a, F b) { return m ? a : b; }
 inline U select(I m, U a, U b) { return m ? a : b; }
 inline I select(I m, I a, I b) { return m ? a : b; }
-inline bool any(I m) {
-  for (int i = 0; i < kWidth; ++i)
-    if (m[i]) return true;
-  return false;
-}
-inline bool all(I m) {
-  for (int i = 0; i < kWidth; ++i)
-    if (!m[i]) return false;
-  return true;
-}
-// The lanes set in m as bits (lane i is bit i), and fn(i) for each of them: no branch
-// per lane, which matters where masks are random.
+// The lanes set in m as bits (lane i is bit i). One instruction with AVX-512 (the sign
+// bits to a mask register); a loop of shifts elsewhere.
 inline uint32_t bits(I m) {
+#if defined(__AVX512F__)
+  static_assert(kWidth == 16);
+  __m512i v;
+  std::memcpy(&v, &m, sizeof v);
+  return _mm512_movepi32_mask(v);
+#else
   uint32_t b = 0;
   for (int i = 0; i < kWidth; ++i) b |= uint32_t(m[i] & 1) << i;
   return b;
+#endif
 }
+inline bool any(I m) { return bits(m) != 0; }
+inline bool all(I m) { return bits(m) == (1U << kWidth) - 1; }
+// fn(i) for each lane i set in m: no branch per lane, which matters where masks are random.
 template <class Fn>
 inline void for_each(I m, Fn &&fn) {
   for (uint32_t b = bits(m); b; b &= b - 1) fn(__builtin_ctz(b));
