@@ -1,6 +1,8 @@
 #include "integrator/path_stream.h"
 
 #include <algorithm>
+#include <climits>
+#include <cstddef>
 #include <cstring>
 #include <memory>
 #include <optional>
@@ -116,20 +118,41 @@ U sample_alias_table(const AliasTable &table, I mask, F u, F *pmf, F *u_rest) {
   U index = (U)__builtin_convertvector(scaled, I);
   index = index < n - 1 ? index : n - 1;
   const F frac = scaled - lanes::to_float(index);
-  F q{};
-  U alias{};
-  lanes::for_each(mask, [&](int i) {
-    const AliasTable::Bin &b = table.bin(index[i]);
-    q[i] = b.q;
-    alias[i] = b.alias;
-  });
+  // The bins' fields, gathered: a Bin is three 4-byte words.
+  static_assert(sizeof(AliasTable::Bin) == 12 && offsetof(AliasTable::Bin, q) == 0 &&
+                offsetof(AliasTable::Bin, pmf) == 4 && offsetof(AliasTable::Bin, alias) == 8);
+  const float *bins = &table.bin(0).q;
+  const I word = (I)index * 3;
+  const F q = lanes::gather(bins, word, mask);
+  const U alias = (U)lanes::gather(reinterpret_cast<const int32_t *>(bins), word + 2, mask);
   const I keep = frac < q;
   const U chosen = lanes::select(keep, index, alias);
   const F rest = lanes::select(keep, frac / q, (frac - q) / (1 - q));
-  lanes::for_each(mask, [&](int i) { (*pmf)[i] = table.bin(chosen[i]).pmf; });
+  *pmf = lanes::gather(bins, (I)chosen * 3 + 1, mask);
   *u_rest = lanes::vmin(lanes::vmax(rest, lanes::splat(0.0f)), lanes::splat(0x1.fffffep-1f));
   return chosen;
 }
+
+// Fields of the LightInstances lights[chosen[i]] on the lanes of a mask, gathered.
+class LightGather {
+ public:
+  static_assert(sizeof(LightInstance) % 4 == 0);
+  static constexpr int kWords = int(sizeof(LightInstance) / 4);
+  LightGather(const LightInstance *lights, U chosen, I mask)
+      : words_(reinterpret_cast<const float *>(lights)), first_((I)chosen * kWords), mask_(mask) {}
+  F field(size_t offset) const { return lanes::gather(words_, first_ + int(offset / 4), mask_); }
+  V3 field3(size_t offset) const { return {field(offset), field(offset + 4), field(offset + 8)}; }
+  // A one-byte field (an enum or a bool) as an integer.
+  I byte(size_t offset) const {
+    const I word = lanes::gather(reinterpret_cast<const int32_t *>(words_), first_ + int(offset / 4), mask_);
+    return (word >> int(8 * (offset % 4))) & 0xFF;
+  }
+
+ private:
+  const float *words_;
+  I first_;
+  I mask_;
+};
 
 // Finished samples wait here until every earlier sample of the block has finished: a
 // pixel's samples must be summed in sample order. Issue stalls while the ring is full.
@@ -170,7 +193,8 @@ class BlockStream {
       : scene_(scene), camera_(camera), filter_(filter), settings_(settings), samples_(uint32_t(samples)),
         frame_(frame), seed_(seed), block_(block), sink_(sink),
         total_(uint32_t(block.width()) * uint32_t(block.y1 - block.y0) * uint32_t(samples)) {
-    if (scene.volumes().empty())
+    // (LightGather's 32-bit word indices reach every light.)
+    if (scene.volumes().empty() && scene.lights().size() < size_t(INT32_MAX / LightGather::kWords))
       for (size_t m = 0; m < scene.material_count(); ++m) lane_materials_.push_back(lane_material(scene.material(m)));
     // Lanes not traced still hold a finite ray.
     state_.o = state_.d = lanes::splat(Vec3(0, 0, 1));
@@ -525,23 +549,28 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
     V3 p0{}, p1{}, p2{}, n{}, L{};
     F area{};
     const U chosen = sample_alias_table(table, mask, ux, &pmf, &ux);
-    lanes::for_each(mask, [&](int i) {
+    // The chosen lights' fields, gathered from the LightInstance array.
+    const LightGather light(lights, chosen, mask);
+    l_diffuse = light.field(offsetof(LightInstance, diffuse));
+    l_specular = light.field(offsetof(LightInstance, specular));
+    const I triangle = mask & (light.byte(offsetof(LightInstance, kind)) == int(LightKind::triangle));
+    if (lanes::any(triangle)) {
+      two_sided = light.byte(offsetof(LightInstance, two_sided)) != 0;
+      p0 = light.field3(offsetof(LightInstance, p0));
+      n = light.field3(offsetof(LightInstance, n));
+      area = light.field(offsetof(LightInstance, area));
+      const V3 centroid = light.field3(offsetof(LightInstance, u)) - p;
+      const I facing = triangle & (two_sided | (lanes::dot(p - p0, n) > 0));  // else its back faces p
+      const I far = area < kNearTriangle * lanes::dot(centroid, centroid);
+      by_area = facing & far;
+      near = facing & ~far;
+      p1 = light.field3(offsetof(LightInstance, p1));
+      p2 = light.field3(offsetof(LightInstance, p2));
+      L = light.field3(offsetof(LightInstance, L));
+    }
+    lanes::for_each(mask & ~triangle, [&](int i) {
       const LightInstance &l = lights[chosen[i]];
-      l_diffuse[i] = l.diffuse;
-      l_specular[i] = l.specular;
       const Vec3 pi = lanes::lane(p, i);
-      if (l.kind == LightKind::triangle) {
-        if (!(l.two_sided || dot(pi - l.p0, l.n) > 0)) return;  // its back faces p
-        (l.area < kNearTriangle * length_squared(l.u - pi) ? by_area : near)[i] = -1;
-        two_sided[i] = l.two_sided ? -1 : 0;
-        lanes::set_lane(p0, i, l.p0);
-        lanes::set_lane(p1, i, l.p1);
-        lanes::set_lane(p2, i, l.p2);
-        lanes::set_lane(n, i, l.n);
-        lanes::set_lane(L, i, l.L);
-        area[i] = l.area;
-        return;
-      }
       LightSample ls;
       if (!sample_light(l, pi, {ux[i], uy[i]}, &ls)) return;
       ok[i] = -1;

@@ -47,6 +47,37 @@ template <class Fn>
 inline void for_each(I m, Fn &&fn) {
   for (uint32_t b = bits(m); b; b &= b - 1) fn(__builtin_ctz(b));
 }
+// base[index[i]] on the lanes set in m, 0 on the others: one AVX-512 gather where the
+// build has it, else a loop.
+inline F gather(const float *base, I index, I m) {
+#if defined(__AVX512F__)
+  __m512i vindex;
+  std::memcpy(&vindex, &index, sizeof vindex);
+  const __m512 r = _mm512_mask_i32gather_ps(_mm512_setzero_ps(), __mmask16(bits(m)), vindex, base, 4);
+  F out;
+  std::memcpy(&out, &r, sizeof out);
+  return out;
+#else
+  F out{};
+  for_each(m, [&](int i) { out[i] = base[index[i]]; });
+  return out;
+#endif
+}
+inline I gather(const int32_t *base, I index, I m) {
+#if defined(__AVX512F__)
+  __m512i vindex;
+  std::memcpy(&vindex, &index, sizeof vindex);
+  const __m512i r = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), __mmask16(bits(m)), vindex, base, 4);
+  I out;
+  std::memcpy(&out, &r, sizeof out);
+  return out;
+#else
+  I out{};
+  for_each(m, [&](int i) { out[i] = base[index[i]]; });
+  return out;
+#endif
+}
+
 inline F vsqrt(F x) {
   F r;
   for (int i = 0; i < kWidth; ++i) r[i] = __builtin_sqrtf(x[i]);
