@@ -149,6 +149,8 @@ def _render_with_build(build: str, out: Path) -> dict:
 def test_the_avx512_build_gives_the_bits_of_the_baseline_build(tmp_path):
     if not cpu_runs_avx512():
         pytest.skip("this CPU does not run x86-64-v4 code")
+    if os.environ.get("TESSERA_CORE"):
+        pytest.skip("TESSERA_CORE chooses the build this process imports")
     assert core.__name__ == "renderer._core_avx512"  # the package imports the build its CPU runs
     baseline = _render_with_build("baseline", tmp_path / "baseline.npz")
     wide = _render_with_build("avx512", tmp_path / "avx512.npz")
