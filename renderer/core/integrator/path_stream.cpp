@@ -204,7 +204,6 @@ class BlockStream {
 
   uint64_t run() {
     bool trace[kWidth], camera_ray[kWidth];
-    Hit hits[kWidth];
     for (;;) {
       int live = 0, traced = 0;
       I fresh{};
@@ -213,8 +212,7 @@ class BlockStream {
         trace[i] = false;
         if (!live_[i]) continue;
         ++live;
-        if (has_camera_hit_[i]) {
-          hits[i] = camera_hits_[i];
+        if (has_camera_hit_[i]) {  // issue() put it in hits_
           has_camera_hit_[i] = false;
           continue;
         }
@@ -230,25 +228,25 @@ class BlockStream {
         store(rays.dx, rays.dy, rays.dz, state_.d);
         store(rays.tmin, state_.tmin);
         store(rays.tmax, state_.tmax);
-        scene_.intersect_lanes(rays, trace, camera_ray, hits);
+        scene_.intersect_lanes(rays, trace, camera_ray, hits_);
       }
       I together{};
       for (int i = 0; i < kWidth; ++i) {
         if (!live_[i]) continue;
-        if (takes_lane_vertex(hits[i])) {
+        if (takes_lane_vertex(hits_[i])) {
           together[i] = -1;
           continue;
         }
-        if (misses_end_paths_ && hits[i].kind == Hit::none) {
+        if (misses_end_paths_ && hits_[i].kind == Hit::none) {
           finish(i);  // what advance_path() does with a miss when nothing lies beyond
           continue;
         }
         load_path(i);
-        const bool goes_on = advance_path(scene_, camera_, settings_, hits[i], *paths_[i]);
+        const bool goes_on = advance_path(scene_, camera_, settings_, hits_[i], *paths_[i]);
         store_path(i);
         if (!goes_on) finish(i);
       }
-      if (lanes::any(together)) lane_vertex(together, hits);
+      if (lanes::any(together)) lane_vertex(together, hits_);
     }
     return nans_;
   }
@@ -331,7 +329,7 @@ class BlockStream {
     live_[index] = true;
     seq_[index] = seq;
     has_camera_hit_[index] = true;
-    camera_hits_[index] = group_hits_[k];
+    hits_[index] = group_hits_[k];
     lane_pixel_seed_[index] = seeds.pixel_seed();
     lane_reversed_index_[index] = paths_[index]->sampler.reversed_index();
     return true;
@@ -442,8 +440,8 @@ class BlockStream {
   std::optional<PathState> paths_[kWidth];  // set while live_
   bool live_[kWidth] = {};
   uint32_t seq_[kWidth] = {};  // each lane's sample's place in the block's order
-  bool has_camera_hit_[kWidth] = {};  // camera_hits_[i] is what lane i's ray hits (traced already)
-  Hit camera_hits_[kWidth];
+  bool has_camera_hit_[kWidth] = {};  // hits_[i] is what lane i's ray hits (traced already)
+  Hit hits_[kWidth];  // what each lane's ray found this round
   U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
   Ray group_rays_[kWidth];
   Hit group_hits_[kWidth];
