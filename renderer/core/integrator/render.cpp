@@ -130,10 +130,13 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
   };
 
   auto run = [&] {
+    // One tile per task (simple_partitioner): tiles differ in cost, so threads take them
+    // one at a time and the frame's last tiles spread over the threads.
     tbb::parallel_for(tbb::blocked_range<int>(0, tiles_x * tiles_y, 1),
                       [&](const tbb::blocked_range<int> &r) {
                         for (int t = r.begin(); t != r.end(); ++t) render_tile(t);
-                      });
+                      },
+                      tbb::simple_partitioner());
   };
   if (settings.threads > 0) {
     tbb::task_arena arena(settings.threads);
