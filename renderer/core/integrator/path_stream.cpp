@@ -60,11 +60,8 @@ V3 sample_cosine_hemisphere(F ux, F uy) {
   const F ox = 2.0f * ux - 1.0f, oy = 2.0f * uy - 1.0f;
   const I wide = lanes::vabs(ox) > lanes::vabs(oy);
   const F num = lanes::select(wide, oy, ox), den = lanes::select(wide, ox, oy);
-  const F a = (kPi / 4) * (num / den);
-  const F z = a * a;
-  const F s = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * a + a;
-  const F c = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z + 4.166664568298827e-2f) * z * z -
-              0.5f * z + 1.0f;
+  F s, c;
+  sincos_quarter_turn((kPi / 4) * (num / den), &s, &c);
   const I centre = (ox == 0) & (oy == 0);
   const F dx = lanes::select(centre, lanes::splat(0.0f), lanes::select(wide, den * c, den * s));
   const F dy = lanes::select(centre, lanes::splat(0.0f), lanes::select(wide, den * s, den * c));
