@@ -63,19 +63,12 @@ inline F gather(const float *base, I index, I m) {
   return out;
 #endif
 }
+// The same for 32-bit integers: a gather moves bits, whatever they mean.
 inline I gather(const int32_t *base, I index, I m) {
-#if defined(__AVX512F__)
-  __m512i vindex;
-  std::memcpy(&vindex, &index, sizeof vindex);
-  const __m512i r = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), __mmask16(bits(m)), vindex, base, 4);
+  const F words = gather(reinterpret_cast<const float *>(base), index, m);
   I out;
-  std::memcpy(&out, &r, sizeof out);
+  std::memcpy(&out, &words, sizeof out);
   return out;
-#else
-  I out{};
-  for_each(m, [&](int i) { out[i] = base[index[i]]; });
-  return out;
-#endif
 }
 
 inline F vsqrt(F x) {
