@@ -161,6 +161,12 @@ bool lane_material(const PreviewSurface &m) {
   return is_plain_lambert(m) && !m.is_emissive() && m.normal.x == 0 && m.normal.y == 0 && m.normal.z == 1;
 }
 
+// Whether lane vertices may run at all: not with volumes (every segment is tracked), nor
+// with more lights than LightGather's 32-bit word indices reach.
+bool lanes_usable(const Scene &scene) {
+  return scene.volumes().empty() && scene.lights().size() < size_t(INT32_MAX / LightGather::kWords);
+}
+
 // The lanes' paths, one vector per field: the part of PathState a lane vertex reads and
 // writes. The rest (sampler, volume stream, emission and AOVs) stays in each lane's
 // PathState, which also takes these fields while advance_path() runs on the lane.
@@ -190,8 +196,7 @@ class BlockStream {
       : scene_(scene), camera_(camera), filter_(filter), settings_(settings), samples_(uint32_t(samples)),
         frame_(frame), seed_(seed), block_(block), sink_(sink),
         total_(uint32_t(block.width()) * uint32_t(block.y1 - block.y0) * uint32_t(samples)) {
-    // (LightGather's 32-bit word indices reach every light.)
-    if (scene.volumes().empty() && scene.lights().size() < size_t(INT32_MAX / LightGather::kWords))
+    if (lanes_usable(scene))
       for (size_t m = 0; m < scene.material_count(); ++m) lane_materials_.push_back(lane_material(scene.material(m)));
     // Lanes not traced still hold a finite ray.
     state_.o = state_.d = lanes::splat(Vec3(0, 0, 1));
@@ -687,6 +692,13 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
 }
 
 }  // namespace
+
+bool stream_has_lane_work(const Scene &scene) {
+  if (!lanes_usable(scene)) return false;
+  for (size_t m = 0; m < scene.material_count(); ++m)
+    if (lane_material(scene.material(m))) return true;
+  return false;
+}
 
 uint64_t render_block_stream(const Scene &scene, const CameraModel &camera, const PixelFilter &filter,
                              const IntegratorSettings &settings, int samples, float frame, uint32_t seed,

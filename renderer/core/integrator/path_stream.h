@@ -27,6 +27,12 @@ class PixelSink {
   virtual void pixel(int x, int y, const PixelAccumulator &acc) = 0;
 };
 
+// Whether some vertices of `scene` would be computed across the lanes: it has no volume
+// and a lane material (plain Lambert, not emissive). Without, every vertex takes the
+// scalar code one lane at a time and the stream gains nothing: on the VDB cloud of
+// bench/volume_cloud.py it was within 2% of one path at a time (best of 20 renders each).
+bool stream_has_lane_work(const Scene &scene);
+
 // Returns the number of samples dropped for being NaN or infinite.
 uint64_t render_block_stream(const Scene &scene, const CameraModel &camera, const PixelFilter &filter,
                              const IntegratorSettings &settings, int samples, float frame, uint32_t seed,

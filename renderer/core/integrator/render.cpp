@@ -98,7 +98,10 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
     result.channels[a.name] = a.channels;
   }
 
-  const bool use_stream = settings.path_stream < 0 ? kWideLanes : settings.path_stream > 0;
+  // By default the stream runs where its lanes are wide and it has vertices to compute
+  // across them; the pixels are the same either way.
+  const bool use_stream =
+      settings.path_stream < 0 ? kWideLanes && stream_has_lane_work(scene) : settings.path_stream > 0;
   const int tiles_x = (result.width + kTileSize - 1) / kTileSize;
   const int tiles_y = (result.height + kTileSize - 1) / kTileSize;
   std::atomic<uint64_t> done_pixels{0}, nan_count{0};

@@ -25,8 +25,9 @@ struct RenderSettings {
   float filter_width = 2;
   int threads = 0;  // 0: all cores
   // Path stream (integrator/path_stream.h) or one path at a time (trace_path): the same
-  // pixels either way. -1 picks the faster for the build: the stream where the lanes are
-  // 16 wide (AVX-512), one path at a time elsewhere.
+  // pixels either way. -1 picks the faster: the stream where the lanes are 16 wide
+  // (AVX-512) and the scene has vertices for them (stream_has_lane_work), one path at a
+  // time elsewhere.
   int path_stream = -1;
 };
 
