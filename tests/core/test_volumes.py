@@ -166,18 +166,40 @@ def test_blackbody_emission_from_a_temperature_field(tmp_path):
     np.testing.assert_allclose(rgb / rgb[0], [1.0, 0.5, 0.25], rtol=0.02)
 
 
-def test_tiles_with_volumes_are_bit_identical(tmp_path):
+def _lit_cloud(tmp_path, floor: bool = False) -> core.Scene:
     dense = _smooth_density(seed=9)
     path = str(tmp_path / "c.vdb")
     core.write_vdb(path, [("density", dense, 0.08, (-1.0, -1.0, -1.0))])
     scene = core.Scene()
     scene.add_volume(core.VolumeShader(density=5.0, scattering=(0.8, 0.7, 0.6), absorption=(0.1, 0.2, 0.3)),
                      scenes.translate(0.2, 0, 0), density=core.load_vdb_grid(path, "density"))
+    if floor:  # a Lambert floor under the cloud: surfaces and media on one path
+        points, tris = scenes.quad(6.0)
+        scenes.add_mesh(scene, points, tris, scene.add_material(scenes.lambert(0.6)),
+                        xform=scenes.translate(0, -0.6, 0))
     scene.add_light(core.Light(kind=core.LightKind.distant, xform=scenes.rotate_x(-40), radiance=(3, 3, 3),
                                angle=2.0, normalize=True))
     scene.add_light(core.Light(kind=core.LightKind.dome, radiance=(0.2, 0.25, 0.3), camera_visible=True))
     scene.set_camera(core.Camera(xform=scenes.translate(0, 0, 4), focal_length=50))
     scene.commit()
+    return scene
+
+
+def test_the_path_stream_gives_the_bits_of_one_path_at_a_time_with_volumes(tmp_path):
+    # By default such a scene renders one path at a time (the stream has no lane vertices
+    # for it); forced, the stream takes every vertex lane by lane, with the same bits.
+    scene = _lit_cloud(tmp_path, floor=True)
+    aovs = ["color", "volume", "depth", "albedo"]
+    runs = [scenes.render(scene, scenes.settings(24, 18, samples=6, max_depth=6, path_stream=ps), aovs)
+            for ps in (-1, 0, 1)]
+    assert np.any(runs[0].aovs["volume"] > 0) and np.any(np.isfinite(runs[0].aovs["depth"]))  # cloud and floor
+    for r in runs[1:]:
+        for aov in aovs:
+            np.testing.assert_array_equal(r.aovs[aov], runs[0].aovs[aov], err_msg=aov)
+
+
+def test_tiles_with_volumes_are_bit_identical(tmp_path):
+    scene = _lit_cloud(tmp_path)
     s = scenes.settings(30, 22, samples=4, max_depth=8)
     full = scenes.render(scene, s, ["color", "volume"])
     for window in [(0, 0, 13, 22), (13, 0, 30, 9), (13, 9, 30, 22)]:
