@@ -543,11 +543,6 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
     F pmf{}, pdf{}, dist{}, l_diffuse{}, l_specular{};
     V3 wi{}, Li{};
     I ok{}, delta{};
-    // Emissive triangles (mesh_emitter.cpp's sample_triangle), gathered for the lanes:
-    // sampled by area from afar, by solid angle near.
-    I by_area{}, near{}, two_sided{};
-    V3 p0{}, p1{}, p2{}, n{}, L{};
-    F area{};
     const U chosen = sample_alias_table(table, mask, ux, &pmf, &ux);
     // The chosen lights' fields, gathered from the LightInstance array.
     const LightGather light(lights, chosen, mask);
@@ -555,24 +550,23 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
     l_specular = light.field(offsetof(LightInstance, specular));
     const I triangle = mask & (light.byte(offsetof(LightInstance, kind)) == int(LightKind::triangle));
     if (lanes::any(triangle)) {
-      two_sided = light.byte(offsetof(LightInstance, two_sided)) != 0;
-      p0 = light.field3(offsetof(LightInstance, p0));
-      n = light.field3(offsetof(LightInstance, n));
-      area = light.field(offsetof(LightInstance, area));
-      const V3 centroid = light.field3(offsetof(LightInstance, u)) - p;
-      const I facing = triangle & (two_sided | (lanes::dot(p - p0, n) > 0));  // else its back faces p
-      const I far = area < kNearTriangle * lanes::dot(centroid, centroid);
-      by_area = facing & far;
-      near = facing & ~far;
-      p1 = light.field3(offsetof(LightInstance, p1));
-      p2 = light.field3(offsetof(LightInstance, p2));
-      L = light.field3(offsetof(LightInstance, L));
+      // Emissive triangles: mesh_emitter.cpp's sample_triangle, across the lanes.
+      const EmissiveTriangle<lanes::LaneMath> t{
+          light.field3(offsetof(LightInstance, p0)), light.field3(offsetof(LightInstance, p1)),
+          light.field3(offsetof(LightInstance, p2)), light.field3(offsetof(LightInstance, n)),
+          light.field3(offsetof(LightInstance, u)),  light.field(offsetof(LightInstance, area)),
+          light.byte(offsetof(LightInstance, two_sided)) != 0};
+      const TriangleSample<lanes::LaneMath> s = sample_emissive_triangle<lanes::LaneMath>(t, p, ux, uy, triangle);
+      ok = s.ok;
+      wi = s.wi;
+      dist = s.dist;
+      pdf = s.pdf;
+      Li = light.field3(offsetof(LightInstance, L));
     }
     lanes::for_each(mask & ~triangle, [&](int i) {
       const LightInstance &l = lights[chosen[i]];
-      const Vec3 pi = lanes::lane(p, i);
       LightSample ls;
-      if (!sample_light(l, pi, {ux[i], uy[i]}, &ls)) return;
+      if (!sample_light(l, lanes::lane(p, i), {ux[i], uy[i]}, &ls)) return;
       ok[i] = -1;
       lanes::set_lane(wi, i, ls.wi);
       lanes::set_lane(Li, i, ls.Li);
@@ -580,38 +574,6 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
       pdf[i] = ls.pdf;
       delta[i] = ls.delta ? -1 : 0;
     });
-    if (lanes::any(near)) {
-      const SphericalTriangle<lanes::LaneMath> st = spherical_triangle<lanes::LaneMath>(p0, p1, p2, p);
-      const I solid_angle = near & st.valid;
-      F d;
-      I found;
-      const V3 w = sample_spherical_triangle<lanes::LaneMath>(st, ux, uy, p0, n, p, &d, &found);
-      ok = lanes::select(solid_angle, found, ok);
-      wi = lanes::select(solid_angle, w, wi);
-      Li = lanes::select(solid_angle, L, Li);
-      dist = lanes::select(solid_angle, d, dist);
-      pdf = lanes::select(solid_angle, 1 / st.area, pdf);
-      by_area |= near & ~st.valid;  // too small or too large a solid angle
-    }
-    if (lanes::any(by_area)) {
-      // sample_uniform_triangle, then area_sample.
-      const I lower = ux < uy;
-      const F b0 = lanes::select(lower, ux / 2.0f, ux - uy / 2.0f);
-      const F b1 = lanes::select(lower, uy - ux / 2.0f, uy / 2.0f);
-      const V3 q = p0 * (1.0f - b0 - b1) + p1 * b0 + p2 * b1;
-      const V3 to = q - p;
-      const F d = lanes::length(to);
-      const V3 w = to / d;
-      const F cos_l = lanes::select(two_sided, lanes::vabs(lanes::dot(n, w)), -lanes::dot(n, w));
-      const F pa = lanes::select((area <= 0) | (cos_l <= 0), lanes::splat(0.0f), d * d / (cos_l * area));
-      const I good = by_area & (d > 0) & (cos_l > 0) & (pa > 0);
-      ok = lanes::select(by_area, good, ok);
-      wi = lanes::select(by_area, w, wi);
-      Li = lanes::select(by_area, L, Li);
-      dist = lanes::select(by_area, d, dist);
-      pdf = lanes::select(by_area, pa, pdf);
-      delta = lanes::select(by_area, I{}, delta);
-    }
     ok &= mask & (pdf > 0) & ~lanes::is_black(Li);
     // The Lambert lobe's eval.
     const F cos_i = lanes::dot(wi, frame.n);
@@ -626,15 +588,11 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
       const F tmax = lanes::select(lanes::vabs(dist) == kInf, lanes::splat(kInf),
                                    lanes::length(p + wi * dist - o) * (1 - 1e-4f));
       Scene::RayLanes shadow_rays;
-      store(shadow_rays.ox, shadow_rays.oy, shadow_rays.oz, o);
-      store(shadow_rays.dx, shadow_rays.dy, shadow_rays.dz, wi);
-      store(shadow_rays.tmin, lanes::splat(0.0f));
       // Lanes not traced get a finite ray too.
+      store(shadow_rays.ox, shadow_rays.oy, shadow_rays.oz, lanes::select(ok, o, V3{}));
+      store(shadow_rays.dx, shadow_rays.dy, shadow_rays.dz, lanes::select(ok, wi, lanes::splat(Vec3(0, 0, 1))));
+      store(shadow_rays.tmin, lanes::splat(0.0f));
       store(shadow_rays.tmax, lanes::select(ok, tmax, lanes::splat(0.0f)));
-      if (!lanes::all(ok)) {
-        store(shadow_rays.dx, shadow_rays.dy, shadow_rays.dz, lanes::select(ok, wi, lanes::splat(Vec3(0, 0, 1))));
-        store(shadow_rays.ox, shadow_rays.oy, shadow_rays.oz, lanes::select(ok, o, V3{}));
-      }
       bool shadow[kWidth], blocked[kWidth] = {};
       for (int i = 0; i < kWidth; ++i) shadow[i] = ok[i];
       scene_.occluded_lanes(shadow_rays, shadow, blocked);

@@ -5,50 +5,35 @@
 
 #include "lights/light.h"
 #include "lights/spherical_triangle.h"
-#include "sampling/warp.h"
 
 namespace tessera {
 
 namespace {
 
-bool facing(const LightInstance &l, Vec3 p) { return l.two_sided || dot(p - l.p0, l.n) > 0; }
-
-// The triangle from p as a spherical triangle, valid where it is to be sampled by solid
-// angle: not when seen from afar (kNearTriangle, area sampling is then as good and cheaper).
-SphericalTriangle<ScalarMath> spherical_triangle(const LightInstance &l, Vec3 p) {
-  if (l.area < kNearTriangle * length_squared(l.u - p)) {  // l.u: the centroid
-    SphericalTriangle<ScalarMath> far{};
-    far.valid = false;
-    return far;
-  }
-  return tessera::spherical_triangle<ScalarMath>(l.p0, l.p1, l.p2, p);
+EmissiveTriangle<ScalarMath> emissive_triangle(const LightInstance &l) {
+  return {l.p0, l.p1, l.p2, l.n, l.u, l.area, l.two_sided};  // l.u: the centroid
 }
 
 }  // namespace
 
 bool sample_triangle(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
-  if (!facing(l, p)) return false;
-  const SphericalTriangle<ScalarMath> st = spherical_triangle(l, p);
-  if (st.valid) {
-    float dist;
-    bool ok;
-    const Vec3 wi = sample_spherical_triangle<ScalarMath>(st, u.x, u.y, l.p0, l.n, p, &dist, &ok);
-    if (!ok) return false;
-    out->wi = wi;
-    out->dist = dist;
-    out->Li = l.L;
-    out->pdf = 1 / st.area;
-    out->delta = false;
-    return true;
-  }
-  Vec2 bc = sample_uniform_triangle(u);
-  return area_sample(l, p, l.p0 * (1 - bc.x - bc.y) + l.p1 * bc.x + l.p2 * bc.y, l.n, l.two_sided, out);
+  const TriangleSample<ScalarMath> s = sample_emissive_triangle<ScalarMath>(emissive_triangle(l), p, u.x, u.y, true);
+  if (!s.ok) return false;
+  out->wi = s.wi;
+  out->dist = s.dist;
+  out->Li = l.L;
+  out->pdf = s.pdf;
+  out->delta = false;
+  return true;
 }
 
 float pdf_triangle(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
-  if (!facing(l, p)) return 0;
-  const SphericalTriangle<ScalarMath> st = spherical_triangle(l, p);
-  if (st.valid) return 1 / st.area;
+  const EmissiveTriangle<ScalarMath> t = emissive_triangle(l);
+  if (!faces(t, p)) return 0;
+  if (!seen_from_afar(t, p)) {
+    const SphericalTriangle<ScalarMath> st = spherical_triangle<ScalarMath>(l.p0, l.p1, l.p2, p);
+    if (st.valid) return 1 / st.area;
+  }
   return area_pdf_to_solid_angle(l.area, dist, l.two_sided ? abs_dot(l.n, wi) : -dot(l.n, wi));
 }
 

@@ -1,11 +1,12 @@
-// A triangle seen from a point as a spherical triangle, and uniform sampling of its solid
-// angle (Arvo 1995, "Stratified Sampling of Spherical Triangles", in pbrt-v4's robust
-// form). Written once over a math policy (math/polynomial_trig.h): mesh_emitter.cpp runs
-// it on one point (ScalarMath), the path stream on its lanes (lanes::LaneMath), with the
-// same operations, so the same bits. Every step is computed, and the masks say which
-// results stand, where the one-point code of old returned early.
+// Light samples of an emissive triangle: uniform in its solid angle when seen from near
+// (a spherical triangle: Arvo 1995, "Stratified Sampling of Spherical Triangles", in
+// pbrt-v4's robust form), uniform on its area from afar. Written once over a math policy
+// (math/polynomial_trig.h): mesh_emitter.cpp runs it on one point (ScalarMath), the path
+// stream on its lanes (lanes::LaneMath), with the same operations, so the same bits.
+// Within a branch every step is computed, and masks say which results stand.
 #pragma once
 
+#include "lights/light.h"
 #include "math/polynomial_trig.h"
 
 namespace tessera {
@@ -90,6 +91,75 @@ inline typename M::V sample_spherical_triangle(const SphericalTriangle<M> &s, ty
   *dist = M::dot(p0 - p, n) / denom;
   *ok = (M::dot(ca, ca) != 0) & (M::dot(cpb, cpb) != 0) & (denom != 0) & (*dist > 0);
   return wi;
+}
+
+// An emissive triangle (a LightInstance of kind triangle) as the sampler reads it.
+template <class M>
+struct EmissiveTriangle {
+  typename M::V p0, p1, p2, n, centroid;
+  typename M::F area;
+  typename M::Mask two_sided;
+};
+
+// Whether p sees the triangle's emitting side, and whether it sees it from afar.
+template <class M>
+inline typename M::Mask faces(const EmissiveTriangle<M> &t, typename M::V p) {
+  return t.two_sided | (M::dot(p - t.p0, t.n) > 0);
+}
+template <class M>
+inline typename M::Mask seen_from_afar(const EmissiveTriangle<M> &t, typename M::V p) {
+  const typename M::V to_centroid = t.centroid - p;
+  return t.area < kNearTriangle * M::dot(to_centroid, to_centroid);
+}
+
+template <class M>
+struct TriangleSample {
+  typename M::V wi;
+  typename M::F dist, pdf;  // pdf: solid angle
+  typename M::Mask ok;
+};
+
+// A light sample of t from p where `active`, from (ux, uy) in [0,1)^2.
+template <class M>
+inline TriangleSample<M> sample_emissive_triangle(const EmissiveTriangle<M> &t, typename M::V p,
+                                                  typename M::F ux, typename M::F uy, typename M::Mask active) {
+  using F = typename M::F;
+  using V = typename M::V;
+  using Mask = typename M::Mask;
+  TriangleSample<M> r{};
+  r.ok = Mask{};
+  const Mask facing = active & faces(t, p);
+  const Mask afar = seen_from_afar(t, p);
+  Mask by_area = facing & afar;
+  const Mask near = M::and_not(facing, afar);
+  if (M::any(near)) {
+    const SphericalTriangle<M> st = spherical_triangle<M>(t.p0, t.p1, t.p2, p);
+    const Mask solid_angle = near & st.valid;
+    F dist;
+    Mask found;
+    const V wi = sample_spherical_triangle<M>(st, ux, uy, t.p0, t.n, p, &dist, &found);
+    r.ok = M::select(solid_angle, found, r.ok);
+    r.wi = M::select(solid_angle, wi, r.wi);
+    r.dist = M::select(solid_angle, dist, r.dist);
+    r.pdf = M::select(solid_angle, 1 / st.area, r.pdf);
+    by_area = by_area | M::and_not(near, st.valid);  // too small or too large a solid angle
+  }
+  if (M::any(by_area)) {
+    // A uniform point (sample_uniform_triangle), then light.cpp's area_sample.
+    const auto lower = ux < uy;
+    const F b0 = M::select(lower, ux / 2.0f, ux - uy / 2.0f);
+    const F b1 = M::select(lower, uy - ux / 2.0f, uy / 2.0f);
+    const V to = t.p0 * (1.0f - b0 - b1) + t.p1 * b0 + t.p2 * b1 - p;
+    const F dist = M::sqrt(M::dot(to, to));
+    const V wi = to / dist;
+    const F cos_l = M::select(t.two_sided, M::abs(M::dot(t.n, wi)), -M::dot(t.n, wi));
+    const F pdf = M::select((t.area <= 0) | (cos_l <= 0), F{}, dist * dist / (cos_l * t.area));
+    r.ok = M::select(by_area, (dist > 0) & (cos_l > 0) & (pdf > 0), r.ok);
+    r.wi = M::select(by_area, wi, r.wi);
+    r.dist = M::select(by_area, dist, r.dist);
+    r.pdf = M::select(by_area, pdf, r.pdf);
+  }
+  return r;
 }
 
 }  // namespace tessera

@@ -153,7 +153,10 @@ struct LaneMath {
   static F to_float(Int i) { return __builtin_convertvector(i, F); }
   static F select(Mask m, F a, F b) { return lanes::select(m, a, b); }
   static V select(Mask m, V a, V b) { return lanes::select(m, a, b); }
+  static Mask select(Mask m, Mask a, Mask b) { return lanes::select(m, a, b); }
   static Mask is_finite(F x) { return lanes::is_finite(x); }
+  static bool any(Mask m) { return lanes::any(m); }
+  static Mask and_not(Mask a, Mask b) { return a & ~b; }
   static F dot(V a, V b) { return lanes::dot(a, b); }
   static V cross(V a, V b) { return lanes::cross(a, b); }
   static F difference_of_products(F a, F b, F c, F d) { return lanes::difference_of_products(a, b, c, d); }

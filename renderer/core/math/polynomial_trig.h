@@ -24,7 +24,10 @@ struct ScalarMath {
   static F to_float(Int i) { return float(i); }
   static F select(Mask m, F a, F b) { return m ? a : b; }
   static V select(Mask m, V a, V b) { return m ? a : b; }
+  static Mask select(Mask m, Mask a, Mask b) { return m ? a : b; }
   static Mask is_finite(F x) { return std::isfinite(x); }
+  static bool any(Mask m) { return m; }
+  static Mask and_not(Mask a, Mask b) { return a && !b; }
   static F dot(V a, V b) { return tessera::dot(a, b); }
   static V cross(V a, V b) { return tessera::cross(a, b); }
   static F difference_of_products(F a, F b, F c, F d) { return tessera::difference_of_products(a, b, c, d); }
