@@ -130,6 +130,16 @@ def test_a_reflective_emitter_takes_the_scalar_path_with_the_same_bits():
     _assert_same_bits(_render(core, scene, 0), _render(core, scene, 1))
 
 
+@pytest.mark.parametrize("path_stream", [0, 1])
+def test_asking_for_fewer_aovs_leaves_the_beauty_bits_alone(scene, path_stream):
+    """Without a data AOV (depth, normal, ...) a first hit records coverage alone."""
+    s = core.RenderSettings(width=40, height=30, samples=12, path_stream=path_stream)
+    beauty = core.render(scene, s, (0, 0, 40, 30), ["color", "alpha", "sampleCount"])
+    full = _render(core, scene, path_stream)
+    assert np.asarray(beauty.aovs["color"]).tobytes() == full["color"].tobytes()
+    assert np.any(np.asarray(beauty.aovs["alpha"]) == 0) and np.any(np.asarray(beauty.aovs["alpha"]) == 1)
+
+
 def _render_with_build(build: str, out: Path) -> dict:
     """The box scene rendered by `build` at its default (one path at a time on baseline,
     the 16-wide stream on AVX-512), in a process of its own as a farm worker would."""

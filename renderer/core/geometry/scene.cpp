@@ -468,43 +468,33 @@ void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *h
                        rh.ray.tfar[i]);
 }
 
-namespace {
-// The parts of an Embree packet ray that are the same for every lane query.
-template <class Packet>
-void fill_ray_lanes(const Scene::RayLanes &rays, const bool *active, Packet &r, int *valid) {
-  constexpr size_t bytes = sizeof(float) * Scene::kPacketSize;
-  std::memcpy(r.org_x, rays.ox, bytes), std::memcpy(r.org_y, rays.oy, bytes), std::memcpy(r.org_z, rays.oz, bytes);
-  std::memcpy(r.dir_x, rays.dx, bytes), std::memcpy(r.dir_y, rays.dy, bytes), std::memcpy(r.dir_z, rays.dz, bytes);
-  std::memcpy(r.tnear, rays.tmin, bytes), std::memcpy(r.tfar, rays.tmax, bytes);
-  for (int i = 0; i < Scene::kPacketSize; ++i) {
-    valid[i] = active[i] ? -1 : 0;
+void Scene::prepare_packet(RTCRay16 &r) {
+  for (int i = 0; i < kPacketSize; ++i) {
     r.mask[i] = 0xFFFFFFFF;
     r.flags[i] = 0;
     r.time[i] = 0;
     r.id[i] = unsigned(i);
   }
 }
+
+namespace {
+// Embree's valid mask from a lane bit set.
+void valid_lanes(uint32_t active, int *valid) {
+  for (int i = 0; i < Scene::kPacketSize; ++i) valid[i] = -int(active >> i & 1);
+}
 }  // namespace
 
-void Scene::intersect_lanes(const RayLanes &rays, const bool *active, const bool *camera_ray, Hit *hits) const {
+void Scene::intersect_lanes(RTCRayHit16 &rh, uint32_t active, uint32_t camera_rays) const {
   TraceContext ctx;
   rtcInitIntersectContext(&ctx.base);
   ctx.scene = this;
   ctx.camera_ray = false;
   ctx.camera_ray_per_lane = true;
-  alignas(64) RTCRayHit16 rh;
   alignas(64) int valid[kPacketSize];
-  fill_ray_lanes(rays, active, rh.ray, valid);
-  for (int i = 0; i < kPacketSize; ++i) {
-    if (camera_ray[i]) rh.ray.id[i] |= kCameraRayId;
-    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
-    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
-  }
+  valid_lanes(active, valid);
+  // Only the area lights' intersector reads the camera flag in the ray's id.
+  for (int i = 0; i < kPacketSize; ++i) rh.ray.id[i] = unsigned(i) | ((camera_rays >> i & 1) ? kCameraRayId : 0);
   rtcIntersect16(valid, top_, &ctx.base, &rh);
-  for (int i = 0; i < kPacketSize; ++i)
-    if (active[i])
-      hits[i] = make_hit(rh.hit.geomID[i], rh.hit.instID[0][i], rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
-                         rh.ray.tfar[i]);
 }
 
 bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
@@ -524,17 +514,14 @@ bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
   return r.tfar < 0;
 }
 
-void Scene::occluded_lanes(const RayLanes &rays, const bool *active, bool *blocked) const {
+void Scene::occluded_lanes(RTCRay16 &r, uint32_t active) const {
   TraceContext ctx;
   rtcInitIntersectContext(&ctx.base);
   ctx.scene = this;
   ctx.camera_ray = false;
-  alignas(64) RTCRay16 r;
   alignas(64) int valid[kPacketSize];
-  fill_ray_lanes(rays, active, r, valid);
+  valid_lanes(active, valid);
   rtcOccluded16(valid, top_, &ctx.base, &r);
-  for (int i = 0; i < kPacketSize; ++i)
-    if (active[i]) blocked[i] = r.tfar[i] < 0;
 }
 
 // integrator/path_stream.cpp's lane_vertex repeats this for identity instances of meshes

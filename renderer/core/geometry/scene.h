@@ -102,20 +102,23 @@ class Scene {
   // one pixel's camera rays): hits[i] is what intersect(rays[i], camera_ray) would find.
   static constexpr int kPacketSize = 16;
   void intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const;
-  // kPacketSize rays, one array per component, as Embree's packets lay them out. A lane
-  // that is not traced must still hold a finite ray (any earlier one will do).
-  struct RayLanes {
-    alignas(64) float ox[kPacketSize], oy[kPacketSize], oz[kPacketSize];
-    alignas(64) float dx[kPacketSize], dy[kPacketSize], dz[kPacketSize];
-    alignas(64) float tmin[kPacketSize], tmax[kPacketSize];
-  };
-  // kPacketSize rays of unrelated paths (not coherent), those with active[i] traced;
-  // camera_ray[i] as intersect()'s flag, per ray.
-  void intersect_lanes(const RayLanes &rays, const bool *active, const bool *camera_ray, Hit *hits) const;
+  // Rays of unrelated paths (not coherent), a packet at a time, in Embree's own layout:
+  // the caller keeps a packet and sets each lane's org, dir, tnear and tfar in place, so
+  // nothing is copied on the way to Embree. prepare_packet() sets the fields no query
+  // changes. A lane that is not traced must still hold a finite ray.
+  static void prepare_packet(RTCRay16 &r);
+  // Traces the lanes whose bit is set in `active`; those set in `camera_rays` too are
+  // camera rays (intersect()'s flag). A traced lane's hit.geomID and hit.instID[0] must
+  // be RTC_INVALID_GEOMETRY_ID beforehand. lane_hit() reads a traced lane's answer.
+  void intersect_lanes(RTCRayHit16 &rh, uint32_t active, uint32_t camera_rays) const;
+  Hit lane_hit(const RTCRayHit16 &rh, int i) const {
+    return make_hit(rh.hit.geomID[i], rh.hit.instID[0][i], rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
+                    rh.ray.tfar[i]);
+  }
   bool occluded(Vec3 o, Vec3 d, float tmax) const;
-  // occluded() for kPacketSize shadow rays at once (from tmin 0 to tmax); blocked[i] is
-  // set where active[i].
-  void occluded_lanes(const RayLanes &rays, const bool *active, bool *blocked) const;
+  // occluded() for the lanes set in `active` (from tnear to tfar): a blocked lane's tfar
+  // becomes negative, as Embree reports it.
+  void occluded_lanes(RTCRay16 &r, uint32_t active) const;
   SurfacePoint surface_point(const Ray &ray, const Hit &hit) const;
   // surface_point(ray, hit).material, without the rest.
   uint32_t hit_material(const Hit &hit) const {

@@ -175,14 +175,16 @@ struct LaneState {
   F tmin, tmax;
   V3 beta, beta_before, w_diffuse, w_specular, prev_p;
   F bsdf_pdf;
-  I depth, delta_bounce;
+  I depth, delta_bounce, passes_through_lights;
   V3 L, direct, indirect;  // PathSample's sums that lane vertices add to
 };
 
 class BlockStream {
  public:
-  struct Done {
-    PathSample sample;
+  // A sample in flight or finished and waiting for its turn to be committed. Its
+  // PathState lives here, in the ring, so that finishing moves nothing.
+  struct Slot {
+    std::optional<PathState> path;
     bool ready = false;
   };
   struct Seeds {
@@ -202,39 +204,35 @@ class BlockStream {
     state_.o = state_.d = lanes::splat(Vec3(0, 0, 1));
     state_.tmin = lanes::splat(0.0f);
     state_.tmax = lanes::splat(1.0f);
+    Scene::prepare_packet(packet_.ray);
+    Scene::prepare_packet(shadow_packet_);
   }
 
   uint64_t run() {
-    bool trace[kWidth], camera_ray[kWidth];
     for (;;) {
-      int live = 0, traced = 0;
-      I fresh{};
-      for (int i = 0; i < kWidth; ++i) {
-        if (!live_[i] && issue(i)) fresh[i] = -1;
-        trace[i] = false;
-        if (!live_[i]) continue;
-        ++live;
-        if (has_camera_hit_[i]) {  // issue() put it in hits_
-          has_camera_hit_[i] = false;
-          continue;
-        }
-        trace[i] = true;
-        ++traced;
-        camera_ray[i] = state_.depth[i] == 0;
-      }
-      if (live == 0) break;
-      if (lanes::any(fresh)) start_paths(fresh);
-      if (traced > 0) {
-        Scene::RayLanes rays;
-        store(rays.ox, rays.oy, rays.oz, state_.o);
-        store(rays.dx, rays.dy, rays.dz, state_.d);
-        store(rays.tmin, state_.tmin);
-        store(rays.tmax, state_.tmax);
-        scene_.intersect_lanes(rays, trace, camera_ray, hits_);
+      // Free lanes take the block's next samples; their camera rays' hits are known.
+      uint32_t fresh = 0;
+      lanes::for_each(~live_ & kAllLanes, [&](int i) {
+        if (issue(i)) fresh |= 1U << i;
+      });
+      if (live_ == 0) break;
+      if (fresh) start_paths(lanes::from_bits(fresh));
+      const uint32_t traced = live_ & ~fresh;
+      if (traced) {
+        RTCRay16 &r = packet_.ray;
+        store(r.org_x, r.org_y, r.org_z, state_.o);
+        store(r.dir_x, r.dir_y, r.dir_z, state_.d);
+        store(r.tnear, state_.tmin);
+        store(r.tfar, state_.tmax);
+        store(packet_.hit.geomID, lanes::splat_u(RTC_INVALID_GEOMETRY_ID));
+        store(packet_.hit.instID[0], lanes::splat_u(RTC_INVALID_GEOMETRY_ID));
+        // A lane still at depth 0 re-traces its camera ray past a light.
+        scene_.intersect_lanes(packet_, traced, traced & lanes::bits(state_.depth == 0));
+        lanes::for_each(traced, [&](int i) { hits_[i] = scene_.lane_hit(packet_, i); });
       }
       I together{};
       for (int i = 0; i < kWidth; ++i) {
-        if (!live_[i]) continue;
+        if (!(live_ >> i & 1)) continue;
         if (takes_lane_vertex(hits_[i])) {
           together[i] = -1;
           continue;
@@ -244,7 +242,7 @@ class BlockStream {
           continue;
         }
         load_path(i);
-        const bool goes_on = advance_path(scene_, camera_, settings_, hits_[i], *paths_[i]);
+        const bool goes_on = advance_path(scene_, camera_, settings_, hits_[i], path(i));
         store_path(i);
         if (!goes_on) finish(i);
       }
@@ -254,7 +252,9 @@ class BlockStream {
   }
 
  private:
+  static constexpr uint32_t kAllLanes = (1U << kWidth) - 1;
   static void store(float *x, F v) { std::memcpy(x, &v, sizeof v); }
+  static void store(unsigned *x, U v) { std::memcpy(x, &v, sizeof v); }
   static void store(float *x, float *y, float *z, const V3 &v) { store(x, v.x), store(y, v.y), store(z, v.z); }
 
   bool takes_lane_vertex(const Hit &hit) const {
@@ -263,9 +263,12 @@ class BlockStream {
 
   void lane_vertex(I mask, const Hit *hits);
 
+  // Lane i's path, in its sample's ring slot (issue() never reuses a slot in flight).
+  PathState &path(int i) { return *slots_[seq_[i] % kReorder].path; }
+
   // Lane i's fields of state_ into its PathState, and back.
   void load_path(int i) {
-    PathState &st = *paths_[i];
+    PathState &st = path(i);
     st.ray.o = lanes::lane(state_.o, i);
     st.ray.d = lanes::lane(state_.d, i);
     st.ray.tmin = state_.tmin[i];
@@ -278,12 +281,13 @@ class BlockStream {
     st.bsdf_pdf = state_.bsdf_pdf[i];
     st.depth = state_.depth[i];
     st.delta_bounce = state_.delta_bounce[i] != 0;
+    st.passes_through_lights = state_.passes_through_lights[i];
     st.out.L = lanes::lane(state_.L, i);
     st.out.direct = lanes::lane(state_.direct, i);
     st.out.indirect = lanes::lane(state_.indirect, i);
   }
   void store_path(int i) {
-    const PathState &st = *paths_[i];
+    const PathState &st = path(i);
     lanes::set_lane(state_.o, i, st.ray.o);
     lanes::set_lane(state_.d, i, st.ray.d);
     state_.tmin[i] = st.ray.tmin;
@@ -296,6 +300,7 @@ class BlockStream {
     state_.bsdf_pdf[i] = st.bsdf_pdf;
     state_.depth[i] = st.depth;
     state_.delta_bounce[i] = st.delta_bounce ? -1 : 0;
+    state_.passes_through_lights[i] = st.passes_through_lights;
     lanes::set_lane(state_.L, i, st.out.L);
     lanes::set_lane(state_.direct, i, st.out.direct);
     lanes::set_lane(state_.indirect, i, st.out.indirect);
@@ -323,17 +328,16 @@ class BlockStream {
     const int k = int(seq - group_first_);
     DimensionSeeds &seeds = seeds_for(pixel);
     const Ray &ray = group_rays_[k];
-    paths_[index].emplace(scene_, ray, Sampler(seeds, sample));
+    seq_[index] = seq;
+    PathState &st = slots_[seq % kReorder].path.emplace(scene_, ray, Sampler(seeds, sample));
     lanes::set_lane(state_.o, index, ray.o);
     lanes::set_lane(state_.d, index, ray.d);
     state_.tmin[index] = ray.tmin;
     state_.tmax[index] = ray.tmax;
-    live_[index] = true;
-    seq_[index] = seq;
-    has_camera_hit_[index] = true;
+    live_ |= 1U << index;
     hits_[index] = group_hits_[k];
     lane_pixel_seed_[index] = seeds.pixel_seed();
-    lane_reversed_index_[index] = paths_[index]->sampler.reversed_index();
+    lane_reversed_index_[index] = st.sampler.reversed_index();
     return true;
   }
 
@@ -350,6 +354,7 @@ class BlockStream {
     S.bsdf_pdf = lanes::select(fresh, F{}, S.bsdf_pdf);
     S.depth = lanes::select(fresh, I{}, S.depth);
     S.delta_bounce = lanes::select(fresh, I{} - 1, S.delta_bounce);
+    S.passes_through_lights = lanes::select(fresh, I{}, S.passes_through_lights);
     S.L = lanes::select(fresh, V3{}, S.L);
     S.direct = lanes::select(fresh, V3{}, S.direct);
     S.indirect = lanes::select(fresh, V3{}, S.indirect);
@@ -397,23 +402,24 @@ class BlockStream {
   }
 
   void finish(int i) {
-    Done &d = done_[seq_[i] % kReorder];
-    d.sample = paths_[i]->out;
-    d.sample.L = lanes::lane(state_.L, i);
-    d.sample.direct = lanes::lane(state_.direct, i);
-    d.sample.indirect = lanes::lane(state_.indirect, i);
-    d.ready = true;
-    live_[i] = false;
-    while (committed_ < next_ && done_[committed_ % kReorder].ready) commit(done_[committed_ % kReorder]);
+    Slot &slot = slots_[seq_[i] % kReorder];
+    PathSample &out = slot.path->out;
+    out.L = lanes::lane(state_.L, i);
+    out.direct = lanes::lane(state_.direct, i);
+    out.indirect = lanes::lane(state_.indirect, i);
+    slot.ready = true;
+    live_ &= ~(1U << i);
+    while (committed_ < next_ && slots_[committed_ % kReorder].ready) commit(slots_[committed_ % kReorder]);
   }
 
-  void commit(Done &d) {
-    d.ready = false;
-    if (!is_finite(d.sample.L)) {
+  void commit(Slot &slot) {
+    slot.ready = false;
+    const PathSample &sample = slot.path->out;
+    if (!is_finite(sample.L)) {
       ++nans_;
       acc_.add_invalid();
     } else {
-      acc_.add(d.sample);
+      acc_.add(sample);
     }
     if (++committed_ % samples_ == 0) {
       const uint32_t pixel = committed_ / samples_ - 1;
@@ -439,16 +445,16 @@ class BlockStream {
   uint32_t next_ = 0, committed_ = 0;
   uint64_t nans_ = 0;
   LaneState state_{};
-  std::optional<PathState> paths_[kWidth];  // set while live_
-  bool live_[kWidth] = {};
+  uint32_t live_ = 0;  // bit i: lane i holds a path
   uint32_t seq_[kWidth] = {};  // each lane's sample's place in the block's order
-  bool has_camera_hit_[kWidth] = {};  // hits_[i] is what lane i's ray hits (traced already)
   Hit hits_[kWidth];  // what each lane's ray found this round
+  alignas(64) RTCRayHit16 packet_;  // the lanes' rays, as Embree traces them
+  alignas(64) RTCRay16 shadow_packet_;
   U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
   Ray group_rays_[kWidth];
   Hit group_hits_[kWidth];
   uint32_t group_first_ = 0, group_count_ = 0;
-  Done done_[kReorder];
+  Slot slots_[kReorder];
   Seeds seeds_[kSeedSlots];
   PixelAccumulator acc_;
   std::vector<bool> lane_materials_;  // empty: no vertex goes through the lanes
@@ -517,12 +523,16 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   const V3 diffuse = lanes::select(mask, lanes::vmax(V3{}, lanes::vmin(lanes::splat(Vec3(1)), load3(base))), V3{});
   // The first vertex's AOVs. A lane material's albedo is its clamped diffuse colour, as
   // PreviewSurfaceBsdf::albedo() gives for a plain Lambertian.
-  lanes::for_each(mask & (depth == 0), [&](int i) {
-    SurfacePoint sp;
-    sp.p = lanes::lane(p, i);
-    sp.ns = lanes::lane(ns, i);
-    record_first_hit(paths_[i]->out, camera_, sp, scene_.instance(hits[i].instance), lanes::lane(diffuse, i));
-  });
+  if (!set.surface_aovs) {
+    lanes::for_each(mask & (depth == 0), [&](int i) { record_coverage(path(i).out); });
+  } else {
+    lanes::for_each(mask & (depth == 0), [&](int i) {
+      SurfacePoint sp;
+      sp.p = lanes::lane(p, i);
+      sp.ns = lanes::lane(ns, i);
+      record_first_hit(path(i).out, camera_, sp, scene_.instance(hits[i].instance), lanes::lane(diffuse, i));
+    });
+  }
   const I deepest = mask & (depth >= set.max_depth);
   if (lanes::any(deepest)) {
     lanes::for_each(deepest, [&](int i) { finish(i); });
@@ -587,17 +597,16 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
       const V3 o = offset_origin(p, ng, wi);
       const F tmax = lanes::select(lanes::vabs(dist) == kInf, lanes::splat(kInf),
                                    lanes::length(p + wi * dist - o) * (1 - 1e-4f));
-      Scene::RayLanes shadow_rays;
       // Lanes not traced get a finite ray too.
-      store(shadow_rays.ox, shadow_rays.oy, shadow_rays.oz, lanes::select(ok, o, V3{}));
-      store(shadow_rays.dx, shadow_rays.dy, shadow_rays.dz, lanes::select(ok, wi, lanes::splat(Vec3(0, 0, 1))));
-      store(shadow_rays.tmin, lanes::splat(0.0f));
-      store(shadow_rays.tmax, lanes::select(ok, tmax, lanes::splat(0.0f)));
-      bool shadow[kWidth], blocked[kWidth] = {};
-      for (int i = 0; i < kWidth; ++i) shadow[i] = ok[i];
-      scene_.occluded_lanes(shadow_rays, shadow, blocked);
-      I unblocked = ok;
-      for (int i = 0; i < kWidth; ++i) unblocked[i] &= blocked[i] ? 0 : -1;
+      RTCRay16 &r = shadow_packet_;
+      store(r.org_x, r.org_y, r.org_z, lanes::select(ok, o, V3{}));
+      store(r.dir_x, r.dir_y, r.dir_z, lanes::select(ok, wi, lanes::splat(Vec3(0, 0, 1))));
+      store(r.tnear, lanes::splat(0.0f));
+      store(r.tfar, lanes::select(ok, tmax, lanes::splat(0.0f)));
+      scene_.occluded_lanes(r, lanes::bits(ok));
+      F tfar;
+      std::memcpy(&tfar, r.tfar, sizeof tfar);
+      const I unblocked = ok & ~(tfar < 0);
       const F w = lanes::select(delta, lanes::splat(1.0f), power_heuristic(pmf * pdf, bsdf_pdf));
       const V3 contribution = beta * f_lit * Li * lanes::splat(1.0f) * (w / (pmf * pdf));
       record_lanes(unblocked, depth + 1, contribution);
@@ -642,10 +651,8 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   S.d = lanes::select(alive, wi, S.d);
   S.tmin = lanes::select(alive, lanes::splat(0.0f), S.tmin);
   S.tmax = lanes::select(alive, lanes::splat(kInf), S.tmax);
-  lanes::for_each(alive, [&](int i) {
-    paths_[i]->passes_through_lights = 0;
-    paths_[i]->segment_weight = Vec3(1);
-  });
+  // PathState's segment_weight stays 1 without volumes, and lanes run only without them.
+  S.passes_through_lights = lanes::select(alive, I{}, S.passes_through_lights);
   lanes::for_each(mask & ~alive, [&](int i) { finish(i); });
 }
 

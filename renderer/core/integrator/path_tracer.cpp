@@ -79,8 +79,7 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
 
 void record_first_hit(PathSample &out, const CameraModel &camera, const SurfacePoint &sp, const Instance &inst,
                       Vec3 albedo) {
-  out.hit = true;
-  out.alpha = 1;
+  record_coverage(out);
   out.depth = camera.view_depth(sp.p);
   out.normal = sp.ns;
   out.position = sp.p;
@@ -211,7 +210,12 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
 
   const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
   const PreviewSurfaceBsdf bsdf(mat, base_color, shading_frame(sp, mat), sp.ng, wo);
-  if (depth == 0) record_first_hit(out, camera, sp, inst, bsdf.albedo());
+  if (depth == 0) {
+    if (settings.surface_aovs)
+      record_first_hit(out, camera, sp, inst, bsdf.albedo());
+    else
+      record_coverage(out);
+  }
   if (depth >= settings.max_depth) return false;
 
   // This bounce's dimensions sit at fixed offsets; each is drawn only where it is used.

@@ -20,6 +20,10 @@ struct IntegratorSettings {
   // Cycles' "clamp indirect" or Arnold's sample clamp: it trades caustic fireflies for
   // a little lost energy.
   float clamp_indirect = 0;
+  // Whether the first surface's data AOVs (depth, normal, position, albedo, ids) are
+  // wanted. Without them a first hit records only coverage, which saves the albedo's
+  // evaluation and the copies.
+  bool surface_aovs = true;
 };
 
 // One path between two vertices: everything advance_path() carries from one ray to the
@@ -56,6 +60,11 @@ void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect
 // The first surface's data AOVs (depth, normal, position, albedo, ids) and coverage.
 void record_first_hit(PathSample &out, const CameraModel &camera, const SurfacePoint &sp, const Instance &inst,
                       Vec3 albedo);
+// Coverage alone, where the data AOVs are not wanted (IntegratorSettings::surface_aovs).
+inline void record_coverage(PathSample &out) {
+  out.hit = true;
+  out.alpha = 1;
+}
 
 // Sample `sampler`'s camera ray through pixel (px, py): the pixel filter's offset from
 // dimension 0, the lens from dimension 1 (left undrawn by a pinhole).

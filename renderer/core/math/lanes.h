@@ -41,11 +41,21 @@ inline uint32_t bits(I m) {
 #endif
 }
 inline bool any(I m) { return bits(m) != 0; }
+// The mask whose lane i is bit i of b: bits()'s inverse.
+inline I from_bits(uint32_t b) {
+  static_assert(kWidth == 16);
+  const U lane_index = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
+  return (I)(((splat_u(b) >> lane_index) & 1U) != 0);
+}
 inline bool all(I m) { return bits(m) == (1U << kWidth) - 1; }
 // fn(i) for each lane i set in m: no branch per lane, which matters where masks are random.
 template <class Fn>
+inline void for_each(uint32_t lane_bits, Fn &&fn) {
+  for (uint32_t b = lane_bits; b; b &= b - 1) fn(__builtin_ctz(b));
+}
+template <class Fn>
 inline void for_each(I m, Fn &&fn) {
-  for (uint32_t b = bits(m); b; b &= b - 1) fn(__builtin_ctz(b));
+  for_each(bits(m), fn);
 }
 // base[index[i]] on the lanes set in m, 0 on the others: one AVX-512 gather where the
 // build has it, else a loop.
