@@ -391,6 +391,19 @@ void Scene::commit() {
     inst.dirty = false;
     top_dirty_ = true;
   }
+  // Mesh arrays may have moved (new points, new meshes): every view is rebuilt.
+  instance_views_.resize(instances_.size());
+  for (size_t i = 0; i < instances_.size(); ++i) {
+    const Instance &inst = instances_[i];
+    const Mesh &m = *meshes_[inst.mesh];
+    InstanceView &v = instance_views_[i];
+    v.triangles = m.triangles.data();
+    v.points = m.points.data();
+    v.face_normals = m.face_normals.data();
+    v.material_ids = m.material_ids.data();
+    v.plain = inst.identity && m.normals.empty() && m.uvs.empty() && m.colors.empty();
+    v.flip = inst.flip;
+  }
   if (lights_dirty_) build_lights();
   if (top_dirty_) {
     rtcCommitScene(top_);

@@ -49,6 +49,19 @@ struct Instance {
   bool dirty = true;
 };
 
+// An instance's mesh arrays in one place, for the lookups every surface hit makes
+// (integrator/path_stream.cpp reads one per lane and vertex). Rebuilt by each commit.
+struct InstanceView {
+  const uint32_t *triangles = nullptr;
+  const Vec3 *points = nullptr;
+  const Vec3 *face_normals = nullptr;
+  const uint32_t *material_ids = nullptr;
+  // An identity instance of a mesh without per-corner normals, uvs or colours: its
+  // surface point is the interpolated corners with the face normal.
+  bool plain = false;
+  bool flip = false;
+};
+
 // What a ray found.
 struct Hit {
   enum Kind : uint8_t { none, surface, light } kind = none;
@@ -121,9 +134,8 @@ class Scene {
   void occluded_lanes(RTCRay16 &r, uint32_t active) const;
   SurfacePoint surface_point(const Ray &ray, const Hit &hit) const;
   // surface_point(ray, hit).material, without the rest.
-  uint32_t hit_material(const Hit &hit) const {
-    return meshes_[instances_[hit.instance].mesh]->material_ids[hit.triangle];
-  }
+  uint32_t hit_material(const Hit &hit) const { return instance_views_[hit.instance].material_ids[hit.triangle]; }
+  const InstanceView &instance_view(uint32_t id) const { return instance_views_[id]; }
 
   const Camera &camera() const { return camera_; }
   const PreviewSurface &material(uint32_t id) const { return materials_[id]; }
@@ -152,6 +164,7 @@ class Scene {
   unsigned light_geometry_id_ = RTC_INVALID_GEOMETRY_ID;
   std::vector<std::unique_ptr<Mesh>> meshes_;
   std::vector<Instance> instances_;
+  std::vector<InstanceView> instance_views_;
   std::vector<PreviewSurface> materials_;
   std::vector<Light> authored_lights_;
   Camera camera_;

@@ -230,23 +230,20 @@ class BlockStream {
         scene_.intersect_lanes(packet_, traced, traced & lanes::bits(state_.depth == 0));
         lanes::for_each(traced, [&](int i) { hits_[i] = scene_.lane_hit(packet_, i); });
       }
-      I together{};
-      for (int i = 0; i < kWidth; ++i) {
-        if (!(live_ >> i & 1)) continue;
+      uint32_t together = 0;
+      lanes::for_each(live_, [&](int i) {
         if (takes_lane_vertex(hits_[i])) {
-          together[i] = -1;
-          continue;
-        }
-        if (misses_end_paths_ && hits_[i].kind == Hit::none) {
+          together |= 1U << i;
+        } else if (misses_end_paths_ && hits_[i].kind == Hit::none) {
           finish(i);  // what advance_path() does with a miss when nothing lies beyond
-          continue;
+        } else {
+          load_path(i);
+          const bool goes_on = advance_path(scene_, camera_, settings_, hits_[i], path(i));
+          store_path(i);
+          if (!goes_on) finish(i);
         }
-        load_path(i);
-        const bool goes_on = advance_path(scene_, camera_, settings_, hits_[i], path(i));
-        store_path(i);
-        if (!goes_on) finish(i);
-      }
-      if (lanes::any(together)) lane_vertex(together, hits_);
+      });
+      if (together) lane_vertex(lanes::from_bits(together), hits_);
     }
     return nans_;
   }
@@ -457,7 +454,7 @@ class BlockStream {
   Slot slots_[kReorder];
   Seeds seeds_[kSeedSlots];
   PixelAccumulator acc_;
-  std::vector<bool> lane_materials_;  // empty: no vertex goes through the lanes
+  std::vector<uint8_t> lane_materials_;  // empty: no vertex goes through the lanes
   const bool misses_end_paths_ = scene_.infinite_lights().empty() && scene_.volumes().empty();
 };
 
@@ -482,18 +479,17 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   I general{};
   lanes::for_each(mask, [&](int i) {
     const Hit &h = hits[i];
-    const Instance &inst = scene_.instance(h.instance);
-    const Mesh &m = scene_.mesh(inst.mesh);
-    const PreviewSurface &mat = scene_.material(m.material_ids[h.triangle]);
+    const InstanceView &view = scene_.instance_view(h.instance);
+    const PreviewSurface &mat = scene_.material(view.material_ids[h.triangle]);
     Vec3 base_color = mat.diffuse_color, n;
-    if (inst.identity && m.normals.empty() && m.uvs.empty() && m.colors.empty()) {
-      const uint32_t *corner = &m.triangles[3 * h.triangle];
+    if (view.plain) {
+      const uint32_t *corner = &view.triangles[3 * h.triangle];
       for (int k = 0; k < 3; ++k) {
-        const Vec3 &q = m.points[corner[k]];
+        const Vec3 &q = view.points[corner[k]];
         corners[3 * k][i] = q.x, corners[3 * k + 1][i] = q.y, corners[3 * k + 2][i] = q.z;
       }
       b1[i] = h.b1, b2[i] = h.b2;
-      n = inst.flip ? -m.face_normals[h.triangle] : m.face_normals[h.triangle];
+      n = view.flip ? -view.face_normals[h.triangle] : view.face_normals[h.triangle];
       if (mat.use_vertex_color) base_color = Vec3(1);  // SurfacePoint's default vertex colour
     } else {
       Ray ray;
