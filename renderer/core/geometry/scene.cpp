@@ -463,22 +463,24 @@ void pack_ray(const Ray &r, int i, unsigned id, RTCRayHit16 *rh) {
 }
 }  // namespace
 
-void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const {
+void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, RTCRayHit16 &rh) const {
   TraceContext ctx;
   rtcInitIntersectContext(&ctx.base);
   ctx.base.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   ctx.scene = this;
   ctx.camera_ray = camera_ray;
-  alignas(64) RTCRayHit16 rh;
   alignas(64) int valid[kPacketSize];
   for (int i = 0; i < kPacketSize; ++i) {
     valid[i] = i < count ? -1 : 0;
     pack_ray(rays[i < count ? i : 0], i, unsigned(i), &rh);
   }
   rtcIntersect16(valid, top_, &ctx.base, &rh);
-  for (int i = 0; i < count; ++i)
-    hits[i] = make_hit(rh.hit.geomID[i], rh.hit.instID[0][i], rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
-                       rh.ray.tfar[i]);
+}
+
+void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const {
+  alignas(64) RTCRayHit16 rh;
+  intersect_packet(rays, count, camera_ray, rh);
+  for (int i = 0; i < count; ++i) hits[i] = lane_hit(rh, i);
 }
 
 void Scene::prepare_packet(RTCRay16 &r) {

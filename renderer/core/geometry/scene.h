@@ -115,6 +115,8 @@ class Scene {
   // one pixel's camera rays): hits[i] is what intersect(rays[i], camera_ray) would find.
   static constexpr int kPacketSize = 16;
   void intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const;
+  // The same query, its answers left in Embree's packet (lane_hit() reads lane i < count).
+  void intersect_packet(const Ray *rays, int count, bool camera_ray, RTCRayHit16 &rh) const;
   // Rays of unrelated paths (not coherent), a packet at a time, in Embree's own layout:
   // the caller keeps a packet and sets each lane's org, dir, tnear and tfar in place, so
   // nothing is copied on the way to Embree. prepare_packet() sets the fields no query

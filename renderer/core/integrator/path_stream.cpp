@@ -223,27 +223,39 @@ class BlockStream {
         store(r.org_x, r.org_y, r.org_z, state_.o);
         store(r.dir_x, r.dir_y, r.dir_z, state_.d);
         store(r.tnear, state_.tmin);
-        store(r.tfar, state_.tmax);
-        store(packet_.hit.geomID, lanes::splat_u(RTC_INVALID_GEOMETRY_ID));
-        store(packet_.hit.instID[0], lanes::splat_u(RTC_INVALID_GEOMETRY_ID));
+        // The fresh lanes' camera hits stay as issue() put them.
+        const I t = lanes::from_bits(traced);
+        const U invalid = lanes::splat_u(RTC_INVALID_GEOMETRY_ID);
+        store(r.tfar, lanes::select(t, state_.tmax, load(r.tfar)));
+        store(packet_.hit.geomID, lanes::select(t, invalid, load_u(packet_.hit.geomID)));
+        store(packet_.hit.instID[0], lanes::select(t, invalid, load_u(packet_.hit.instID[0])));
         // A lane still at depth 0 re-traces its camera ray past a light.
         scene_.intersect_lanes(packet_, traced, traced & lanes::bits(state_.depth == 0));
-        lanes::for_each(traced, [&](int i) { hits_[i] = scene_.lane_hit(packet_, i); });
       }
+      // Every live lane's hit is in packet_ now: Embree's ids, read across the lanes.
+      const U inst_id = load_u(packet_.hit.instID[0]);
+      const uint32_t surface = live_ & lanes::bits((I)(inst_id != RTC_INVALID_GEOMETRY_ID));
       uint32_t together = 0;
-      lanes::for_each(live_, [&](int i) {
-        if (takes_lane_vertex(hits_[i])) {
-          together |= 1U << i;
-        } else if (misses_end_paths_ && hits_[i].kind == Hit::none) {
-          finish(i);  // what advance_path() does with a miss when nothing lies beyond
-        } else {
-          load_path(i);
-          const bool goes_on = advance_path(scene_, camera_, settings_, hits_[i], path(i));
-          store_path(i);
-          if (!goes_on) finish(i);
-        }
+      if (!lane_materials_.empty())
+        lanes::for_each(surface, [&](int i) {
+          const InstanceView &view = scene_.instance_view(inst_id[i] - 1);
+          if (lane_materials_[view.material_ids[packet_.hit.primID[i]]]) together |= 1U << i;
+        });
+      uint32_t scalar = live_ & ~together;
+      if (misses_end_paths_) {
+        // What advance_path() does with a miss when nothing lies beyond: the path ends.
+        const uint32_t missed =
+            scalar & lanes::bits((I)(load_u(packet_.hit.geomID) == RTC_INVALID_GEOMETRY_ID));
+        lanes::for_each(missed, [&](int i) { finish(i); });
+        scalar &= ~missed;
+      }
+      lanes::for_each(scalar, [&](int i) {
+        load_path(i);
+        const bool goes_on = advance_path(scene_, camera_, settings_, scene_.lane_hit(packet_, i), path(i));
+        store_path(i);
+        if (!goes_on) finish(i);
       });
-      if (together) lane_vertex(lanes::from_bits(together), hits_);
+      if (together) lane_vertex(lanes::from_bits(together));
     }
     return nans_;
   }
@@ -254,11 +266,19 @@ class BlockStream {
   static void store(unsigned *x, U v) { std::memcpy(x, &v, sizeof v); }
   static void store(float *x, float *y, float *z, const V3 &v) { store(x, v.x), store(y, v.y), store(z, v.z); }
 
-  bool takes_lane_vertex(const Hit &hit) const {
-    return hit.kind == Hit::surface && !lane_materials_.empty() && lane_materials_[scene_.hit_material(hit)];
+  static F load(const float *x) {
+    F v;
+    std::memcpy(&v, x, sizeof v);
+    return v;
+  }
+  static U load_u(const unsigned *x) {
+    U v;
+    std::memcpy(&v, x, sizeof v);
+    return v;
   }
 
-  void lane_vertex(I mask, const Hit *hits);
+  // Lanes of `mask`: surface hits of lane materials (packet_ holds their hits).
+  void lane_vertex(I mask);
 
   // Lane i's path, in its sample's ring slot (issue() never reuses a slot in flight).
   PathState &path(int i) { return *slots_[seq_[i] % kReorder].path; }
@@ -332,7 +352,13 @@ class BlockStream {
     state_.tmin[index] = ray.tmin;
     state_.tmax[index] = ray.tmax;
     live_ |= 1U << index;
-    hits_[index] = group_hits_[k];
+    // The camera ray's hit, where a traced lane's would be.
+    packet_.hit.geomID[index] = group_packet_.hit.geomID[k];
+    packet_.hit.instID[0][index] = group_packet_.hit.instID[0][k];
+    packet_.hit.primID[index] = group_packet_.hit.primID[k];
+    packet_.hit.u[index] = group_packet_.hit.u[k];
+    packet_.hit.v[index] = group_packet_.hit.v[k];
+    packet_.ray.tfar[index] = group_packet_.ray.tfar[k];
     lane_pixel_seed_[index] = seeds.pixel_seed();
     lane_reversed_index_[index] = st.sampler.reversed_index();
     return true;
@@ -383,7 +409,7 @@ class BlockStream {
       for (uint32_t k = 0; k < group_count_; ++k)
         group_rays_[k] = generate_camera_ray(camera_, filter_, Sampler(seeds, s0 + k), px, py);
     }
-    scene_.intersect_packet(group_rays_, int(group_count_), true, group_hits_);
+    scene_.intersect_packet(group_rays_, int(group_count_), true, group_packet_);
   }
 
   // A pixel's scramble seeds, cached while its samples are in flight (pixels are issued
@@ -444,12 +470,13 @@ class BlockStream {
   LaneState state_{};
   uint32_t live_ = 0;  // bit i: lane i holds a path
   uint32_t seq_[kWidth] = {};  // each lane's sample's place in the block's order
-  Hit hits_[kWidth];  // what each lane's ray found this round
-  alignas(64) RTCRayHit16 packet_;  // the lanes' rays, as Embree traces them
+  // The lanes' rays, as Embree traces them, and after tracing what each live lane's ray
+  // found (a new sample's camera ray hit copied in from group_packet_).
+  alignas(64) RTCRayHit16 packet_;
   alignas(64) RTCRay16 shadow_packet_;
   U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
   Ray group_rays_[kWidth];
-  Hit group_hits_[kWidth];
+  alignas(64) RTCRayHit16 group_packet_;
   uint32_t group_first_ = 0, group_count_ = 0;
   Slot slots_[kReorder];
   Seeds seeds_[kSeedSlots];
@@ -462,7 +489,7 @@ class BlockStream {
 // once: the same operations in the same order, so the same bits (the stream's test
 // compares it with trace_path on every AOV). Light sampling other than an emissive
 // triangle seen from afar, and AOVs, go lane by lane through the scalar code.
-void BlockStream::lane_vertex(I mask, const Hit *hits) {
+void BlockStream::lane_vertex(I mask) {
   const IntegratorSettings &set = settings_;
   const AliasTable &table = scene_.light_table();
   const LightInstance *lights = scene_.lights().data();
@@ -478,7 +505,7 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
   V3 general_p{}, general_ng{};
   I general{};
   lanes::for_each(mask, [&](int i) {
-    const Hit &h = hits[i];
+    const Hit h = scene_.lane_hit(packet_, i);
     const InstanceView &view = scene_.instance_view(h.instance);
     const PreviewSurface &mat = scene_.material(view.material_ids[h.triangle]);
     Vec3 base_color = mat.diffuse_color, n;
@@ -526,7 +553,7 @@ void BlockStream::lane_vertex(I mask, const Hit *hits) {
       SurfacePoint sp;
       sp.p = lanes::lane(p, i);
       sp.ns = lanes::lane(ns, i);
-      record_first_hit(path(i).out, camera_, sp, scene_.instance(hits[i].instance), lanes::lane(diffuse, i));
+      record_first_hit(path(i).out, camera_, sp, scene_.instance(packet_.hit.instID[0][i] - 1), lanes::lane(diffuse, i));
     });
   }
   const I deepest = mask & (depth >= set.max_depth);
