@@ -135,8 +135,6 @@ class Scene {
   // becomes negative, as Embree reports it.
   void occluded_lanes(RTCRay16 &r, uint32_t active) const;
   SurfacePoint surface_point(const Ray &ray, const Hit &hit) const;
-  // surface_point(ray, hit).material, without the rest.
-  uint32_t hit_material(const Hit &hit) const { return instance_views_[hit.instance].material_ids[hit.triangle]; }
   const InstanceView &instance_view(uint32_t id) const { return instance_views_[id]; }
 
   const Camera &camera() const { return camera_; }
