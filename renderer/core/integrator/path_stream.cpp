@@ -210,57 +210,74 @@ class BlockStream {
 
   uint64_t run() {
     for (;;) {
-      // Free lanes take the block's next samples; their camera rays' hits are known.
-      uint32_t fresh = 0;
-      lanes::for_each(~live_ & kAllLanes, [&](int i) {
-        if (issue(i)) fresh |= 1U << i;
-      });
+      const uint32_t fresh = refill();
       if (live_ == 0) break;
-      if (fresh) start_paths(lanes::from_bits(fresh));
-      const uint32_t traced = live_ & ~fresh;
-      if (traced) {
-        RTCRay16 &r = packet_.ray;
-        store(r.org_x, r.org_y, r.org_z, state_.o);
-        store(r.dir_x, r.dir_y, r.dir_z, state_.d);
-        store(r.tnear, state_.tmin);
-        // The fresh lanes' camera hits stay as issue() put them.
-        const I t = lanes::from_bits(traced);
-        const U invalid = lanes::splat_u(RTC_INVALID_GEOMETRY_ID);
-        store(r.tfar, lanes::select(t, state_.tmax, load(r.tfar)));
-        store(packet_.hit.geomID, lanes::select(t, invalid, load_u(packet_.hit.geomID)));
-        store(packet_.hit.instID[0], lanes::select(t, invalid, load_u(packet_.hit.instID[0])));
-        // A lane still at depth 0 re-traces its camera ray past a light.
-        scene_.intersect_lanes(packet_, traced, traced & lanes::bits(state_.depth == 0));
-      }
-      // Every live lane's hit is in packet_ now: Embree's ids, read across the lanes.
-      const U inst_id = load_u(packet_.hit.instID[0]);
-      const uint32_t surface = live_ & lanes::bits((I)(inst_id != RTC_INVALID_GEOMETRY_ID));
+      if (const uint32_t traced = live_ & ~fresh) trace(traced);
+      // Every live lane's hit is in packet_ now. A lane whose path ends here takes a new
+      // sample at once (its camera ray's hit is known), so lane_vertex runs on full lanes.
       uint32_t together = 0;
-      if (!lane_materials_.empty())
-        lanes::for_each(surface, [&](int i) {
-          const InstanceView &view = scene_.instance_view(inst_id[i] - 1);
-          if (lane_materials_[view.material_ids[packet_.hit.primID[i]]]) together |= 1U << i;
-        });
-      uint32_t scalar = live_ & ~together;
-      if (misses_end_paths_) {
-        // What advance_path() does with a miss when nothing lies beyond: the path ends.
-        const uint32_t missed =
-            scalar & lanes::bits((I)(load_u(packet_.hit.geomID) == RTC_INVALID_GEOMETRY_ID));
-        lanes::for_each(missed, [&](int i) { finish(i); });
-        scalar &= ~missed;
-      }
-      lanes::for_each(scalar, [&](int i) {
-        load_path(i);
-        const bool goes_on = advance_path(scene_, camera_, settings_, scene_.lane_hit(packet_, i), path(i));
-        store_path(i);
-        if (!goes_on) finish(i);
-      });
+      for (uint32_t pending = live_; pending; pending = refill()) together |= sort_hits(pending);
       if (together) lane_vertex(lanes::from_bits(together));
     }
     return nans_;
   }
 
  private:
+  // Free lanes take the block's next samples; returns the lanes that did. Their camera
+  // rays' hits are in packet_ already.
+  uint32_t refill() {
+    uint32_t fresh = 0;
+    lanes::for_each(~live_ & kAllLanes, [&](int i) {
+      if (issue(i)) fresh |= 1U << i;
+    });
+    if (fresh) start_paths(lanes::from_bits(fresh));
+    return fresh;
+  }
+
+  // The lanes' rays into packet_, traced.
+  void trace(uint32_t traced) {
+    RTCRay16 &r = packet_.ray;
+    store(r.org_x, r.org_y, r.org_z, state_.o);
+    store(r.dir_x, r.dir_y, r.dir_z, state_.d);
+    store(r.tnear, state_.tmin);
+    // The fresh lanes' camera hits stay as issue() put them.
+    const I t = lanes::from_bits(traced);
+    const U invalid = lanes::splat_u(RTC_INVALID_GEOMETRY_ID);
+    store(r.tfar, lanes::select(t, state_.tmax, load(r.tfar)));
+    store(packet_.hit.geomID, lanes::select(t, invalid, load_u(packet_.hit.geomID)));
+    store(packet_.hit.instID[0], lanes::select(t, invalid, load_u(packet_.hit.instID[0])));
+    // A lane still at depth 0 re-traces its camera ray past a light.
+    scene_.intersect_lanes(packet_, traced, traced & lanes::bits(state_.depth == 0));
+  }
+
+  // The hits of the lanes in `lanes_`, read from packet_'s ids across the lanes: returns
+  // the surface hits of lane materials, for lane_vertex. Misses that end their paths end
+  // here; every other hit takes advance_path() on its lane.
+  uint32_t sort_hits(uint32_t lanes_) {
+    const U inst_id = load_u(packet_.hit.instID[0]);
+    const uint32_t surface = lanes_ & lanes::bits((I)(inst_id != RTC_INVALID_GEOMETRY_ID));
+    uint32_t together = 0;
+    if (!lane_materials_.empty())
+      lanes::for_each(surface, [&](int i) {
+        const InstanceView &view = scene_.instance_view(inst_id[i] - 1);
+        if (lane_materials_[view.material_ids[packet_.hit.primID[i]]]) together |= 1U << i;
+      });
+    uint32_t scalar = lanes_ & ~together;
+    if (misses_end_paths_) {
+      // What advance_path() does with a miss when nothing lies beyond: the path ends.
+      const uint32_t missed = scalar & lanes::bits((I)(load_u(packet_.hit.geomID) == RTC_INVALID_GEOMETRY_ID));
+      lanes::for_each(missed, [&](int i) { finish(i); });
+      scalar &= ~missed;
+    }
+    lanes::for_each(scalar, [&](int i) {
+      load_path(i);
+      const bool goes_on = advance_path(scene_, camera_, settings_, scene_.lane_hit(packet_, i), path(i));
+      store_path(i);
+      if (!goes_on) finish(i);
+    });
+    return together;
+  }
+
   static constexpr uint32_t kAllLanes = (1U << kWidth) - 1;
   static void store(float *x, F v) { std::memcpy(x, &v, sizeof v); }
   static void store(unsigned *x, U v) { std::memcpy(x, &v, sizeof v); }
