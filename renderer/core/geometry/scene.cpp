@@ -463,7 +463,7 @@ void pack_ray(const Ray &r, int i, unsigned id, RTCRayHit16 *rh) {
 }
 }  // namespace
 
-void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, RTCRayHit16 &rh) const {
+void Scene::intersect_coherent(RTCRayHit16 &rh, int count, bool camera_ray) const {
   TraceContext ctx;
   rtcInitIntersectContext(&ctx.base);
   ctx.base.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
@@ -472,9 +472,15 @@ void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, RTCRay
   alignas(64) int valid[kPacketSize];
   for (int i = 0; i < kPacketSize; ++i) {
     valid[i] = i < count ? -1 : 0;
-    pack_ray(rays[i < count ? i : 0], i, unsigned(i), &rh);
+    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
   }
   rtcIntersect16(valid, top_, &ctx.base, &rh);
+}
+
+void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, RTCRayHit16 &rh) const {
+  for (int i = 0; i < kPacketSize; ++i) pack_ray(rays[i < count ? i : 0], i, unsigned(i), &rh);
+  intersect_coherent(rh, count, camera_ray);
 }
 
 void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const {

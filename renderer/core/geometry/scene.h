@@ -117,6 +117,10 @@ class Scene {
   void intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const;
   // The same query, its answers left in Embree's packet (lane_hit() reads lane i < count).
   void intersect_packet(const Ray *rays, int count, bool camera_ray, RTCRayHit16 &rh) const;
+  // The same query on rays already in the packet (lanes below count; prepare_packet()'s
+  // fields set; a lane from count on holds a finite ray, as intersect_packet's repeat
+  // the first).
+  void intersect_coherent(RTCRayHit16 &rh, int count, bool camera_ray) const;
   // Rays of unrelated paths (not coherent), a packet at a time, in Embree's own layout:
   // the caller keeps a packet and sets each lane's org, dir, tnear and tfar in place, so
   // nothing is copied on the way to Embree. prepare_packet() sets the fields no query

@@ -68,8 +68,9 @@ V3 sample_cosine_hemisphere(F ux, F uy) {
   return {dx, dy, lanes::safe_sqrt(1.0f - dx * dx - dy * dy)};
 }
 
-// CameraModel::generate for a pinhole camera (is_pinhole()), lane by lane.
-void generate_pinhole(const CameraModel &camera, F x, F y, Ray *rays) {
+// CameraModel::generate for a pinhole camera (is_pinhole()), lane by lane, into the rays
+// of a packet (origin, direction, tnear and tfar).
+void generate_pinhole(const CameraModel &camera, F x, F y, RTCRay16 &r) {
   const Camera &c = camera.camera();
   const Transform &xf = camera.transform();
   const F sx = x / float(camera.width()), sy = y / float(camera.height());
@@ -86,12 +87,10 @@ void generate_pinhole(const CameraModel &camera, F x, F y, Ray *rays) {
   const F scale = lanes::length(wd);
   const V3 dir = wd / scale;
   const F ray_tmin = tmin * scale, ray_tmax = tmax * scale;
-  for (int i = 0; i < kWidth; ++i) {
-    rays[i].o = o;
-    rays[i].d = lanes::lane(dir, i);
-    rays[i].tmin = ray_tmin[i];
-    rays[i].tmax = ray_tmax[i];
-  }
+  auto put = [](float *x, F v) { std::memcpy(x, &v, sizeof v); };
+  put(r.org_x, lanes::splat(o.x)), put(r.org_y, lanes::splat(o.y)), put(r.org_z, lanes::splat(o.z));
+  put(r.dir_x, dir.x), put(r.dir_y, dir.y), put(r.dir_z, dir.z);
+  put(r.tnear, ray_tmin), put(r.tfar, ray_tmax);
 }
 
 // path_tracer.cpp's offset_origin, lane by lane.
@@ -205,6 +204,7 @@ class BlockStream {
     state_.tmin = lanes::splat(0.0f);
     state_.tmax = lanes::splat(1.0f);
     Scene::prepare_packet(packet_.ray);
+    Scene::prepare_packet(group_packet_.ray);
     Scene::prepare_packet(shadow_packet_);
   }
 
@@ -279,6 +279,19 @@ class BlockStream {
   }
 
   static constexpr uint32_t kAllLanes = (1U << kWidth) - 1;
+  static void set_ray(RTCRay16 &r, int i, const Ray &ray) {
+    r.org_x[i] = ray.o.x, r.org_y[i] = ray.o.y, r.org_z[i] = ray.o.z;
+    r.dir_x[i] = ray.d.x, r.dir_y[i] = ray.d.y, r.dir_z[i] = ray.d.z;
+    r.tnear[i] = ray.tmin, r.tfar[i] = ray.tmax;
+  }
+  static Ray ray_of(const RTCRay16 &r, int i) {
+    Ray ray;
+    ray.o = Vec3(r.org_x[i], r.org_y[i], r.org_z[i]);
+    ray.d = Vec3(r.dir_x[i], r.dir_y[i], r.dir_z[i]);
+    ray.tmin = r.tnear[i];
+    ray.tmax = r.tfar[i];
+    return ray;
+  }
   static void store(float *x, F v) { std::memcpy(x, &v, sizeof v); }
   static void store(unsigned *x, U v) { std::memcpy(x, &v, sizeof v); }
   static void store(float *x, float *y, float *z, const V3 &v) { store(x, v.x), store(y, v.y), store(z, v.z); }
@@ -361,7 +374,8 @@ class BlockStream {
     const uint32_t pixel = seq / samples_, sample = seq % samples_;
     const int k = int(seq - group_first_);
     DimensionSeeds &seeds = seeds_for(pixel);
-    const Ray &ray = group_rays_[k];
+    Ray ray = ray_of(group_packet_.ray, k);
+    ray.tmax = group_tmax_[k];  // Embree put the hit's distance in tfar
     seq_[index] = seq;
     PathState &st = slots_[seq % kReorder].path.emplace(scene_, ray, Sampler(seeds, sample));
     lanes::set_lane(state_.o, index, ray.o);
@@ -421,12 +435,15 @@ class BlockStream {
         x[k] = offset.x;
         y[k] = offset.y;
       }
-      generate_pinhole(camera_, (float(px) + 0.5f) + x, (float(py) + 0.5f) + y, group_rays_);
+      generate_pinhole(camera_, (float(px) + 0.5f) + x, (float(py) + 0.5f) + y, group_packet_.ray);
     } else {
       for (uint32_t k = 0; k < group_count_; ++k)
-        group_rays_[k] = generate_camera_ray(camera_, filter_, Sampler(seeds, s0 + k), px, py);
+        set_ray(group_packet_.ray, int(k), generate_camera_ray(camera_, filter_, Sampler(seeds, s0 + k), px, py));
     }
-    scene_.intersect_packet(group_rays_, int(group_count_), true, group_packet_);
+    // Lanes past the pixel's last sample repeat the first ray, as intersect_packet's do.
+    for (int k = int(group_count_); k < kWidth; ++k) set_ray(group_packet_.ray, k, ray_of(group_packet_.ray, 0));
+    std::memcpy(&group_tmax_, group_packet_.ray.tfar, sizeof group_tmax_);  // Embree writes hits' t there
+    scene_.intersect_coherent(group_packet_, int(group_count_), true);
   }
 
   // A pixel's scramble seeds, cached while its samples are in flight (pixels are issued
@@ -492,8 +509,8 @@ class BlockStream {
   alignas(64) RTCRayHit16 packet_;
   alignas(64) RTCRay16 shadow_packet_;
   U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
-  Ray group_rays_[kWidth];
-  alignas(64) RTCRayHit16 group_packet_;
+  alignas(64) RTCRayHit16 group_packet_;  // the camera rays of a pixel's next samples
+  F group_tmax_;  // their tfar before tracing
   uint32_t group_first_ = 0, group_count_ = 0;
   Slot slots_[kReorder];
   Seeds seeds_[kSeedSlots];
