@@ -38,8 +38,18 @@ def best_of(repeat: int, render, *args, **kwargs) -> tuple[np.ndarray, float]:
     """`render(*args, **kwargs)` (which returns an image and its seconds) run `repeat`
     times with the same seed, so the same image: that image and the fastest time. On a
     shared machine the slower runs measure the neighbours; both renderers are timed so."""
-    runs = [render(*args, **kwargs) for _ in range(max(1, repeat))]
-    return runs[0][0], min(seconds for _, seconds in runs)
+    return best_of_each(repeat, lambda: render(*args, **kwargs))[0]
+
+
+def best_of_each(repeat: int, *renders) -> list[tuple[np.ndarray, float]]:
+    """best_of for several renders at once, run in turn (A B A B ...): a slow spell of a
+    shared machine then falls on all of them, not on whichever ran at the time, so their
+    ratios hold better than their seconds. Each one's first image and fastest time."""
+    runs = [[] for _ in renders]
+    for _ in range(max(1, repeat)):
+        for out, render in zip(runs, renders):
+            out.append(render())
+    return [(r[0][0], min(seconds for _, seconds in r)) for r in runs]
 
 
 def print_table(title: str, header: list[str], rows: list[list]) -> None:

@@ -23,6 +23,7 @@ import numpy as np
 from bench.common import (
     MitsubaRenderer,
     best_of,
+    best_of_each,
     print_equal_error,
     print_table,
     relative_mse,
@@ -58,22 +59,15 @@ def main() -> None:
     agreement = relative_mse(tess_ref, mi_ref)
     mean_ratio = float(tess_ref.mean() / mi_ref.mean())
 
-    rows, curves = [], {}
-    tess_curve = []
+    # Tessera and Mitsuba llvm take turns at each sample count (best_of_each).
+    rows, curves = [], {"tessera": [], "mitsuba llvm_ad_rgb": []}
     for spp in ladder:
-        img, secs = best_of(args.repeat, render_tessera, usd, work / f"t{spp}.exr", spp, seed=1)
-        tess_curve.append((secs, relative_mse(img, tess_ref)))
-        if spp == measure_spp:
-            rows.append(["tessera", spp, secs, pixels * spp / secs / 1e6, tess_curve[-1][1]])
-    curves["tessera"] = tess_curve
-    for name, renderer in [("mitsuba llvm_ad_rgb", llvm)]:
-        curve = []
-        for spp in ladder:
-            img, secs = best_of(args.repeat, renderer.render, spp, seed=1)
-            curve.append((secs, relative_mse(img, mi_ref)))
+        timed = best_of_each(args.repeat, lambda: render_tessera(usd, work / f"t{spp}.exr", spp, seed=1),
+                             lambda: llvm.render(spp, seed=1))
+        for (name, ref), (img, secs) in zip([("tessera", tess_ref), ("mitsuba llvm_ad_rgb", mi_ref)], timed):
+            curves[name].append((secs, relative_mse(img, ref)))
             if spp == measure_spp:
-                rows.append([name, spp, secs, pixels * spp / secs / 1e6, curve[-1][1]])
-        curves[name] = curve
+                rows.append([name, spp, secs, pixels * spp / secs / 1e6, curves[name][-1][1]])
     scalar = MitsubaRenderer("scalar_rgb", lambda: mitsuba_scene_dict(work, cornell_box(), config))
     img, secs = best_of(args.repeat, scalar.render, measure_spp, seed=1)
     rows.append(["mitsuba scalar_rgb", measure_spp, secs, pixels * measure_spp / secs / 1e6, relative_mse(img, mi_ref)])
