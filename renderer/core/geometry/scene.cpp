@@ -478,14 +478,10 @@ void Scene::intersect_coherent(RTCRayHit16 &rh, int count, bool camera_ray) cons
   rtcIntersect16(valid, top_, &ctx.base, &rh);
 }
 
-void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, RTCRayHit16 &rh) const {
-  for (int i = 0; i < kPacketSize; ++i) pack_ray(rays[i < count ? i : 0], i, unsigned(i), &rh);
-  intersect_coherent(rh, count, camera_ray);
-}
-
 void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const {
   alignas(64) RTCRayHit16 rh;
-  intersect_packet(rays, count, camera_ray, rh);
+  for (int i = 0; i < kPacketSize; ++i) pack_ray(rays[i < count ? i : 0], i, unsigned(i), &rh);
+  intersect_coherent(rh, count, camera_ray);
   for (int i = 0; i < count; ++i) hits[i] = lane_hit(rh, i);
 }
 

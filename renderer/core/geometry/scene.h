@@ -115,11 +115,9 @@ class Scene {
   // one pixel's camera rays): hits[i] is what intersect(rays[i], camera_ray) would find.
   static constexpr int kPacketSize = 16;
   void intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const;
-  // The same query, its answers left in Embree's packet (lane_hit() reads lane i < count).
-  void intersect_packet(const Ray *rays, int count, bool camera_ray, RTCRayHit16 &rh) const;
-  // The same query on rays already in the packet (lanes below count; prepare_packet()'s
-  // fields set; a lane from count on holds a finite ray, as intersect_packet's repeat
-  // the first).
+  // The same query on rays already in Embree's packet (lanes below count; the fields of
+  // prepare_packet() set; a lane from count on holds a finite ray, as intersect_packet
+  // repeats the first there), its answers left in the packet for lane_hit().
   void intersect_coherent(RTCRayHit16 &rh, int count, bool camera_ray) const;
   // Rays of unrelated paths (not coherent), a packet at a time, in Embree's own layout:
   // the caller keeps a packet and sets each lane's org, dir, tnear and tfar in place, so
