@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -62,8 +63,8 @@ def main() -> None:
     # Tessera and Mitsuba llvm take turns at each sample count (best_of_each).
     rows, curves = [], {"tessera": [], "mitsuba llvm_ad_rgb": []}
     for spp in ladder:
-        timed = best_of_each(args.repeat, lambda: render_tessera(usd, work / f"t{spp}.exr", spp, seed=1),
-                             lambda: llvm.render(spp, seed=1))
+        timed = best_of_each(args.repeat, partial(render_tessera, usd, work / f"t{spp}.exr", spp, seed=1),
+                             partial(llvm.render, spp, seed=1))
         for (name, ref), (img, secs) in zip([("tessera", tess_ref), ("mitsuba llvm_ad_rgb", mi_ref)], timed):
             curves[name].append((secs, relative_mse(img, ref)))
             if spp == measure_spp:
