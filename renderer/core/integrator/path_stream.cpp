@@ -198,7 +198,11 @@ class BlockStream {
         frame_(frame), seed_(seed), block_(block), sink_(sink),
         total_(uint32_t(block.width()) * uint32_t(block.y1 - block.y0) * uint32_t(samples)) {
     if (lanes_usable(scene))
-      for (size_t m = 0; m < scene.material_count(); ++m) lane_materials_.push_back(lane_material(scene.material(m)));
+      for (size_t m = 0; m < scene.material_count(); ++m) {
+        const PreviewSurface &mat = scene.material(m);
+        lane_materials_.push_back(lane_material(mat));
+        plain_base_.push_back(mat.use_vertex_color ? Vec3(1) : mat.diffuse_color);
+      }
     // Lanes not traced still hold a finite ray.
     state_.o = state_.d = lanes::splat(Vec3(0, 0, 1));
     state_.tmin = lanes::splat(0.0f);
@@ -516,6 +520,9 @@ class BlockStream {
   Seeds seeds_[kSeedSlots];
   PixelAccumulator acc_;
   std::vector<uint8_t> lane_materials_;  // empty: no vertex goes through the lanes
+  // Each material's base colour on a plain instance, whose mesh has no colours: a
+  // displayColor material gets SurfacePoint's default vertex colour, 1.
+  std::vector<Vec3> plain_base_;
   const bool misses_end_paths_ = scene_.infinite_lights().empty() && scene_.volumes().empty();
 };
 
@@ -535,32 +542,31 @@ void BlockStream::lane_vertex(I mask) {
   // (most of a flattened stage) is gathered here and interpolated across the lanes, as
   // Scene::surface_point computes it; any other hit takes surface_point itself.
   alignas(64) float corners[9][kWidth] = {}, normal[3][kWidth] = {}, base[3][kWidth] = {};
-  alignas(64) float b1[kWidth] = {}, b2[kWidth] = {};
   V3 general_p{}, general_ng{};
   I general{};
   lanes::for_each(mask, [&](int i) {
-    const Hit h = scene_.lane_hit(packet_, i);
-    const InstanceView &view = scene_.instance_view(h.instance);
-    const PreviewSurface &mat = scene_.material(view.material_ids[h.triangle]);
-    Vec3 base_color = mat.diffuse_color, n;
+    const uint32_t triangle = packet_.hit.primID[i];
+    const InstanceView &view = scene_.instance_view(packet_.hit.instID[0][i] - 1);
+    const uint32_t material = view.material_ids[triangle];
+    Vec3 base_color, n;
     if (view.plain) {
-      const uint32_t *corner = &view.triangles[3 * h.triangle];
+      const uint32_t *corner = &view.triangles[3 * triangle];
       for (int k = 0; k < 3; ++k) {
         const Vec3 &q = view.points[corner[k]];
         corners[3 * k][i] = q.x, corners[3 * k + 1][i] = q.y, corners[3 * k + 2][i] = q.z;
       }
-      b1[i] = h.b1, b2[i] = h.b2;
-      n = view.flip ? -view.face_normals[h.triangle] : view.face_normals[h.triangle];
-      if (mat.use_vertex_color) base_color = Vec3(1);  // SurfacePoint's default vertex colour
+      n = view.flip ? -view.face_normals[triangle] : view.face_normals[triangle];
+      base_color = plain_base_[material];
     } else {
       Ray ray;
       ray.d = lanes::lane(S.d, i);
-      const SurfacePoint sp = scene_.surface_point(ray, h);
+      const SurfacePoint sp = scene_.surface_point(ray, scene_.lane_hit(packet_, i));
       general[i] = -1;
       lanes::set_lane(general_p, i, sp.p);
       lanes::set_lane(general_ng, i, sp.ng);
       n = sp.ns;
-      if (mat.use_vertex_color) base_color = sp.vertex_color;
+      const PreviewSurface &mat = scene_.material(material);
+      base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
     }
     // The shading normal (the geometric one on the gathered lanes).
     normal[0][i] = n.x, normal[1][i] = n.y, normal[2][i] = n.z;
@@ -572,7 +578,8 @@ void BlockStream::lane_vertex(I mask) {
     return v;
   };
   auto load3 = [&](float (*x)[kWidth]) { return V3{load(x[0]), load(x[1]), load(x[2])}; };
-  const F w1 = load(b1), w2 = load(b2), w0 = 1.0f - w1 - w2;
+  // The hits' barycentrics (what lane_hit() copies into a Hit's b1, b2).
+  const F w1 = load(packet_.hit.u), w2 = load(packet_.hit.v), w0 = 1.0f - w1 - w2;
   const V3 ns = load3(normal);
   const V3 p = lanes::select(general, general_p,
                              load3(corners) * w0 + load3(corners + 3) * w1 + load3(corners + 6) * w2);
