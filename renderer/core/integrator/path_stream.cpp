@@ -26,11 +26,31 @@ using lanes::kWidth;
 static_assert(kWidth == Scene::kPacketSize);  // a lane is a ray of an Embree packet
 
 // sampling/sobol.h's hashes, lane by lane (same integer operations, so the same bits).
+// Bit reversal is the exception: AVX-512 reverses each byte's nibbles by table lookups
+// and the bytes by a shuffle (7 instructions, against 22 shifts and masks); the bits
+// are the same.
 U reverse_bits(U x) {
+#if defined(__AVX512BW__)
+  __m512i v;
+  std::memcpy(&v, &x, sizeof v);
+  // reversed(n) << 4 and reversed(n) for each nibble n, in every 128-bit block.
+  const __m512i high = _mm512_set4_epi32(0xF070B030, 0xD0509010, 0xE060A020, 0xC0408000);
+  const __m512i low = _mm512_set4_epi32(0x0F070B03, 0x0D050901, 0x0E060A02, 0x0C040800);
+  const __m512i nibble = _mm512_set1_epi8(0x0F);
+  const __m512i bytes_reversed =
+      _mm512_or_si512(_mm512_shuffle_epi8(high, _mm512_and_si512(v, nibble)),
+                      _mm512_shuffle_epi8(low, _mm512_and_si512(_mm512_srli_epi16(v, 4), nibble)));
+  // Each 32-bit lane's bytes in reverse order.
+  const __m512i order = _mm512_set4_epi32(0x0C0D0E0F, 0x08090A0B, 0x04050607, 0x00010203);
+  v = _mm512_shuffle_epi8(bytes_reversed, order);
+  std::memcpy(&x, &v, sizeof x);
+  return x;
+#else
   x = (x >> 24) | ((x >> 8) & 0xFF00U) | ((x << 8) & 0xFF0000U) | (x << 24);
   x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
   x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
   return ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
+#endif
 }
 F to_unit_float_reversed(U x) { return lanes::to_float(reverse_bits(x) >> 8) * 0x1p-24f; }
 
