@@ -88,13 +88,6 @@ void record_first_hit(PathSample &out, const CameraModel &camera, const SurfaceP
   out.instance_id = float(inst.instance_id);
 }
 
-PathState::PathState(const Scene &scene, const Ray &camera_ray, const Sampler &s)
-    : ray(camera_ray),
-      prev_p(camera_ray.o),
-      sampler(s),
-      // Volumes' free-flight stream; a scene without volumes never draws from it.
-      rng(scene.volumes().empty() ? 0 : s.stream_seed(0x766f6c75U)) {}
-
 bool advance_path(const Scene &scene, const CameraModel &camera, const IntegratorSettings &settings,
                   const Hit &hit, PathState &st) {
   const LightInstance *lights = scene.lights().data();

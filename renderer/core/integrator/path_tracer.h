@@ -29,7 +29,15 @@ struct IntegratorSettings {
 // One path between two vertices: everything advance_path() carries from one ray to the
 // next. A path is a function of its (pixel, sample) alone, whichever loop drives it.
 struct PathState {
-  PathState(const Scene &scene, const Ray &camera_ray, const Sampler &sampler);
+  // Inline: the path stream builds one per sample from values it has just written, which
+  // an out-of-line call reads back from memory a vector at a time (a store-forwarding
+  // stall that showed as 2-3% of a render).
+  PathState(const Scene &scene, const Ray &camera_ray, const Sampler &s)
+      : ray(camera_ray),
+        prev_p(camera_ray.o),
+        sampler(s),
+        // Volumes' free-flight stream; a scene without volumes never draws from it.
+        rng(scene.volumes().empty() ? 0 : s.stream_seed(0x766f6c75U)) {}
   Ray ray;  // the ray to trace next
   Vec3 beta{1};
   // The previous bounce's weights split by lobe, for UsdLux diffuse/specular multipliers
