@@ -250,10 +250,19 @@ class BlockStream {
   // Free lanes take the block's next samples; returns the lanes that did. Their camera
   // rays' hits are in packet_ already.
   uint32_t refill() {
-    uint32_t fresh = 0;
+    uint32_t fresh = 0, from_group = 0;  // from_group: fresh lanes of the current group
     lanes::for_each(~live_ & kAllLanes, [&](int i) {
-      if (issue(i)) fresh |= 1U << i;
+      if (next_ == total_ || next_ - committed_ >= kReorder) return;
+      if (next_ >= group_first_ + group_count_) {
+        take_from_group(from_group);
+        from_group = 0;
+        trace_camera_group(next_);
+      }
+      issue(i);
+      fresh |= 1U << i;
+      from_group |= 1U << i;
     });
+    take_from_group(from_group);
     if (fresh) start_paths(lanes::from_bits(fresh));
     return fresh;
   }
@@ -389,34 +398,47 @@ class BlockStream {
     state_.indirect = lanes::select(m & (bounce >= 2), state_.indirect + v, state_.indirect);
   }
 
-  // Starts the block's next sample on lane `index`, if there is one and the ring has room;
-  // start_paths() then sets its fields of state_.
-  bool issue(int index) {
-    if (next_ == total_ || next_ - committed_ >= kReorder) return false;
+  // Starts the block's next sample (of the current camera group) on lane `index`: its
+  // PathState. take_from_group() and start_paths() then set its fields of state_.
+  void issue(int index) {
     const uint32_t seq = next_++;
-    if (seq >= group_first_ + group_count_) trace_camera_group(seq);
     const uint32_t pixel = seq / samples_, sample = seq % samples_;
     const int k = int(seq - group_first_);
     DimensionSeeds &seeds = seeds_for(pixel);
     Ray ray = ray_of(group_packet_.ray, k);
     ray.tmax = group_tmax_[k];  // Embree put the hit's distance in tfar
     seq_[index] = seq;
-    PathState &st = slots_[seq % kReorder].path.emplace(scene_, ray, Sampler(seeds, sample));
-    lanes::set_lane(state_.o, index, ray.o);
-    lanes::set_lane(state_.d, index, ray.d);
-    state_.tmin[index] = ray.tmin;
-    state_.tmax[index] = ray.tmax;
+    slots_[seq % kReorder].path.emplace(scene_, ray, Sampler(seeds, sample));
     live_ |= 1U << index;
-    // The camera ray's hit, where a traced lane's would be.
-    packet_.hit.geomID[index] = group_packet_.hit.geomID[k];
-    packet_.hit.instID[0][index] = group_packet_.hit.instID[0][k];
-    packet_.hit.primID[index] = group_packet_.hit.primID[k];
-    packet_.hit.u[index] = group_packet_.hit.u[k];
-    packet_.hit.v[index] = group_packet_.hit.v[k];
-    packet_.ray.tfar[index] = group_packet_.ray.tfar[k];
-    lane_pixel_seed_[index] = seeds.pixel_seed();
-    lane_reversed_index_[index] = st.sampler.reversed_index();
-    return true;
+  }
+
+  // The lanes of `lanes_` (issued in lane order from the current camera group, whose
+  // samples they took in order) take their camera rays, hits and sampler inputs from
+  // the group's vectors: one permutation across the lanes per field, where lane-by-lane
+  // writes would be read back as vectors (a store-forwarding stall per vector).
+  void take_from_group(uint32_t lanes_) {
+    if (!lanes_) return;
+    const int first = int(next_ - group_first_) - __builtin_popcount(lanes_);
+    const I from = lanes::expand(lanes_, lanes::lane_index() + first);  // the group lane each lane takes
+    const I m = lanes::from_bits(lanes_);
+    auto take = [&](auto lane_value, auto group_value) {
+      return lanes::select(m, lanes::permute(group_value, from), lane_value);
+    };
+    const RTCRay16 &g = group_packet_.ray;
+    state_.o = {take(state_.o.x, load(g.org_x)), take(state_.o.y, load(g.org_y)), take(state_.o.z, load(g.org_z))};
+    state_.d = {take(state_.d.x, load(g.dir_x)), take(state_.d.y, load(g.dir_y)), take(state_.d.z, load(g.dir_z))};
+    state_.tmin = take(state_.tmin, load(g.tnear));
+    state_.tmax = take(state_.tmax, group_tmax_);
+    // The camera rays' hits, where a traced lane's would be.
+    const RTCHit16 &h = group_packet_.hit;
+    store(packet_.hit.geomID, take(load_u(packet_.hit.geomID), load_u(h.geomID)));
+    store(packet_.hit.instID[0], take(load_u(packet_.hit.instID[0]), load_u(h.instID[0])));
+    store(packet_.hit.primID, take(load_u(packet_.hit.primID), load_u(h.primID)));
+    store(packet_.hit.u, take(load(packet_.hit.u), load(h.u)));
+    store(packet_.hit.v, take(load(packet_.hit.v), load(h.v)));
+    store(packet_.ray.tfar, take(load(packet_.ray.tfar), load(g.tfar)));
+    lane_pixel_seed_ = lanes::select(m, lanes::splat_u(group_pixel_seed_), lane_pixel_seed_);
+    lane_reversed_index_ = take(lane_reversed_index_, group_reversed_index_);
   }
 
   // A new path's state on the lanes of `fresh` (issued, rays set): PathState's initial
@@ -448,12 +470,12 @@ class BlockStream {
     group_first_ = first;
     group_count_ = std::min(uint32_t(kWidth), samples_ - s0);
     DimensionSeeds &seeds = seeds_for(pixel, px, py);
+    group_pixel_seed_ = seeds.pixel_seed();
+    group_reversed_index_ = reverse_bits((U)lanes::lane_index() + s0);  // Sampler::reversed_index()
     if (camera_.is_pinhole()) {
       // generate_camera_ray's operations across the lanes.
-      U index;
-      for (int k = 0; k < kWidth; ++k) index[k] = s0 + uint32_t(k);
       F ux, uy, x, y;
-      sample_2d(lane_draw(lanes::splat_u(seeds.pixel_seed()), reverse_bits(index), I{}), &ux, &uy);
+      sample_2d(lane_draw(lanes::splat_u(group_pixel_seed_), group_reversed_index_, I{}), &ux, &uy);
       for (int k = 0; k < kWidth; ++k) {
         const Vec2 offset = filter_.sample({ux[k], uy[k]});
         x[k] = offset.x;
@@ -535,6 +557,8 @@ class BlockStream {
   U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
   alignas(64) RTCRayHit16 group_packet_;  // the camera rays of a pixel's next samples
   F group_tmax_;  // their tfar before tracing
+  uint32_t group_pixel_seed_ = 0;
+  U group_reversed_index_{};  // their samples' reversed indices
   uint32_t group_first_ = 0, group_count_ = 0;
   Slot slots_[kReorder];
   Seeds seeds_[kSeedSlots];

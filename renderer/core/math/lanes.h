@@ -41,12 +41,34 @@ inline uint32_t bits(I m) {
 #endif
 }
 inline bool any(I m) { return bits(m) != 0; }
-// The mask whose lane i is bit i of b: bits()'s inverse.
-inline I from_bits(uint32_t b) {
+// 0, 1, ..., kWidth - 1.
+inline I lane_index() {
   static_assert(kWidth == 16);
-  const U lane_index = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
-  return (I)(((splat_u(b) >> lane_index) & 1U) != 0);
+  return I{0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
 }
+// The mask whose lane i is bit i of b: bits()'s inverse.
+inline I from_bits(uint32_t b) { return (I)(((splat_u(b) >> (U)lane_index()) & 1U) != 0); }
+// values[0], values[1], ... on the lanes set in b, in lane order (0 elsewhere): one
+// AVX-512 expand.
+inline I expand(uint32_t b, I values) {
+#if defined(__AVX512F__)
+  __m512i v;
+  std::memcpy(&v, &values, sizeof v);
+  v = _mm512_maskz_expand_epi32(__mmask16(b), v);
+  I out;
+  std::memcpy(&out, &v, sizeof out);
+  return out;
+#else
+  I out{};
+  int next = 0;
+  for (int i = 0; i < kWidth; ++i)
+    if (b >> i & 1) out[i] = values[next++];
+  return out;
+#endif
+}
+// v[from[i]] on every lane (from[i] in [0, kWidth)).
+inline F permute(F v, I from) { return __builtin_shuffle(v, from); }
+inline U permute(U v, I from) { return __builtin_shuffle(v, (U)from); }
 inline bool all(I m) { return bits(m) == (1U << kWidth) - 1; }
 // fn(i) for each lane i set in m: no branch per lane, which matters where masks are random.
 template <class Fn>
