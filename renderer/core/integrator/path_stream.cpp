@@ -585,9 +585,10 @@ void BlockStream::lane_vertex(I mask) {
   // The surface points. A hit on an identity instance of a mesh without per-corner data
   // (most of a flattened stage) is gathered here and interpolated across the lanes, as
   // Scene::surface_point computes it; any other hit takes surface_point itself.
-  alignas(64) float corners[9][kWidth] = {}, normal[3][kWidth] = {}, base[3][kWidth] = {};
+  // Lanes are filled in registers (lanes::with_lane), not through memory.
+  V3 corner0{}, corner1{}, corner2{}, normal{}, base{};
   V3 general_p{}, general_ng{};
-  I general{};
+  uint32_t general_lanes = 0;
   lanes::for_each(mask, [&](int i) {
     const uint32_t triangle = packet_.hit.primID[i];
     const InstanceView &view = scene_.instance_view(packet_.hit.instID[0][i] - 1);
@@ -595,40 +596,33 @@ void BlockStream::lane_vertex(I mask) {
     Vec3 base_color, n;
     if (view.plain) {
       const uint32_t *corner = &view.triangles[3 * triangle];
-      for (int k = 0; k < 3; ++k) {
-        const Vec3 &q = view.points[corner[k]];
-        corners[3 * k][i] = q.x, corners[3 * k + 1][i] = q.y, corners[3 * k + 2][i] = q.z;
-      }
+      corner0 = lanes::with_lane(corner0, i, view.points[corner[0]]);
+      corner1 = lanes::with_lane(corner1, i, view.points[corner[1]]);
+      corner2 = lanes::with_lane(corner2, i, view.points[corner[2]]);
       n = view.flip ? -view.face_normals[triangle] : view.face_normals[triangle];
       base_color = plain_base_[material];
     } else {
       Ray ray;
       ray.d = lanes::lane(S.d, i);
       const SurfacePoint sp = scene_.surface_point(ray, scene_.lane_hit(packet_, i));
-      general[i] = -1;
-      lanes::set_lane(general_p, i, sp.p);
-      lanes::set_lane(general_ng, i, sp.ng);
+      general_lanes |= 1U << i;
+      general_p = lanes::with_lane(general_p, i, sp.p);
+      general_ng = lanes::with_lane(general_ng, i, sp.ng);
       n = sp.ns;
       const PreviewSurface &mat = scene_.material(material);
       base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
     }
     // The shading normal (the geometric one on the gathered lanes).
-    normal[0][i] = n.x, normal[1][i] = n.y, normal[2][i] = n.z;
-    base[0][i] = base_color.x, base[1][i] = base_color.y, base[2][i] = base_color.z;
+    normal = lanes::with_lane(normal, i, n);
+    base = lanes::with_lane(base, i, base_color);
   });
-  auto load = [](const float *x) {
-    F v;
-    std::memcpy(&v, x, sizeof v);
-    return v;
-  };
-  auto load3 = [&](float (*x)[kWidth]) { return V3{load(x[0]), load(x[1]), load(x[2])}; };
   // The hits' barycentrics (what lane_hit() copies into a Hit's b1, b2).
   const F w1 = load(packet_.hit.u), w2 = load(packet_.hit.v), w0 = 1.0f - w1 - w2;
-  const V3 ns = load3(normal);
-  const V3 p = lanes::select(general, general_p,
-                             load3(corners) * w0 + load3(corners + 3) * w1 + load3(corners + 6) * w2);
+  const I general = lanes::from_bits(general_lanes);
+  const V3 ns = normal;
+  const V3 p = lanes::select(general, general_p, corner0 * w0 + corner1 * w1 + corner2 * w2);
   const V3 ng = lanes::select(general, general_ng, ns);
-  const V3 diffuse = lanes::select(mask, lanes::vmax(V3{}, lanes::vmin(lanes::splat(Vec3(1)), load3(base))), V3{});
+  const V3 diffuse = lanes::select(mask, lanes::vmax(V3{}, lanes::vmin(lanes::splat(Vec3(1)), base)), V3{});
   // The first vertex's AOVs. A lane material's albedo is its clamped diffuse colour, as
   // PreviewSurfaceBsdf::albedo() gives for a plain Lambertian.
   if (!set.surface_aovs) {

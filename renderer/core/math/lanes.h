@@ -158,6 +158,20 @@ inline V3 cross(V3 a, V3 b) {
 
 inline Vec3 lane(const V3 &v, int i) { return {v.x[i], v.y[i], v.z[i]}; }
 inline void set_lane(V3 &v, int i, Vec3 s) { v.x[i] = s.x, v.y[i] = s.y, v.z[i] = s.z; }
+// v with lane i set to x, kept in registers: a masked broadcast with AVX-512. (set_lane
+// on a vector in memory, read back as a vector soon after, stalls store forwarding.)
+inline F with_lane(F v, int i, float x) {
+#if defined(__AVX512F__)
+  __m512 r;
+  std::memcpy(&r, &v, sizeof r);
+  r = _mm512_mask_broadcastss_ps(r, __mmask16(1U << i), _mm_set_ss(x));
+  std::memcpy(&v, &r, sizeof v);
+#else
+  v[i] = x;
+#endif
+  return v;
+}
+inline V3 with_lane(V3 v, int i, Vec3 x) { return {with_lane(v.x, i, x.x), with_lane(v.y, i, x.y), with_lane(v.z, i, x.z)}; }
 
 // Frame::from_normal, lane by lane.
 struct Frame3 {
