@@ -367,23 +367,26 @@ class BlockStream {
     st.out.indirect = lanes::lane(state_.indirect, i);
   }
   void store_path(int i) {
+    // with_lane: the vectors are read whole soon after.
     const PathState &st = path(i);
-    lanes::set_lane(state_.o, i, st.ray.o);
-    lanes::set_lane(state_.d, i, st.ray.d);
-    state_.tmin[i] = st.ray.tmin;
-    state_.tmax[i] = st.ray.tmax;
-    lanes::set_lane(state_.beta, i, st.beta);
-    lanes::set_lane(state_.beta_before, i, st.beta_before);
-    lanes::set_lane(state_.w_diffuse, i, st.w_diffuse);
-    lanes::set_lane(state_.w_specular, i, st.w_specular);
-    lanes::set_lane(state_.prev_p, i, st.prev_p);
-    state_.bsdf_pdf[i] = st.bsdf_pdf;
-    state_.depth[i] = st.depth;
-    state_.delta_bounce[i] = st.delta_bounce ? -1 : 0;
-    state_.passes_through_lights[i] = st.passes_through_lights;
-    lanes::set_lane(state_.L, i, st.out.L);
-    lanes::set_lane(state_.direct, i, st.out.direct);
-    lanes::set_lane(state_.indirect, i, st.out.indirect);
+    LaneState &S = state_;
+    using lanes::with_lane;
+    S.o = with_lane(S.o, i, st.ray.o);
+    S.d = with_lane(S.d, i, st.ray.d);
+    S.tmin = with_lane(S.tmin, i, st.ray.tmin);
+    S.tmax = with_lane(S.tmax, i, st.ray.tmax);
+    S.beta = with_lane(S.beta, i, st.beta);
+    S.beta_before = with_lane(S.beta_before, i, st.beta_before);
+    S.w_diffuse = with_lane(S.w_diffuse, i, st.w_diffuse);
+    S.w_specular = with_lane(S.w_specular, i, st.w_specular);
+    S.prev_p = with_lane(S.prev_p, i, st.prev_p);
+    S.bsdf_pdf = with_lane(S.bsdf_pdf, i, st.bsdf_pdf);
+    S.depth = with_lane(S.depth, i, st.depth);
+    S.delta_bounce = with_lane(S.delta_bounce, i, st.delta_bounce ? -1 : 0);
+    S.passes_through_lights = with_lane(S.passes_through_lights, i, st.passes_through_lights);
+    S.L = with_lane(S.L, i, st.out.L);
+    S.direct = with_lane(S.direct, i, st.out.direct);
+    S.indirect = with_lane(S.indirect, i, st.out.indirect);
   }
 
   // record() on every lane of `m`: bounce >= 1 (lane vertices never see emitters).
@@ -474,12 +477,12 @@ class BlockStream {
     group_reversed_index_ = reverse_bits((U)lanes::lane_index() + s0);  // Sampler::reversed_index()
     if (camera_.is_pinhole()) {
       // generate_camera_ray's operations across the lanes.
-      F ux, uy, x, y;
+      F ux, uy, x{}, y{};
       sample_2d(lane_draw(lanes::splat_u(group_pixel_seed_), group_reversed_index_, I{}), &ux, &uy);
       for (int k = 0; k < kWidth; ++k) {
         const Vec2 offset = filter_.sample({ux[k], uy[k]});
-        x[k] = offset.x;
-        y[k] = offset.y;
+        x = lanes::with_lane(x, k, offset.x);
+        y = lanes::with_lane(y, k, offset.y);
       }
       generate_pinhole(camera_, (float(px) + 0.5f) + x, (float(py) + 0.5f) + y, group_packet_.ray);
     } else {
@@ -679,12 +682,12 @@ void BlockStream::lane_vertex(I mask) {
       const LightInstance &l = lights[chosen[i]];
       LightSample ls;
       if (!sample_light(l, lanes::lane(p, i), {ux[i], uy[i]}, &ls)) return;
-      ok[i] = -1;
-      lanes::set_lane(wi, i, ls.wi);
-      lanes::set_lane(Li, i, ls.Li);
-      dist[i] = ls.dist;
-      pdf[i] = ls.pdf;
-      delta[i] = ls.delta ? -1 : 0;
+      ok = lanes::with_lane(ok, i, -1);
+      wi = lanes::with_lane(wi, i, ls.wi);
+      Li = lanes::with_lane(Li, i, ls.Li);
+      dist = lanes::with_lane(dist, i, ls.dist);
+      pdf = lanes::with_lane(pdf, i, ls.pdf);
+      delta = lanes::with_lane(delta, i, ls.delta ? -1 : 0);
     });
     ok &= mask & (pdf > 0) & ~lanes::is_black(Li);
     // The Lambert lobe's eval.

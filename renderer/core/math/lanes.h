@@ -171,6 +171,17 @@ inline F with_lane(F v, int i, float x) {
 #endif
   return v;
 }
+inline I with_lane(I v, int i, int32_t x) {
+#if defined(__AVX512F__)
+  __m512i r;
+  std::memcpy(&r, &v, sizeof r);
+  r = _mm512_mask_set1_epi32(r, __mmask16(1U << i), x);
+  std::memcpy(&v, &r, sizeof v);
+#else
+  v[i] = x;
+#endif
+  return v;
+}
 inline V3 with_lane(V3 v, int i, Vec3 x) { return {with_lane(v.x, i, x.x), with_lane(v.y, i, x.y), with_lane(v.z, i, x.z)}; }
 
 // Frame::from_normal, lane by lane.
