@@ -273,7 +273,7 @@ class BlockStream {
     store(r.org_x, r.org_y, r.org_z, state_.o);
     store(r.dir_x, r.dir_y, r.dir_z, state_.d);
     store(r.tnear, state_.tmin);
-    // The fresh lanes' camera hits stay as issue() put them.
+    // The fresh lanes' camera hits stay as take_from_group() put them.
     const I t = lanes::from_bits(traced);
     const U invalid = lanes::splat_u(RTC_INVALID_GEOMETRY_ID);
     store(r.tfar, lanes::select(t, state_.tmax, load(r.tfar)));
@@ -283,19 +283,19 @@ class BlockStream {
     scene_.intersect_lanes(packet_, traced, traced & lanes::bits(state_.depth == 0));
   }
 
-  // The hits of the lanes in `lanes_`, read from packet_'s ids across the lanes: returns
-  // the surface hits of lane materials, for lane_vertex. Misses that end their paths end
-  // here; every other hit takes advance_path() on its lane.
-  uint32_t sort_hits(uint32_t lanes_) {
+  // The hits of the lanes in `hit_lanes`, read from packet_'s ids across the lanes:
+  // returns the surface hits of lane materials, for lane_vertex. Misses that end their
+  // paths end here; every other hit takes advance_path() on its lane.
+  uint32_t sort_hits(uint32_t hit_lanes) {
     const U inst_id = load_u(packet_.hit.instID[0]);
-    const uint32_t surface = lanes_ & lanes::bits((I)(inst_id != RTC_INVALID_GEOMETRY_ID));
+    const uint32_t surface = hit_lanes & lanes::bits((I)(inst_id != RTC_INVALID_GEOMETRY_ID));
     uint32_t together = 0;
     if (!lane_materials_.empty())
       lanes::for_each(surface, [&](int i) {
         const InstanceView &view = scene_.instance_view(inst_id[i] - 1);
         if (lane_materials_[view.material_ids[packet_.hit.primID[i]]]) together |= 1U << i;
       });
-    uint32_t scalar = lanes_ & ~together;
+    uint32_t scalar = hit_lanes & ~together;
     if (misses_end_paths_) {
       // What advance_path() does with a miss when nothing lies beyond: the path ends.
       const uint32_t missed = scalar & lanes::bits((I)(load_u(packet_.hit.geomID) == RTC_INVALID_GEOMETRY_ID));
@@ -415,15 +415,15 @@ class BlockStream {
     live_ |= 1U << index;
   }
 
-  // The lanes of `lanes_` (issued in lane order from the current camera group, whose
+  // The lanes of `fresh` (issued in lane order from the current camera group, whose
   // samples they took in order) take their camera rays, hits and sampler inputs from
   // the group's vectors: one permutation across the lanes per field, where lane-by-lane
   // writes would be read back as vectors (a store-forwarding stall per vector).
-  void take_from_group(uint32_t lanes_) {
-    if (!lanes_) return;
-    const int first = int(next_ - group_first_) - __builtin_popcount(lanes_);
-    const I from = lanes::expand(lanes_, lanes::lane_index() + first);  // the group lane each lane takes
-    const I m = lanes::from_bits(lanes_);
+  void take_from_group(uint32_t fresh) {
+    if (!fresh) return;
+    const int first = int(next_ - group_first_) - __builtin_popcount(fresh);
+    const I from = lanes::expand(fresh, lanes::lane_index() + first);  // the group lane each lane takes
+    const I m = lanes::from_bits(fresh);
     auto take = [&](auto lane_value, auto group_value) {
       return lanes::select(m, lanes::permute(group_value, from), lane_value);
     };
