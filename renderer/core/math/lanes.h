@@ -157,9 +157,9 @@ inline V3 cross(V3 a, V3 b) {
 }
 
 inline Vec3 lane(const V3 &v, int i) { return {v.x[i], v.y[i], v.z[i]}; }
-inline void set_lane(V3 &v, int i, Vec3 s) { v.x[i] = s.x, v.y[i] = s.y, v.z[i] = s.z; }
-// v with lane i set to x, kept in registers: a masked broadcast with AVX-512. (set_lane
-// on a vector in memory, read back as a vector soon after, stalls store forwarding.)
+// v with lane i set to x, kept in registers: a masked broadcast with AVX-512. (Writing
+// one float of a vector in memory and reading the vector soon after stalls the CPU's
+// store forwarding.)
 inline F with_lane(F v, int i, float x) {
 #if defined(__AVX512F__)
   __m512 r;
