@@ -7,7 +7,9 @@ rule (Tessera sqrt(max throughput) as Cycles, Mitsuba min(max throughput, 0.95))
 Tessera sample is a little longer on average. Prints samples per
 second of each and their ratio, the relative MSE of each against its own high-sample
 reference, the two references' agreement, and the time each needs to reach the same
-relative MSE. Asserts nothing: the figures are for the issue notes.
+relative MSE. At each sample count Tessera and Mitsuba llvm take turns (best of
+--repeat each), so that a slow spell of a shared machine falls on both. Asserts nothing:
+the figures are for the issue notes.
 
     .venv/bin/python -m bench.cornell_box [--quick] [--repeat N]
 """
