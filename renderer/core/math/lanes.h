@@ -41,6 +41,7 @@ inline uint32_t bits(I m) {
 #endif
 }
 inline bool any(I m) { return bits(m) != 0; }
+inline bool all(I m) { return bits(m) == (1U << kWidth) - 1; }
 // 0, 1, ..., kWidth - 1.
 inline I lane_index() {
   static_assert(kWidth == 16);
@@ -69,7 +70,6 @@ inline I expand(uint32_t b, I values) {
 // v[from[i]] on every lane (from[i] in [0, kWidth)).
 inline F permute(F v, I from) { return __builtin_shuffle(v, from); }
 inline U permute(U v, I from) { return __builtin_shuffle(v, (U)from); }
-inline bool all(I m) { return bits(m) == (1U << kWidth) - 1; }
 // fn(i) for each lane i set in m: no branch per lane, which matters where masks are random.
 template <class Fn>
 inline void for_each(uint32_t lane_bits, Fn &&fn) {
