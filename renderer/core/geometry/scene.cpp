@@ -450,10 +450,7 @@ Hit Scene::make_hit(unsigned geom_id, unsigned inst_id, unsigned prim_id, float 
 namespace {
 // One RTCRayHit16 lane from a Ray; unused lanes repeat a valid ray, masked off.
 void pack_ray(const Ray &r, int i, unsigned id, RTCRayHit16 *rh) {
-  rh->ray.org_x[i] = r.o.x, rh->ray.org_y[i] = r.o.y, rh->ray.org_z[i] = r.o.z;
-  rh->ray.dir_x[i] = r.d.x, rh->ray.dir_y[i] = r.d.y, rh->ray.dir_z[i] = r.d.z;
-  rh->ray.tnear[i] = r.tmin;
-  rh->ray.tfar[i] = r.tmax;
+  Scene::set_packet_ray(rh->ray, i, r);
   rh->ray.mask[i] = 0xFFFFFFFF;
   rh->ray.flags[i] = 0;
   rh->ray.time[i] = 0;

@@ -124,6 +124,20 @@ class Scene {
   // nothing is copied on the way to Embree. prepare_packet() sets the fields no query
   // changes. A lane that is not traced must still hold a finite ray.
   static void prepare_packet(RTCRay16 &r);
+  // Lane i of a packet as a Ray, and back (origin, direction, tnear, tfar).
+  static void set_packet_ray(RTCRay16 &r, int i, const Ray &ray) {
+    r.org_x[i] = ray.o.x, r.org_y[i] = ray.o.y, r.org_z[i] = ray.o.z;
+    r.dir_x[i] = ray.d.x, r.dir_y[i] = ray.d.y, r.dir_z[i] = ray.d.z;
+    r.tnear[i] = ray.tmin, r.tfar[i] = ray.tmax;
+  }
+  static Ray packet_ray(const RTCRay16 &r, int i) {
+    Ray ray;
+    ray.o = Vec3(r.org_x[i], r.org_y[i], r.org_z[i]);
+    ray.d = Vec3(r.dir_x[i], r.dir_y[i], r.dir_z[i]);
+    ray.tmin = r.tnear[i];
+    ray.tmax = r.tfar[i];
+    return ray;
+  }
   // Traces the lanes whose bit is set in `active`; those set in `camera_rays` too are
   // camera rays (intersect()'s flag). A traced lane's hit.geomID and hit.instID[0] must
   // be RTC_INVALID_GEOMETRY_ID beforehand. lane_hit() reads a traced lane's answer.

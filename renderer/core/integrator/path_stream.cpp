@@ -107,10 +107,10 @@ void generate_pinhole(const CameraModel &camera, F x, F y, RTCRay16 &r) {
   const F scale = lanes::length(wd);
   const V3 dir = wd / scale;
   const F ray_tmin = tmin * scale, ray_tmax = tmax * scale;
-  auto put = [](float *x, F v) { std::memcpy(x, &v, sizeof v); };
-  put(r.org_x, lanes::splat(o.x)), put(r.org_y, lanes::splat(o.y)), put(r.org_z, lanes::splat(o.z));
-  put(r.dir_x, dir.x), put(r.dir_y, dir.y), put(r.dir_z, dir.z);
-  put(r.tnear, ray_tmin), put(r.tfar, ray_tmax);
+  lanes::store(r.org_x, lanes::splat(o.x)), lanes::store(r.org_y, lanes::splat(o.y));
+  lanes::store(r.org_z, lanes::splat(o.z));
+  lanes::store(r.dir_x, dir.x), lanes::store(r.dir_y, dir.y), lanes::store(r.dir_z, dir.z);
+  lanes::store(r.tnear, ray_tmin), lanes::store(r.tfar, ray_tmax);
 }
 
 // path_tracer.cpp's offset_origin, lane by lane.
@@ -272,13 +272,13 @@ class BlockStream {
     RTCRay16 &r = packet_.ray;
     store(r.org_x, r.org_y, r.org_z, state_.o);
     store(r.dir_x, r.dir_y, r.dir_z, state_.d);
-    store(r.tnear, state_.tmin);
+    lanes::store(r.tnear, state_.tmin);
     // The fresh lanes' camera hits stay as take_from_group() put them.
     const I t = lanes::from_bits(traced);
     const U invalid = lanes::splat_u(RTC_INVALID_GEOMETRY_ID);
-    store(r.tfar, lanes::select(t, state_.tmax, load(r.tfar)));
-    store(packet_.hit.geomID, lanes::select(t, invalid, load_u(packet_.hit.geomID)));
-    store(packet_.hit.instID[0], lanes::select(t, invalid, load_u(packet_.hit.instID[0])));
+    lanes::store(r.tfar, lanes::select(t, state_.tmax, lanes::load(r.tfar)));
+    lanes::store(packet_.hit.geomID, lanes::select(t, invalid, lanes::load(packet_.hit.geomID)));
+    lanes::store(packet_.hit.instID[0], lanes::select(t, invalid, lanes::load(packet_.hit.instID[0])));
     // A lane still at depth 0 re-traces its camera ray past a light.
     scene_.intersect_lanes(packet_, traced, traced & lanes::bits(state_.depth == 0));
   }
@@ -287,7 +287,7 @@ class BlockStream {
   // returns the surface hits of lane materials, for lane_vertex. Misses that end their
   // paths end here; every other hit takes advance_path() on its lane.
   uint32_t sort_hits(uint32_t hit_lanes) {
-    const U inst_id = load_u(packet_.hit.instID[0]);
+    const U inst_id = lanes::load(packet_.hit.instID[0]);
     const uint32_t surface = hit_lanes & lanes::bits((I)(inst_id != RTC_INVALID_GEOMETRY_ID));
     uint32_t together = 0;
     if (!lane_materials_.empty())
@@ -298,7 +298,7 @@ class BlockStream {
     uint32_t scalar = hit_lanes & ~together;
     if (misses_end_paths_) {
       // What advance_path() does with a miss when nothing lies beyond: the path ends.
-      const uint32_t missed = scalar & lanes::bits((I)(load_u(packet_.hit.geomID) == RTC_INVALID_GEOMETRY_ID));
+      const uint32_t missed = scalar & lanes::bits((I)(lanes::load(packet_.hit.geomID) == RTC_INVALID_GEOMETRY_ID));
       lanes::for_each(missed, [&](int i) { finish(i); });
       scalar &= ~missed;
     }
@@ -312,32 +312,8 @@ class BlockStream {
   }
 
   static constexpr uint32_t kAllLanes = (1U << kWidth) - 1;
-  static void set_ray(RTCRay16 &r, int i, const Ray &ray) {
-    r.org_x[i] = ray.o.x, r.org_y[i] = ray.o.y, r.org_z[i] = ray.o.z;
-    r.dir_x[i] = ray.d.x, r.dir_y[i] = ray.d.y, r.dir_z[i] = ray.d.z;
-    r.tnear[i] = ray.tmin, r.tfar[i] = ray.tmax;
-  }
-  static Ray ray_of(const RTCRay16 &r, int i) {
-    Ray ray;
-    ray.o = Vec3(r.org_x[i], r.org_y[i], r.org_z[i]);
-    ray.d = Vec3(r.dir_x[i], r.dir_y[i], r.dir_z[i]);
-    ray.tmin = r.tnear[i];
-    ray.tmax = r.tfar[i];
-    return ray;
-  }
-  static void store(float *x, F v) { std::memcpy(x, &v, sizeof v); }
-  static void store(unsigned *x, U v) { std::memcpy(x, &v, sizeof v); }
-  static void store(float *x, float *y, float *z, const V3 &v) { store(x, v.x), store(y, v.y), store(z, v.z); }
-
-  static F load(const float *x) {
-    F v;
-    std::memcpy(&v, x, sizeof v);
-    return v;
-  }
-  static U load_u(const unsigned *x) {
-    U v;
-    std::memcpy(&v, x, sizeof v);
-    return v;
+  static void store(float *x, float *y, float *z, const V3 &v) {
+    lanes::store(x, v.x), lanes::store(y, v.y), lanes::store(z, v.z);
   }
 
   // Lanes of `mask`: surface hits of lane materials (packet_ holds their hits).
@@ -408,7 +384,7 @@ class BlockStream {
     const uint32_t pixel = seq / samples_, sample = seq % samples_;
     const int k = int(seq - group_first_);
     DimensionSeeds &seeds = seeds_for(pixel);
-    Ray ray = ray_of(group_packet_.ray, k);
+    Ray ray = Scene::packet_ray(group_packet_.ray, k);
     ray.tmax = group_tmax_[k];  // Embree put the hit's distance in tfar
     seq_[index] = seq;
     slots_[seq % kReorder].path.emplace(scene_, ray, Sampler(seeds, sample));
@@ -428,18 +404,18 @@ class BlockStream {
       return lanes::select(m, lanes::permute(group_value, from), lane_value);
     };
     const RTCRay16 &g = group_packet_.ray;
-    state_.o = {take(state_.o.x, load(g.org_x)), take(state_.o.y, load(g.org_y)), take(state_.o.z, load(g.org_z))};
-    state_.d = {take(state_.d.x, load(g.dir_x)), take(state_.d.y, load(g.dir_y)), take(state_.d.z, load(g.dir_z))};
-    state_.tmin = take(state_.tmin, load(g.tnear));
+    state_.o = {take(state_.o.x, lanes::load(g.org_x)), take(state_.o.y, lanes::load(g.org_y)), take(state_.o.z, lanes::load(g.org_z))};
+    state_.d = {take(state_.d.x, lanes::load(g.dir_x)), take(state_.d.y, lanes::load(g.dir_y)), take(state_.d.z, lanes::load(g.dir_z))};
+    state_.tmin = take(state_.tmin, lanes::load(g.tnear));
     state_.tmax = take(state_.tmax, group_tmax_);
     // The camera rays' hits, where a traced lane's would be.
     const RTCHit16 &h = group_packet_.hit;
-    store(packet_.hit.geomID, take(load_u(packet_.hit.geomID), load_u(h.geomID)));
-    store(packet_.hit.instID[0], take(load_u(packet_.hit.instID[0]), load_u(h.instID[0])));
-    store(packet_.hit.primID, take(load_u(packet_.hit.primID), load_u(h.primID)));
-    store(packet_.hit.u, take(load(packet_.hit.u), load(h.u)));
-    store(packet_.hit.v, take(load(packet_.hit.v), load(h.v)));
-    store(packet_.ray.tfar, take(load(packet_.ray.tfar), load(g.tfar)));
+    lanes::store(packet_.hit.geomID, take(lanes::load(packet_.hit.geomID), lanes::load(h.geomID)));
+    lanes::store(packet_.hit.instID[0], take(lanes::load(packet_.hit.instID[0]), lanes::load(h.instID[0])));
+    lanes::store(packet_.hit.primID, take(lanes::load(packet_.hit.primID), lanes::load(h.primID)));
+    lanes::store(packet_.hit.u, take(lanes::load(packet_.hit.u), lanes::load(h.u)));
+    lanes::store(packet_.hit.v, take(lanes::load(packet_.hit.v), lanes::load(h.v)));
+    lanes::store(packet_.ray.tfar, take(lanes::load(packet_.ray.tfar), lanes::load(g.tfar)));
     lane_pixel_seed_ = lanes::select(m, lanes::splat_u(group_pixel_seed_), lane_pixel_seed_);
     lane_reversed_index_ = take(lane_reversed_index_, group_reversed_index_);
   }
@@ -487,11 +463,11 @@ class BlockStream {
       generate_pinhole(camera_, (float(px) + 0.5f) + x, (float(py) + 0.5f) + y, group_packet_.ray);
     } else {
       for (uint32_t k = 0; k < group_count_; ++k)
-        set_ray(group_packet_.ray, int(k), generate_camera_ray(camera_, filter_, Sampler(seeds, s0 + k), px, py));
+        Scene::set_packet_ray(group_packet_.ray, int(k), generate_camera_ray(camera_, filter_, Sampler(seeds, s0 + k), px, py));
     }
     // Lanes past the pixel's last sample repeat the first ray, as intersect_packet's do.
-    for (int k = int(group_count_); k < kWidth; ++k) set_ray(group_packet_.ray, k, ray_of(group_packet_.ray, 0));
-    std::memcpy(&group_tmax_, group_packet_.ray.tfar, sizeof group_tmax_);  // Embree writes hits' t there
+    for (int k = int(group_count_); k < kWidth; ++k) Scene::set_packet_ray(group_packet_.ray, k, Scene::packet_ray(group_packet_.ray, 0));
+    group_tmax_ = lanes::load(group_packet_.ray.tfar);  // Embree writes hits' t there
     scene_.intersect_coherent(group_packet_, int(group_count_), true);
   }
 
@@ -620,7 +596,7 @@ void BlockStream::lane_vertex(I mask) {
     base = lanes::with_lane(base, i, base_color);
   });
   // The hits' barycentrics (what lane_hit() copies into a Hit's b1, b2).
-  const F w1 = load(packet_.hit.u), w2 = load(packet_.hit.v), w0 = 1.0f - w1 - w2;
+  const F w1 = lanes::load(packet_.hit.u), w2 = lanes::load(packet_.hit.v), w0 = 1.0f - w1 - w2;
   const I general = lanes::from_bits(general_lanes);
   const V3 ns = normal;
   const V3 p = lanes::select(general, general_p, corner0 * w0 + corner1 * w1 + corner2 * w2);
@@ -706,12 +682,10 @@ void BlockStream::lane_vertex(I mask) {
       RTCRay16 &r = shadow_packet_;
       store(r.org_x, r.org_y, r.org_z, lanes::select(ok, o, V3{}));
       store(r.dir_x, r.dir_y, r.dir_z, lanes::select(ok, wi, lanes::splat(Vec3(0, 0, 1))));
-      store(r.tnear, lanes::splat(0.0f));
-      store(r.tfar, lanes::select(ok, tmax, lanes::splat(0.0f)));
+      lanes::store(r.tnear, lanes::splat(0.0f));
+      lanes::store(r.tfar, lanes::select(ok, tmax, lanes::splat(0.0f)));
       scene_.occluded_lanes(r, lanes::bits(ok));
-      F tfar;
-      std::memcpy(&tfar, r.tfar, sizeof tfar);
-      const I unblocked = ok & ~(tfar < 0);
+      const I unblocked = ok & ~(lanes::load(r.tfar) < 0);
       const F w = lanes::select(delta, lanes::splat(1.0f), power_heuristic(pmf * pdf, bsdf_pdf));
       const V3 contribution = beta * f_lit * Li * lanes::splat(1.0f) * (w / (pmf * pdf));
       record_lanes(unblocked, depth + 1, contribution);

@@ -22,6 +22,19 @@ typedef int32_t I __attribute__((vector_size(4 * kWidth)));  // masks: -1 true, 
 typedef uint32_t U __attribute__((vector_size(4 * kWidth)));
 
 inline F splat(float v) { return F{} + v; }
+// kWidth values from memory and back (any alignment): Embree's packets are arrays.
+inline F load(const float *x) {
+  F v;
+  std::memcpy(&v, x, sizeof v);
+  return v;
+}
+inline U load(const uint32_t *x) {
+  U v;
+  std::memcpy(&v, x, sizeof v);
+  return v;
+}
+inline void store(float *x, F v) { std::memcpy(x, &v, sizeof v); }
+inline void store(uint32_t *x, U v) { std::memcpy(x, &v, sizeof v); }
 inline U splat_u(uint32_t v) { return U{} + v; }
 inline F select(I m, F a, F b) { return m ? a : b; }
 inline U select(I m, U a, U b) { return m ? a : b; }
