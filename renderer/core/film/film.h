@@ -33,6 +33,12 @@ struct AovInfo {
   int channels;
 };
 
+// Whether `aov` is one of the first surface's data (what record_first_hit fills in).
+inline bool is_first_hit_aov(Aov aov) {
+  return aov == Aov::depth || aov == Aov::normal || aov == Aov::position || aov == Aov::albedo ||
+         aov == Aov::prim_id || aov == Aov::instance_id;
+}
+
 // The list the bindings and docs/aovs.md are written from.
 const std::vector<AovInfo> &aov_table();
 // Throws std::invalid_argument naming the valid AOVs.

@@ -89,9 +89,7 @@ RenderResult render(const Scene &scene, const RenderSettings &settings, Window w
   integ.roulette_depth = std::max(1, settings.roulette_depth);
   integ.clamp_indirect = std::max(0.0f, settings.clamp_indirect);
   integ.surface_aovs = false;
-  for (const AovInfo &a : aovs)
-    integ.surface_aovs |= a.aov == Aov::depth || a.aov == Aov::normal || a.aov == Aov::position ||
-                          a.aov == Aov::albedo || a.aov == Aov::prim_id || a.aov == Aov::instance_id;
+  for (const AovInfo &a : aovs) integ.surface_aovs |= is_first_hit_aov(a.aov);
 
   RenderResult result;
   result.width = window.width();
