@@ -19,15 +19,30 @@ SUBCOMMANDS: dict[str, str] = {
     "jobs": "farm.cli.jobs",
 }
 
-USAGE = "usage: tessera {" + ",".join(SUBCOMMANDS) + "} [options]\n"
+# What `tessera --help` says of each subcommand (each has its own --help for the options).
+SUMMARIES: dict[str, str] = {
+    "render": "render a USD stage to OpenEXR files on this machine (husk-style flags)",
+    "serve": "run the farm service: REST API, dashboard, job store and a local worker pool",
+    "worker": "join a farm as a worker and render the tasks it leases",
+    "submit": "send a render job (a stage on shared storage or an uploaded bundle) to a farm",
+    "jobs": "list, inspect and control a farm's jobs, tasks and workers",
+}
+
+USAGE = "usage: tessera [-h] [-V] {" + ",".join(SUBCOMMANDS) + "} [options]\n"
+HELP = (
+    USAGE
+    + "\nTessera renders USD stages to colour-managed, multi-AOV OpenEXR files, on one machine,\n"
+    "on a render farm, or through a REST service.\n\ncommands:\n"
+    + "".join(f"  {name:<8} {SUMMARIES[name]}\n" for name in SUBCOMMANDS)
+    + "\noptions:\n  -h, --help     show this message; `tessera COMMAND --help` shows a command's options\n"
+    "  -V, --version  print Tessera's version\n\nDocumentation: docs/cli.md (render), docs/farm.md (serve, worker, submit, jobs).\n"
+)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
-        sys.stdout.write(USAGE)
-        for name, module in SUBCOMMANDS.items():
-            sys.stdout.write(f"  {name:<8} ({module})\n")
+        (sys.stdout if argv else sys.stderr).write(HELP)
         return 0 if argv else 2
     if argv[0] in ("-V", "--version"):
         from renderer import __version__
