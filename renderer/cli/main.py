@@ -34,8 +34,10 @@ HELP = (
     + "\nTessera renders USD stages to colour-managed, multi-AOV OpenEXR files, on one machine,\n"
     "on a render farm, or through a REST service.\n\ncommands:\n"
     + "".join(f"  {name:<8} {SUMMARIES[name]}\n" for name in SUBCOMMANDS)
-    + "\noptions:\n  -h, --help     show this message; `tessera COMMAND --help` shows a command's options\n"
-    "  -V, --version  print Tessera's version\n\nDocumentation: docs/cli.md (render), docs/farm.md (serve, worker, submit, jobs).\n"
+    + "\noptions:\n"
+    "  -h, --help     show this message; `tessera COMMAND --help` shows a command's options\n"
+    "  -V, --version  print Tessera's version\n"
+    "\nDocumentation: docs/cli.md (render), docs/farm.md (serve, worker, submit, jobs).\n"
 )
 
 
