@@ -21,7 +21,22 @@ _paths = [p for p in os.environ.get("PXR_PLUGINPATH_NAME", "").split(os.pathsep)
 if str(SCHEMA_PLUGIN_DIR) not in _paths:
     os.environ["PXR_PLUGINPATH_NAME"] = os.pathsep.join([str(SCHEMA_PLUGIN_DIR), *_paths])
 
-from pxr import Ar, Gf, Plug, Sdf, Sdr, Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol, Vt  # noqa: E402 (after the plugin path)
+from pxr import (  # noqa: E402 (after the plugin path)
+    Ar,
+    Gf,
+    Plug,
+    Sdf,
+    Sdr,
+    Tf,
+    Usd,
+    UsdGeom,
+    UsdLux,
+    UsdRender,
+    UsdShade,
+    UsdSkel,
+    UsdVol,
+    Vt,
+)
 
 if _pxr_was_loaded:  # the environment variable came too late for this process
     Plug.Registry().RegisterPlugins(str(SCHEMA_PLUGIN_DIR))
@@ -39,6 +54,7 @@ __all__ = [
     "UsdLux",
     "UsdRender",
     "UsdShade",
+    "UsdSkel",
     "UsdVol",
     "Vt",
     "schema_loaded",

@@ -79,13 +79,6 @@ class RenderCancelled(TesseraError):
     kind = "cancelled"
 
 
-class CoreUnavailableError(TesseraError):
-    """The C++ core `renderer._core` is not built (run `make core`)."""
-
-    exit_code = ExitCode.INTERNAL
-    kind = "internal"
-
-
 @dataclass(frozen=True)
 class PrimProblem:
     """A problem with one prim that did not stop the render.
@@ -111,7 +104,6 @@ EXIT_CODES: dict[type[TesseraError], ExitCode] = {
     SceneError: ExitCode.SCENE,
     OutputError: ExitCode.OUTPUT,
     RenderCancelled: ExitCode.INTERRUPTED,
-    CoreUnavailableError: ExitCode.INTERNAL,
 }
 
 

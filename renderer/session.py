@@ -53,13 +53,14 @@ from typing import Any
 
 import numpy as np
 
-from renderer import __version__
+from renderer import __version__, _core
 from renderer._usd import Sdf, Tf, Usd, UsdGeom
 from renderer.color import ColorManager
 from renderer.delegate import camera as cam
-from renderer.delegate.core_bridge import CoreSink, load_core, render_settings
-from renderer.delegate.scene import DelegateOptions, StageDelegate, UpdateStats
-from renderer.delegate.types import CameraDesc
+from renderer.delegate.core_sink import CoreSink
+from renderer.delegate.records import CameraDesc
+from renderer.delegate.scene import StageDelegate
+from renderer.delegate.sync import DelegateOptions, UpdateStats
 from renderer.errors import (
     OutputError,
     PrimProblem,
@@ -240,8 +241,7 @@ def open_stage(path: str | Path) -> Usd.Stage:
 class RenderSession:
     """A stage opened for rendering, with its core scene kept warm between frames."""
 
-    def __init__(self, stage_path: str | Path, overrides: RenderOverrides | None = None, *,
-                 core: Any = None):
+    def __init__(self, stage_path: str | Path, overrides: RenderOverrides | None = None):
         opened = _time.perf_counter()
         self.file = str(stage_path)
         self.overrides = overrides or RenderOverrides()
@@ -256,12 +256,11 @@ class RenderSession:
         self.color = ColorManager(spec.rendering_color_space)
         self.preview_display_view = self.color.display_view(
             self.overrides.preview_display, self.overrides.preview_view)
-        self._core = core or load_core()
         self.delegate = StageDelegate(
             self.stage, self.file, self.color,
             DelegateOptions(list(spec.included_purposes), list(spec.material_binding_purposes),
                             spec.subdivision_level),
-            lambda: CoreSink(self._core))
+            CoreSink)
         self._stage_cameras = cam.find_cameras(self.stage)
         self._closed = False
         self.open_seconds = _time.perf_counter() - opened
@@ -365,11 +364,6 @@ class RenderSession:
         if self._stage_cameras:
             return self._stage_cameras[0]
         return None
-
-    @property
-    def core(self):  # type: ignore[no-untyped-def]
-        """The `renderer._core` module this session renders with."""
-        return self._core
 
     def resolve_view(self, view: ViewSpec, frame: float) -> _View:
         """Camera, resolution and windows of `view` at `frame`, for the whole frame."""
@@ -502,12 +496,12 @@ class RenderSession:
 
     def _render(self, sink: CoreSink, spec: RenderSpec, view: _View, frame: float,
                 aovs: list[str], progress: Progress | None, group: int, groups: int):
-        core = self._core
         width, height = view.render_size or (view.width, view.height)
-        settings = render_settings(
-            core, width=width, height=height, pixel_aspect=view.pixel_aspect,
-            samples=spec.samples, max_depth=spec.max_depth, seed=spec.seed, frame=float(frame),
-            clamp_indirect=spec.clamp_indirect, roulette_depth=spec.roulette_depth,
+        # Non-square pixels need no field of their own: the conformed apertures are mapped
+        # onto the pixels independently in x and y, which gives them their shape.
+        settings = _core.RenderSettings(
+            width=width, height=height, samples=spec.samples, max_depth=spec.max_depth,
+            seed=spec.seed, frame=float(frame), clamp_indirect=spec.clamp_indirect, roulette_depth=spec.roulette_depth,
             filter=spec.pixel_filter, filter_width=spec.pixel_filter_width,
             threads=int(self.overrides.threads or 0))
         callback = None
@@ -519,9 +513,9 @@ class RenderSession:
         if self.first_render_at is None:
             self.first_render_at = _time.perf_counter()  # "time to first pixel" for benches
         try:
-            return core.render(sink.scene, settings, window=view.core_window(), aovs=aovs,
-                               progress=callback)
-        except core.Cancelled:
+            return _core.render(sink.scene, settings, window=view.core_window(), aovs=aovs,
+                                progress=callback)
+        except _core.Cancelled:
             raise RenderCancelled("render cancelled", file=self.file) from None
 
     def _metadata(self, spec: RenderSpec, product: RenderProductSpec, view: _View,
@@ -565,7 +559,7 @@ class RenderSession:
     def close(self) -> None:
         """Release the core scene and the stage."""
         self._closed = True
-        self.delegate.sink = None
+        self.delegate.close()
         self.stage = None
 
     def __enter__(self) -> RenderSession:

@@ -22,8 +22,8 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from renderer import _core
 from renderer._usd import Usd
-from renderer.delegate.core_bridge import render_settings
 from renderer.session import tile_window
 
 if TYPE_CHECKING:
@@ -76,27 +76,24 @@ def probe_tile_costs(session: RenderSession, frame: float, tiles: tuple[int, int
         py1 = max(py0 + 1, min(probe_h, math.ceil((y1 + top) * scale)))
         windows.append((px0, py0, px1, py1))
 
-    core = session.core
-
-    def settings_for(samples: int):  # type: ignore[no-untyped-def]
-        return render_settings(
-            core, width=probe_w, height=probe_h, pixel_aspect=view.pixel_aspect, samples=samples,
-            max_depth=spec.max_depth, seed=spec.seed, frame=float(frame), clamp_indirect=spec.clamp_indirect,
-            roulette_depth=spec.roulette_depth, filter=spec.pixel_filter, filter_width=spec.pixel_filter_width,
-            threads=1)
+    def settings_for(samples: int) -> _core.RenderSettings:
+        return _core.RenderSettings(
+            width=probe_w, height=probe_h, samples=samples, max_depth=spec.max_depth, seed=spec.seed,
+            frame=float(frame), clamp_indirect=spec.clamp_indirect, roulette_depth=spec.roulette_depth,
+            filter=spec.pixel_filter, filter_width=spec.pixel_filter_width, threads=1)
 
     def one_pass(samples: int) -> list[float]:
         settings = settings_for(samples)
         costs = []
         for window in windows:
             began = time.thread_time()  # a one-thread arena runs on this thread
-            core.render(sink.scene, settings, window=window, aovs=["color"])
+            _core.render(sink.scene, settings, window=window, aovs=["color"])
             costs.append(time.thread_time() - began)
         return costs
 
     # Untimed, once over the whole reduced frame: a fresh scene's first rays pay one-off
     # costs (tens of ms) that would otherwise land on whichever tile met them first.
-    core.render(sink.scene, settings_for(1), window=(0, 0, probe_w, probe_h), aovs=["color"])
+    _core.render(sink.scene, settings_for(1), window=(0, 0, probe_w, probe_h), aovs=["color"])
     first = one_pass(1)
     spent = sum(first)
     # The first pass costs about a sample of every probe pixel: the frame, scale^-2 times

@@ -10,10 +10,12 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
+from recording_sink import RecordingSink
 
 from renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
 from renderer.color import ColorManager
-from renderer.delegate import DelegateOptions, RecordingSink, StageDelegate
+from renderer.delegate.scene import StageDelegate
+from renderer.delegate.sync import DelegateOptions
 
 DEFAULT = Usd.TimeCode.Default()
 

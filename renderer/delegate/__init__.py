@@ -1,16 +1,17 @@
-"""USD to the core: one adapter module per prim family, and the stage walk.
+"""USD to the core: one adapter per prim family, and the stage walk.
 
-- mesh.py: UsdGeom.Mesh and the gprims (tessellated)
-- materials.py: UsdShade binding and UsdPreviewSurface
+- scene.py: the stage walk (StageDelegate) and frame updates
+- sync.py: what the adapters of one scene share (SyncContext) and their interface
+- mesh/: UsdGeom.Mesh and the gprims (topology, reader, gprims, subdiv, adapter)
+- instancers.py: UsdGeom.PointInstancer
 - lights.py: UsdLux
+- volumes/: UsdVol (shader, fields, blackbody, adapter)
+- materials.py: UsdShade binding and UsdPreviewSurface
+- skel.py: UsdSkel skinning
 - camera.py: UsdGeom.Camera, aperture conforming, the default camera
-- scene.py: the stage walk, instancing, change tracking between frames
-- types.py: the records handed to the core; core_bridge.py turns them into core objects
+- records.py: the records handed to the core; sink.py: the interface they go through;
+  core_sink.py: that interface over `renderer._core`
+- bounds.py: world-space boxes
 
-Nothing here traces a ray, and nothing here is imported by the core.
+Nothing here traces a ray, and only core_sink.py imports the core.
 """
-
-from renderer.delegate.scene import DelegateOptions, StageDelegate, UpdateStats
-from renderer.delegate.types import RecordingSink
-
-__all__ = ["DelegateOptions", "RecordingSink", "StageDelegate", "UpdateStats"]

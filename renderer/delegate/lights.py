@@ -14,6 +14,9 @@ from the typed schemas (with their fallbacks: a DistantLight's intensity default
 Not supported (warned about when authored): light textures (`texture:file` on Rect and
 Dome lights: the constant color is used), light filters and shaping, light and shadow
 linking, PortalLight, GeometryLight and plugin lights.
+
+Between frames, a light whose inputs or transform vary is re-read and replaced with
+`set_light`; nothing about a light needs a rebuild.
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ import numpy as np
 
 from renderer._usd import Usd, UsdLux
 from renderer.color import ColorManager
-from renderer.delegate.types import LightDesc
+from renderer.delegate.records import LightDesc
+from renderer.delegate.sync import SyncContext, UpdateStats
 
 _KINDS: list[tuple[type, str]] = [
     (UsdLux.DistantLight, "distant"),
@@ -145,3 +149,50 @@ class LightReader:
                for a in prim.GetAttributes()):
             warnings.append("light shaping (cone, focus, IES) is not supported; ignored")
         return LightReading(desc, warnings)
+
+
+@dataclass
+class LightRecord:
+    light_id: int
+    reader: LightReader
+    prim_id: int
+    varies: bool
+
+
+class LightAdapter:
+    """UsdLux lights of one core scene (a PrimAdapter, renderer/delegate/sync.py)."""
+
+    def __init__(self, context: SyncContext):
+        self.context = context
+        self.records: list[LightRecord] = []
+
+    @staticmethod
+    def accepts(prim: Usd.Prim) -> bool:
+        return is_light(prim)
+
+    def populate(self, prim: Usd.Prim, time: Usd.TimeCode) -> None:
+        ctx = self.context
+        reader = LightReader(prim, ctx.color)
+        path = str(prim.GetPath())
+        if reader.kind is None:
+            ctx.unsupported[str(prim.GetTypeName()) or "LightAPI prim"] += 1
+            return
+        prim_id = ctx.prim_id(path)
+        reading = reader.read(time, ctx.world(prim), prim_id)
+        for warning in reading.warnings:
+            ctx.problem(warning, path)
+        light_id = ctx.sink.add_light(reading.desc)
+        self.records.append(LightRecord(light_id, reader, prim_id,
+                                        reader.time_varying() or ctx.xform_varies(prim)))
+
+    def time_varying(self) -> bool:
+        return any(light.varies for light in self.records)
+
+    def update(self, time: Usd.TimeCode, stats: UpdateStats) -> None:
+        ctx = self.context
+        for light in self.records:
+            if not light.varies:
+                continue
+            reading = light.reader.read(time, ctx.world(light.reader.prim), light.prim_id)
+            ctx.sink.set_light(light.light_id, reading.desc)
+            stats.lights_updated += 1

@@ -21,9 +21,11 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import OpenImageIO as oiio
+
 from renderer._usd import Sdf, Usd, UsdGeom, UsdShade
 from renderer.color import ColorManager
-from renderer.delegate.types import MaterialDesc
+from renderer.delegate.records import MaterialDesc
 
 RENDER_CONTEXT = "tessera"
 # UsdPreviewSurface input -> (MaterialDesc field, is a color)
@@ -94,7 +96,7 @@ class MaterialReader:
         self.color = color
         self.file = file
         self._cache: dict[str, ResolvedMaterial] = {}
-        self._texture_average: dict[tuple[str, str], tuple[float, ...]] = {}
+        self._texture_average: dict[tuple[str, str], tuple[float, ...] | None] = {}
 
     # -- fallbacks ----------------------------------------------------------------------
 
@@ -122,7 +124,6 @@ class MaterialReader:
             return cached
         shader = self._surface_shader(material)
         if shader is None:
-            self._cache[path] = None  # type: ignore[assignment]
             return None
         desc = MaterialDesc()
         warnings: list[str] = []
@@ -250,13 +251,9 @@ class MaterialReader:
         key = (path, source)
         if key in self._texture_average:
             return self._texture_average[key]
-        try:
-            import OpenImageIO as oiio
-        except ImportError:  # pragma: no cover - a dependency of the project
-            return None
         buf = oiio.ImageBuf(path)
         if buf.has_error or buf.spec().width == 0:
-            self._texture_average[key] = None  # type: ignore[assignment]
+            self._texture_average[key] = None
             return None
         spec = buf.spec()
         stats = oiio.ImageBufAlgo.computePixelStats(buf)

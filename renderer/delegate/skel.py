@@ -16,12 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom
-
-try:  # UsdSkel ships with usd-core; kept optional so a trimmed build still renders
-    from pxr import UsdSkel
-except ImportError:  # pragma: no cover
-    UsdSkel = None
+from renderer._usd import Usd, UsdGeom, UsdSkel
 
 
 @dataclass
@@ -78,13 +73,11 @@ class SkelBindings:
     """The skinned meshes of a stage, found SkelRoot by SkelRoot."""
 
     def __init__(self) -> None:
-        self.cache = UsdSkel.Cache() if UsdSkel is not None else None
+        self.cache = UsdSkel.Cache()
         self.targets: dict[str, SkinnedMesh] = {}
 
     def populate(self, root: Usd.Prim) -> list[str]:
         """Resolve the bindings under a SkelRoot; returns problems as messages."""
-        if self.cache is None:
-            return ["UsdSkel is not available in this usd-core; skinning ignored"]
         skel_root = UsdSkel.Root(root)
         predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
         self.cache.Populate(skel_root, predicate)
@@ -105,4 +98,4 @@ class SkelBindings:
 
 
 def is_skel_root(prim: Usd.Prim) -> bool:
-    return UsdSkel is not None and prim.IsA(UsdSkel.Root)
+    return prim.IsA(UsdSkel.Root)

@@ -8,7 +8,7 @@ from stagekit import bind, mesh, new_stage, populate, preview_material, quad
 
 from renderer._usd import Sdf, UsdGeom, UsdShade
 from renderer.color import ColorManager
-from renderer.delegate.types import MaterialDesc
+from renderer.delegate.records import MaterialDesc
 
 
 def _material_of(sink, instance=0, triangle=0):

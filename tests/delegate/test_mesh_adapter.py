@@ -8,14 +8,9 @@ import pytest
 from stagekit import DEFAULT, mesh, new_stage, populate, quad
 
 from renderer._usd import Gf, Sdf, UsdGeom
-from renderer.delegate.mesh import (
-    GprimReader,
-    MeshReader,
-    PrimSkipped,
-    expand_primvar,
-    face_normals,
-    triangulate,
-)
+from renderer.delegate.mesh.gprims import GprimReader
+from renderer.delegate.mesh.reader import MeshReader
+from renderer.delegate.mesh.topology import PrimSkipped, expand_primvar, face_normals, triangulate
 
 
 def test_fan_triangulation_of_quads_and_ngons_keeps_every_face_and_its_winding():

@@ -6,8 +6,8 @@ import pytest
 from stagekit import DEFAULT, bind, mesh, new_stage, populate, preview_material
 
 from renderer._usd import Sdf, Usd, UsdGeom, UsdShade
-from renderer.delegate.mesh import MeshReader
-from renderer.delegate.subdiv import refine
+from renderer.delegate.mesh.reader import MeshReader
+from renderer.delegate.mesh.subdiv import refine
 
 CUBE_POINTS = [(-1, -1, -1), (1, -1, -1), (1, 1, -1), (-1, 1, -1),
                (-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1)]

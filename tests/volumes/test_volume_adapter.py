@@ -1,47 +1,29 @@
 """The UsdVol adapter without the core: stage walking, shader reading, sequences,
-motion and every bad input's message (renderer/delegate/volumes.py).
+motion and every bad input's message (renderer/delegate/volumes/).
 
-Grids are recorded by VolumeRecordingSink (nothing is loaded) or handed out by a small
+Grids are recorded by the RecordingSink (tests/recording_sink.py: nothing is loaded) or handed out by a small
 loader that behaves as `_core.load_vdb_grid` is documented to (renderer/core/README.md,
 Volumes): FileNotFoundError, KeyError, ValueError, and handles with value_type,
-active_voxels and nan_voxels.
+active_voxels and nan_voxels; one test hands the real loader a file it cannot read.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from recording_sink import GridRecord
 from stagekit import bind, new_stage, quad
 from volkit import messages, populate, volume, volume_material
 
+from renderer import _core
 from renderer._usd import Gf, Sdf, Sdr, Usd, UsdGeom, UsdShade, UsdVol
 from renderer.color import ColorManager
-from renderer.delegate.volumes import (
-    BLACKBODY_MAX_KELVIN,
-    SHADER_ID,
-    VolumeShaderDesc,
-    blackbody_luminance,
-    blackbody_table,
-    expand_sequence_path,
-    register_shader_definitions,
-    shader_defaults,
-)
-
-
-@dataclass
-class FakeGrid:
-    """A grid handle as the core returns it (only what the adapter reads)."""
-
-    path: str
-    grid: str
-    index: int = -1
-    value_type: str = "float"
-    active_voxels: int = 1000
-    nan_voxels: int = 0
-    world_bounds: tuple = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+from renderer.delegate.records import VolumeShaderDesc
+from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN, blackbody_luminance, blackbody_table
+from renderer.delegate.volumes.fields import expand_sequence_path, volume_files
+from renderer.delegate.volumes.shader import SHADER_ID, register_shader_definitions, shader_defaults
 
 
 def touch(path) -> str:
@@ -373,13 +355,13 @@ def test_bad_secondary_field_drops_that_field_only(tmp_path):
 
 
 def _loader(**per_grid):
-    """A load_vdb_grid stand-in: per grid name, an exception to raise or FakeGrid fields."""
+    """A load_vdb_grid stand-in: per grid name, an exception to raise or GridRecord fields."""
 
     def load(path, grid, index=-1):
         behaviour = per_grid.get(grid, {})
         if isinstance(behaviour, Exception):
             raise behaviour
-        return FakeGrid(path, grid, index, **behaviour)
+        return GridRecord(path, grid, index, **behaviour)
 
     return load
 
@@ -390,7 +372,6 @@ def _loader(**per_grid):
     (ValueError("grid 'density' in a.vdb is empty"), "is empty"),
     ({"value_type": "vec3"}, "holds vec3 values; density needs a float grid"),
     ({"active_voxels": 0}, "the grid is empty"),
-    (RuntimeError("truncated file"), "cannot be read (truncated file)"),
 ])
 def test_core_load_errors_name_prim_file_and_field(tmp_path, behaviour, needle):
     vdb = touch(tmp_path / "a.vdb")
@@ -400,6 +381,18 @@ def test_core_load_errors_name_prim_file_and_field(tmp_path, behaviour, needle):
     text = str(problem)
     assert problem.prim == "/World/Smoke" and problem.skipped
     assert "field:density" in text and vdb in text and "grid 'density'" in text
+    assert sink.volumes == [] and len(sink.instances) == 1
+
+
+def test_a_file_openvdb_cannot_read_skips_the_volume_naming_it(tmp_path):
+    """The core's own loader on a file that is not a VDB: its ValueError becomes the
+    volume's problem, the rest of the stage renders."""
+    vdb = touch(tmp_path / "a.vdb")  # text, not a VDB
+    stage = _bad_stage(tmp_path, {"density": vdb})
+    delegate, sink = populate(stage, loader=_core.load_vdb_grid)
+    problem = _problem(delegate, "not a VDB file")
+    assert problem.prim == "/World/Smoke" and problem.skipped
+    assert "field:density" in str(problem) and f"cannot read VDB file {vdb}" in str(problem)
     assert sink.volumes == [] and len(sink.instances) == 1
 
 
@@ -436,8 +429,6 @@ def test_instanceable_prims_render_their_volume_at_each_instance(tmp_path):
 
 
 def test_volume_files_lists_every_frame_of_a_sequence(tmp_path):
-    from renderer.delegate.volumes import volume_files
-
     stage = new_stage(tmp_path / "s.usda")
     volume(stage, "/V", {"density": "./smoke.$F4.vdb"})
     volume(stage, "/W", {"density": {"filePath": {1.0: "./a.vdb", 2.0: "./b.vdb"}}})

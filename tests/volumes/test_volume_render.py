@@ -403,7 +403,7 @@ def test_blackbody_emission_follows_the_table_of_the_temperature(tmp_path):
     grid extends beyond the density so the temperature is constant wherever there is
     medium."""
     from renderer.color import ColorManager
-    from renderer.delegate.volumes import BLACKBODY_MAX_KELVIN, blackbody_table
+    from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN, blackbody_table
 
     voxel, n, sigma_a, scale = 0.05, 11, 1.0, 2.0
     density = np.ones((40, n, 40), dtype=np.float32)

@@ -10,11 +10,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from recording_sink import RecordingSink
 
 from renderer._usd import Gf, Sdf, Usd, UsdShade, UsdVol
 from renderer.color import ColorManager
-from renderer.delegate import DelegateOptions, StageDelegate
-from renderer.delegate.volumes import VolumeRecordingSink
+from renderer.delegate.scene import StageDelegate
+from renderer.delegate.sync import DelegateOptions
 
 # TesseraVolume input types (schemas/tessera/shaders/shaderDefs.usda)
 INPUT_TYPES = {
@@ -75,15 +76,16 @@ def volume_material(stage: Usd.Stage, path: str, **inputs) -> UsdShade.Material:
 
 
 DEFAULT = Usd.TimeCode.Default()
+# The vector grids the tests' stages name (a recorded grid is otherwise a scalar one).
+VECTOR_GRIDS = {"Cd": "vec3", "tint": "vec3"}
 
 
 def populate(stage: Usd.Stage, time=DEFAULT, color: ColorManager | None = None,
              loader=None, file: str = "test.usda"):
-    """A StageDelegate over a VolumeRecordingSink (grids recorded, or loaded by
-    `loader`)."""
+    """A StageDelegate over a RecordingSink (grids recorded, or loaded by `loader`)."""
 
     def sink():
-        return VolumeRecordingSink(loader=loader)
+        return RecordingSink(loader=loader, value_types=VECTOR_GRIDS)
 
     delegate = StageDelegate(stage, file, color or ColorManager("lin_rec709_scene"),
                              DelegateOptions(), sink)

@@ -1,16 +1,18 @@
 """What the delegate hands the core: flat arrays and small records.
 
-These dataclasses mirror renderer/core/README.md field for field; `CoreSink` turns them
-into `renderer._core` objects, `RecordingSink` keeps them for tests and tools. The
-delegate never imports the core itself, so every adapter can be tested without it.
+These dataclasses mirror renderer/core/README.md field for field; the scene sink
+(renderer/delegate/sink.py) takes them, and `CoreSink` turns them into `renderer._core`
+objects. The adapters never import the core themselves, so each can be tested without it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from renderer._usd import Gf
 
 
 @dataclass
@@ -96,8 +98,6 @@ class CameraDesc:
 
     def gf_camera(self):
         """The same camera as a Gf.Camera (for its frustum and projection matrix)."""
-        from renderer._usd import Gf
-
         projection = (Gf.Camera.Orthographic if self.projection == "orthographic"
                       else Gf.Camera.Perspective)
         return Gf.Camera(
@@ -113,86 +113,30 @@ class CameraDesc:
         return np.array(self.gf_camera().frustum.ComputeProjectionMatrix())
 
 
-class SceneSink(Protocol):
-    """What the delegate calls; `renderer._core.Scene`'s interface in dataclass form."""
+@dataclass
+class VolumeShaderDesc:
+    """`_core.VolumeShader` (renderer/core/README.md, Volumes) field for field; colors in
+    the rendering space."""
 
-    def add_mesh(self, mesh: MeshData) -> int: ...
-    def set_mesh_points(self, geometry: int, points: np.ndarray, normals: np.ndarray | None) -> None: ...
-    def add_material(self, material: MaterialDesc) -> int: ...
-    def add_instance(self, geometry: int, xform: np.ndarray, prim_id: int, instance_id: int,
-                     double_sided: bool, left_handed: bool) -> int: ...
-    def set_instance_transform(self, instance: int, xform: np.ndarray) -> None: ...
-    def add_light(self, light: LightDesc) -> int: ...
-    def set_light(self, light_id: int, light: LightDesc) -> None: ...
-    def set_camera(self, camera: CameraDesc) -> None: ...
-    def commit(self) -> None: ...
+    density: float = 1.0
+    scattering: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    absorption: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    emission: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    blackbody: float = 0.0
+    temperature_scale: float = 1.0
+    anisotropy: float = 0.0
 
 
 @dataclass
-class InstanceRecord:
-    geometry: int
-    xform: np.ndarray
-    prim_id: int
-    instance_id: int
-    double_sided: bool
-    left_handed: bool
+class VolumeDesc:
+    """One `scene.add_volume` call. Grids are the handles `sink.load_grid` returned
+    (renderer/delegate/sink.py, VolumeGrid)."""
 
-
-@dataclass
-class RecordingSink:
-    """A SceneSink that keeps everything it is given, and counts the updates: the
-    delegate's tests check change tracking against it."""
-
-    meshes: list[MeshData] = field(default_factory=list)
-    materials: list[MaterialDesc] = field(default_factory=list)
-    instances: list[InstanceRecord] = field(default_factory=list)
-    lights: list[LightDesc] = field(default_factory=list)
-    camera: CameraDesc | None = None
-    commits: int = 0
-    calls: list[tuple[str, int]] = field(default_factory=list)
-
-    def add_mesh(self, mesh: MeshData) -> int:
-        self.meshes.append(mesh)
-        self.calls.append(("add_mesh", len(self.meshes) - 1))
-        return len(self.meshes) - 1
-
-    def set_mesh_points(self, geometry, points, normals=None) -> None:
-        mesh = self.meshes[geometry]
-        mesh.points = points
-        if normals is not None:
-            mesh.normals = normals
-        self.calls.append(("set_mesh_points", geometry))
-
-    def add_material(self, material: MaterialDesc) -> int:
-        self.materials.append(material)
-        return len(self.materials) - 1
-
-    def add_instance(self, geometry, xform, prim_id, instance_id, double_sided=True,
-                     left_handed=False) -> int:
-        self.instances.append(InstanceRecord(geometry, np.array(xform), prim_id, instance_id,
-                                             double_sided, left_handed))
-        self.calls.append(("add_instance", len(self.instances) - 1))
-        return len(self.instances) - 1
-
-    def set_instance_transform(self, instance, xform) -> None:
-        self.instances[instance].xform = np.array(xform)
-        self.calls.append(("set_instance_transform", instance))
-
-    def add_light(self, light: LightDesc) -> int:
-        self.lights.append(light)
-        self.calls.append(("add_light", len(self.lights) - 1))
-        return len(self.lights) - 1
-
-    def set_light(self, light_id, light) -> None:
-        self.lights[light_id] = light
-        self.calls.append(("set_light", light_id))
-
-    def set_camera(self, camera: CameraDesc) -> None:
-        self.camera = camera
-
-    def commit(self) -> None:
-        self.commits += 1
-
-    def updates(self) -> list[tuple[str, int]]:
-        """Calls other than the initial adds."""
-        return [c for c in self.calls if c[0].startswith("set_")]
+    shader: VolumeShaderDesc
+    xform: np.ndarray  # float64 (4, 4) volume to world, USD layout
+    density: Any = None
+    temperature: Any = None
+    emission: Any = None
+    color: Any = None
+    bounds: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    prim_id: int = -1

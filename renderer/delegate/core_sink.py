@@ -1,0 +1,119 @@
+"""The one place the delegate's records become `renderer._core` objects: the SceneSink
+the renderer renders with (renderer/core/README.md gives every call)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from renderer import _core
+from renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
+from renderer.delegate.sink import VolumeGrid
+
+
+def _matrix(m: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(m, dtype=np.float64).reshape(4, 4)
+
+
+def _float32(a: np.ndarray | None) -> np.ndarray | None:
+    return None if a is None else np.ascontiguousarray(a, dtype=np.float32)
+
+
+def _volume_shader(volume: VolumeDesc) -> _core.VolumeShader:
+    return _core.VolumeShader(**dataclasses.asdict(volume.shader))
+
+
+class CoreSink:
+    """A SceneSink over one `_core.Scene`."""
+
+    def __init__(self) -> None:
+        self.scene = _core.Scene()
+
+    def add_mesh(self, mesh: MeshData) -> int:
+        return int(self.scene.add_mesh(
+            np.ascontiguousarray(mesh.points, dtype=np.float32),
+            np.ascontiguousarray(mesh.triangles, dtype=np.uint32),
+            np.ascontiguousarray(mesh.material_ids, dtype=np.uint32),
+            normals=_float32(mesh.normals), uvs=_float32(mesh.uvs), colors=_float32(mesh.colors),
+        ))
+
+    def set_mesh_points(self, geometry: int, points: np.ndarray,
+                        normals: np.ndarray | None = None) -> None:
+        self.scene.set_mesh_points(geometry, np.ascontiguousarray(points, dtype=np.float32),
+                                   normals=_float32(normals))
+
+    def add_material(self, material: MaterialDesc) -> int:
+        return int(self.scene.add_material(_core.PreviewSurface(**dataclasses.asdict(material))))
+
+    def add_instance(self, geometry: int, xform: np.ndarray, prim_id: int, instance_id: int,
+                     double_sided: bool = True, left_handed: bool = False) -> int:
+        return int(self.scene.add_instance(
+            geometry, _matrix(xform), prim_id, instance_id,
+            double_sided=double_sided, left_handed=left_handed,
+        ))
+
+    def add_instances(self, geometry: int, xforms: np.ndarray, prim_id: int,
+                      instance_ids: np.ndarray, double_sided: bool = True) -> list[int]:
+        """Many instances of one geometry in one call (point instancers)."""
+        ids = self.scene.add_instances(
+            geometry, np.ascontiguousarray(xforms, dtype=np.float64).reshape(-1, 4, 4), prim_id,
+            np.ascontiguousarray(instance_ids, dtype=np.int32), double_sided=double_sided)
+        return [int(i) for i in ids]
+
+    def set_instance_transform(self, instance: int, xform: np.ndarray) -> None:
+        self.scene.set_instance_transform(instance, _matrix(xform))
+
+    def set_instance_transforms(self, instances: list[int], xforms: np.ndarray) -> None:
+        self.scene.set_instance_transforms(
+            np.ascontiguousarray(instances, dtype=np.uint32),
+            np.ascontiguousarray(xforms, dtype=np.float64).reshape(-1, 4, 4))
+
+    @staticmethod
+    def _light(light: LightDesc) -> _core.Light:
+        fields = dataclasses.asdict(light)
+        fields["kind"] = getattr(_core.LightKind, light.kind)
+        fields["xform"] = _matrix(light.xform)
+        return _core.Light(**fields)
+
+    def add_light(self, light: LightDesc) -> int:
+        return int(self.scene.add_light(self._light(light)))
+
+    def set_light(self, light_id: int, light: LightDesc) -> None:
+        self.scene.set_light(light_id, self._light(light))
+
+    def set_camera(self, camera: CameraDesc) -> None:
+        fields = dataclasses.asdict(camera)
+        fields.pop("path")
+        fields["xform"] = _matrix(camera.xform)
+        fields["orthographic"] = fields.pop("projection") == "orthographic"
+        self.scene.set_camera(_core.Camera(**fields))
+
+    def load_grid(self, path: str, grid: str, index: int = -1) -> VolumeGrid:
+        return _core.load_vdb_grid(path, grid, index)
+
+    def add_volume(self, volume: VolumeDesc) -> int:
+        return int(self.scene.add_volume(
+            _volume_shader(volume), _matrix(volume.xform), density=volume.density,
+            temperature=volume.temperature, emission=volume.emission, color=volume.color,
+            bounds=volume.bounds, prim_id=volume.prim_id))
+
+    def set_volume_transform(self, volume: int, xform: np.ndarray) -> None:
+        self.scene.set_volume_transform(volume, _matrix(xform))
+
+    def set_volume(self, volume_id: int, volume: VolumeDesc | None) -> None:
+        """Replace a volume's shader and grids; `volume` None leaves it empty."""
+        if volume is None:
+            self.scene.set_volume(volume_id, _core.VolumeShader(), _matrix(np.eye(4)))
+            return
+        self.scene.set_volume(
+            volume_id, _volume_shader(volume), _matrix(volume.xform), density=volume.density,
+            temperature=volume.temperature, emission=volume.emission, color=volume.color,
+            bounds=volume.bounds, prim_id=volume.prim_id)
+
+    def set_blackbody_table(self, table: np.ndarray, max_kelvin: float) -> None:
+        self.scene.set_blackbody_table(np.ascontiguousarray(table, dtype=np.float32),
+                                       float(max_kelvin))
+
+    def commit(self) -> None:
+        self.scene.commit()

@@ -1,0 +1,269 @@
+"""The mesh adapter: UsdGeom.Mesh prims and gprims to core meshes and their instances.
+
+Each prim becomes a core geometry (per-face material ids from its binding and
+`materialBind` GeomSubsets, else the displayColor fallback material) and an instance with
+its world transform (UsdGeom.XformCache: every xformOp kind and `!resetXformStack!`).
+Instance proxies of one prototype share one core geometry when their material bindings
+agree; skinned meshes (UsdSkel) are placed by their Skeleton and never shared.
+
+Between frames: moved prims get `set_instance_transform`, deforming meshes
+`set_mesh_points` (a BLAS refit). A new point count or tessellation cannot be refit:
+`update` raises RebuildNeeded. Topology, primvars and materials are tracked as structure
+(SyncContext.track) and rebuild the scene on the frames where they differ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from renderer._usd import Usd, UsdGeom
+from renderer.delegate import materials as mat
+from renderer.delegate.bounds import Bounds, transform_bounds
+from renderer.delegate.mesh.gprims import GprimReader, is_gprim
+from renderer.delegate.mesh.reader import MeshGeometry, MeshReader
+from renderer.delegate.mesh.topology import PrimSkipped, Topology, TopologyChanged
+from renderer.delegate.records import MeshData
+from renderer.delegate.skel import SkelBindings
+from renderer.delegate.sync import RebuildNeeded, SyncContext, UpdateStats
+
+# lin_rec709, when displayColor is not authored (UsdGeomGprim's fallback).
+DEFAULT_DISPLAY_COLOR = (0.18, 0.18, 0.18)
+
+GeometryReader = MeshReader | GprimReader
+
+
+def reader_for(prim: Usd.Prim, subdivision_level: int = 0) -> GeometryReader | None:
+    if prim.IsA(UsdGeom.Mesh):
+        return MeshReader(prim, subdivision_level)
+    if is_gprim(prim):
+        return GprimReader(prim)
+    return None
+
+
+def build_mesh_data(geometry: MeshGeometry, material_ids: np.ndarray,
+                    colors: np.ndarray | None) -> MeshData:
+    """The core's arrays for a geometry; `colors` already in the rendering space (only
+    when a material of the mesh uses vertex colors)."""
+    return MeshData(
+        points=np.ascontiguousarray(geometry.points, dtype=np.float32),
+        triangles=np.ascontiguousarray(geometry.topo.corner_point, dtype=np.uint32),
+        material_ids=np.ascontiguousarray(material_ids, dtype=np.uint32),
+        normals=geometry.normals,
+        uvs=geometry.uvs,
+        colors=colors,
+    )
+
+
+@dataclass
+class GeometryRecord:
+    geometry_id: int
+    path: str
+    reader: GeometryReader
+    topo: Topology
+    normals_computed: bool
+    bounds: Bounds | None
+    points_vary: bool
+    double_sided: bool
+
+
+@dataclass
+class InstanceRecord:
+    instance_id: int
+    geometry: GeometryRecord
+    prim: Usd.Prim
+    xform: np.ndarray
+    xform_varies: bool
+
+
+class MeshAdapter:
+    """Meshes and gprims of one core scene (a PrimAdapter, renderer/delegate/sync.py)."""
+
+    def __init__(self, context: SyncContext, skel: SkelBindings):
+        self.context = context
+        self.skel = skel
+        self.instances: list[InstanceRecord] = []
+        self.geometries: dict[tuple, GeometryRecord] = {}
+        self._material_ids: dict[str, int] = {}
+        self._materials = mat.MaterialReader(context.color, context.file)
+        self._fallbacks: dict[tuple, mat.ResolvedMaterial] = {}
+        self._native_instance_index: dict[str, dict[str, int]] = {}
+
+    @staticmethod
+    def accepts(prim: Usd.Prim) -> bool:
+        return prim.IsA(UsdGeom.Mesh) or is_gprim(prim)
+
+    # -- populate -----------------------------------------------------------------------
+
+    def populate(self, prim: Usd.Prim, time: Usd.TimeCode) -> None:
+        """One mesh or gprim prim: its geometry (shared between instance proxies of a
+        prototype when their materials agree) and an instance at its world transform."""
+        ctx = self.context
+        reader = reader_for(prim, ctx.options.subdivision_level)
+        share_key = None
+        instance_id = 0
+        skinned = self.skel.get(prim) if isinstance(reader, MeshReader) else None
+        if prim.IsInstanceProxy():
+            share_key = str(prim.GetPrimInPrototype().GetPath())
+            per_proto = self._native_instance_index.setdefault(share_key, {})
+            instance_id = per_proto.setdefault(str(prim.GetPath()), len(per_proto))
+        placed = prim
+        if skinned is not None:
+            # Skinned points are in skeleton space: the Skeleton places them, and each
+            # instance has its own pose, so nothing is shared.
+            reader.skinning = skinned
+            share_key = None
+            placed = skinned.skel_prim
+        record = self.geometry(prim, reader, time, share_key)
+        if record is None:
+            return
+        xform = ctx.world(placed)
+        instance = ctx.sink.add_instance(record.geometry_id, xform,
+                                         ctx.prim_id(str(prim.GetPath())), instance_id,
+                                         record.double_sided, False)
+        self.instances.append(InstanceRecord(instance, record, placed, xform,
+                                             ctx.xform_varies(placed)))
+
+    def geometry(self, prim: Usd.Prim, reader: GeometryReader, time: Usd.TimeCode,
+                 share_key: str | None) -> GeometryRecord | None:
+        """The core geometry of a mesh prim (also the point instancers' prototypes);
+        None if the prim is skipped (the problem is reported)."""
+        ctx = self.context
+        path = str(prim.GetPath())
+        try:
+            geometry = reader.read(time)
+        except PrimSkipped as error:
+            ctx.problem(f"{error}; prim skipped", path, skipped=True)
+            return None
+        for warning in geometry.warnings:
+            ctx.problem(warning, path)
+        for attr in reader.structure_attrs():
+            ctx.track(attr, time)
+        if len(geometry.topo.tri_face) == 0:
+            ctx.problem("the mesh has no faces to render; ignored", path)
+            return None
+        tri_face, face_count = geometry.material_faces  # authored faces (subdivision-safe)
+        face_material = np.zeros(face_count, dtype=np.int64)
+        resolved = [self._resolve_material(prim, path, geometry, time)]
+        for subset in mat.material_subsets(prim):
+            indices = subset.GetIndicesAttr().Get(time)
+            if indices is None:
+                continue
+            indices = np.asarray(indices, dtype=np.int64)
+            if len(indices) and (indices.min() < 0 or indices.max() >= face_count):
+                ctx.problem("GeomSubset indices out of range; subset ignored",
+                            str(subset.GetPath()))
+                continue
+            resolved.append(self._resolve_material(subset.GetPrim(), path, geometry, time))
+            face_material[indices] = len(resolved) - 1
+            ctx.track(subset.GetIndicesAttr(), time)
+        ids = [self._material_id(r) for r in resolved]
+        key = (share_key or path, tuple(ids))
+        record = self.geometries.get(key)
+        if record is not None:
+            return record
+        colors = None
+        if any(r.desc.use_vertex_color for r in resolved):
+            colors = self._vertex_colors(geometry)
+        material_ids = np.asarray(ids, dtype=np.uint32)[face_material[tri_face]]
+        data = build_mesh_data(geometry, material_ids, colors)
+        geometry_id = ctx.sink.add_mesh(data)
+        record = GeometryRecord(geometry_id, path, reader, geometry.topo,
+                                geometry.normals_computed, data.bounds(), reader.points_vary(),
+                                geometry.double_sided)
+        self.geometries[key] = record
+        return record
+
+    def _vertex_colors(self, geometry: MeshGeometry) -> np.ndarray:
+        """Per-corner displayColor in the rendering space."""
+        color = self.context.color
+        source = color.source_space(geometry.color_attr) if geometry.color_attr \
+            else "lin_rec709_scene"
+        if geometry.colors is not None:
+            return color.array_to_rendering(geometry.colors, source)
+        constant = color.to_rendering(
+            geometry.constant_color or DEFAULT_DISPLAY_COLOR,
+            source if geometry.constant_color else "lin_rec709_scene")
+        colors = np.broadcast_to(np.float32(constant), (len(geometry.topo.tri_face), 3, 3))
+        return np.ascontiguousarray(colors, dtype=np.float32)
+
+    # -- materials ----------------------------------------------------------------------
+
+    def _material_id(self, resolved: mat.ResolvedMaterial) -> int:
+        found = self._material_ids.get(resolved.key)
+        if found is None:
+            found = self.context.sink.add_material(resolved.desc)
+            self._material_ids[resolved.key] = found
+        return found
+
+    def _resolve_material(self, target: Usd.Prim, mesh_path: str, geometry: MeshGeometry,
+                          time: Usd.TimeCode) -> mat.ResolvedMaterial:
+        """The material of a prim or subset, or the displayColor fallback."""
+        ctx = self.context
+        material = mat.bound_material(target, ctx.options.material_binding_purposes)
+        if material:
+            resolved = self._materials.read(material, time)
+            if resolved is not None:
+                for warning in resolved.warnings:
+                    ctx.problem(warning, resolved.path)
+                for attr in resolved.time_varying:
+                    ctx.track(attr, time)
+                return resolved
+            ctx.problem(f"material {material.GetPath()}: "
+                        f"{self._materials.last_warning or 'unsupported material'}", mesh_path)
+        return self._fallback_material(geometry)
+
+    def _fallback_material(self, geometry: MeshGeometry) -> mat.ResolvedMaterial:
+        color = self.context.color
+        source = color.source_space(geometry.color_attr) if geometry.color_attr else \
+            "lin_rec709_scene"
+        if geometry.colors is not None:  # varying displayColor: vertex colors
+            return self._materials.display_color_material(None, geometry.opacity)
+        constant = geometry.constant_color or DEFAULT_DISPLAY_COLOR
+        key = (constant, source, geometry.opacity)
+        found = self._fallbacks.get(key)
+        if found is None:  # most prims share a few display colors: convert each once
+            found = self._materials.display_color_material(
+                color.to_rendering(constant, source), geometry.opacity)
+            self._fallbacks[key] = found
+        return found
+
+    # -- frames -------------------------------------------------------------------------
+
+    def time_varying(self) -> bool:
+        return any(i.xform_varies for i in self.instances) or any(
+            g.points_vary for g in self.geometries.values())
+
+    def update(self, time: Usd.TimeCode, stats: UpdateStats) -> None:
+        """Refit the meshes whose points vary, move the instances whose transform
+        changed. A mesh whose points no longer fit its topology raises RebuildNeeded; one
+        whose points are bad at this time keeps its previous shape (a frame problem)."""
+        ctx = self.context
+        for record in {id(g): g for g in self.geometries.values() if g.points_vary}.values():
+            try:
+                points, normals = record.reader.read_points(time, record.topo,
+                                                            record.normals_computed)
+            except TopologyChanged as error:
+                raise RebuildNeeded(f"{record.path}: {error}") from error
+            except PrimSkipped as error:
+                ctx.frame_problem(f"{error}; its previous shape is kept", record.path,
+                                  skipped=True)
+                continue
+            ctx.sink.set_mesh_points(record.geometry_id, points, normals)
+            record.bounds = (points.min(axis=0), points.max(axis=0)) if len(points) else None
+            stats.meshes_refit += 1
+        for instance in self.instances:
+            if not instance.xform_varies:
+                continue
+            xform = ctx.world(instance.prim)
+            if not np.array_equal(xform, instance.xform):
+                instance.xform = xform
+                ctx.sink.set_instance_transform(instance.instance_id, xform)
+                stats.instances_moved += 1
+
+    # -- queries ------------------------------------------------------------------------
+
+    def world_bounds(self) -> list[Bounds]:
+        boxes = [transform_bounds(i.geometry.bounds, i.xform) for i in self.instances]
+        return [b for b in boxes if b is not None]
