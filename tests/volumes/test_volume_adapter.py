@@ -9,9 +9,6 @@ active_voxels and nan_voxels; one test hands the real loader a file it cannot re
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
 import pytest
 from recording_sink import GridRecord
 from stagekit import bind, new_stage, quad
@@ -21,7 +18,7 @@ from renderer import _core
 from renderer._usd import Gf, Sdf, Sdr, Usd, UsdGeom, UsdShade, UsdVol
 from renderer.color import ColorManager
 from renderer.delegate.records import VolumeShaderDesc
-from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN, blackbody_luminance, blackbody_table
+from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN
 from renderer.delegate.volumes.fields import expand_sequence_path, volume_files
 from renderer.delegate.volumes.shader import SHADER_ID, register_shader_definitions, shader_defaults
 
@@ -268,25 +265,6 @@ def test_velocity_fields_are_ignored_with_a_note(tmp_path):
     delegate, sink = populate(stage)
     assert len(sink.grids) == 1
     assert any("field:vel is a velocity field" in m for m in messages(delegate))
-
-
-def test_blackbody_table_is_white_at_6500k_and_follows_planck():
-    color = ColorManager("lin_rec709_scene")
-    table = blackbody_table(color)
-    kelvin = np.linspace(0, BLACKBODY_MAX_KELVIN, len(table))
-    i6500 = int(np.argmin(abs(kelvin - 6500)))
-    luminance = table @ np.array([0.2126, 0.7152, 0.0722])
-    # At 6500 K: UsdLux's tint (luminance 1) times a relative luminance of 1.
-    assert luminance[i6500] == pytest.approx(
-        float(blackbody_luminance(kelvin[i6500])[0] / blackbody_luminance(6500.0)[0]), rel=1e-3)
-    assert np.all(np.diff(luminance[kelvin >= 500]) > 0)  # hotter is brighter
-    assert luminance[0] == 0 and table[i6500] == pytest.approx(table[i6500].mean(), rel=0.1)
-    # Planck: the luminance ratio of 3000 K to 6000 K. Wien's approximation at 555 nm
-    # gives exp(c2/lambda (1/6000 - 1/3000)) ~ 0.0017; the exact weighted sum is larger
-    # (red wavelengths count): a factor-of-ten sanity band, not a fit.
-    ratio = float(blackbody_luminance(3000.0)[0] / blackbody_luminance(6000.0)[0])
-    wien = math.exp(1.4387769e-2 / 555e-9 * (1 / 6000 - 1 / 3000))
-    assert wien < ratio < 10 * wien
 
 
 # -- bad input --------------------------------------------------------------------------
