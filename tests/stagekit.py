@@ -18,6 +18,14 @@ from renderer.delegate.scene import StageDelegate
 from renderer.delegate.sync import DelegateOptions
 
 DEFAULT = Usd.TimeCode.Default()
+# Linear Rec.709 to ACEScg (AP1), Bradford-adapted from D65 to the ACES white, as the ACES
+# documentation publishes it: ap1 = REC709_TO_ACESCG @ rec709. The scene-layer tests check
+# colour conversion against it, not against the ColorManager the code itself uses.
+REC709_TO_ACESCG = np.array([[0.61309732, 0.33952285, 0.04737928],
+                             [0.07019422, 0.91635557, 0.01345259],
+                             [0.02061560, 0.10956983, 0.86981512]])
+# What REC709_TO_ACESCG's eight significant digits leave to float32 arithmetic.
+ACESCG_TOLERANCE = 1e-5
 
 
 def new_stage(path: Path | None = None, up_axis: str = "Y") -> Usd.Stage:

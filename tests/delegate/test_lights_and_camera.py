@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from stagekit import DEFAULT, new_stage, populate
+from stagekit import ACESCG_TOLERANCE, DEFAULT, REC709_TO_ACESCG, new_stage, populate
 
 from renderer._usd import Gf, UsdGeom, UsdLux
 from renderer.color import ColorManager
@@ -32,8 +32,7 @@ def test_light_color_is_converted_into_the_rendering_space():
     UsdLux.RectLight.Define(stage, "/L").CreateColorAttr((1.0, 0.0, 0.0))
     color = ColorManager("lin_ap1_scene")
     desc = _one_light(stage, color)
-    assert desc.radiance == pytest.approx(color.to_rendering((1, 0, 0)), abs=1e-6)
-    assert desc.radiance[1] > 0  # Rec.709 red has green in AP1
+    assert desc.radiance == pytest.approx(REC709_TO_ACESCG[:, 0], abs=ACESCG_TOLERANCE)
 
 
 def test_color_temperature_tints_by_usd_blackbody_only_when_enabled():

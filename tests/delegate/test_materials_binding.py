@@ -4,7 +4,7 @@ conversion), interface connections, primvar readers, textures, unknown shaders."
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from stagekit import bind, mesh, new_stage, populate, preview_material, quad
+from stagekit import ACESCG_TOLERANCE, REC709_TO_ACESCG, bind, mesh, new_stage, populate, preview_material, quad
 
 from renderer._usd import Sdf, UsdGeom, UsdShade
 from renderer.color import ColorManager
@@ -30,7 +30,8 @@ def test_every_preview_surface_input_reaches_the_material_with_colors_converted(
     for name in ("diffuseColor", "emissiveColor", "specularColor"):
         field = {"diffuseColor": "diffuse_color", "emissiveColor": "emissive_color",
                  "specularColor": "specular_color"}[name]
-        assert getattr(m, field) == pytest.approx(color.to_rendering(inputs[name]), abs=1e-6)
+        assert getattr(m, field) == pytest.approx(REC709_TO_ACESCG @ inputs[name],
+                                                  abs=ACESCG_TOLERANCE)
     assert m.use_specular_workflow is True
     assert (m.metallic, m.roughness, m.clearcoat, m.clearcoat_roughness) == pytest.approx(
         (0.3, 0.2, 0.6, 0.05))

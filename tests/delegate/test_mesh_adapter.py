@@ -5,9 +5,10 @@ import math
 
 import numpy as np
 import pytest
-from stagekit import DEFAULT, mesh, new_stage, populate, quad
+from stagekit import ACESCG_TOLERANCE, DEFAULT, REC709_TO_ACESCG, mesh, new_stage, populate, quad
 
 from renderer._usd import Gf, Sdf, UsdGeom
+from renderer.color import ColorManager
 from renderer.delegate.mesh.gprims import GprimReader
 from renderer.delegate.mesh.reader import MeshReader
 from renderer.delegate.mesh.topology import PrimSkipped, expand_primvar, face_normals, triangulate
@@ -68,14 +69,16 @@ def test_primvar_interpolations_expand_to_the_right_corner_values(interpolation)
     pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, interpolation)
     pv.Set(values)
     geometry = MeshReader(m.GetPrim()).read(DEFAULT)
-    topo = geometry.topo
+    # The fans of faces [0 1 4 3] and [1 2 5 4], written out: which value each corner
+    # of the four triangles reads, by interpolation (UsdGeomPrimvar).
     expected_source = {
-        "constant": np.zeros_like(topo.corner_fv),
-        "uniform": np.repeat(topo.tri_face[:, None], 3, axis=1),
-        "vertex": topo.corner_point, "varying": topo.corner_point,
-        "faceVarying": topo.corner_fv,
+        "constant": [[0, 0, 0]] * 4,
+        "uniform": [[0, 0, 0], [0, 0, 0], [1, 1, 1], [1, 1, 1]],
+        "vertex": [[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]],
+        "varying": [[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]],
+        "faceVarying": [[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]],
     }[interpolation]
-    expected = np.asarray(values, dtype=np.float32)[expected_source]
+    expected = np.asarray(values, dtype=np.float32)[np.array(expected_source)]
     assert geometry.uvs.shape == (4, 3, 2)
     assert np.array_equal(geometry.uvs, expected)
 
@@ -211,8 +214,6 @@ def test_plane_is_double_sided_by_default_and_spans_width_and_length():
 
 
 def test_display_color_fallback_material_uses_the_constant_color_in_the_rendering_space():
-    from renderer.color import ColorManager
-
     stage = new_stage()
     sphere = UsdGeom.Sphere.Define(stage, "/S")
     sphere.CreateDisplayColorAttr([(0.8, 0.2, 0.1)])
@@ -221,7 +222,8 @@ def test_display_color_fallback_material_uses_the_constant_color_in_the_renderin
     delegate, sink = populate(stage, color=color)
     [material] = sink.materials
     assert not material.use_vertex_color
-    assert material.diffuse_color == pytest.approx(color.to_rendering((0.8, 0.2, 0.1)), abs=1e-6)
+    assert material.diffuse_color == pytest.approx(REC709_TO_ACESCG @ (0.8, 0.2, 0.1),
+                                                   abs=ACESCG_TOLERANCE)
     assert material.opacity == pytest.approx(0.5)
     assert sink.meshes[0].colors is None
 
@@ -270,19 +272,17 @@ def test_a_mesh_without_faces_is_ignored_with_a_warning():
 
 
 def test_display_color_is_inherited_from_an_ancestor_and_per_instance():
-    from renderer._usd import Sdf as _Sdf
-
     stage = new_stage()
     proto = UsdGeom.Xform.Define(stage, "/Proto")
     quad(stage, "/Proto/Leaf")
     UsdGeom.Sphere.Define(stage, "/Proto/Ball")
-    stage.GetPrimAtPath("/Proto").SetSpecifier(_Sdf.SpecifierClass)
+    stage.GetPrimAtPath("/Proto").SetSpecifier(Sdf.SpecifierClass)
     for i, color in enumerate([(1, 0, 0), (0, 0, 1)]):
         inst = UsdGeom.Xform.Define(stage, f"/Inst{i}")
         inst.GetPrim().GetInherits().AddInherit("/Proto")
         inst.GetPrim().SetInstanceable(True)
         UsdGeom.PrimvarsAPI(inst).CreatePrimvar(
-            "displayColor", _Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant).Set([color])
+            "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.constant).Set([color])
     del proto
     delegate, sink = populate(stage)
     by_path = {delegate.prim_paths[i.prim_id]: i for i in sink.instances}

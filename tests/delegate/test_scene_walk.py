@@ -3,7 +3,7 @@ instancers, and change tracking between frames."""
 
 import numpy as np
 import pytest
-from stagekit import DEFAULT, bind, new_stage, populate, preview_material, quad, world_points
+from stagekit import bind, new_stage, populate, preview_material, quad, world_points
 
 from renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux
 from renderer.delegate.camera import default_camera
@@ -16,6 +16,33 @@ def _center(sink, instance):
 
 def _paths(delegate, sink):
     return sorted(delegate.prim_paths[i.prim_id] for i in sink.instances)
+
+
+def _rotation(axis: int, degrees: float) -> np.ndarray:
+    """A row-vector (p' = p @ R) rotation about a coordinate axis, as a 4x4 matrix."""
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    m = np.eye(4)
+    m[i, i], m[i, j], m[j, i], m[j, j] = c, s, -s, c
+    return m
+
+
+def _translation(x: float, y: float, z: float) -> np.ndarray:
+    m = np.eye(4)
+    m[3, :3] = (x, y, z)
+    return m
+
+
+def _quaternion(w: float, x: float, y: float, z: float) -> np.ndarray:
+    """The row-vector rotation of a unit quaternion (the transpose of the usual
+    column-vector matrix)."""
+    column = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    m = np.eye(4)
+    m[:3, :3] = column.T
+    return m
 
 
 def test_every_xform_op_kind_and_reset_xform_stack_give_usds_world_matrix():
@@ -33,12 +60,16 @@ def test_every_xform_op_kind_and_reset_xform_stack_give_usds_world_matrix():
     reset.AddTranslateOp().Set(Gf.Vec3d(0, 0, 3))
     delegate, sink = populate(stage)
     by_path = {delegate.prim_paths[i.prim_id]: i for i in sink.instances}
-    cache = UsdGeom.XformCache(DEFAULT)
-    for path in ("/P/Q", "/P/Reset"):
-        expected = np.array(cache.GetLocalToWorldTransform(stage.GetPrimAtPath(path)))
-        assert np.allclose(by_path[path].xform, expected)
+    # UsdGeomXformable: ops apply in xformOpOrder from last to first to a point, so with
+    # row vectors local = M(last) @ ... @ M(first); rotateXYZ turns about X, then Y, then
+    # Z; a child's world matrix is its local matrix times its parent's.
+    parent_local = (np.diag([2.0, 2.0, 2.0, 1.0]) @ _rotation(0, 10) @ _rotation(1, 20)
+                    @ _rotation(2, 30) @ _translation(10, 0, 0))
+    child_local = (_rotation(2, 45) @ _translation(0, 1, 0)
+                   @ _quaternion(0.9238795, 0, 0.3826834, 0))
+    assert np.allclose(by_path["/P/Q"].xform, child_local @ parent_local, atol=1e-6)
     # The reset prim ignores its parent entirely.
-    assert np.allclose(by_path["/P/Reset"].xform[3, :3], [0, 0, 3])
+    assert np.allclose(by_path["/P/Reset"].xform, _translation(0, 0, 3))
 
 
 def test_invisible_prims_and_their_subtrees_are_not_rendered():

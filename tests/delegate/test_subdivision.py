@@ -13,6 +13,8 @@ CUBE_POINTS = [(-1, -1, -1), (1, -1, -1), (1, 1, -1), (-1, 1, -1),
                (-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1)]
 CUBE_COUNTS = [4] * 6
 CUBE_INDICES = [0, 3, 2, 1, 4, 5, 6, 7, 0, 1, 5, 4, 1, 2, 6, 5, 2, 3, 7, 6, 3, 0, 4, 7]
+# The outward axis of each face above: (axis, sign).
+CUBE_FACE_AXES = [(2, -1), (2, 1), (1, -1), (0, 1), (1, 1), (0, -1)]
 
 
 def test_one_level_of_a_cube_matches_the_catmull_clark_rules():
@@ -89,10 +91,16 @@ def test_uniform_primvars_and_geom_subsets_follow_their_parent_faces():
         "top", [1], UsdGeom.Tokens.face)
     bind(subset.GetPrim(), top)
     delegate, sink = populate(stage)
-    geometry = MeshReader(m.GetPrim()).read(DEFAULT)
-    base, count = geometry.material_faces
-    assert count == 6 and len(base) == 48
     data = sink.meshes[0]
+    assert len(data.triangles) == 48
+    # Each refined triangle lies over its parent face: the dominant coordinate of its
+    # centroid is that face's outward axis (worked out from the geometry, not taken from
+    # the refinement's own bookkeeping).
+    centroids = data.points[data.triangles].mean(axis=1)
+    axis = np.argmax(np.abs(centroids), axis=1)
+    sign = np.sign(centroids[np.arange(len(centroids)), axis]).astype(int)
+    base = np.array([CUBE_FACE_AXES.index((int(a), int(s))) for a, s in zip(axis, sign)])
+    assert np.all(np.bincount(base, minlength=6) == 8)
     # Triangles of authored face 1 carry the subset's material, the others the fallback.
     top_id = next(i for i, d in enumerate(sink.materials) if d.diffuse_color == pytest.approx((0.5,) * 3))
     assert np.all((data.material_ids == top_id) == (base == 1))

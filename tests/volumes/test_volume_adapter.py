@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import pytest
 from recording_sink import GridRecord
-from stagekit import bind, new_stage, quad
+from stagekit import ACESCG_TOLERANCE, REC709_TO_ACESCG, bind, new_stage, quad
 from volkit import messages, populate, volume, volume_material
 
 from renderer import _core
@@ -92,10 +92,10 @@ def test_shader_inputs_are_constants_in_the_rendering_space(tmp_path):
     assert v.shader.density == 2.5 and v.shader.blackbody == 3.0
     assert v.shader.temperature_scale == 1000.0
     assert v.shader.anisotropy == pytest.approx(0.6)
-    assert v.shader.scattering == pytest.approx(color.to_rendering((0.8, 0.5, 0.2)))
-    assert v.shader.scattering != pytest.approx((0.8, 0.5, 0.2))  # really converted
-    assert v.shader.emission == pytest.approx(
-        tuple(4.0 * c for c in color.to_rendering((1.0, 0.5, 0.25))))
+    assert v.shader.scattering == pytest.approx(REC709_TO_ACESCG @ (0.8, 0.5, 0.2),
+                                                abs=ACESCG_TOLERANCE)
+    assert v.shader.emission == pytest.approx(4.0 * REC709_TO_ACESCG @ (1.0, 0.5, 0.25),
+                                              abs=4 * ACESCG_TOLERANCE)
     # Every field the shader reads, by its default relationship name.
     assert v.temperature.grid == "temperature" and v.emission.grid == "flame"
     assert v.color.grid == "Cd"
@@ -210,7 +210,9 @@ def test_several_volumes_and_surfaces(tmp_path):
     delegate, sink = populate(stage)
     assert len(sink.volumes) == 2 and len(sink.instances) == 1
     assert [v.xform[3, 0] for v in sink.volumes] == [-1.0, 1.0]
-    assert len({id(v.density) for v in sink.volumes}) == 2  # the core caches by file+grid
+    # Each volume asks for its own grid (that both name one file and grid is the core's
+    # cache's business: it hands both the same copy).
+    assert [(g.path, g.grid) for g in sink.grids] == [(vdb, "density")] * 2
 
 
 def test_constant_density_fills_the_extent(tmp_path):
