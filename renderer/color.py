@@ -22,7 +22,7 @@ import numpy as np
 import PyOpenColorIO as ocio
 
 from renderer._usd import Usd, UsdLux
-from renderer.errors import SceneError
+from renderer.errors import SceneError, UsageError
 
 BUILTIN_CONFIG = "ocio://cg-config-latest"
 # USD's assumption for colors with no color space opinion (Color User's Guide).
@@ -145,8 +145,6 @@ class ColorManager:
     def display_view(self, display: str | None = None, view: str | None = None) -> DisplayView:
         """A display/view of the config (defaults where not given); UsageError naming
         the choices when the config has no such display or view."""
-        from renderer.errors import UsageError
-
         displays = list(self.config.getDisplays())
         display = display or self.config.getDefaultDisplay()
         if display not in displays:

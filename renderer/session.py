@@ -207,15 +207,12 @@ def tile_window(window: tuple[int, int, int, int], tile: tuple[int, int, int]
             x0 + (tx + 1) * w // tiles_x, y0 + (ty + 1) * h // tiles_y)
 
 
-def _tf_message(text: str) -> str:
-    """The human part of a Tf error ("Error in 'Func' at line N in file F : 'msg'")."""
-    import re
-
-    messages = re.findall(r" : '(.*?)'\s*(?=\n\s*Error in|\Z)", text, flags=re.DOTALL)
-    if messages:
-        return " ".join(messages[0].split())
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    return lines[-1] if lines else "cannot be parsed"
+def _tf_message(error: Tf.ErrorException) -> str:
+    """The human part of a Tf error: the commentary of its first TfError (the parser's
+    "file:line:column: what"), not the C++ function and source line around it."""
+    commentaries = [" ".join(e.commentary.split()) for e in error.args
+                    if isinstance(e, Tf.Error) and e.commentary.strip()]
+    return commentaries[0] if commentaries else "cannot be parsed"
 
 
 def open_stage(path: str | Path) -> Usd.Stage:
@@ -231,7 +228,7 @@ def open_stage(path: str | Path) -> Usd.Stage:
     try:
         stage = Usd.Stage.Open(file)
     except Tf.ErrorException as error:
-        detail = _tf_message(str(error))
+        detail = _tf_message(error)
         raise UsdFileError(f"cannot open as a USD stage: {detail}", file=file) from None
     if stage is None:
         raise UsdFileError("cannot open as a USD stage", file=file)

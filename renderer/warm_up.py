@@ -19,10 +19,8 @@ from __future__ import annotations
 import tempfile
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from renderer.session import RenderStats
+from renderer.session import RenderOverrides, RenderSession, RenderStats
 
 _STAGE = """#usda 1.0
 (
@@ -160,8 +158,6 @@ def Scope "Render"
 def warm_up(threads: int | None = None) -> RenderStats:
     """Render the built-in scene once (16x12 pixels, 2 samples) to a temporary EXR, then
     remove it; returns the render's stats (`seconds` is the whole warm-up's)."""
-    from renderer.session import RenderOverrides, RenderSession
-
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="tessera-warm-up-") as folder:
         stage = Path(folder) / "warm_up.usda"

@@ -17,7 +17,6 @@ is replaced by the displayColor fallback material, with a warning naming the pri
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -281,11 +280,3 @@ class MaterialReader:
         result = tuple(float(v) for v in rgba)
         self._texture_average[key] = result
         return result
-
-
-def with_opacity(resolved: ResolvedMaterial, opacity: float | None) -> ResolvedMaterial:
-    """A copy with displayOpacity applied (fallback materials only)."""
-    if opacity is None:
-        return resolved
-    desc = dataclasses.replace(resolved.desc, opacity=float(opacity))
-    return dataclasses.replace(resolved, key=f"{resolved.key}:opacity={opacity}", desc=desc)
