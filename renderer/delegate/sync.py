@@ -6,9 +6,10 @@ structural attributes that would need a rebuild if their value changed.
 
 Each prim-family adapter (mesh/adapter.py, instancers.py, lights.py, volumes/adapter.py)
 has the same small interface, as a Hydra prim adapter does (Populate, TrackVariability,
-UpdateForTime): `populate(prim, time)` adds one prim to the sink, `time_varying()` says
-whether anything it added can change with time, and `update(time, stats)` brings what
-varies to `time`, touching nothing else. A change the core cannot take in place raises
+UpdateForTime): `accepts(prim)` says whether a prim is of its family, `populate(prim,
+time)` adds one prim to the sink, `time_varying()` says whether anything it added can
+change with time, and `update(time, stats)` brings what varies to `time`, touching
+nothing else. A change the core cannot take in place raises
 `RebuildNeeded`; the stage delegate then rebuilds the scene on that frame.
 """
 
@@ -56,6 +57,8 @@ class RebuildNeeded(Exception):
 
 
 class PrimAdapter(Protocol):
+    @staticmethod
+    def accepts(prim: Usd.Prim) -> bool: ...
     def populate(self, prim: Usd.Prim, time: Usd.TimeCode) -> None: ...
     def time_varying(self) -> bool: ...
     def update(self, time: Usd.TimeCode, stats: UpdateStats) -> None: ...
@@ -103,6 +106,11 @@ class SyncContext:
     def world(self, prim: Usd.Prim) -> np.ndarray:
         """The prim's local-to-world matrix at the current time, float64 (4, 4)."""
         return np.array(self.xf.GetLocalToWorldTransform(prim), dtype=np.float64)
+
+    def moved(self, prim: Usd.Prim, held: np.ndarray) -> np.ndarray | None:
+        """The prim's world matrix now if it differs from the `held` one, else None."""
+        xform = self.world(prim)
+        return None if np.array_equal(xform, held) else xform
 
     # -- problems -------------------------------------------------------------------------
 

@@ -254,10 +254,8 @@ class MeshAdapter:
             record.bounds = (points.min(axis=0), points.max(axis=0)) if len(points) else None
             stats.meshes_refit += 1
         for instance in self.instances:
-            if not instance.xform_varies:
-                continue
-            xform = ctx.world(instance.prim)
-            if not np.array_equal(xform, instance.xform):
+            xform = ctx.moved(instance.prim, instance.xform) if instance.xform_varies else None
+            if xform is not None:
                 instance.xform = xform
                 ctx.sink.set_instance_transform(instance.instance_id, xform)
                 stats.instances_moved += 1

@@ -24,6 +24,7 @@ from renderer._usd import Usd, UsdGeom, UsdVol
 from renderer.delegate.bounds import Bounds, transform_bounds
 from renderer.delegate.materials import bound_material
 from renderer.delegate.records import VolumeDesc
+from renderer.delegate.sink import Box
 from renderer.delegate.sync import Report, SyncContext, UpdateStats
 from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN, blackbody_table
 from renderer.delegate.volumes.fields import (
@@ -202,7 +203,7 @@ class VolumeAdapter:
         return wanted
 
     @staticmethod
-    def _extent(prim: Usd.Prim, time: Usd.TimeCode):
+    def _extent(prim: Usd.Prim, time: Usd.TimeCode) -> Box | None:
         extent = UsdGeom.Boundable(prim).GetExtentAttr().Get(time)
         if extent is None or len(extent) != 2:
             return None
@@ -279,10 +280,8 @@ class VolumeAdapter:
                 record.local_bounds = self._local_bounds(desc, record.prim, time)
             stats.volumes_moved += 1
         for record in self.records:
-            if not record.xform_varies:
-                continue
-            xform = ctx.world(record.prim)
-            if not np.array_equal(xform, record.xform):
+            xform = ctx.moved(record.prim, record.xform) if record.xform_varies else None
+            if xform is not None:
                 record.xform = xform
                 ctx.sink.set_volume_transform(record.volume_id, xform)
                 stats.volumes_moved += 1
