@@ -1,47 +1,26 @@
 """The UsdVol adapter without the core: stage walking, shader reading, sequences,
-motion and every bad input's message (renderer/delegate/volumes.py).
+motion and every bad input's message (renderer/delegate/volumes/).
 
-Grids are recorded by VolumeRecordingSink (nothing is loaded) or handed out by a small
+Grids are recorded by the RecordingSink (tests/recording_sink.py: nothing is loaded) or handed out by a small
 loader that behaves as `_core.load_vdb_grid` is documented to (renderer/core/README.md,
 Volumes): FileNotFoundError, KeyError, ValueError, and handles with value_type,
-active_voxels and nan_voxels.
+active_voxels and nan_voxels; one test hands the real loader a file it cannot read.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
-import numpy as np
 import pytest
-from stagekit import bind, new_stage, quad
+from recording_sink import GridRecord
+from stagekit import ACESCG_TOLERANCE, REC709_TO_ACESCG, bind, new_stage, quad
 from volkit import messages, populate, volume, volume_material
 
+from renderer import _core
 from renderer._usd import Gf, Sdf, Sdr, Usd, UsdGeom, UsdShade, UsdVol
 from renderer.color import ColorManager
-from renderer.delegate.volumes import (
-    BLACKBODY_MAX_KELVIN,
-    SHADER_ID,
-    VolumeShaderDesc,
-    blackbody_luminance,
-    blackbody_table,
-    expand_sequence_path,
-    register_shader_definitions,
-    shader_defaults,
-)
-
-
-@dataclass
-class FakeGrid:
-    """A grid handle as the core returns it (only what the adapter reads)."""
-
-    path: str
-    grid: str
-    index: int = -1
-    value_type: str = "float"
-    active_voxels: int = 1000
-    nan_voxels: int = 0
-    world_bounds: tuple = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+from renderer.delegate.records import VolumeShaderDesc
+from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN
+from renderer.delegate.volumes.fields import expand_sequence_path, volume_files
+from renderer.delegate.volumes.shader import SHADER_ID, register_shader_definitions, shader_defaults
 
 
 def touch(path) -> str:
@@ -113,10 +92,10 @@ def test_shader_inputs_are_constants_in_the_rendering_space(tmp_path):
     assert v.shader.density == 2.5 and v.shader.blackbody == 3.0
     assert v.shader.temperature_scale == 1000.0
     assert v.shader.anisotropy == pytest.approx(0.6)
-    assert v.shader.scattering == pytest.approx(color.to_rendering((0.8, 0.5, 0.2)))
-    assert v.shader.scattering != pytest.approx((0.8, 0.5, 0.2))  # really converted
-    assert v.shader.emission == pytest.approx(
-        tuple(4.0 * c for c in color.to_rendering((1.0, 0.5, 0.25))))
+    assert v.shader.scattering == pytest.approx(REC709_TO_ACESCG @ (0.8, 0.5, 0.2),
+                                                abs=ACESCG_TOLERANCE)
+    assert v.shader.emission == pytest.approx(4.0 * REC709_TO_ACESCG @ (1.0, 0.5, 0.25),
+                                              abs=4 * ACESCG_TOLERANCE)
     # Every field the shader reads, by its default relationship name.
     assert v.temperature.grid == "temperature" and v.emission.grid == "flame"
     assert v.color.grid == "Cd"
@@ -231,7 +210,9 @@ def test_several_volumes_and_surfaces(tmp_path):
     delegate, sink = populate(stage)
     assert len(sink.volumes) == 2 and len(sink.instances) == 1
     assert [v.xform[3, 0] for v in sink.volumes] == [-1.0, 1.0]
-    assert len({id(v.density) for v in sink.volumes}) == 2  # the core caches by file+grid
+    # Each volume asks for its own grid (that both name one file and grid is the core's
+    # cache's business: it hands both the same copy).
+    assert [(g.path, g.grid) for g in sink.grids] == [(vdb, "density")] * 2
 
 
 def test_constant_density_fills_the_extent(tmp_path):
@@ -286,25 +267,6 @@ def test_velocity_fields_are_ignored_with_a_note(tmp_path):
     delegate, sink = populate(stage)
     assert len(sink.grids) == 1
     assert any("field:vel is a velocity field" in m for m in messages(delegate))
-
-
-def test_blackbody_table_is_white_at_6500k_and_follows_planck():
-    color = ColorManager("lin_rec709_scene")
-    table = blackbody_table(color)
-    kelvin = np.linspace(0, BLACKBODY_MAX_KELVIN, len(table))
-    i6500 = int(np.argmin(abs(kelvin - 6500)))
-    luminance = table @ np.array([0.2126, 0.7152, 0.0722])
-    # At 6500 K: UsdLux's tint (luminance 1) times a relative luminance of 1.
-    assert luminance[i6500] == pytest.approx(
-        float(blackbody_luminance(kelvin[i6500])[0] / blackbody_luminance(6500.0)[0]), rel=1e-3)
-    assert np.all(np.diff(luminance[kelvin >= 500]) > 0)  # hotter is brighter
-    assert luminance[0] == 0 and table[i6500] == pytest.approx(table[i6500].mean(), rel=0.1)
-    # Planck: the luminance ratio of 3000 K to 6000 K. Wien's approximation at 555 nm
-    # gives exp(c2/lambda (1/6000 - 1/3000)) ~ 0.0017; the exact weighted sum is larger
-    # (red wavelengths count): a factor-of-ten sanity band, not a fit.
-    ratio = float(blackbody_luminance(3000.0)[0] / blackbody_luminance(6000.0)[0])
-    wien = math.exp(1.4387769e-2 / 555e-9 * (1 / 6000 - 1 / 3000))
-    assert wien < ratio < 10 * wien
 
 
 # -- bad input --------------------------------------------------------------------------
@@ -373,13 +335,13 @@ def test_bad_secondary_field_drops_that_field_only(tmp_path):
 
 
 def _loader(**per_grid):
-    """A load_vdb_grid stand-in: per grid name, an exception to raise or FakeGrid fields."""
+    """A load_vdb_grid stand-in: per grid name, an exception to raise or GridRecord fields."""
 
     def load(path, grid, index=-1):
         behaviour = per_grid.get(grid, {})
         if isinstance(behaviour, Exception):
             raise behaviour
-        return FakeGrid(path, grid, index, **behaviour)
+        return GridRecord(path, grid, index, **behaviour)
 
     return load
 
@@ -390,7 +352,6 @@ def _loader(**per_grid):
     (ValueError("grid 'density' in a.vdb is empty"), "is empty"),
     ({"value_type": "vec3"}, "holds vec3 values; density needs a float grid"),
     ({"active_voxels": 0}, "the grid is empty"),
-    (RuntimeError("truncated file"), "cannot be read (truncated file)"),
 ])
 def test_core_load_errors_name_prim_file_and_field(tmp_path, behaviour, needle):
     vdb = touch(tmp_path / "a.vdb")
@@ -400,6 +361,18 @@ def test_core_load_errors_name_prim_file_and_field(tmp_path, behaviour, needle):
     text = str(problem)
     assert problem.prim == "/World/Smoke" and problem.skipped
     assert "field:density" in text and vdb in text and "grid 'density'" in text
+    assert sink.volumes == [] and len(sink.instances) == 1
+
+
+def test_a_file_openvdb_cannot_read_skips_the_volume_naming_it(tmp_path):
+    """The core's own loader on a file that is not a VDB: its ValueError becomes the
+    volume's problem, the rest of the stage renders."""
+    vdb = touch(tmp_path / "a.vdb")  # text, not a VDB
+    stage = _bad_stage(tmp_path, {"density": vdb})
+    delegate, sink = populate(stage, loader=_core.load_vdb_grid)
+    problem = _problem(delegate, "not a VDB file")
+    assert problem.prim == "/World/Smoke" and problem.skipped
+    assert "field:density" in str(problem) and f"cannot read VDB file {vdb}" in str(problem)
     assert sink.volumes == [] and len(sink.instances) == 1
 
 
@@ -436,8 +409,6 @@ def test_instanceable_prims_render_their_volume_at_each_instance(tmp_path):
 
 
 def test_volume_files_lists_every_frame_of_a_sequence(tmp_path):
-    from renderer.delegate.volumes import volume_files
-
     stage = new_stage(tmp_path / "s.usda")
     volume(stage, "/V", {"density": "./smoke.$F4.vdb"})
     volume(stage, "/W", {"density": {"filePath": {1.0: "./a.vdb", 2.0: "./b.vdb"}}})
