@@ -42,7 +42,7 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/lights/cylinder.cpp
   ${CORE}/lights/distant.cpp
   ${CORE}/lights/dome.cpp
-  ${CORE}/lights/mesh_emitter.cpp
+  ${CORE}/lights/triangle.cpp
   ${CORE}/camera/camera.cpp
   ${CORE}/geometry/scene.cpp
   ${CORE}/film/film.cpp

@@ -587,15 +587,9 @@ NB_MODULE(TESSERA_MODULE_NAME, m) {
       [](Samples3 corners, bool two_sided, Samples3 p, Samples2 u) {
         if (corners.shape(0) != 3) throw std::invalid_argument("corners must be 3 points");
         const std::vector<Vec3> c = to_vec3(corners.data(), 3);
-        LightInstance l{};  // what Scene::build_lights makes of one emissive triangle
-        l.kind = LightKind::triangle;
-        l.p0 = c[0], l.p1 = c[1], l.p2 = c[2];
-        const Vec3 n = cross(l.p1 - l.p0, l.p2 - l.p0);
-        l.n = n / length(n);
-        l.area = 0.5f * length(n);
-        l.u = (l.p0 + l.p1 + l.p2) / 3.0f;
-        l.L = Vec3(1);
-        l.two_sided = two_sided;
+        LightInstance l{};
+        if (!TriangleLight::prepare(c[0], c[1], c[2], false, two_sided, Vec3(1), &l))
+          throw std::invalid_argument("a degenerate triangle");
         const size_t count = p.shape(0);
         std::vector<float> wi(3 * count, 0), pdf(count, 0), dist(count, 0);
         for (size_t i = 0; i < count; ++i) {

@@ -319,18 +319,11 @@ void Scene::build_lights() {
       // A non-finite emission would poison light selection for the whole scene.
       if (!mat.is_emissive() || !is_finite(mat.emissive_color)) continue;
       LightInstance l{};
-      l.kind = LightKind::triangle;
-      l.p0 = inst.xf.point(m.points[m.triangles[3 * t]]);
-      l.p1 = inst.xf.point(m.points[m.triangles[3 * t + 1]]);
-      l.p2 = inst.xf.point(m.points[m.triangles[3 * t + 2]]);
-      Vec3 c = cross(l.p1 - l.p0, l.p2 - l.p0);
-      float len = length(c);
-      if (!(len > 0)) continue;
-      l.n = (inst.flip ? -c : c) / len;
-      l.area = 0.5f * len;
-      l.u = (l.p0 + l.p1 + l.p2) / 3.0f;
-      l.L = mat.emissive_color;
-      l.two_sided = inst.double_sided;
+      if (!TriangleLight::prepare(inst.xf.point(m.points[m.triangles[3 * t]]),
+                                  inst.xf.point(m.points[m.triangles[3 * t + 1]]),
+                                  inst.xf.point(m.points[m.triangles[3 * t + 2]]), inst.flip, inst.double_sided,
+                                  mat.emissive_color, &l))
+        continue;
       l.instance = i;
       l.triangle = t;
       l.prim_id = inst.prim_id;

@@ -4,12 +4,12 @@
 // with k = 2 r L (its projected width times its radiance).
 #include <cmath>
 
-#include "lights/light.h"
+#include "lights/area_light.h"
 #include "sampling/warp.h"
 
 namespace tessera {
 
-bool prepare_cylinder(const Light &a, const Transform &xf, LightInstance *l) {
+bool CylinderLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
   l->p0 = xf.point(Vec3(0));
   l->u = xf.vector(Vec3(a.length / 2, 0, 0));
   // Radius follows the mean scale of the two radial axes.
@@ -34,7 +34,7 @@ bool prepare_cylinder(const Light &a, const Transform &xf, LightInstance *l) {
   return true;
 }
 
-bool sample_cylinder(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
+bool CylinderLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   if (l.delta) {
     // Line light: a point uniform on the segment; the estimate is divided by its pdf
     // (1 / length) here, so the sample is returned as a delta.
@@ -57,7 +57,17 @@ bool sample_cylinder(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   return area_sample(l, p, l.p0 + l.u * (2 * u.x - 1) + radial * l.radius, radial, false, out);
 }
 
-bool intersect_cylinder(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
+float CylinderLight::pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
+  Vec3 q = p + wi * dist - l.p0;
+  Vec3 radial = q - l.u * (dot(q, l.u) / dot(l.u, l.u));
+  return area_pdf_to_solid_angle(l.area, dist, -dot(normalize(radial), wi));
+}
+
+// The surface emits outwards only, and its intersection reports only hits from outside.
+Vec3 CylinderLight::radiance(const LightInstance &l, Vec3, float) { return l.L; }
+
+bool CylinderLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
+  if (l.delta) return false;  // a line light has no surface to hit
   float half_len = length(l.u);
   Vec3 axis = l.u / half_len;
   Vec3 f = o - l.p0;
@@ -78,6 +88,19 @@ bool intersect_cylinder(const LightInstance &l, Vec3 o, Vec3 d, float tmin, floa
   if (std::fabs(dot(f + d * th, axis)) > half_len) return false;
   *t = th;
   return true;
+}
+
+float CylinderLight::power(const LightInstance &l, float) {
+  const float y = luminance(l.L);
+  // A line of intensity k sin(theta) per unit length radiates k pi^2 per unit length.
+  if (l.delta) return y * kPi * kPi * 2 * length(l.u);
+  return kPi * y * l.area;
+}
+
+void CylinderLight::bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi) {
+  Vec3 e = Vec3(std::fabs(l.u.x), std::fabs(l.u.y), std::fabs(l.u.z)) + Vec3(l.radius);
+  *lo = l.p0 - e;
+  *hi = l.p0 + e;
 }
 
 }  // namespace tessera

@@ -2,12 +2,12 @@
 // uniformly by area through the concentric map.
 #include <cmath>
 
-#include "lights/light.h"
+#include "lights/area_light.h"
 #include "sampling/warp.h"
 
 namespace tessera {
 
-bool prepare_disk(const Light &a, const Transform &xf, LightInstance *l) {
+bool DiskLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
   l->p0 = xf.point(Vec3(0));
   l->u = xf.vector(Vec3(a.radius, 0, 0));
   l->v = xf.vector(Vec3(0, a.radius, 0));
@@ -18,12 +18,16 @@ bool prepare_disk(const Light &a, const Transform &xf, LightInstance *l) {
   return true;
 }
 
-bool sample_disk(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
+bool DiskLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   Vec2 d = sample_concentric_disk(u);
   return area_sample(l, p, l.p0 + l.u * d.x + l.v * d.y, l.n, false, out);
 }
 
-bool intersect_disk(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
+float DiskLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float dist) { return flat_area_pdf(l, wi, dist); }
+
+Vec3 DiskLight::radiance(const LightInstance &l, Vec3 wi, float) { return flat_radiance(l, wi); }
+
+bool DiskLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
   float denom = dot(d, l.n);
   if (denom == 0) return false;
   float th = dot(l.p0 - o, l.n) / denom;
@@ -34,5 +38,9 @@ bool intersect_disk(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tm
   *t = th;
   return true;
 }
+
+float DiskLight::power(const LightInstance &l, float) { return flat_power(l); }
+
+void DiskLight::bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi) { parallelogram_bounds(l, lo, hi); }
 
 }  // namespace tessera

@@ -9,7 +9,7 @@
 
 namespace tessera {
 
-bool prepare_distant(const Light &a, const Transform &xf, LightInstance *l) {
+bool DistantLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
   l->n = normalize(xf.vector(Vec3(0, 0, 1)));
   float half = 0.5f * std::fmin(std::fmax(a.angle, 0.0f), 359.99f) * kPi / 180;
   if (half < 1e-6f) {
@@ -28,7 +28,7 @@ bool prepare_distant(const Light &a, const Transform &xf, LightInstance *l) {
   return true;
 }
 
-bool sample_distant(const LightInstance &l, Vec3, Vec2 u, LightSample *out) {
+bool DistantLight::sample(const LightInstance &l, Vec3, Vec2 u, LightSample *out) {
   out->dist = kInf;
   if (l.delta) {
     out->wi = l.n;
@@ -45,9 +45,25 @@ bool sample_distant(const LightInstance &l, Vec3, Vec2 u, LightSample *out) {
   return true;
 }
 
-float pdf_distant(const LightInstance &l, Vec3 wi) {
-  if (l.delta) return 0;
+float DistantLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float) {
   return dot(wi, l.n) >= l.cos_max ? 1 / l.solid_angle : 0;
 }
+
+Vec3 DistantLight::radiance(const LightInstance &l, Vec3 wi, float) {
+  if (l.delta) return Vec3(0);
+  return dot(wi, l.n) >= l.cos_max ? l.L : Vec3(0);
+}
+
+// At infinity: rays reach it by missing everything else (Scene::infinite_lights).
+bool DistantLight::intersect(const LightInstance &, Vec3, Vec3, float, float, float *) { return false; }
+
+// The power through the scene's bounding disk.
+float DistantLight::power(const LightInstance &l, float scene_radius) {
+  const float y = luminance(l.L);
+  const float disk_area = kPi * scene_radius * scene_radius;
+  return y * (l.delta ? 1.0f : kPi * (1 - l.cos_max * l.cos_max)) * disk_area;
+}
+
+void DistantLight::bounds(const LightInstance &, Vec3 *lo, Vec3 *hi) { *lo = *hi = Vec3(0); }
 
 }  // namespace tessera

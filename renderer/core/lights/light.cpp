@@ -1,26 +1,27 @@
-// Dispatch over light kinds and the pieces shared between them.
+// The light interface over every kind: each query goes to the kind's own file.
 #include "lights/light.h"
-
-#include <cmath>
-
-#include "sampling/warp.h"
 
 namespace tessera {
 
-bool area_sample(const LightInstance &l, Vec3 p, Vec3 q, Vec3 n, bool two_sided, LightSample *out) {
-  Vec3 to = q - p;
-  float dist = length(to);
-  if (!(dist > 0)) return false;
-  Vec3 wi = to / dist;
-  float cos_l = two_sided ? abs_dot(n, wi) : -dot(n, wi);
-  if (cos_l <= 0) return false;
-  out->wi = wi;
-  out->dist = dist;
-  out->Li = l.L;
-  out->pdf = area_pdf_to_solid_angle(l.area, dist, cos_l);
-  out->delta = false;
-  return out->pdf > 0;
+namespace {
+
+// Calls f with a value of the kind's type (SphereLight{}, ...), whose static functions
+// answer for that kind.
+template <class F>
+decltype(auto) dispatch(LightKind kind, F &&f) {
+  switch (kind) {
+    case LightKind::sphere: return f(SphereLight{});
+    case LightKind::rect: return f(RectLight{});
+    case LightKind::disk: return f(DiskLight{});
+    case LightKind::cylinder: return f(CylinderLight{});
+    case LightKind::distant: return f(DistantLight{});
+    case LightKind::dome: return f(DomeLight{});
+    case LightKind::triangle: break;
+  }
+  return f(TriangleLight{});
 }
+
+}  // namespace
 
 bool is_infinite(const LightInstance &l) {
   return l.kind == LightKind::distant || l.kind == LightKind::dome;
@@ -36,16 +37,12 @@ bool prepare_light(const Light &a, LightInstance *out) {
   l.prim_id = a.prim_id;
   bool ok = false;
   switch (a.kind) {
-    case LightKind::sphere: ok = prepare_sphere(a, xf, &l); break;
-    case LightKind::rect: ok = prepare_rect(a, xf, &l); break;
-    case LightKind::disk: ok = prepare_disk(a, xf, &l); break;
-    case LightKind::cylinder: ok = prepare_cylinder(a, xf, &l); break;
-    case LightKind::distant: ok = prepare_distant(a, xf, &l); break;
-    case LightKind::dome:
-      l.L = a.radiance;
-      l.camera_visible = a.camera_visible;
-      ok = true;
-      break;
+    case LightKind::sphere: ok = SphereLight::prepare(a, xf, &l); break;
+    case LightKind::rect: ok = RectLight::prepare(a, xf, &l); break;
+    case LightKind::disk: ok = DiskLight::prepare(a, xf, &l); break;
+    case LightKind::cylinder: ok = CylinderLight::prepare(a, xf, &l); break;
+    case LightKind::distant: ok = DistantLight::prepare(a, xf, &l); break;
+    case LightKind::dome: ok = DomeLight::prepare(a, xf, &l); break;
     case LightKind::triangle: ok = false; break;  // built from emissive meshes, not authored
   }
   if (!ok || is_black(l.L) || !is_finite(l.L)) return false;
@@ -54,108 +51,28 @@ bool prepare_light(const Light &a, LightInstance *out) {
 }
 
 bool sample_light(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
-  switch (l.kind) {
-    case LightKind::sphere: return sample_sphere(l, p, u, out);
-    case LightKind::rect: return sample_rect(l, p, u, out);
-    case LightKind::disk: return sample_disk(l, p, u, out);
-    case LightKind::cylinder: return sample_cylinder(l, p, u, out);
-    case LightKind::distant: return sample_distant(l, p, u, out);
-    case LightKind::dome: return sample_dome(l, p, u, out);
-    case LightKind::triangle: return sample_triangle(l, p, u, out);
-  }
-  return false;
+  return dispatch(l.kind, [&](auto kind) { return decltype(kind)::sample(l, p, u, out); });
 }
 
 float light_pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
-  if (l.delta) return 0;
-  switch (l.kind) {
-    case LightKind::sphere: return pdf_sphere(l, p, wi, dist);
-    case LightKind::rect: return pdf_rect(l, p, wi, dist);
-    case LightKind::disk:
-      return area_pdf_to_solid_angle(l.area, dist, l.two_sided ? abs_dot(l.n, wi) : -dot(l.n, wi));
-    case LightKind::triangle: return pdf_triangle(l, p, wi, dist);
-    case LightKind::cylinder: {
-      Vec3 q = p + wi * dist - l.p0;
-      Vec3 radial = q - l.u * (dot(q, l.u) / dot(l.u, l.u));
-      return area_pdf_to_solid_angle(l.area, dist, -dot(normalize(radial), wi));
-    }
-    case LightKind::distant: return pdf_distant(l, wi);
-    case LightKind::dome: return kUniformSpherePdf;
-  }
-  return 0;
+  if (l.delta) return 0;  // no direction but the one sampled reaches a delta light
+  return dispatch(l.kind, [&](auto kind) { return decltype(kind)::pdf(l, p, wi, dist); });
 }
 
 Vec3 light_radiance(const LightInstance &l, Vec3 wi, float dist) {
-  switch (l.kind) {
-    case LightKind::rect:
-    case LightKind::disk:
-    case LightKind::triangle:
-      return (l.two_sided || dot(l.n, wi) < 0) ? l.L : Vec3(0);
-    case LightKind::distant:
-      if (l.delta) return Vec3(0);
-      return dot(wi, l.n) >= l.cos_max ? l.L : Vec3(0);
-    case LightKind::dome: return l.L;
-    case LightKind::sphere:
-    case LightKind::cylinder: return l.L;  // intersect only reports outside hits
-  }
-  (void)dist;
-  return Vec3(0);
+  return dispatch(l.kind, [&](auto kind) { return decltype(kind)::radiance(l, wi, dist); });
 }
 
 bool intersect_light(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
-  switch (l.kind) {
-    case LightKind::sphere: return !l.delta && intersect_sphere(l, o, d, tmin, tmax, t);
-    case LightKind::rect: return intersect_rect(l, o, d, tmin, tmax, t);
-    case LightKind::disk: return intersect_disk(l, o, d, tmin, tmax, t);
-    case LightKind::cylinder: return !l.delta && intersect_cylinder(l, o, d, tmin, tmax, t);
-    default: return false;
-  }
+  return dispatch(l.kind, [&](auto kind) { return decltype(kind)::intersect(l, o, d, tmin, tmax, t); });
 }
 
 float light_power(const LightInstance &l, float scene_radius) {
-  const float y = luminance(l.L);
-  const float disk_area = kPi * scene_radius * scene_radius;
-  switch (l.kind) {
-    case LightKind::sphere:
-      return l.delta ? 4 * kPi * y : kPi * y * l.area;
-    case LightKind::cylinder:
-      // A line of intensity k sin(theta) per unit length radiates k pi^2 per unit length.
-      if (l.delta) return y * kPi * kPi * 2 * length(l.u);
-      return kPi * y * l.area;
-    case LightKind::rect:
-    case LightKind::disk:
-    case LightKind::triangle: return kPi * y * l.area * (l.two_sided ? 2 : 1);
-    case LightKind::distant:
-      return y * (l.delta ? 1.0f : kPi * (1 - l.cos_max * l.cos_max)) * disk_area;
-    case LightKind::dome: return 4 * kPi * kPi * y * scene_radius * scene_radius;
-  }
-  return 0;
+  return dispatch(l.kind, [&](auto kind) { return decltype(kind)::power(l, scene_radius); });
 }
 
 void light_bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi) {
-  switch (l.kind) {
-    case LightKind::sphere:
-      *lo = l.p0 - Vec3(l.radius);
-      *hi = l.p0 + Vec3(l.radius);
-      return;
-    case LightKind::rect:
-    case LightKind::disk: {
-      Vec3 e(std::fabs(l.u.x) + std::fabs(l.v.x), std::fabs(l.u.y) + std::fabs(l.v.y),
-             std::fabs(l.u.z) + std::fabs(l.v.z));
-      *lo = l.p0 - e;
-      *hi = l.p0 + e;
-      return;
-    }
-    case LightKind::cylinder: {
-      Vec3 e = Vec3(std::fabs(l.u.x), std::fabs(l.u.y), std::fabs(l.u.z)) + Vec3(l.radius);
-      *lo = l.p0 - e;
-      *hi = l.p0 + e;
-      return;
-    }
-    default:
-      *lo = Vec3(0);
-      *hi = Vec3(0);
-  }
+  dispatch(l.kind, [&](auto kind) { decltype(kind)::bounds(l, lo, hi); });
 }
 
 }  // namespace tessera

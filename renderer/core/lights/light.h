@@ -1,7 +1,8 @@
 // UsdLux lights in the core: the authored description (`Light`, filled by the delegate)
 // and the prepared, world-space form (`LightInstance`) that the integrator samples.
-// Each light type lives in its own file (sphere.cpp, rect.cpp, ...) with its sampling,
-// pdf, intersection, radiance and power.
+// Each kind of light lives in its own file (sphere.cpp, rect.cpp, ...), which answers
+// every question about it (pbrt-v4's Light interface); light.cpp only dispatches on
+// LightInstance::kind.
 #pragma once
 
 #include <cstdint>
@@ -52,10 +53,11 @@ struct LightSample {
   bool delta = false;
 };
 
+// The interface, over every kind.
 // Builds the world-space form of an authored light, applying UsdLux `normalize` and
 // `treatAsPoint`. Returns false for a light that emits nothing.
 bool prepare_light(const Light &authored, LightInstance *out);
-
+// A direction towards the light from p, from u in [0,1)^2.
 bool sample_light(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out);
 // Solid-angle density of sampling direction wi from p, which hits the light at
 // distance `dist` (ignored for distant and dome).
@@ -70,45 +72,50 @@ float light_power(const LightInstance &l, float scene_radius);
 void light_bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi);
 bool is_infinite(const LightInstance &l);
 
-// Per-type entry points (one file each).
-bool prepare_sphere(const Light &, const struct Transform &, LightInstance *);
-bool sample_sphere(const LightInstance &, Vec3, Vec2, LightSample *);
-float pdf_sphere(const LightInstance &, Vec3, Vec3, float);
-bool intersect_sphere(const LightInstance &, Vec3, Vec3, float, float, float *);
+// The same interface for one kind, defined in lights/<kind>.cpp. `prepare` fills the
+// kind's fields of a LightInstance whose common fields prepare_light has set. Every kind
+// declares the same queries; the macro keeps their one list.
+#define TESSERA_LIGHT_QUERIES                                                                        \
+  static bool sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out);                     \
+  static float pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist);                            \
+  static Vec3 radiance(const LightInstance &l, Vec3 wi, float dist);                                \
+  static bool intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t);  \
+  static float power(const LightInstance &l, float scene_radius);                                   \
+  static void bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi);
 
-bool prepare_rect(const Light &, const struct Transform &, LightInstance *);
-bool sample_rect(const LightInstance &, Vec3, Vec2, LightSample *);
-float pdf_rect(const LightInstance &, Vec3, Vec3, float);
-bool intersect_rect(const LightInstance &, Vec3, Vec3, float, float, float *);
+struct SphereLight {
+  static bool prepare(const Light &authored, const Transform &xf, LightInstance *l);
+  TESSERA_LIGHT_QUERIES
+};
+struct RectLight {
+  static bool prepare(const Light &authored, const Transform &xf, LightInstance *l);
+  TESSERA_LIGHT_QUERIES
+};
+struct DiskLight {
+  static bool prepare(const Light &authored, const Transform &xf, LightInstance *l);
+  TESSERA_LIGHT_QUERIES
+};
+struct CylinderLight {
+  static bool prepare(const Light &authored, const Transform &xf, LightInstance *l);
+  TESSERA_LIGHT_QUERIES
+};
+struct DistantLight {
+  static bool prepare(const Light &authored, const Transform &xf, LightInstance *l);
+  TESSERA_LIGHT_QUERIES
+};
+struct DomeLight {
+  static bool prepare(const Light &authored, const Transform &xf, LightInstance *l);
+  TESSERA_LIGHT_QUERIES
+};
+// One triangle of an emissive mesh: not authored (prepare_light makes none), but built
+// by the scene at commit, with this one constructor.
+struct TriangleLight {
+  // Corners p0 p1 p2 in world space, counter-clockwise seen from the front unless
+  // `flip`; the back emits too when `two_sided`. False for a degenerate triangle.
+  static bool prepare(Vec3 p0, Vec3 p1, Vec3 p2, bool flip, bool two_sided, Vec3 emission, LightInstance *l);
+  TESSERA_LIGHT_QUERIES
+};
 
-bool prepare_disk(const Light &, const struct Transform &, LightInstance *);
-bool sample_disk(const LightInstance &, Vec3, Vec2, LightSample *);
-bool intersect_disk(const LightInstance &, Vec3, Vec3, float, float, float *);
-
-bool prepare_cylinder(const Light &, const struct Transform &, LightInstance *);
-bool sample_cylinder(const LightInstance &, Vec3, Vec2, LightSample *);
-bool intersect_cylinder(const LightInstance &, Vec3, Vec3, float, float, float *);
-
-bool prepare_distant(const Light &, const struct Transform &, LightInstance *);
-bool sample_distant(const LightInstance &, Vec3, Vec2, LightSample *);
-float pdf_distant(const LightInstance &, Vec3);
-
-bool sample_dome(const LightInstance &, Vec3, Vec2, LightSample *);
-
-bool sample_triangle(const LightInstance &, Vec3, Vec2, LightSample *);
-// An emissive triangle whose area is below this times the squared distance from the
-// shading point to its centroid looks nearly the same from every point of it: it is
-// sampled by area there, which is as good and skips the spherical trigonometry.
-constexpr float kNearTriangle = 0.1f;
-float pdf_triangle(const LightInstance &, Vec3, Vec3, float);
-
-// Area-measure sampling converted to solid angle: shared by disk, cylinder and triangles.
-inline float area_pdf_to_solid_angle(float area, float dist, float cos_light) {
-  if (area <= 0 || cos_light <= 0) return 0;
-  return dist * dist / (cos_light * area);
-}
-// Fills a light sample for point q, drawn uniformly on the light's area, with surface
-// normal n there (both sides emit when two_sided).
-bool area_sample(const LightInstance &l, Vec3 p, Vec3 q, Vec3 n, bool two_sided, LightSample *out);
+#undef TESSERA_LIGHT_QUERIES
 
 }  // namespace tessera

@@ -4,7 +4,7 @@
 // small, far rectangles keep a usable solid angle.
 #include <cmath>
 
-#include "lights/light.h"
+#include "lights/area_light.h"
 #include "sampling/warp.h"
 
 namespace tessera {
@@ -68,7 +68,7 @@ bool in_front(const LightInstance &l, Vec3 p) { return l.two_sided || dot(p - l.
 
 }  // namespace
 
-bool prepare_rect(const Light &a, const Transform &xf, LightInstance *l) {
+bool RectLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
   l->p0 = xf.point(Vec3(0));
   l->u = xf.vector(Vec3(a.width / 2, 0, 0));
   l->v = xf.vector(Vec3(0, a.height / 2, 0));
@@ -79,7 +79,7 @@ bool prepare_rect(const Light &a, const Transform &xf, LightInstance *l) {
   return true;
 }
 
-bool sample_rect(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
+bool RectLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   if (!in_front(l, p)) return false;
   SphericalRect r = setup(l, p);
   if (!r.valid) return false;
@@ -105,13 +105,15 @@ bool sample_rect(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   return true;
 }
 
-float pdf_rect(const LightInstance &l, Vec3 p, Vec3, float) {
+Vec3 RectLight::radiance(const LightInstance &l, Vec3 wi, float) { return flat_radiance(l, wi); }
+
+float RectLight::pdf(const LightInstance &l, Vec3 p, Vec3, float) {
   if (!in_front(l, p)) return 0;
   SphericalRect r = setup(l, p);
   return r.valid ? float(1 / r.S) : 0;
 }
 
-bool intersect_rect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
+bool RectLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
   float denom = dot(d, l.n);
   if (denom == 0) return false;
   float th = dot(l.p0 - o, l.n) / denom;
@@ -121,5 +123,9 @@ bool intersect_rect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tm
   *t = th;
   return true;
 }
+
+float RectLight::power(const LightInstance &l, float) { return flat_power(l); }
+
+void RectLight::bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi) { parallelogram_bounds(l, lo, hi); }
 
 }  // namespace tessera

@@ -17,7 +17,7 @@ float one_minus_cos_max(float sin2_max) {
 }
 }  // namespace
 
-bool prepare_sphere(const Light &a, const Transform &xf, LightInstance *l) {
+bool SphereLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
   l->p0 = xf.point(Vec3(0));
   // Radius scales with the transform's mean scale (non-uniform scale is not an ellipsoid here).
   l->radius = a.radius * float(std::cbrt(std::fabs(xf.det)));
@@ -35,7 +35,7 @@ bool prepare_sphere(const Light &a, const Transform &xf, LightInstance *l) {
   return true;
 }
 
-bool sample_sphere(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
+bool SphereLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   Vec3 to_center = l.p0 - p;
   float dc2 = length_squared(to_center);
   if (l.delta) {
@@ -77,14 +77,18 @@ bool sample_sphere(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   return true;
 }
 
-float pdf_sphere(const LightInstance &l, Vec3 p, Vec3, float) {
+float SphereLight::pdf(const LightInstance &l, Vec3 p, Vec3, float) {
   float dc2 = length_squared(l.p0 - p);
   float r2 = l.radius * l.radius;
   if (dc2 <= r2) return 0;
   return 1 / (2 * kPi * one_minus_cos_max(r2 / dc2));
 }
 
-bool intersect_sphere(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
+// The bulb emits outwards only, and its intersection reports only hits from outside.
+Vec3 SphereLight::radiance(const LightInstance &l, Vec3, float) { return l.L; }
+
+bool SphereLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
+  if (l.delta) return false;  // a point light has no surface to hit
   // Stable form (Haines et al., Ray Tracing Gems ch. 7): d is unit length.
   Vec3 f = o - l.p0;
   float b = -dot(f, d);
@@ -100,6 +104,16 @@ bool intersect_sphere(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float 
   if (!(th > tmin && th < tmax)) return false;
   *t = th;
   return true;
+}
+
+float SphereLight::power(const LightInstance &l, float) {
+  const float y = luminance(l.L);
+  return l.delta ? 4 * kPi * y : kPi * y * l.area;
+}
+
+void SphereLight::bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi) {
+  *lo = l.p0 - Vec3(l.radius);
+  *hi = l.p0 + Vec3(l.radius);
 }
 
 }  // namespace tessera

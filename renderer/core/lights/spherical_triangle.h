@@ -1,15 +1,20 @@
 // Light samples of an emissive triangle: uniform in its solid angle when seen from near
 // (a spherical triangle: Arvo 1995, "Stratified Sampling of Spherical Triangles", in
 // pbrt-v4's robust form), uniform on its area from afar. Written once over a math policy
-// (math/polynomial_trig.h): mesh_emitter.cpp runs it on one point (ScalarMath), the path
+// (math/polynomial_trig.h): triangle.cpp runs it on one point (ScalarMath), the path
 // stream on its lanes (lanes::LaneMath), with the same operations, so the same bits.
 // Within a branch every step is computed, and masks say which results stand.
 #pragma once
 
-#include "lights/light.h"
 #include "math/polynomial_trig.h"
+#include "math/vec.h"
 
 namespace tessera {
+
+// An emissive triangle whose area is below this times the squared distance from the
+// shading point to its centroid looks nearly the same from every point of it: it is
+// sampled by area there, which is as good and skips the spherical trigonometry.
+constexpr float kNearTriangle = 0.1f;
 
 // Below this solid angle spherical sampling loses precision; above it, the triangle
 // covers so much of the sphere that its parametrisation degenerates (pbrt-v4's bounds).
@@ -145,7 +150,7 @@ inline TriangleSample<M> sample_emissive_triangle(const EmissiveTriangle<M> &t, 
     by_area = by_area | M::and_not(near, st.valid);  // too small or too large a solid angle
   }
   if (M::any(by_area)) {
-    // A uniform point (sample_uniform_triangle), then light.cpp's area_sample.
+    // A uniform point (sample_uniform_triangle), then area_light.h's area_sample.
     const auto lower = ux < uy;
     const F b0 = M::select(lower, ux / 2.0f, ux - uy / 2.0f);
     const F b1 = M::select(lower, uy - ux / 2.0f, uy / 2.0f);
