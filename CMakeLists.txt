@@ -45,6 +45,8 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/lights/triangle.cpp
   ${CORE}/camera/camera.cpp
   ${CORE}/geometry/scene.cpp
+  ${CORE}/geometry/scene_queries.cpp
+  ${CORE}/geometry/scene_lights.cpp
   ${CORE}/film/film.cpp
   ${CORE}/integrator/path_stream.cpp
   ${CORE}/integrator/path_tracer.cpp

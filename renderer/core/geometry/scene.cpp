@@ -1,34 +1,18 @@
+// The scene's store and commit: what the bindings add and change, and the Embree BVHs
+// (one per mesh, instanced in a top-level one) that commit() rebuilds where they changed.
 #include "geometry/scene.h"
 
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
-#include <cstring>
-
 #include <stdexcept>
 #include <string>
+
+#include "geometry/scene_embree.h"
 
 namespace tessera {
 
 namespace {
-
-// Embree's context, extended with what the callbacks need to know about the ray.
-struct TraceContext {
-  RTCIntersectContext base;
-  const Scene *scene;
-  bool camera_ray;
-  // Packets that mix camera and other rays mark each camera ray in its id instead.
-  bool camera_ray_per_lane = false;
-};
-constexpr unsigned kCameraRayId = 0x80000000U;
-
-// Instances live at geometry ID index + 1; ID 0 holds the area lights.
-constexpr unsigned kLightGeometryId = 0;
-
-bool is_area_light(const LightInstance &l) {
-  return !l.delta && (l.kind == LightKind::sphere || l.kind == LightKind::rect ||
-                      l.kind == LightKind::disk || l.kind == LightKind::cylinder);
-}
 
 void error_callback(void *, RTCError code, const char *message) {
   // Embree errors are programming errors on our side; surface them loudly.
@@ -37,51 +21,6 @@ void error_callback(void *, RTCError code, const char *message) {
 }
 
 }  // namespace
-
-struct LightGeometryData {
-  const Scene *scene;
-  const std::vector<LightInstance> *lights;
-  const std::vector<uint32_t> *area;
-};
-
-static void area_light_bounds(const RTCBoundsFunctionArguments *args) {
-  auto *data = static_cast<const LightGeometryData *>(args->geometryUserPtr);
-  const LightInstance &l = (*data->lights)[(*data->area)[args->primID]];
-  Vec3 lo, hi;
-  light_bounds(l, &lo, &hi);
-  RTCBounds *b = args->bounds_o;
-  b->lower_x = lo.x, b->lower_y = lo.y, b->lower_z = lo.z;
-  b->upper_x = hi.x, b->upper_y = hi.y, b->upper_z = hi.z;
-}
-
-void light_geometry_intersect(const RTCIntersectFunctionNArguments *args) {
-  auto *data = static_cast<const LightGeometryData *>(args->geometryUserPtr);
-  auto *ctx = reinterpret_cast<const TraceContext *>(args->context);
-  const LightInstance &l = (*data->lights)[(*data->area)[args->primID]];
-  if (ctx->camera_ray && !l.camera_visible) return;
-  // N rays (1 for single rays, the packet width for packets), each in its own lane.
-  const unsigned N = args->N;
-  RTCRayN *ray = RTCRayHitN_RayN(args->rayhit, N);
-  RTCHitN *hit = RTCRayHitN_HitN(args->rayhit, N);
-  for (unsigned i = 0; i < N; ++i) {
-    if (!args->valid[i]) continue;
-    if (ctx->camera_ray_per_lane && (RTCRayN_id(ray, N, i) & kCameraRayId) && !l.camera_visible) continue;
-    Vec3 o(RTCRayN_org_x(ray, N, i), RTCRayN_org_y(ray, N, i), RTCRayN_org_z(ray, N, i));
-    Vec3 d(RTCRayN_dir_x(ray, N, i), RTCRayN_dir_y(ray, N, i), RTCRayN_dir_z(ray, N, i));
-    float t;
-    if (!intersect_light(l, o, d, RTCRayN_tnear(ray, N, i), RTCRayN_tfar(ray, N, i), &t)) continue;
-    RTCRayN_tfar(ray, N, i) = t;
-    RTCHitN_geomID(hit, N, i) = args->geomID;
-    RTCHitN_primID(hit, N, i) = args->primID;
-    RTCHitN_instID(hit, N, i, 0) = args->context->instID[0];
-    RTCHitN_u(hit, N, i) = RTCHitN_v(hit, N, i) = 0;
-    RTCHitN_Ng_x(hit, N, i) = RTCHitN_Ng_y(hit, N, i) = 0;
-    RTCHitN_Ng_z(hit, N, i) = 1;
-  }
-}
-
-// Lights cast no shadows: shadow rays pass through them.
-static void light_geometry_occluded(const RTCOccludedFunctionNArguments *) {}
 
 // opacityThreshold cut-outs: the surface is absent where opacity < threshold.
 void mesh_cutout_filter(const RTCFilterFunctionNArguments *args) {
@@ -276,88 +215,6 @@ void Scene::build_mesh(Mesh &m) {
   m.dirty = false;
 }
 
-void Scene::build_lights() {
-  // Bounds first: infinite lights weigh their power by the scene's size.
-  // The world box of each instance's object box: conservative, and O(instances).
-  Vec3 lo(kInf), hi(-kInf);
-  for (const Instance &inst : instances_) {
-    const Mesh &m = *meshes_[inst.mesh];
-    if (m.points.empty()) continue;
-    for (int corner = 0; corner < 8; ++corner) {
-      Vec3 c((corner & 1) ? m.bounds_hi.x : m.bounds_lo.x, (corner & 2) ? m.bounds_hi.y : m.bounds_lo.y,
-             (corner & 4) ? m.bounds_hi.z : m.bounds_lo.z);
-      Vec3 w = inst.xf.point(c);
-      lo = vmin(lo, w);
-      hi = vmax(hi, w);
-    }
-  }
-  if (instances_.empty()) lo = hi = Vec3(0);
-  bounds_lo_ = lo;
-  bounds_hi_ = hi;
-  scene_radius_ = std::max(1e-3f, 0.5f * length(hi - lo));
-
-  lights_.clear();
-  area_lights_.clear();
-  infinite_lights_.clear();
-  for (const Light &a : authored_lights_) {
-    LightInstance l;
-    if (!prepare_light(a, &l)) continue;
-    uint32_t index = uint32_t(lights_.size());
-    if (is_area_light(l)) area_lights_.push_back(index);
-    if (is_infinite(l)) infinite_lights_.push_back(index);
-    lights_.push_back(l);
-  }
-  instance_triangle_lights_.assign(instances_.size(), {});
-  for (uint32_t i = 0; i < instances_.size(); ++i) {
-    const Instance &inst = instances_[i];
-    const Mesh &m = *meshes_[inst.mesh];
-    bool emissive = false;
-    for (uint32_t id : m.used_materials) emissive |= materials_[id].is_emissive();
-    if (!emissive) continue;
-    for (uint32_t t = 0; t < m.triangle_count(); ++t) {
-      const PreviewSurface &mat = materials_[m.material_ids[t]];
-      // A non-finite emission would poison light selection for the whole scene.
-      if (!mat.is_emissive() || !is_finite(mat.emissive_color)) continue;
-      LightInstance l{};
-      if (!TriangleLight::prepare(inst.xf.point(m.points[m.triangles[3 * t]]),
-                                  inst.xf.point(m.points[m.triangles[3 * t + 1]]),
-                                  inst.xf.point(m.points[m.triangles[3 * t + 2]]), inst.flip, inst.double_sided,
-                                  mat.emissive_color, &l))
-        continue;
-      l.instance = i;
-      l.triangle = t;
-      l.prim_id = inst.prim_id;
-      if (instance_triangle_lights_[i].empty()) instance_triangle_lights_[i].assign(m.triangle_count(), -1);
-      instance_triangle_lights_[i][t] = int32_t(lights_.size());
-      lights_.push_back(l);
-    }
-  }
-  std::vector<float> power(lights_.size());
-  for (size_t i = 0; i < lights_.size(); ++i) power[i] = light_power(lights_[i], scene_radius_);
-  light_table_ = AliasTable(power);
-
-  if (light_geometry_) {
-    rtcDetachGeometry(top_, kLightGeometryId);
-    rtcReleaseGeometry(light_geometry_);
-    light_geometry_ = nullptr;
-  }
-  if (!light_data_)
-    light_data_ = std::make_unique<LightGeometryData>(LightGeometryData{this, &lights_, &area_lights_});
-  LightGeometryData *data = light_data_.get();
-  if (!area_lights_.empty()) {
-    light_geometry_ = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_USER);
-    rtcSetGeometryUserPrimitiveCount(light_geometry_, unsigned(area_lights_.size()));
-    rtcSetGeometryUserData(light_geometry_, data);
-    rtcSetGeometryBoundsFunction(light_geometry_, area_light_bounds, nullptr);
-    rtcSetGeometryIntersectFunction(light_geometry_, light_geometry_intersect);
-    rtcSetGeometryOccludedFunction(light_geometry_, light_geometry_occluded);
-    rtcCommitGeometry(light_geometry_);
-    rtcAttachGeometryByID(top_, light_geometry_, kLightGeometryId);
-  }
-  top_dirty_ = true;
-  lights_dirty_ = false;
-}
-
 void Scene::commit() {
   // Each mesh's BVH is independent of the others: build them in parallel.
   std::vector<uint32_t> dirty;
@@ -402,181 +259,6 @@ void Scene::commit() {
     rtcCommitScene(top_);
     top_dirty_ = false;
   }
-}
-
-Hit Scene::intersect(const Ray &ray, bool camera_ray) const {
-  TraceContext ctx;
-  rtcInitIntersectContext(&ctx.base);
-  ctx.scene = this;
-  ctx.camera_ray = camera_ray;
-  RTCRayHit rh;
-  rh.ray.org_x = ray.o.x, rh.ray.org_y = ray.o.y, rh.ray.org_z = ray.o.z;
-  rh.ray.dir_x = ray.d.x, rh.ray.dir_y = ray.d.y, rh.ray.dir_z = ray.d.z;
-  rh.ray.tnear = ray.tmin;
-  rh.ray.tfar = ray.tmax;
-  rh.ray.mask = 0xFFFFFFFF;
-  rh.ray.flags = 0;
-  rh.ray.time = 0;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  rtcIntersect1(top_, &ctx.base, &rh);
-  return make_hit(rh.hit.geomID, rh.hit.instID[0], rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar);
-}
-
-Hit Scene::make_hit(unsigned geom_id, unsigned inst_id, unsigned prim_id, float u, float v, float t) const {
-  Hit h;
-  if (geom_id == RTC_INVALID_GEOMETRY_ID) return h;
-  h.t = t;
-  if (inst_id != RTC_INVALID_GEOMETRY_ID) {
-    h.kind = Hit::surface;
-    h.instance = inst_id - 1;
-    h.triangle = prim_id;
-    h.b1 = u;
-    h.b2 = v;
-  } else {
-    h.kind = Hit::light;
-    h.light_index = area_lights_[prim_id];
-  }
-  return h;
-}
-
-namespace {
-// One RTCRayHit16 lane from a Ray; unused lanes repeat a valid ray, masked off.
-void pack_ray(const Ray &r, int i, unsigned id, RTCRayHit16 *rh) {
-  Scene::set_packet_ray(rh->ray, i, r);
-  rh->ray.mask[i] = 0xFFFFFFFF;
-  rh->ray.flags[i] = 0;
-  rh->ray.time[i] = 0;
-  rh->ray.id[i] = id;
-  rh->hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
-  rh->hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
-}
-}  // namespace
-
-void Scene::intersect_coherent(RTCRayHit16 &rh, int count, bool camera_ray) const {
-  TraceContext ctx;
-  rtcInitIntersectContext(&ctx.base);
-  ctx.base.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-  ctx.scene = this;
-  ctx.camera_ray = camera_ray;
-  alignas(64) int valid[kPacketSize];
-  for (int i = 0; i < kPacketSize; ++i) {
-    valid[i] = i < count ? -1 : 0;
-    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
-    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
-  }
-  rtcIntersect16(valid, top_, &ctx.base, &rh);
-}
-
-void Scene::intersect_packet(const Ray *rays, int count, bool camera_ray, Hit *hits) const {
-  alignas(64) RTCRayHit16 rh;
-  for (int i = 0; i < kPacketSize; ++i) pack_ray(rays[i < count ? i : 0], i, unsigned(i), &rh);
-  intersect_coherent(rh, count, camera_ray);
-  for (int i = 0; i < count; ++i) hits[i] = lane_hit(rh, i);
-}
-
-void Scene::prepare_packet(RTCRay16 &r) {
-  for (int i = 0; i < kPacketSize; ++i) {
-    r.mask[i] = 0xFFFFFFFF;
-    r.flags[i] = 0;
-    r.time[i] = 0;
-    r.id[i] = unsigned(i);
-  }
-}
-
-namespace {
-// Embree's valid mask from a lane bit set.
-void valid_lanes(uint32_t active, int *valid) {
-  for (int i = 0; i < Scene::kPacketSize; ++i) valid[i] = -int(active >> i & 1);
-}
-}  // namespace
-
-void Scene::intersect_lanes(RTCRayHit16 &rh, uint32_t active, uint32_t camera_rays) const {
-  TraceContext ctx;
-  rtcInitIntersectContext(&ctx.base);
-  ctx.scene = this;
-  ctx.camera_ray = false;
-  ctx.camera_ray_per_lane = true;
-  alignas(64) int valid[kPacketSize];
-  valid_lanes(active, valid);
-  // Only the area lights' intersector reads the camera flag in the ray's id.
-  for (int i = 0; i < kPacketSize; ++i) rh.ray.id[i] = unsigned(i) | ((camera_rays >> i & 1) ? kCameraRayId : 0);
-  rtcIntersect16(valid, top_, &ctx.base, &rh);
-}
-
-bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
-  TraceContext ctx;
-  rtcInitIntersectContext(&ctx.base);
-  ctx.scene = this;
-  ctx.camera_ray = false;
-  RTCRay r;
-  r.org_x = o.x, r.org_y = o.y, r.org_z = o.z;
-  r.dir_x = d.x, r.dir_y = d.y, r.dir_z = d.z;
-  r.tnear = 0;
-  r.tfar = tmax;
-  r.mask = 0xFFFFFFFF;
-  r.flags = 0;
-  r.time = 0;
-  rtcOccluded1(top_, &ctx.base, &r);
-  return r.tfar < 0;
-}
-
-void Scene::occluded_lanes(RTCRay16 &r, uint32_t active) const {
-  TraceContext ctx;
-  rtcInitIntersectContext(&ctx.base);
-  ctx.scene = this;
-  ctx.camera_ray = false;
-  alignas(64) int valid[kPacketSize];
-  valid_lanes(active, valid);
-  rtcOccluded16(valid, top_, &ctx.base, &r);
-}
-
-// integrator/path_stream.cpp's lane_vertex repeats this for identity instances of meshes
-// with no per-corner data.
-SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {
-  const Instance &inst = instances_[hit.instance];
-  const Mesh &m = *meshes_[inst.mesh];
-  const uint32_t t = hit.triangle;
-  const float b1 = hit.b1, b2 = hit.b2, b0 = 1 - b1 - b2;
-  // Most prims of a flattened stage sit at the origin: skip their transforms.
-  auto to_world = [&](Vec3 p) { return inst.identity ? p : inst.xf.point(p); };
-  const Vec3 p0 = to_world(m.points[m.triangles[3 * t]]);
-  const Vec3 p1 = to_world(m.points[m.triangles[3 * t + 1]]);
-  const Vec3 p2 = to_world(m.points[m.triangles[3 * t + 2]]);
-  SurfacePoint sp;
-  // Interpolating the vertices is more precise than o + t d far from the origin.
-  sp.p = p0 * b0 + p1 * b1 + p2 * b2;
-  // The same normal as the identity instance's precomputed one, bit for bit.
-  Vec3 ng = inst.identity ? m.face_normals[t] : normalize(cross(p1 - p0, p2 - p0));
-  if (inst.flip) ng = -ng;
-  sp.ng = ng;
-  sp.ns = ng;
-  if (!m.normals.empty()) {
-    Vec3 n = m.normals[3 * t] * b0 + m.normals[3 * t + 1] * b1 + m.normals[3 * t + 2] * b2;
-    if (!inst.identity) n = inst.xf.normal(n);
-    float len = length(n);
-    if (len > 0 && std::isfinite(len)) {
-      n = n / len;
-      sp.ns = dot(n, ng) < 0 ? -n : n;
-    }
-  }
-  if (!m.uvs.empty()) {
-    Vec2 uv0 = m.uvs[3 * t], uv1 = m.uvs[3 * t + 1], uv2 = m.uvs[3 * t + 2];
-    sp.uv = {uv0.x * b0 + uv1.x * b1 + uv2.x * b2, uv0.y * b0 + uv1.y * b1 + uv2.y * b2};
-    float du1 = uv1.x - uv0.x, dv1 = uv1.y - uv0.y, du2 = uv2.x - uv0.x, dv2 = uv2.y - uv0.y;
-    float det = difference_of_products(du1, dv2, dv1, du2);
-    if (std::fabs(det) > 1e-12f) sp.dpdu = ((p1 - p0) * dv2 - (p2 - p0) * dv1) / det;
-  }
-  if (!m.colors.empty())
-    sp.vertex_color = m.colors[3 * t] * b0 + m.colors[3 * t + 1] * b1 + m.colors[3 * t + 2] * b2;
-  sp.material = m.material_ids[t];
-  sp.front = dot(ray.d, ng) < 0;
-  return sp;
-}
-
-int32_t Scene::triangle_light(uint32_t instance, uint32_t triangle) const {
-  const auto &v = instance_triangle_lights_[instance];
-  return v.empty() ? -1 : v[triangle];
 }
 
 size_t Scene::triangle_count() const {

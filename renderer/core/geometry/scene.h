@@ -1,6 +1,8 @@
 // The render scene: meshes (one Embree BLAS each), instances of them (the two-level BVH),
 // materials, lights and the camera. Filled by the delegate through the bindings; the
 // integrator only reads it. commit() rebuilds exactly what changed since the last one.
+// scene.cpp stores and commits, scene_queries.cpp answers rays, scene_lights.cpp builds
+// the lights (authored and emissive triangles) and the area lights' geometry.
 #pragma once
 
 #include <embree3/rtcore.h>
