@@ -56,6 +56,14 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/volumes/tracking.cpp
   ${CORE}/volumes/vdb_io.cpp
 )
+set(TESSERA_BINDING_SOURCES
+  ${CORE}/bindings/module.cpp
+  ${CORE}/bindings/structs.cpp
+  ${CORE}/bindings/volumes.cpp
+  ${CORE}/bindings/scene.cpp
+  ${CORE}/bindings/render.cpp
+  ${CORE}/bindings/test_entry_points.cpp
+)
 # The lanes' arithmetic must round as the scalar code's does: no fused multiply-adds
 # anywhere (the baseline target has none to fuse; the AVX-512 one would).
 set(TESSERA_FP_OPTIONS -ffp-contract=off)
@@ -96,7 +104,7 @@ function(tessera_core_module MODULE ARCH_OPTIONS)
     set_property(TARGET ${KERNEL} PROPERTY INTERPROCEDURAL_OPTIMIZATION TRUE)
   endif()
   # NOSTRIP keeps the symbol table, so profilers and debuggers name the core's functions.
-  nanobind_add_module(${MODULE} NB_STATIC NOSTRIP ${CORE}/bindings/module.cpp)
+  nanobind_add_module(${MODULE} NB_STATIC NOSTRIP ${TESSERA_BINDING_SOURCES})
   target_compile_definitions(${MODULE} PRIVATE TESSERA_MODULE_NAME=${MODULE})
   target_compile_options(${MODULE} PRIVATE ${TESSERA_FP_OPTIONS} ${ARCH_OPTIONS})
   target_link_libraries(${MODULE} PRIVATE ${KERNEL})

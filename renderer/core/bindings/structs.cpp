@@ -1,0 +1,166 @@
+// The boundary structs: value types the delegate fills field by field, or by keyword
+// (`_core.Light(kind=..., radius=...)`).
+#include <nanobind/stl/array.h>
+#include <nanobind/stl/string.h>
+
+#include <functional>
+#include <map>
+#include <string>
+
+#include "bindings/bindings.h"
+#include "camera/camera.h"
+#include "integrator/render.h"
+#include "lights/light.h"
+#include "materials/preview_surface.h"
+#include "volumes/volume.h"
+
+namespace tessera::bindings {
+
+using namespace nb::literals;
+
+namespace {
+
+// Keyword construction for the boundary structs: every field settable by name.
+template <class T>
+class Fields {
+ public:
+  explicit Fields(nb::class_<T> &cls) : cls_(cls) {}
+  template <class V>
+  Fields &scalar(const char *name, V T::*member) {
+    cls_.def_rw(name, member);
+    setters_[name] = [member](T &t, nb::handle h) { t.*member = nb::cast<V>(h); };
+    return *this;
+  }
+  Fields &vec3(const char *name, Vec3 T::*member) {
+    cls_.def_prop_rw(
+        name, [member](const T &t) { Vec3 v = t.*member; return std::array<float, 3>{v.x, v.y, v.z}; },
+        [member](T &t, std::array<float, 3> v) { t.*member = Vec3(v[0], v[1], v[2]); });
+    setters_[name] = [member](T &t, nb::handle h) {
+      auto v = nb::cast<std::array<float, 3>>(h);
+      t.*member = Vec3(v[0], v[1], v[2]);
+    };
+    return *this;
+  }
+  Fields &matrix(const char *name, double (T::*member)[16]) {
+    auto set = [member](T &t, nb::handle h) {
+      auto m = nb::cast<Matrix>(h);
+      for (int i = 0; i < 16; ++i) (t.*member)[i] = m.data()[i];
+    };
+    cls_.def_prop_rw(
+        name,
+        [member](const T &t) {
+          std::vector<double> v((t.*member), (t.*member) + 16);
+          return to_numpy(std::move(v), {4, 4});
+        },
+        [set](T &t, nb::handle h) { set(t, h); });
+    setters_[name] = set;
+    return *this;
+  }
+  void finish() {
+    auto setters = setters_;
+    cls_.def("__init__", [setters](T *self, nb::kwargs kwargs) {
+      new (self) T();
+      for (auto [key, value] : kwargs) {
+        std::string k = nb::cast<std::string>(key);
+        auto it = setters.find(k);
+        if (it == setters.end()) throw nb::type_error(("unknown field '" + k + "'").c_str());
+        it->second(*self, value);
+      }
+    });
+  }
+
+ private:
+  nb::class_<T> &cls_;
+  std::map<std::string, std::function<void(T &, nb::handle)>> setters_;
+};
+
+}  // namespace
+
+void bind_structs(nb::module_ &m) {
+  nb::enum_<LightKind>(m, "LightKind")
+      .value("distant", LightKind::distant)
+      .value("sphere", LightKind::sphere)
+      .value("rect", LightKind::rect)
+      .value("disk", LightKind::disk)
+      .value("cylinder", LightKind::cylinder)
+      .value("dome", LightKind::dome);
+
+  nb::class_<PreviewSurface> ps(m, "PreviewSurface");
+  Fields<PreviewSurface>(ps)
+      .vec3("diffuse_color", &PreviewSurface::diffuse_color)
+      .vec3("emissive_color", &PreviewSurface::emissive_color)
+      .scalar("use_specular_workflow", &PreviewSurface::use_specular_workflow)
+      .vec3("specular_color", &PreviewSurface::specular_color)
+      .scalar("metallic", &PreviewSurface::metallic)
+      .scalar("roughness", &PreviewSurface::roughness)
+      .scalar("clearcoat", &PreviewSurface::clearcoat)
+      .scalar("clearcoat_roughness", &PreviewSurface::clearcoat_roughness)
+      .scalar("opacity", &PreviewSurface::opacity)
+      .scalar("opacity_threshold", &PreviewSurface::opacity_threshold)
+      .scalar("ior", &PreviewSurface::ior)
+      .vec3("normal", &PreviewSurface::normal)
+      .scalar("use_vertex_color", &PreviewSurface::use_vertex_color)
+      .finish();
+
+  nb::class_<Light> light(m, "Light");
+  Fields<Light>(light)
+      .scalar("kind", &Light::kind)
+      .matrix("xform", &Light::xform)
+      .vec3("radiance", &Light::radiance)
+      .scalar("normalize", &Light::normalize)
+      .scalar("radius", &Light::radius)
+      .scalar("width", &Light::width)
+      .scalar("height", &Light::height)
+      .scalar("length", &Light::length)
+      .scalar("angle", &Light::angle)
+      .scalar("treat_as_point", &Light::treat_as_point)
+      .scalar("diffuse", &Light::diffuse)
+      .scalar("specular", &Light::specular)
+      .scalar("camera_visible", &Light::camera_visible)
+      .scalar("prim_id", &Light::prim_id)
+      .finish();
+
+  nb::class_<Camera> cam(m, "Camera");
+  Fields<Camera>(cam)
+      .matrix("xform", &Camera::xform)
+      .scalar("orthographic", &Camera::orthographic)
+      .scalar("focal_length", &Camera::focal_length)
+      .scalar("horizontal_aperture", &Camera::horizontal_aperture)
+      .scalar("vertical_aperture", &Camera::vertical_aperture)
+      .scalar("horizontal_aperture_offset", &Camera::horizontal_aperture_offset)
+      .scalar("vertical_aperture_offset", &Camera::vertical_aperture_offset)
+      .scalar("near", &Camera::near)
+      .scalar("far", &Camera::far)
+      .scalar("f_stop", &Camera::f_stop)
+      .scalar("focus_distance", &Camera::focus_distance)
+      .finish();
+
+  nb::class_<RenderSettings> rs(m, "RenderSettings");
+  Fields<RenderSettings>(rs)
+      .scalar("width", &RenderSettings::width)
+      .scalar("height", &RenderSettings::height)
+      .scalar("samples", &RenderSettings::samples)
+      .scalar("max_depth", &RenderSettings::max_depth)
+      .scalar("roulette_depth", &RenderSettings::roulette_depth)
+      .scalar("clamp_indirect", &RenderSettings::clamp_indirect)
+      .scalar("seed", &RenderSettings::seed)
+      .scalar("frame", &RenderSettings::frame)
+      .scalar("filter", &RenderSettings::filter)
+      .scalar("filter_width", &RenderSettings::filter_width)
+      .scalar("threads", &RenderSettings::threads)
+      .scalar("path_stream", &RenderSettings::path_stream)
+      .finish();
+
+  nb::class_<VolumeShader> vs(m, "VolumeShader");
+  Fields<VolumeShader>(vs)
+      .scalar("density", &VolumeShader::density)
+      .vec3("scattering", &VolumeShader::scattering)
+      .vec3("absorption", &VolumeShader::absorption)
+      .vec3("emission", &VolumeShader::emission)
+      .scalar("blackbody", &VolumeShader::blackbody)
+      .scalar("temperature_scale", &VolumeShader::temperature_scale)
+      .scalar("anisotropy", &VolumeShader::anisotropy)
+      .finish();
+}
+
+}  // namespace tessera::bindings

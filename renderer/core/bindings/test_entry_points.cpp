@@ -1,0 +1,205 @@
+// Entry points for the statistical tests: the sampler, BSDF and light queries one at a
+// time, the polynomial trigonometry, and ray casts into a Scene. Nothing in the renderer
+// calls them.
+#include <nanobind/stl/tuple.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <tuple>
+
+#include "bindings/bindings.h"
+#include "lights/light.h"
+#include "materials/preview_surface.h"
+#include "math/polynomial_trig.h"
+#include "sampling/sobol.h"
+
+namespace tessera::bindings {
+
+using namespace nb::literals;
+
+namespace {
+
+// Evaluates BSDF queries in a local frame (normal +z): for the statistical tests.
+PreviewSurfaceBsdf local_bsdf(const PreviewSurface &m, const float *wo) {
+  Frame f = Frame::from_normal(Vec3(0, 0, 1));
+  return PreviewSurfaceBsdf(m, m.diffuse_color, f, Vec3(0, 0, 1), Vec3(wo[0], wo[1], wo[2]));
+}
+
+}  // namespace
+
+void bind_test_entry_points(nb::module_ &m, nb::class_<Scene> &scene) {
+  scene.def(
+      "intersect",
+      [](const Scene &s, Points origins, Points directions) {
+        const size_t n = origins.shape(0);
+        if (directions.shape(0) != n) throw std::invalid_argument("origins and directions disagree");
+        std::vector<float> t(n);
+        std::vector<int32_t> inst(n), tri(n);
+        {
+          nb::gil_scoped_release release;
+          for (size_t i = 0; i < n; ++i) {
+            Ray r;
+            r.o = Vec3(origins.data()[3 * i], origins.data()[3 * i + 1], origins.data()[3 * i + 2]);
+            r.d = normalize(Vec3(directions.data()[3 * i], directions.data()[3 * i + 1],
+                                 directions.data()[3 * i + 2]));
+            Hit h = s.intersect(r, false);
+            bool surface = h.kind == Hit::surface;
+            t[i] = surface ? h.t : kInf;
+            inst[i] = surface ? int32_t(h.instance) : -1;
+            tri[i] = surface ? int32_t(h.triangle) : -1;
+          }
+        }
+        return std::make_tuple(to_numpy(std::move(t), {n}), to_numpy(std::move(inst), {n}),
+                               to_numpy(std::move(tri), {n}));
+      },
+      "origins"_a, "directions"_a,
+      "Closest surface hit per ray: (t, instance, triangle); inf/-1 where nothing is hit.");
+
+  m.def(
+      "sampler_points",
+      [](uint32_t px, uint32_t py, uint32_t count, float frame, uint32_t seed, uint32_t dimensions,
+         bool cached) {
+        std::vector<float> out(size_t(count) * dimensions * 2);
+        DimensionSeeds seeds(Sampler::pixel_seed(px, py, frame, seed));
+        for (uint32_t i = 0; i < count; ++i) {
+          const Sampler s = cached ? Sampler(seeds, i) : Sampler(seeds.pixel_seed(), i);
+          for (uint32_t d = 0; d < dimensions; ++d) {
+            Vec2 u = s.sample_2d(d);
+            out[(size_t(i) * dimensions + d) * 2] = u.x;
+            out[(size_t(i) * dimensions + d) * 2 + 1] = u.y;
+          }
+        }
+        return to_numpy(std::move(out), {count, dimensions, 2});
+      },
+      "pixel_x"_a, "pixel_y"_a, "count"_a, "frame"_a = 1.0f, "seed"_a = 0, "dimensions"_a = 4, "cached"_a = false,
+      "The renderer's 2D sample points for one pixel: (count, dimensions, 2); `cached` draws them "
+      "through the per-pixel seed cache the renderer uses.");
+
+  // Statistical-test entry points: BSDF queries in a local frame with normal +z.
+  m.def(
+      "bsdf_eval",
+      [](const PreviewSurface &mat, Samples3 wo, Samples3 wi) {
+        const size_t n = wo.shape(0);
+        std::vector<float> out(3 * n);
+        for (size_t i = 0; i < n; ++i) {
+          PreviewSurfaceBsdf b = local_bsdf(mat, wo.data() + 3 * i);
+          Vec3 f = b.eval(Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2])).total();
+          out[3 * i] = f.x, out[3 * i + 1] = f.y, out[3 * i + 2] = f.z;
+        }
+        return to_numpy(std::move(out), {n, 3});
+      },
+      "material"_a, "wo"_a, "wi"_a, "f(wo, wi) |cos theta_i| per pair.");
+  m.def(
+      "bsdf_pdf",
+      [](const PreviewSurface &mat, Samples3 wo, Samples3 wi) {
+        const size_t n = wo.shape(0);
+        std::vector<float> out(n);
+        for (size_t i = 0; i < n; ++i) {
+          PreviewSurfaceBsdf b = local_bsdf(mat, wo.data() + 3 * i);
+          out[i] = b.pdf(Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2]));
+        }
+        return to_numpy(std::move(out), {n});
+      },
+      "material"_a, "wo"_a, "wi"_a);
+  m.def(
+      "bsdf_sample",
+      [](const PreviewSurface &mat, Samples3 wo, Samples3 u) {
+        const size_t n = wo.shape(0);
+        std::vector<float> wi(3 * n, 0), weight(3 * n, 0), pdf(n, 0);
+        std::vector<uint8_t> delta(n, 0), ok(n, 0);
+        for (size_t i = 0; i < n; ++i) {
+          PreviewSurfaceBsdf b = local_bsdf(mat, wo.data() + 3 * i);
+          BsdfSample s;
+          if (!b.sample(u.data()[3 * i], {u.data()[3 * i + 1], u.data()[3 * i + 2]}, &s)) continue;
+          Vec3 w = s.weight();
+          wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
+          weight[3 * i] = w.x, weight[3 * i + 1] = w.y, weight[3 * i + 2] = w.z;
+          pdf[i] = s.pdf;
+          delta[i] = s.delta;
+          ok[i] = 1;
+        }
+        return std::make_tuple(to_numpy(std::move(wi), {n, 3}), to_numpy(std::move(weight), {n, 3}),
+                               to_numpy(std::move(pdf), {n}), to_numpy(std::move(delta), {n}),
+                               to_numpy(std::move(ok), {n}));
+      },
+      "material"_a, "wo"_a, "u"_a, "(wi, f|cos|/pdf, pdf, delta, ok) per row of u = (u_lobe, u1, u2).");
+
+  // Light queries, for sampling tests.
+  m.def(
+      "light_sample",
+      [](const Light &authored, Samples3 p, Samples2 u) {
+        LightInstance l;
+        const size_t n = p.shape(0);
+        std::vector<float> wi(3 * n, 0), Li(3 * n, 0), pdf(n, 0), dist(n, 0);
+        if (prepare_light(authored, &l)) {
+          for (size_t i = 0; i < n; ++i) {
+            LightSample s;
+            Vec3 pi(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
+            if (!sample_light(l, pi, {u.data()[2 * i], u.data()[2 * i + 1]}, &s)) continue;
+            wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
+            Li[3 * i] = s.Li.x, Li[3 * i + 1] = s.Li.y, Li[3 * i + 2] = s.Li.z;
+            pdf[i] = s.pdf;
+            dist[i] = s.dist;
+          }
+        }
+        return std::make_tuple(to_numpy(std::move(wi), {n, 3}), to_numpy(std::move(Li), {n, 3}),
+                               to_numpy(std::move(pdf), {n}), to_numpy(std::move(dist), {n}));
+      },
+      "light"_a, "p"_a, "u"_a);
+  m.def(
+      "light_pdf",
+      [](const Light &authored, Samples3 p, Samples3 wi) {
+        LightInstance l;
+        const size_t n = p.shape(0);
+        std::vector<float> pdf(n, 0);
+        if (prepare_light(authored, &l)) {
+          for (size_t i = 0; i < n; ++i) {
+            Vec3 pi(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
+            Vec3 w(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2]);
+            float t = kInf;
+            if (!is_infinite(l) && !intersect_light(l, pi, w, 0, kInf, &t)) continue;
+            pdf[i] = light_pdf(l, pi, w, t);
+          }
+        }
+        return to_numpy(std::move(pdf), {n});
+      },
+      "light"_a, "p"_a, "wi"_a, "Solid-angle pdf of sampling wi from p (0 where wi misses the light).");
+  m.def(
+      "emissive_triangle_sample",
+      [](Samples3 corners, bool two_sided, Samples3 p, Samples2 u) {
+        if (corners.shape(0) != 3) throw std::invalid_argument("corners must be 3 points");
+        const std::vector<Vec3> c = to_vec3(corners.data(), 3);
+        LightInstance l{};
+        if (!TriangleLight::prepare(c[0], c[1], c[2], false, two_sided, Vec3(1), &l))
+          throw std::invalid_argument("a degenerate triangle");
+        const size_t count = p.shape(0);
+        std::vector<float> wi(3 * count, 0), pdf(count, 0), dist(count, 0);
+        for (size_t i = 0; i < count; ++i) {
+          LightSample s;
+          const Vec3 pi(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
+          if (!sample_light(l, pi, {u.data()[2 * i], u.data()[2 * i + 1]}, &s)) continue;
+          wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
+          pdf[i] = s.pdf;
+          dist[i] = s.dist;
+        }
+        return std::make_tuple(to_numpy(std::move(wi), {count, 3}), to_numpy(std::move(pdf), {count}),
+                               to_numpy(std::move(dist), {count}));
+      },
+      "corners"_a, "two_sided"_a, "p"_a, "u"_a,
+      "(wi, pdf, dist) of an emissive triangle's light samples from each p (pdf 0: none).");
+  m.def(
+      "polynomial_trig",
+      [](Floats x) {
+        const size_t n = x.shape(0);
+        std::vector<float> s(n), c(n), a(n);
+        for (size_t i = 0; i < n; ++i) {
+          sincos_nonnegative<ScalarMath>(x.data()[i], &s[i], &c[i]);
+          a[i] = asin_unit<ScalarMath>(std::min(1.0f, std::fabs(x.data()[i])));
+        }
+        return std::make_tuple(to_numpy(std::move(s), {n}), to_numpy(std::move(c), {n}), to_numpy(std::move(a), {n}));
+      },
+      "x"_a, "(sin x, cos x, asin min(1, |x|)) by math/polynomial_trig.h, for x >= 0.");
+}
+
+}  // namespace tessera::bindings
