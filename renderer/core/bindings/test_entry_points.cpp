@@ -1,6 +1,6 @@
 // Entry points for the statistical tests: the sampler, BSDF and light queries one at a
-// time, the polynomial trigonometry, and ray casts into a Scene. Nothing in the renderer
-// calls them.
+// time (a scene's own lights among them), the polynomial trigonometry, and ray casts
+// into a Scene. Nothing in the renderer calls them.
 #include <nanobind/stl/tuple.h>
 
 #include <algorithm>
@@ -24,6 +24,25 @@ namespace {
 PreviewSurfaceBsdf local_bsdf(const PreviewSurface &m, const float *wo) {
   Frame f = Frame::from_normal(Vec3(0, 0, 1));
   return PreviewSurfaceBsdf(m, m.diffuse_color, f, Vec3(0, 0, 1), Vec3(wo[0], wo[1], wo[2]));
+}
+
+// Light samples of l from each p by u: (wi, Li, pdf, dist), zero where there is none
+// (everywhere when l is null).
+auto light_samples(const LightInstance *l, Samples3 p, Samples2 u) {
+  const size_t n = p.shape(0);
+  if (u.shape(0) != n) throw std::invalid_argument("p and u disagree");
+  std::vector<float> wi(3 * n, 0), Li(3 * n, 0), pdf(n, 0), dist(n, 0);
+  for (size_t i = 0; l && i < n; ++i) {
+    LightSample s;
+    Vec3 pi(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
+    if (!sample_light(*l, pi, {u.data()[2 * i], u.data()[2 * i + 1]}, &s)) continue;
+    wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
+    Li[3 * i] = s.Li.x, Li[3 * i + 1] = s.Li.y, Li[3 * i + 2] = s.Li.z;
+    pdf[i] = s.pdf;
+    dist[i] = s.dist;
+  }
+  return std::make_tuple(to_numpy(std::move(wi), {n, 3}), to_numpy(std::move(Li), {n, 3}),
+                         to_numpy(std::move(pdf), {n}), to_numpy(std::move(dist), {n}));
 }
 
 }  // namespace
@@ -130,23 +149,9 @@ void bind_test_entry_points(nb::module_ &m, nb::class_<Scene> &scene) {
       "light_sample",
       [](const Light &authored, Samples3 p, Samples2 u) {
         LightInstance l;
-        const size_t n = p.shape(0);
-        std::vector<float> wi(3 * n, 0), Li(3 * n, 0), pdf(n, 0), dist(n, 0);
-        if (prepare_light(authored, &l)) {
-          for (size_t i = 0; i < n; ++i) {
-            LightSample s;
-            Vec3 pi(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
-            if (!sample_light(l, pi, {u.data()[2 * i], u.data()[2 * i + 1]}, &s)) continue;
-            wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
-            Li[3 * i] = s.Li.x, Li[3 * i + 1] = s.Li.y, Li[3 * i + 2] = s.Li.z;
-            pdf[i] = s.pdf;
-            dist[i] = s.dist;
-          }
-        }
-        return std::make_tuple(to_numpy(std::move(wi), {n, 3}), to_numpy(std::move(Li), {n, 3}),
-                               to_numpy(std::move(pdf), {n}), to_numpy(std::move(dist), {n}));
+        return light_samples(prepare_light(authored, &l) ? &l : nullptr, p, u);
       },
-      "light"_a, "p"_a, "u"_a);
+      "light"_a, "p"_a, "u"_a, "(wi, Li, pdf, dist) of an authored light's samples from each p (pdf 0: none).");
   m.def(
       "light_pdf",
       [](const Light &authored, Samples3 p, Samples3 wi) {
@@ -165,29 +170,36 @@ void bind_test_entry_points(nb::module_ &m, nb::class_<Scene> &scene) {
         return to_numpy(std::move(pdf), {n});
       },
       "light"_a, "p"_a, "wi"_a, "Solid-angle pdf of sampling wi from p (0 where wi misses the light).");
-  m.def(
-      "emissive_triangle_sample",
-      [](Samples3 corners, bool two_sided, Samples3 p, Samples2 u) {
-        if (corners.shape(0) != 3) throw std::invalid_argument("corners must be 3 points");
-        const std::vector<Vec3> c = to_vec3(corners.data(), 3);
-        LightInstance l{};
-        if (!TriangleLight::prepare(c[0], c[1], c[2], false, two_sided, Vec3(1), &l))
-          throw std::invalid_argument("a degenerate triangle");
-        const size_t count = p.shape(0);
-        std::vector<float> wi(3 * count, 0), pdf(count, 0), dist(count, 0);
-        for (size_t i = 0; i < count; ++i) {
-          LightSample s;
-          const Vec3 pi(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
-          if (!sample_light(l, pi, {u.data()[2 * i], u.data()[2 * i + 1]}, &s)) continue;
-          wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
-          pdf[i] = s.pdf;
-          dist[i] = s.dist;
-        }
-        return std::make_tuple(to_numpy(std::move(wi), {count, 3}), to_numpy(std::move(pdf), {count}),
-                               to_numpy(std::move(dist), {count}));
+  // The scene's own lights, as commit() built them (emissive triangles included).
+  scene.def(
+      "light_sample",
+      [](const Scene &s, uint32_t light, Samples3 p, Samples2 u) {
+        return light_samples(&s.lights().at(light), p, u);
       },
-      "corners"_a, "two_sided"_a, "p"_a, "u"_a,
-      "(wi, pdf, dist) of an emissive triangle's light samples from each p (pdf 0: none).");
+      "light"_a, "p"_a, "u"_a, "(wi, Li, pdf, dist) of the scene's light `light`'s samples from each p (pdf 0: none).");
+  scene.def(
+      "light_pdf",
+      [](const Scene &s, uint32_t light, Samples3 p, Samples3 wi) {
+        const LightInstance &l = s.lights().at(light);
+        const size_t n = p.shape(0);
+        if (wi.shape(0) != n) throw std::invalid_argument("p and wi disagree");
+        std::vector<float> pdf(n, 0);
+        for (size_t i = 0; i < n; ++i) {
+          Ray r;
+          r.o = Vec3(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
+          r.d = Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2]);
+          // What the path tracer finds along a BSDF-sampled direction.
+          const Hit h = s.intersect(r, false);
+          const bool reaches = h.kind == Hit::light     ? h.light_index == light
+                               : h.kind == Hit::surface ? s.triangle_light(h.instance, h.triangle) == int32_t(light)
+                                                        : is_infinite(l);
+          if (reaches) pdf[i] = light_pdf(l, r.o, r.d, h.t);
+        }
+        return to_numpy(std::move(pdf), {n});
+      },
+      "light"_a, "p"_a, "wi"_a,
+      "Solid-angle pdf of the scene's light `light` for the ray from p along wi (0 where the ray meets "
+      "something else first).");
   m.def(
       "polynomial_trig",
       [](Floats x) {
