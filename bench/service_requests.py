@@ -7,7 +7,7 @@ frame job of `--tasks` frames (a stage of the test suite's stand-in renderer: no
 renders), and makes the calls a worker makes for each task itself: a lease, one
 heartbeat, and a report carrying one 300 kB output. The service's CPU time for each call
 comes from /proc (user + system, in clock ticks, so it is averaged over the tasks). The
-same calls are then made below the HTTP layer, on `farm.dispatch` directly in this
+same calls are then made below the HTTP layer, on `farm.manager.dispatch` directly in this
 process against a fresh store, to show how much of each is FastAPI, the token check and
 the parsing. Prints the mean per call and what that caps one service at. Asserts
 nothing; a peer is not needed, the figures are for the farm's notes (docs/farm.md).
@@ -30,11 +30,12 @@ sys.path.insert(0, str(REPO / "tests" / "farm"))
 
 from farmtest import FarmServer, write_fake_stage  # noqa: E402
 
-from farm import dispatch, states  # noqa: E402
 from farm.client import FarmClient  # noqa: E402
-from farm.config import FarmConfig  # noqa: E402
-from farm.db import Store, sqlite_url  # noqa: E402
-from farm.spec import JobSpec  # noqa: E402
+from farm.job.spec import JobSpec  # noqa: E402
+from farm.manager import dispatch  # noqa: E402
+from farm.manager.config import FarmConfig  # noqa: E402
+from farm.state_machine import states  # noqa: E402
+from farm.store.db import Store, sqlite_url  # noqa: E402
 
 OUTPUT_BYTES = 300_000
 WARM_UP_TASKS = 5  # not counted: the first calls compile SQL and fill caches
@@ -124,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     http = through_http(args.tasks)
     direct = below_http(args.tasks)
     print(f"service CPU per worker request, mean over {args.tasks - WARM_UP_TASKS} tasks (SQLite store)")
-    print(f"  {'request':28s} {'through HTTP':>14s} {'farm.dispatch alone':>20s}")
+    print(f"  {'request':28s} {'through HTTP':>14s} {'farm.manager.dispatch alone':>20s}")
     for name in CALLS:
         label = f"report ({OUTPUT_BYTES // 1000} kB output)" if name == "report" else name
         print(f"  {label:28s} {http[name] * 1000:11.2f} ms {direct[name] * 1000:17.2f} ms")

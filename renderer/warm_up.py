@@ -4,7 +4,7 @@ A fresh process that renders for the first time pays, besides importing, about 0
 of one-off work inside the libraries: USD loads its schema and file-format plugins, OCIO
 builds its processors, the core builds its GGX albedo tables (26 ms on one thread) and
 its Embree device, OpenImageIO loads the EXR writer. A farm worker's spare render
-subprocess (farm/render_runner.py) calls `warm_up` while the worker is idle, so that a new
+subprocess (farm/worker/render_runner.py) calls `warm_up` while the worker is idle, so that a new
 job's first task does not wait for any of that.
 
 The scene is tiny and built in a temporary folder that is removed afterwards; it uses

@@ -8,9 +8,9 @@ from typing import Any
 
 from fastapi import FastAPI
 
-from farm import assets
-from farm.config import FarmConfig
-from farm.db import Store
+from farm.manager import assets
+from farm.manager.config import FarmConfig
+from farm.store.db import Store
 from service import errors
 from service.limits import BodyLimit
 from service.routes import jobs, ops, workers

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import uvicorn
 
-from farm.config import FarmConfig
-from farm.db import Store
-from farm.tokens import Role, create_token, revoke_token
+from farm.manager.config import FarmConfig
+from farm.store.db import Store
+from farm.store.tokens import Role, create_token, revoke_token
 from service.app import create_app
 
 log = logging.getLogger("tessera.serve")

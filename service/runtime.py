@@ -6,10 +6,10 @@ import logging
 import threading
 from collections.abc import Callable
 
-from farm.assembler import assemble_ready
-from farm.config import FarmConfig
-from farm.db import Store
-from farm.scheduler import sweep
+from farm.manager.assembler import assemble_ready
+from farm.manager.config import FarmConfig
+from farm.manager.scheduler import sweep
+from farm.store.db import Store
 
 log = logging.getLogger("tessera.service")
 

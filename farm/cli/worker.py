@@ -10,8 +10,8 @@ import signal
 import sys
 from pathlib import Path
 
-from farm.agent import AgentConfig, WorkerAgent, default_name
 from farm.errors import FarmError
+from farm.worker.agent import AgentConfig, WorkerAgent, default_name
 
 
 def parser() -> argparse.ArgumentParser:
@@ -31,7 +31,7 @@ def parser() -> argparse.ArgumentParser:
                    help="keep no spare render subprocess beside the last job's while idle (saves about 210 MB; "
                         "a new job's first task then waits about 0.5 s for its subprocess to start)")
     p.add_argument("--render-command", default=os.environ.get("TESSERA_RENDER_COMMAND"),
-                   help="command of the render subprocess (default: python -m farm.render_child)")
+                   help="command of the render subprocess (default: python -m farm.worker.render_child)")
     p.add_argument("-v", "--verbose", action="store_true")
     return p
 

@@ -14,14 +14,16 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, Response, StreamingResponse
 from pydantic import ValidationError
 
-from farm import openjd, queries, states
-from farm.assembly import write_preview
-from farm.db import Token
 from farm.errors import JobSpecError, NotFoundError, PayloadTooLargeError
-from farm.outputs import inside
-from farm.progress import job_progress, jobs_progress
-from farm.spec import JobSpec
-from farm.submit import submit_job, submit_upload
+from farm.job import openjd
+from farm.job.outputs import inside
+from farm.job.spec import JobSpec
+from farm.manager.assembly import write_preview
+from farm.manager.progress import job_progress, jobs_progress
+from farm.manager.submit import submit_job, submit_upload
+from farm.state_machine import states
+from farm.store import queries
+from farm.store.db import Token
 from service import auth
 from service.models import (
     ErrorOut,

@@ -11,10 +11,12 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 from pydantic import ValidationError
 
-from farm import dispatch, queries, states
-from farm.db import Token
 from farm.errors import JobSpecError, PayloadTooLargeError
-from farm.tokens import Role, create_token, revoke_token
+from farm.manager import dispatch
+from farm.state_machine import states
+from farm.store import queries
+from farm.store.db import Token
+from farm.store.tokens import Role, create_token, revoke_token
 from service import auth
 from service.models import (
     CompleteIn,

@@ -5,7 +5,7 @@ from collections.abc import Iterator
 import pytest
 from farmtest import create_database, postgres_server
 
-from farm.db import Store, sqlite_url
+from farm.store.db import Store, sqlite_url
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,6 @@
 """A stand-in render subprocess for scheduling tests only (leases, retries, kill -9).
 
-It speaks farm/render_runner.py's protocol and writes small deterministic EXRs (half RGBA
+It speaks farm/worker/render_runner.py's protocol and writes small deterministic EXRs (half RGBA
 and a float Z, full display window, the tile's data window), so the farm's plumbing and
 tile assembly can be exercised before, and independently of, the real renderer. Its
 behaviour comes from the stage's customLayerData:

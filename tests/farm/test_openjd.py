@@ -4,8 +4,8 @@ import pytest
 from openjd.model import ParameterValue, ParameterValueType, create_job, decode_job_template
 
 from farm.errors import JobSpecError
-from farm.openjd import export_template, import_template
-from farm.spec import JobSpec
+from farm.job.openjd import export_template, import_template
+from farm.job.spec import JobSpec
 
 
 @pytest.mark.parametrize("split", [

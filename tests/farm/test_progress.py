@@ -3,9 +3,9 @@
 import pytest
 from test_states import lease, make_job, make_worker
 
-from farm import states
-from farm.db import Job, Store
-from farm.progress import job_progress
+from farm.manager.progress import job_progress
+from farm.state_machine import states
+from farm.store.db import Job, Store
 
 
 def test_progress_rolls_up_to_frames_and_job_with_an_eta(store: Store) -> None:
@@ -45,7 +45,7 @@ def test_eta_before_any_task_finished_extrapolates_running_tasks(store: Store) -
     {"frames": "1-2", "split": {"mode": "tiles", "tiles_x": 2, "tiles_y": 1}},
 ])
 def test_the_grouped_summary_matches_the_detailed_roll_up(store: Store, spec: dict) -> None:
-    from farm.progress import jobs_progress
+    from farm.manager.progress import jobs_progress
 
     job_id = make_job(store, **spec)
     w = make_worker(store)

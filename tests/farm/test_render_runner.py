@@ -16,7 +16,7 @@ import pytest
 from farmtest import write_fake_stage
 
 from farm.errors import RenderCancelledError, RenderCrashError, RenderError
-from farm.render_runner import RenderRunner
+from farm.worker.render_runner import RenderRunner
 
 FAKE = [sys.executable, str(Path(__file__).with_name("fake_render_child.py"))]
 SCENES = Path(__file__).with_name("scenes")
@@ -122,7 +122,7 @@ def test_the_render_dies_with_its_worker(tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, pid_dir=str(tmp_path / "pids"))
     code = (
         "import sys, time\n"
-        "from farm.render_runner import RenderRunner\n"
+        "from farm.worker.render_runner import RenderRunner\n"
         f"r = RenderRunner(lambda l: None, command={FAKE!r})\n"
         f"r.open('j', {str(stage)!r}, {{}}, {str(tmp_path / 'w')!r})\n"
         "print('ready', flush=True)\n"

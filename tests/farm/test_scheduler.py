@@ -4,8 +4,8 @@ import time
 
 from test_states import lease, make_job, make_worker
 
-from farm import states
-from farm.db import Store, Worker
+from farm.state_machine import states
+from farm.store.db import Store, Worker
 
 
 def test_priority_then_age(store: Store) -> None:

@@ -3,8 +3,8 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from farm.spec import SCHEMA_PATH, JobSpec, expand_frame_tokens
-from farm.split import plan_tasks
+from farm.job.spec import SCHEMA_PATH, JobSpec, expand_frame_tokens
+from farm.job.split import plan_tasks
 
 
 def test_unknown_fields_are_rejected() -> None:
@@ -54,4 +54,4 @@ def test_frame_tokens_expand() -> None:
 
 def test_published_json_schema_is_current() -> None:
     assert json.loads(SCHEMA_PATH.read_text()) == JobSpec.model_json_schema(), \
-        "schemas/job.schema.json is stale: run python -m farm.spec"
+        "schemas/job.schema.json is stale: run python -m farm.job.spec"

@@ -6,10 +6,11 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
-from farm import scheduler, states
-from farm.db import Blocklist, Event, Job, Store, Task, Worker
 from farm.errors import InvalidTransitionError, LeaseLostError
-from farm.spec import JobSpec
+from farm.job.spec import JobSpec
+from farm.manager import scheduler
+from farm.state_machine import states
+from farm.store.db import Blocklist, Event, Job, Store, Task, Worker
 
 
 def make_job(store: Store, **spec) -> str:  # type: ignore[no-untyped-def]
@@ -214,7 +215,7 @@ def test_only_finished_jobs_are_deleted_and_nothing_of_them_remains(store: Store
     with store.session() as s:
         states.delete_job(s, job)
     with store.session() as s:
-        from farm.db import TaskFailure
+        from farm.store.db import TaskFailure
 
         assert s.get(Job, job) is None
         assert s.scalars(select(Task).where(Task.job_id == job)).all() == []
@@ -259,8 +260,8 @@ def test_priority_changes_and_drained_workers(store: Store) -> None:
     with store.session() as s:
         assert states._task(s, got[0]).job_id == low
         states.set_worker_enabled(s, w, False)
-    from farm.config import FarmConfig
-    from farm.dispatch import lease as dispatch_lease
+    from farm.manager.config import FarmConfig
+    from farm.manager.dispatch import lease as dispatch_lease
 
     config = FarmConfig(data_dir=Path("/tmp/unused"))
     assert dispatch_lease(store, config, worker_id=w, token_id="t", warm_job_id=None) is None

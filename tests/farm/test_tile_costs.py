@@ -10,9 +10,10 @@ import OpenImageIO as oiio
 from farmtest import SCENES, FarmServer, write_fake_stage
 from test_states import make_job, make_worker
 
-from farm import dispatch, states
-from farm.config import FarmConfig
-from farm.db import Store, Task
+from farm.manager import dispatch
+from farm.manager.config import FarmConfig
+from farm.state_machine import states
+from farm.store.db import Store, Task
 from renderer.session import RenderOverrides, RenderSession
 from renderer.tile_costs import probe_tile_costs
 

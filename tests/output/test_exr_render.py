@@ -212,11 +212,11 @@ def test_non_square_pixels_squeeze_the_image_by_the_pixel_aspect_ratio(tmp_path)
 
 
 def test_the_farms_tile_assembly_reproduces_the_full_frame_bit_for_bit(tmp_path):
-    """Contract with farm/assembly.py: tiles written by the session and pasted by the farm
+    """Contract with farm/manager/assembly.py: tiles written by the session and pasted by the farm
     equal the whole frame, channel by channel, bit by bit."""
     from pathlib import Path
 
-    from farm import assembly
+    from farm.manager import assembly
 
     path = _scene(tmp_path)
     with RenderSession(path, RenderOverrides(output_paths=[str(tmp_path / "whole.exr")])) as s:

@@ -121,8 +121,8 @@ def test_an_exported_openjd_template_runs_with_openjd_run(tmp_path: Path) -> Non
     openjd = Path(PYTHON).with_name("openjd")
     # openjd-cli is a test requirement (pyproject.toml): missing, this must fail, not skip.
     assert openjd.exists(), "openjd-cli is not installed in the venv (make test installs it)"
-    from farm.openjd import export_template
-    from farm.spec import JobSpec
+    from farm.job.openjd import export_template
+    from farm.job.spec import JobSpec
 
     spec = JobSpec(name="ojd", stage=str(STAGE), frames="3", split={"mode": "tiles", "tiles_x": 2, "tiles_y": 2},
                    overrides={"samples": 2, "resolution": (32, 24)})

@@ -2,7 +2,7 @@
 
 Export writes a template that `openjd run` can execute on a machine with `tessera`:
 one Render step whose task parameters are the frames (and the tile or the sample pass),
-plus an Assemble step for tile and sample-pass jobs that runs `python -m farm.assembly`.
+plus an Assemble step for tile and sample-pass jobs that runs `python -m farm.manager.assembly`.
 Import accepts templates of that same shape (a step running `tessera render` with
 Tessera's flags) and turns them back into a JobSpec; anything else is refused with a
 message saying what was expected.
@@ -17,7 +17,7 @@ from openjd.model import DecodeValidationError, decode_job_template
 
 from farm.errors import JobSpecError
 from farm.frames import format_frame_range, parse_frame_range
-from farm.spec import JobSpec, SplitMode
+from farm.job.spec import JobSpec, SplitMode
 
 SPEC_VERSION = "jobtemplate-2023-09"
 DEFAULT_OUTPUT = "beauty.$F4.exr"
@@ -82,7 +82,7 @@ def export_template(spec: JobSpec, *, stage: str | None = None) -> dict[str, Any
                  "-o", "{{Param.OutputDir}}/parts/f{{Task.Param.Frame}}_p<TILE>.exr"]
         combination = "Frame * Tile"
     else:
-        from farm.split import plan_tasks
+        from farm.job.split import plan_tasks
 
         plans = [p for p in plan_tasks(spec) if p.frames == [frames[0]]]
         task_params += [
@@ -108,7 +108,7 @@ def export_template(spec: JobSpec, *, stage: str | None = None) -> dict[str, Any
             "parameterSpace": {"taskParameterDefinitions": [
                 {"name": "Frame", "type": "INT", "range": _openjd_range(frames)}]},
             "script": {"actions": {"onRun": {"command": "python", "args": [
-                "-m", "farm.assembly", *mode_args, "--parts", "{{Param.OutputDir}}/parts",
+                "-m", "farm.manager.assembly", *mode_args, "--parts", "{{Param.OutputDir}}/parts",
                 "--frame", "{{Task.Param.Frame}}", "--out", "{{Param.OutputDir}}/" + output]}}},
         })
     template = {"specificationVersion": SPEC_VERSION, "name": spec.name, "parameterDefinitions": params, "steps": steps}

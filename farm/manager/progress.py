@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
-from farm.db import FrameAssembly, Job, Task
-from farm.states import TaskState
+from farm.state_machine.states import TaskState
+from farm.store.db import FrameAssembly, Job, Task
 
 
 @dataclass

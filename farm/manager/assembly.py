@@ -220,14 +220,14 @@ def write_preview(exr_path: Path, png_path: Path, max_size: int = 1024) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m farm.assembly tiles|passes --parts DIR --frame F --out PATH`: the Assemble
+    """`python -m farm.manager.assembly tiles|passes --parts DIR --frame F --out PATH`: the Assemble
     step of exported OpenJD templates (parts named f<F>_p<N>.exr by the Render step)."""
     import argparse
     import sys
 
-    from farm.spec import expand_frame_tokens
+    from farm.job.spec import expand_frame_tokens
 
-    parser = argparse.ArgumentParser(prog="python -m farm.assembly")
+    parser = argparse.ArgumentParser(prog="python -m farm.manager.assembly")
     parser.add_argument("mode", choices=["tiles", "passes"])
     parser.add_argument("--parts", type=Path, required=True)
     parser.add_argument("--frame", type=int, required=True)

@@ -7,7 +7,7 @@ is refused too (a missing texture inside the bundle is the renderer's warning to
 not a security matter). The check opens untrusted USD, so every stage is parsed in a
 process of its own: a parser crash costs a 4xx, not the service, and a hostile layer
 cannot touch another submission's check. Those processes are forked, one per check, from
-a fork server (`python -m farm.assets --fork-server`) that has imported USD and loaded
+a fork server (`python -m farm.manager.assets --fork-server`) that has imported USD and loaded
 its plugins (on a built-in layer) but never opens a submitted stage itself: a check
 costs a fork and the stage's own parse (about 5 ms for a small stage) rather than
 starting Python and loading USD (measured: 0.23 s of CPU per submission, taken from the
@@ -76,7 +76,7 @@ class _ForkServer:
 
     def _ensure(self) -> subprocess.Popen[bytes]:
         if self._proc is None or self._proc.poll() is not None:
-            self._proc = subprocess.Popen([sys.executable, "-m", "farm.assets", "--fork-server"],
+            self._proc = subprocess.Popen([sys.executable, "-m", "farm.manager.assets", "--fork-server"],
                                           stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                           stderr=subprocess.DEVNULL)
             self._pending = b""
@@ -269,7 +269,7 @@ def _serve_forks() -> None:
 if __name__ == "__main__":
     if sys.argv[1:] == ["--fork-server"]:
         _serve_forks()
-    elif len(sys.argv) > 1:  # by hand: python -m farm.assets stage.usda
+    elif len(sys.argv) > 1:  # by hand: python -m farm.manager.assets stage.usda
         print(json.dumps(dependency_report(sys.argv[1])))
     else:
-        sys.exit("usage: python -m farm.assets (--fork-server | STAGE)")
+        sys.exit("usage: python -m farm.manager.assets (--fork-server | STAGE)")

@@ -14,14 +14,14 @@ from pathlib import Path, PurePosixPath
 
 from sqlalchemy import select
 
-from farm import states
-from farm.assets import check_stage
-from farm.bundles import BundleInfo, BundleLimits, find_stage, install_bundle
-from farm.config import FarmConfig
-from farm.db import Bundle, Job, Store
 from farm.errors import AssetOutsideRootsError, JobSpecError
-from farm.outputs import shared_output_dir
-from farm.spec import JobSpec
+from farm.job.bundles import BundleInfo, BundleLimits, find_stage, install_bundle
+from farm.job.spec import JobSpec
+from farm.manager.assets import check_stage
+from farm.manager.config import FarmConfig
+from farm.manager.outputs import shared_output_dir
+from farm.state_machine import states
+from farm.store.db import Bundle, Job, Store
 
 
 def bundle_limits(config: FarmConfig) -> BundleLimits:

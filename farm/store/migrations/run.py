@@ -1,7 +1,7 @@
 """Run the farm's Alembic migrations programmatically (no alembic.ini needed).
 
 `tessera serve` upgrades the database at start; a wrangler can also run
-`python -m farm.migrations.run URL`.
+`python -m farm.store.migrations.run URL`.
 """
 
 from __future__ import annotations

@@ -1,11 +1,11 @@
-"""Alembic environment: migrations run on the connection farm.migrations.run hands over."""
+"""Alembic environment: migrations run on the connection farm.store.migrations.run hands over."""
 
 from __future__ import annotations
 
 from alembic import context
 from sqlalchemy import create_engine
 
-from farm.db import Base
+from farm.store.db import Base
 
 config = context.config
 target_metadata = Base.metadata

@@ -1,6 +1,6 @@
 """The render step of a worker: one long-lived render subprocess, talked to over pipes.
 
-The subprocess (farm/render_child.py, or any command speaking the same protocol) keeps a
+The subprocess (farm/worker/render_child.py, or any command speaking the same protocol) keeps a
 RenderSession of the current job open, so the stage and the core scene stay warm from
 one task of a job to the next. A crash, an out-of-memory kill or a hang ends only that
 subprocess: the error is raised to the worker, which records it against the task and
@@ -46,7 +46,7 @@ from typing import Any
 
 from farm.errors import RenderCancelledError, RenderCrashError, RenderError
 
-DEFAULT_COMMAND = [sys.executable, "-m", "farm.render_child"]
+DEFAULT_COMMAND = [sys.executable, "-m", "farm.worker.render_child"]
 
 
 @dataclass

@@ -30,7 +30,10 @@ from typing import Any
 from sqlalchemy import delete, exists, func, select, update
 from sqlalchemy.orm import Session
 
-from farm.db import (
+from farm.errors import InvalidTransitionError, LeaseLostError, NotFoundError
+from farm.job.spec import JobSpec
+from farm.job.split import plan_tasks
+from farm.store.db import (
     Blocklist,
     Event,
     FrameAssembly,
@@ -41,9 +44,6 @@ from farm.db import (
     TaskFailure,
     Worker,
 )
-from farm.errors import InvalidTransitionError, LeaseLostError, NotFoundError
-from farm.spec import JobSpec
-from farm.split import plan_tasks
 
 
 class JobState:

@@ -1,4 +1,4 @@
-"""The render subprocess a worker runs (see farm/render_runner.py for the protocol).
+"""The render subprocess a worker runs (see farm/worker/render_runner.py for the protocol).
 
 It keeps one `renderer.session.RenderSession` open per (stage, overrides), so the stage
 and the core scene stay loaded between tasks of a job. Outputs are written into the

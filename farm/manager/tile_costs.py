@@ -7,7 +7,7 @@ end. The estimates come from the frame's first leased tile: its worker has the s
 loaded and runs a cheap probe of the whole frame in its render subprocess
 (renderer/tile_costs.py) before it renders the tile, and sends one relative cost per tile
 while the tile renders. The scheduler orders a frame's queued tiles by them
-(farm/scheduler.py); a frame without estimates keeps index order. Frame jobs and sample
+(farm/manager/scheduler.py); a frame without estimates keeps index order. Frame jobs and sample
 passes never probe.
 """
 
@@ -18,9 +18,9 @@ import math
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
-from farm.db import Task
 from farm.errors import ForbiddenError, JobSpecError
-from farm.states import TaskState
+from farm.state_machine.states import TaskState
+from farm.store.db import Task
 
 
 def _tile_grid(task: Task) -> tuple[int, int, int] | None:

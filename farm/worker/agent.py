@@ -35,7 +35,6 @@ from typing import Any
 
 import httpx
 
-from farm.bundles import BundleLimits, materialize, sha256_file
 from farm.client import ApiError, FarmClient
 from farm.errors import (
     BundleError,
@@ -45,8 +44,9 @@ from farm.errors import (
     RenderCrashError,
     RenderError,
 )
-from farm.outputs import inside, product_output_name
-from farm.render_runner import RenderRunner
+from farm.job.bundles import BundleLimits, materialize, sha256_file
+from farm.job.outputs import inside, product_output_name
+from farm.worker.render_runner import RenderRunner
 
 log = logging.getLogger("tessera.worker")
 
@@ -75,7 +75,7 @@ class AgentConfig:
     memory_limit_mb: int | None = None
     threads: int | None = None
     max_tasks: int | None = None  # stop after this many tasks (tests, drain)
-    spare: bool = True  # keep a warmed-up spare render subprocess while idle (farm/render_runner.py)
+    spare: bool = True  # keep a warmed-up spare render subprocess while idle (farm/worker/render_runner.py)
 
 
 class _Interrupted(BaseException):

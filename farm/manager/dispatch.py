@@ -1,6 +1,6 @@
 """What workers do through the API: register, lease, heartbeat, upload, complete, fail.
 
-Each operation is one transaction that goes through farm.states; the HTTP handlers in
+Each operation is one transaction that goes through farm.state_machine.states; the HTTP handlers in
 service/ only parse and serialise.
 """
 
@@ -19,11 +19,13 @@ from typing import Any, BinaryIO
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from farm import scheduler, states, tile_costs
-from farm.config import FarmConfig
-from farm.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 from farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
-from farm.outputs import inside, product_output_name, register_output, shared_output_dir
+from farm.job.outputs import inside, product_output_name
+from farm.manager import scheduler, tile_costs
+from farm.manager.config import FarmConfig
+from farm.manager.outputs import register_output, shared_output_dir
+from farm.state_machine import states
+from farm.store.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 
 MAX_LOG_CHUNK = 64 * 1024  # per request
 MAX_TASK_LOG = 8 * 1024 * 1024  # per task
@@ -47,9 +49,9 @@ class LeaseOffer:
     stall_timeout: float | None
     output_dir: str | None  # write finished frames here (shared storage) instead of uploading
     output_names: list[str] | None
-    probe_tile_costs: bool = False  # probe the frame's tile costs and send them (farm/tile_costs.py)
+    probe_tile_costs: bool = False  # probe the frame's tile costs and send them (farm/manager/tile_costs.py)
     # No other task of the job is queued: the worker's next task is likely another job's,
-    # so it may start its spare render subprocess now (farm/agent.py).
+    # so it may start its spare render subprocess now (farm/worker/agent.py).
     last_queued: bool = False
 
 

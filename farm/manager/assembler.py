@@ -15,13 +15,14 @@ from pathlib import Path
 
 from sqlalchemy import case, delete, func, select
 
-from farm import states
-from farm.assembly import assemble_tiles, merge_passes
-from farm.config import FarmConfig
-from farm.db import FrameAssembly, Job, Output, Store, Task
 from farm.errors import AssemblyError, FarmError
-from farm.outputs import inside, parts_of, product_output_name, register_output, shared_output_dir
-from farm.states import TaskState
+from farm.job.outputs import inside, product_output_name
+from farm.manager.assembly import assemble_tiles, merge_passes
+from farm.manager.config import FarmConfig
+from farm.manager.outputs import parts_of, register_output, shared_output_dir
+from farm.state_machine import states
+from farm.state_machine.states import TaskState
+from farm.store.db import FrameAssembly, Job, Output, Store, Task
 
 log = logging.getLogger("tessera.assembler")
 

@@ -88,7 +88,7 @@ class Task(Base):
     started_at: Mapped[float | None] = mapped_column(Float)
     finished_at: Mapped[float | None] = mapped_column(Float)
     render_seconds: Mapped[float | None] = mapped_column(Float)
-    # Relative cost of a tile among its frame's, from a worker's probe (farm/tile_costs.py).
+    # Relative cost of a tile among its frame's, from a worker's probe (farm/manager/tile_costs.py).
     cost_estimate: Mapped[float | None] = mapped_column(Float)
     last_error: Mapped[str] = mapped_column(Text, default="")
     updated_at: Mapped[float] = mapped_column(Float)
@@ -251,7 +251,7 @@ class Store:
 
     def upgrade(self) -> None:
         """Create or upgrade the schema to the newest Alembic revision."""
-        from farm.migrations.run import upgrade
+        from farm.store.migrations.run import upgrade
 
         upgrade(self.engine)
 

@@ -2,7 +2,7 @@
 
 Order: job priority (high first), then affinity (the job whose scene the worker has warm
 in its render subprocess), then job age (oldest first), then task order: by index, except
-that the tiles of a frame with cost estimates go costliest first (farm/tile_costs.py;
+that the tiles of a frame with cost estimates go costliest first (farm/manager/tile_costs.py;
 frames stay in order, so each is assembled as early as before). Filters: the
 job's pool is one of the worker's pools, the worker carries every tag of the job, the
 worker is not blocklisted from the job, the job runs fewer tasks than its `max_workers`,
@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from farm import states
-from farm.db import Blocklist, Event, Job, Task, TaskFailure, Worker
-from farm.states import JobState, TaskState, WorkerState
+from farm.state_machine import states
+from farm.state_machine.states import JobState, TaskState, WorkerState
+from farm.store.db import Blocklist, Event, Job, Task, TaskFailure, Worker
 
 # Rows examined per lease call: a few first (the filters rarely reject the first queued
 # task, and loading rows is most of a lease's cost), then up to the last batch's size.

@@ -1,7 +1,7 @@
 """The job spec: what a user submits, as a pydantic model.
 
 The JSON Schema of `JobSpec` is published as schemas/job.schema.json (see
-`python -m farm.spec`); unknown fields are rejected so that a typo (`prority`) is a 422,
+`python -m farm.job.spec`); unknown fields are rejected so that a typo (`prority`) is a 422,
 not a silently ignored setting.
 """
 
@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from farm.errors import FrameRangeError, OutputPathError
 from farm.frames import parse_frame_range
 
-SCHEMA_PATH = Path(__file__).resolve().parents[1] / "schemas" / "job.schema.json"
+SCHEMA_PATH = Path(__file__).resolve().parents[2] / "schemas" / "job.schema.json"
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
