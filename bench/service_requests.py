@@ -34,7 +34,8 @@ from farm.client import FarmClient  # noqa: E402
 from farm.job.spec import JobSpec  # noqa: E402
 from farm.manager import dispatch  # noqa: E402
 from farm.manager.config import FarmConfig  # noqa: E402
-from farm.state_machine import states  # noqa: E402
+from farm.state_machine.jobs import create_job  # noqa: E402
+from farm.state_machine.workers import register_worker  # noqa: E402
 from farm.store.db import Store, sqlite_url  # noqa: E402
 
 OUTPUT_BYTES = 300_000
@@ -93,11 +94,11 @@ def below_http(tasks: int) -> dict[str, float]:
         store = Store(sqlite_url(folder / "farm.db"))
         store.upgrade()
         with store.session() as session:
-            job = states.create_job(session, JobSpec(name="requests", stage="/s.usda", frames=f"1-{tasks}"),
-                                    stage_path="/s.usda", submitted_by="bench")
+            job = create_job(session, JobSpec(name="requests", stage="/s.usda", frames=f"1-{tasks}"),
+                             stage_path="/s.usda", submitted_by="bench")
             job_id = job.id
-            worker = states.register_worker(session, name="bench", hostname="localhost", pools=[], tags=[],
-                                            token_id="bench").id
+            worker = register_worker(session, name="bench", hostname="localhost", pools=[], tags=[],
+                                     token_id="bench").id
         body = os.urandom(OUTPUT_BYTES)
         cpu: dict[str, list[float]] = {name: [] for name in CALLS}
         for _ in range(tasks):

@@ -20,8 +20,8 @@ from farm.job.outputs import inside, product_output_name
 from farm.manager.assembly import assemble_tiles, merge_passes
 from farm.manager.config import FarmConfig
 from farm.manager.outputs import parts_of, register_output, shared_output_dir
-from farm.state_machine import states
-from farm.state_machine.states import TaskState
+from farm.state_machine.frames import frame_assembled
+from farm.state_machine.states import FrameState, TaskState
 from farm.store.db import FrameAssembly, Job, Output, Store, Task
 
 log = logging.getLogger("tessera.assembler")
@@ -37,7 +37,7 @@ def ready_frames(store: Store) -> list[tuple[str, int]]:
         rows = session.execute(
             select(FrameAssembly.job_id, FrameAssembly.frame)
             .join(Task, (Task.job_id == FrameAssembly.job_id) & (Task.frame_key == FrameAssembly.frame))
-            .where(FrameAssembly.state == "pending")
+            .where(FrameAssembly.state == FrameState.pending)
             .group_by(FrameAssembly.job_id, FrameAssembly.frame)
             .having(not_done == 0)
             .order_by(FrameAssembly.job_id, FrameAssembly.frame)
@@ -83,7 +83,7 @@ def assemble_frame(store: Store, config: FarmConfig, job_id: str, frame: int) ->
     except FarmError as exc:
         log.warning("job %s frame %s: assembly failed: %s", job_id, frame, exc.message)
         with store.session() as session:
-            states.frame_assembled(session, job_id, frame, ok=False, message=exc.message)
+            frame_assembled(session, job_id, frame, ok=False, message=exc.message)
         return []
     with store.session() as session:
         for target in written:
@@ -91,8 +91,8 @@ def assemble_frame(store: Store, config: FarmConfig, job_id: str, frame: int) ->
                             shared=shared is not None)
         session.execute(delete(Output).where(Output.job_id == job_id, Output.kind == "part",
                                              Output.task_id.in_([t.id for t in tasks])))
-        states.frame_assembled(session, job_id, frame, ok=True,
-                               message=f"{len(tasks)} {'tiles' if mode == 'tiles' else 'passes'} assembled")
+        frame_assembled(session, job_id, frame, ok=True,
+                        message=f"{len(tasks)} {'tiles' if mode == 'tiles' else 'passes'} assembled")
     for task in tasks:
         shutil.rmtree(job_dir / "parts" / task.id, ignore_errors=True)
     return written

@@ -1,7 +1,7 @@
 """What workers do through the API: register, lease, heartbeat, upload, complete, fail.
 
-Each operation is one transaction that goes through farm.state_machine.states; the HTTP handlers in
-service/ only parse and serialise.
+Each operation is one transaction that goes through farm/state_machine; the HTTP handlers
+in service/ only parse and serialise.
 """
 
 from __future__ import annotations
@@ -24,7 +24,9 @@ from farm.job.outputs import inside, product_output_name
 from farm.manager import scheduler, tile_costs
 from farm.manager.config import FarmConfig
 from farm.manager.outputs import register_output, shared_output_dir
-from farm.state_machine import states
+from farm.state_machine.states import TaskState
+from farm.state_machine.tasks import complete_task, fail_task, held_task, release_task, renew_lease
+from farm.state_machine.workers import register_worker, worker_idle, worker_offline, worker_seen
 from farm.store.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 
 MAX_LOG_CHUNK = 64 * 1024  # per request
@@ -66,22 +68,22 @@ def _worker(session, worker_id: str, token_id: str) -> Worker:  # type: ignore[n
 
 def register(store: Store, *, token_id: str, name: str, hostname: str, pools: list[str], tags: list[str]) -> Worker:
     with store.session() as session:
-        return states.register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags, token_id=token_id)
+        return register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags, token_id=token_id)
 
 
 def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
           warm_job_id: str | None) -> LeaseOffer | None:
     with store.lease_lock, store.session() as session:
         worker = _worker(session, worker_id, token_id)
-        states.worker_seen(session, worker)
+        worker_seen(session, worker)
         # The worker reports what it really has loaded (its subprocess may have died).
         worker.warm_job_id = warm_job_id
         if not worker.enabled:
-            states.worker_idle(session, worker)
+            worker_idle(session, worker)
             return None
         got = scheduler.lease_next(session, worker, lease_seconds=config.lease_seconds)
         if got is None:
-            states.worker_idle(session, worker)
+            worker_idle(session, worker)
             return None
         job = got.job
         bundle = None
@@ -99,7 +101,7 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
             output_names=job.spec.get("outputs"),
             probe_tile_costs=tile_costs.wants_probe(session, got.task),
             last_queued=not session.scalar(select(
-                select(Task.id).where(Task.job_id == job.id, Task.state == states.TaskState.queued).exists())),
+                select(Task.id).where(Task.job_id == job.id, Task.state == TaskState.queued).exists())),
         )
 
 
@@ -124,10 +126,10 @@ def heartbeat(store: Store, config: FarmConfig, *, worker_id: str, token_id: str
     """Renew the lease; returns its new expiry. LeaseLostError tells the worker to stop."""
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
-        states.worker_seen(session, worker)
+        worker_seen(session, worker)
         try:
-            task = states.renew_lease(session, task_id, worker_id, lease_id, progress=progress,
-                                      lease_seconds=config.lease_seconds)
+            task = renew_lease(session, task_id, worker_id, lease_id, progress=progress,
+                               lease_seconds=config.lease_seconds)
         except LeaseLostError:
             _append_log(session, task_id, worker_id, log)  # keep what the lost copy said
             raise
@@ -140,7 +142,7 @@ def _held_task_rendering(session: Session, worker_id: str, token_id: str, task_i
     """The task this worker holds under `lease_id`, and its job, checking that the task
     renders `frame`: what every output a worker sends must pass."""
     _worker(session, worker_id, token_id)
-    task = states.held_task(session, task_id, worker_id, lease_id)
+    task = held_task(session, task_id, worker_id, lease_id)
     if frame not in task.frames:
         raise ForbiddenError(f"task {task_id} does not render frame {frame}")
     job = session.get(Job, task.job_id)
@@ -192,7 +194,7 @@ def _spool(upload: _Upload, body: BinaryIO, max_bytes: int) -> None:
 def _still_held(session: Session, worker_id: str, task_id: str, lease_id: str) -> Task:
     """The lease may have been lost while the bytes were in flight."""
     task = session.get(Task, task_id, with_for_update=True)
-    if task is None or task.state != states.TaskState.active or task.lease_id != lease_id:
+    if task is None or task.state != TaskState.active or task.lease_id != lease_id:
         raise LeaseLostError(f"worker {worker_id} lost task {task_id} during the upload")
     return task
 
@@ -253,9 +255,9 @@ def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease
              render_seconds: float | None, log: list[str]) -> Task:
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
-        states.worker_seen(session, worker)
+        worker_seen(session, worker)
         _append_log(session, task_id, worker_id, log)
-        return states.complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+        return complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
 
 
 def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
@@ -278,9 +280,9 @@ def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, t
         with store.session() as session:
             worker = _worker(session, worker_id, token_id)
             _register_uploads(session, config, _still_held(session, worker_id, task_id, lease_id), uploads)
-            states.worker_seen(session, worker)
+            worker_seen(session, worker)
             _append_log(session, task_id, worker_id, log)
-            return states.complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+            return complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
     finally:
         for upload in uploads:
             upload.tmp.unlink(missing_ok=True)
@@ -290,9 +292,9 @@ def fail(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, tas
          message: str, log: list[str]) -> Task:
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
-        states.worker_seen(session, worker)
+        worker_seen(session, worker)
         _append_log(session, task_id, worker_id, log)
-        task = states.fail_task(session, task_id, worker_id, lease_id, reason=reason, message=message)
+        task = fail_task(session, task_id, worker_id, lease_id, reason=reason, message=message)
         # Parts of a failed attempt must not be assembled with the next attempt's.
         session.execute(delete(Output).where(Output.task_id == task_id, Output.kind == "part"))
     shutil.rmtree(config.job_dir(task.job_id) / "parts" / task_id, ignore_errors=True)
@@ -304,12 +306,12 @@ def release(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_
     with store.session() as session:
         _worker(session, worker_id, token_id)
         _append_log(session, task_id, worker_id, log)
-        return states.release_task(session, task_id, worker_id, lease_id)
+        return release_task(session, task_id, worker_id, lease_id)
 
 
 def sign_off(store: Store, *, worker_id: str, token_id: str) -> None:
     with store.session() as session:
-        states.worker_offline(session, _worker(session, worker_id, token_id))
+        worker_offline(session, _worker(session, worker_id, token_id))
 
 
 def bundle_archive(store: Store, config: FarmConfig, bundle_hash: str) -> tuple[Path, str]:

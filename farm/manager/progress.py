@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
-from farm.state_machine.states import TaskState
+from farm.state_machine.states import FrameState, TaskState
 from farm.store.db import FrameAssembly, Job, Task
 
 
@@ -56,8 +56,8 @@ def job_progress(session: Session, job: Job, now: float | None = None) -> JobPro
     }
     frames = {f: 100.0 * sum(w) / len(w) for f, w in frame_work.items()}
     if assembled:
-        frames = {f: (p if assembled.get(f) == "done" else min(p, 99.9)) for f, p in frames.items()}
-        frames_done = sum(1 for s in assembled.values() if s == "done")
+        frames = {f: (p if assembled.get(f) == FrameState.done else min(p, 99.9)) for f, p in frames.items()}
+        frames_done = sum(1 for s in assembled.values() if s == FrameState.done)
     else:
         frames_done = sum(1 for p in frames.values() if p >= 100.0)
     total = len(tasks) or 1
@@ -106,7 +106,8 @@ def jobs_progress(session: Session, jobs: list[Job], now: float | None = None) -
         ).where(Task.job_id.in_(ids)).group_by(Task.job_id)
     ).all()
     assembled: dict[str, int] = dict(session.execute(
-        select(FrameAssembly.job_id, func.count()).where(FrameAssembly.job_id.in_(ids), FrameAssembly.state == "done")
+        select(FrameAssembly.job_id, func.count())
+        .where(FrameAssembly.job_id.in_(ids), FrameAssembly.state == FrameState.done)
         .group_by(FrameAssembly.job_id)
     ).all())
     stats = {r[0]: r[1:] for r in rows}

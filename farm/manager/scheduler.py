@@ -18,8 +18,9 @@ from dataclasses import dataclass
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from farm.state_machine import states
 from farm.state_machine.states import JobState, TaskState, WorkerState
+from farm.state_machine.tasks import assign_task, expire_lease, time_out_task
+from farm.state_machine.workers import worker_offline
 from farm.store.db import Blocklist, Event, Job, Task, TaskFailure, Worker
 
 # Rows examined per lease call: a few first (the filters rarely reject the first queued
@@ -104,7 +105,7 @@ def _lease_among(session: Session, worker: Worker, *, limit: int, lease_seconds:
                 ))
             if live_workers[job.id] - failed:
                 continue  # someone who has not failed it yet can take it
-        lease_id = states.assign_task(session, task, worker, lease_seconds=lease_seconds, now=now)
+        lease_id = assign_task(session, task, worker, lease_seconds=lease_seconds, now=now)
         return Lease(task=task, job=job, lease_id=lease_id, expires_at=task.lease_expires_at or now), len(rows)
     return None, len(rows)
 
@@ -129,7 +130,7 @@ def sweep(session: Session, *, offline_after: float, event_retention: float | No
         .with_for_update(skip_locked=True)
     ).all()
     for task in expired:
-        states.expire_lease(session, task, now)
+        expire_lease(session, task, now)
         result.expired += 1
     running = session.execute(
         select(Task, Job).join(Job, Job.id == Task.job_id).where(Task.state == TaskState.active)
@@ -137,13 +138,13 @@ def sweep(session: Session, *, offline_after: float, event_retention: float | No
     for task, job in running:
         timeout = job.spec.get("task_timeout")
         if timeout and task.started_at is not None and now - task.started_at > float(timeout):
-            states.time_out_task(session, task, now)
+            time_out_task(session, task, now)
             result.timed_out += 1
     silent = session.scalars(
         select(Worker).where(Worker.state != WorkerState.offline, Worker.last_seen_at < now - offline_after)
     ).all()
     for worker in silent:
-        states.worker_offline(session, worker, now)
+        worker_offline(session, worker, now)
         result.offline += 1
     if event_retention:
         pruned = session.execute(delete(Event).where(Event.at < now - event_retention))

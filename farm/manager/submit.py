@@ -20,7 +20,7 @@ from farm.job.spec import JobSpec
 from farm.manager.assets import check_stage
 from farm.manager.config import FarmConfig
 from farm.manager.outputs import shared_output_dir
-from farm.state_machine import states
+from farm.state_machine.jobs import create_job
 from farm.store.db import Bundle, Job, Store
 
 
@@ -90,5 +90,5 @@ def _looks_inside(stage: str) -> bool:
 def _create(store: Store, spec: JobSpec, stage_path: str, submitted_by: str, config: FarmConfig) -> Job:
     JobSpec.model_validate(spec.model_dump())  # re-check after the server's own updates
     with store.session() as session:
-        return states.create_job(session, spec, stage_path=stage_path, submitted_by=submitted_by)
+        return create_job(session, spec, stage_path=stage_path, submitted_by=submitted_by)
 

@@ -21,7 +21,8 @@ from farm.job.spec import JobSpec
 from farm.manager.assembly import write_preview
 from farm.manager.progress import job_progress, jobs_progress
 from farm.manager.submit import submit_job, submit_upload
-from farm.state_machine import states
+from farm.state_machine import tasks as task_transitions
+from farm.state_machine.jobs import cancel_job, delete_job, pause_job, resume_job, retry_job, set_priority
 from farm.store import queries
 from farm.store.db import Token
 from service import auth
@@ -174,7 +175,7 @@ def export_openjd(request: Request, job_id: str, _token: Submitter) -> dict[str,
 def _control(request: Request, job_id: str, transition) -> JobOut:  # type: ignore[no-untyped-def]
     with request.app.state.store.session() as session:
         transition(session, job_id)
-    return _job_out(request, job_id, new_work=transition in (states.resume_job, states.retry_job))
+    return _job_out(request, job_id, new_work=transition in (resume_job, retry_job))
 
 
 @router.post("/jobs/{job_id}/pause", response_model=JobOut, responses={409: {"model": ErrorOut}})
@@ -183,32 +184,32 @@ def pause(request: Request, job_id: str, _token: Submitter,
                                                           "without spending a retry")] = False) -> JobOut:
     """Stop leasing the job's tasks; running tasks finish (or stop, with stop_running)."""
     with request.app.state.store.session() as session:
-        states.pause_job(session, job_id, stop_running=stop_running)
+        pause_job(session, job_id, stop_running=stop_running)
     return _job_out(request, job_id)
 
 
 @router.post("/jobs/{job_id}/resume", response_model=JobOut, responses={409: {"model": ErrorOut}})
 def resume(request: Request, job_id: str, _token: Submitter) -> JobOut:
-    return _control(request, job_id, states.resume_job)
+    return _control(request, job_id, resume_job)
 
 
 @router.post("/jobs/{job_id}/cancel", response_model=JobOut, responses={409: {"model": ErrorOut}})
 def cancel(request: Request, job_id: str, _token: Submitter) -> JobOut:
     """Cancel unfinished tasks; running renders get SIGTERM, then SIGKILL after the grace."""
-    return _control(request, job_id, states.cancel_job)
+    return _control(request, job_id, cancel_job)
 
 
 @router.post("/jobs/{job_id}/retry", response_model=JobOut, responses={409: {"model": ErrorOut}})
 def retry(request: Request, job_id: str, _token: Submitter) -> JobOut:
     """Requeue the job's failed and cancelled tasks with fresh retries."""
-    return _control(request, job_id, states.retry_job)
+    return _control(request, job_id, retry_job)
 
 
 @router.patch("/jobs/{job_id}", response_model=JobOut, responses={409: {"model": ErrorOut}})
 def patch_job(request: Request, job_id: str, body: JobPatch, _token: Submitter) -> JobOut:
     """Change a live job's priority."""
     with request.app.state.store.session() as session:
-        states.set_priority(session, job_id, body.priority)
+        set_priority(session, job_id, body.priority)
     return _job_out(request, job_id, new_work=True)
 
 
@@ -217,7 +218,7 @@ def delete(request: Request, job_id: str, _token: Submitter) -> Response:
     """Delete a finished (completed, failed or cancelled) job with its tasks, logs and files
     in the job folder. Frames written to shared storage stay."""
     with request.app.state.store.session() as session:
-        states.delete_job(session, job_id)
+        delete_job(session, job_id)
     shutil.rmtree(request.app.state.config.job_dir(job_id), ignore_errors=True)
     return Response(status_code=204)
 
@@ -231,7 +232,7 @@ def get_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
 @router.post("/tasks/{task_id}/retry", response_model=TaskOut, responses={409: {"model": ErrorOut}})
 def retry_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
     with request.app.state.store.session() as session:
-        task = TaskOut.of(states.retry_task(session, task_id))
+        task = TaskOut.of(task_transitions.retry_task(session, task_id))
     request.app.state.work.notify()
     return task
 

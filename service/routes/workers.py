@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from farm.errors import JobSpecError, PayloadTooLargeError
 from farm.manager import dispatch
-from farm.state_machine import states
+from farm.state_machine.workers import set_worker_enabled
 from farm.store import queries
 from farm.store.db import Token
 from farm.store.tokens import Role, create_token, revoke_token
@@ -220,13 +220,13 @@ def list_workers(request: Request, _token: Annotated[Token, Depends(auth.submitt
 def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> WorkerOut:
     """Drain a worker: it finishes its task and takes no more until enabled."""
     with request.app.state.store.session() as session:
-        return WorkerOut.of(states.set_worker_enabled(session, worker_id, False))
+        return WorkerOut.of(set_worker_enabled(session, worker_id, False))
 
 
 @router.post("/workers/{worker_id}/enable", response_model=WorkerOut, tags=["workers"])
 def enable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> WorkerOut:
     with request.app.state.store.session() as session:
-        worker = WorkerOut.of(states.set_worker_enabled(session, worker_id, True))
+        worker = WorkerOut.of(set_worker_enabled(session, worker_id, True))
     request.app.state.work.notify()
     return worker
 

@@ -9,7 +9,7 @@ from test_states import lease, make_job, make_worker
 
 from farm.errors import LeaseLostError
 from farm.manager import dispatch
-from farm.state_machine import states
+from farm.state_machine.tasks import expire_lease
 from farm.store.db import LogChunk, Output, Store, Task
 
 
@@ -67,7 +67,7 @@ def test_a_lease_lost_during_a_reports_upload_leaves_no_output_and_no_completion
             with store.session() as s:
                 task = s.get(Task, task_id)
                 if task.state == "active":
-                    states.expire_lease(s, task)
+                    expire_lease(s, task)
             return super().read(size)
 
     first = (frame, 0, "a.exr", io.BytesIO(b"first output" * 100))

@@ -4,7 +4,8 @@ import pytest
 from test_states import lease, make_job, make_worker
 
 from farm.manager.progress import job_progress
-from farm.state_machine import states
+from farm.state_machine.frames import frame_assembled
+from farm.state_machine.tasks import complete_task, renew_lease
 from farm.store.db import Job, Store
 
 
@@ -15,11 +16,11 @@ def test_progress_rolls_up_to_frames_and_job_with_an_eta(store: Store) -> None:
     for i in range(2):  # frame 1's two tiles, 10 s each
         task_id, lease_id, _ = lease(store, w, now=t0 + 10 * i)
         with store.session() as s:
-            states.complete_task(s, task_id, w, lease_id, render_seconds=9.0, now=t0 + 10 * (i + 1))
+            complete_task(s, task_id, w, lease_id, render_seconds=9.0, now=t0 + 10 * (i + 1))
     task_id, lease_id, _ = lease(store, w, now=t0 + 20)
     with store.session() as s:
-        states.renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30, now=t0 + 25)
-        states.frame_assembled(s, job_id, 1, ok=True, now=t0 + 21)
+        renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30, now=t0 + 25)
+        frame_assembled(s, job_id, 1, ok=True, now=t0 + 21)
     with store.session() as s:
         p = job_progress(s, s.get(Job, job_id), now=t0 + 25)
     assert p.percent == pytest.approx(100 * 2.5 / 4)
@@ -34,7 +35,7 @@ def test_eta_before_any_task_finished_extrapolates_running_tasks(store: Store) -
     w = make_worker(store)
     task_id, lease_id, _ = lease(store, w, now=0.0)
     with store.session() as s:
-        states.renew_lease(s, task_id, w, lease_id, progress=0.25, lease_seconds=30, now=5.0)
+        renew_lease(s, task_id, w, lease_id, progress=0.25, lease_seconds=30, now=5.0)
         p = job_progress(s, s.get(Job, job_id), now=5.0)
     assert p.eta_seconds == pytest.approx(1.75 / (0.25 / 5.0))  # 1.75 tasks left at 0.05 task/s
 
@@ -53,14 +54,14 @@ def test_the_grouped_summary_matches_the_detailed_roll_up(store: Store, spec: di
     for i in range(2):
         task_id, lease_id, _ = lease(store, w, now=t0 + 10 * i)
         with store.session() as s:
-            states.complete_task(s, task_id, w, lease_id, render_seconds=9.0, now=t0 + 10 * (i + 1))
+            complete_task(s, task_id, w, lease_id, render_seconds=9.0, now=t0 + 10 * (i + 1))
     if spec.get("split", {}).get("mode") == "tiles":
         with store.session() as s:
-            states.frame_assembled(s, job_id, 1, ok=True, now=t0 + 21)
+            frame_assembled(s, job_id, 1, ok=True, now=t0 + 21)
     got = lease(store, w, now=t0 + 20)
     if got:
         with store.session() as s:
-            states.renew_lease(s, got[0], w, got[1], progress=0.4, lease_seconds=30, now=t0 + 24)
+            renew_lease(s, got[0], w, got[1], progress=0.4, lease_seconds=30, now=t0 + 24)
     with store.session() as s:
         job = s.get(Job, job_id)
         detailed = job_progress(s, job, now=t0 + 25)

@@ -4,7 +4,8 @@ import time
 
 from test_states import lease, make_job, make_worker
 
-from farm.state_machine import states
+from farm.state_machine import persistence
+from farm.state_machine.tasks import complete_task
 from farm.store.db import Store, Worker
 
 
@@ -18,9 +19,9 @@ def test_priority_then_age(store: Store) -> None:
     order = []
     while (got := lease(store, w)) is not None:
         with store.session() as s:
-            task = states._task(s, got[0])
+            task = persistence.task(s, got[0])
             order.append(task.job_id)
-            states.complete_task(s, got[0], w, got[1], render_seconds=0.1)
+            complete_task(s, got[0], w, got[1], render_seconds=0.1)
     assert order == [urgent, old, new]
 
 
@@ -33,7 +34,7 @@ def test_a_worker_prefers_the_job_it_has_warm(store: Store) -> None:
         s.get(Worker, w).warm_job_id = second  # what the worker reports it has loaded
     got = lease(store, w)
     with store.session() as s:
-        assert states._task(s, got[0]).job_id == second  # warm beats older
+        assert persistence.task(s, got[0]).job_id == second  # warm beats older
     assert first != second
 
 
@@ -47,7 +48,7 @@ def test_pools_and_tags_filter_workers(store: Store) -> None:
     got = lease(store, fx_big)
     assert got is not None
     with store.session() as s:
-        assert states._task(s, got[0]).job_id == gpu
+        assert persistence.task(s, got[0]).job_id == gpu
 
 
 def test_max_workers_caps_a_jobs_running_tasks(store: Store) -> None:
@@ -57,9 +58,9 @@ def test_max_workers_caps_a_jobs_running_tasks(store: Store) -> None:
     first = lease(store, a)
     second = lease(store, b)
     with store.session() as s:
-        assert states._task(s, first[0]).job_id == capped
-        assert states._task(s, second[0]).job_id == other  # the capped job is full
-        states.complete_task(s, first[0], a, first[1], render_seconds=1.0)
+        assert persistence.task(s, first[0]).job_id == capped
+        assert persistence.task(s, second[0]).job_id == other  # the capped job is full
+        complete_task(s, first[0], a, first[1], render_seconds=1.0)
     third = lease(store, a)
     with store.session() as s:
-        assert states._task(s, third[0]).job_id == capped  # a slot freed up
+        assert persistence.task(s, third[0]).job_id == capped  # a slot freed up

@@ -9,21 +9,26 @@ from sqlalchemy import select
 from farm.errors import InvalidTransitionError, LeaseLostError
 from farm.job.spec import JobSpec
 from farm.manager import scheduler
-from farm.state_machine import states
+from farm.state_machine import persistence
+from farm.state_machine.blocklist import BLOCKLIST_THRESHOLD
+from farm.state_machine.frames import frame_assembled
+from farm.state_machine.jobs import cancel_job, create_job, delete_job, pause_job, resume_job, retry_job, set_priority
+from farm.state_machine.tasks import complete_task, fail_task, release_task, renew_lease, retry_task
+from farm.state_machine.workers import register_worker, set_worker_enabled
 from farm.store.db import Blocklist, Event, Job, Store, Task, Worker
 
 
 def make_job(store: Store, **spec) -> str:  # type: ignore[no-untyped-def]
     with store.session() as s:
-        job = states.create_job(s, JobSpec(name=spec.pop("name", "job"), stage="/s.usda", **spec),
-                                stage_path="/s.usda", submitted_by="test")
+        job = create_job(s, JobSpec(name=spec.pop("name", "job"), stage="/s.usda", **spec),
+                         stage_path="/s.usda", submitted_by="test")
         return job.id
 
 
 def make_worker(store: Store, name: str = "w", **kw) -> str:  # type: ignore[no-untyped-def]
     with store.session() as s:
-        return states.register_worker(s, name=name, hostname="h", pools=kw.get("pools", []),
-                                      tags=kw.get("tags", []), token_id="t").id
+        return register_worker(s, name=name, hostname="h", pools=kw.get("pools", []),
+                               tags=kw.get("tags", []), token_id="t").id
 
 
 def lease(store: Store, worker_id: str, seconds: float = 30.0, now: float | None = None):  # type: ignore[no-untyped-def]
@@ -50,8 +55,8 @@ def test_job_completes_when_every_task_completes(store: Store) -> None:
         task_id, lease_id, _ = lease(store, w)
         assert job_state(store, job) == "active"
         with store.session() as s:
-            states.renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
-            states.complete_task(s, task_id, w, lease_id, render_seconds=1.0)
+            renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
+            complete_task(s, task_id, w, lease_id, render_seconds=1.0)
     assert lease(store, w) is None
     assert job_state(store, job) == "completed"
     with store.session() as s:
@@ -66,11 +71,11 @@ def test_a_stale_lease_cannot_touch_the_task(store: Store) -> None:
     with store.session() as s:
         assert scheduler.sweep(s, offline_after=60, now=time.time() + 5).expired == 1
     with store.session() as s, pytest.raises(LeaseLostError, match="requeued"):
-        states.renew_lease(s, task_id, w, lease_id, progress=0.1, lease_seconds=30)
+        renew_lease(s, task_id, w, lease_id, progress=0.1, lease_seconds=30)
     again = lease(store, w)
     assert again is not None and again[0] == task_id and again[1] != lease_id
     with store.session() as s, pytest.raises(LeaseLostError):
-        states.complete_task(s, task_id, w, lease_id, render_seconds=1.0)
+        complete_task(s, task_id, w, lease_id, render_seconds=1.0)
     assert task_states(store, job) == ["active"]
 
 
@@ -82,10 +87,10 @@ def test_a_task_that_keeps_failing_ends_failed_after_its_retries(store: Store) -
         task_id, lease_id, name = got
         with store.session() as s:
             if name == "frame 1":
-                states.fail_task(s, task_id, w, lease_id, reason="crash", message="segfault")
+                fail_task(s, task_id, w, lease_id, reason="crash", message="segfault")
                 failures += 1
             else:
-                states.complete_task(s, task_id, w, lease_id, render_seconds=1.0)
+                complete_task(s, task_id, w, lease_id, render_seconds=1.0)
     assert failures == 3  # the first try and two retries
     assert task_states(store, job) == ["failed", "completed"]
     assert job_state(store, job) == "failed"
@@ -97,10 +102,10 @@ def test_a_task_that_keeps_failing_ends_failed_after_its_retries(store: Store) -
 def test_a_worker_failing_repeatedly_on_a_job_is_blocklisted(store: Store) -> None:
     job = make_job(store, frames="1-5", max_retries=10)
     bad, good = make_worker(store, "bad"), make_worker(store, "good")
-    for _ in range(states.BLOCKLIST_THRESHOLD):
+    for _ in range(BLOCKLIST_THRESHOLD):
         task_id, lease_id, _ = lease(store, bad)
         with store.session() as s:
-            states.fail_task(s, task_id, bad, lease_id, reason="error", message="no GPU driver")
+            fail_task(s, task_id, bad, lease_id, reason="error", message="no GPU driver")
     with store.session() as s:
         assert s.get(Blocklist, (job, bad)) is not None
     assert lease(store, bad) is None
@@ -112,7 +117,7 @@ def test_a_failed_task_is_retried_on_another_worker_first(store: Store) -> None:
     a, b = make_worker(store, "a"), make_worker(store, "b")
     task_id, lease_id, _ = lease(store, a)
     with store.session() as s:
-        states.fail_task(s, task_id, a, lease_id, reason="error", message="boom")
+        fail_task(s, task_id, a, lease_id, reason="error", message="boom")
     got_a = lease(store, a)
     assert got_a is not None and got_a[0] != task_id  # a gets the other task
     got_b = lease(store, b)
@@ -124,17 +129,17 @@ def test_pause_stops_leasing_and_resume_restarts(store: Store) -> None:
     w = make_worker(store)
     running = lease(store, w)
     with store.session() as s:
-        states.pause_job(s, job)
+        pause_job(s, job)
     assert lease(store, w) is None
     with store.session() as s:  # the running task may still finish
-        states.complete_task(s, running[0], w, running[1], render_seconds=1.0)
+        complete_task(s, running[0], w, running[1], render_seconds=1.0)
     assert job_state(store, job) == "paused"
     with store.session() as s:
-        states.resume_job(s, job)
+        resume_job(s, job)
     assert job_state(store, job) == "active"
     assert lease(store, w) is not None
     with store.session() as s, pytest.raises(InvalidTransitionError):
-        states.resume_job(s, job)
+        resume_job(s, job)
 
 
 def test_cancel_revokes_running_leases_and_retry_requeues(store: Store) -> None:
@@ -142,15 +147,15 @@ def test_cancel_revokes_running_leases_and_retry_requeues(store: Store) -> None:
     w = make_worker(store)
     task_id, lease_id, _ = lease(store, w)
     with store.session() as s:
-        states.cancel_job(s, job)
+        cancel_job(s, job)
     assert job_state(store, job) == "cancelled"
     assert task_states(store, job) == ["cancelled"] * 3
     with store.session() as s, pytest.raises(LeaseLostError, match="cancelled"):
-        states.renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
+        renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
     with store.session() as s, pytest.raises(InvalidTransitionError):
-        states.cancel_job(s, job)
+        cancel_job(s, job)
     with store.session() as s:
-        states.retry_job(s, job)
+        retry_job(s, job)
     assert task_states(store, job) == ["queued"] * 3
     assert job_state(store, job) in ("queued", "active")
 
@@ -171,7 +176,7 @@ def test_release_requeues_without_spending_a_retry(store: Store) -> None:
     w = make_worker(store)
     task_id, lease_id, _ = lease(store, w)
     with store.session() as s:
-        states.release_task(s, task_id, w, lease_id)
+        release_task(s, task_id, w, lease_id)
     with store.session() as s:
         task = s.get(Task, task_id)
         assert (task.state, task.attempts) == ("queued", 0)
@@ -190,14 +195,14 @@ def test_a_restarted_worker_keeps_its_identity_and_its_old_lease_is_requeued(sto
     w = make_worker(store, "node7")
     held = lease(store, w)
     with store.session() as s:
-        again = states.register_worker(s, name="node7", hostname="h2", pools=[], tags=["x"], token_id="t").id
+        again = register_worker(s, name="node7", hostname="h2", pools=[], tags=["x"], token_id="t").id
     assert again == w
     with store.session() as s:
         task = s.get(Task, held[0])
         assert (task.state, task.attempts) == ("queued", 1) and "restarted" in task.last_error
         assert s.get(Worker, w).hostname == "h2"
     with store.session() as s:
-        other = states.register_worker(s, name="node7", hostname="h", pools=[], tags=[], token_id="other").id
+        other = register_worker(s, name="node7", hostname="h", pools=[], tags=[], token_id="other").id
     assert other != w  # the same name under another token is another worker
     assert job_state(store, job) == "active"
 
@@ -207,13 +212,13 @@ def test_only_finished_jobs_are_deleted_and_nothing_of_them_remains(store: Store
     w = make_worker(store)
     task_id, lease_id, _ = lease(store, w)
     with store.session() as s:
-        states.fail_task(s, task_id, w, lease_id, reason="error", message="x")
+        fail_task(s, task_id, w, lease_id, reason="error", message="x")
     with store.session() as s, pytest.raises(InvalidTransitionError, match="cancel it"):
-        states.delete_job(s, job)
+        delete_job(s, job)
     with store.session() as s:
-        states.cancel_job(s, job)
+        cancel_job(s, job)
     with store.session() as s:
-        states.delete_job(s, job)
+        delete_job(s, job)
     with store.session() as s:
         from farm.store.db import TaskFailure
 
@@ -235,14 +240,14 @@ def test_a_completed_tile_is_rerendered_with_the_rest_of_its_frame(store: Store)
     w = make_worker(store)
     while (got := lease(store, w)) is not None:
         with store.session() as s:
-            states.complete_task(s, got[0], w, got[1], render_seconds=1.0)
+            complete_task(s, got[0], w, got[1], render_seconds=1.0)
     for frame in (1, 2):
         with store.session() as s:
-            states.frame_assembled(s, job, frame, ok=True)
+            frame_assembled(s, job, frame, ok=True)
     assert job_state(store, job) == "completed"
     with store.session() as s:
         first_tile = s.scalars(select(Task).where(Task.job_id == job).order_by(Task.index)).first()
-        states.retry_task(s, first_tile.id)
+        retry_task(s, first_tile.id)
     assert task_states(store, job) == ["queued", "queued", "completed", "completed"]
     assert job_state(store, job) == "active"
 
@@ -252,21 +257,21 @@ def test_priority_changes_and_drained_workers(store: Store) -> None:
     time.sleep(0.01)
     high = make_job(store, name="high", frames="1-2")
     with store.session() as s:
-        states.set_priority(s, low, 99)
+        set_priority(s, low, 99)
         with pytest.raises(InvalidTransitionError):
-            states.set_priority(s, low, 101)
+            set_priority(s, low, 101)
     w = make_worker(store)
     got = lease(store, w)
     with store.session() as s:
-        assert states._task(s, got[0]).job_id == low
-        states.set_worker_enabled(s, w, False)
+        assert persistence.task(s, got[0]).job_id == low
+        set_worker_enabled(s, w, False)
     from farm.manager.config import FarmConfig
     from farm.manager.dispatch import lease as dispatch_lease
 
     config = FarmConfig(data_dir=Path("/tmp/unused"))
     assert dispatch_lease(store, config, worker_id=w, token_id="t", warm_job_id=None) is None
     with store.session() as s:
-        states.set_worker_enabled(s, w, True)
+        set_worker_enabled(s, w, True)
     offer = dispatch_lease(store, config, worker_id=w, token_id="t", warm_job_id=None)
     assert offer is not None and offer.job_id == low != high  # the bumped job still goes first
 
@@ -276,9 +281,9 @@ def test_pause_with_stop_running_requeues_running_tasks_without_spending_retries
     w = make_worker(store)
     task_id, lease_id, _ = lease(store, w)
     with store.session() as s:
-        states.pause_job(s, job, stop_running=True)
+        pause_job(s, job, stop_running=True)
     with store.session() as s, pytest.raises(LeaseLostError):
-        states.renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
+        renew_lease(s, task_id, w, lease_id, progress=0.5, lease_seconds=30)
     with store.session() as s:
         task = s.get(Task, task_id)
         assert (task.state, task.attempts) == ("queued", 0)

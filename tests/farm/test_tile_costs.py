@@ -12,7 +12,7 @@ from test_states import make_job, make_worker
 
 from farm.manager import dispatch
 from farm.manager.config import FarmConfig
-from farm.state_machine import states
+from farm.state_machine.tasks import complete_task
 from farm.store.db import Store, Task
 from renderer.session import RenderOverrides, RenderSession
 from renderer.tile_costs import probe_tile_costs
@@ -77,7 +77,7 @@ def test_a_frames_tiles_are_leased_costliest_first_once_estimated(store: Store, 
     while (got := offer(a)) is not None:
         order.append((got.frames[0], got.payload["tile"][2], got.probe_tile_costs))
         with store.session() as s:
-            states.complete_task(s, got.task_id, a, got.lease_id, render_seconds=0.1)
+            complete_task(s, got.task_id, a, got.lease_id, render_seconds=0.1)
     # Frame 1's queued tiles costliest first (3 before 2); frame 2, not probed yet, in index
     # order after it, its first tile asked to probe.
     assert order == [(1, 3, False), (1, 2, False), (2, 0, True), (2, 1, False), (2, 2, False), (2, 3, False)]

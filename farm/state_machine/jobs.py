@@ -1,0 +1,148 @@
+"""Job transitions: submission, pause and resume, cancel, retry, priority, deletion.
+
+Every transition appends an `Event` (the SSE feed) in the same transaction as the
+change, so the feed never shows a state the database does not have.
+"""
+
+from __future__ import annotations
+
+import time
+
+from sqlalchemy.orm import Session
+
+from farm.errors import InvalidTransitionError
+from farm.job.spec import JobSpec
+from farm.job.split import plan_tasks
+from farm.state_machine import persistence
+from farm.state_machine.frames import cancel_frames, reopen_frames
+from farm.state_machine.settle import set_job_state, settle_job
+from farm.state_machine.states import FrameState, JobState, TaskState
+from farm.state_machine.tasks import drop_lease, requeue_fresh, task_changed
+from farm.store.db import FrameAssembly, Job, Task
+
+
+def create_job(
+    session: Session,
+    spec: JobSpec,
+    *,
+    stage_path: str,
+    submitted_by: str,
+    now: float | None = None,
+) -> Job:
+    """A new job with all its tasks queued."""
+    now = time.time() if now is None else now
+    plans = plan_tasks(spec)
+    job = Job(
+        id=persistence.new_id(), name=spec.name, state=JobState.queued, priority=spec.priority,
+        pool=spec.pool, tags=sorted(set(spec.tags)), spec=spec.model_dump(mode="json"),
+        stage_path=stage_path, bundle_hash=spec.bundle, submitted_by=submitted_by,
+        message="", task_count=len(plans), created_at=now, updated_at=now,
+    )
+    persistence.add(session, job)
+    persistence.flush(session)  # no ORM relationships: insert the job before rows that reference it
+    persistence.add(session, *(
+        Task(id=persistence.new_id(), job_id=job.id, index=plan.index, name=plan.name, frames=plan.frames,
+             payload=plan.payload, frame_key=plan.frame_key, state=TaskState.queued,
+             attempts=0, progress=0.0, last_error="", updated_at=now)
+        for plan in plans
+    ))
+    persistence.add(session, *(
+        FrameAssembly(job_id=job.id, frame=frame, state=FrameState.pending, message="", updated_at=now)
+        for frame in sorted({p.frame_key for p in plans if p.frame_key is not None})
+    ))
+    persistence.emit(session, "job", job.id, state=job.state, message="submitted", name=job.name)
+    persistence.flush(session)
+    return job
+
+
+def pause_job(session: Session, job_id: str, now: float | None = None, *, stop_running: bool = False) -> Job:
+    """Stop leasing the job's tasks. Tasks already running finish, or with `stop_running`
+    go back to the queue without spending a retry (their workers stop the render at the
+    next heartbeat: the machines are wanted elsewhere now)."""
+    now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)
+    if job.state in JobState.terminal:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}; only a live job can be paused")
+    set_job_state(session, job, JobState.paused, now)
+    if stop_running:
+        for task in persistence.job_tasks_in(session, job_id, [TaskState.active]):
+            task.state = TaskState.queued
+            drop_lease(task)
+            task_changed(session, task, now, message="requeued by pause")
+    return job
+
+
+def resume_job(session: Session, job_id: str, now: float | None = None) -> Job:
+    now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)
+    if job.state != JobState.paused:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}, not paused")
+    job.state = JobState.queued if job.started_at is None else JobState.active
+    settle_job(session, job, now)
+    persistence.emit(session, "job", job.id, state=job.state, message="resumed")
+    return job
+
+
+def cancel_job(session: Session, job_id: str, now: float | None = None) -> Job:
+    """Cancel every unfinished task. Workers running one learn it at their next heartbeat
+    (LeaseLostError) and stop the render: SIGTERM, a grace period, then SIGKILL."""
+    now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)
+    if job.state in JobState.terminal:
+        raise InvalidTransitionError(f"job {job_id} is already {job.state}")
+    for task in persistence.job_tasks_in(session, job_id, [TaskState.queued, TaskState.active]):
+        task.state = TaskState.cancelled
+        task.lease_id = None
+        task.lease_expires_at = None
+        task.finished_at = now
+        task_changed(session, task, now)
+    cancel_frames(session, job_id, now)
+    set_job_state(session, job, JobState.cancelled, now, "cancelled")
+    return job
+
+
+def retry_job(session: Session, job_id: str, now: float | None = None) -> Job:
+    """Requeue every failed or cancelled task with fresh retries (the wrangler's
+    "requeue failed"); clears the job's blocklist since the cause may be fixed."""
+    now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)
+    if job.state not in (JobState.failed, JobState.cancelled, JobState.active, JobState.paused, JobState.queued):
+        raise InvalidTransitionError(f"job {job_id} is {job.state}; nothing to retry")
+    tasks = persistence.job_tasks_in(session, job_id, [TaskState.failed, TaskState.cancelled])
+    if not tasks:
+        raise InvalidTransitionError(f"job {job_id} has no failed or cancelled tasks")
+    for task in tasks:
+        requeue_fresh(session, task, now)
+    reopen_frames(session, job_id, now)
+    persistence.clear_blocklist(session, job_id)
+    if job.state != JobState.paused:  # a paused job stays paused with its tasks requeued
+        job.state = JobState.active if job.started_at else JobState.queued
+    job.message = ""
+    persistence.emit(session, "job", job.id, state=job.state, message=f"requeued {len(tasks)} task(s)")
+    settle_job(session, job, now)
+    return job
+
+
+def set_priority(session: Session, job_id: str, priority: int, now: float | None = None) -> Job:
+    """Change a live job's priority (takes effect at the next lease)."""
+    now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)
+    if not 0 <= priority <= 100:
+        raise InvalidTransitionError(f"priority {priority} is outside 0-100")
+    if job.state in JobState.terminal:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}; its priority no longer matters")
+    job.priority = priority
+    job.spec = {**job.spec, "priority": priority}
+    job.updated_at = now
+    persistence.emit(session, "job", job.id, state=job.state, message=f"priority {priority}", priority=priority)
+    return job
+
+
+def delete_job(session: Session, job_id: str) -> None:
+    """Remove a finished job and everything recorded about it (the caller removes its
+    folder). Live jobs must be cancelled first, so no worker is left holding a lease."""
+    job = persistence.job(session, job_id, lock=True)
+    if job.state not in JobState.terminal:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}; cancel it before deleting it")
+    persistence.delete_job_rows(session, job)
+    persistence.emit(session, "job", job_id, state="deleted", message="deleted")

@@ -1,0 +1,176 @@
+"""The state machine's narrow interface to the store: every query and bulk update a
+transition makes, and nothing else.
+
+The transitions (jobs, tasks, workers, frames, blocklist) decide; this module reads and
+writes rows for them, as Flamenco's task state machine calls its PersistenceService
+rather than writing SQL. Reads of rows a transition changes take a row lock (FOR UPDATE
+on PostgreSQL), so two service replicas never apply two transitions to one row at once.
+"""
+
+from __future__ import annotations
+
+import secrets
+import time
+from collections.abc import Iterable
+from typing import Any
+
+from sqlalchemy import delete, exists, func, select, update
+from sqlalchemy.orm import Session
+
+from farm.errors import NotFoundError
+from farm.state_machine.states import WorkerState
+from farm.store.db import (
+    Blocklist,
+    Event,
+    FrameAssembly,
+    Job,
+    LogChunk,
+    Output,
+    Task,
+    TaskFailure,
+    Worker,
+)
+
+
+def new_id() -> str:
+    return secrets.token_hex(8)
+
+
+def emit(session: Session, kind: str, job_id: str | None, task_id: str | None = None, **data: Any) -> None:
+    """Append to the change feed, in the transaction of the change it reports."""
+    session.add(Event(at=time.time(), kind=kind, job_id=job_id, task_id=task_id, data=data))
+
+
+def job(session: Session, job_id: str, *, lock: bool = False) -> Job:
+    if lock:
+        row = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).one_or_none()
+    else:
+        row = session.get(Job, job_id)  # no SQL when this session already loaded the job
+    if row is None:
+        raise NotFoundError(f"no job {job_id!r}")
+    return row
+
+
+def task(session: Session, task_id: str) -> Task:
+    """The task, row-locked."""
+    row = session.scalars(select(Task).where(Task.id == task_id).with_for_update()).one_or_none()
+    if row is None:
+        raise NotFoundError(f"no task {task_id!r}")
+    return row
+
+
+def worker(session: Session, worker_id: str, *, lock: bool = False) -> Worker | None:
+    return session.get(Worker, worker_id, with_for_update=lock)
+
+
+def worker_named(session: Session, name: str, token_id: str) -> Worker | None:
+    """The worker registered under this name with this token, row-locked."""
+    return session.scalars(
+        select(Worker).where(Worker.name == name, Worker.token_id == token_id).with_for_update()
+    ).first()
+
+
+def add(session: Session, *rows: Any) -> None:
+    session.add_all(rows)
+
+
+def flush(session: Session) -> None:
+    """Write pending rows now: inserts that later rows reference, or changes a following
+    query must see."""
+    session.flush()
+
+
+def job_has_task_in(session: Session, job_id: str, state: str) -> bool:
+    """One index probe on ix_tasks_state_job, however many tasks the job has."""
+    return bool(session.scalar(select(exists().where(Task.job_id == job_id, Task.state == state))))
+
+
+def count_tasks_in(session: Session, job_id: str, state: str) -> int:
+    return session.scalar(select(func.count()).select_from(Task)
+                          .where(Task.job_id == job_id, Task.state == state)) or 0
+
+
+def job_tasks_in(session: Session, job_id: str, states: Iterable[str]) -> list[Task]:
+    """The job's tasks in these states, row-locked."""
+    return list(session.scalars(
+        select(Task).where(Task.job_id == job_id, Task.state.in_(list(states))).with_for_update()
+    ))
+
+
+def frame_tasks_in(session: Session, job_id: str, frame: int, state: str) -> list[Task]:
+    """The tasks (tiles or passes) of one frame in this state, row-locked."""
+    return list(session.scalars(
+        select(Task).where(Task.job_id == job_id, Task.frame_key == frame, Task.state == state).with_for_update()
+    ))
+
+
+def worker_tasks_in(session: Session, worker_id: str, state: str) -> list[Task]:
+    """The tasks this worker holds in this state, row-locked."""
+    return list(session.scalars(
+        select(Task).where(Task.worker_id == worker_id, Task.state == state).with_for_update()
+    ))
+
+
+def frame(session: Session, job_id: str, frame: int) -> FrameAssembly | None:
+    """The frame's assembly record, row-locked."""
+    return session.get(FrameAssembly, (job_id, frame), with_for_update=True)
+
+
+def frame_state_counts(session: Session, job_id: str) -> dict[str, int]:
+    return dict(session.execute(  # type: ignore[arg-type]
+        select(FrameAssembly.state, func.count()).where(FrameAssembly.job_id == job_id)
+        .group_by(FrameAssembly.state)
+    ).all())
+
+
+def set_frame_states(session: Session, job_id: str, *, to: str, now: float, among: Iterable[str] | None = None,
+                     frame: int | None = None, message: str | None = None) -> None:
+    """Move the job's frames (or one frame) that are in `among` (default: any state) to `to`."""
+    query = update(FrameAssembly).where(FrameAssembly.job_id == job_id)
+    if among is not None:
+        query = query.where(FrameAssembly.state.in_(list(among)))
+    if frame is not None:
+        query = query.where(FrameAssembly.frame == frame)
+    values: dict[str, Any] = {"state": to, "updated_at": now}
+    if message is not None:
+        values["message"] = message
+    session.execute(query.values(**values))
+
+
+def tasks_failed_by(session: Session, job_id: str, worker_id: str, *, excluding_reason: str) -> int:
+    """How many different tasks of the job failed on this worker."""
+    return session.scalar(
+        select(func.count(func.distinct(TaskFailure.task_id))).where(
+            TaskFailure.job_id == job_id, TaskFailure.worker_id == worker_id,
+            TaskFailure.reason != excluding_reason,
+        )
+    ) or 0
+
+
+def is_blocklisted(session: Session, job_id: str, worker_id: str) -> bool:
+    return session.get(Blocklist, (job_id, worker_id)) is not None
+
+
+def other_available_workers(session: Session, job_id: str, worker_id: str) -> int:
+    """Workers other than this one that are online and not blocklisted from the job."""
+    return session.scalar(
+        select(func.count()).select_from(Worker).where(
+            Worker.id != worker_id, Worker.state != WorkerState.offline,
+            Worker.id.not_in(select(Blocklist.worker_id).where(Blocklist.job_id == job_id)),
+        )
+    ) or 0
+
+
+def clear_blocklist(session: Session, job_id: str) -> None:
+    session.execute(delete(Blocklist).where(Blocklist.job_id == job_id))
+
+
+def delete_job_rows(session: Session, row: Job) -> None:
+    """The job and every row recorded about it."""
+    task_ids = select(Task.id).where(Task.job_id == row.id)
+    for table in (LogChunk, TaskFailure):
+        session.execute(delete(table).where(table.task_id.in_(task_ids)))
+    for table in (Task, Output, FrameAssembly, Blocklist):
+        session.execute(delete(table).where(table.job_id == row.id))
+    session.delete(row)
+
