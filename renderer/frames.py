@@ -1,6 +1,16 @@
-"""Frame lists and frame tokens in output paths, with husk's conventions.
+"""Frame ranges and frame tokens: one grammar for `tessera render` and the farm
+(`tessera submit`, a job's `frames` and `outputs`), with husk's conventions.
 
-Tokens in a product name or `-o` path (N is a zero-padding width):
+Frame ranges (comma-separated items, spaces ignored):
+    item   := frame | start "-" end [ ("x" | ":") step ]
+    frame  := a number, negative or fractional allowed: `-5`, `-10--2`, `12.5`
+so `1-100`, `1-100x2`, `1-99:2`, `1,5,9`, `1-10,20-30x5`, `10-12x0.5`. The end is
+inclusive; the result is sorted and de-duplicated. An item whose end is before its start
+is an error rather than an empty range, and so is a list of more than MAX_FRAMES frames:
+both are always typos. The farm renders whole frames only (`parse_whole_frame_range`).
+
+Frame tokens in a product name, an `-o` path or a job's `outputs` (N is a zero-padding
+width; a negative frame keeps its sign in front of the padding, `-0003`):
   `$F`, `$FN`, `${F}`, `${FN}`  the integer part of the frame number
   `<F>`, `<FN>`                 the same, UDIM-style angle brackets
   `%d`, `%0Nd`                  printf style
@@ -13,6 +23,11 @@ import math
 import re
 
 from renderer.errors import UsageError
+
+
+class FrameRangeError(UsageError):
+    """A frame range expression that does not follow the grammar above."""
+
 
 _TOKEN = re.compile(
     r"\$\{FF\}|\$FF|\$\{F(\d*)\}|\$F(\d*)|<F(\d*)>|%(0?\d*)d"
@@ -49,25 +64,74 @@ def has_frame_token(template: str) -> bool:
     return _TOKEN.search(template) is not None
 
 
-_RANGE = re.compile(
-    r"^\s*(-?\d+(?:\.\d+)?)\s*(?:-\s*(-?\d+(?:\.\d+)?)\s*(?:[x:]\s*(\d+(?:\.\d+)?))?)?\s*$"
-)
+_NUMBER = r"-?\d+(?:\.\d+)?"
+_ITEM = re.compile(rf"^(?P<start>{_NUMBER})(?:-(?P<end>{_NUMBER})(?:[x:](?P<step>\d+(?:\.\d+)?))?)?$")
+
+# A list of more frames than this is almost certainly a typo (1-1000000).
+MAX_FRAMES = 100_000
 
 
 def parse_frame_range(text: str) -> list[float]:
-    """`"5"`, `"1-100"` or `"1-100x2"` (end inclusive) into a list of frames."""
-    match = _RANGE.match(text)
-    if not match:
-        raise UsageError(f"bad frame range {text!r}; expected START, START-END or START-ENDxSTEP")
-    start = float(match.group(1))
-    end = float(match.group(2)) if match.group(2) is not None else start
-    step = float(match.group(3)) if match.group(3) is not None else 1.0
-    if step <= 0:
-        raise UsageError(f"bad frame range {text!r}: the step must be positive")
-    if end < start:
-        raise UsageError(f"bad frame range {text!r}: the end is before the start")
-    count = int((end - start) / step + 1e-9) + 1
-    return [start + k * step for k in range(count)]
+    """A frame range expression as a sorted list of unique frames."""
+    if not isinstance(text, str) or not text.strip():
+        raise FrameRangeError("empty frame range")
+    frames: set[float] = set()
+    for raw in text.split(","):
+        item = raw.replace(" ", "")
+        match = _ITEM.match(item)
+        if not match:
+            raise FrameRangeError(f"bad frame range item {raw.strip()!r} in {text!r} (expected START, "
+                                  "START-END or START-ENDxSTEP, comma-separated)")
+        start = float(match["start"])
+        if match["end"] is None:
+            frames.add(start)
+            continue
+        end = float(match["end"])
+        step = float(match["step"] or 1)
+        if step <= 0:
+            raise FrameRangeError(f"step must be positive in {raw.strip()!r}")
+        if end < start:
+            raise FrameRangeError(f"range {raw.strip()!r} ends before it starts")
+        count = int((end - start) / step + 1e-9) + 1
+        if count + len(frames) > MAX_FRAMES:
+            raise FrameRangeError(f"frame range {text!r} has more than {MAX_FRAMES} frames")
+        frames.update(start + k * step for k in range(count))
+    if len(frames) > MAX_FRAMES:
+        raise FrameRangeError(f"frame range {text!r} has more than {MAX_FRAMES} frames")
+    return sorted(frames)
+
+
+def parse_whole_frame_range(text: str) -> list[int]:
+    """A frame range of whole frames only (the farm's tasks and outputs are keyed by
+    integer frame)."""
+    frames = parse_frame_range(text)
+    fractional = next((f for f in frames if not f.is_integer()), None)
+    if fractional is not None:
+        raise FrameRangeError(f"frame range {text!r} has the fractional frame {fractional:g}; "
+                              "a farm job renders whole frames")
+    return [int(f) for f in frames]
+
+
+def format_frame_range(frames: list[int]) -> str:
+    """The shortest expression in this grammar for a list of whole frames (runs with a
+    step)."""
+    values = sorted(set(frames))
+    parts: list[str] = []
+    i = 0
+    while i < len(values):
+        j = i
+        if i + 1 < len(values):
+            step = values[i + 1] - values[i]
+            while j + 1 < len(values) and values[j + 1] - values[j] == step:
+                j += 1
+        if j - i >= 2:
+            step = values[i + 1] - values[i]
+            parts.append(f"{values[i]}-{values[j]}" + (f"x{step}" if step != 1 else ""))
+            i = j + 1
+        else:
+            parts.append(str(values[i]))
+            i += 1
+    return ",".join(parts)
 
 
 def frame_sequence(start: float, count: int = 1, increment: float = 1.0) -> list[float]:

@@ -25,7 +25,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--openjd", type=Path, help="submit an OpenJD template (JSON or YAML) instead")
     p.add_argument("-p", "--param", action="append", default=[], help="OpenJD job parameter NAME=VALUE")
     p.add_argument("--name")
-    p.add_argument("-f", "--frames", help="frame range: 1-100, 1-100x2, 1,5,9")
+    p.add_argument("-f", "--frames", help="frame range, as tessera render's --frame-range: 1-100, 1-100x2, 1,5,9")
     split = p.add_mutually_exclusive_group()
     split.add_argument("--chunk", type=int, help="frames per task")
     split.add_argument("--tiles", type=int, nargs=2, metavar=("X", "Y"), help="render each frame as X by Y tiles")

@@ -16,15 +16,15 @@ from typing import Any
 from openjd.model import DecodeValidationError, decode_job_template
 
 from farm.errors import JobSpecError
-from farm.frames import format_frame_range, parse_frame_range
-from farm.job.spec import JobSpec, SplitMode
+from farm.job.spec import JobSpec, SplitMode, job_frames
+from renderer.frames import format_frame_range
 
 SPEC_VERSION = "jobtemplate-2023-09"
 DEFAULT_OUTPUT = "beauty.$F4.exr"
 
 
 def _openjd_range(frames: list[int]) -> str:
-    # OpenJD range expressions use `a-b:step`; ours also allow `x`.
+    # OpenJD range expressions use `a-b:step`; ours also allow `x` (renderer/frames.py).
     return format_frame_range(frames).replace("x", ":")
 
 
@@ -123,7 +123,7 @@ def _values(definition: Any) -> list[Any]:
     rng = definition.range
     if isinstance(rng, list):
         return [v if isinstance(v, str) else int(v) for v in rng]
-    return parse_frame_range(str(rng).replace(":", "x"))
+    return job_frames(str(rng))
 
 
 def import_template(template: dict[str, Any], parameters: dict[str, str] | None = None) -> JobSpec:
@@ -164,7 +164,7 @@ def import_template(template: dict[str, Any], parameters: dict[str, str] | None 
             if nxt == "{{Task.Param.Frame}}" and "Frame" in space:
                 spec["frames"] = format_frame_range(_values(space["Frame"]))
             elif nxt == "{{Task.Param.Frames}}" and "Frames" in space:
-                chunks = [parse_frame_range(c) for c in _values(space["Frames"])]
+                chunks = [job_frames(c) for c in _values(space["Frames"])]
                 spec["frames"] = format_frame_range([f for c in chunks for f in c])
                 spec["split"] = {"mode": "frames", "chunk_size": max(len(c) for c in chunks)}
             elif nxt and "{{" not in nxt:

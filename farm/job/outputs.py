@@ -7,10 +7,10 @@ import re
 from pathlib import Path
 
 from farm.errors import OutputPathError
-from farm.job.spec import check_output_name, expand_frame_tokens
+from farm.job.spec import check_output_name
+from renderer.frames import expand_frame_tokens, has_frame_token
 
-_TOKEN = re.compile(r"\$F\d?|<F\d?>|%0?\d*d")
-_UNSAFE = re.compile(r"[^A-Za-z0-9_.\-$<>%]+")
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.\-${}<>%]+")  # what check_output_name would refuse
 
 
 def product_output_name(spec_outputs: list[str] | None, product: int, hint: str | None, frame: int) -> str:
@@ -25,7 +25,7 @@ def product_output_name(spec_outputs: list[str] | None, product: int, hint: str 
         name = _UNSAFE.sub("_", (hint or "").rsplit("/", 1)[-1]).lstrip(".") or f"product{product}.exr"
         if not name.lower().endswith(".exr"):
             name += ".exr"
-    if not _TOKEN.search(name):
+    if not has_frame_token(name):
         name = name[: -len(".exr")] + ".$F4.exr"
     name = expand_frame_tokens(name, frame)
     return check_output_name(name)

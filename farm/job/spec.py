@@ -17,15 +17,15 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from farm.errors import FrameRangeError, OutputPathError
-from farm.frames import parse_frame_range
+from renderer import frames as frame_grammar
 
 SCHEMA_PATH = Path(__file__).resolve().parents[2] / "schemas" / "job.schema.json"
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
-# Output names may use the renderer's frame tokens: $F, $F4, <F4>, %04d.
-_FRAME_TOKEN = re.compile(r"\$F(\d?)|<F(\d?)>|%0?(\d*)d")
-_SAFE_NAME_PART = re.compile(r"^[A-Za-z0-9_.\-$<>%]+$")
+# Output names may use the renderer's frame tokens ($F4, ${F4}, <F4>, %04d, $FF:
+# renderer/frames.py), hence $ { } < > % beside the portable file name characters.
+_SAFE_NAME_PART = re.compile(r"^[A-Za-z0-9_.\-${}<>%]+$")
 
 
 class SplitMode(str, Enum):
@@ -98,14 +98,13 @@ def check_output_name(name: str) -> str:
     return name
 
 
-def expand_frame_tokens(name: str, frame: int) -> str:
-    """`beauty.$F4.exr` -> `beauty.0007.exr` (also `<F4>`, `%04d`, `$F`)."""
-
-    def _sub(m: re.Match[str]) -> str:
-        width = next((g for g in m.groups() if g), "")
-        return f"{frame:0{int(width)}d}" if width else str(frame)
-
-    return _FRAME_TOKEN.sub(_sub, name)
+def job_frames(text: str) -> list[int]:
+    """The frames of a job's `frames` expression (renderer/frames.py's grammar, whole
+    frames only), or the farm's FrameRangeError."""
+    try:
+        return frame_grammar.parse_whole_frame_range(text)
+    except frame_grammar.FrameRangeError as exc:
+        raise FrameRangeError(exc.message) from None
 
 
 class JobSpec(BaseModel):
@@ -155,7 +154,7 @@ class JobSpec(BaseModel):
     @classmethod
     def _frames(cls, value: str) -> str:
         try:
-            parse_frame_range(value)
+            job_frames(value)
         except FrameRangeError as exc:
             raise ValueError(exc.message) from None
         return value
@@ -179,7 +178,7 @@ class JobSpec(BaseModel):
         return value
 
     def frame_list(self) -> list[int]:
-        return parse_frame_range(self.frames)
+        return job_frames(self.frames)
 
 
 def write_schema(path: Path = SCHEMA_PATH) -> str:

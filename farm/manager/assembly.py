@@ -225,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
 
-    from farm.job.spec import expand_frame_tokens
+    from renderer.frames import expand_frame_tokens
 
     parser = argparse.ArgumentParser(prog="python -m farm.manager.assembly")
     parser.add_argument("mode", choices=["tiles", "passes"])

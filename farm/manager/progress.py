@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
+from farm.job.spec import job_frames
 from farm.state_machine.states import FrameState, TaskState
 from farm.store.db import FrameAssembly, Job, Task
 
@@ -148,6 +149,4 @@ def _at_least(expression, floor: float):  # type: ignore[no-untyped-def]
 
 
 def _frame_count(job: Job) -> int:
-    from farm.frames import parse_frame_range
-
-    return len(parse_frame_range(job.spec.get("frames", "1")))
+    return len(job_frames(job.spec.get("frames", "1")))

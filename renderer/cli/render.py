@@ -36,12 +36,12 @@ def build_parser() -> argparse.ArgumentParser:
     frames.add_argument("-i", "--frame-inc", type=float, default=1.0, metavar="INC",
                         help="frame increment (default 1)")
     frames.add_argument("--frame-range", metavar="RANGE",
-                        help="frames as START, START-END or START-ENDxSTEP, end inclusive "
-                             "(e.g. 1-100x2); replaces -f/-n/-i")
+                        help="frames as comma-separated START, START-END or START-ENDxSTEP items, end "
+                             "inclusive (e.g. 1-100x2 or 1,5,9); replaces -f/-n/-i")
     out = p.add_argument_group("output")
     out.add_argument("-o", "--output", metavar="PATH[,PATH...]",
                      help="output EXR path(s) overriding the products' productName, in order; "
-                          "frame tokens $F, $F4, <F4>, %%04d, $FF")
+                          "frame tokens $F, $F4, ${F4}, <F4>, %%04d, $FF")
     out.add_argument("--preview", metavar="PNG",
                      help="also write a display-referred 8-bit preview (frame tokens allowed)")
     out.add_argument("--display", metavar="NAME",
@@ -119,7 +119,7 @@ class _Progress:
 def _frames(args, stage_path: str) -> list[float]:
     from renderer.frames import frame_sequence, parse_frame_range
 
-    if args.frame_range:
+    if args.frame_range is not None:  # an empty range is an error, not the default frame
         if args.frame is not None or args.frame_count != 1 or args.frame_inc != 1.0:
             raise UsageError("--frame-range replaces -f/-n/-i; give one or the other")
         return parse_frame_range(args.frame_range)

@@ -1,11 +1,16 @@
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
-from farmtest import create_database, postgres_server
 
-from farm.store.db import Store, sqlite_url
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/frame_cases.py
+
+from farmtest import create_database, postgres_server  # noqa: E402
+
+from farm.store.db import Store, sqlite_url  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -1,29 +1,41 @@
+"""`tessera submit`'s frame ranges and output tokens, against the table `tessera render`
+is checked with (tests/frame_cases.py): what the CLI sends is what the server validates
+(JobSpec) and names outputs with (product_output_name)."""
+
 import pytest
+from frame_cases import BAD_RANGES, FRACTIONAL_RANGES, RANGES, TOKENS
+from pydantic import ValidationError
 
-from farm.errors import FrameRangeError
-from farm.frames import format_frame_range, parse_frame_range
-
-
-@pytest.mark.parametrize(("text", "frames"), [
-    ("1", [1]),
-    ("1-5", [1, 2, 3, 4, 5]),
-    ("1-10x3", [1, 4, 7, 10]),
-    ("1-9:4", [1, 5, 9]),
-    ("1,5,9", [1, 5, 9]),
-    ("10-12, 1-3", [1, 2, 3, 10, 11, 12]),
-    ("-3--1", [-3, -2, -1]),
-    ("5,5,1-2", [1, 2, 5]),
-])
-def test_frame_ranges_parse_to_sorted_unique_frames(text: str, frames: list[int]) -> None:
-    assert parse_frame_range(text) == frames
+from farm.cli.submit import build_spec, parser
+from farm.job.outputs import product_output_name
+from farm.job.spec import JobSpec
+from renderer.frames import format_frame_range, parse_whole_frame_range
 
 
-@pytest.mark.parametrize("text", ["", "a", "1-", "5-1", "1-10x0", "1-10x-2", "1..5", "1-1000000", "1,,2"])
-def test_bad_frame_ranges_raise_frame_range_error(text: str) -> None:
-    with pytest.raises(FrameRangeError):
-        parse_frame_range(text)
+def submitted(*argv: str) -> JobSpec:
+    """The JobSpec the server builds from `tessera submit --shared /shots/s.usda ARGV`."""
+    args = parser().parse_args(["--shared", "/shots/s.usda", *argv])
+    return JobSpec.model_validate({**build_spec(args), "stage": args.stage})
+
+
+@pytest.mark.parametrize(("text", "frames"), RANGES)
+def test_submitted_frame_ranges_name_the_table_frames(text: str, frames: list[int]) -> None:
+    assert submitted(f"--frames={text}").frame_list() == frames
+
+
+@pytest.mark.parametrize("text", BAD_RANGES + [text for text, _ in FRACTIONAL_RANGES])
+def test_bad_or_fractional_frame_ranges_are_refused_by_the_server(text: str) -> None:
+    with pytest.raises(ValidationError, match="frames"):
+        submitted(f"--frames={text}")
+
+
+@pytest.mark.parametrize(("template", "frame", "expected"), TOKENS)
+def test_submitted_output_names_expand_the_table_tokens(template: str, frame: int, expected: str) -> None:
+    spec = submitted(f"--frames={frame}", "-o", template)
+    assert product_output_name(spec.outputs, 0, None, frame) == expected
 
 
 @pytest.mark.parametrize("frames", [[1], [1, 2, 3], [1, 3, 5, 6, 7, 20], [-2, 0, 2, 4], [1, 2, 4, 8, 16]])
 def test_format_frame_range_round_trips(frames: list[int]) -> None:
-    assert parse_frame_range(format_frame_range(frames)) == frames
+    """OpenJD export writes frame lists with it (farm/job/openjd.py)."""
+    assert parse_whole_frame_range(format_frame_range(frames)) == frames

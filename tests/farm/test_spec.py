@@ -3,7 +3,7 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from farm.job.spec import SCHEMA_PATH, JobSpec, expand_frame_tokens
+from farm.job.spec import SCHEMA_PATH, JobSpec
 from farm.job.split import plan_tasks
 
 
@@ -43,13 +43,6 @@ def test_split_modes_plan_the_expected_tasks() -> None:
     passes = plan_tasks(JobSpec(name="a", stage="/s", frames="3", split={"mode": "samples", "passes": [8, 8, 16]}))
     assert [t.payload["weight"] for t in passes] == [0.25, 0.25, 0.5]
     assert len({t.payload["seed"] for t in passes}) == 3
-
-
-def test_frame_tokens_expand() -> None:
-    assert expand_frame_tokens("a.$F4.exr", 7) == "a.0007.exr"
-    assert expand_frame_tokens("a.<F3>.exr", 7) == "a.007.exr"
-    assert expand_frame_tokens("a.%04d.exr", 12) == "a.0012.exr"
-    assert expand_frame_tokens("a.$F.exr", 12) == "a.12.exr"
 
 
 def test_published_json_schema_is_current() -> None:
