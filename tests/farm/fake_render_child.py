@@ -40,7 +40,7 @@ def image(width: int, height: int, frame: float, seed: int) -> np.ndarray:
     rgba = np.stack([
         (x + 0.5) / width, (y + 0.5) / height,
         0.5 + 0.5 * np.sin(0.37 * x * y + frame + seed), np.ones_like(x),
-        10.0 + np.cos(x * 0.11 + y * 0.07 + frame),
+        10.0 + np.cos(x * 0.11 + y * 0.07 + frame + seed),  # Z differs between sample passes too
     ], axis=-1)
     return rgba
 

@@ -70,6 +70,7 @@ def test_sample_passes_merge_by_weight(tmp_path: Path) -> None:
     expected = 0.25 * ra[..., :4] + 0.75 * rb[..., :4]
     # Half precision output: within half an ulp of the exact weighted mean.
     assert np.allclose(merged[..., :4], expected, rtol=2**-11, atol=2**-24)
+    assert not np.array_equal(ra[..., 4], rb[..., 4])  # else the next line could not tell the passes apart
     assert np.array_equal(merged[..., 4], ra[..., 4])  # Z: the closest-sample AOV comes from pass 0
 
 
