@@ -29,13 +29,13 @@ def test_a_worker_prefers_the_job_it_has_warm(store: Store) -> None:
     first = make_job(store, name="first", frames="1-3")
     time.sleep(0.01)
     second = make_job(store, name="second", frames="1-3")
-    w = make_worker(store)
+    cold, warm = make_worker(store, "cold"), make_worker(store, "warm")
     with store.session() as s:
-        s.get(Worker, w).warm_job_id = second  # what the worker reports it has loaded
-    got = lease(store, w)
+        s.get(Worker, warm).warm_job_id = second  # what the worker reports it has loaded
+    got_cold, got_warm = lease(store, cold), lease(store, warm)
     with store.session() as s:
-        assert persistence.task(s, got[0]).job_id == second  # warm beats older
-    assert first != second
+        assert persistence.task(s, got_cold[0]).job_id == first  # without affinity: the older job
+        assert persistence.task(s, got_warm[0]).job_id == second  # warm beats older
 
 
 def test_pools_and_tags_filter_workers(store: Store) -> None:
