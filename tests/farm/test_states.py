@@ -112,6 +112,26 @@ def test_a_worker_failing_repeatedly_on_a_job_is_blocklisted(store: Store) -> No
     assert lease(store, good) is not None
 
 
+def test_the_last_worker_able_to_take_a_job_is_never_blocklisted(store: Store) -> None:
+    # Each failure spends the task's only try, so the worker's failures are all on
+    # different tasks and count towards the blocklist.
+    job = make_job(store, frames="1-7", max_retries=0)
+    bad, last, gone = make_worker(store, "bad"), make_worker(store, "last"), make_worker(store, "gone")
+    with store.session() as s:
+        s.get(Worker, gone).state = "offline"  # an offline worker cannot take the job
+    for worker in (bad, last):
+        for _ in range(BLOCKLIST_THRESHOLD):
+            task_id, lease_id, _ = lease(store, worker)
+            with store.session() as s:
+                fail_task(s, task_id, worker, lease_id, reason="error", message="no GPU driver")
+    with store.session() as s:
+        assert s.get(Blocklist, (job, bad)) is not None  # `last` could still take the job then
+        assert s.get(Blocklist, (job, last)) is None  # nobody else can: the job must not stall
+        skipped = [e.data for e in s.scalars(select(Event).where(Event.job_id == job, Event.kind == "blocklist"))]
+    assert {"worker_id": last, "failures": BLOCKLIST_THRESHOLD, "skipped": "last worker"} in skipped
+    assert lease(store, last) is not None
+
+
 def test_a_failed_task_is_retried_on_another_worker_first(store: Store) -> None:
     make_job(store, frames="1-2")
     a, b = make_worker(store, "a"), make_worker(store, "b")
@@ -157,7 +177,7 @@ def test_cancel_revokes_running_leases_and_retry_requeues(store: Store) -> None:
     with store.session() as s:
         retry_job(s, job)
     assert task_states(store, job) == ["queued"] * 3
-    assert job_state(store, job) in ("queued", "active")
+    assert job_state(store, job) == "active"  # it had started: a lease was taken
 
 
 def test_timed_out_task_is_failed_and_requeued(store: Store) -> None:
@@ -253,9 +273,9 @@ def test_a_completed_tile_is_rerendered_with_the_rest_of_its_frame(store: Store)
 
 
 def test_priority_changes_and_drained_workers(store: Store) -> None:
-    low = make_job(store, name="low", frames="1-2")
+    make_job(store, name="older", frames="1-2")
     time.sleep(0.01)
-    high = make_job(store, name="high", frames="1-2")
+    low = make_job(store, name="low", frames="1-2")  # younger: without its bump, "older" goes first
     with store.session() as s:
         set_priority(s, low, 99)
         with pytest.raises(InvalidTransitionError):
@@ -273,7 +293,7 @@ def test_priority_changes_and_drained_workers(store: Store) -> None:
     with store.session() as s:
         set_worker_enabled(s, w, True)
     offer = dispatch_lease(store, config, worker_id=w, token_id="t", warm_job_id=None)
-    assert offer is not None and offer.job_id == low != high  # the bumped job still goes first
+    assert offer is not None and offer.job_id == low  # the bumped job still goes first
 
 
 def test_pause_with_stop_running_requeues_running_tasks_without_spending_retries(store: Store) -> None:
