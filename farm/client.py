@@ -56,9 +56,7 @@ class FarmClient:
         kind = _BY_NAME.get(str(body.get("error"))) or _BY_STATUS.get(response.status_code)
         if kind is None:
             raise ApiError(response.status_code, f"HTTP {response.status_code}: {message}", body.get("detail"))
-        exc = kind(message, detail=body.get("detail"))
-        exc.status = response.status_code  # type: ignore[attr-defined]
-        raise exc
+        raise kind(message, detail=body.get("detail"))
 
     def get(self, path: str, **params: Any) -> Any:
         query = {k: v for k, v in params.items() if v is not None}

@@ -213,7 +213,7 @@ def _warm_up_usd() -> None:
             layer.Save()
             Usd.Stage.Open(layer)
             UsdUtils.ComputeAllDependencies(layer.realPath)
-    except Exception as exc:  # noqa: BLE001 - only slower checks follow
+    except Exception as exc:  # any failure: only slower checks follow
         print(f"checker warm-up failed (each check loads USD's plugins): {exc!r}", file=sys.stderr)
 
 
@@ -249,7 +249,7 @@ def _serve_forks() -> None:
                 os.dup2(errors.fileno(), 2)
                 try:
                     report = json.dumps(dependency_report(path))
-                except Exception as exc:  # noqa: BLE001 - the verdict carries it
+                except Exception as exc:  # any failure: the verdict carries it
                     report = json.dumps({"error": [f"{type(exc).__name__}: {exc}"]})
                 os.write(write_end, report.encode())
                 os._exit(0)

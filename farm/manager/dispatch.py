@@ -57,7 +57,7 @@ class LeaseOffer:
     last_queued: bool = False
 
 
-def _worker(session, worker_id: str, token_id: str) -> Worker:  # type: ignore[no-untyped-def]
+def _worker(session: Session, worker_id: str, token_id: str) -> Worker:
     worker = session.get(Worker, worker_id)
     if worker is None:
         raise NotFoundError(f"no worker {worker_id!r}; register again")
@@ -324,7 +324,3 @@ def bundle_archive(store: Store, config: FarmConfig, bundle_hash: str) -> tuple[
         raise NotFoundError(f"bundle {bundle_hash} is missing from {config.bundles_dir}")
     return path, row.filename
 
-
-def worker_list(store: Store) -> list[Worker]:
-    with store.session() as session:
-        return list(session.scalars(select(Worker).order_by(Worker.registered_at)))

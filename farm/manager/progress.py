@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
+from sqlalchemy.sql import ColumnElement
 
 from farm.job.spec import job_frames
 from farm.state_machine.states import FrameState, TaskState
@@ -143,7 +144,7 @@ def jobs_progress(session: Session, jobs: list[Job], now: float | None = None) -
     return result
 
 
-def _at_least(expression, floor: float):  # type: ignore[no-untyped-def]
+def _at_least(expression: ColumnElement[float], floor: float) -> ColumnElement[float]:
     """max(expression, floor) in SQL that SQLite and PostgreSQL both speak."""
     return case((expression > floor, expression), else_=floor)
 

@@ -117,10 +117,11 @@ def frame(session: Session, job_id: str, frame: int) -> FrameAssembly | None:
 
 
 def frame_state_counts(session: Session, job_id: str) -> dict[str, int]:
-    return dict(session.execute(  # type: ignore[arg-type]
+    rows = session.execute(
         select(FrameAssembly.state, func.count()).where(FrameAssembly.job_id == job_id)
         .group_by(FrameAssembly.state)
-    ).all())
+    )
+    return {state: count for state, count in rows}
 
 
 def set_frame_states(session: Session, job_id: str, *, to: str, now: float, among: Iterable[str] | None = None,

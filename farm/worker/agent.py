@@ -31,7 +31,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import httpx
 
@@ -49,6 +49,7 @@ from farm.job.outputs import inside, product_output_name
 from farm.worker.render_runner import RenderRunner
 
 log = logging.getLogger("tessera.worker")
+T = TypeVar("T")
 
 # The next task is leased when the last render of a task has about this long left (by
 # its progress so far), so the lease's round trip does not keep the core waiting; a task
@@ -234,7 +235,7 @@ class WorkerAgent:
             self.client.close()
         return 0
 
-    def _retrying(self, call):  # type: ignore[no-untyped-def]
+    def _retrying(self, call: Callable[[], T]) -> T:
         """Retry a call while the server is unreachable (it may be restarting)."""
         delay = 0.5
         while True:
@@ -534,7 +535,7 @@ class WorkerAgent:
     def _fail(self, wid: str, task_id: str, lease_id: str, reason: str, message: str) -> None:
         self._report(lambda: self.client.fail(wid, task_id, lease_id, reason, message, self._log.drain()))
 
-    def _report(self, call) -> None:  # type: ignore[no-untyped-def]
+    def _report(self, call: Callable[[], object]) -> None:
         try:
             self._retrying(call)
         except LeaseLostError:

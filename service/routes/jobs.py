@@ -6,6 +6,7 @@ import asyncio
 import json
 import shutil
 import tempfile
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -13,6 +14,7 @@ from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, Uplo
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, Response, StreamingResponse
 from pydantic import ValidationError
+from sqlalchemy.orm import Session
 
 from farm.errors import JobSpecError, NotFoundError, PayloadTooLargeError
 from farm.job import openjd
@@ -24,7 +26,7 @@ from farm.manager.submit import submit_job, submit_upload
 from farm.state_machine import tasks as task_transitions
 from farm.state_machine.jobs import cancel_job, delete_job, pause_job, resume_job, retry_job, set_priority
 from farm.store import queries
-from farm.store.db import Token
+from farm.store.db import Job, Token
 from service import auth
 from service.models import (
     ErrorOut,
@@ -172,7 +174,7 @@ def export_openjd(request: Request, job_id: str, _token: Submitter) -> dict[str,
     return openjd.export_template(spec, stage=job.stage_path)
 
 
-def _control(request: Request, job_id: str, transition) -> JobOut:  # type: ignore[no-untyped-def]
+def _control(request: Request, job_id: str, transition: Callable[[Session, str], Job]) -> JobOut:
     with request.app.state.store.session() as session:
         transition(session, job_id)
     return _job_out(request, job_id, new_work=transition in (resume_job, retry_job))
@@ -305,7 +307,7 @@ async def events(
                 return queries.last_event_id(session)
         start = await run_in_threadpool(newest)
 
-    async def stream():  # type: ignore[no-untyped-def]
+    async def stream() -> AsyncIterator[str]:
         cursor = start
         idle = 0.0
         yield "retry: 2000\n\n"

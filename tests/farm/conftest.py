@@ -8,9 +8,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/frame_cases.py
 
-from farmtest import create_database, postgres_server  # noqa: E402
+from farmtest import create_database, postgres_server
 
-from farm.store.db import Store, sqlite_url  # noqa: E402
+from farm.store.db import Store, sqlite_url
 
 
 @pytest.fixture(scope="session")

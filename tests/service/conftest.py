@@ -8,7 +8,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "farm"))  # farmtest helpers
 
-from farmtest import FarmServer, postgres_server  # noqa: E402
+from farmtest import FarmServer, postgres_server
 
 
 @pytest.fixture(scope="session")
