@@ -11,6 +11,8 @@ import OpenImageIO as oiio
 import pytest
 from farmtest import PYTHON, REPO, SCENES, FarmServer, create_database, real_renderer_problem
 
+from farm.job.split import PASS_SEED_STRIDE
+
 STAGE = SCENES / "sphere.usda"
 
 
@@ -103,11 +105,16 @@ def test_sample_passes_merge_to_the_sum_of_their_samples(tmp_path: Path) -> None
         (output,) = farm.outputs(job["id"])
         spec, merged = read(farm.data_dir / "jobs" / job["id"] / output["name"])
         assert spec.getattribute("tessera:samples") == 8 and spec.getattribute("tessera:mergedPasses") == 3
-        _s, reference = read(bare_render(tmp_path, 2, "--samples", "64", "-r", "32", "24"))
+        # Each pass is the bare render with its samples and seed (docs/job-spec.md, split
+        # modes); the merge is their mean weighted by samples, rounded once to the file's
+        # half floats: within half an ulp of half precision of that mean.
         rgb = [i for i, n in enumerate(spec.channelnames) if n in ("R", "G", "B")]
-        # An 8-sample estimate of the same image: close to a 64-sample one on average.
-        error = np.abs(merged[..., rgb] - reference[..., rgb]).mean()
-        assert error < 0.1 * max(reference[..., rgb].mean(), 1e-3), error
+        expected = np.zeros_like(merged[..., rgb])
+        for i, samples in enumerate((2, 2, 4)):
+            _s, bare = read(bare_render(tmp_path / f"pass{i}", 2, "--samples", str(samples),
+                                        "--seed", str(i * PASS_SEED_STRIDE), "-r", "32", "24"))
+            expected += bare[..., rgb] * (samples / 8)
+        assert np.allclose(merged[..., rgb], expected, rtol=2**-11, atol=2**-24)
         logs = [c["text"] for t in farm.tasks(job["id"])
                 for c in farm.api().get(f"/api/v1/tasks/{t['id']}/log").json()["chunks"]]
         assert sum("scene warm" in text for text in logs) == 2  # passes differ in settings only
