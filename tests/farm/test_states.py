@@ -61,7 +61,7 @@ def test_job_completes_when_every_task_completes(store: Store) -> None:
     assert job_state(store, job) == "completed"
     with store.session() as s:
         kinds = [e.kind for e in s.scalars(select(Event).where(Event.job_id == job).order_by(Event.id))]
-    assert kinds.count("task") >= 6 and kinds[0] == "job" and kinds[-1] == "job"
+    assert kinds.count("task") == 6 and kinds[0] == "job" and kinds[-1] == "job"  # 3 leases, 3 completions
 
 
 def test_a_stale_lease_cannot_touch_the_task(store: Store) -> None:
