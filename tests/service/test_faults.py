@@ -140,7 +140,10 @@ def test_a_task_that_always_crashes_fails_after_its_retries_and_the_rest_complet
 
 def test_a_worker_that_lost_its_lease_stops_its_copy(farm: FarmServer, tmp_path: Path) -> None:
     piddir = tmp_path / "pids"
-    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=6.0, pid_dir=str(piddir))
+    # The render outlasts the lease expiry and the fresh worker's start however slow the
+    # machine: a stale copy that finished meanwhile is an idle warm subprocess, not a copy
+    # still rendering, and would stay alive rightly.
+    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=20.0, pid_dir=str(piddir))
     job = farm.upload({"name": "lost", "frames": "1"}, stage).json()
     stale = farm.start_worker("stale")
     farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["progress"] > 0.05)
