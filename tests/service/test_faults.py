@@ -211,7 +211,11 @@ def test_a_task_past_its_timeout_is_failed_and_its_render_killed(farm: FarmServe
     stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, pid_dir=str(piddir))
     job = farm.upload({"name": "slow", "frames": "1", "task_timeout": 1.5, "max_retries": 0}, stage).json()
     farm.start_worker("w1")
-    farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["progress"] > 0)
+    # Wait for the render subprocess, not for the task to be seen active: on a loaded
+    # machine the 1.5 s can run out between two polls, and the task is failed already.
+    deadline = time.time() + 60
+    while not pids(piddir) and time.time() < deadline:
+        time.sleep(0.05)
     (child,) = pids(piddir)
     done = farm.wait_job(job["id"], timeout=30)
     assert done["state"] == "failed"
