@@ -1,6 +1,6 @@
 """A stand-in render subprocess for scheduling tests only (leases, retries, kill -9).
 
-It speaks farm/render_runner.py's protocol and writes small deterministic EXRs (half RGBA
+It speaks farm/worker/render_runner.py's protocol and writes small deterministic EXRs (half RGBA
 and a float Z, full display window, the tile's data window), so the farm's plumbing and
 tile assembly can be exercised before, and independently of, the real renderer. Its
 behaviour comes from the stage's customLayerData:
@@ -40,7 +40,7 @@ def image(width: int, height: int, frame: float, seed: int) -> np.ndarray:
     rgba = np.stack([
         (x + 0.5) / width, (y + 0.5) / height,
         0.5 + 0.5 * np.sin(0.37 * x * y + frame + seed), np.ones_like(x),
-        10.0 + np.cos(x * 0.11 + y * 0.07 + frame),
+        10.0 + np.cos(x * 0.11 + y * 0.07 + frame + seed),  # Z differs between sample passes too
     ], axis=-1)
     return rgba
 

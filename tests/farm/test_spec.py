@@ -3,8 +3,8 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from farm.spec import SCHEMA_PATH, JobSpec, expand_frame_tokens
-from farm.split import plan_tasks
+from farm.job.spec import SCHEMA_PATH, JobSpec
+from farm.job.split import plan_tasks
 
 
 def test_unknown_fields_are_rejected() -> None:
@@ -45,13 +45,6 @@ def test_split_modes_plan_the_expected_tasks() -> None:
     assert len({t.payload["seed"] for t in passes}) == 3
 
 
-def test_frame_tokens_expand() -> None:
-    assert expand_frame_tokens("a.$F4.exr", 7) == "a.0007.exr"
-    assert expand_frame_tokens("a.<F3>.exr", 7) == "a.007.exr"
-    assert expand_frame_tokens("a.%04d.exr", 12) == "a.0012.exr"
-    assert expand_frame_tokens("a.$F.exr", 12) == "a.12.exr"
-
-
 def test_published_json_schema_is_current() -> None:
     assert json.loads(SCHEMA_PATH.read_text()) == JobSpec.model_json_schema(), \
-        "schemas/job.schema.json is stale: run python -m farm.spec"
+        "schemas/job.schema.json is stale: run python -m farm.job.spec"

@@ -140,7 +140,10 @@ def test_a_task_that_always_crashes_fails_after_its_retries_and_the_rest_complet
 
 def test_a_worker_that_lost_its_lease_stops_its_copy(farm: FarmServer, tmp_path: Path) -> None:
     piddir = tmp_path / "pids"
-    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=6.0, pid_dir=str(piddir))
+    # The render outlasts the lease expiry and the fresh worker's start however slow the
+    # machine: a stale copy that finished meanwhile is an idle warm subprocess, not a copy
+    # still rendering, and would stay alive rightly.
+    stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=20.0, pid_dir=str(piddir))
     job = farm.upload({"name": "lost", "frames": "1"}, stage).json()
     stale = farm.start_worker("stale")
     farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["progress"] > 0.05)
@@ -208,7 +211,11 @@ def test_a_task_past_its_timeout_is_failed_and_its_render_killed(farm: FarmServe
     stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, pid_dir=str(piddir))
     job = farm.upload({"name": "slow", "frames": "1", "task_timeout": 1.5, "max_retries": 0}, stage).json()
     farm.start_worker("w1")
-    farm.wait_task(job["id"], lambda t: t["state"] == "active" and t["progress"] > 0)
+    # Wait for the render subprocess, not for the task to be seen active: on a loaded
+    # machine the 1.5 s can run out between two polls, and the task is failed already.
+    deadline = time.time() + 60
+    while not pids(piddir) and time.time() < deadline:
+        time.sleep(0.05)
     (child,) = pids(piddir)
     done = farm.wait_job(job["id"], timeout=30)
     assert done["state"] == "failed"
