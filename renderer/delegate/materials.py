@@ -1,9 +1,9 @@
 """UsdShade materials: binding resolution and UsdPreviewSurface as constants.
 
 Binding: the RenderSettings' `materialBindingPurposes` are tried in order (`full`,
-`preview`, and `""` for allPurpose); a purpose-specific binding found for a purpose not
-in the list (e.g. an allPurpose binding when only `full` is listed) does not count, so
-the list means exactly what UsdRender says. GeomSubsets of family `materialBind` give
+`preview`, and `""` or `"allPurpose"` for the allPurpose binding); each purpose takes only
+bindings of that purpose (an allPurpose binding counts only where allPurpose is listed),
+so the list means exactly what UsdRender says. GeomSubsets of family `materialBind` give
 per-face materials.
 
 Surface: the material's `surface` output for the `tessera` render context, else the
@@ -57,23 +57,29 @@ class ResolvedMaterial:
     time_varying: list[Usd.Attribute] = field(default_factory=list)
 
 
+def binding_purpose(purpose: str) -> str:
+    """A `materialBindingPurposes` entry as a UsdShade material purpose. UsdShade's
+    `allPurpose` token is the empty token (UsdShadeTokens->allPurpose); Houdini writes the
+    token's name, `"allPurpose"`, which names no binding of its own and means the same."""
+    return "" if purpose == "allPurpose" else purpose
+
+
 def bound_material(prim: Usd.Prim, purposes: list[str]) -> UsdShade.Material | None:
-    """The material bound to `prim` for the first purpose in `purposes` that has one."""
+    """The material bound to `prim` for the first purpose in `purposes` that has one.
+
+    Each purpose is resolved by UsdShade's ComputeBoundMaterial (ancestors, collections,
+    binding strength). For a named purpose it falls back to the allPurpose binding; that
+    fallback counts only where `""` comes in the list, so `["full"]` ignores allPurpose
+    bindings and `["preview", "full", ""]` prefers a full binding to an allPurpose one."""
     api = UsdShade.MaterialBindingAPI(prim)
-    for purpose in purposes:
-        token = purpose or UsdShade.Tokens.allPurpose
-        material, relationship = api.ComputeBoundMaterial(token)
-        if not material:
-            continue
-        # ComputeBoundMaterial falls back to allPurpose bindings; count that only when
-        # allPurpose is itself listed.
-        if purpose and _binding_purpose(relationship) != purpose and "" not in purposes:
-            continue
-        return material
+    for purpose in map(binding_purpose, purposes):
+        material, relationship = api.ComputeBoundMaterial(purpose or UsdShade.Tokens.allPurpose)
+        if material and _relationship_purpose(relationship) == purpose:
+            return material
     return None
 
 
-def _binding_purpose(relationship: Usd.Relationship) -> str:
+def _relationship_purpose(relationship: Usd.Relationship) -> str:
     if not relationship:
         return ""
     if ":collection:" in relationship.GetName():

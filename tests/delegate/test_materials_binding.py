@@ -183,3 +183,128 @@ def test_a_texture_input_uses_the_textures_average_color(tmp_path):
     delegate, sink = populate(stage)
     assert _material_of(sink).diffuse_color == pytest.approx((0.25, 0.25, 0.25), abs=1e-3)
     assert any("average color" in p.message for p in delegate.problems)
+
+
+# A stage as Houdini's Solaris writes it: an unnamed-purpose `material:binding` and
+# RenderSettings' materialBindingPurposes = ["full", "allPurpose"] (the token's name, not
+# UsdShadeTokens->allPurpose, which is the empty token).
+HOUDINI_STAGE = """#usda 1.0
+(
+    defaultPrim = "World"
+    metersPerUnit = 1
+    upAxis = "Y"
+    renderSettingsPrimPath = "/Render/rendersettings"
+)
+
+def Xform "World"
+{
+    def Mesh "card" (
+        prepend apiSchemas = ["MaterialBindingAPI"]
+    )
+    {
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 1, 2, 3]
+        point3f[] points = [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)]
+        rel material:binding = </materials/glow>
+        uniform token subdivisionScheme = "none"
+    }
+
+    def Camera "camera1"
+    {
+        token projection = "orthographic"
+        float horizontalAperture = 10
+        float verticalAperture = 10
+        float2 clippingRange = (0.01, 100)
+        double3 xformOp:translate = (0, 0, 5)
+        uniform token[] xformOpOrder = ["xformOp:translate"]
+    }
+}
+
+def Scope "materials"
+{
+    def Material "glow"
+    {
+        token outputs:surface.connect = </materials/glow/surface.outputs:surface>
+
+        def Shader "surface"
+        {
+            uniform token info:id = "UsdPreviewSurface"
+            color3f inputs:diffuseColor = (0, 0, 0)
+            color3f inputs:emissiveColor = (0.25, 0.5, 0.75)
+            token outputs:surface
+        }
+    }
+}
+
+def Scope "Render"
+{
+    def RenderSettings "rendersettings"
+    {
+        rel camera = </World/camera1>
+        uniform token[] includedPurposes = ["default"]
+        uniform token[] materialBindingPurposes = ["full", "allPurpose"]
+        token renderingColorSpace = "lin_rec709_scene"
+        rel products = </Render/Products/renderproduct>
+        uniform int2 resolution = (4, 4)
+        int tessera:samples = 4
+    }
+
+    def Scope "Products"
+    {
+        def RenderProduct "renderproduct"
+        {
+            rel orderedVars = </Render/Products/renderproduct/Vars/Beauty>
+            token productName = "PRODUCT"
+            token productType = "raster"
+
+            def Scope "Vars"
+            {
+                def RenderVar "Beauty"
+                {
+                    uniform token dataType = "color4f"
+                    uniform string sourceName = "C"
+                    uniform token sourceType = "raw"
+                }
+            }
+        }
+    }
+}
+"""
+
+
+def test_allpurpose_named_by_houdini_is_the_unnamed_binding_purpose(tmp_path):
+    """["full", "allPurpose"] must find the card's purpose-less binding: the card then
+    shows its emissive colour exactly (no lights, black diffuse: emission is all a camera
+    ray brings back, the same value at every sample). Dropping the binding gives the
+    displayColor fallback, which is black without lights."""
+    from renderer.output import read_exr
+    from renderer.session import RenderSession
+
+    path = tmp_path / "houdini.usda"
+    path.write_text(HOUDINI_STAGE.replace("PRODUCT", str(tmp_path / "beauty.exr")))
+    with RenderSession(path) as session:
+        assert session.render_spec(1).material_binding_purposes == ["full", "allPurpose"]
+        result = session.render_frame(1)
+    assert not any("glow" in w or "fallback" in w for w in result.stats.warnings)
+    spec, pixels = read_exr(result.outputs[0])
+    rgb = pixels[..., [list(spec.channelnames).index(c) for c in "RGB"]]
+    # Every pixel sees the card; float32 rounding of the filter's weighted mean only.
+    assert np.allclose(rgb, (0.25, 0.5, 0.75), rtol=1e-6), rgb
+
+
+@pytest.mark.parametrize("purposes, expected", [
+    (["full", "allPurpose"], "Full"),
+    (["allPurpose", "full"], "All"),
+    (["preview", "full", ""], "Full"),
+])
+def test_listed_purposes_are_tried_in_order_with_allpurpose_by_either_name(purposes, expected):
+    """A prim with full and allPurpose bindings (no preview one): each listed purpose takes
+    only its own bindings, so a later `full` beats a still later allPurpose."""
+    stage = new_stage()
+    q = quad(stage, "/Q")
+    colors = {"All": (1, 0, 0), "Full": (0, 1, 0)}
+    for name, purpose in (("All", ""), ("Full", "full")):
+        bind(q.GetPrim(), preview_material(stage, f"/Looks/{name}", diffuseColor=colors[name]),
+             purpose)
+    delegate, sink = populate(stage, material_binding_purposes=purposes)
+    assert _material_of(sink).diffuse_color == pytest.approx(colors[expected])
