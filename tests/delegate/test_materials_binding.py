@@ -308,3 +308,21 @@ def test_listed_purposes_are_tried_in_order_with_allpurpose_by_either_name(purpo
              purpose)
     delegate, sink = populate(stage, material_binding_purposes=purposes)
     assert _material_of(sink).diffuse_color == pytest.approx(colors[expected])
+
+
+def test_a_geom_subset_with_out_of_range_indices_keeps_its_valid_faces():
+    stage = new_stage()
+    pts = [(x, y, 0) for y in (0, 1) for x in range(4)]
+    m = mesh(stage, "/World/M", pts, [4, 4, 4], [0, 1, 5, 4, 1, 2, 6, 5, 2, 3, 7, 6])
+    bind(m.GetPrim(), preview_material(stage, "/Looks/Base", diffuseColor=(1, 1, 1)))
+    subset = UsdShade.MaterialBindingAPI(m.GetPrim()).CreateMaterialBindSubset(
+        "right", [1, 5, -2, 2], UsdGeom.Tokens.face)
+    bind(subset.GetPrim(), preview_material(stage, "/Looks/Red", diffuseColor=(1, 0, 0)))
+    delegate, sink = populate(stage, file="shot.usda")
+    geometry = sink.meshes[0]
+    colors = [sink.materials[int(i)].diffuse_color for i in geometry.material_ids]
+    # Two triangles per quad: face 0 keeps the mesh's material, faces 1 and 2 the subset's.
+    assert colors == [pytest.approx((1, 1, 1))] * 2 + [pytest.approx((1, 0, 0))] * 4
+    [problem] = delegate.problems
+    assert problem.prim == "/World/M" and problem.file == "shot.usda" and not problem.skipped
+    assert "right" in problem.message and "(5, -2)" in problem.message

@@ -56,6 +56,12 @@ def build_mesh_data(geometry: MeshGeometry, material_ids: np.ndarray,
     )
 
 
+def _listed(values: np.ndarray, shown: int = 8) -> str:
+    """Some values of an array, and how many more, for a warning."""
+    head = ", ".join(str(int(v)) for v in values[:shown])
+    return head + (f", ... {len(values) - shown} more" if len(values) > shown else "")
+
+
 @dataclass
 class GeometryRecord:
     geometry_id: int
@@ -151,10 +157,14 @@ class MeshAdapter:
             if indices is None:
                 continue
             indices = np.asarray(indices, dtype=np.int64)
-            if len(indices) and (indices.min() < 0 or indices.max() >= face_count):
-                ctx.problem("GeomSubset indices out of range; subset ignored",
-                            str(subset.GetPath()))
-                continue
+            bad = (indices < 0) | (indices >= face_count)
+            if bad.any():
+                # A few bad indices (often from a mesh edited after its subsets were
+                # made) should not lose the material of every face the subset names.
+                ctx.problem(f"GeomSubset {subset.GetPrim().GetName()} has indices outside "
+                            f"0..{face_count - 1} ({_listed(indices[bad])}); they are "
+                            "ignored, its other faces keep its material", path)
+                indices = indices[~bad]
             resolved.append(self._resolve_material(subset.GetPrim(), path, geometry, time))
             face_material[indices] = len(resolved) - 1
             ctx.track(subset.GetIndicesAttr(), time)
