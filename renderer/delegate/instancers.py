@@ -1,26 +1,29 @@
 """The point-instancer adapter: UsdGeom.PointInstancer prims to instances of their
-prototypes' meshes.
+prototypes' meshes and lights.
 
 Placements come from ComputeInstanceTransformsAtTime (positions, orientations, scales,
 the prototype's own transform excluded), honouring `invisibleIds` and `inactiveIds`
 (ComputeMaskAtTime); instancers nested inside prototypes are flattened, up to 8 deep.
 All instances of one prototype mesh go to the core in one `add_instances` call; their
-primId names the prototype prim and instanceId says which instance.
+primId names the prototype prim and instanceId says which instance. A UsdLux light inside
+a prototype becomes one core light per instance, at the instance's transform (lights.py,
+`LightAdapter.place`), as an authored light would be.
 
-Between frames: moved instances get `set_instance_transforms`. Another instance set
+Between frames: moved instances get `set_instance_transforms`, moved lights `set_light`. Another instance set
 (protoIndices or the mask) raises RebuildNeeded; an animated prototype makes every frame
 a rebuild (SyncContext.always_rebuild).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from renderer._usd import Usd, UsdGeom
 from renderer.delegate.bounds import Bounds
-from renderer.delegate.lights import is_light
+from renderer.delegate.lights import LightAdapter, LightReader, is_light
 from renderer.delegate.mesh.adapter import GeometryRecord, MeshAdapter, reader_for
 from renderer.delegate.sync import RebuildNeeded, SyncContext, UpdateStats
 from renderer.delegate.volumes.adapter import is_volume
@@ -30,20 +33,23 @@ MAX_NESTING = 8
 
 @dataclass
 class Template:
-    """A mesh inside a prototype, relative to the prototype root's parent space."""
+    """A mesh or a light inside a prototype, relative to the prototype root's parent
+    space: exactly one of `geometry` and `light` is set."""
 
-    geometry: GeometryRecord
     rel: np.ndarray
     path: str
+    geometry: GeometryRecord | None = None
+    light: LightReader | None = None
 
 
 @dataclass
 class InstancerGroup:
-    """The core instances of one prototype mesh placed by one instancer."""
+    """The core instances (or lights) of one prototype mesh (or light) placed by one
+    instancer."""
 
     template: Template
     selection: np.ndarray  # instancer indices of the instances (visible, this prototype)
-    instance_ids: list[int]
+    instance_ids: list[int]  # core instance ids, or light ids for a light template
 
 
 @dataclass
@@ -55,7 +61,8 @@ class InstancerRecord:
 
     @property
     def instance_ids(self) -> list[int]:
-        return [i for g in self.groups for i in g.instance_ids]
+        """The core instances of meshes (not the lights)."""
+        return [i for g in self.groups if g.template.geometry for i in g.instance_ids]
 
 
 @dataclass
@@ -75,9 +82,10 @@ def _instance_transforms(pi: UsdGeom.PointInstancer, time: Usd.TimeCode) -> np.n
 class InstancerAdapter:
     """Point instancers of one core scene (a PrimAdapter, renderer/delegate/sync.py)."""
 
-    def __init__(self, context: SyncContext, meshes: MeshAdapter):
+    def __init__(self, context: SyncContext, meshes: MeshAdapter, lights: LightAdapter):
         self.context = context
         self.meshes = meshes
+        self.lights = lights
         self.records: list[InstancerRecord] = []
         self._proto_templates: dict[str, list[Template]] = {}
         self._shared_ids: dict[str, int] = {}
@@ -109,9 +117,13 @@ class InstancerAdapter:
             for template in proto_templates:
                 # All instances of this prototype mesh at once: rel @ instance @ world.
                 xforms = template.rel @ placed @ world
-                ids = ctx.sink.add_instances(template.geometry.geometry_id, xforms,
-                                             self._shared_prim_id(template.path), selection,
-                                             template.geometry.double_sided)
+                prim_id = self._shared_prim_id(template.path)
+                if template.light is not None:
+                    ids = self.lights.place(template.light, xforms, prim_id, time)
+                else:
+                    ids = ctx.sink.add_instances(template.geometry.geometry_id, xforms,
+                                                 prim_id, selection,
+                                                 template.geometry.double_sided)
                 groups.append(InstancerGroup(template, selection, list(ids)))
         self.records.append(InstancerRecord(
             prim, groups, (proto.tobytes(), np.asarray(mask, dtype=bool).tobytes()), varies))
@@ -152,8 +164,8 @@ class InstancerAdapter:
                     if inner.mask and not inner.mask[i]:
                         continue
                     for t in inner.templates[proto_index]:
-                        templates.append(Template(t.geometry, t.rel @ inner.matrices[i] @ rel,
-                                                  t.path))
+                        templates.append(dataclasses.replace(
+                            t, rel=t.rel @ inner.matrices[i] @ rel))
                 if self._varies(prim):
                     ctx.always_rebuild = True
                 continue
@@ -163,10 +175,11 @@ class InstancerAdapter:
                 if record is not None:
                     if record.points_vary:
                         ctx.always_rebuild = True
-                    templates.append(Template(record, rel, str(prim.GetPath())))
+                    templates.append(Template(rel, str(prim.GetPath()), geometry=record))
             elif is_light(prim):
-                ctx.problem("lights inside point-instancer prototypes are ignored",
-                            str(prim.GetPath()))
+                light = self.lights.reader(prim)
+                if light is not None:
+                    templates.append(Template(rel, str(prim.GetPath()), light=light))
             elif is_volume(prim):
                 ctx.problem("volumes inside point-instancer prototypes are ignored",
                             str(prim.GetPath()))
@@ -240,7 +253,10 @@ class InstancerAdapter:
         moved = 0
         for group in record.groups:
             xforms = group.template.rel @ matrices[group.selection] @ world
-            ctx.sink.set_instance_transforms(group.instance_ids, xforms)
+            if group.template.light is not None:
+                self.lights.move(group.instance_ids, xforms)
+            else:
+                ctx.sink.set_instance_transforms(group.instance_ids, xforms)
             moved += len(group.instance_ids)
         return moved
 

@@ -21,6 +21,7 @@ Between frames, a light whose inputs or transform vary is re-read and replaced w
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,11 +157,14 @@ class LightRecord:
     light_id: int
     reader: LightReader
     prim_id: int
-    varies: bool
+    varies: bool  # the light's inputs, or its prim's transform for an authored light
+    placement: np.ndarray | None = None  # light to world of an instanced light, else None
+    moved: bool = False  # a new placement the core does not have yet
 
 
 class LightAdapter:
-    """UsdLux lights of one core scene (a PrimAdapter, renderer/delegate/sync.py)."""
+    """UsdLux lights of one core scene (a PrimAdapter, renderer/delegate/sync.py), the
+    authored ones and those a point instancer places (instancers.py)."""
 
     def __init__(self, context: SyncContext):
         self.context = context
@@ -172,18 +176,52 @@ class LightAdapter:
 
     def populate(self, prim: Usd.Prim, time: Usd.TimeCode) -> None:
         ctx = self.context
-        reader = LightReader(prim, ctx.color)
-        path = str(prim.GetPath())
-        if reader.kind is None:
-            ctx.unsupported[str(prim.GetTypeName()) or "LightAPI prim"] += 1
+        reader = self.reader(prim)
+        if reader is None:
             return
-        prim_id = ctx.prim_id(path)
-        reading = reader.read(time, ctx.world(prim), prim_id)
-        for warning in reading.warnings:
-            ctx.problem(warning, path)
-        light_id = ctx.sink.add_light(reading.desc)
+        prim_id = ctx.prim_id(str(prim.GetPath()))
+        light_id = ctx.sink.add_light(self._read(reader, time, ctx.world(prim), prim_id))
         self.records.append(LightRecord(light_id, reader, prim_id,
                                         reader.time_varying() or ctx.xform_varies(prim)))
+
+    def reader(self, prim: Usd.Prim) -> LightReader | None:
+        """The reader of a light prim; None for a light type the core has not (counted
+        in SyncContext.unsupported)."""
+        reader = LightReader(prim, self.context.color)
+        if reader.kind is None:
+            self.context.unsupported[str(prim.GetTypeName()) or "LightAPI prim"] += 1
+            return None
+        return reader
+
+    def _read(self, reader: LightReader, time: Usd.TimeCode, world: np.ndarray,
+              prim_id: int) -> LightDesc:
+        reading = reader.read(time, world, prim_id)
+        for warning in reading.warnings:
+            self.context.problem(warning, str(reader.prim.GetPath()))
+        return reading.desc
+
+    def place(self, reader: LightReader, placements: np.ndarray, prim_id: int,
+              time: Usd.TimeCode) -> list[int]:
+        """One core light per placement (light to world, (N, 4, 4)) of a light inside a
+        point instancer's prototype: the prim is read once, the placement replaces its
+        transform."""
+        desc = self._read(reader, time, np.eye(4), prim_id)
+        ids = []
+        for placement in placements:
+            light_id = self.context.sink.add_light(dataclasses.replace(desc, xform=placement))
+            self.records.append(LightRecord(light_id, reader, prim_id, reader.time_varying(),
+                                            placement))
+            ids.append(light_id)
+        return ids
+
+    def move(self, light_ids: list[int], placements: np.ndarray) -> None:
+        """New placements of instanced lights (the instancer moved its instances); the core
+        gets them in `update`, which runs after the instancers'."""
+        by_id = {r.light_id: r for r in self.records}
+        for light_id, placement in zip(light_ids, placements):
+            record = by_id[light_id]
+            if not np.array_equal(record.placement, placement):
+                record.placement, record.moved = placement, True
 
     def time_varying(self) -> bool:
         return any(light.varies for light in self.records)
@@ -191,8 +229,10 @@ class LightAdapter:
     def update(self, time: Usd.TimeCode, stats: UpdateStats) -> None:
         ctx = self.context
         for light in self.records:
-            if not light.varies:
+            if not (light.varies or light.moved):
                 continue
-            reading = light.reader.read(time, ctx.world(light.reader.prim), light.prim_id)
+            world = ctx.world(light.reader.prim) if light.placement is None else light.placement
+            reading = light.reader.read(time, world, light.prim_id)
             ctx.sink.set_light(light.light_id, reading.desc)
+            light.moved = False
             stats.lights_updated += 1

@@ -84,8 +84,8 @@ class StageDelegate:
                                           self.sink_factory(), time)
         skel = SkelBindings()
         self._meshes = MeshAdapter(ctx, skel)
-        self._instancers = InstancerAdapter(ctx, self._meshes)
         self._lights = LightAdapter(ctx)
+        self._instancers = InstancerAdapter(ctx, self._meshes, self._lights)
         self._volumes = VolumeAdapter(ctx)
         # In the order their updates run: meshes before the instances placed on them.
         self._adapters: list[PrimAdapter] = [self._meshes, self._instancers, self._lights,

@@ -221,3 +221,66 @@ def test_the_cornell_rect_light_variant_matches_its_emissive_quad(tmp_path):
     sem = difference.std(ddof=1) / math.sqrt(difference.size)
     assert abs(difference.mean()) <= 4 * sem, (difference.mean(), sem, images[0].mean())
     assert sem < 0.01 * images[0].mean()  # the test has power: 1% of the image's level
+
+
+def _bulb_instancer(stage, positions, scales, orientations, invisible=()):
+    """A PointInstancer (moved by (0.2, 1, 0)) of one SphereLight prototype (radius 0.1,
+    intensity 40, itself moved up 0.5 inside the prototype)."""
+    instancer = UsdGeom.PointInstancer.Define(stage, "/World/Bulbs")
+    instancer.AddTranslateOp().Set(Gf.Vec3d(0.2, 1.0, 0.0))
+    bulb = UsdLux.SphereLight.Define(stage, "/World/Bulbs/Protos/Bulb")
+    bulb.CreateIntensityAttr(40.0)
+    bulb.CreateRadiusAttr(0.1)
+    bulb.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.5, 0.0))
+    instancer.CreatePrototypesRel().SetTargets([bulb.GetPath()])
+    instancer.CreateProtoIndicesAttr([0] * len(positions))
+    instancer.CreatePositionsAttr([Gf.Vec3f(*p) for p in positions])
+    instancer.CreateScalesAttr([Gf.Vec3f(s, s, s) for s in scales])
+    instancer.CreateOrientationsAttr([Gf.Quath(*q) for q in orientations])
+    if invisible:
+        instancer.CreateInvisibleIdsAttr(list(invisible))
+    return instancer
+
+
+def test_point_instanced_sphere_lights_add_up_at_their_instance_transforms(tmp_path):
+    """Each instance is the prototype's light at the instance's transform: its center at
+    T + position + orientation(scale x (0, 0.5, 0)), its radius 0.1 x scale. A sphere of
+    radiance L wholly above the plane gives E = pi L (r / d)^2 cos(theta) at the patch,
+    exactly; the instances' irradiances add up. The invisible instance gives nothing."""
+    positions = [(0.0, 1.0, 0.0), (1.0, 0.5, 0.5), (-0.5, 2.0, -1.0), (0.0, 0.2, 0.0)]
+    scales = [1.0, 2.0, 1.5, 1.0]
+    half = math.sqrt(0.5)
+    # Identity, identity, 90 degrees about +Z (turns +Y into -X), identity; (w, x, y, z).
+    orientations = [(1, 0, 0, 0), (1, 0, 0, 0), (half, 0, 0, half), (1, 0, 0, 0)]
+    offsets = [np.array([0.0, 0.5, 0.0]), np.array([0.0, 0.5, 0.0]),
+               np.array([-0.5, 0.0, 0.0]), np.array([0.0, 0.5, 0.0])]
+
+    def light(stage):
+        _bulb_instancer(stage, positions, scales, orientations, invisible=[3])
+
+    irradiance = 0.0
+    for position, scale, offset in list(zip(positions, scales, offsets))[:3]:
+        center = np.array([0.2, 1.0, 0.0]) + np.array(position) + scale * offset
+        d = float(np.linalg.norm(center))
+        irradiance += math.pi * 40.0 * (0.1 * scale / d) ** 2 * center[1] / d
+    _check(_render(tmp_path, light, samples=128), RHO / math.pi * irradiance)
+
+
+def test_instanced_lights_follow_their_instancer_between_frames():
+    """Moved instances move their lights in place (set_light), without a rebuild."""
+    from stagekit import populate
+
+    from renderer._usd import Usd
+
+    stage = new_stage()
+    instancer = _bulb_instancer(stage, [(0, 0, 0), (1, 0, 0)], [1, 1], [(1, 0, 0, 0)] * 2)
+    instancer.GetPositionsAttr().Set([Gf.Vec3f(0, 0, 0), Gf.Vec3f(1, 0, 0)], 1.0)
+    instancer.GetPositionsAttr().Set([Gf.Vec3f(0, 3, 0), Gf.Vec3f(1, 0, 2)], 2.0)
+    delegate, sink = populate(stage, time=Usd.TimeCode(1.0))
+    assert [light.xform[3, :3].tolist() for light in sink.lights] == [
+        [0.2, 1.5, 0.0], [1.2, 1.5, 0.0]]
+    stats = delegate.update(Usd.TimeCode(2.0))
+    assert not stats.rebuilt and stats.lights_updated == 2
+    assert [light.xform[3, :3].tolist() for light in sink.lights] == [
+        [0.2, 4.5, 0.0], [1.2, 1.5, 2.0]]
+    assert all(light.kind == "sphere" and light.radius == pytest.approx(0.1) for light in sink.lights)
