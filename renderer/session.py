@@ -12,6 +12,7 @@ session = RenderSession("scene.usda", RenderOverrides(
     samples=None, seed=None, max_depth=None,
     threads=None,         # None or 0: all cores
     output_paths=None,    # one path per RenderProduct, in order, with frame tokens
+    default_lights=False, # light a stage without lights by the default rig (docs/lights.md)
 ))
 result = session.render_frame(
     1.0,                  # frame (a float: subframes are fine)
@@ -109,6 +110,9 @@ class RenderOverrides:
     preview: str | None = None  # a PNG path (frame tokens allowed) for the first product
     preview_display: str | None = None  # OCIO display of the preview (default: the config's)
     preview_view: str | None = None  # OCIO view of the preview (default: the display's)
+    # Light a stage that has no light with the default rig (docs/lights.md); off, so that
+    # a production frame is never lit by surprise.
+    default_lights: bool = False
 
 
 @dataclass
@@ -256,7 +260,7 @@ class RenderSession:
         self.delegate = StageDelegate(
             self.stage, self.file, self.color,
             DelegateOptions(list(spec.included_purposes), list(spec.material_binding_purposes),
-                            spec.subdivision_level),
+                            spec.subdivision_level, self.overrides.default_lights),
             CoreSink)
         self._stage_cameras = cam.find_cameras(self.stage)
         self._closed = False

@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     settings.add_argument("--seed", type=int, metavar="N", help="sampler seed")
     settings.add_argument("-j", "--threads", type=int, metavar="N",
                           help="render threads (default: all cores)")
+    settings.add_argument("--default-lights", action="store_true",
+                          help="light a stage that has no light with the default rig: a white "
+                               "dome and a key light (docs/lights.md); off by default")
     tiles = p.add_argument_group("tiles (for farms: render one tile of the data window)")
     tiles.add_argument("--tile-count", type=int, nargs=2, metavar=("X", "Y"),
                        help="split the data window into X x Y tiles")
@@ -225,7 +228,8 @@ def _run(args, progress: _Progress) -> int:
         resolution=tuple(args.resolution) if args.resolution else None,
         samples=args.samples, seed=args.seed, threads=args.threads, output_paths=outputs,
         max_depth=args.max_depth, compression=args.compression, preview=args.preview,
-        preview_display=args.display, preview_view=args.view)
+        preview_display=args.display, preview_view=args.view,
+        default_lights=args.default_lights)
     session = RenderSession(args.stage, overrides)
     seen: set[str] = set()
     partial = False

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from renderer._usd import Usd, UsdLux
+from renderer._usd import Usd, UsdGeom, UsdLux
 from renderer.color import ColorManager
 from renderer.delegate.records import LightDesc
 from renderer.delegate.sync import SyncContext, UpdateStats
@@ -59,6 +59,39 @@ def is_light(prim: Usd.Prim) -> bool:
 def _value(attr: Usd.Attribute, time: Usd.TimeCode, default):
     value = attr.Get(time) if attr else None
     return default if value is None else value
+
+
+# The default light rig (docs/lights.md): a white dome and a key light, for stages that
+# ship without lights. The key is a normalized sun-sized distant light whose intensity is
+# its illuminance: pi, so a white Lambertian card facing it reflects radiance 1 and a
+# 0.18 card 0.18. The dome adds irradiance pi x 0.5 to any unshadowed side, so a 0.18 card
+# facing the key reads 0.18 x (1 + 0.5) = 0.27.
+DEFAULT_KEY_ILLUMINANCE = np.pi
+DEFAULT_KEY_ANGLE = 0.53  # degrees: UsdLuxDistantLight's fallback, the sun's diameter
+DEFAULT_DOME_RADIANCE = 0.5
+# Towards the key, for a Y-up stage: 45 degrees above the horizon and 45 degrees to the
+# left of the stage's front (+Z, where the default camera stands).
+DEFAULT_KEY_DIRECTION_Y_UP = (-0.5, np.sqrt(0.5), 0.5)
+
+
+def default_light_rig(up_axis: str) -> list[LightDesc]:
+    """The default rig's dome and key, in the stage's up axis (for Z-up the front is -Y,
+    as for the default camera, renderer/delegate/camera.py)."""
+    towards_key = np.array(DEFAULT_KEY_DIRECTION_Y_UP)
+    up = np.array([0.0, 1.0, 0.0])
+    if up_axis == "Z":
+        towards_key = np.array([towards_key[0], -towards_key[2], towards_key[1]])
+        up = np.array([0.0, 0.0, 1.0])
+    # A distant light shines along its -Z: its +Z row points at the key.
+    x = np.cross(up, towards_key)
+    x /= np.linalg.norm(x)
+    key_xform = np.eye(4)
+    key_xform[:3, :3] = [x, np.cross(towards_key, x), towards_key]
+    dome = LightDesc(kind="dome", xform=np.eye(4), radiance=(DEFAULT_DOME_RADIANCE,) * 3,
+                     camera_visible=False)
+    key = LightDesc(kind="distant", xform=key_xform, radiance=(DEFAULT_KEY_ILLUMINANCE,) * 3,
+                    normalize=True, angle=DEFAULT_KEY_ANGLE)
+    return [dome, key]
 
 
 @dataclass
@@ -222,6 +255,12 @@ class LightAdapter:
             record = by_id[light_id]
             if not np.array_equal(record.placement, placement):
                 record.placement, record.moved = placement, True
+
+    def add_default_rig(self) -> None:
+        """The default light rig, through the same sink calls as authored lights."""
+        up_axis = str(UsdGeom.GetStageUpAxis(self.context.stage))
+        for desc in default_light_rig(up_axis):
+            self.context.sink.add_light(desc)
 
     def time_varying(self) -> bool:
         return any(light.varies for light in self.records)

@@ -120,6 +120,17 @@ class StageDelegate:
         for type_name, count in sorted(ctx.unsupported.items()):
             ctx.problem(f"{count} {type_name} prim(s) ignored: {type_name} is not supported "
                         "yet (docs/usd-support.md)", None)
+        if not (self._lights.records or self._meshes.emissive
+                or any(v.emits for v in self._volumes.records)):
+            if self.options.default_lights:
+                self._lights.add_default_rig()
+                ctx.problem("the stage has no light; it is lit by the default light rig "
+                            "(default lights are on; docs/lights.md)", None)
+            else:
+                ctx.problem("the stage has no light (no UsdLux light, emissive material or "
+                            "emissive volume): it renders black; add lights, or render with "
+                            "the default light rig (tessera render --default-lights, "
+                            "docs/lights.md)", None)
         if not self._meshes.instances and not any(
                 r.instance_ids for r in self._instancers.records) and not self._volumes.records:
             ctx.problem("the stage has no renderable geometry; rendering lights and "

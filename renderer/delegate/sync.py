@@ -40,6 +40,8 @@ class DelegateOptions:
     included_purposes: list[str] = field(default_factory=lambda: ["default", "render"])
     material_binding_purposes: list[str] = field(default_factory=lambda: ["full", ""])
     subdivision_level: int = 0  # tessera:subdivisionLevel: refine catmullClark meshes
+    # Light a stage that has no light with the default rig (lights.default_light_rig).
+    default_lights: bool = False
 
 
 @dataclass

@@ -133,7 +133,7 @@ def test_an_unknown_shader_falls_back_with_a_warning_naming_the_prim():
     bind(q.GetPrim(), material)
     delegate, sink = populate(stage, file="shot.usda")
     assert _material_of(sink).diffuse_color == pytest.approx((0.2, 0.4, 0.6), abs=1e-6)
-    [problem] = delegate.problems
+    [problem] = [p for p in delegate.problems if p.prim]  # not the stage's "no light"
     assert problem.prim == "/World/Q" and problem.file == "shot.usda" and not problem.skipped
     assert "/Looks/Weird" in problem.message and "ND_standard_surface" in problem.message
 
@@ -323,6 +323,6 @@ def test_a_geom_subset_with_out_of_range_indices_keeps_its_valid_faces():
     colors = [sink.materials[int(i)].diffuse_color for i in geometry.material_ids]
     # Two triangles per quad: face 0 keeps the mesh's material, faces 1 and 2 the subset's.
     assert colors == [pytest.approx((1, 1, 1))] * 2 + [pytest.approx((1, 0, 0))] * 4
-    [problem] = delegate.problems
+    [problem] = [p for p in delegate.problems if p.prim]  # not the stage's "no light"
     assert problem.prim == "/World/M" and problem.file == "shot.usda" and not problem.skipped
     assert "right" in problem.message and "(5, -2)" in problem.message

@@ -92,6 +92,7 @@ class MeshAdapter:
         self.instances: list[InstanceRecord] = []
         self.geometries: dict[tuple, GeometryRecord] = {}
         self._material_ids: dict[str, int] = {}
+        self.emissive = False  # some geometry has a material with an emissiveColor
         self._materials = mat.MaterialReader(context.color, context.file)
         self._fallbacks: dict[tuple, mat.ResolvedMaterial] = {}
         self._native_instance_index: dict[str, dict[str, int]] = {}
@@ -205,6 +206,7 @@ class MeshAdapter:
         if found is None:
             found = self.context.sink.add_material(resolved.desc)
             self._material_ids[resolved.key] = found
+            self.emissive = self.emissive or max(resolved.desc.emissive_color) > 0
         return found
 
     def _resolve_material(self, target: Usd.Prim, mesh_path: str, geometry: MeshGeometry,

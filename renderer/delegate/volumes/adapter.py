@@ -55,6 +55,16 @@ def _ignore(message: str, prim: str | None, skipped: bool = False) -> None:
     """A Report that drops what it is told: for a signature, the fields are only looked at."""
 
 
+def _emits_by_shader(desc: VolumeDesc) -> bool:
+    return max(desc.shader.emission) > 0 or (desc.temperature is not None
+                                             and desc.shader.blackbody > 0)
+
+
+def _emits(desc: VolumeDesc) -> bool:
+    """Whether the medium emits light: a medium emits sigma_a x Le (docs/volumes.md)."""
+    return _emits_by_shader(desc) and max(desc.shader.absorption) > 0
+
+
 @dataclass
 class VolumeRecord:
     volume_id: int
@@ -65,6 +75,7 @@ class VolumeRecord:
     signature: tuple  # (files and grids, shader) the core holds; a change refills it
     local_bounds: Bounds | None
     prim_id: int = -1
+    emits: bool = False  # the medium emits light (emission, or blackbody by temperature)
 
 
 class VolumeAdapter:
@@ -98,7 +109,8 @@ class VolumeAdapter:
         volume_id = ctx.sink.add_volume(desc)
         self.records.append(VolumeRecord(volume_id, prim, path, desc.xform,
                                          ctx.xform_varies(prim), signature,
-                                         self._local_bounds(desc, prim, time), prim_id))
+                                         self._local_bounds(desc, prim, time), prim_id,
+                                         _emits(desc)))
 
     def _describe(self, prim: Usd.Prim, time: Usd.TimeCode, xform: np.ndarray, prim_id: int,
                   report: Report) -> VolumeDesc | None:
@@ -145,9 +157,7 @@ class VolumeAdapter:
                        "constant density; volume skipped", path, True)
                 return None
             desc.bounds = bounds
-        emits = max(desc.shader.emission) > 0 or (desc.temperature is not None
-                                                  and desc.shader.blackbody > 0)
-        if emits and max(desc.shader.absorption) <= 0:
+        if _emits_by_shader(desc) and max(desc.shader.absorption) <= 0:
             report("the shader emits but absorptionColor is 0: a medium emits "
                    "sigma_a x Le (docs/volumes.md), so this volume emits nothing; "
                    "give it absorption", path, False)
