@@ -202,6 +202,7 @@ class LightAdapter:
     def __init__(self, context: SyncContext):
         self.context = context
         self.records: list[LightRecord] = []
+        self._instanced: dict[int, LightRecord] = {}  # by light id
 
     @staticmethod
     def accepts(prim: Usd.Prim) -> bool:
@@ -242,17 +243,17 @@ class LightAdapter:
         ids = []
         for placement in placements:
             light_id = self.context.sink.add_light(dataclasses.replace(desc, xform=placement))
-            self.records.append(LightRecord(light_id, reader, prim_id, reader.time_varying(),
-                                            placement))
+            record = LightRecord(light_id, reader, prim_id, reader.time_varying(), placement)
+            self.records.append(record)
+            self._instanced[light_id] = record
             ids.append(light_id)
         return ids
 
     def move(self, light_ids: list[int], placements: np.ndarray) -> None:
         """New placements of instanced lights (the instancer moved its instances); the core
         gets them in `update`, which runs after the instancers'."""
-        by_id = {r.light_id: r for r in self.records}
         for light_id, placement in zip(light_ids, placements):
-            record = by_id[light_id]
+            record = self._instanced[light_id]
             if not np.array_equal(record.placement, placement):
                 record.placement, record.moved = placement, True
 
