@@ -9,9 +9,9 @@ primId names the prototype prim and instanceId says which instance. A UsdLux lig
 a prototype becomes one core light per instance, at the instance's transform (lights.py,
 `LightAdapter.place`), as an authored light would be.
 
-Between frames: moved instances get `set_instance_transforms`, moved lights `set_light`. Another instance set
-(protoIndices or the mask) raises RebuildNeeded; an animated prototype makes every frame
-a rebuild (SyncContext.always_rebuild).
+Between frames: moved instances get `set_instance_transforms`, their lights `set_light`.
+Another instance set (protoIndices or the mask) raises RebuildNeeded; an animated
+prototype makes every frame a rebuild (SyncContext.always_rebuild).
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ class InstancerAdapter:
                 continue
             placed = placements.matrices[selection]
             for template in proto_templates:
-                # All instances of this prototype mesh at once: rel @ instance @ world.
+                # All instances of this prototype mesh (or light) at once:
+                # rel @ instance @ world.
                 xforms = template.rel @ placed @ world
                 prim_id = self._shared_prim_id(template.path)
                 if template.light is not None:
@@ -254,10 +255,10 @@ class InstancerAdapter:
         for group in record.groups:
             xforms = group.template.rel @ matrices[group.selection] @ world
             if group.template.light is not None:
-                self.lights.move(group.instance_ids, xforms)
+                self.lights.move(group.instance_ids, xforms)  # counted as lights updated
             else:
                 ctx.sink.set_instance_transforms(group.instance_ids, xforms)
-            moved += len(group.instance_ids)
+                moved += len(group.instance_ids)
         return moved
 
     # -- queries ------------------------------------------------------------------------

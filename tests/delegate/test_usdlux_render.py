@@ -280,7 +280,7 @@ def test_instanced_lights_follow_their_instancer_between_frames():
     assert [light.xform[3, :3].tolist() for light in sink.lights] == [
         [0.2, 1.5, 0.0], [1.2, 1.5, 0.0]]
     stats = delegate.update(Usd.TimeCode(2.0))
-    assert not stats.rebuilt and stats.lights_updated == 2
+    assert not stats.rebuilt and stats.lights_updated == 2 and stats.instances_moved == 0
     assert [light.xform[3, :3].tolist() for light in sink.lights] == [
         [0.2, 4.5, 0.0], [1.2, 1.5, 2.0]]
     assert all(light.kind == "sphere" and light.radius == pytest.approx(0.1) for light in sink.lights)
