@@ -15,6 +15,11 @@ Not supported (warned about when authored): light textures (`texture:file` on Re
 Dome lights: the constant color is used), light filters and shaping, light and shadow
 linking, PortalLight, GeometryLight and plugin lights.
 
+Lights inside point-instancer prototypes become one core light per instance
+(`LightAdapter.place`, called by instancers.py). A stage with no light of any kind can be
+lit by the default rig (`default_light_rig`, docs/lights.md), added with the same sink
+calls.
+
 Between frames, a light whose inputs or transform vary is re-read and replaced with
 `set_light`; nothing about a light needs a rebuild.
 """

@@ -87,7 +87,8 @@ class StageDelegate:
         self._lights = LightAdapter(ctx)
         self._instancers = InstancerAdapter(ctx, self._meshes, self._lights)
         self._volumes = VolumeAdapter(ctx)
-        # In the order their updates run: meshes before the instances placed on them.
+        # In the order their updates run: meshes before the instances placed on them,
+        # instancers before the lights they move.
         self._adapters: list[PrimAdapter] = [self._meshes, self._instancers, self._lights,
                                              self._volumes]
         predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
