@@ -15,17 +15,23 @@ Not supported (warned about when authored): light textures (`texture:file` on Re
 Dome lights: the constant color is used), light filters and shaping, light and shadow
 linking, PortalLight, GeometryLight and plugin lights.
 
+Lights inside point-instancer prototypes become one core light per instance
+(`LightAdapter.place`, called by instancers.py). A stage with no light of any kind can be
+lit by the default rig (`default_light_rig`, docs/lights.md), added with the same sink
+calls.
+
 Between frames, a light whose inputs or transform vary is re-read and replaced with
 `set_light`; nothing about a light needs a rebuild.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from renderer._usd import Usd, UsdLux
+from renderer._usd import Usd, UsdGeom, UsdLux
 from renderer.color import ColorManager
 from renderer.delegate.records import LightDesc
 from renderer.delegate.sync import SyncContext, UpdateStats
@@ -58,6 +64,39 @@ def is_light(prim: Usd.Prim) -> bool:
 def _value(attr: Usd.Attribute, time: Usd.TimeCode, default):
     value = attr.Get(time) if attr else None
     return default if value is None else value
+
+
+# The default light rig (docs/lights.md): a white dome and a key light, for stages that
+# ship without lights. The key is a normalized sun-sized distant light whose intensity is
+# its illuminance: pi, so a white Lambertian card facing it reflects radiance 1 and a
+# 0.18 card 0.18. The dome adds irradiance pi x 0.5 to any unshadowed side, so a 0.18 card
+# facing the key reads 0.18 x (1 + 0.5) = 0.27.
+DEFAULT_KEY_ILLUMINANCE = np.pi
+DEFAULT_KEY_ANGLE = 0.53  # degrees: UsdLuxDistantLight's fallback, the sun's diameter
+DEFAULT_DOME_RADIANCE = 0.5
+# Towards the key, for a Y-up stage: 45 degrees above the horizon and 45 degrees to the
+# left of the stage's front (+Z, where the default camera stands).
+DEFAULT_KEY_DIRECTION_Y_UP = (-0.5, np.sqrt(0.5), 0.5)
+
+
+def default_light_rig(up_axis: str) -> list[LightDesc]:
+    """The default rig's dome and key, in the stage's up axis (for Z-up the front is -Y,
+    as for the default camera, renderer/delegate/camera.py)."""
+    towards_key = np.array(DEFAULT_KEY_DIRECTION_Y_UP)
+    up = np.array([0.0, 1.0, 0.0])
+    if up_axis == "Z":
+        towards_key = np.array([towards_key[0], -towards_key[2], towards_key[1]])
+        up = np.array([0.0, 0.0, 1.0])
+    # A distant light shines along its -Z: its +Z row points at the key.
+    x = np.cross(up, towards_key)
+    x /= np.linalg.norm(x)
+    key_xform = np.eye(4)
+    key_xform[:3, :3] = [x, np.cross(towards_key, x), towards_key]
+    dome = LightDesc(kind="dome", xform=np.eye(4), radiance=(DEFAULT_DOME_RADIANCE,) * 3,
+                     camera_visible=False)
+    key = LightDesc(kind="distant", xform=key_xform, radiance=(DEFAULT_KEY_ILLUMINANCE,) * 3,
+                    normalize=True, angle=DEFAULT_KEY_ANGLE)
+    return [dome, key]
 
 
 @dataclass
@@ -156,15 +195,19 @@ class LightRecord:
     light_id: int
     reader: LightReader
     prim_id: int
-    varies: bool
+    varies: bool  # the light's inputs, or its prim's transform for an authored light
+    placement: np.ndarray | None = None  # light to world of an instanced light, else None
+    moved: bool = False  # a new placement the core does not have yet
 
 
 class LightAdapter:
-    """UsdLux lights of one core scene (a PrimAdapter, renderer/delegate/sync.py)."""
+    """UsdLux lights of one core scene (a PrimAdapter, renderer/delegate/sync.py), the
+    authored ones and those a point instancer places (instancers.py)."""
 
     def __init__(self, context: SyncContext):
         self.context = context
         self.records: list[LightRecord] = []
+        self._instanced: dict[int, LightRecord] = {}  # by light id
 
     @staticmethod
     def accepts(prim: Usd.Prim) -> bool:
@@ -172,18 +215,58 @@ class LightAdapter:
 
     def populate(self, prim: Usd.Prim, time: Usd.TimeCode) -> None:
         ctx = self.context
-        reader = LightReader(prim, ctx.color)
-        path = str(prim.GetPath())
-        if reader.kind is None:
-            ctx.unsupported[str(prim.GetTypeName()) or "LightAPI prim"] += 1
+        reader = self.reader(prim)
+        if reader is None:
             return
-        prim_id = ctx.prim_id(path)
-        reading = reader.read(time, ctx.world(prim), prim_id)
-        for warning in reading.warnings:
-            ctx.problem(warning, path)
-        light_id = ctx.sink.add_light(reading.desc)
+        prim_id = ctx.prim_id(str(prim.GetPath()))
+        light_id = ctx.sink.add_light(self._read(reader, time, ctx.world(prim), prim_id))
         self.records.append(LightRecord(light_id, reader, prim_id,
                                         reader.time_varying() or ctx.xform_varies(prim)))
+
+    def reader(self, prim: Usd.Prim) -> LightReader | None:
+        """The reader of a light prim; None for a light type the core has not (counted
+        in SyncContext.unsupported)."""
+        reader = LightReader(prim, self.context.color)
+        if reader.kind is None:
+            self.context.unsupported[str(prim.GetTypeName()) or "LightAPI prim"] += 1
+            return None
+        return reader
+
+    def _read(self, reader: LightReader, time: Usd.TimeCode, world: np.ndarray,
+              prim_id: int) -> LightDesc:
+        reading = reader.read(time, world, prim_id)
+        for warning in reading.warnings:
+            self.context.problem(warning, str(reader.prim.GetPath()))
+        return reading.desc
+
+    def place(self, reader: LightReader, placements: np.ndarray, prim_id: int,
+              time: Usd.TimeCode) -> list[int]:
+        """One core light per placement (light to world, (N, 4, 4)) of a light inside a
+        point instancer's prototype: the prim is read once, the placement replaces its
+        transform."""
+        desc = self._read(reader, time, np.eye(4), prim_id)
+        ids = []
+        for placement in placements:
+            light_id = self.context.sink.add_light(dataclasses.replace(desc, xform=placement))
+            record = LightRecord(light_id, reader, prim_id, reader.time_varying(), placement)
+            self.records.append(record)
+            self._instanced[light_id] = record
+            ids.append(light_id)
+        return ids
+
+    def move(self, light_ids: list[int], placements: np.ndarray) -> None:
+        """New placements of instanced lights (the instancer moved its instances); the core
+        gets them in `update`, which runs after the instancers'."""
+        for light_id, placement in zip(light_ids, placements):
+            record = self._instanced[light_id]
+            if not np.array_equal(record.placement, placement):
+                record.placement, record.moved = placement, True
+
+    def add_default_rig(self) -> None:
+        """The default light rig, through the same sink calls as authored lights."""
+        up_axis = str(UsdGeom.GetStageUpAxis(self.context.stage))
+        for desc in default_light_rig(up_axis):
+            self.context.sink.add_light(desc)
 
     def time_varying(self) -> bool:
         return any(light.varies for light in self.records)
@@ -191,8 +274,10 @@ class LightAdapter:
     def update(self, time: Usd.TimeCode, stats: UpdateStats) -> None:
         ctx = self.context
         for light in self.records:
-            if not light.varies:
+            if not (light.varies or light.moved):
                 continue
-            reading = light.reader.read(time, ctx.world(light.reader.prim), light.prim_id)
+            world = ctx.world(light.reader.prim) if light.placement is None else light.placement
+            reading = light.reader.read(time, world, light.prim_id)
             ctx.sink.set_light(light.light_id, reading.desc)
+            light.moved = False
             stats.lights_updated += 1

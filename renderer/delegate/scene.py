@@ -84,10 +84,11 @@ class StageDelegate:
                                           self.sink_factory(), time)
         skel = SkelBindings()
         self._meshes = MeshAdapter(ctx, skel)
-        self._instancers = InstancerAdapter(ctx, self._meshes)
         self._lights = LightAdapter(ctx)
+        self._instancers = InstancerAdapter(ctx, self._meshes, self._lights)
         self._volumes = VolumeAdapter(ctx)
-        # In the order their updates run: meshes before the instances placed on them.
+        # In the order their updates run: meshes before the instances placed on them,
+        # instancers before the lights they move.
         self._adapters: list[PrimAdapter] = [self._meshes, self._instancers, self._lights,
                                              self._volumes]
         predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
@@ -120,6 +121,17 @@ class StageDelegate:
         for type_name, count in sorted(ctx.unsupported.items()):
             ctx.problem(f"{count} {type_name} prim(s) ignored: {type_name} is not supported "
                         "yet (docs/usd-support.md)", None)
+        if not (self._lights.records or self._meshes.emissive
+                or any(v.emits for v in self._volumes.records)):
+            if self.options.default_lights:
+                self._lights.add_default_rig()
+                ctx.problem("the stage has no light; it is lit by the default light rig "
+                            "(default lights are on; docs/lights.md)", None)
+            else:
+                ctx.problem("the stage has no light (no UsdLux light, emissive material or "
+                            "emissive volume): it renders black; add lights, or render with "
+                            "the default light rig (tessera render --default-lights, "
+                            "docs/lights.md)", None)
         if not self._meshes.instances and not any(
                 r.instance_ids for r in self._instancers.records) and not self._volumes.records:
             ctx.problem("the stage has no renderable geometry; rendering lights and "

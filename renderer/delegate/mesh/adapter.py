@@ -56,6 +56,12 @@ def build_mesh_data(geometry: MeshGeometry, material_ids: np.ndarray,
     )
 
 
+def _listed(values: np.ndarray, shown: int = 8) -> str:
+    """Some values of an array, and how many more, for a warning."""
+    head = ", ".join(str(int(v)) for v in values[:shown])
+    return head + (f", ... {len(values) - shown} more" if len(values) > shown else "")
+
+
 @dataclass
 class GeometryRecord:
     geometry_id: int
@@ -86,6 +92,7 @@ class MeshAdapter:
         self.instances: list[InstanceRecord] = []
         self.geometries: dict[tuple, GeometryRecord] = {}
         self._material_ids: dict[str, int] = {}
+        self.emissive = False  # some geometry has a material with an emissiveColor
         self._materials = mat.MaterialReader(context.color, context.file)
         self._fallbacks: dict[tuple, mat.ResolvedMaterial] = {}
         self._native_instance_index: dict[str, dict[str, int]] = {}
@@ -151,10 +158,14 @@ class MeshAdapter:
             if indices is None:
                 continue
             indices = np.asarray(indices, dtype=np.int64)
-            if len(indices) and (indices.min() < 0 or indices.max() >= face_count):
-                ctx.problem("GeomSubset indices out of range; subset ignored",
-                            str(subset.GetPath()))
-                continue
+            bad = (indices < 0) | (indices >= face_count)
+            if bad.any():
+                # A few bad indices (often from a mesh edited after its subsets were
+                # made) should not lose the material of every face the subset names.
+                ctx.problem(f"GeomSubset {subset.GetPrim().GetName()} has indices outside "
+                            f"0..{face_count - 1} ({_listed(indices[bad])}); they are "
+                            "ignored, its other faces keep its material", path)
+                indices = indices[~bad]
             resolved.append(self._resolve_material(subset.GetPrim(), path, geometry, time))
             face_material[indices] = len(resolved) - 1
             ctx.track(subset.GetIndicesAttr(), time)
@@ -195,6 +206,7 @@ class MeshAdapter:
         if found is None:
             found = self.context.sink.add_material(resolved.desc)
             self._material_ids[resolved.key] = found
+            self.emissive = self.emissive or max(resolved.desc.emissive_color) > 0
         return found
 
     def _resolve_material(self, target: Usd.Prim, mesh_path: str, geometry: MeshGeometry,
