@@ -12,8 +12,9 @@ from renderer import _core as core
 from tests.core import scenes
 
 
-def _backlit_scene(add_volume, samples=256, size=8, max_depth=0, backdrop=1.0):
-    """Orthographic camera looking down (-Y) through the volume at an emissive plane."""
+def _backlit_scene(add_volume, samples=256, size=8, max_depth=0, backdrop=1.0, filter_width=1e-3):
+    """Orthographic camera looking down (-Y) through the volume at an emissive plane; the
+    box filter's default width of 1e-3 pixel puts every sample at its pixel's centre."""
     scene = core.Scene()
     glow = scene.add_material(core.PreviewSurface(diffuse_color=(0, 0, 0), emissive_color=(backdrop,) * 3))
     points, tris = scenes.quad(20.0)
@@ -21,7 +22,7 @@ def _backlit_scene(add_volume, samples=256, size=8, max_depth=0, backdrop=1.0):
     add_volume(scene)
     scene.set_camera(scenes.looking_down_camera(5.0, aperture=10.0))  # 1 x 1 scene units
     scene.commit()
-    s = scenes.settings(size, size, samples=samples, max_depth=max_depth, filter="box", filter_width=1e-3)
+    s = scenes.settings(size, size, samples=samples, max_depth=max_depth, filter="box", filter_width=filter_width)
     return scenes.render(scene, s, ["color", "volume"])
 
 
@@ -145,14 +146,17 @@ def test_emission_only_volume_matches_analytic_integral():
 
 
 def test_blackbody_emission_from_a_temperature_field(tmp_path):
-    n = 8
-    temp = np.full((n, n, n), 2.0, np.float32)  # x1000 K by temperature_scale
+    n, voxel, density_scale = 8, 0.5, 0.5
     dens = np.full((n, n, n), 1.0, np.float32)
+    # The temperature grid reaches a voxel beyond the density's on every side, so the
+    # temperature is a constant 2 (x1000 K by temperature_scale) wherever there is medium.
+    temp = np.full((n + 2, n + 2, n + 2), 2.0, np.float32)
     path = str(tmp_path / "fire.vdb")
-    core.write_vdb(path, [("density", dens, 0.5, (-2.0, 0.5, -2.0)), ("temperature", temp, 0.5, (-2.0, 0.5, -2.0))])
+    core.write_vdb(path, [("density", dens, voxel, (-2.0, 0.5, -2.0)),
+                          ("temperature", temp, voxel, (-2.5, 0.0, -2.5))])
     table = np.array([[0, 0, 0], [1.0, 0.5, 0.25]], np.float32)  # 0 K .. 4000 K, linear
-    shader = core.VolumeShader(density=0.5, scattering=(0, 0, 0), absorption=(1, 1, 1), blackbody=2.0,
-                               temperature_scale=1000.0)
+    shader = core.VolumeShader(density=density_scale, scattering=(0, 0, 0), absorption=(1, 1, 1),
+                               blackbody=2.0, temperature_scale=1000.0)
 
     def add(s):
         s.set_blackbody_table(table, 4000.0)
@@ -160,10 +164,16 @@ def test_blackbody_emission_from_a_temperature_field(tmp_path):
                      temperature=core.load_vdb_grid(path, "temperature"))
 
     r = _backlit_scene(add, samples=64, backdrop=0.0)
-    rgb = r.aovs["color"][..., :3].reshape(-1, 3).mean(axis=0)
-    # Le = 2 x table(2000 K) = (1, 0.5, 0.25) in the plateau: the channel ratios survive.
-    assert rgb[0] > 0.2
-    np.testing.assert_allclose(rgb / rgb[0], [1.0, 0.5, 0.25], rtol=0.02)
+    per_pixel = r.aovs["color"][..., :3].reshape(-1, 3).astype(np.float64)
+    # Le = blackbody x table(2000 K) = 2 x (0.5, 0.25, 0.125), emitted sigma_a Le per unit
+    # length: L = Le (1 - exp(-tau)). The ray crosses 7 voxel spacings of density 1 plus
+    # the trilinear ramp of half a voxel on each face: tau = 0.5 x 0.5 x (7 + 1) = 2.
+    tau = density_scale * voxel * (n - 1 + 1)
+    expected = 2.0 * table[1] * 0.5 * (1 - math.exp(-tau))
+    stderr = per_pixel.std(axis=0, ddof=1) / math.sqrt(per_pixel.shape[0])
+    # Z = 5 over the three channels: a false failure is rarer than 2e-6.
+    assert np.all(np.abs(per_pixel.mean(axis=0) - expected) <= 5 * stderr + 1e-6), \
+        (per_pixel.mean(axis=0), expected, stderr)
 
 
 def _lit_cloud(tmp_path, floor: bool = False) -> core.Scene:
@@ -227,13 +237,41 @@ def test_bad_grids_are_reported(tmp_path):
 
 
 def test_nan_voxels_are_counted_and_emptied(tmp_path):
-    d = np.ones((4, 4, 4), np.float32)
-    d[1, 2, 3] = np.nan
+    """NaN voxels on screen are empty (density 0), so the backdrop shows through them."""
+    voxel, origin = 0.125, np.array([-0.6875, 1.0, -0.6875])  # voxel centres over pixel centres
+    d = np.ones((12, 4, 12), np.float32)
+    d[2, :, 9] = np.nan  # a column through the slab: its pixel sees no medium at all
+    d[8, 1, 4] = np.nan  # one voxel: its pixel's ray loses one voxel of optical depth
     path = str(tmp_path / "nan.vdb")
-    core.write_vdb(path, [("density", d, 1.0, (0, 0, 0))])
+    core.write_vdb(path, [("density", d, voxel, tuple(origin))])
     grid = core.load_vdb_grid(path, "density")
-    assert grid.nan_voxels == 1
+    assert grid.nan_voxels == 5
     assert grid.max_value == 1.0
+    scale, n, size = 6.0, 512, 8
+    shader = core.VolumeShader(density=scale, scattering=(0, 0, 0), absorption=(1, 1, 1))
+    # A box filter one pixel wide: each sample is a Bernoulli trial of the transmittance
+    # at a uniform point of its pixel, so the pixel estimates the footprint's mean.
+    r = _backlit_scene(lambda s: s.add_volume(shader, np.eye(4), density=grid), samples=n, size=size,
+                       filter_width=1.0)
+    assert r.nan_count == 0
+    # Expected: the grid with its NaN voxels set to 0, integrated along each ray and
+    # averaged over 8 x 8 rays of each pixel. Along a vertical ray trilinear density is
+    # piecewise linear between voxel centres, so the trapezoid rule on those is exact.
+    emptied = np.nan_to_num(d, nan=0.0)
+    sub = 8
+    xs = (np.arange(size * sub) + 0.5) / (size * sub) - 0.5
+    ys = origin[1] + voxel * np.arange(-1, d.shape[1] + 1)
+    t = np.zeros((size * sub, size * sub))
+    for row in range(size * sub):
+        pts = np.stack([np.repeat(xs, len(ys)), np.tile(ys, len(xs)), np.full(len(xs) * len(ys), xs[row])], 1)
+        optical = np.trapezoid(_trilinear(emptied, (pts - origin) / voxel).reshape(len(xs), len(ys)), ys, axis=1)
+        t[row] = np.exp(-scale * optical)
+    expected = t.reshape(size, sub, size, sub).mean(axis=(1, 3))
+    # The emptied voxels decide the pixels: the clear column's is far brighter than the
+    # slab's, the single voxel's brighter too.
+    slab = expected[4, 4]
+    assert expected[7, 0] > 0.25 > 0.06 > slab and expected[2, 6] > slab + 0.02
+    _binomial_check(r.aovs["color"][..., 0], expected, n)
 
 
 def test_set_volume_replaces_and_empties_a_volume_in_place():
