@@ -167,7 +167,7 @@ def test_overscan_extends_the_data_window_and_keeps_every_pixels_view(tmp_path):
 
 
 def test_products_with_their_own_resolution_render_separately(tmp_path):
-    from renderer._usd import Gf, Usd, UsdRender
+    from renderer._usd import Gf, UsdRender
 
     stage = new_stage(tmp_path / "two.usda")
     cornell_like(stage)
@@ -178,8 +178,10 @@ def test_products_with_their_own_resolution_render_separately(tmp_path):
     stage.GetRootLayer().Save()
     with RenderSession(tmp_path / "two.usda") as session:
         a, b = session.render_frame(1).outputs
-    assert (read_exr(a)[0].full_width, read_exr(b)[0].full_width) == (16, 8)
-    assert Usd  # imported for the schema registration side effect
+    a_spec, b_spec = read_exr(a)[0], read_exr(b)[0]
+    assert (a_spec.full_width, a_spec.full_height, a_spec.width, a_spec.height) == (16, 8, 16, 8)
+    assert (b_spec.full_width, b_spec.full_height, b_spec.width, b_spec.height) == (8, 4, 8, 4)
+    assert list(a_spec.channelnames) == ["R", "G", "B", "A"] and list(b_spec.channelnames) == ["Z"]
 
 
 def test_non_square_pixels_squeeze_the_image_by_the_pixel_aspect_ratio(tmp_path):
