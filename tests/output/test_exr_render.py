@@ -5,9 +5,8 @@ import json
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from stagekit import cornell_like, new_stage, render_settings
+from stagekit import bind, cornell_like, new_stage, preview_material, render_settings
 
-from renderer.color import ColorManager
 from renderer.output import read_exr
 from renderer.session import RenderOverrides, RenderSession
 
@@ -83,20 +82,68 @@ def test_data_window_ndc_sets_the_exr_data_window(tmp_path):
     assert (spec.full_width, spec.full_height) == (24, 16)
 
 
-def test_preview_png_is_written_through_the_display_transform(tmp_path):
-    path = _scene(tmp_path)
-    with RenderSession(path, RenderOverrides(preview=str(tmp_path / "p.$F4.png"))) as session:
+def _srgb_encode(linear: np.ndarray) -> np.ndarray:
+    """IEC 61966-2-1's sRGB transfer function (the inverse EOTF), values in [0, 1]."""
+    x = np.clip(linear, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def _un_tone_mapped(acescg: np.ndarray) -> np.ndarray:
+    """ACEScg to the sRGB display without tone mapping, by usd-core's Gf.ColorSpace (an
+    implementation of the primaries independent of OCIO) and the sRGB formula."""
+    from renderer._usd import Gf
+
+    ap1, rec709 = Gf.ColorSpace(Gf.ColorSpaceNames.LinearAP1), Gf.ColorSpace(Gf.ColorSpaceNames.LinearRec709)
+    flat = acescg.reshape(-1, 3)
+    linear = np.array([Gf.Color(Gf.Color(Gf.Vec3f(*map(float, rgb)), ap1), rec709).GetRGB() for rgb in flat])
+    return _srgb_encode(linear).reshape(acescg.shape)
+
+
+def _default_view(acescg: np.ndarray) -> np.ndarray:
+    """ACEScg through the built-in config's default display and view, by an OCIO processor
+    made here from the config (docs/color.md: sRGB display, ACES 2.0 SDR view)."""
+    import PyOpenColorIO as ocio
+
+    config = ocio.Config.CreateFromFile("ocio://cg-config-latest")
+    display = config.getDefaultDisplay()
+    transform = ocio.DisplayViewTransform(src="ACEScg", display=display, view=config.getDefaultView(display))
+    cpu = config.getProcessor(transform).getDefaultCPUProcessor()
+    return np.array([cpu.applyRGB(list(map(float, rgb))) for rgb in acescg.reshape(-1, 3)]).reshape(acescg.shape)
+
+
+@pytest.mark.parametrize("view, display_transform", [
+    (None, _default_view), ("Un-tone-mapped", _un_tone_mapped)], ids=["default", "un-tone-mapped"])
+def test_preview_png_is_written_through_the_display_transform(tmp_path, monkeypatch, view, display_transform):
+    monkeypatch.delenv("OCIO", raising=False)
+    stage = new_stage(tmp_path / "scene.usda")
+    cornell_like(stage)
+    # Saturated colours: a neutral scene would look the same from any source space.
+    bind(stage.GetPrimAtPath("/World/Ball"), preview_material(stage, "/Looks/Orange", diffuseColor=(0.9, 0.3, 0.02)))
+    bind(stage.GetPrimAtPath("/World/Floor"), preview_material(stage, "/Looks/Blue", diffuseColor=(0.05, 0.3, 0.9)))
+    # A float EXR holds the very values the preview was made from.
+    render_settings(stage, resolution=(24, 16), samples=4,
+                    products=[("Beauty", str(tmp_path / "beauty.exr"), [("color", "color", "color4f")])])
+    stage.GetRootLayer().Save()
+    overrides = RenderOverrides(preview=str(tmp_path / "p.$F4.png"), preview_view=view)
+    with RenderSession(tmp_path / "scene.usda", overrides) as session:
         result = session.render_frame(3)
     assert result.preview == tmp_path / "p.0003.png"
     spec, exr = read_exr(result.outputs[0])
-    png = oiio.ImageBuf(str(result.preview)).get_pixels(oiio.UINT8)
-    rgba = np.zeros((16, 24, 4), dtype=np.float32)
+    assert spec.getattribute("oiio:ColorSpace") == "lin_ap1_scene"
+    buf = oiio.ImageBuf(str(result.preview))
+    assert buf.spec().getattribute("tessera:view") == (view or "ACES 2.0 - SDR 100 nits (Rec.709)")
+    png = buf.get_pixels(oiio.UINT8).astype(int)
     names = list(spec.channelnames)
-    for i, c in enumerate("RGBA"):
-        rgba[..., i] = exr[..., names.index(c)]
-    expected = np.rint(np.clip(ColorManager().to_display(rgba), 0, 1) * 255)
-    # The EXR holds half floats; the preview was made from the float render.
-    assert np.abs(png.astype(int) - expected.astype(int)).max() <= 1
+    acescg = np.stack([exr[..., names.index(c)] for c in "RGB"], axis=-1).astype(np.float64)
+    code = np.clip(display_transform(acescg), 0, 1) * 255
+    assert np.ptp(code[..., 0] - code[..., 2]) > 50  # the colours are far from neutral
+    # Round to nearest, exactly, except where the reference lands within 0.01 of a
+    # rounding boundary: OCIO's float32 processor and the float64 references agree to
+    # about 2e-6 (5e-4 of a code value), far inside that margin.
+    clear = np.abs(code - np.floor(code) - 0.5) > 0.01
+    assert clear.mean() > 0.9
+    np.testing.assert_array_equal(png[clear], np.rint(code[clear]).astype(int))
+    assert np.abs(png - np.rint(code)).max() <= 1
 
 
 def test_multi_frame_render_updates_only_what_moves(tmp_path):
