@@ -59,8 +59,13 @@ def test_seed_and_frame_change_the_noise_not_the_image(scene):
     b = scenes.render(scene, scenes.settings(32, 24, samples=64, seed=2), ["color"]).aovs["color"]
     c = scenes.render(scene, scenes.settings(32, 24, samples=64, seed=1, frame=2.0), ["color"]).aovs["color"]
     assert not np.array_equal(a, b) and not np.array_equal(a, c)
-    # Same expectation: the means agree far better than any one pixel does.
-    assert abs(a[..., :3].mean() - b[..., :3].mean()) < 0.05 * a[..., :3].mean()
+    # Same expectation: each pixel's difference between two runs has mean zero, and the
+    # pixels' differences are independent, so their spread gives the standard error of
+    # the mean difference. Z = 5: a false failure is rarer than 1e-6.
+    for other in (b, c):
+        diff = (a[..., :3] - other[..., :3]).astype(np.float64).ravel()
+        stderr = diff.std(ddof=1) / np.sqrt(diff.size)
+        assert abs(diff.mean()) < 5 * stderr, (diff.mean(), stderr)
 
 
 def test_progress_reports_and_cancels(scene):
