@@ -32,10 +32,34 @@ def _receiver_radiance(light: core.Light | None = None, extra=None, samples: int
     return float(rgb.mean()), float(rgb.std(ddof=1) / math.sqrt(rgb.size))
 
 
+# float32 rounding: the sum of 256 samples alone may be off by 256 ulps (1.5e-5), and the
+# sampling arithmetic adds its own; this bounds it where the estimate has no variance
+# (a delta light) or nearly none.
+FLOAT32_ROUNDING = 1e-4
+
+
 def _check(measured: tuple[float, float], irradiance: float) -> None:
+    """Within Z = 5 standard errors (a false failure is rarer than 1e-6)."""
     mean, stderr = measured
     expected = irradiance / math.pi
-    assert abs(mean - expected) <= 5 * stderr + 2e-3 * expected, (mean, expected, stderr)
+    assert abs(mean - expected) <= 5 * stderr + FLOAT32_ROUNDING * expected, (mean, expected, stderr)
+
+
+def cylinder_irradiance(radius: float, length: float, d: float, radiance: float) -> float:
+    """Irradiance at the origin from a cylinder along X at height d: the integral of
+    L cos(theta) cos(theta') / r^2 over its lateral surface, by the midpoint rule."""
+    n_x, n_phi = 4000, 2000
+    x = (np.arange(n_x) + 0.5) / n_x * length - length / 2
+    phi = (np.arange(n_phi) + 0.5) / n_phi * 2 * np.pi
+    X, P = np.meshgrid(x, phi, indexing="ij")
+    normal = np.stack([np.zeros_like(X), np.cos(P), np.sin(P)], -1)
+    q = np.stack([X, d + radius * np.cos(P), radius * np.sin(P)], -1)
+    r2 = (q**2).sum(-1)
+    w = q / np.sqrt(r2)[..., None]
+    cos_receiver = np.maximum(0, w[..., 1])
+    cos_light = np.maximum(0, -(w * normal).sum(-1))
+    dA = (length / n_x) * (2 * np.pi / n_phi) * radius
+    return float((radiance * cos_receiver * cos_light / r2 * dA).sum())
 
 
 def rect_irradiance(radiance: float, width: float, height: float, d: float) -> float:
@@ -100,20 +124,7 @@ def test_cylinder_light():
     radius, length, d, L = 0.2, 3.0, 1.0, 2.0
     light = core.Light(kind=core.LightKind.cylinder, xform=scenes.translate(0, d, 0), radiance=(L, L, L),
                        radius=radius, length=length)
-    # Numerical integral of L cos(theta) cos(theta') / r^2 over the lateral surface.
-    n_x, n_phi = 4000, 2000
-    x = (np.arange(n_x) + 0.5) / n_x * length - length / 2
-    phi = (np.arange(n_phi) + 0.5) / n_phi * 2 * np.pi
-    X, P = np.meshgrid(x, phi, indexing="ij")
-    normal = np.stack([np.zeros_like(X), np.cos(P), np.sin(P)], -1)
-    q = np.stack([X, d + radius * np.cos(P), radius * np.sin(P)], -1)
-    r2 = (q**2).sum(-1)
-    w = q / np.sqrt(r2)[..., None]
-    cos_receiver = np.maximum(0, w[..., 1])
-    cos_light = np.maximum(0, -(w * normal).sum(-1))
-    dA = (length / n_x) * (2 * np.pi / n_phi) * radius
-    irradiance = float((L * cos_receiver * cos_light / r2 * dA).sum())
-    _check(_receiver_radiance(light), irradiance)
+    _check(_receiver_radiance(light), cylinder_irradiance(radius, length, d, L))
 
 
 def test_delta_distant_light_irradiance_is_its_radiance_times_cosine():
@@ -183,7 +194,8 @@ def test_light_sampling_pdf_matches_light_pdf(kind, kw):
 
 
 def test_cylinder_light_treated_as_line_keeps_its_far_field():
-    """Far from the light, the line and the cylinder it replaces light the same."""
+    """Far from the light, the line lights like the cylinder it replaces: each matches its
+    own analytic irradiance, and those differ by 0.7% at this distance."""
     radius, length, d, L = 0.05, 1.0, 6.0, 40.0
 
     def light(line):
@@ -197,7 +209,7 @@ def test_cylinder_light_treated_as_line_keeps_its_far_field():
     sin_t = d / np.sqrt(r2)
     irradiance = float((2 * radius * L * sin_t * (d / np.sqrt(r2)) / r2).sum() * length / 20000)
     _check(line, irradiance)
-    assert abs(cylinder[0] - line[0]) < 0.01 * line[0]
+    _check(cylinder, cylinder_irradiance(radius, length, d, L))
 
 
 @pytest.mark.parametrize("visible", [True, False])
