@@ -149,10 +149,19 @@ def test_directional_albedo_never_exceeds_one(name, theta):
     assert np.all(mean <= 1 + 4 * stderr + 1e-4), (mean, stderr)
 
 
+# The diffuse lobe gets 1 - E(mu) of the GGX lobe's albedo from a table (1024 samples of a
+# (0,2)-sequence per entry, linear interpolation over 32 x 32 entries): the energy
+# balance holds to the table's accuracy, measured at 5e-4 at roughness 0.5.
+ALBEDO_TABLE_ERROR = 1e-3
+
+
 def test_white_lambert_under_specular_conserves_energy():
     """A white diffuse base under a dielectric GGX coat of its own loses nothing."""
     mat = core.PreviewSurface(diffuse_color=(1, 1, 1), roughness=0.5, ior=1.5)
+    n = 200_000
     for theta in [0.0, 45.0, 75.0]:
-        wi, weight, pdf, delta, ok = _sample(mat, _direction(theta), 200_000, seed=5)
-        mean = np.where(ok[:, None].astype(bool), weight, 0.0).mean(axis=0)
-        np.testing.assert_allclose(mean, 1.0, atol=0.01)
+        wi, weight, pdf, delta, ok = _sample(mat, _direction(theta), n, seed=5)
+        w = np.where(ok[:, None].astype(bool), weight, 0.0)
+        mean, stderr = w.mean(axis=0), w.std(axis=0, ddof=1) / np.sqrt(n)
+        # Z = 5 (a false failure is rarer than 1e-6) plus the table's error.
+        assert np.all(np.abs(mean - 1.0) <= 5 * stderr + ALBEDO_TABLE_ERROR), (theta, mean, stderr)
