@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 from stagekit import bind, new_stage, preview_material, quad, render_settings
 from volkit import volume, volume_material
 
@@ -198,10 +199,14 @@ def test_heterogeneous_grid_transmittance_matches_a_fine_ray_march(tmp_path):
     expected = t.reshape(PIXELS, sub, PIXELS, sub).mean(axis=(1, 3))
     assert expected.min() < 0.5 < expected.max()  # the test sees real structure
     _check_mean(values, expected, "heterogeneous transmittance")
-    # Per-pixel agreement too: a structured error (e.g. a flipped axis) fails here.
+    # Per-pixel agreement too, so a structured error (e.g. a flipped axis) fails: each
+    # sample passes or stops (delta tracking), so a pixel's estimate is binomial with the
+    # variance e (1 - e) / n, and the pixels' squared z-scores sum to a chi-square with one
+    # degree of freedom per pixel. One-sided at significance 1e-5, like Z = 4.5.
     n = result.stats.samples
-    per_pixel_sigma = np.sqrt(np.maximum(expected * (1 - expected), 1e-4) / n)
-    assert np.mean(np.abs(values - expected) / per_pixel_sigma) < 1.5
+    per_pixel_variance = np.maximum(expected * (1 - expected), 1e-4) / n
+    chi2 = float(((values - expected) ** 2 / per_pixel_variance).sum())
+    assert stats.chi2.sf(chi2, values.size) > 1e-5, (chi2, values.size)
 
 
 # -- furnace ------------------------------------------------------------------------------
