@@ -5,6 +5,7 @@ import json
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from scipy import stats
 from stagekit import bind, cornell_like, new_stage, preview_material, render_settings
 
 from renderer.output import read_exr
@@ -234,30 +235,42 @@ def test_products_with_their_own_resolution_render_separately(tmp_path):
 def test_non_square_pixels_squeeze_the_image_by_the_pixel_aspect_ratio(tmp_path):
     from renderer._usd import Gf, UsdGeom
 
-    def ball_extent(pixel_aspect):
+    samples = 64
+
+    def ball_coverage(pixel_aspect):
         stage = new_stage(tmp_path / f"pa{pixel_aspect}.usda")
         UsdGeom.Sphere.Define(stage, "/Ball").CreateRadiusAttr(1.0)
         cam = UsdGeom.Camera.Define(stage, "/Camera")
         cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 10))
         cam.CreateHorizontalApertureAttr(20.0)
         cam.CreateVerticalApertureAttr(20.0)
-        settings = render_settings(stage, resolution=(64, 32), samples=4, products=[
-            ("P", str(tmp_path / f"pa{pixel_aspect}.exr"), [("color", "color", "color4f")])])
+        # A box filter one pixel wide: the filters of all pixels add up to one everywhere,
+        # so a row's alpha sums to the length of the ball's chord over that row.
+        settings = render_settings(stage, resolution=(64, 32), samples=samples, pixelFilter="box",
+                                   pixelFilterWidth=1.0, products=[
+                                       ("P", str(tmp_path / f"pa{pixel_aspect}.exr"), [("color", "color", "color4f")])])
         settings.CreatePixelAspectRatioAttr(pixel_aspect)
         stage.GetRootLayer().Save()
         with RenderSession(tmp_path / f"pa{pixel_aspect}.usda") as session:
             [exr] = session.render_frame(1).outputs
         spec, px = read_exr(exr)
         assert spec.getattribute("PixelAspectRatio") == pytest.approx(pixel_aspect)
-        alpha = px[..., list(spec.channelnames).index("A")]
-        return alpha.sum(axis=0).max(), alpha.sum(axis=1).max()  # height, width in pixels
+        return px[..., list(spec.channelnames).index("A")].astype(np.float64)
 
-    tall, wide = ball_extent(1.0)
-    assert wide == pytest.approx(tall, rel=0.1)
-    tall2, wide2 = ball_extent(2.0)
-    # Pixels twice as wide as tall: the round ball covers half as many columns as rows.
-    assert wide2 == pytest.approx(tall2 / 2, rel=0.1)
-    assert tall2 == pytest.approx(tall, rel=0.1)
+    square, wide = ball_coverage(1.0), ball_coverage(2.0)
+    assert square.sum() > 150  # the ball covers some 200 pixels
+    # Pixels twice as wide as tall: every row of the ball covers half as many pixels, and
+    # the rows are the same. A pixel's alpha is the fraction of its samples that hit the
+    # (opaque) ball: binomial, with the variance alpha (1 - alpha) / (n - 1) as estimated
+    # from the pixel itself (an upper bound: the pixel's samples are stratified). The rows'
+    # squared z-scores sum to at most a chi-square with one degree of freedom per row;
+    # one-sided at significance 1e-5.
+    diff = wide.sum(axis=1) - square.sum(axis=1) / 2
+    variance = ((wide * (1 - wide)).sum(axis=1) + (square * (1 - square)).sum(axis=1) / 4) / (samples - 1)
+    seen = variance > 0
+    assert np.all(diff[~seen] == 0), diff
+    chi2 = float((diff[seen] ** 2 / variance[seen]).sum())
+    assert stats.chi2.sf(chi2, seen.sum()) > 1e-5, (chi2, seen.sum(), diff)
 
 
 def test_the_farms_tile_assembly_reproduces_the_full_frame_bit_for_bit(tmp_path):
