@@ -105,9 +105,15 @@ def test_sample_passes_merge_to_the_sum_of_their_samples(tmp_path: Path) -> None
         assert spec.getattribute("tessera:samples") == 8 and spec.getattribute("tessera:mergedPasses") == 3
         _s, reference = read(bare_render(tmp_path, 2, "--samples", "64", "-r", "32", "24"))
         rgb = [i for i, n in enumerate(spec.channelnames) if n in ("R", "G", "B")]
-        # An 8-sample estimate of the same image: close to a 64-sample one on average.
-        error = np.abs(merged[..., rgb] - reference[..., rgb]).mean()
-        assert error < 0.1 * max(reference[..., rgb].mean(), 1e-3), error
+        # An 8-sample estimate of the same image as the 64-sample one: each pixel's
+        # difference has mean zero and the pixels' differences are independent, so their
+        # spread gives the standard error of the mean difference. Z = 5: a false failure is
+        # rarer than 1e-6; a merge that mis-weights the passes (their sum, or unnormalised
+        # weights) is off by many times that.
+        diff = (merged[..., rgb] - reference[..., rgb]).ravel()
+        stderr = diff.std(ddof=1) / np.sqrt(diff.size)
+        assert reference[..., rgb].mean() > 0.05 and stderr > 0
+        assert abs(diff.mean()) < 5 * stderr, (diff.mean(), stderr)
         logs = [c["text"] for t in farm.tasks(job["id"])
                 for c in farm.api().get(f"/api/v1/tasks/{t['id']}/log").json()["chunks"]]
         assert sum("scene warm" in text for text in logs) == 2  # passes differ in settings only
