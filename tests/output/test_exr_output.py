@@ -71,7 +71,8 @@ def test_exr_channels_formats_windows_and_metadata_read_back(tmp_path):
     assert spec.getattribute("oiio:ColorSpace") == "lin_ap1_scene"
     assert np.allclose(np.array(spec.getattribute("worldToCamera")), matrix.reshape(-1))
     col = {n: pixels[..., i] for i, n in enumerate(names)}
-    assert np.allclose(col["R"], aovs["color"][..., 0], rtol=1e-3)  # half precision
+    for i, c in enumerate("RGBA"):  # half: each value rounded to the nearest half
+        assert np.array_equal(col[c], aovs["color"][..., i].astype(np.float16)), c
     assert np.array_equal(col["Z"], aovs["depth"])  # float: exact
     assert np.array_equal(col["N.Y"], aovs["normal"][..., 1])
     assert np.array_equal(col["primId"], aovs["primId"][..., 0])
