@@ -136,9 +136,10 @@ def test_a_stage_without_geometry_renders_with_a_warning(capsys, tmp_path):
     code, _, err = run(capsys, scene, "-o", tmp_path / "out.exr")
     assert code == 0 and "no renderable geometry" in err
     spec, pixels = read_exr(tmp_path / "out.exr")
-    # The dome (radiance 1, visible) fills the frame.
+    # The dome (white of radiance 1, visible) fills the frame: white in the rendering space
+    # too, and 1 is exact in half.
     names = list(spec.channelnames)
-    assert np.allclose(pixels[..., names.index("G")], 1.0, rtol=0.02)
+    np.testing.assert_array_equal(pixels[..., [names.index(c) for c in "RGB"]], 1.0)
 
 
 def test_no_camera_uses_a_default_camera_framing_the_scene_with_a_warning(capsys, tmp_path):
