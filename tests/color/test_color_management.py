@@ -15,6 +15,14 @@ def _no_ocio_env(monkeypatch):
     monkeypatch.delenv("OCIO", raising=False)
 
 
+def _ocio_rgb(source: str, destination: str, rgb) -> np.ndarray:
+    """One color through an OCIO processor made here from the built-in config."""
+    config = ocio.Config.CreateFromFile(BUILTIN_CONFIG)
+    cpu = config.getProcessor(config.getColorSpace(source).getName(),
+                              config.getColorSpace(destination).getName()).getDefaultCPUProcessor()
+    return np.array(cpu.applyRGB([float(v) for v in rgb]))
+
+
 def test_default_config_is_the_builtin_and_the_rendering_space_its_scene_linear_role():
     color = ColorManager()
     config = ocio.Config.CreateFromFile(BUILTIN_CONFIG)
@@ -52,10 +60,7 @@ def test_conversion_into_acescg_matches_ocio_and_usds_own_color_math(source, gf_
     color = ColorManager("lin_ap1_scene")
     rgb = (0.8, 0.3, 0.05)
     got = np.array(color.to_rendering(rgb, source))
-    config = ocio.Config.CreateFromFile(BUILTIN_CONFIG)
-    expected = config.getProcessor(config.getColorSpace(source).getName(), "ACEScg") \
-        .getDefaultCPUProcessor().applyRGB(list(rgb))
-    assert np.allclose(got, expected, atol=1e-6)
+    assert np.allclose(got, _ocio_rgb(source, "ACEScg", rgb), atol=1e-6)
     # usd-core's Gf.ColorSpace is an independent implementation (primaries and white
     # points; Bradford-style adaptation differs at the 1e-3 level from OCIO's CAT).
     src = Gf.ColorSpace(gf_name)
@@ -70,6 +75,7 @@ def test_arrays_convert_like_single_colors():
     out = color.array_to_rendering(rgb, "lin_rec709_scene")
     assert out.shape == rgb.shape
     for i in range(3):
+        assert np.allclose(out[0, i], _ocio_rgb("lin_rec709_scene", "lin_ap1_scene", rgb[0, i]), atol=1e-6)
         assert np.allclose(out[0, i], color.to_rendering(rgb[0, i]), atol=1e-6)
     assert np.allclose(rgb[0, 0], [1, 0, 0])  # the input is not modified
 
@@ -86,10 +92,10 @@ def test_source_space_follows_attribute_metadata_then_inherited_api_then_lin_rec
     assert color.source_space(attr) == "srgb_rec709_scene"
     attr.SetColorSpace("lin_ap1_scene")
     assert color.source_space(attr) == "lin_ap1_scene"
-    # Converting an ACEScg-authored value into lin_rec709 matches OCIO's inverse.
-    back = color.attribute_color(attr, (0.5, 0.4, 0.3))
-    to_ap1 = ColorManager("lin_ap1_scene").to_rendering(back, "lin_rec709_scene")
-    assert np.allclose(to_ap1, (0.5, 0.4, 0.3), atol=1e-5)
+    # An ACEScg-authored value converted into lin_rec709, as OCIO converts it.
+    got = color.attribute_color(attr, (0.5, 0.4, 0.3))
+    assert np.allclose(got, _ocio_rgb("lin_ap1_scene", "lin_rec709_scene", (0.5, 0.4, 0.3)), atol=1e-6)
+    assert not np.allclose(got, (0.5, 0.4, 0.3), atol=1e-2)  # a real conversion
 
 
 def test_raw_and_data_colors_pass_through_unchanged():
@@ -105,7 +111,8 @@ def test_blackbody_is_usds_in_rec709_and_converted_in_other_spaces():
                            atol=1e-6)
     ap1 = ColorManager("lin_ap1_scene")
     assert np.allclose(ap1.blackbody(3000),
-                       ap1.to_rendering(UsdLux.BlackbodyTemperatureAsRgb(3000)), atol=1e-6)
+                       _ocio_rgb("lin_rec709_scene", "lin_ap1_scene", UsdLux.BlackbodyTemperatureAsRgb(3000)),
+                       atol=1e-6)
     # 6500 K is close to white (D65) and warmer temperatures are redder.
     assert np.allclose(rec709.blackbody(6500), 1.0, atol=0.05)
     low, high = rec709.blackbody(2000), rec709.blackbody(9000)
