@@ -306,21 +306,17 @@ def test_a_usda_syntax_error_is_reported_with_its_line_and_column(capsys, tmp_pa
 
 def test_preview_display_and_view_can_be_chosen(capsys, tmp_path):
     import OpenImageIO as oiio
-
-    from renderer.color import ColorManager
+    from previewkit import assert_preview_equals, un_tone_mapped
 
     scene = _write(tmp_path)
     code, _, err = run(capsys, scene, "-o", tmp_path / "o.exr", "--preview", tmp_path / "p.png",
                        "--view", "Un-tone-mapped")
     assert code == 0, err
-    spec, exr = read_exr(tmp_path / "o.exr")
+    spec, exr = read_exr(tmp_path / "o.exr")  # float: the values the preview was made from
     names = list(spec.channelnames)
-    rgba = np.stack([exr[..., names.index(c)] for c in "RGBA"], axis=-1)
-    color = ColorManager()
-    dv = color.display_view(None, "Un-tone-mapped")
-    expected = np.rint(np.clip(color.to_display(rgba, dv), 0, 1) * 255)
-    png = oiio.ImageBuf(str(tmp_path / "p.png")).get_pixels(oiio.UINT8)
-    assert np.abs(png.astype(int) - expected.astype(int)).max() <= 1
+    acescg = np.stack([exr[..., names.index(c)] for c in "RGB"], axis=-1).astype(np.float64)
+    assert acescg.max() > 0.1
+    assert_preview_equals(oiio.ImageBuf(str(tmp_path / "p.png")).get_pixels(oiio.UINT8), un_tone_mapped(acescg))
     assert oiio.ImageBuf(str(tmp_path / "p.png")).spec().getattribute("tessera:view") == "Un-tone-mapped"
     code, _, err = run(capsys, scene, "--preview", tmp_path / "q.png", "--view", "Nope")
     assert code == ExitCode.USAGE and "Un-tone-mapped" in err

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from previewkit import assert_preview_equals, default_view, un_tone_mapped
 from scipy import stats
 from stagekit import bind, cornell_like, new_stage, preview_material, render_settings
 
@@ -83,37 +84,8 @@ def test_data_window_ndc_sets_the_exr_data_window(tmp_path):
     assert (spec.full_width, spec.full_height) == (24, 16)
 
 
-def _srgb_encode(linear: np.ndarray) -> np.ndarray:
-    """IEC 61966-2-1's sRGB transfer function (the inverse EOTF), values in [0, 1]."""
-    x = np.clip(linear, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
-def _un_tone_mapped(acescg: np.ndarray) -> np.ndarray:
-    """ACEScg to the sRGB display without tone mapping, by usd-core's Gf.ColorSpace (an
-    implementation of the primaries independent of OCIO) and the sRGB formula."""
-    from renderer._usd import Gf
-
-    ap1, rec709 = Gf.ColorSpace(Gf.ColorSpaceNames.LinearAP1), Gf.ColorSpace(Gf.ColorSpaceNames.LinearRec709)
-    flat = acescg.reshape(-1, 3)
-    linear = np.array([Gf.Color(Gf.Color(Gf.Vec3f(*map(float, rgb)), ap1), rec709).GetRGB() for rgb in flat])
-    return _srgb_encode(linear).reshape(acescg.shape)
-
-
-def _default_view(acescg: np.ndarray) -> np.ndarray:
-    """ACEScg through the built-in config's default display and view, by an OCIO processor
-    made here from the config (docs/color.md: sRGB display, ACES 2.0 SDR view)."""
-    import PyOpenColorIO as ocio
-
-    config = ocio.Config.CreateFromFile("ocio://cg-config-latest")
-    display = config.getDefaultDisplay()
-    transform = ocio.DisplayViewTransform(src="ACEScg", display=display, view=config.getDefaultView(display))
-    cpu = config.getProcessor(transform).getDefaultCPUProcessor()
-    return np.array([cpu.applyRGB(list(map(float, rgb))) for rgb in acescg.reshape(-1, 3)]).reshape(acescg.shape)
-
-
 @pytest.mark.parametrize("view, display_transform", [
-    (None, _default_view), ("Un-tone-mapped", _un_tone_mapped)], ids=["default", "un-tone-mapped"])
+    (None, default_view), ("Un-tone-mapped", un_tone_mapped)], ids=["default", "un-tone-mapped"])
 def test_preview_png_is_written_through_the_display_transform(tmp_path, monkeypatch, view, display_transform):
     monkeypatch.delenv("OCIO", raising=False)
     stage = new_stage(tmp_path / "scene.usda")
@@ -133,18 +105,12 @@ def test_preview_png_is_written_through_the_display_transform(tmp_path, monkeypa
     assert spec.getattribute("oiio:ColorSpace") == "lin_ap1_scene"
     buf = oiio.ImageBuf(str(result.preview))
     assert buf.spec().getattribute("tessera:view") == (view or "ACES 2.0 - SDR 100 nits (Rec.709)")
-    png = buf.get_pixels(oiio.UINT8).astype(int)
+    png = buf.get_pixels(oiio.UINT8)
     names = list(spec.channelnames)
     acescg = np.stack([exr[..., names.index(c)] for c in "RGB"], axis=-1).astype(np.float64)
-    code = np.clip(display_transform(acescg), 0, 1) * 255
-    assert np.ptp(code[..., 0] - code[..., 2]) > 50  # the colours are far from neutral
-    # Round to nearest, exactly, except where the reference lands within 0.01 of a
-    # rounding boundary: OCIO's float32 processor and the float64 references agree to
-    # about 2e-6 (5e-4 of a code value), far inside that margin.
-    clear = np.abs(code - np.floor(code) - 0.5) > 0.01
-    assert clear.mean() > 0.9
-    np.testing.assert_array_equal(png[clear], np.rint(code[clear]).astype(int))
-    assert np.abs(png - np.rint(code)).max() <= 1
+    display = display_transform(acescg)
+    assert np.ptp(display[..., 0] - display[..., 2]) > 0.2  # the colours are far from neutral
+    assert_preview_equals(png, display)
 
 
 def test_multi_frame_render_updates_only_what_moves(tmp_path):
