@@ -402,17 +402,22 @@ def test_every_bad_volume_is_reported_and_the_rest_renders(tmp_path):
     np.testing.assert_array_equal(_channel(spec, data), 1.0)
 
 
-def test_blackbody_emission_follows_the_table_of_the_temperature(tmp_path):
-    """A slab at a constant 6.5 (x temperatureScale 1000 = 6500 K) emits blackbodyScale x
-    table(6500 K) per unit sigma_a: L = scale x table(T) x (1 - exp(-tau)). The temperature
-    grid extends beyond the density so the temperature is constant wherever there is
-    medium."""
-    from renderer.color import ColorManager
-    from renderer.delegate.volumes import BLACKBODY_MAX_KELVIN, blackbody_table
+# docs/volumes.md: the blackbody's luminance relative to 6500 K, as printed (so known to
+# half a unit of its last digit).
+DOCUMENTED_BLACKBODY_LUMINANCE = {6500.0: (1.0, 0.0), 4000.0: (0.082, 0.0005)}
 
+
+@pytest.mark.parametrize("kelvin", sorted(DOCUMENTED_BLACKBODY_LUMINANCE))
+def test_blackbody_emission_is_usds_tint_times_the_documented_luminance(tmp_path, kelvin):
+    """A slab at a constant temperature (x temperatureScale 1000 = kelvin) emits
+    blackbodyScale x tint(T) x luminance(T) per unit sigma_a, with UsdLux's colorTemperature
+    tint (usd-core's own function, in the lin_rec709 rendering space) and the luminance
+    relative to 6500 K that docs/volumes.md states: L = that x (1 - exp(-tau)). The
+    temperature grid extends beyond the density so the temperature is constant wherever
+    there is medium."""
     voxel, n, sigma_a, scale = 0.05, 11, 1.0, 2.0
     density = np.ones((40, n, 40), dtype=np.float32)
-    temperature = np.full((44, n + 4, 44), 6.5, dtype=np.float32)
+    temperature = np.full((44, n + 4, 44), kelvin / 1000.0, dtype=np.float32)
     core.write_vdb(str(tmp_path / "fire.vdb"), [
         ("density", density, voxel, (-1.0, 0.0, -1.0)),
         ("temperature", temperature, voxel, (-1.1, -0.1, -1.1))])
@@ -423,15 +428,15 @@ def test_blackbody_emission_follows_the_table_of_the_temperature(tmp_path):
         stage, "/Looks/Fire", densityScale=sigma_a, scatteringColor=(0.0, 0.0, 0.0),
         absorptionColor=(1.0, 1.0, 1.0), blackbodyScale=scale, temperatureScale=1000.0))
     result, spec, data = _render(tmp_path, stage, samples=64)
-    table = blackbody_table(ColorManager("lin_rec709_scene"))
-    # The core interpolates linearly between entries.
-    x = 6500.0 / BLACKBODY_MAX_KELVIN * (len(table) - 1)
-    i = int(x)
-    rgb = table[i] * (1 - (x - i)) + table[i + 1] * (x - i)
+    luminance, rounding = DOCUMENTED_BLACKBODY_LUMINANCE[kelvin]
     tau = sigma_a * (n * voxel)  # (n - 1) voxels between centres + a half-voxel ramp per face
-    for channel, value in zip("RGB", rgb):
-        _check_mean(_channel(spec, data, channel), scale * float(value) * (1 - math.exp(-tau)),
-                    f"blackbody {channel}")
+    # The core interpolates a table 11.7 K apart linearly: off by under 1e-5 relative here.
+    for channel, tint in zip("RGB", UsdLux.BlackbodyTemperatureAsRgb(kelvin)):
+        values = _channel(spec, data, channel)
+        expected = scale * tint * luminance * (1 - math.exp(-tau))
+        sem = float(values.std(ddof=1)) / math.sqrt(values.size)
+        assert abs(values.mean() - expected) <= Z * sem + expected * (rounding / luminance + 1e-5), \
+            (channel, values.mean(), expected, sem)
 
 
 def test_overlapping_volumes_add_their_extinction(tmp_path):
