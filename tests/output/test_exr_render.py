@@ -168,7 +168,12 @@ def test_overscan_extends_the_data_window_and_keeps_every_pixels_view(tmp_path):
     for image in (small[..., a], inner):
         assert image[12:, :10].min() > 0.97 and image[:6, :].max() < 0.03
         assert image[:, 14:].max() < 0.03
-    assert np.abs(inner - small[..., a]).max() < 0.15  # 64-sample coverage noise
+    # A display pixel draws the same 64 sample positions in both renders, and its camera
+    # rays differ only by the float rounding of the offset aperture: only a sample grazing
+    # the card's edge can change sides, so the coverages differ by a sample or two. A shift
+    # of the image by a tenth of a pixel moves about a tenth of an edge pixel's samples
+    # (4 of 64 where tried; the old bound of 0.15 let it pass).
+    assert np.abs(inner - small[..., a]).max() <= 2 / 64
     # The overscan border continues the card to the left of the display window.
     assert big[12:, :6, a].min() > 0.97
     # Tiles of an overscanned data window still assemble bit for bit.
