@@ -18,6 +18,8 @@ def test_the_schema_plugin_is_loaded_and_its_fallbacks_equal_the_python_defaults
     assert schema_loaded()
     assert (SCHEMA_PLUGIN_DIR / "plugInfo.json").is_file()
     definition = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition("TesseraRenderSettingsAPI")
+    # Every attribute the schema declares has a Python default, and no default is orphaned.
+    assert set(definition.GetPropertyNames()) == set(TESSERA_DEFAULTS)
     for name, default in TESSERA_DEFAULTS.items():
         fallback = definition.GetAttributeFallbackValue(name)
         assert fallback == pytest.approx(default) if isinstance(default, float) else fallback == default
