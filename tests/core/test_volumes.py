@@ -1,5 +1,8 @@
 """Volumes in the core: transmittance, emission and scattering against analytic answers,
-VDB grids written by the test (nothing downloaded), tile identity with volumes."""
+VDB grids written by the test (nothing downloaded), tile identity with volumes.
+
+Means are checked within Z = 5 standard errors from the pixels' spread (a false failure
+is rarer than 6e-7 per check)."""
 
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ def _binomial_check(values: np.ndarray, expected: np.ndarray, n: int) -> None:
     """Pixel estimates of a probability (delta tracking passes or stops each sample)."""
     sigma = np.sqrt(np.maximum(expected * (1 - expected), 1e-4) / n)
     z = np.abs(values - expected) / sigma
+    # The largest of 64 pixels' |z| under 5.5: a false failure is rarer than 3e-6.
     assert z.max() < 5.5, (z.max(), values.ravel()[:8], expected.ravel()[:8])
     # and on average, far tighter
     assert abs((values - expected).mean()) < 5 * sigma.mean() / math.sqrt(values.size)
@@ -57,7 +61,7 @@ def test_chromatic_absorption_is_unbiased_per_channel():
     # tolerance from the spread over pixels.
     per_pixel = r.aovs["color"][..., :3].reshape(-1, 3)
     stderr = per_pixel.std(axis=0, ddof=1) / math.sqrt(per_pixel.shape[0])
-    assert np.all(np.abs(rgb - expected) < 5 * stderr + 1e-3), (rgb, expected, stderr)
+    assert np.all(np.abs(rgb - expected) < 5 * stderr), (rgb, expected, stderr)
 
 
 def _smooth_density(n=24, seed=3) -> np.ndarray:
@@ -128,7 +132,7 @@ def test_volume_furnace_albedo_one_leaves_dome_radiance_unchanged(tmp_path):
     r = scenes.render(scene, scenes.settings(24, 24, samples=64, max_depth=256), ["color", "volume"])
     rgb = r.aovs["color"][..., :3]
     stderr = rgb.std(ddof=1) / math.sqrt(rgb.size)
-    assert abs(rgb.mean() - 0.6) < 5 * stderr + 1e-4, (rgb.mean(), stderr)
+    assert abs(rgb.mean() - 0.6) < 5 * stderr, (rgb.mean(), stderr)
     assert r.aovs["volume"][..., 0].max() > 0.3  # the volume was really seen
     assert r.aovs["color"][..., 3].max() > 0.5
 
@@ -141,7 +145,7 @@ def test_emission_only_volume_matches_analytic_integral():
     L = r.aovs["color"][..., 0]
     expected = Le * (1 - math.exp(-sigma_a * depth))
     stderr = L.std(ddof=1) / math.sqrt(L.size)
-    assert abs(L.mean() - expected) < 5 * stderr + 1e-3, (L.mean(), expected, stderr)
+    assert abs(L.mean() - expected) < 5 * stderr, (L.mean(), expected, stderr)
     np.testing.assert_allclose(r.aovs["volume"][..., 0], L)  # all of it is volume light
 
 
