@@ -116,8 +116,10 @@ def test_sample_weight_is_value_over_pdf(name):
     wos = np.ascontiguousarray(np.broadcast_to(wo, (good.sum(), 3)), dtype=np.float32)
     f = core.bsdf_eval(mat, wos, np.ascontiguousarray(wi[good]))
     p = core.bsdf_pdf(mat, wos, np.ascontiguousarray(wi[good]))
-    np.testing.assert_allclose(p, pdf[good], rtol=2e-3, atol=1e-6)
-    np.testing.assert_allclose(f / p[:, None], weight[good], rtol=2e-3, atol=1e-6)
+    # The same float32 expressions either way: equal up to rounding (1e-5 is some 80 ulps;
+    # measured: the pdfs are equal, the weights within 3 ulps).
+    np.testing.assert_allclose(p, pdf[good], rtol=1e-5, atol=0)
+    np.testing.assert_allclose(f / p[:, None], weight[good], rtol=1e-5, atol=0)
 
 
 @pytest.mark.parametrize("name", OPAQUE)
@@ -133,7 +135,9 @@ def test_reflection_is_reciprocal(name):
     b /= np.linalg.norm(b, axis=1, keepdims=True)
     f_ab = core.bsdf_eval(mat, a, b) / b[:, 2:3]
     f_ba = core.bsdf_eval(mat, b, a) / a[:, 2:3]
-    np.testing.assert_allclose(f_ab, f_ba, rtol=1e-3, atol=1e-5)
+    # Float32 evaluations in either order: equal up to rounding (2e-5 is some 160 ulps;
+    # measured: within 4e-6).
+    np.testing.assert_allclose(f_ab, f_ba, rtol=2e-5, atol=0)
 
 
 @pytest.mark.parametrize("name", list(MATERIALS))

@@ -190,7 +190,9 @@ def test_light_sampling_pdf_matches_light_pdf(kind, kw):
     ok = pdf > 0
     assert ok.mean() > 0.99
     pdf2 = core.light_pdf(light, p[ok], np.ascontiguousarray(wi[ok]))
-    np.testing.assert_allclose(pdf2, pdf[ok], rtol=2e-3)
+    # The same float32 expressions either way: equal up to rounding (1e-5 is some 80 ulps;
+    # measured: equal).
+    np.testing.assert_allclose(pdf2, pdf[ok], rtol=1e-5, atol=0)
 
 
 def test_cylinder_light_treated_as_line_keeps_its_far_field():
