@@ -5,9 +5,10 @@ import json
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from stagekit import cornell_like, new_stage, render_settings
+from previewkit import assert_preview_equals, default_view, un_tone_mapped
+from scipy import stats
+from stagekit import bind, cornell_like, new_stage, preview_material, render_settings
 
-from renderer.color import ColorManager
 from renderer.output import read_exr
 from renderer.session import RenderOverrides, RenderSession
 
@@ -83,20 +84,33 @@ def test_data_window_ndc_sets_the_exr_data_window(tmp_path):
     assert (spec.full_width, spec.full_height) == (24, 16)
 
 
-def test_preview_png_is_written_through_the_display_transform(tmp_path):
-    path = _scene(tmp_path)
-    with RenderSession(path, RenderOverrides(preview=str(tmp_path / "p.$F4.png"))) as session:
+@pytest.mark.parametrize("view, display_transform", [
+    (None, default_view), ("Un-tone-mapped", un_tone_mapped)], ids=["default", "un-tone-mapped"])
+def test_preview_png_is_written_through_the_display_transform(tmp_path, monkeypatch, view, display_transform):
+    monkeypatch.delenv("OCIO", raising=False)
+    stage = new_stage(tmp_path / "scene.usda")
+    cornell_like(stage)
+    # Saturated colours: a neutral scene would look the same from any source space.
+    bind(stage.GetPrimAtPath("/World/Ball"), preview_material(stage, "/Looks/Orange", diffuseColor=(0.9, 0.3, 0.02)))
+    bind(stage.GetPrimAtPath("/World/Floor"), preview_material(stage, "/Looks/Blue", diffuseColor=(0.05, 0.3, 0.9)))
+    # A float EXR holds the very values the preview was made from.
+    render_settings(stage, resolution=(24, 16), samples=4,
+                    products=[("Beauty", str(tmp_path / "beauty.exr"), [("color", "color", "color4f")])])
+    stage.GetRootLayer().Save()
+    overrides = RenderOverrides(preview=str(tmp_path / "p.$F4.png"), preview_view=view)
+    with RenderSession(tmp_path / "scene.usda", overrides) as session:
         result = session.render_frame(3)
     assert result.preview == tmp_path / "p.0003.png"
     spec, exr = read_exr(result.outputs[0])
-    png = oiio.ImageBuf(str(result.preview)).get_pixels(oiio.UINT8)
-    rgba = np.zeros((16, 24, 4), dtype=np.float32)
+    assert spec.getattribute("oiio:ColorSpace") == "lin_ap1_scene"
+    buf = oiio.ImageBuf(str(result.preview))
+    assert buf.spec().getattribute("tessera:view") == (view or "ACES 2.0 - SDR 100 nits (Rec.709)")
+    png = buf.get_pixels(oiio.UINT8)
     names = list(spec.channelnames)
-    for i, c in enumerate("RGBA"):
-        rgba[..., i] = exr[..., names.index(c)]
-    expected = np.rint(np.clip(ColorManager().to_display(rgba), 0, 1) * 255)
-    # The EXR holds half floats; the preview was made from the float render.
-    assert np.abs(png.astype(int) - expected.astype(int)).max() <= 1
+    acescg = np.stack([exr[..., names.index(c)] for c in "RGB"], axis=-1).astype(np.float64)
+    display = display_transform(acescg)
+    assert np.ptp(display[..., 0] - display[..., 2]) > 0.2  # the colours are far from neutral
+    assert_preview_equals(png, display)
 
 
 def test_multi_frame_render_updates_only_what_moves(tmp_path):
@@ -154,7 +168,12 @@ def test_overscan_extends_the_data_window_and_keeps_every_pixels_view(tmp_path):
     for image in (small[..., a], inner):
         assert image[12:, :10].min() > 0.97 and image[:6, :].max() < 0.03
         assert image[:, 14:].max() < 0.03
-    assert np.abs(inner - small[..., a]).max() < 0.15  # 64-sample coverage noise
+    # A display pixel draws the same 64 sample positions in both renders, and its camera
+    # rays differ only by the float rounding of the offset aperture: only a sample grazing
+    # the card's edge can change sides, so the coverages differ by a sample or two. A shift
+    # of the image by a tenth of a pixel moves about a tenth of an edge pixel's samples
+    # (4 of 64 where tried; the old bound of 0.15 let it pass).
+    assert np.abs(inner - small[..., a]).max() <= 2 / 64
     # The overscan border continues the card to the left of the display window.
     assert big[12:, :6, a].min() > 0.97
     # Tiles of an overscanned data window still assemble bit for bit.
@@ -167,7 +186,7 @@ def test_overscan_extends_the_data_window_and_keeps_every_pixels_view(tmp_path):
 
 
 def test_products_with_their_own_resolution_render_separately(tmp_path):
-    from renderer._usd import Gf, Usd, UsdRender
+    from renderer._usd import Gf, UsdRender
 
     stage = new_stage(tmp_path / "two.usda")
     cornell_like(stage)
@@ -178,37 +197,51 @@ def test_products_with_their_own_resolution_render_separately(tmp_path):
     stage.GetRootLayer().Save()
     with RenderSession(tmp_path / "two.usda") as session:
         a, b = session.render_frame(1).outputs
-    assert (read_exr(a)[0].full_width, read_exr(b)[0].full_width) == (16, 8)
-    assert Usd  # imported for the schema registration side effect
+    a_spec, b_spec = read_exr(a)[0], read_exr(b)[0]
+    assert (a_spec.full_width, a_spec.full_height, a_spec.width, a_spec.height) == (16, 8, 16, 8)
+    assert (b_spec.full_width, b_spec.full_height, b_spec.width, b_spec.height) == (8, 4, 8, 4)
+    assert list(a_spec.channelnames) == ["R", "G", "B", "A"] and list(b_spec.channelnames) == ["Z"]
 
 
 def test_non_square_pixels_squeeze_the_image_by_the_pixel_aspect_ratio(tmp_path):
     from renderer._usd import Gf, UsdGeom
 
-    def ball_extent(pixel_aspect):
+    samples = 64
+
+    def ball_coverage(pixel_aspect):
         stage = new_stage(tmp_path / f"pa{pixel_aspect}.usda")
         UsdGeom.Sphere.Define(stage, "/Ball").CreateRadiusAttr(1.0)
         cam = UsdGeom.Camera.Define(stage, "/Camera")
         cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, 10))
         cam.CreateHorizontalApertureAttr(20.0)
         cam.CreateVerticalApertureAttr(20.0)
-        settings = render_settings(stage, resolution=(64, 32), samples=4, products=[
-            ("P", str(tmp_path / f"pa{pixel_aspect}.exr"), [("color", "color", "color4f")])])
+        # A box filter one pixel wide: the filters of all pixels add up to one everywhere,
+        # so a row's alpha sums to the length of the ball's chord over that row.
+        settings = render_settings(stage, resolution=(64, 32), samples=samples, pixelFilter="box",
+                                   pixelFilterWidth=1.0, products=[
+                                       ("P", str(tmp_path / f"pa{pixel_aspect}.exr"), [("color", "color", "color4f")])])
         settings.CreatePixelAspectRatioAttr(pixel_aspect)
         stage.GetRootLayer().Save()
         with RenderSession(tmp_path / f"pa{pixel_aspect}.usda") as session:
             [exr] = session.render_frame(1).outputs
         spec, px = read_exr(exr)
         assert spec.getattribute("PixelAspectRatio") == pytest.approx(pixel_aspect)
-        alpha = px[..., list(spec.channelnames).index("A")]
-        return alpha.sum(axis=0).max(), alpha.sum(axis=1).max()  # height, width in pixels
+        return px[..., list(spec.channelnames).index("A")].astype(np.float64)
 
-    tall, wide = ball_extent(1.0)
-    assert wide == pytest.approx(tall, rel=0.1)
-    tall2, wide2 = ball_extent(2.0)
-    # Pixels twice as wide as tall: the round ball covers half as many columns as rows.
-    assert wide2 == pytest.approx(tall2 / 2, rel=0.1)
-    assert tall2 == pytest.approx(tall, rel=0.1)
+    square, wide = ball_coverage(1.0), ball_coverage(2.0)
+    assert square.sum() > 150  # the ball covers some 200 pixels
+    # Pixels twice as wide as tall: every row of the ball covers half as many pixels, and
+    # the rows are the same. A pixel's alpha is the fraction of its samples that hit the
+    # (opaque) ball: binomial, with the variance alpha (1 - alpha) / (n - 1) as estimated
+    # from the pixel itself (an upper bound: the pixel's samples are stratified). The rows'
+    # squared z-scores sum to at most a chi-square with one degree of freedom per row;
+    # one-sided at significance 1e-5.
+    diff = wide.sum(axis=1) - square.sum(axis=1) / 2
+    variance = ((wide * (1 - wide)).sum(axis=1) + (square * (1 - square)).sum(axis=1) / 4) / (samples - 1)
+    seen = variance > 0
+    assert np.all(diff[~seen] == 0), diff
+    chi2 = float((diff[seen] ** 2 / variance[seen]).sum())
+    assert stats.chi2.sf(chi2, seen.sum()) > 1e-5, (chi2, seen.sum(), diff)
 
 
 def test_the_farms_tile_assembly_reproduces_the_full_frame_bit_for_bit(tmp_path):
