@@ -8,10 +8,11 @@
 #include <optional>
 #include <vector>
 
+#include "integrator/vertex.h"
 #include "lights/spherical_triangle.h"
+#include "materials/lambert.h"
 #include "math/lanes.h"
 #include "sampling/sobol.h"
-#include "sampling/warp.h"
 
 namespace tessera {
 
@@ -23,70 +24,8 @@ using lanes::I;
 using lanes::U;
 using lanes::V3;
 using lanes::kWidth;
+using lanes::LaneMath;
 static_assert(kWidth == Scene::kPacketSize);  // a lane is a ray of an Embree packet
-
-// sampling/sobol.h's hashes, lane by lane (same integer operations, so the same bits).
-// Bit reversal is the exception: AVX-512 reverses each byte's nibbles by table lookups
-// and the bytes by a shuffle (7 instructions, against 22 shifts and masks); the bits
-// are the same.
-U reverse_bits(U x) {
-#if defined(__AVX512BW__)
-  __m512i v;
-  std::memcpy(&v, &x, sizeof v);
-  // reversed(n) << 4 and reversed(n) for each nibble n, in every 128-bit block.
-  const __m512i high = _mm512_set4_epi32(0xF070B030, 0xD0509010, 0xE060A020, 0xC0408000);
-  const __m512i low = _mm512_set4_epi32(0x0F070B03, 0x0D050901, 0x0E060A02, 0x0C040800);
-  const __m512i nibble = _mm512_set1_epi8(0x0F);
-  const __m512i bytes_reversed =
-      _mm512_or_si512(_mm512_shuffle_epi8(high, _mm512_and_si512(v, nibble)),
-                      _mm512_shuffle_epi8(low, _mm512_and_si512(_mm512_srli_epi16(v, 4), nibble)));
-  // Each 32-bit lane's bytes in reverse order.
-  const __m512i order = _mm512_set4_epi32(0x0C0D0E0F, 0x08090A0B, 0x04050607, 0x00010203);
-  v = _mm512_shuffle_epi8(bytes_reversed, order);
-  std::memcpy(&x, &v, sizeof x);
-  return x;
-#else
-  x = (x >> 24) | ((x >> 8) & 0xFF00U) | ((x << 8) & 0xFF0000U) | (x << 24);
-  x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
-  x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
-  return ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
-#endif
-}
-F to_unit_float_reversed(U x) { return lanes::to_float(reverse_bits(x) >> 8) * 0x1p-24f; }
-
-// What Sampler::sample_1d/sample_2d compute for kWidth samples (each lane its own pixel,
-// sample and dimension), with DimensionSeeds::hash's seeds hashed here: cheaper across
-// the lanes than the per-pixel cache the scalar code looks them up in.
-struct LaneDraw {
-  U shuffled, value, x, y;
-};
-LaneDraw lane_draw(U pixel_seed, U reversed_index, I dim) {
-  LaneDraw d;
-  d.value = hash_combine(pixel_seed, (U)dim);
-  const U shuffle = hash_u32(d.value ^ 0xa511e9b3U);
-  d.x = hash_u32(d.value ^ 0x63d83595U);
-  d.y = (d.x ^ 0x3d2b9f21U) * 0x2c1b3c6dU;
-  d.shuffled = reverse_bits(laine_karras_permutation(reversed_index, shuffle));
-  return d;
-}
-F sample_1d(const LaneDraw &d) { return to_unit_float_reversed(laine_karras_permutation(d.shuffled, d.value)); }
-void sample_2d(const LaneDraw &d, F *ux, F *uy) {
-  *ux = to_unit_float_reversed(laine_karras_permutation(d.shuffled, d.x));
-  *uy = to_unit_float_reversed(laine_karras_permutation(sobol_dimension1_reversed(d.shuffled), d.y));
-}
-
-// sampling/warp.h's cosine-hemisphere sample (Shirley-Chiu concentric map), lane by lane.
-V3 sample_cosine_hemisphere(F ux, F uy) {
-  const F ox = 2.0f * ux - 1.0f, oy = 2.0f * uy - 1.0f;
-  const I wide = lanes::vabs(ox) > lanes::vabs(oy);
-  const F num = lanes::select(wide, oy, ox), den = lanes::select(wide, ox, oy);
-  F s, c;
-  sincos_quarter_turn((kPi / 4) * (num / den), &s, &c);
-  const I centre = (ox == 0) & (oy == 0);
-  const F dx = lanes::select(centre, lanes::splat(0.0f), lanes::select(wide, den * c, den * s));
-  const F dy = lanes::select(centre, lanes::splat(0.0f), lanes::select(wide, den * s, den * c));
-  return {dx, dy, lanes::safe_sqrt(1.0f - dx * dx - dy * dy)};
-}
 
 // CameraModel::generate for a pinhole camera (is_pinhole()), lane by lane, into the rays
 // of a packet (origin, direction, tnear and tfar).
@@ -111,42 +50,6 @@ void generate_pinhole(const CameraModel &camera, F x, F y, RTCRay16 &r) {
   lanes::store(r.org_z, lanes::splat(o.z));
   lanes::store(r.dir_x, dir.x), lanes::store(r.dir_y, dir.y), lanes::store(r.dir_z, dir.z);
   lanes::store(r.tnear, ray_tmin), lanes::store(r.tfar, ray_tmax);
-}
-
-// path_tracer.cpp's offset_origin, lane by lane.
-V3 offset_origin(V3 p, V3 ng, V3 dir) {
-  const F m = lanes::vmax(lanes::vabs(p.x), lanes::vmax(lanes::vabs(p.y), lanes::vabs(p.z)));
-  const F eps = 1e-5f * (1.0f + m);
-  return p + ng * lanes::select(lanes::dot(dir, ng) > 0, eps, -eps);
-}
-
-F power_heuristic(F f_pdf, F g_pdf) {
-  const F f = f_pdf * f_pdf, g = g_pdf * g_pdf;
-  const I inf = lanes::vabs(f) == kInf;
-  return lanes::select(inf, lanes::splat(1.0f), lanes::select(f + g > 0, f / (f + g), lanes::splat(0.0f)));
-}
-
-// AliasTable::sample(u, &pmf, &u_rest) on the lanes of `mask`: the same operations, so
-// the same choices and remapped values.
-U sample_alias_table(const AliasTable &table, I mask, F u, F *pmf, F *u_rest) {
-  const uint32_t n = uint32_t(table.size());
-  const F scaled = u * float(n);
-  U index = (U)__builtin_convertvector(scaled, I);
-  index = index < n - 1 ? index : n - 1;
-  const F frac = scaled - lanes::to_float(index);
-  // The bins' fields, gathered: a Bin is three 4-byte words.
-  static_assert(sizeof(AliasTable::Bin) == 12 && offsetof(AliasTable::Bin, q) == 0 &&
-                offsetof(AliasTable::Bin, pmf) == 4 && offsetof(AliasTable::Bin, alias) == 8);
-  const float *bins = &table.bin(0).q;
-  const I word = (I)index * 3;
-  const F q = lanes::gather(bins, word, mask);
-  const U alias = (U)lanes::gather(reinterpret_cast<const int32_t *>(bins), word + 2, mask);
-  const I keep = frac < q;
-  const U chosen = lanes::select(keep, index, alias);
-  const F rest = lanes::select(keep, frac / q, (frac - q) / (1 - q));
-  *pmf = lanes::gather(bins, (I)chosen * 3 + 1, mask);
-  *u_rest = lanes::vmin(lanes::vmax(rest, lanes::splat(0.0f)), lanes::splat(0x1.fffffep-1f));
-  return chosen;
 }
 
 // Fields of the LightInstances lights[chosen[i]] on the lanes of a mask, gathered.
@@ -319,6 +222,11 @@ class BlockStream {
   // Lanes of `mask`: surface hits of lane materials (packet_ holds their hits).
   void lane_vertex(I mask);
 
+  // Dimension `dim` of each lane's sample: its scramble seeds hashed here, as
+  // DimensionSeeds::hash does, which is cheaper across the lanes than the per-pixel cache
+  // the scalar code looks them up in.
+  DrawSeeds<LaneMath> lane_seeds(I dim) const { return hash_draw_seeds<LaneMath>(lane_pixel_seed_, (U)dim); }
+
   // Lane i's path, in its sample's ring slot (issue() never reuses a slot in flight).
   PathState &path(int i) { return *slots_[seq_[i] % kReorder].path; }
 
@@ -450,11 +358,12 @@ class BlockStream {
     group_count_ = std::min(uint32_t(kWidth), samples_ - s0);
     DimensionSeeds &seeds = seeds_for(pixel, px, py);
     group_pixel_seed_ = seeds.pixel_seed();
-    group_reversed_index_ = reverse_bits((U)lanes::lane_index() + s0);  // Sampler::reversed_index()
+    group_reversed_index_ = lanes::reverse_bits((U)lanes::lane_index() + s0);  // as Sampler reverses its index
     if (camera_.is_pinhole()) {
       // generate_camera_ray's operations across the lanes.
       F ux, uy, x{}, y{};
-      sample_2d(lane_draw(lanes::splat_u(group_pixel_seed_), group_reversed_index_, I{}), &ux, &uy);
+      draw_2d<LaneMath>(group_reversed_index_, hash_draw_seeds<LaneMath>(lanes::splat_u(group_pixel_seed_), U{}), &ux,
+                        &uy);
       for (int k = 0; k < kWidth; ++k) {
         const Vec2 offset = filter_.sample({ux[k], uy[k]});
         x = lanes::with_lane(x, k, offset.x);
@@ -533,7 +442,7 @@ class BlockStream {
   // found (a new sample's camera ray hit copied in from group_packet_).
   alignas(64) RTCRayHit16 packet_;
   alignas(64) RTCRay16 shadow_packet_;
-  U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for lane_draw
+  U lane_pixel_seed_{}, lane_reversed_index_{};  // each lane's Sampler's, for its draws
   alignas(64) RTCRayHit16 group_packet_;  // the camera rays of a pixel's next samples
   F group_tmax_;  // their tfar before tracing
   uint32_t group_pixel_seed_ = 0;
@@ -550,9 +459,11 @@ class BlockStream {
 };
 
 // advance_path() for a surface vertex of a lane material, on every lane of `mask` at
-// once: the same operations in the same order, so the same bits (the stream's test
-// compares it with trace_path on every AOV). Light sampling other than an emissive
-// triangle seen from afar, and AOVs, go lane by lane through the scalar code.
+// once. The arithmetic is advance_path's own templates (integrator/vertex.h, the Lambert
+// lobe, the sampler's draws, the alias table) on lanes::LaneMath, so the same bits (the
+// stream's test compares it with trace_path on every AOV); this function gathers the
+// lanes' inputs and keeps their results. Light sampling other than of emissive
+// triangles, and AOVs, go lane by lane through the scalar code.
 void BlockStream::lane_vertex(I mask) {
   const IntegratorSettings &set = settings_;
   const AliasTable &table = scene_.light_table();
@@ -624,17 +535,16 @@ void BlockStream::lane_vertex(I mask) {
 
   const I dim = int(kFirstPathDimension) + int(kDimensionsPerBounce) * depth;
   const Frame3 frame = Frame3::from_normal(ns);
-  const V3 wo_local = frame.to_local(wo);
-  const F wo_dot_ng = lanes::dot(wo, ng);
+  const ShadingFrame<LaneMath> shading{frame, ng, frame.to_local(wo).z, lanes::dot(wo, ng)};
 
   // Next-event estimation.
   if (!table.empty()) {
     F ux, uy;
-    sample_2d(lane_draw(lane_pixel_seed_, lane_reversed_index_, dim + 1), &ux, &uy);
+    draw_2d<LaneMath>(lane_reversed_index_, lane_seeds(dim + 1), &ux, &uy);
     F pmf{}, pdf{}, dist{}, l_diffuse{}, l_specular{};
     V3 wi{}, Li{};
     I ok{}, delta{};
-    const U chosen = sample_alias_table(table, mask, ux, &pmf, &ux);
+    const U chosen = table.sample<LaneMath>(ux, mask, &pmf, &ux);
     // The chosen lights' fields, gathered from the LightInstance array.
     const LightGather light(lights, chosen, mask);
     l_diffuse = light.field(offsetof(LightInstance, diffuse));
@@ -642,12 +552,12 @@ void BlockStream::lane_vertex(I mask) {
     const I triangle = mask & (light.byte(offsetof(LightInstance, kind)) == int(LightKind::triangle));
     if (lanes::any(triangle)) {
       // Emissive triangles: mesh_emitter.cpp's sample_triangle, across the lanes.
-      const EmissiveTriangle<lanes::LaneMath> t{
+      const EmissiveTriangle<LaneMath> t{
           light.field3(offsetof(LightInstance, p0)), light.field3(offsetof(LightInstance, p1)),
           light.field3(offsetof(LightInstance, p2)), light.field3(offsetof(LightInstance, n)),
           light.field3(offsetof(LightInstance, u)),  light.field(offsetof(LightInstance, area)),
           light.byte(offsetof(LightInstance, two_sided)) != 0};
-      const TriangleSample<lanes::LaneMath> s = sample_emissive_triangle<lanes::LaneMath>(t, p, ux, uy, triangle);
+      const TriangleSample<LaneMath> s = sample_emissive_triangle<LaneMath>(t, p, ux, uy, triangle);
       ok = s.ok;
       wi = s.wi;
       dist = s.dist;
@@ -666,16 +576,11 @@ void BlockStream::lane_vertex(I mask) {
       delta = lanes::with_lane(delta, i, ls.delta ? -1 : 0);
     });
     ok &= mask & (pdf > 0) & ~lanes::is_black(Li);
-    // The Lambert lobe's eval.
-    const F cos_i = lanes::dot(wi, frame.n);
-    const I lit = wo_local.z * cos_i > 0;
-    const F bsdf_pdf = lanes::select(lit, lanes::vabs(cos_i) * kInvPi, lanes::splat(0.0f));
-    const I geo_reflect = lanes::dot(wi, ng) * wo_dot_ng > 0;
-    const V3 f = lanes::select(lit & geo_reflect, diffuse * (kInvPi * lanes::vabs(cos_i)), V3{});
-    const V3 f_lit = f * l_diffuse + V3{} * l_specular;
+    F bsdf_pdf;
+    const V3 f_lit = lambert_eval<LaneMath>(shading, diffuse, wi, &bsdf_pdf).lit(l_diffuse, l_specular);
     ok &= ~lanes::is_black(f_lit);
     if (lanes::any(ok)) {
-      const V3 o = offset_origin(p, ng, wi);
+      const V3 o = offset_origin<LaneMath>(p, ng, wi);
       const F tmax = lanes::select(lanes::vabs(dist) == kInf, lanes::splat(kInf),
                                    lanes::length(p + wi * dist - o) * (1 - 1e-4f));
       // Lanes not traced get a finite ray too.
@@ -686,48 +591,40 @@ void BlockStream::lane_vertex(I mask) {
       lanes::store(r.tfar, lanes::select(ok, tmax, lanes::splat(0.0f)));
       scene_.occluded_lanes(r, lanes::bits(ok));
       const I unblocked = ok & ~(lanes::load(r.tfar) < 0);
-      const F w = lanes::select(delta, lanes::splat(1.0f), power_heuristic(pmf * pdf, bsdf_pdf));
-      const V3 contribution = beta * f_lit * Li * lanes::splat(1.0f) * (w / (pmf * pdf));
-      record_lanes(unblocked, depth + 1, contribution);
+      // Lanes run without volumes: nothing attenuates the shadow ray.
+      const V3 T = lanes::splat(Vec3(1));
+      record_lanes(unblocked, depth + 1,
+                   light_sample_contribution<LaneMath>(beta, f_lit, Li, T, pmf, pdf, delta, bsdf_pdf));
     }
   }
 
   // The Lambert lobe's sample; a lone Lambert lobe draws no lobe choice.
-  I alive = mask & (wo_local.z != 0);
   F ux, uy;
-  sample_2d(lane_draw(lane_pixel_seed_, lane_reversed_index_, dim + 3), &ux, &uy);
-  V3 wi_local = sample_cosine_hemisphere(ux, uy);
-  wi_local.z = wi_local.z * lanes::select(wo_local.z < 0, lanes::splat(-1.0f), lanes::splat(1.0f));
-  alive &= wi_local.z != 0;
-  const V3 wi = frame.to_world(wi_local);
-  const I geo_reflect = lanes::dot(wi, ng) * wo_dot_ng > 0;
-  const V3 weight_diffuse = lanes::select(geo_reflect, diffuse, V3{});
-  const V3 weight = weight_diffuse + V3{};
+  draw_2d<LaneMath>(lane_reversed_index_, lane_seeds(dim + 3), &ux, &uy);
+  BsdfSampleOf<LaneMath> bs;
+  I alive = mask & lambert_sample<LaneMath>(shading, diffuse, ux, uy, &bs);
+  const V3 weight = bs.weight();
   alive &= ~lanes::is_black(weight) & lanes::is_finite(weight);
-  const F bsdf_pdf = lanes::vabs(wi_local.z) * kInvPi;
   V3 beta_before = beta;
   V3 beta_after = beta * weight;
-  // Russian roulette (path_tracer.cpp's survives_roulette).
   const I roulette = alive & (depth + 1 >= set.roulette_depth);
   if (lanes::any(roulette)) {
-    const F u = sample_1d(lane_draw(lane_pixel_seed_, lane_reversed_index_, dim + 4));
-    const F q = lanes::vmax(lanes::splat(0.0f),
-                            1.0f - lanes::vsqrt(lanes::vmax(lanes::splat(0.0f), lanes::max_component(beta_after))));
-    alive &= ~(roulette & (u < q));
-    const F keep = 1.0f - q;
-    beta_after = lanes::select(roulette, beta_after / keep, beta_after);
-    beta_before = lanes::select(roulette, beta_before / keep, beta_before);
+    V3 beta_kept = beta_after, beta_before_kept = beta_before;
+    const F u = draw_1d<LaneMath>(lane_reversed_index_, lane_seeds(dim + 4));
+    alive &= ~(roulette & ends_by_roulette<LaneMath>(u, &beta_kept, &beta_before_kept));
+    beta_after = lanes::select(roulette, beta_kept, beta_after);
+    beta_before = lanes::select(roulette, beta_before_kept, beta_before);
   }
   // The lanes that go on; the others end here.
   S.beta = lanes::select(alive, beta_after, S.beta);
   S.beta_before = lanes::select(alive, beta_before, S.beta_before);
-  S.w_diffuse = lanes::select(alive, weight_diffuse, S.w_diffuse);
-  S.w_specular = lanes::select(alive, V3{}, S.w_specular);
-  S.delta_bounce = lanes::select(alive, I{}, S.delta_bounce);
-  S.bsdf_pdf = lanes::select(alive, bsdf_pdf, S.bsdf_pdf);
+  S.w_diffuse = lanes::select(alive, bs.weight_diffuse, S.w_diffuse);
+  S.w_specular = lanes::select(alive, bs.weight_specular, S.w_specular);
+  S.delta_bounce = lanes::select(alive, bs.delta, S.delta_bounce);
+  S.bsdf_pdf = lanes::select(alive, bs.pdf, S.bsdf_pdf);
   S.prev_p = lanes::select(alive, p, S.prev_p);
-  S.o = lanes::select(alive, offset_origin(p, ng, wi), S.o);
-  S.d = lanes::select(alive, wi, S.d);
+  S.o = lanes::select(alive, offset_origin<LaneMath>(p, ng, bs.wi), S.o);
+  S.d = lanes::select(alive, bs.wi, S.d);
   S.tmin = lanes::select(alive, lanes::splat(0.0f), S.tmin);
   S.tmax = lanes::select(alive, lanes::splat(kInf), S.tmax);
   // PathState's segment_weight stays 1 without volumes, and lanes run only without them.

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "integrator/vertex.h"
 #include "sampling/rng.h"
 #include "sampling/warp.h"
 #include "volumes/phase.h"
@@ -11,13 +12,6 @@
 namespace tessera {
 
 namespace {
-
-// Origin nudged off the surface along the geometric normal, towards the side of `dir`.
-Vec3 offset_origin(Vec3 p, Vec3 ng, Vec3 dir) {
-  float m = std::max(std::fabs(p.x), std::max(std::fabs(p.y), std::fabs(p.z)));
-  float eps = 1e-5f * (1 + m);
-  return p + ng * (dot(dir, ng) > 0 ? eps : -eps);
-}
 
 Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m) {
   const Vec3 tn = m.normal;
@@ -34,18 +28,11 @@ Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m) {
   return Frame::from_normal(normalize(n));
 }
 
-// Russian roulette on the path throughput; survivors are reweighted (unbiased). The
-// survival probability is the square root of the throughput's largest channel, as in
-// Cycles: display transforms compress radiance roughly like a square root, so paths
-// whose throughput has fallen to 0.25 still matter about half as much, not a quarter.
-// Measured on the Cornell box: 22% less error for 8% more time per sample than
-// survival = throughput.
-bool survives_roulette(float u, Vec3 *beta, Vec3 *beta_before) {
-  const float q = std::max(0.0f, 1 - std::sqrt(std::max(0.0f, max_component(*beta))));
-  if (u < q) return false;
-  *beta = *beta / (1 - q);
-  *beta_before = *beta_before / (1 - q);
-  return true;
+// Whether the path ends by Russian roulette at the bounce after `depth` (vertex.h).
+bool roulette_ends_path(const IntegratorSettings &settings, const Sampler &sampler, int depth, uint32_t dim,
+                        Vec3 *beta, Vec3 *beta_before) {
+  return depth + 1 >= settings.roulette_depth &&
+         ends_by_roulette<ScalarMath>(sampler.sample_1d(dim + 4), beta, beta_before);
 }
 
 // Next-event estimation's light sample from p, with the light's selection probability.
@@ -156,8 +143,7 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
       st.delta_bounce = false;
       st.bsdf_pdf = phase_pdf;
       st.prev_p = ev.p;
-      if (depth + 1 >= settings.roulette_depth && !survives_roulette(sampler.sample_1d(dim + 4), &beta, &beta_before))
-        return false;
+      if (roulette_ends_path(settings, sampler, depth, dim, &beta, &beta_before)) return false;
       ray.o = ev.p;
       ray.d = wi;
       ray.tmin = 0;
@@ -222,15 +208,15 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
       const LightInstance &l = *light;
       float bsdf_pdf_light;
       BsdfValue f = bsdf.eval(ls.wi, &bsdf_pdf_light);
-      Vec3 f_lit = f.diffuse * l.diffuse + f.specular * l.specular;
+      const Vec3 f_lit = f.lit(l.diffuse, l.specular);
       if (!is_black(f_lit)) {
-        Vec3 o = offset_origin(sp.p, sp.ng, ls.wi);
+        Vec3 o = offset_origin<ScalarMath>(sp.p, sp.ng, ls.wi);
         float tmax = std::isinf(ls.dist) ? kInf : length(sp.p + ls.wi * ls.dist - o) * (1 - 1e-4f);
         if (!scene.occluded(o, ls.wi, tmax)) {
-          float w = ls.delta ? 1 : power_heuristic(pmf * ls.pdf, bsdf_pdf_light);
-          Vec3 T = volumes.empty() ? Vec3(1) : transmittance(volumes, o, ls.wi, 0, tmax, rng);
-          record(out, depth + 1, beta * f_lit * ls.Li * T * (w / (pmf * ls.pdf)), st.volume_path,
-                 settings.clamp_indirect);
+          const Vec3 T = volumes.empty() ? Vec3(1) : transmittance(volumes, o, ls.wi, 0, tmax, rng);
+          record(out, depth + 1,
+                 light_sample_contribution<ScalarMath>(beta, f_lit, ls.Li, T, pmf, ls.pdf, ls.delta, bsdf_pdf_light),
+                 st.volume_path, settings.clamp_indirect);
         }
       }
     }
@@ -249,9 +235,8 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
   st.bsdf_pdf = bs.pdf;
   st.prev_p = sp.p;
 
-  if (depth + 1 >= settings.roulette_depth && !survives_roulette(sampler.sample_1d(dim + 4), &beta, &beta_before))
-    return false;
-  ray.o = offset_origin(sp.p, sp.ng, bs.wi);
+  if (roulette_ends_path(settings, sampler, depth, dim, &beta, &beta_before)) return false;
+  ray.o = offset_origin<ScalarMath>(sp.p, sp.ng, bs.wi);
   ray.d = bs.wi;
   ray.tmin = 0;
   ray.tmax = kInf;

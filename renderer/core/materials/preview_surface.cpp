@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "materials/lambert.h"
 #include "sampling/warp.h"
 
 namespace tessera {
@@ -176,18 +177,16 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const
 }
 
 BsdfValue PreviewSurfaceBsdf::eval(Vec3 wi_world, float *pdf) const {
+  if (lambert_only_) {
+    // eval_local's opaque branch with every layering factor equal to one.
+    float p;
+    const BsdfValue v = lambert_eval<ScalarMath>(shading_frame(), diffuse_, wi_world, &p);
+    if (pdf) *pdf = p;
+    return v;
+  }
   // Shading normals must not let light through the geometric surface (or block
   // refraction): the geometric and shading sides of wi must agree.
   const bool geo_reflect = dot(wi_world, ng_) * dot(wo_world_, ng_) > 0;
-  if (lambert_only_) {
-    // eval_local's opaque branch with every layering factor equal to one; it needs
-    // only the cosine, not the whole local direction.
-    const float cos_i = dot(wi_world, frame_.n);
-    const bool lit = wo_.z * cos_i > 0;
-    if (pdf) *pdf = lit ? std::fabs(cos_i) * kInvPi : 0.0f;
-    if (!lit || !geo_reflect) return BsdfValue{};
-    return {diffuse_ * (kInvPi * std::fabs(cos_i)), Vec3(0)};
-  }
   Vec3 wi = frame_.to_local(wi_world);
   BsdfValue v = eval_local(wo_, wi, pdf);
   if (geo_reflect != same_hemisphere(wo_, wi)) return BsdfValue{};
@@ -201,6 +200,8 @@ float PreviewSurfaceBsdf::pdf(Vec3 wi_world) const {
 }
 
 bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
+  // Cosine sampling is exact for a Lambertian: f |cos| / pdf is the reflectance.
+  if (lambert_only_) return lambert_sample<ScalarMath>(shading_frame(), diffuse_, u.x, u.y, out);
   const Vec3 wo = wo_;
   if (wo.z == 0) return false;
   const float co = std::fabs(wo.z);
@@ -209,39 +210,20 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
   const Vec3 wo_up = wo.z < 0 ? -wo : wo;
   const float side = wo.z < 0 ? -1.0f : 1.0f;
   Vec3 wi;
-  LobeKind lobe;
-  if (lambert_only_) {
-    // Cosine sampling is exact for a Lambertian: f |cos| / pdf is the reflectance.
-    wi = sample_cosine_hemisphere(u);
-    wi.z *= side;
-    if (wi.z == 0) return false;
-    out->wi = frame_.to_world(wi);
-    // A shading normal must not send the path through the geometric surface.
-    const bool geo_reflect = dot(out->wi, ng_) * dot(wo_world_, ng_) > 0;
-    out->weight_diffuse = geo_reflect ? diffuse_ : Vec3(0);
-    out->weight_specular = Vec3(0);
-    out->pdf = std::fabs(wi.z) * kInvPi;
-    out->delta = false;
-    out->lobe = LobeKind::diffuse;
-    return true;
-  }
   // Pick a lobe by its estimated reflectance at wo; reuse the remainder of u_lobe.
   if (u_lobe < w_coat_) {
-    lobe = LobeKind::coat;
     if (coat_ggx_.effectively_smooth()) {
       out->wi = frame_.to_world(Vec3(-wo.x, -wo.y, wo.z));
       out->weight_diffuse = Vec3(0);
       out->weight_specular = Vec3(coat_albedo(co) / w_coat_);
       out->delta = true;
       out->pdf = w_coat_;
-      out->lobe = lobe;
       return true;
     }
     Vec3 h = coat_ggx_.sample_visible_normal(wo_mirror, u);
     wi = reflect(wo_mirror, h);
     wi.z *= side;
   } else if (u_lobe < w_coat_ + w_spec_) {
-    lobe = LobeKind::specular;
     if (spec_.effectively_smooth()) {
       const float atten = sqr(1 - coat_albedo(co));
       Vec3 F = fresnel_schlick(spec_f0_, co);
@@ -250,14 +232,12 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
       out->weight_specular = F * (atten * (1 - transmission_) / w_spec_);
       out->delta = true;
       out->pdf = w_spec_;
-      out->lobe = lobe;
       return true;
     }
     Vec3 h = spec_.sample_visible_normal(wo_mirror, u);
     wi = reflect(wo_mirror, h);
     wi.z *= side;
   } else if (u_lobe < w_coat_ + w_spec_ + w_diff_) {
-    lobe = LobeKind::diffuse;
     wi = sample_cosine_hemisphere(u);
     wi.z *= side;
   } else {
@@ -273,7 +253,6 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
         out->wi = frame_.to_world(Vec3(-wo.x, -wo.y, wo.z));
         out->weight_specular = Vec3(atten * transmission_ / w_trans_);
         out->pdf = w_trans_ * F;
-        out->lobe = LobeKind::reflection;
       } else {
         Vec3 n = wo.z > 0 ? Vec3(0, 0, 1) : Vec3(0, 0, -1);
         float etap = wo.z > 0 ? ior_ : 1 / ior_;
@@ -282,18 +261,15 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
         out->wi = frame_.to_world(wt);
         out->weight_specular = Vec3(atten * transmission_ / (w_trans_ * sqr(etap)));
         out->pdf = w_trans_ * (1 - F);
-        out->lobe = LobeKind::transmission;
       }
       return true;
     }
     Vec3 wm = spec_.sample_visible_normal(wo_up, u);
     const float F = fresnel_dielectric(dot(wo, wm), ior_);
     if (u_rest < F) {
-      lobe = LobeKind::reflection;
       wi = reflect(wo, wm);
       if (!same_hemisphere(wo, wi)) return false;
     } else {
-      lobe = LobeKind::transmission;
       float c = dot(wo, wm);
       Vec3 n = c > 0 ? wm : -wm;
       float etap = c > 0 ? ior_ : 1 / ior_;
@@ -310,7 +286,6 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
   out->weight_specular = v.specular / pdf;
   out->pdf = pdf;
   out->delta = false;
-  out->lobe = lobe;
   return true;
 }
 

@@ -8,6 +8,7 @@
 
 #include "materials/fresnel.h"
 #include "materials/ggx_albedo.h"
+#include "materials/lobe.h"
 #include "materials/microfacet.h"
 #include "math/vec.h"
 
@@ -38,23 +39,8 @@ struct PreviewSurface {
 // from ior), opaque: nothing but Lambert, whatever the base colour.
 bool is_plain_lambert(const PreviewSurface &m);
 
-enum class LobeKind : uint8_t { none, diffuse, specular, coat, reflection, transmission };
-
-struct BsdfValue {
-  Vec3 diffuse;   // f * |cos theta_i| of the diffuse lobe
-  Vec3 specular;  // everything else (specular, coat, dielectric)
-  Vec3 total() const { return diffuse + specular; }
-};
-
-struct BsdfSample {
-  Vec3 wi;                 // world space
-  Vec3 weight_diffuse;     // f_diffuse |cos| / pdf
-  Vec3 weight_specular;    // f_specular |cos| / pdf
-  float pdf = 0;           // solid angle; meaningless when delta
-  bool delta = false;
-  LobeKind lobe = LobeKind::none;
-  Vec3 weight() const { return weight_diffuse + weight_specular; }
-};
+using BsdfValue = BsdfValueOf<ScalarMath>;
+using BsdfSample = BsdfSampleOf<ScalarMath>;
 
 // A PreviewSurface evaluated at one shading point.
 class PreviewSurfaceBsdf {
@@ -81,6 +67,8 @@ class PreviewSurfaceBsdf {
   float coat_albedo(float cos_theta) const;
   // Directional albedo of the base's specular lobe, per channel.
   Vec3 specular_albedo(float cos_theta) const;
+  // The shading point as the Lambert lobe (materials/lambert.h) sees it.
+  ShadingFrame<ScalarMath> shading_frame() const { return {frame_, ng_, wo_.z, dot(wo_world_, ng_)}; }
 
   Frame frame_;
   Vec3 ng_;

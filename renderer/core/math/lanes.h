@@ -211,25 +211,65 @@ struct Frame3 {
   V3 to_world(V3 v) const { return s * v.x + t * v.y + n * v.z; }
 };
 
-// math/polynomial_trig.h's policy for the lanes: kWidth values at once.
+// Bit reversal of each lane, as math/bits.h's reverse_bits. AVX-512 reverses each byte's
+// nibbles by table lookups and the bytes by a shuffle (7 instructions, against 22 shifts
+// and masks); the bits are the same.
+inline U reverse_bits(U x) {
+#if defined(__AVX512BW__)
+  __m512i v;
+  std::memcpy(&v, &x, sizeof v);
+  // reversed(n) << 4 and reversed(n) for each nibble n, in every 128-bit block.
+  const __m512i high = _mm512_set4_epi32(0xF070B030, 0xD0509010, 0xE060A020, 0xC0408000);
+  const __m512i low = _mm512_set4_epi32(0x0F070B03, 0x0D050901, 0x0E060A02, 0x0C040800);
+  const __m512i nibble = _mm512_set1_epi8(0x0F);
+  const __m512i bytes_reversed =
+      _mm512_or_si512(_mm512_shuffle_epi8(high, _mm512_and_si512(v, nibble)),
+                      _mm512_shuffle_epi8(low, _mm512_and_si512(_mm512_srli_epi16(v, 4), nibble)));
+  // Each 32-bit lane's bytes in reverse order.
+  const __m512i order = _mm512_set4_epi32(0x0C0D0E0F, 0x08090A0B, 0x04050607, 0x00010203);
+  v = _mm512_shuffle_epi8(bytes_reversed, order);
+  std::memcpy(&x, &v, sizeof x);
+  return x;
+#else
+  x = (x >> 24) | ((x >> 8) & 0xFF00U) | ((x << 8) & 0xFF0000U) | (x << 24);
+  x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
+  x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
+  return ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
+#endif
+}
+
+// math/math_policy.h's policy for the lanes: kWidth values at once. Where ScalarMath
+// branches on one value, these select lane by lane.
 struct LaneMath {
   using F = lanes::F;
   using Mask = lanes::I;
   using Int = lanes::I;
+  using UInt = lanes::U;
   using V = lanes::V3;
+  using Frame = lanes::Frame3;
   static F sqrt(F x) { return vsqrt(x); }
   static F abs(F x) { return vabs(x); }
+  static F max(F a, F b) { return vmax(a, b); }
+  static F min(F a, F b) { return vmin(a, b); }
   static Int truncate(F x) { return __builtin_convertvector(x, I); }
   static F to_float(Int i) { return __builtin_convertvector(i, F); }
   static F select(Mask m, F a, F b) { return lanes::select(m, a, b); }
   static V select(Mask m, V a, V b) { return lanes::select(m, a, b); }
   static Mask select(Mask m, Mask a, Mask b) { return lanes::select(m, a, b); }
+  static UInt select(Mask m, UInt a, UInt b) { return lanes::select(m, a, b); }
   static Mask is_finite(F x) { return lanes::is_finite(x); }
+  static Mask is_finite(V v) { return lanes::is_finite(v); }
+  static Mask is_black(V v) { return lanes::is_black(v); }
   static bool any(Mask m) { return lanes::any(m); }
   static Mask and_not(Mask a, Mask b) { return a & ~b; }
   static F dot(V a, V b) { return lanes::dot(a, b); }
   static V cross(V a, V b) { return lanes::cross(a, b); }
+  static F max_component(V v) { return lanes::max_component(v); }
   static F difference_of_products(F a, F b, F c, F d) { return lanes::difference_of_products(a, b, c, d); }
+  static F gather(const float *base, Int index, Mask m) { return lanes::gather(base, index, m); }
+  static Int gather(const int32_t *base, Int index, Mask m) { return lanes::gather(base, index, m); }
+  static UInt reverse_bits(UInt x) { return lanes::reverse_bits(x); }
+  static F to_unit_float_reversed(UInt x) { return lanes::to_float(lanes::reverse_bits(x) >> 8) * 0x1p-24f; }
 };
 
 }  // namespace tessera::lanes

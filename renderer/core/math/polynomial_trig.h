@@ -1,37 +1,12 @@
 // sin, cos and asin by polynomials (Cephes' single-precision kernels, within a few ulps),
-// written once for one value (ScalarMath) and for the path stream's lanes (LaneMath in
-// math/lanes.h). Plain arithmetic, so the same bits on every CPU and in both forms,
-// where libm's sinf/asinf pick an FMA or an SSE variant at run time.
+// written once over a math policy (math/math_policy.h) for one value and for the lanes.
+// Plain arithmetic, so the same bits on every CPU and in both forms, where libm's
+// sinf/asinf pick an FMA or an SSE variant at run time.
 #pragma once
 
-#include <cmath>
-#include <cstdint>
-
-#include "math/vec.h"
+#include "math/math_policy.h"
 
 namespace tessera {
-
-// The operations the templates below need, on one float. A policy M names the types
-// (F floats, Mask comparisons, Int integers, V 3-vectors) and what operators lack.
-struct ScalarMath {
-  using F = float;
-  using Mask = bool;
-  using Int = int32_t;
-  using V = Vec3;
-  static F sqrt(F x) { return std::sqrt(x); }
-  static F abs(F x) { return std::fabs(x); }
-  static Int truncate(F x) { return Int(x); }
-  static F to_float(Int i) { return float(i); }
-  static F select(Mask m, F a, F b) { return m ? a : b; }
-  static V select(Mask m, V a, V b) { return m ? a : b; }
-  static Mask select(Mask m, Mask a, Mask b) { return m ? a : b; }
-  static Mask is_finite(F x) { return std::isfinite(x); }
-  static bool any(Mask m) { return m; }
-  static Mask and_not(Mask a, Mask b) { return a && !b; }
-  static F dot(V a, V b) { return tessera::dot(a, b); }
-  static V cross(V a, V b) { return tessera::cross(a, b); }
-  static F difference_of_products(F a, F b, F c, F d) { return tessera::difference_of_products(a, b, c, d); }
-};
 
 // sin and cos of |a| <= pi/4 (Cephes' sinf/cosf kernels). T is float or a vector of them.
 template <class T>

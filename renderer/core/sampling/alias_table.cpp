@@ -35,35 +35,4 @@ AliasTable::AliasTable(const std::vector<float> &weights) {
   for (uint32_t i : small) bins_[i].q = 1, bins_[i].alias = i;  // round-off leftovers
 }
 
-uint32_t AliasTable::sample(float u, float *pmf_out, float *u_rest) const {
-  const size_t n = bins_.size();
-  float scaled = u * float(n);
-  uint32_t i = std::min(uint32_t(scaled), uint32_t(n - 1));
-  float frac = scaled - float(i);
-  const Bin &b = bins_[i];
-  uint32_t chosen;
-  float rest;
-  if (frac < b.q) {
-    chosen = i;
-    rest = frac / b.q;
-  } else {
-    chosen = b.alias;
-    rest = (frac - b.q) / (1 - b.q);
-  }
-  if (pmf_out) *pmf_out = bins_[chosen].pmf;
-  // Rounding may land on 1 exactly; the largest float below 1 keeps the range half-open.
-  *u_rest = std::min(std::max(rest, 0.0f), 0x1.fffffep-1f);
-  return chosen;
-}
-
-uint32_t AliasTable::sample(float u, float *pmf_out) const {
-  const size_t n = bins_.size();
-  float scaled = u * float(n);
-  uint32_t i = std::min(uint32_t(scaled), uint32_t(n - 1));
-  float frac = scaled - float(i);
-  uint32_t chosen = frac < bins_[i].q ? i : bins_[i].alias;
-  if (pmf_out) *pmf_out = bins_[chosen].pmf;
-  return chosen;
-}
-
 }  // namespace tessera

@@ -7,19 +7,12 @@
 
 #include <cstdint>
 
+#include "math/bits.h"
+#include "math/math_policy.h"
 #include "math/vec.h"
 #include "sampling/hash.h"
 
 namespace tessera {
-
-// Bit reversal: a byte swap, then nibbles, pairs and bits swapped in place. Fifteen
-// register operations that inline everywhere (it runs several times per dimension).
-constexpr uint32_t reverse_bits(uint32_t x) {
-  x = __builtin_bswap32(x);
-  x = ((x >> 4) & 0x0F0F0F0FU) | ((x & 0x0F0F0F0FU) << 4);
-  x = ((x >> 2) & 0x33333333U) | ((x & 0x33333333U) << 2);
-  return ((x >> 1) & 0x55555555U) | ((x & 0x55555555U) << 1);
-}
 
 // Laine-Karras style permutation: each output bit depends only on the input bits below it.
 // U is uint32_t or a vector of them (math/lanes.h).
@@ -59,26 +52,46 @@ inline U sobol_dimension1_reversed(U index) {
 
 inline uint32_t sobol_dimension1(uint32_t index) { return reverse_bits(sobol_dimension1_reversed(index)); }
 
-inline float to_unit_float(uint32_t x) {
-  // 24 significant bits: the result is always < 1.
-  return float(x >> 8) * 0x1p-24f;
+// One dimension's scramble seeds: the 1D value's, the sample index's shuffle and a 2D
+// draw's two coordinates'. Over a math policy (math/math_policy.h): the path stream hashes
+// and draws its lanes' samples, each of its own pixel and dimension, with the same code.
+template <class M>
+struct DrawSeeds {
+  typename M::UInt value, shuffle, x, y;
+};
+
+template <class M>
+inline DrawSeeds<M> hash_draw_seeds(typename M::UInt pixel_seed, typename M::UInt dim) {
+  DrawSeeds<M> s;
+  s.value = hash_combine(pixel_seed, dim);
+  s.shuffle = hash_u32(s.value ^ 0xa511e9b3U);
+  // The two coordinates' scramble seeds: one hash, and an odd-multiplier bijection of it.
+  s.x = hash_u32(s.value ^ 0x63d83595U);
+  s.y = (s.x ^ 0x3d2b9f21U) * 0x2c1b3c6dU;
+  return s;
 }
 
-// Bytes with their bits reversed.
-struct ByteReversalTable {
-  uint8_t byte[256];
-  constexpr ByteReversalTable() : byte{} {
-    for (uint32_t i = 0; i < 256; ++i) byte[i] = uint8_t(reverse_bits(i) >> 24);
-  }
-};
-inline constexpr ByteReversalTable kByteReversal{};
+// The sample index shuffled per dimension: nested_uniform_scramble(index, ...), from the
+// index's bit reversal, which a sample computes once rather than once per dimension.
+template <class M>
+inline typename M::UInt shuffled_index(typename M::UInt reversed_index, const DrawSeeds<M> &s) {
+  return M::reverse_bits(laine_karras_permutation(reversed_index, s.shuffle));
+}
 
-// to_unit_float(reverse_bits(x)): the float keeps 24 bits, the reversal of x's low three
-// bytes, so three byte lookups do what the full reversal's fifteen operations did.
-inline float to_unit_float_reversed(uint32_t x) {
-  const uint32_t r = uint32_t(kByteReversal.byte[x & 0xFF]) << 16 |
-                     uint32_t(kByteReversal.byte[(x >> 8) & 0xFF]) << 8 | kByteReversal.byte[(x >> 16) & 0xFF];
-  return float(r) * 0x1p-24f;
+// A 1D value: nested_uniform_scramble(sobol_dimension0(i)) = reverse(LK(i)), two bit
+// reversals saved.
+template <class M>
+inline typename M::F draw_1d(typename M::UInt reversed_index, const DrawSeeds<M> &s) {
+  return M::to_unit_float_reversed(laine_karras_permutation(shuffled_index<M>(reversed_index, s), s.value));
+}
+
+// A 2D draw: nested_uniform_scramble(sobol_dimension0/1(shuffled), seed), whose final
+// reversals happen inside to_unit_float_reversed.
+template <class M>
+inline void draw_2d(typename M::UInt reversed_index, const DrawSeeds<M> &s, typename M::F *x, typename M::F *y) {
+  const typename M::UInt shuffled = shuffled_index<M>(reversed_index, s);
+  *x = M::to_unit_float_reversed(laine_karras_permutation(shuffled, s.x));
+  *y = M::to_unit_float_reversed(laine_karras_permutation(sobol_dimension1_reversed(shuffled), s.y));
 }
 
 // The scramble seeds of one pixel's dimensions. Every sample of a pixel uses the same
@@ -86,25 +99,13 @@ inline float to_unit_float_reversed(uint32_t x) {
 // sample (four hashes per 2D draw). Dimensions past kCached are hashed every time.
 class DimensionSeeds {
  public:
-  struct Seeds {
-    uint32_t value;    // a 1D value's scramble
-    uint32_t shuffle;  // the sample index's shuffle
-    uint32_t x, y;     // a 2D draw's two coordinates' scrambles
-  };
+  using Seeds = DrawSeeds<ScalarMath>;
   static constexpr uint32_t kCached = 64;
 
   explicit DimensionSeeds(uint32_t pixel_seed) : pixel_seed_(pixel_seed) {}
   uint32_t pixel_seed() const { return pixel_seed_; }
 
-  static Seeds hash(uint32_t pixel_seed, uint32_t dim) {
-    Seeds s;
-    s.value = hash_combine(pixel_seed, dim);
-    s.shuffle = hash_u32(s.value ^ 0xa511e9b3U);
-    // The two coordinates' scramble seeds: one hash, and an odd-multiplier bijection of it.
-    s.x = hash_u32(s.value ^ 0x63d83595U);
-    s.y = (s.x ^ 0x3d2b9f21U) * 0x2c1b3c6dU;
-    return s;
-  }
+  static Seeds hash(uint32_t pixel_seed, uint32_t dim) { return hash_draw_seeds<ScalarMath>(pixel_seed, dim); }
 
   Seeds get(uint32_t dim) {
     if (dim >= kCached) return hash(pixel_seed_, dim);
@@ -141,26 +142,12 @@ class Sampler {
 
   // Dimension `dim` (or pair `dim`): a value depends only on its dimension, so a caller
   // leaves out the dimensions it does not need without shifting the ones it does.
-  // nested_uniform_scramble(sobol_dimension0(i)) = reverse(LK(i)): two bit reversals saved.
-  float sample_1d(uint32_t dim) const {
-    const DimensionSeeds::Seeds s = seeds(dim);
-    return to_unit_float_reversed(laine_karras_permutation(shuffled_index(s), s.value));
-  }
-
+  float sample_1d(uint32_t dim) const { return draw_1d<ScalarMath>(reversed_index_, seeds(dim)); }
   Vec2 sample_2d(uint32_t dim) const {
-    const DimensionSeeds::Seeds s = seeds(dim);
-    const uint32_t shuffled = shuffled_index(s);
-    // The coordinates are nested_uniform_scramble(sobol_dimension0/1(shuffled), seed),
-    // whose final reversals happen inside to_unit_float_reversed.
-    uint32_t x = laine_karras_permutation(shuffled, s.x);
-    uint32_t y = laine_karras_permutation(sobol_dimension1_reversed(shuffled), s.y);
-    return {to_unit_float_reversed(x), to_unit_float_reversed(y)};
+    Vec2 u;
+    draw_2d<ScalarMath>(reversed_index_, seeds(dim), &u.x, &u.y);
+    return u;
   }
-
-  // What sample_1d/sample_2d start from, for code that draws many samples' values at once
-  // (integrator/path_stream.cpp): the reversed index and a dimension's seeds.
-  uint32_t reversed_index() const { return reversed_index_; }
-  DimensionSeeds::Seeds dimension_seeds(uint32_t dim) const { return seeds(dim); }
 
   // A seed unique to this (pixel, sample) and `tag`, for streams of variable length.
   uint64_t stream_seed(uint32_t tag) const {
@@ -171,12 +158,6 @@ class Sampler {
  private:
   DimensionSeeds::Seeds seeds(uint32_t dim) const {
     return seeds_ ? seeds_->get(dim) : DimensionSeeds::hash(pixel_seed_, dim);
-  }
-
-  // The sample index shuffled per dimension: nested_uniform_scramble(index_, ...), with
-  // the index's bit reversal done once per sample instead of once per dimension.
-  uint32_t shuffled_index(const DimensionSeeds::Seeds &s) const {
-    return reverse_bits(laine_karras_permutation(reversed_index_, s.shuffle));
   }
 
   uint32_t index_;

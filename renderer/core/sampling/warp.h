@@ -8,28 +8,37 @@
 
 namespace tessera {
 
-// Shirley-Chiu concentric map: low distortion, keeps stratification.
-inline Vec2 sample_concentric_disk(Vec2 u) {
-  float ox = 2 * u.x - 1, oy = 2 * u.y - 1;
-  if (ox == 0 && oy == 0) return {0, 0};
+// Shirley-Chiu concentric map: low distortion, keeps stratification. Over a math policy
+// (math/math_policy.h), as the path stream samples its lanes' Lambert lobes with it.
+template <class M>
+inline void sample_concentric_disk(typename M::F ux, typename M::F uy, typename M::F *dx, typename M::F *dy) {
+  using F = typename M::F;
+  const F ox = 2.0f * ux - 1.0f, oy = 2.0f * uy - 1.0f;
   // theta is pi/4 * (oy/ox) in the left and right wedges, pi/2 - pi/4 * (ox/oy) in the
   // top and bottom ones: either way a quarter-turn angle a, with cos/sin swapped for the
   // second (cos(pi/2 - a) = sin a).
-  float s, c;
-  if (std::fabs(ox) > std::fabs(oy)) {
-    sincos_quarter_turn((kPi / 4) * (oy / ox), &s, &c);
-    return {ox * c, ox * s};
-  }
-  sincos_quarter_turn((kPi / 4) * (ox / oy), &s, &c);
-  return {oy * s, oy * c};
+  const auto wide = M::abs(ox) > M::abs(oy);
+  const F num = M::select(wide, oy, ox), den = M::select(wide, ox, oy);
+  F s, c;
+  sincos_quarter_turn((kPi / 4) * (num / den), &s, &c);
+  const auto centre = (ox == 0) & (oy == 0);  // where num / den is 0 / 0
+  *dx = M::select(centre, F{}, M::select(wide, den * c, den * s));
+  *dy = M::select(centre, F{}, M::select(wide, den * s, den * c));
+}
+inline Vec2 sample_concentric_disk(Vec2 u) {
+  Vec2 d;
+  sample_concentric_disk<ScalarMath>(u.x, u.y, &d.x, &d.y);
+  return d;
 }
 
 // Malley's method: pdf = cos(theta) / pi.
-inline Vec3 sample_cosine_hemisphere(Vec2 u) {
-  Vec2 d = sample_concentric_disk(u);
-  float z = safe_sqrt(1 - d.x * d.x - d.y * d.y);
-  return {d.x, d.y, z};
+template <class M>
+inline typename M::V sample_cosine_hemisphere(typename M::F ux, typename M::F uy) {
+  typename M::F dx, dy;
+  sample_concentric_disk<M>(ux, uy, &dx, &dy);
+  return {dx, dy, M::sqrt(M::max(typename M::F{}, 1.0f - dx * dx - dy * dy))};
 }
+inline Vec3 sample_cosine_hemisphere(Vec2 u) { return sample_cosine_hemisphere<ScalarMath>(u.x, u.y); }
 inline float cosine_hemisphere_pdf(float cos_theta) { return std::max(0.0f, cos_theta) * kInvPi; }
 
 inline Vec3 sample_uniform_sphere(Vec2 u) {
@@ -67,10 +76,14 @@ inline Vec2 sample_uniform_triangle(Vec2 u) {
   return {b0, b1};
 }
 
-inline float power_heuristic(float f_pdf, float g_pdf) {
-  float f = f_pdf * f_pdf, g = g_pdf * g_pdf;
-  if (std::isinf(f)) return 1;
-  return f + g > 0 ? f / (f + g) : 0;
+// Veach's power heuristic (beta = 2), over a math policy. An infinite density (a delta
+// sampled by one strategy) takes all the weight.
+template <class M>
+inline typename M::F power_heuristic(typename M::F f_pdf, typename M::F g_pdf) {
+  using F = typename M::F;
+  const F f = f_pdf * f_pdf, g = g_pdf * g_pdf;
+  return M::select(M::abs(f) == kInf, F{} + 1.0f, M::select(f + g > 0, f / (f + g), F{}));
 }
+inline float power_heuristic(float f_pdf, float g_pdf) { return power_heuristic<ScalarMath>(f_pdf, g_pdf); }
 
 }  // namespace tessera

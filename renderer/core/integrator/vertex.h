@@ -1,0 +1,51 @@
+// The arithmetic of a path vertex that one path at a time (path_tracer.cpp) and the path
+// stream's lanes (path_stream.cpp) share, written once over a math policy
+// (math/math_policy.h): the stream computes its lanes' vertices with the same code, so the
+// same bits (tests/core/test_path_stream.py).
+#pragma once
+
+#include "math/math_policy.h"
+#include "sampling/warp.h"
+
+namespace tessera {
+
+// Origin nudged off the surface along the geometric normal, towards the side of `dir`.
+template <class M>
+inline typename M::V offset_origin(typename M::V p, typename M::V ng, typename M::V dir) {
+  using F = typename M::F;
+  const F m = M::max(M::abs(p.x), M::max(M::abs(p.y), M::abs(p.z)));
+  const F eps = 1e-5f * (1.0f + m);
+  return p + ng * M::select(M::dot(dir, ng) > 0, eps, -eps);
+}
+
+// Russian roulette on the path throughput `beta`, from `u`: returns where the path ends;
+// elsewhere beta and beta_before are reweighted (unbiased). The survival probability is
+// the square root of the throughput's largest channel, as in Cycles: display transforms
+// compress radiance roughly like a square root, so paths whose throughput has fallen to
+// 0.25 still matter about half as much, not a quarter. Measured on the Cornell box: 22%
+// less error for 8% more time per sample than survival = throughput.
+template <class M>
+inline typename M::Mask ends_by_roulette(typename M::F u, typename M::V *beta, typename M::V *beta_before) {
+  using F = typename M::F;
+  const F q = M::max(F{}, 1.0f - M::sqrt(M::max(F{}, M::max_component(*beta))));
+  *beta = *beta / (1.0f - q);
+  *beta_before = *beta_before / (1.0f - q);
+  return u < q;
+}
+
+// Next-event estimation: what a light sample adds, radiance Li from a light chosen with
+// probability pmf and sampled with solid-angle density pdf, through a BSDF whose f |cos|
+// toward it is f (the light's diffuse and specular multipliers applied) and whose
+// density for it is bsdf_pdf. Multiple importance sampling (the power heuristic) weighs
+// it against BSDF sampling, unless the light is a delta one that BSDF sampling cannot
+// hit. `transmittance` is what volumes let through along the shadow ray.
+template <class M>
+inline typename M::V light_sample_contribution(typename M::V beta, typename M::V f, typename M::V Li,
+                                               typename M::V transmittance, typename M::F pmf, typename M::F pdf,
+                                               typename M::Mask delta, typename M::F bsdf_pdf) {
+  using F = typename M::F;
+  const F w = M::select(delta, F{} + 1.0f, power_heuristic<M>(pmf * pdf, bsdf_pdf));
+  return beta * f * Li * transmittance * (w / (pmf * pdf));
+}
+
+}  // namespace tessera
