@@ -91,15 +91,40 @@ bool lanes_usable(const Scene &scene) {
 
 // The lanes' paths, one vector per field: the part of PathState a lane vertex reads and
 // writes. The rest (sampler, volume stream, emission and AOVs) stays in each lane's
-// PathState, which also takes these fields while advance_path() runs on the lane.
+// PathState, which also takes these fields while advance_path() runs on the lane. Each
+// list names a field's type across the lanes, its LaneState member and its PathState
+// member; LaneState and every copy between it and the PathStates are made from them.
+// The ray to trace next (a new path's comes from its camera ray's packet).
+#define TESSERA_LANE_RAY(X) X(V3, o, ray.o) X(V3, d, ray.d) X(F, tmin, ray.tmin) X(F, tmax, ray.tmax)
+// What the vertices carry along the path.
+#define TESSERA_LANE_VERTEX(X)                                                                                \
+  X(V3, beta, beta) X(V3, beta_before, beta_before) X(V3, w_diffuse, w_diffuse) X(V3, w_specular, w_specular) \
+  X(V3, prev_p, prev_p) X(F, bsdf_pdf, bsdf_pdf) X(I, depth, depth) X(I, delta_bounce, delta_bounce)          \
+  X(I, passes_through_lights, passes_through_lights)
+// PathSample's sums that lane vertices add to.
+#define TESSERA_LANE_SUMS(X) X(V3, L, out.L) X(V3, direct, out.direct) X(V3, indirect, out.indirect)
+#define TESSERA_LANE_FIELDS(X) TESSERA_LANE_RAY(X) TESSERA_LANE_VERTEX(X) TESSERA_LANE_SUMS(X)
+
 struct LaneState {
-  V3 o, d;  // the ray to trace next
-  F tmin, tmax;
-  V3 beta, beta_before, w_diffuse, w_specular, prev_p;
-  F bsdf_pdf;
-  I depth, delta_bounce, passes_through_lights;
-  V3 L, direct, indirect;  // PathSample's sums that lane vertices add to
+#define TESSERA_DECLARE(type, member, field) type member;
+  TESSERA_LANE_FIELDS(TESSERA_DECLARE)
+#undef TESSERA_DECLARE
 };
+
+// A PathState field's value as a lane holds it: a bool as a mask lane (-1 or 0).
+template <class T>
+T lane_value(T x) {
+  return x;
+}
+int32_t lane_value(bool b) { return b ? -1 : 0; }
+// ... on every lane.
+V3 splat_lane(Vec3 v) { return lanes::splat(v); }
+F splat_lane(float v) { return lanes::splat(v); }
+I splat_lane(int32_t v) { return I{} + v; }
+
+// Lane i of state_ into PathState st, one field, and back (BlockStream's copies).
+#define TESSERA_LOAD(type, member, field) st.field = lanes::lane(state_.member, i);
+#define TESSERA_STORE(type, member, field) state_.member = lanes::with_lane(state_.member, i, lane_value(st.field));
 
 class BlockStream {
  public:
@@ -119,7 +144,8 @@ class BlockStream {
               PixelSink &sink)
       : scene_(scene), camera_(camera), filter_(filter), settings_(settings), samples_(uint32_t(samples)),
         frame_(frame), seed_(seed), block_(block), sink_(sink),
-        total_(uint32_t(block.width()) * uint32_t(block.y1 - block.y0) * uint32_t(samples)) {
+        total_(uint32_t(block.width()) * uint32_t(block.y1 - block.y0) * uint32_t(samples)),
+        initial_(scene, Ray{}, Sampler(0U, 0U)) {
     if (lanes_usable(scene))
       for (size_t m = 0; m < scene.material_count(); ++m) {
         const PreviewSurface &mat = scene.material(m);
@@ -233,44 +259,12 @@ class BlockStream {
   // Lane i's fields of state_ into its PathState, and back.
   void load_path(int i) {
     PathState &st = path(i);
-    st.ray.o = lanes::lane(state_.o, i);
-    st.ray.d = lanes::lane(state_.d, i);
-    st.ray.tmin = state_.tmin[i];
-    st.ray.tmax = state_.tmax[i];
-    st.beta = lanes::lane(state_.beta, i);
-    st.beta_before = lanes::lane(state_.beta_before, i);
-    st.w_diffuse = lanes::lane(state_.w_diffuse, i);
-    st.w_specular = lanes::lane(state_.w_specular, i);
-    st.prev_p = lanes::lane(state_.prev_p, i);
-    st.bsdf_pdf = state_.bsdf_pdf[i];
-    st.depth = state_.depth[i];
-    st.delta_bounce = state_.delta_bounce[i] != 0;
-    st.passes_through_lights = state_.passes_through_lights[i];
-    st.out.L = lanes::lane(state_.L, i);
-    st.out.direct = lanes::lane(state_.direct, i);
-    st.out.indirect = lanes::lane(state_.indirect, i);
+    TESSERA_LANE_FIELDS(TESSERA_LOAD)
   }
   void store_path(int i) {
     // with_lane: the vectors are read whole soon after.
     const PathState &st = path(i);
-    LaneState &S = state_;
-    using lanes::with_lane;
-    S.o = with_lane(S.o, i, st.ray.o);
-    S.d = with_lane(S.d, i, st.ray.d);
-    S.tmin = with_lane(S.tmin, i, st.ray.tmin);
-    S.tmax = with_lane(S.tmax, i, st.ray.tmax);
-    S.beta = with_lane(S.beta, i, st.beta);
-    S.beta_before = with_lane(S.beta_before, i, st.beta_before);
-    S.w_diffuse = with_lane(S.w_diffuse, i, st.w_diffuse);
-    S.w_specular = with_lane(S.w_specular, i, st.w_specular);
-    S.prev_p = with_lane(S.prev_p, i, st.prev_p);
-    S.bsdf_pdf = with_lane(S.bsdf_pdf, i, st.bsdf_pdf);
-    S.depth = with_lane(S.depth, i, st.depth);
-    S.delta_bounce = with_lane(S.delta_bounce, i, st.delta_bounce ? -1 : 0);
-    S.passes_through_lights = with_lane(S.passes_through_lights, i, st.passes_through_lights);
-    S.L = with_lane(S.L, i, st.out.L);
-    S.direct = with_lane(S.direct, i, st.out.direct);
-    S.indirect = with_lane(S.indirect, i, st.out.indirect);
+    TESSERA_LANE_FIELDS(TESSERA_STORE)
   }
 
   // record() on every lane of `m`: bounce >= 1 (lane vertices never see emitters).
@@ -329,22 +323,14 @@ class BlockStream {
   }
 
   // A new path's state on the lanes of `fresh` (issued, rays set): PathState's initial
-  // values, which store_path() would copy one lane at a time.
+  // values, which store_path() would copy one lane at a time: initial_'s; prev_p
+  // starts at the camera ray's origin.
   void start_paths(I fresh) {
-    LaneState &S = state_;
-    const V3 one = lanes::splat(Vec3(1));
-    S.beta = lanes::select(fresh, one, S.beta);
-    S.beta_before = lanes::select(fresh, one, S.beta_before);
-    S.w_diffuse = lanes::select(fresh, V3{}, S.w_diffuse);
-    S.w_specular = lanes::select(fresh, one, S.w_specular);
-    S.prev_p = lanes::select(fresh, S.o, S.prev_p);
-    S.bsdf_pdf = lanes::select(fresh, F{}, S.bsdf_pdf);
-    S.depth = lanes::select(fresh, I{}, S.depth);
-    S.delta_bounce = lanes::select(fresh, I{} - 1, S.delta_bounce);
-    S.passes_through_lights = lanes::select(fresh, I{}, S.passes_through_lights);
-    S.L = lanes::select(fresh, V3{}, S.L);
-    S.direct = lanes::select(fresh, V3{}, S.direct);
-    S.indirect = lanes::select(fresh, V3{}, S.indirect);
+#define TESSERA_START(type, member, field) \
+  state_.member = lanes::select(fresh, splat_lane(lane_value(initial_.field)), state_.member);
+    TESSERA_LANE_VERTEX(TESSERA_START) TESSERA_LANE_SUMS(TESSERA_START)
+#undef TESSERA_START
+    state_.prev_p = lanes::select(fresh, state_.o, state_.prev_p);
   }
 
   // The camera rays of samples first.. of one pixel, up to a packet of them, traced as
@@ -394,10 +380,8 @@ class BlockStream {
 
   void finish(int i) {
     Slot &slot = slots_[seq_[i] % kReorder];
-    PathSample &out = slot.path->out;
-    out.L = lanes::lane(state_.L, i);
-    out.direct = lanes::lane(state_.direct, i);
-    out.indirect = lanes::lane(state_.indirect, i);
+    PathState &st = *slot.path;
+    TESSERA_LANE_SUMS(TESSERA_LOAD)
     slot.ready = true;
     live_ &= ~(1U << i);
     while (committed_ < next_ && slots_[committed_ % kReorder].ready) commit(slots_[committed_ % kReorder]);
@@ -433,6 +417,7 @@ class BlockStream {
   const PixelBlock block_;
   PixelSink &sink_;
   const uint32_t total_;
+  const PathState initial_;  // a path before its first vertex (its ray and sampler aside)
   uint32_t next_ = 0, committed_ = 0;
   uint64_t nans_ = 0;
   LaneState state_{};
@@ -457,6 +442,9 @@ class BlockStream {
   std::vector<Vec3> plain_base_;
   const bool misses_end_paths_ = scene_.infinite_lights().empty() && scene_.volumes().empty();
 };
+
+#undef TESSERA_LOAD
+#undef TESSERA_STORE
 
 // advance_path() for a surface vertex of a lane material, on every lane of `mask` at
 // once. The arithmetic is advance_path's own templates (integrator/vertex.h, the Lambert

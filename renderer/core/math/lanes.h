@@ -169,6 +169,8 @@ inline V3 cross(V3 a, V3 b) {
           difference_of_products(a.x, b.y, a.y, b.x)};
 }
 
+inline float lane(F v, int i) { return v[i]; }
+inline int32_t lane(I v, int i) { return v[i]; }
 inline Vec3 lane(const V3 &v, int i) { return {v.x[i], v.y[i], v.z[i]}; }
 // v with lane i set to x, kept in registers: a masked broadcast with AVX-512. (Writing
 // one float of a vector in memory and reading the vector soon after stalls the CPU's

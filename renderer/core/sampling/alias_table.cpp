@@ -1,6 +1,5 @@
 #include "sampling/alias_table.h"
 
-#include <algorithm>
 #include <cmath>
 
 namespace tessera {
