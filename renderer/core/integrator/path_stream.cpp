@@ -270,10 +270,7 @@ class BlockStream {
   // record() on every lane of `m`: bounce >= 1 (lane vertices never see emitters).
   void record_lanes(I m, I bounce, V3 v) {
     const float clamp = settings_.clamp_indirect;
-    if (clamp > 0) {
-      const F largest = lanes::max_component(v);
-      v = lanes::select(m & (bounce >= 2) & (largest > clamp), v * (clamp / largest), v);
-    }
+    if (clamp > 0) v = limit_indirect<LaneMath>(v, bounce >= 2, clamp);
     state_.L = lanes::select(m, state_.L + v, state_.L);
     state_.direct = lanes::select(m & (bounce == 1), state_.direct + v, state_.direct);
     state_.indirect = lanes::select(m & (bounce >= 2), state_.indirect + v, state_.indirect);
@@ -569,8 +566,7 @@ void BlockStream::lane_vertex(I mask) {
     ok &= ~lanes::is_black(f_lit);
     if (lanes::any(ok)) {
       const V3 o = offset_origin<LaneMath>(p, ng, wi);
-      const F tmax = lanes::select(lanes::vabs(dist) == kInf, lanes::splat(kInf),
-                                   lanes::length(p + wi * dist - o) * (1 - 1e-4f));
+      const F tmax = shadow_ray_tmax<LaneMath>(p, wi, dist, o);
       // Lanes not traced get a finite ray too.
       RTCRay16 &r = shadow_packet_;
       store(r.org_x, r.org_y, r.org_z, lanes::select(ok, o, V3{}));

@@ -50,10 +50,7 @@ const LightInstance *sample_one_light(const Scene &scene, const Sampler &sampler
 }  // namespace
 
 void record(PathSample &s, int bounce, Vec3 v, bool volume, float clamp_indirect) {
-  if (clamp_indirect > 0 && bounce >= 2) {
-    const float m = max_component(v);
-    if (m > clamp_indirect) v = v * (clamp_indirect / m);
-  }
+  if (clamp_indirect > 0) v = limit_indirect<ScalarMath>(v, bounce >= 2, clamp_indirect);
   s.L += v;
   if (volume) s.volume += v;
   if (bounce == 0)
@@ -211,7 +208,7 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
       const Vec3 f_lit = f.lit(l.diffuse, l.specular);
       if (!is_black(f_lit)) {
         Vec3 o = offset_origin<ScalarMath>(sp.p, sp.ng, ls.wi);
-        float tmax = std::isinf(ls.dist) ? kInf : length(sp.p + ls.wi * ls.dist - o) * (1 - 1e-4f);
+        const float tmax = shadow_ray_tmax<ScalarMath>(sp.p, ls.wi, ls.dist, o);
         if (!scene.occluded(o, ls.wi, tmax)) {
           const Vec3 T = volumes.empty() ? Vec3(1) : transmittance(volumes, o, ls.wi, 0, tmax, rng);
           record(out, depth + 1,

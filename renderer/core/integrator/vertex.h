@@ -48,4 +48,21 @@ inline typename M::V light_sample_contribution(typename M::V beta, typename M::V
   return beta * f * Li * transmittance * (w / (pmf * pdf));
 }
 
+// The far end of a shadow ray from o toward a light sample `dist` along wi from p (o is
+// p offset off the surface): just short of the light, so the light does not shadow itself.
+template <class M>
+inline typename M::F shadow_ray_tmax(typename M::V p, typename M::V wi, typename M::F dist, typename M::V o) {
+  using F = typename M::F;
+  const typename M::V to_light = p + wi * dist - o;
+  return M::select(M::abs(dist) == kInf, F{} + kInf, M::sqrt(M::dot(to_light, to_light)) * (1 - 1e-4f));
+}
+
+// An indirect contribution v with its largest channel limited to `limit`
+// (IntegratorSettings::clamp_indirect), where `indirect`.
+template <class M>
+inline typename M::V limit_indirect(typename M::V v, typename M::Mask indirect, float limit) {
+  const typename M::F largest = M::max_component(v);
+  return M::select(indirect & (largest > limit), v * (limit / largest), v);
+}
+
 }  // namespace tessera
