@@ -536,7 +536,7 @@ void BlockStream::lane_vertex(I mask) {
     l_specular = light.field(offsetof(LightInstance, specular));
     const I triangle = mask & (light.byte(offsetof(LightInstance, kind)) == int(LightKind::triangle));
     if (lanes::any(triangle)) {
-      // Emissive triangles: mesh_emitter.cpp's sample_triangle, across the lanes.
+      // Emissive triangles: triangle.cpp's TriangleLight::sample, across the lanes.
       const EmissiveTriangle<LaneMath> t{
           light.field3(offsetof(LightInstance, p0)), light.field3(offsetof(LightInstance, p1)),
           light.field3(offsetof(LightInstance, p2)), light.field3(offsetof(LightInstance, n)),
