@@ -83,6 +83,14 @@ option(TESSERA_NO_IPO "build the kernel without link-time optimisation" OFF)
 include(CheckIPOSupported)
 check_ipo_supported(RESULT TESSERA_IPO OUTPUT TESSERA_IPO_MESSAGE)
 
+# The Makefile installs the modules into the checkout's renderer/ folder (the venv links it
+# as tessera.renderer); a wheel build (scikit-build-core sets SKBUILD) into tessera/renderer.
+if(SKBUILD)
+  set(TESSERA_MODULE_DESTINATION tessera/renderer)
+else()
+  set(TESSERA_MODULE_DESTINATION renderer)
+endif()
+
 # The core is built twice from the same sources: for baseline x86-64, and for x86-64-v4
 # (AVX-512), where the path stream's lanes run 16 wide. Both compute the same bits
 # (tests/core/test_path_stream.py); renderer/_core.py imports the one the CPU can run.
@@ -109,7 +117,7 @@ function(tessera_core_module MODULE ARCH_OPTIONS)
   target_compile_options(${MODULE} PRIVATE ${TESSERA_FP_OPTIONS} ${ARCH_OPTIONS})
   target_link_libraries(${MODULE} PRIVATE ${KERNEL})
   target_link_options(${MODULE} PRIVATE ${TESSERA_INLINE_PARAMS} ${ARCH_OPTIONS} -Wno-psabi)
-  install(TARGETS ${MODULE} LIBRARY DESTINATION renderer)
+  install(TARGETS ${MODULE} LIBRARY DESTINATION ${TESSERA_MODULE_DESTINATION})
 endfunction()
 
 tessera_core_module(_core_baseline "")

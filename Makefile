@@ -14,7 +14,7 @@ SYSTEM_PACKAGES := build-essential cmake ninja-build ccache python3-venv python3
 EXAMPLE := examples/cornell_box.usda
 OUT := out
 
-.PHONY: render test system venv core bench clean
+.PHONY: render test system venv devpackage core bench clean
 
 render: core
 	$(VENV)/bin/tessera render $(EXAMPLE) -o $(OUT)/cornell_box.exr --preview $(OUT)/cornell_box.png
@@ -36,24 +36,28 @@ system:
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; \
 	fi
 
-# The virtual environment is refreshed only when pyproject.toml changes. The project is put
-# on the venv's path with a .pth file (what an editable install does) so that the C++
-# build below stays an ordinary incremental CMake build instead of a wheel build.
+# The virtual environment is refreshed only when pyproject.toml changes. The checkout is
+# linked into it as the `tessera` package (what an editable install does, see
+# scripts/install_dev_package.py) so that the C++ build below stays an ordinary incremental
+# CMake build instead of a wheel build.
 $(VENV)/.deps-stamp: pyproject.toml | system
 	[ -x $(PY) ] || python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	mkdir -p build
 	$(PY) scripts/dependencies.py > build/requirements.txt
 	$(PIP) install -q -r build/requirements.txt
-	$(PY) scripts/install_dev_entry_points.py $(VENV)
 	touch $@
 
 venv: $(VENV)/.deps-stamp
 
+# Cheap, so every run: the links, and the version that moves with each commit.
+devpackage: venv
+	$(PY) scripts/install_dev_package.py $(VENV)
+
 # Incremental CMake build in build/core (ccache when present); the module lands in
 # renderer/ beside the Python sources.
 CMAKE_DIR := build/core
-core: venv
+core: devpackage
 	@[ -f $(CMAKE_DIR)/CMakeCache.txt ] || cmake -S . -B $(CMAKE_DIR) -G Ninja \
 	  -DCMAKE_BUILD_TYPE=Release -DPython_EXECUTABLE=$(abspath $(PY)) \
 	  -DCMAKE_PREFIX_PATH=$$($(PY) -m nanobind --cmake_dir)

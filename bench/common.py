@@ -79,8 +79,8 @@ def save_png(path, rgb: np.ndarray) -> None:
 def render_tessera(usd: Path, out: Path, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
     """RGB of a Tessera render of `usd` through the render entry point, and the core's
     render seconds (stage loading and EXR writing excluded)."""
-    from renderer.output import read_exr
-    from renderer.session import RenderOverrides, RenderSession
+    from tessera.renderer.output import read_exr
+    from tessera.renderer.session import RenderOverrides, RenderSession
 
     with RenderSession(str(usd), RenderOverrides(samples=samples, seed=seed,
                                                  output_paths=[str(out)])) as session:

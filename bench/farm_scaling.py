@@ -67,7 +67,7 @@ def free_port() -> int:
 def bare(args: list[str]) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        subprocess.run([PY, "-m", "renderer.cli.main", "render", str(STAGE), "-q", "-j", "1",
+        subprocess.run([PY, "-m", "tessera.renderer.cli.main", "render", str(STAGE), "-q", "-j", "1",
                         "-o", f"{tmp}/bare.$F4.exr", *args], cwd=REPO, check=True)
         return time.perf_counter() - start
 
@@ -77,7 +77,7 @@ def bare_pair(args: list[str], halves: tuple[str, str]) -> float:
     machine itself gives a second process (the ceiling of the farm's scaling on it)."""
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        procs = [subprocess.Popen([PY, "-m", "renderer.cli.main", "render", str(STAGE), "-q", "-j", "1",
+        procs = [subprocess.Popen([PY, "-m", "tessera.renderer.cli.main", "render", str(STAGE), "-q", "-j", "1",
                                    "-o", f"{tmp}/bare.$F4.exr", *args, "--frame-range", half], cwd=REPO)
                  for half in halves]
         for proc in procs:
@@ -102,7 +102,7 @@ def farm_service(workers: int, data: Path) -> Iterator[httpx.Client]:
     port = free_port()
     token_file = data / "token"
     proc = subprocess.Popen(
-        [PY, "-m", "service.cli", "--port", str(port), "--data-dir", str(data), "--workers", str(workers),
+        [PY, "-m", "tessera.service.cli", "--port", str(port), "--data-dir", str(data), "--workers", str(workers),
          "--worker-threads", "1", "--token-file", str(token_file), "--heartbeat", "1"],
         cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         env={k: v for k, v in os.environ.items() if k != "TESSERA_RENDER_COMMAND"},

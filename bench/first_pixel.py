@@ -27,7 +27,7 @@ CHILD = r"""
 import json, sys, time
 t0 = float(sys.argv[2])
 marks = {"python started": time.time() - t0}
-from renderer.session import RenderOverrides, RenderSession
+from tessera.renderer.session import RenderOverrides, RenderSession
 marks["renderer imported"] = time.time() - t0
 session = RenderSession(sys.argv[1], RenderOverrides(samples=1, output_paths=[sys.argv[3]]))
 marks["stage opened"] = time.time() - t0

@@ -30,13 +30,13 @@ sys.path.insert(0, str(REPO / "tests" / "farm"))
 
 from farmtest import FarmServer, write_fake_stage  # noqa: E402
 
-from farm.client import FarmClient  # noqa: E402
-from farm.job.spec import JobSpec  # noqa: E402
-from farm.manager import dispatch  # noqa: E402
-from farm.manager.config import FarmConfig  # noqa: E402
-from farm.state_machine.jobs import create_job  # noqa: E402
-from farm.state_machine.workers import register_worker  # noqa: E402
-from farm.store.db import Store, sqlite_url  # noqa: E402
+from tessera.farm.client import FarmClient  # noqa: E402
+from tessera.farm.job.spec import JobSpec  # noqa: E402
+from tessera.farm.manager import dispatch  # noqa: E402
+from tessera.farm.manager.config import FarmConfig  # noqa: E402
+from tessera.farm.state_machine.jobs import create_job  # noqa: E402
+from tessera.farm.state_machine.workers import register_worker  # noqa: E402
+from tessera.farm.store.db import Store, sqlite_url  # noqa: E402
 
 OUTPUT_BYTES = 300_000
 WARM_UP_TASKS = 5  # not counted: the first calls compile SQL and fill caches

@@ -110,8 +110,8 @@ def cloud_density(n: int, seed: int = 7) -> np.ndarray:
 
 
 def write_usd(folder: Path, scene: CloudScene, density: np.ndarray, samples: int) -> Path:
-    from renderer import _core
-    from renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol
+    from tessera.renderer import _core
+    from tessera.renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, UsdVol
 
     _core.write_vdb(str(folder / "cloud.vdb"),
                     [("density", density, scene.voxel_size, tuple(map(float, scene.origin)))])
@@ -275,7 +275,7 @@ def main() -> None:
     density = cloud_density(scene.voxels)
     usd = write_usd(work, scene, density, measure_spp)
     pixels = scene.width * scene.height
-    from renderer import _core
+    from tessera.renderer import _core
 
     grid = _core.load_vdb_grid(str(work / "cloud.vdb"), "density")
     print(f"cloud: {scene.voxels}^3 dense voxels, {grid.active_voxels} active, "

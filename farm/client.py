@@ -12,7 +12,7 @@ from typing import Any
 
 import httpx
 
-from farm import errors
+from tessera.farm import errors
 
 _BY_NAME: dict[str, type[errors.FarmError]] = {
     cls.__name__: cls for cls in vars(errors).values()

@@ -3,6 +3,6 @@
 import importlib
 import sys
 
-from renderer.core_build import chosen_build
+from tessera.renderer.core_build import chosen_build
 
-sys.modules[__name__] = importlib.import_module(f"renderer._core_{chosen_build()}")
+sys.modules[__name__] = importlib.import_module(f"tessera.renderer._core_{chosen_build()}")

@@ -21,8 +21,8 @@ from functools import lru_cache
 import numpy as np
 import PyOpenColorIO as ocio
 
-from renderer._usd import Usd, UsdLux
-from renderer.errors import SceneError, UsageError
+from tessera.renderer._usd import Usd, UsdLux
+from tessera.renderer.errors import SceneError, UsageError
 
 BUILTIN_CONFIG = "ocio://cg-config-latest"
 # USD's assumption for colors with no color space opinion (Color User's Guide).

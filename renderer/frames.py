@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import re
 
-from renderer.errors import UsageError
+from tessera.renderer.errors import UsageError
 
 
 class FrameRangeError(UsageError):

@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-from renderer.color import ColorManager, DisplayView
-from renderer.errors import OutputError
-from renderer.settings import AOV_KIND, RenderVarSpec
+from tessera.renderer.color import ColorManager, DisplayView
+from tessera.renderer.errors import OutputError
+from tessera.renderer.settings import AOV_KIND, RenderVarSpec
 
 MAX_PRIM_PATHS_METADATA = 20_000  # beyond this the id -> path table is left out
 

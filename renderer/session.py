@@ -3,7 +3,7 @@
 This is the API the CLI, the farm workers and the REST service call; it is kept stable.
 
 ```python
-from renderer.session import RenderSession, RenderOverrides
+from tessera.renderer.session import RenderSession, RenderOverrides
 
 session = RenderSession("scene.usda", RenderOverrides(
     settings_prim=None,   # RenderSettings prim path; None: the stage's (see settings.py)
@@ -54,15 +54,15 @@ from typing import Any
 
 import numpy as np
 
-from renderer import __version__, _core
-from renderer._usd import Sdf, Tf, Usd, UsdGeom
-from renderer.color import ColorManager
-from renderer.delegate import camera as cam
-from renderer.delegate.core_sink import CoreSink
-from renderer.delegate.records import CameraDesc
-from renderer.delegate.scene import StageDelegate
-from renderer.delegate.sync import DelegateOptions, UpdateStats
-from renderer.errors import (
+from tessera.renderer import __version__, _core
+from tessera.renderer._usd import Sdf, Tf, Usd, UsdGeom
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate import camera as cam
+from tessera.renderer.delegate.core_sink import CoreSink
+from tessera.renderer.delegate.records import CameraDesc
+from tessera.renderer.delegate.scene import StageDelegate
+from tessera.renderer.delegate.sync import DelegateOptions, UpdateStats
+from tessera.renderer.errors import (
     OutputError,
     PrimProblem,
     RenderCancelled,
@@ -70,8 +70,8 @@ from renderer.errors import (
     UsageError,
     UsdFileError,
 )
-from renderer.frames import expand_frame_tokens
-from renderer.output import (
+from tessera.renderer.frames import expand_frame_tokens
+from tessera.renderer.output import (
     ExrImage,
     ensure_writable,
     prim_paths_metadata,
@@ -80,7 +80,7 @@ from renderer.output import (
     write_exr,
     write_preview,
 )
-from renderer.settings import (
+from tessera.renderer.settings import (
     DEFAULT_WIDTH,
     EXR_COMPRESSIONS,
     RenderProductSpec,

@@ -20,8 +20,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from renderer._usd import Sdf, Usd, UsdRender
-from renderer.errors import PrimProblem, SceneError
+from tessera.renderer._usd import Sdf, Usd, UsdRender
+from tessera.renderer.errors import PrimProblem, SceneError
 
 # Defaults of the tessera:* settings; schemas/tessera/generatedSchema.usda declares the
 # same fallbacks (tests/settings checks they agree).

@@ -22,12 +22,12 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from renderer import _core
-from renderer._usd import Usd
-from renderer.session import tile_window
+from tessera.renderer import _core
+from tessera.renderer._usd import Usd
+from tessera.renderer.session import tile_window
 
 if TYPE_CHECKING:
-    from renderer.session import RenderSession
+    from tessera.renderer.session import RenderSession
 
 PROBE_PIXELS = 4096  # pixels of the reduced frame
 MIN_TILE_PIXELS = 16  # at least this many per tile, for frames cut very finely

@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from renderer.session import RenderOverrides, RenderSession, RenderStats
+from tessera.renderer.session import RenderOverrides, RenderSession, RenderStats
 
 _STAGE = """#usda 1.0
 (

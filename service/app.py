@@ -9,14 +9,14 @@ from typing import Any
 
 from fastapi import FastAPI
 
-from farm.manager import assets
-from farm.manager.config import FarmConfig
-from farm.store.db import Store
-from service import errors
-from service.limits import BodyLimit
-from service.routes import jobs, ops, workers
-from service.runtime import Background
-from service.wakeup import WorkSignal
+from tessera.farm.manager import assets
+from tessera.farm.manager.config import FarmConfig
+from tessera.farm.store.db import Store
+from tessera.service import errors
+from tessera.service.limits import BodyLimit
+from tessera.service.routes import jobs, ops, workers
+from tessera.service.runtime import Background
+from tessera.service.wakeup import WorkSignal
 
 API_VERSION = "1"
 

@@ -7,8 +7,8 @@ from collections.abc import Callable
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from farm.store.db import Token
-from farm.store.tokens import Role, authenticate, require
+from tessera.farm.store.db import Token
+from tessera.farm.store.tokens import Role, authenticate, require
 
 # auto_error=False: a missing token reaches `authenticate`, which raises the farm's
 # UnauthorizedError, so every auth failure has the same body and status.

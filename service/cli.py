@@ -19,10 +19,10 @@ from pathlib import Path
 
 import uvicorn
 
-from farm.manager.config import FarmConfig
-from farm.store.db import Store
-from farm.store.tokens import Role, create_token, revoke_token
-from service.app import create_app
+from tessera.farm.manager.config import FarmConfig
+from tessera.farm.store.db import Store
+from tessera.farm.store.tokens import Role, create_token, revoke_token
+from tessera.service.app import create_app
 
 log = logging.getLogger("tessera.serve")
 
@@ -57,7 +57,7 @@ class LocalPool:
         self._stop = threading.Event()
 
     def _spawn(self, i: int) -> subprocess.Popen[bytes]:
-        argv = [sys.executable, "-m", "farm.cli.worker", "--server", self.server, "--name", f"local-{i}",
+        argv = [sys.executable, "-m", "tessera.farm.cli.worker", "--server", self.server, "--name", f"local-{i}",
                 "--cache-dir", str(self.cache / str(i)), "--poll", "0.25"]
         if self.threads:
             argv += ["--threads", str(self.threads)]

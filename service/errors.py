@@ -6,7 +6,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from farm import errors as e
+from tessera.farm import errors as e
 
 STATUS: list[tuple[type[e.FarmError], int]] = [
     (e.FrameRangeError, 422),

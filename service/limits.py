@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from farm.errors import PayloadTooLargeError
+from tessera.farm.errors import PayloadTooLargeError
 
 JSON_LIMIT = 4 * 1024 * 1024  # job specs, heartbeats, templates
 

@@ -7,8 +7,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from farm.manager.progress import JobProgress
-from farm.store.db import Job, Task, Worker
+from tessera.farm.manager.progress import JobProgress
+from tessera.farm.store.db import Job, Task, Worker
 
 
 class Strict(BaseModel):

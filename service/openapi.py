@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from service.app import openapi_document
+from tessera.service.app import openapi_document
 
 PATH = Path(__file__).resolve().parents[1] / "schemas" / "openapi.json"
 

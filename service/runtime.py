@@ -6,10 +6,10 @@ import logging
 import threading
 from collections.abc import Callable
 
-from farm.manager.assembler import assemble_ready
-from farm.manager.config import FarmConfig
-from farm.manager.scheduler import sweep
-from farm.store.db import Store
+from tessera.farm.manager.assembler import assemble_ready
+from tessera.farm.manager.config import FarmConfig
+from tessera.farm.manager.scheduler import sweep
+from tessera.farm.store.db import Store
 
 log = logging.getLogger("tessera.service")
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import PyOpenColorIO as ocio
 
-from renderer._usd import Gf
+from tessera.renderer._usd import Gf
 
 
 def srgb_encode(linear: np.ndarray) -> np.ndarray:

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
-from renderer.delegate.sink import Box, VolumeGrid
+from tessera.renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
+from tessera.renderer.delegate.sink import Box, VolumeGrid
 
 
 @dataclass

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 from recording_sink import RecordingSink
 
-from renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
-from renderer.color import ColorManager
-from renderer.delegate.scene import StageDelegate
-from renderer.delegate.sync import DelegateOptions
+from tessera.renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.scene import StageDelegate
+from tessera.renderer.delegate.sync import DelegateOptions
 
 DEFAULT = Usd.TimeCode.Default()
 # Linear Rec.709 to ACEScg (AP1), Bradford-adapted from D65 to the ACES white, as the ACES

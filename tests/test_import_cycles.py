@@ -36,10 +36,11 @@ class Edge:
 
 
 def module_name(path: Path) -> str:
+    """The import name: the folders are the packages tessera.renderer, tessera.farm, ..."""
     parts = list(path.relative_to(REPO).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
-    return ".".join(parts)
+    return ".".join(["tessera", *parts])
 
 
 def project_modules() -> dict[str, Path]:
@@ -186,10 +187,19 @@ def describe(cycle: list[str], graph: dict[str, list[Edge]], modules: dict[str, 
 def test_no_import_cycle(package: str) -> None:
     modules = project_modules()
     graph = import_graph()
+    name = f"tessera.{package}"
     cycles = [c for c in find_cycles(graph)
-              if any(m == package or m.startswith(package + ".") for m in c)]
+              if any(m == name or m.startswith(name + ".") for m in c)]
     report = "\n\n".join(describe(c, graph, modules) for c in cycles)
     assert not cycles, f"import cycle(s) through {package}:\n{report}"
+
+
+def test_the_graph_sees_the_projects_imports() -> None:
+    """Edges are found at all (an import name the graph does not know would leave it
+    empty, and every cycle test would pass)."""
+    graph = import_graph()
+    assert sum(len(edges) for edges in graph.values()) > 100
+    assert any(e.target == "tessera.renderer._usd" for e in graph["tessera.renderer.session"])
 
 
 def test_the_search_reports_a_cycle_it_is_given() -> None:
@@ -197,12 +207,12 @@ def test_the_search_reports_a_cycle_it_is_given() -> None:
     TYPE_CHECKING import and an import inside a function are not edges."""
     source = (
         "from typing import TYPE_CHECKING\n"
-        "if TYPE_CHECKING:\n    from renderer import session\n"
-        "def later():\n    from renderer import output\n"
+        "if TYPE_CHECKING:\n    from tessera.renderer import session\n"
+        "def later():\n    from tessera.renderer import output\n"
     )
     tree = ast.parse(source)
     assert not [n for n in import_time_statements(tree.body)
-                if isinstance(n, ast.ImportFrom) and n.module == "renderer"]
+                if isinstance(n, ast.ImportFrom) and n.module == "tessera.renderer"]
     graph = {"a": [Edge("b", 1)], "b": [Edge("c", 2)], "c": [Edge("a", 3), Edge("d", 4)],
              "d": []}
     assert find_cycles(graph) == [["a", "b", "c", "a"]]

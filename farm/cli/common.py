@@ -9,8 +9,8 @@ from collections.abc import Callable
 
 import httpx
 
-from farm.client import FarmClient
-from farm.errors import FarmError
+from tessera.farm.client import FarmClient
+from tessera.farm.errors import FarmError
 
 # Exit codes (documented in docs/farm.md): 0 ok, 1 a farm error (the server said no),
 # 2 usage, 3 the server is unreachable, 4 the job ended failed or cancelled (--wait).

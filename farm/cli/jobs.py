@@ -9,9 +9,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from farm.cli.common import add_server_options, run
-from farm.cli.submit import wait_for
-from farm.client import FarmClient
+from tessera.farm.cli.common import add_server_options, run
+from tessera.farm.cli.submit import wait_for
+from tessera.farm.client import FarmClient
 
 
 def parser() -> argparse.ArgumentParser:

@@ -11,8 +11,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from farm.cli.common import EXIT_JOB_FAILED, EXIT_USAGE, add_server_options, run
-from farm.client import FarmClient
+from tessera.farm.cli.common import EXIT_JOB_FAILED, EXIT_USAGE, add_server_options, run
+from tessera.farm.client import FarmClient
 
 
 def parser() -> argparse.ArgumentParser:

@@ -10,8 +10,8 @@ import signal
 import sys
 from pathlib import Path
 
-from farm.errors import FarmError
-from farm.worker.agent import AgentConfig, WorkerAgent, default_name
+from tessera.farm.errors import FarmError
+from tessera.farm.worker.agent import AgentConfig, WorkerAgent, default_name
 
 
 def parser() -> argparse.ArgumentParser:

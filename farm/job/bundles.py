@@ -18,7 +18,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from farm.errors import BundleError
+from tessera.farm.errors import BundleError
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
 BUNDLE_SUFFIXES = USD_SUFFIXES + (".usdz", ".zip")

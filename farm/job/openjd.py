@@ -15,9 +15,9 @@ from typing import Any
 
 from openjd.model import DecodeValidationError, decode_job_template
 
-from farm.errors import JobSpecError
-from farm.job.spec import JobSpec, SplitMode, job_frames
-from renderer.frames import format_frame_range
+from tessera.farm.errors import JobSpecError
+from tessera.farm.job.spec import JobSpec, SplitMode, job_frames
+from tessera.renderer.frames import format_frame_range
 
 SPEC_VERSION = "jobtemplate-2023-09"
 DEFAULT_OUTPUT = "beauty.$F4.exr"
@@ -82,7 +82,7 @@ def export_template(spec: JobSpec, *, stage: str | None = None) -> dict[str, Any
                  "-o", "{{Param.OutputDir}}/parts/f{{Task.Param.Frame}}_p<TILE>.exr"]
         combination = "Frame * Tile"
     else:
-        from farm.job.split import plan_tasks
+        from tessera.farm.job.split import plan_tasks
 
         plans = [p for p in plan_tasks(spec) if p.frames == [frames[0]]]
         task_params += [
@@ -108,7 +108,7 @@ def export_template(spec: JobSpec, *, stage: str | None = None) -> dict[str, Any
             "parameterSpace": {"taskParameterDefinitions": [
                 {"name": "Frame", "type": "INT", "range": _openjd_range(frames)}]},
             "script": {"actions": {"onRun": {"command": "python", "args": [
-                "-m", "farm.manager.assembly", *mode_args, "--parts", "{{Param.OutputDir}}/parts",
+                "-m", "tessera.farm.manager.assembly", *mode_args, "--parts", "{{Param.OutputDir}}/parts",
                 "--frame", "{{Task.Param.Frame}}", "--out", "{{Param.OutputDir}}/" + output]}}},
         })
     template = {"specificationVersion": SPEC_VERSION, "name": spec.name, "parameterDefinitions": params, "steps": steps}

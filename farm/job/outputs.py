@@ -6,9 +6,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from farm.errors import OutputPathError
-from farm.job.spec import check_output_name
-from renderer.frames import expand_frame_tokens, has_frame_token
+from tessera.farm.errors import OutputPathError
+from tessera.farm.job.spec import check_output_name
+from tessera.renderer.frames import expand_frame_tokens, has_frame_token
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.\-${}<>%]+")  # what check_output_name would refuse
 

@@ -16,8 +16,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from farm.errors import FrameRangeError, OutputPathError
-from renderer import frames as frame_grammar
+from tessera.farm.errors import FrameRangeError, OutputPathError
+from tessera.renderer import frames as frame_grammar
 
 SCHEMA_PATH = Path(__file__).resolve().parents[2] / "schemas" / "job.schema.json"
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from farm.job.spec import JobSpec, SplitMode
+from tessera.farm.job.spec import JobSpec, SplitMode
 
 # Seeds of sample passes are derived from the job seed so that a re-run is reproducible
 # and no two passes of a frame share a sample sequence.

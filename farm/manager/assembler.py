@@ -15,14 +15,14 @@ from pathlib import Path
 
 from sqlalchemy import case, delete, func, select
 
-from farm.errors import AssemblyError, FarmError
-from farm.job.outputs import inside, product_output_name
-from farm.manager.assembly import assemble_tiles, merge_passes
-from farm.manager.config import FarmConfig
-from farm.manager.outputs import parts_of, register_output, shared_output_dir
-from farm.state_machine.frames import frame_assembled
-from farm.state_machine.states import FrameState, TaskState
-from farm.store.db import FrameAssembly, Job, Output, Store, Task
+from tessera.farm.errors import AssemblyError, FarmError
+from tessera.farm.job.outputs import inside, product_output_name
+from tessera.farm.manager.assembly import assemble_tiles, merge_passes
+from tessera.farm.manager.config import FarmConfig
+from tessera.farm.manager.outputs import parts_of, register_output, shared_output_dir
+from tessera.farm.state_machine.frames import frame_assembled
+from tessera.farm.state_machine.states import FrameState, TaskState
+from tessera.farm.store.db import FrameAssembly, Job, Output, Store, Task
 
 log = logging.getLogger("tessera.assembler")
 

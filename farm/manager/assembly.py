@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-from farm.errors import AssemblyError
+from tessera.farm.errors import AssemblyError
 
 # AOVs whose value comes from one sample (the closest hit) rather than a filtered
 # average: merging passes keeps the first pass's value instead of averaging them.
@@ -225,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
 
-    from renderer.frames import expand_frame_tokens
+    from tessera.renderer.frames import expand_frame_tokens
 
     parser = argparse.ArgumentParser(prog="python -m farm.manager.assembly")
     parser.add_argument("mode", choices=["tiles", "passes"])

@@ -26,7 +26,7 @@ import threading
 import time
 from pathlib import Path, PurePosixPath
 
-from farm.errors import AssetOutsideRootsError, BundleError
+from tessera.farm.errors import AssetOutsideRootsError, BundleError
 
 
 def _outer_file(path: str) -> str:
@@ -76,7 +76,7 @@ class _ForkServer:
 
     def _ensure(self) -> subprocess.Popen[bytes]:
         if self._proc is None or self._proc.poll() is not None:
-            self._proc = subprocess.Popen([sys.executable, "-m", "farm.manager.assets", "--fork-server"],
+            self._proc = subprocess.Popen([sys.executable, "-m", "tessera.farm.manager.assets", "--fork-server"],
                                           stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                           stderr=subprocess.DEVNULL)
             self._pending = b""

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from farm.store.db import sqlite_url
+from tessera.farm.store.db import sqlite_url
 
 GiB = 1024**3
 

@@ -19,15 +19,15 @@ from typing import Any, BinaryIO
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
-from farm.job.outputs import inside, product_output_name
-from farm.manager import scheduler, tile_costs
-from farm.manager.config import FarmConfig
-from farm.manager.outputs import register_output, shared_output_dir
-from farm.state_machine.states import TaskState
-from farm.state_machine.tasks import complete_task, fail_task, held_task, release_task, renew_lease
-from farm.state_machine.workers import register_worker, worker_idle, worker_offline, worker_seen
-from farm.store.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
+from tessera.farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
+from tessera.farm.job.outputs import inside, product_output_name
+from tessera.farm.manager import scheduler, tile_costs
+from tessera.farm.manager.config import FarmConfig
+from tessera.farm.manager.outputs import register_output, shared_output_dir
+from tessera.farm.state_machine.states import TaskState
+from tessera.farm.state_machine.tasks import complete_task, fail_task, held_task, release_task, renew_lease
+from tessera.farm.state_machine.workers import register_worker, worker_idle, worker_offline, worker_seen
+from tessera.farm.store.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 
 MAX_LOG_CHUNK = 64 * 1024  # per request
 MAX_TASK_LOG = 8 * 1024 * 1024  # per task

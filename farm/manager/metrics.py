@@ -5,8 +5,8 @@ from __future__ import annotations
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from farm.state_machine.states import JobState, TaskState
-from farm.store.db import Job, Task, TaskFailure, Worker
+from tessera.farm.state_machine.states import JobState, TaskState
+from tessera.farm.store.db import Job, Task, TaskFailure, Worker
 
 
 def _line(name: str, value: float, **labels: str) -> str:

@@ -14,9 +14,9 @@ from pathlib import Path
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from farm.errors import OutputPathError
-from farm.job.bundles import sha256_file
-from farm.store.db import Output
+from tessera.farm.errors import OutputPathError
+from tessera.farm.job.bundles import sha256_file
+from tessera.farm.store.db import Output
 
 
 def register_output(session: Session, job_dir: Path, *, job_id: str, task_id: str | None,

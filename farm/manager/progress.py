@@ -14,9 +14,9 @@ from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 from sqlalchemy.sql import ColumnElement
 
-from farm.job.spec import job_frames
-from farm.state_machine.states import FrameState, TaskState
-from farm.store.db import FrameAssembly, Job, Task
+from tessera.farm.job.spec import job_frames
+from tessera.farm.state_machine.states import FrameState, TaskState
+from tessera.farm.store.db import FrameAssembly, Job, Task
 
 
 @dataclass

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from farm.state_machine.states import JobState, TaskState, WorkerState
-from farm.state_machine.tasks import assign_task, expire_lease, time_out_task
-from farm.state_machine.workers import worker_offline
-from farm.store.db import Blocklist, Event, Job, Task, TaskFailure, Worker
+from tessera.farm.state_machine.states import JobState, TaskState, WorkerState
+from tessera.farm.state_machine.tasks import assign_task, expire_lease, time_out_task
+from tessera.farm.state_machine.workers import worker_offline
+from tessera.farm.store.db import Blocklist, Event, Job, Task, TaskFailure, Worker
 
 # Rows examined per lease call: a few first (the filters rarely reject the first queued
 # task, and loading rows is most of a lease's cost), then up to the last batch's size.

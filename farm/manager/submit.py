@@ -14,14 +14,14 @@ from pathlib import Path, PurePosixPath
 
 from sqlalchemy import select
 
-from farm.errors import AssetOutsideRootsError, JobSpecError
-from farm.job.bundles import BundleInfo, BundleLimits, find_stage, install_bundle
-from farm.job.spec import JobSpec
-from farm.manager.assets import check_stage
-from farm.manager.config import FarmConfig
-from farm.manager.outputs import shared_output_dir
-from farm.state_machine.jobs import create_job
-from farm.store.db import Bundle, Job, Store
+from tessera.farm.errors import AssetOutsideRootsError, JobSpecError
+from tessera.farm.job.bundles import BundleInfo, BundleLimits, find_stage, install_bundle
+from tessera.farm.job.spec import JobSpec
+from tessera.farm.manager.assets import check_stage
+from tessera.farm.manager.config import FarmConfig
+from tessera.farm.manager.outputs import shared_output_dir
+from tessera.farm.state_machine.jobs import create_job
+from tessera.farm.store.db import Bundle, Job, Store
 
 
 def bundle_limits(config: FarmConfig) -> BundleLimits:

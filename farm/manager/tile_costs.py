@@ -18,9 +18,9 @@ import math
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
-from farm.errors import ForbiddenError, JobSpecError
-from farm.state_machine.states import TaskState
-from farm.store.db import Task
+from tessera.farm.errors import ForbiddenError, JobSpecError
+from tessera.farm.state_machine.states import TaskState
+from tessera.farm.store.db import Task
 
 
 def _tile_grid(task: Task) -> tuple[int, int, int] | None:

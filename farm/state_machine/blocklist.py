@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from sqlalchemy.orm import Session
 
-from farm.state_machine import persistence
-from farm.store.db import Blocklist, Job
+from tessera.farm.state_machine import persistence
+from tessera.farm.store.db import Blocklist, Job
 
 # A worker that fails this many different tasks of one job is blocklisted from that job
 # (Flamenco's default is 3): one bad machine must not burn every task's retries.

@@ -7,10 +7,10 @@ import time
 
 from sqlalchemy.orm import Session
 
-from farm.errors import InvalidTransitionError, NotFoundError
-from farm.state_machine import persistence
-from farm.state_machine.settle import settle_job
-from farm.state_machine.states import FrameState
+from tessera.farm.errors import InvalidTransitionError, NotFoundError
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.settle import settle_job
+from tessera.farm.state_machine.states import FrameState
 
 
 def frame_assembled(session: Session, job_id: str, frame: int, *, ok: bool, message: str = "",

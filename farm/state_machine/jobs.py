@@ -10,15 +10,15 @@ import time
 
 from sqlalchemy.orm import Session
 
-from farm.errors import InvalidTransitionError
-from farm.job.spec import JobSpec
-from farm.job.split import plan_tasks
-from farm.state_machine import persistence
-from farm.state_machine.frames import cancel_frames, reopen_frames
-from farm.state_machine.settle import set_job_state, settle_job
-from farm.state_machine.states import FrameState, JobState, TaskState
-from farm.state_machine.tasks import drop_lease, requeue_fresh, task_changed
-from farm.store.db import FrameAssembly, Job, Task
+from tessera.farm.errors import InvalidTransitionError
+from tessera.farm.job.spec import JobSpec
+from tessera.farm.job.split import plan_tasks
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.frames import cancel_frames, reopen_frames
+from tessera.farm.state_machine.settle import set_job_state, settle_job
+from tessera.farm.state_machine.states import FrameState, JobState, TaskState
+from tessera.farm.state_machine.tasks import drop_lease, requeue_fresh, task_changed
+from tessera.farm.store.db import FrameAssembly, Job, Task
 
 
 def create_job(

@@ -17,9 +17,9 @@ from typing import Any
 from sqlalchemy import delete, exists, func, select, update
 from sqlalchemy.orm import Session
 
-from farm.errors import NotFoundError
-from farm.state_machine.states import WorkerState
-from farm.store.db import (
+from tessera.farm.errors import NotFoundError
+from tessera.farm.state_machine.states import WorkerState
+from tessera.farm.store.db import (
     Blocklist,
     Event,
     FrameAssembly,

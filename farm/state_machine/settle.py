@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from sqlalchemy.orm import Session
 
-from farm.state_machine import persistence
-from farm.state_machine.states import FrameState, JobState, TaskState
-from farm.store.db import Job
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.states import FrameState, JobState, TaskState
+from tessera.farm.store.db import Job
 
 
 def set_job_state(session: Session, job: Job, state: str, now: float, message: str | None = None) -> None:

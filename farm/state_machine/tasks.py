@@ -13,13 +13,13 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from farm.errors import InvalidTransitionError, LeaseLostError
-from farm.state_machine import persistence
-from farm.state_machine.blocklist import maybe_blocklist
-from farm.state_machine.frames import fail_frame, reopen_frame
-from farm.state_machine.settle import settle_job
-from farm.state_machine.states import JobState, TaskState, WorkerState
-from farm.store.db import Task, TaskFailure, Worker
+from tessera.farm.errors import InvalidTransitionError, LeaseLostError
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.blocklist import maybe_blocklist
+from tessera.farm.state_machine.frames import fail_frame, reopen_frame
+from tessera.farm.state_machine.settle import settle_job
+from tessera.farm.state_machine.states import JobState, TaskState, WorkerState
+from tessera.farm.store.db import Task, TaskFailure, Worker
 
 
 def held_task(session: Session, task_id: str, worker_id: str, lease_id: str) -> Task:

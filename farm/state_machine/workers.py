@@ -6,11 +6,11 @@ import time
 
 from sqlalchemy.orm import Session
 
-from farm.errors import NotFoundError
-from farm.state_machine import persistence
-from farm.state_machine.states import TaskState, WorkerState
-from farm.state_machine.tasks import record_failure
-from farm.store.db import Worker
+from tessera.farm.errors import NotFoundError
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.states import TaskState, WorkerState
+from tessera.farm.state_machine.tasks import record_failure
+from tessera.farm.store.db import Worker
 
 
 def register_worker(session: Session, *, name: str, hostname: str, pools: list[str], tags: list[str],

@@ -251,7 +251,7 @@ class Store:
 
     def upgrade(self) -> None:
         """Create or upgrade the schema to the newest Alembic revision."""
-        from farm.store.migrations.run import upgrade
+        from tessera.farm.store.migrations.run import upgrade
 
         upgrade(self.engine)
 

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from farm.errors import NotFoundError
-from farm.store.db import Event, Job, LogChunk, Output, Task, TaskFailure, Worker
+from tessera.farm.errors import NotFoundError
+from tessera.farm.store.db import Event, Job, LogChunk, Output, Task, TaskFailure, Worker
 
 
 @dataclass(frozen=True)

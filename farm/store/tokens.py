@@ -15,8 +15,8 @@ from enum import Enum
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from farm.errors import ForbiddenError, NotFoundError, UnauthorizedError
-from farm.store.db import Token
+from tessera.farm.errors import ForbiddenError, NotFoundError, UnauthorizedError
+from tessera.farm.store.db import Token
 
 PREFIX = "tsr_"
 

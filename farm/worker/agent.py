@@ -35,8 +35,8 @@ from typing import Any, TypeVar
 
 import httpx
 
-from farm.client import ApiError, FarmClient
-from farm.errors import (
+from tessera.farm.client import ApiError, FarmClient
+from tessera.farm.errors import (
     BundleError,
     FarmError,
     LeaseLostError,
@@ -44,9 +44,9 @@ from farm.errors import (
     RenderCrashError,
     RenderError,
 )
-from farm.job.bundles import BundleLimits, materialize, sha256_file
-from farm.job.outputs import inside, product_output_name
-from farm.worker.render_runner import RenderRunner
+from tessera.farm.job.bundles import BundleLimits, materialize, sha256_file
+from tessera.farm.job.outputs import inside, product_output_name
+from tessera.farm.worker.render_runner import RenderRunner
 
 log = logging.getLogger("tessera.worker")
 T = TypeVar("T")

@@ -39,7 +39,7 @@ def _emit(out: TextIO, **message: Any) -> None:
 
 
 def serve(inp: TextIO, out: TextIO) -> int:
-    from renderer.session import RenderOverrides, RenderSession
+    from tessera.renderer.session import RenderOverrides, RenderSession
 
     session: Any = None
     for line in inp:
@@ -114,7 +114,7 @@ def _probe_tile_costs(session: Any, frame: float, tiles: tuple[int, int], out: T
     it: the scene is loaded already, so the probe costs only its ~20-30 ms of CPU (its
     `seconds`; the scene's sync to the frame is the tile's). Optional: a failure is
     logged and the tile renders anyway."""
-    from renderer.tile_costs import probe_tile_costs
+    from tessera.renderer.tile_costs import probe_tile_costs
 
     try:
         probe = probe_tile_costs(session, frame, tiles)
@@ -149,7 +149,7 @@ def _warm_up() -> None:
     costs now rather than in the next job's first task (renderer/warm_up.py). One thread,
     so that it does not slow the renders of other workers on the machine. Optional: a
     failure is logged and the child serves as usual."""
-    from renderer.warm_up import warm_up
+    from tessera.renderer.warm_up import warm_up
 
     try:
         warm_up(threads=1)

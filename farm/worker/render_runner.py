@@ -44,9 +44,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from farm.errors import RenderCancelledError, RenderCrashError, RenderError
+from tessera.farm.errors import RenderCancelledError, RenderCrashError, RenderError
 
-DEFAULT_COMMAND = [sys.executable, "-m", "farm.worker.render_child"]
+DEFAULT_COMMAND = [sys.executable, "-m", "tessera.farm.worker.render_child"]
 
 
 @dataclass

@@ -12,11 +12,11 @@ import sys
 
 # subcommand -> module exposing `main(argv: list[str]) -> int`
 SUBCOMMANDS: dict[str, str] = {
-    "render": "renderer.cli.render",
-    "serve": "service.cli",
-    "worker": "farm.cli.worker",
-    "submit": "farm.cli.submit",
-    "jobs": "farm.cli.jobs",
+    "render": "tessera.renderer.cli.render",
+    "serve": "tessera.service.cli",
+    "worker": "tessera.farm.cli.worker",
+    "submit": "tessera.farm.cli.submit",
+    "jobs": "tessera.farm.cli.jobs",
 }
 
 # What `tessera --help` says of each subcommand (each has its own --help for the options).
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         (sys.stdout if argv else sys.stderr).write(HELP)
         return 0 if argv else 2
     if argv[0] in ("-V", "--version"):
-        from renderer import __version__
+        from tessera.renderer import __version__
 
         print(f"tessera {__version__}")
         return 0

@@ -13,7 +13,7 @@ import time
 import traceback
 from dataclasses import dataclass
 
-from renderer.errors import ExitCode, TesseraError, UsageError, exit_code_for
+from tessera.renderer.errors import ExitCode, TesseraError, UsageError, exit_code_for
 
 PROG = "tessera render"
 _STARTED = [0.0]  # perf_counter() at main(): -v reports the time to the first pixel from it
@@ -120,7 +120,7 @@ class _Progress:
 
 
 def _frames(args, stage_path: str) -> list[float]:
-    from renderer.frames import frame_sequence, parse_frame_range
+    from tessera.renderer.frames import frame_sequence, parse_frame_range
 
     if args.frame_range is not None:  # an empty range is an error, not the default frame
         if args.frame is not None or args.frame_count != 1 or args.frame_inc != 1.0:
@@ -128,7 +128,7 @@ def _frames(args, stage_path: str) -> list[float]:
         return parse_frame_range(args.frame_range)
     start = args.frame
     if start is None:
-        from renderer.session import default_frame, open_stage
+        from tessera.renderer.session import default_frame, open_stage
 
         start = default_frame(open_stage(stage_path))
     return frame_sequence(start, args.frame_count, args.frame_inc)
@@ -144,8 +144,8 @@ def _tile(args) -> tuple[int, int, int] | None:
 
 def _print_plan(session, frames: list[float], tile) -> None:
     """--dry-run: what a render of these frames would write, on stdout."""
-    from renderer.output import channel_names
-    from renderer.settings import AOV_KIND
+    from tessera.renderer.output import channel_names
+    from tessera.renderer.settings import AOV_KIND
 
     spec = session.render_spec(frames[0])
     print(f"stage: {session.file}")
@@ -216,7 +216,7 @@ def main(argv: list[str]) -> int:
 
 
 def _run(args, progress: _Progress) -> int:
-    from renderer.session import RenderOverrides, RenderSession
+    from tessera.renderer.session import RenderOverrides, RenderSession
 
     frames = _frames(args, args.stage)
     tile = _tile(args)

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Gf, Usd, UsdGeom
-from renderer.delegate.records import CameraDesc
+from tessera.renderer._usd import Gf, Usd, UsdGeom
+from tessera.renderer.delegate.records import CameraDesc
 
 DEFAULT_FOCAL_LENGTH = 50.0  # UsdGeomCamera's fallbacks, in tenths of a scene unit
 DEFAULT_HORIZONTAL_APERTURE = 20.955

@@ -7,9 +7,9 @@ import dataclasses
 
 import numpy as np
 
-from renderer import _core
-from renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
-from renderer.delegate.sink import VolumeGrid
+from tessera.renderer import _core
+from tessera.renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
+from tessera.renderer.delegate.sink import VolumeGrid
 
 
 def _matrix(m: np.ndarray) -> np.ndarray:

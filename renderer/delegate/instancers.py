@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom
-from renderer.delegate.bounds import Bounds
-from renderer.delegate.lights import LightAdapter, LightReader, is_light
-from renderer.delegate.mesh.adapter import GeometryRecord, MeshAdapter, reader_for
-from renderer.delegate.sync import RebuildNeeded, SyncContext, UpdateStats
-from renderer.delegate.volumes.adapter import is_volume
+from tessera.renderer._usd import Usd, UsdGeom
+from tessera.renderer.delegate.bounds import Bounds
+from tessera.renderer.delegate.lights import LightAdapter, LightReader, is_light
+from tessera.renderer.delegate.mesh.adapter import GeometryRecord, MeshAdapter, reader_for
+from tessera.renderer.delegate.sync import RebuildNeeded, SyncContext, UpdateStats
+from tessera.renderer.delegate.volumes.adapter import is_volume
 
 MAX_NESTING = 8
 

@@ -31,10 +31,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom, UsdLux
-from renderer.color import ColorManager
-from renderer.delegate.records import LightDesc
-from renderer.delegate.sync import SyncContext, UpdateStats
+from tessera.renderer._usd import Usd, UsdGeom, UsdLux
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.records import LightDesc
+from tessera.renderer.delegate.sync import SyncContext, UpdateStats
 
 _KINDS: list[tuple[type, str]] = [
     (UsdLux.DistantLight, "distant"),

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import OpenImageIO as oiio
 
-from renderer._usd import Sdf, Usd, UsdGeom, UsdShade
-from renderer.color import ColorManager
-from renderer.delegate.records import MaterialDesc
+from tessera.renderer._usd import Sdf, Usd, UsdGeom, UsdShade
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.records import MaterialDesc
 
 RENDER_CONTEXT = "tessera"
 # UsdPreviewSurface input -> (MaterialDesc field, is a color)

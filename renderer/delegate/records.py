@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from renderer._usd import Gf
+from tessera.renderer._usd import Gf
 
 
 @dataclass

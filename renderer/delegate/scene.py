@@ -17,23 +17,23 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from renderer._usd import Usd
-from renderer.color import ColorManager
-from renderer.delegate.bounds import Bounds, union
-from renderer.delegate.instancers import InstancerAdapter
-from renderer.delegate.lights import UNSUPPORTED_LIGHTS, LightAdapter
-from renderer.delegate.mesh.adapter import MeshAdapter
-from renderer.delegate.sink import SceneSink
-from renderer.delegate.skel import SkelBindings, is_skel_root
-from renderer.delegate.sync import (
+from tessera.renderer._usd import Usd
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.bounds import Bounds, union
+from tessera.renderer.delegate.instancers import InstancerAdapter
+from tessera.renderer.delegate.lights import UNSUPPORTED_LIGHTS, LightAdapter
+from tessera.renderer.delegate.mesh.adapter import MeshAdapter
+from tessera.renderer.delegate.sink import SceneSink
+from tessera.renderer.delegate.skel import SkelBindings, is_skel_root
+from tessera.renderer.delegate.sync import (
     DelegateOptions,
     PrimAdapter,
     RebuildNeeded,
     SyncContext,
     UpdateStats,
 )
-from renderer.delegate.volumes.adapter import VolumeAdapter
-from renderer.errors import PrimProblem
+from tessera.renderer.delegate.volumes.adapter import VolumeAdapter
+from tessera.renderer.errors import PrimProblem
 
 # Prim types with no renderable meaning yet: reported once per type.
 UNSUPPORTED_GEOMETRY = ("BasisCurves", "NurbsCurves", "HermiteCurves", "Points",

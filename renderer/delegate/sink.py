@@ -12,7 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-from renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
+from tessera.renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom, UsdSkel
+from tessera.renderer._usd import Usd, UsdGeom, UsdSkel
 
 
 @dataclass

@@ -22,10 +22,10 @@ from typing import Protocol
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom, UsdRender, UsdShade
-from renderer.color import ColorManager
-from renderer.delegate.sink import SceneSink
-from renderer.errors import PrimProblem
+from tessera.renderer._usd import Usd, UsdGeom, UsdRender, UsdShade
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.sink import SceneSink
+from tessera.renderer.errors import PrimProblem
 
 # Prim types whose subtrees are walked without the IsA lookups of `renderable`.
 _GEOMETRY_TYPES = {"Mesh", "Xform", "Scope", "Sphere", "Cube", "Cylinder", "Cone", "Capsule",

@@ -16,19 +16,19 @@ from fastapi.responses import FileResponse, Response, StreamingResponse
 from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
-from farm.errors import JobSpecError, NotFoundError, PayloadTooLargeError
-from farm.job import openjd
-from farm.job.outputs import inside
-from farm.job.spec import JobSpec
-from farm.manager.assembly import write_preview
-from farm.manager.progress import job_progress, jobs_progress
-from farm.manager.submit import submit_job, submit_upload
-from farm.state_machine import tasks as task_transitions
-from farm.state_machine.jobs import cancel_job, delete_job, pause_job, resume_job, retry_job, set_priority
-from farm.store import queries
-from farm.store.db import Job, Token
-from service import auth
-from service.models import (
+from tessera.farm.errors import JobSpecError, NotFoundError, PayloadTooLargeError
+from tessera.farm.job import openjd
+from tessera.farm.job.outputs import inside
+from tessera.farm.job.spec import JobSpec
+from tessera.farm.manager.assembly import write_preview
+from tessera.farm.manager.progress import job_progress, jobs_progress
+from tessera.farm.manager.submit import submit_job, submit_upload
+from tessera.farm.state_machine import tasks as task_transitions
+from tessera.farm.state_machine.jobs import cancel_job, delete_job, pause_job, resume_job, retry_job, set_priority
+from tessera.farm.store import queries
+from tessera.farm.store.db import Job, Token
+from tessera.service import auth
+from tessera.service.models import (
     ErrorOut,
     FrameOut,
     JobOut,

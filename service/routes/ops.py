@@ -8,7 +8,7 @@ from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, PlainTextResponse
 from sqlalchemy import text
 
-from farm.manager import metrics
+from tessera.farm.manager import metrics
 
 router = APIRouter(tags=["ops"])
 DASHBOARD = Path(__file__).resolve().parents[1] / "dashboard.html"

@@ -11,14 +11,14 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 from pydantic import ValidationError
 
-from farm.errors import JobSpecError, PayloadTooLargeError
-from farm.manager import dispatch
-from farm.state_machine.workers import set_worker_enabled
-from farm.store import queries
-from farm.store.db import Token
-from farm.store.tokens import Role, create_token, revoke_token
-from service import auth
-from service.models import (
+from tessera.farm.errors import JobSpecError, PayloadTooLargeError
+from tessera.farm.manager import dispatch
+from tessera.farm.state_machine.workers import set_worker_enabled
+from tessera.farm.store import queries
+from tessera.farm.store.db import Token
+from tessera.farm.store.tokens import Role, create_token, revoke_token
+from tessera.service import auth
+from tessera.service.models import (
     CompleteIn,
     CompleteOut,
     ErrorOut,

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from stagekit import bind, new_stage, populate, preview_material, render_settings
 
-from renderer._usd import Gf, UsdGeom, UsdLux
-from renderer.cli.main import main
-from renderer.errors import ExitCode
-from renderer.output import read_exr
+from tessera.renderer._usd import Gf, UsdGeom, UsdLux
+from tessera.renderer.cli.main import main
+from tessera.renderer.errors import ExitCode
+from tessera.renderer.output import read_exr
 
 GREY = 0.18
 PIXELS = 8

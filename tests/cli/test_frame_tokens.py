@@ -6,9 +6,9 @@ import pytest
 from frame_cases import BAD_RANGES, FRACTIONAL_RANGES, RANGES, TOKENS
 from stagekit import camera, new_stage, quad, render_settings
 
-from renderer.cli.main import main
-from renderer.errors import ExitCode, UsageError
-from renderer.frames import expand_frame_tokens, frame_sequence
+from tessera.renderer.cli.main import main
+from tessera.renderer.errors import ExitCode, UsageError
+from tessera.renderer.frames import expand_frame_tokens, frame_sequence
 
 
 @pytest.fixture(scope="module")

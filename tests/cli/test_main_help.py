@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from renderer.cli import main as tessera_main
+from tessera.renderer.cli import main as tessera_main
 
 
 def test_help_describes_every_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
@@ -27,8 +27,17 @@ def test_no_arguments_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> No
 
 @pytest.mark.parametrize("name", sorted(tessera_main.SUBCOMMANDS))
 def test_each_subcommand_answers_help(name: str) -> None:
-    proc = subprocess.run([sys.executable, "-m", "renderer.cli.main", name, "--help"],
+    proc = subprocess.run([sys.executable, "-m", "tessera.renderer.cli.main", name, "--help"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert f"tessera {name}" in proc.stdout
 
+
+
+def test_version_is_the_distributions() -> None:
+    from importlib import metadata
+
+    proc = subprocess.run([sys.executable, "-m", "tessera.renderer.cli.main", "--version"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0
+    assert proc.stdout.strip() == f"tessera {metadata.version('tessera')}"

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from stagekit import bind, cornell_like, new_stage, quad, render_settings
 
-from renderer.cli.main import main
-from renderer.errors import ExitCode
-from renderer.output import read_exr
+from tessera.renderer.cli.main import main
+from tessera.renderer.errors import ExitCode
+from tessera.renderer.output import read_exr
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -49,7 +49,7 @@ def test_a_file_that_is_not_usd_exits_3_without_a_traceback(tmp_path):
     other = tmp_path / "image.png"
     other.write_bytes(b"\x89PNG\r\n")
     for path in (bad, other):
-        proc = subprocess.run([sys.executable, "-m", "renderer.cli.main", "render", str(path)],
+        proc = subprocess.run([sys.executable, "-m", "tessera.renderer.cli.main", "render", str(path)],
                               capture_output=True, text=True, cwd=REPO)
         assert proc.returncode == 3, proc.stderr
         assert str(path) in proc.stderr
@@ -113,7 +113,7 @@ def test_a_mesh_with_nan_points_is_skipped_the_rest_renders_and_the_exit_is_6(ca
 
 def _unknown_shader(stage):
     cornell_like(stage)
-    from renderer._usd import UsdShade
+    from tessera.renderer._usd import UsdShade
 
     material = UsdShade.Material.Define(stage, "/Looks/Custom")
     shader = UsdShade.Shader.Define(stage, "/Looks/Custom/S")
@@ -130,7 +130,7 @@ def test_an_unknown_shader_renders_with_the_fallback_and_a_warning(capsys, tmp_p
 
 
 def test_a_stage_without_geometry_renders_with_a_warning(capsys, tmp_path):
-    from renderer._usd import UsdLux
+    from tessera.renderer._usd import UsdLux
 
     scene = _write(tmp_path, build=lambda s: UsdLux.DomeLight.Define(s, "/Dome"), camera=False)
     code, _, err = run(capsys, scene, "-o", tmp_path / "out.exr")
@@ -158,7 +158,7 @@ def test_no_camera_uses_a_default_camera_framing_the_scene_with_a_warning(capsys
 
 
 def test_interrupting_a_render_exits_130(capsys, tmp_path, monkeypatch):
-    import renderer.cli.render as cli
+    import tessera.renderer.cli.render as cli
 
     monkeypatch.setattr(cli._Progress, "__call__", lambda self, fraction: False)
     scene = _write(tmp_path)
@@ -257,7 +257,7 @@ def test_sigint_stops_a_render_with_exit_130(tmp_path):
 
     scene = REPO / "examples" / "cornell_box.usda"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "renderer.cli.main", "render", str(scene), "-r", "256", "256",
+        [sys.executable, "-m", "tessera.renderer.cli.main", "render", str(scene), "-r", "256", "256",
          "--samples", "4096", "-o", str(tmp_path / "x.exr"), "--alf-progress"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # Wait until the render is under way (the first progress line), then interrupt.
@@ -273,7 +273,7 @@ def test_sigint_stops_a_render_with_exit_130(tmp_path):
 
 
 def test_the_progress_bar_draws_on_a_terminal(capsys):
-    from renderer.cli.render import _Progress
+    from tessera.renderer.cli.render import _Progress
 
     bar = _Progress(bar=True, alf=False, label="frame 1 (1/1)")
     assert bar(0.5) is True
@@ -324,7 +324,7 @@ def test_preview_display_and_view_can_be_chosen(capsys, tmp_path):
 
 def test_the_showcase_example_renders_cleanly_and_its_second_frame_only_moves_the_block(
         capsys, tmp_path):
-    from renderer.session import RenderOverrides, RenderSession
+    from tessera.renderer.session import RenderOverrides, RenderSession
 
     scene = REPO / "examples" / "showcase.usda"
     code, _, err = run(capsys, scene, "-r", 48, 27, "--samples", 2, "-o",
@@ -352,8 +352,8 @@ def test_dry_run_prints_the_plan_and_writes_nothing(capsys, tmp_path):
 def test_session_per_render_overrides_and_product_names(tmp_path):
     """The farm's warm sessions change samples/seed/output paths between renders, and list
     the products' names; other overrides need a new session."""
-    from renderer.errors import UsageError
-    from renderer.session import RenderSession
+    from tessera.renderer.errors import UsageError
+    from tessera.renderer.session import RenderSession
 
     stage = Path(__file__).resolve().parents[2] / "examples" / "cornell_box.usda"
     with RenderSession(stage) as session:

@@ -6,8 +6,8 @@ import PyOpenColorIO as ocio
 import pytest
 from stagekit import new_stage
 
-from renderer._usd import Gf, Sdf, Usd, UsdLux
-from renderer.color import BUILTIN_CONFIG, ColorManager
+from tessera.renderer._usd import Gf, Sdf, Usd, UsdLux
+from tessera.renderer.color import BUILTIN_CONFIG, ColorManager
 
 
 @pytest.fixture(autouse=True)
@@ -135,7 +135,7 @@ def test_display_transform_equals_ocios_display_view_processor():
 
 
 def test_unknown_rendering_space_is_a_scene_error():
-    from renderer.errors import SceneError
+    from tessera.renderer.errors import SceneError
 
     with pytest.raises(SceneError, match="not a color space"):
         ColorManager("lin_banana_scene")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from renderer import _core as core
+from tessera.renderer import _core as core
 
 
 def translate(x: float, y: float, z: float) -> np.ndarray:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from renderer import _core as core
+from tessera.renderer import _core as core
 
 MATERIALS = {
     "lambert": dict(diffuse_color=(0.8, 0.8, 0.8), use_specular_workflow=True, specular_color=(0, 0, 0)),

@@ -7,7 +7,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from renderer import _core as core
+from tessera.renderer import _core as core
 
 README = Path(__file__).resolve().parents[2] / "renderer" / "core" / "README.md"
 INDEX_HEADING = "## Index of bound symbols"

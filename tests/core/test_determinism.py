@@ -4,8 +4,9 @@ the whole frame, and results do not depend on thread count or run."""
 import numpy as np
 import pytest
 
-from renderer import _core as core
-from tests.core import scenes
+from tessera.renderer import _core as core
+
+from . import scenes
 
 AOVS = ["color", "depth", "normal", "position", "albedo", "primId", "instanceId", "sampleCount"]
 

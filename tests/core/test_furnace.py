@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from renderer import _core as core
-from tests.core import scenes
+from tessera.renderer import _core as core
+
+from . import scenes
 
 
 def _assert_mean(values: np.ndarray, expected: float, sigmas: float = 5.0) -> None:

@@ -5,8 +5,9 @@ import numpy as np
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
-from renderer import _core as core
-from tests.core import scenes
+from tessera.renderer import _core as core
+
+from . import scenes
 
 
 def _random_soup(rng, n):

@@ -12,8 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from renderer import _core as core
-from tests.core import scenes
+from tessera.renderer import _core as core
+
+from . import scenes
 
 
 def _receiver_radiance(light: core.Light | None = None, extra=None, samples: int = 256) -> tuple[float, float]:

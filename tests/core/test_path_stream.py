@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from renderer import _core as core
-from renderer.core_build import cpu_runs_avx512
-from tests.core import scenes
+from tessera.renderer import _core as core
+from tessera.renderer.core_build import cpu_runs_avx512
+
+from . import scenes
 
 REPO = Path(__file__).resolve().parents[2]
 AOVS = ["color", "depth", "normal", "position", "albedo", "primId", "instanceId", "sampleCount",
@@ -145,9 +146,9 @@ def _render_with_build(build: str, out: Path) -> dict:
     the 16-wide stream on AVX-512), in a process of its own as a farm worker would."""
     code = (
         "import sys, numpy as np\n"
-        "from renderer import _core as core\n"
+        "from tessera.renderer import _core as core\n"
         "from tests.core.test_path_stream import _box_scene, _render\n"
-        f"assert core.__name__ == 'renderer._core_{build}'\n"
+        f"assert core.__name__ == 'tessera.renderer._core_{build}'\n"
         "np.savez(sys.argv[1], wide=core.wide_lanes, **_render(core, _box_scene(core), -1))\n"
     )
     env = {**os.environ, "TESSERA_CORE": build}
@@ -161,7 +162,7 @@ def test_the_avx512_build_gives_the_bits_of_the_baseline_build(tmp_path):
         pytest.skip("this CPU does not run x86-64-v4 code")
     if os.environ.get("TESSERA_CORE"):
         pytest.skip("TESSERA_CORE chooses the build this process imports")
-    assert core.__name__ == "renderer._core_avx512"  # the package imports the build its CPU runs
+    assert core.__name__ == "tessera.renderer._core_avx512"  # the package imports the build its CPU runs
     baseline = _render_with_build("baseline", tmp_path / "baseline.npz")
     wide = _render_with_build("avx512", tmp_path / "avx512.npz")
     assert wide.pop("wide") and not baseline.pop("wide")

@@ -5,7 +5,7 @@
 import numpy as np
 import pytest
 
-from renderer import _core as core
+from tessera.renderer import _core as core
 
 
 def _is_net(points: np.ndarray) -> bool:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from renderer import _core as core
+from tessera.renderer import _core as core
 
 CORNERS = np.array([[-0.5, 0.0, -0.4], [0.6, 0.1, -0.3], [0.0, 0.05, 0.7]], np.float32)
 EMISSION = (2.0, 0.5, 1.0)

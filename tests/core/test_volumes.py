@@ -11,8 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from renderer import _core as core
-from tests.core import scenes
+from tessera.renderer import _core as core
+
+from . import scenes
 
 
 def _backlit_scene(add_volume, samples=256, size=8, max_depth=0, backdrop=1.0, filter_width=1e-3):

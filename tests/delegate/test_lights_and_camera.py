@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from stagekit import ACESCG_TOLERANCE, DEFAULT, REC709_TO_ACESCG, new_stage, populate
 
-from renderer._usd import Gf, UsdGeom, UsdLux
-from renderer.color import ColorManager
-from renderer.delegate.camera import CameraReader, conform_aperture
+from tessera.renderer._usd import Gf, UsdGeom, UsdLux
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.camera import CameraReader, conform_aperture
 
 
 def _one_light(stage, color=None):

@@ -6,9 +6,9 @@ import OpenImageIO as oiio
 import pytest
 from stagekit import ACESCG_TOLERANCE, REC709_TO_ACESCG, bind, mesh, new_stage, populate, preview_material, quad
 
-from renderer._usd import Sdf, UsdGeom, UsdShade
-from renderer.color import ColorManager
-from renderer.delegate.records import MaterialDesc
+from tessera.renderer._usd import Sdf, UsdGeom, UsdShade
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.records import MaterialDesc
 
 
 def _material_of(sink, instance=0, triangle=0):
@@ -277,8 +277,8 @@ def test_allpurpose_named_by_houdini_is_the_unnamed_binding_purpose(tmp_path):
     shows its emissive colour exactly (no lights, black diffuse: emission is all a camera
     ray brings back, the same value at every sample). Dropping the binding gives the
     displayColor fallback, which is black without lights."""
-    from renderer.output import read_exr
-    from renderer.session import RenderSession
+    from tessera.renderer.output import read_exr
+    from tessera.renderer.session import RenderSession
 
     path = tmp_path / "houdini.usda"
     path.write_text(HOUDINI_STAGE.replace("PRODUCT", str(tmp_path / "beauty.exr")))

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from stagekit import ACESCG_TOLERANCE, DEFAULT, REC709_TO_ACESCG, mesh, new_stage, populate, quad
 
-from renderer._usd import Gf, Sdf, UsdGeom
-from renderer.color import ColorManager
-from renderer.delegate.mesh.gprims import GprimReader
-from renderer.delegate.mesh.reader import MeshReader
-from renderer.delegate.mesh.topology import PrimSkipped, expand_primvar, face_normals, triangulate
+from tessera.renderer._usd import Gf, Sdf, UsdGeom
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.mesh.gprims import GprimReader
+from tessera.renderer.delegate.mesh.reader import MeshReader
+from tessera.renderer.delegate.mesh.topology import PrimSkipped, expand_primvar, face_normals, triangulate
 
 
 def test_fan_triangulation_of_quads_and_ngons_keeps_every_face_and_its_winding():

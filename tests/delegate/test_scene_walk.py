@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from stagekit import bind, new_stage, populate, preview_material, quad, world_points
 
-from renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux
-from renderer.delegate.camera import default_camera
+from tessera.renderer._usd import Gf, Sdf, Usd, UsdGeom, UsdLux
+from tessera.renderer.delegate.camera import default_camera
 
 
 def _center(sink, instance):

@@ -6,7 +6,7 @@ import pytest
 from pxr import UsdSkel  # noqa: E402
 from stagekit import new_stage, populate, world_points
 
-from renderer._usd import Gf, Usd, UsdGeom
+from tessera.renderer._usd import Gf, Usd, UsdGeom
 
 
 def _character(stage, weights=(1, 1, 1, 1), joints=(0, 0, 1, 1), per_point=1):

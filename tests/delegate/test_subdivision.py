@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from stagekit import DEFAULT, bind, mesh, new_stage, populate, preview_material
 
-from renderer._usd import Sdf, Usd, UsdGeom, UsdShade
-from renderer.delegate.mesh.reader import MeshReader
-from renderer.delegate.mesh.subdiv import refine
+from tessera.renderer._usd import Sdf, Usd, UsdGeom, UsdShade
+from tessera.renderer.delegate.mesh.reader import MeshReader
+from tessera.renderer.delegate.mesh.subdiv import refine
 
 CUBE_POINTS = [(-1, -1, -1), (1, -1, -1), (1, 1, -1), (-1, 1, -1),
                (-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1)]

@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 from stagekit import bind, new_stage, preview_material, quad, render_settings
 
-from renderer._usd import Gf, UsdGeom, UsdLux
-from renderer.output import read_exr
-from renderer.session import RenderOverrides, RenderSession
+from tessera.renderer._usd import Gf, UsdGeom, UsdLux
+from tessera.renderer.output import read_exr
+from tessera.renderer.session import RenderOverrides, RenderSession
 
 RHO = 0.8
 PIXELS = 8
@@ -270,7 +270,7 @@ def test_instanced_lights_follow_their_instancer_between_frames():
     """Moved instances move their lights in place (set_light), without a rebuild."""
     from stagekit import populate
 
-    from renderer._usd import Usd
+    from tessera.renderer._usd import Usd
 
     stage = new_stage()
     instancer = _bulb_instancer(stage, [(0, 0, 0), (1, 0, 0)], [1, 1], [(1, 0, 0, 0)] * 2)

@@ -10,7 +10,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/frame_case
 
 from farmtest import create_database, postgres_server
 
-from farm.store.db import Store, sqlite_url
+from tessera.farm.store.db import Store, sqlite_url
 
 
 @pytest.fixture(scope="session")

@@ -122,13 +122,12 @@ class FarmServer:
             env["TESSERA_RENDER_COMMAND"] = self.render_command
         else:
             env.pop("TESSERA_RENDER_COMMAND", None)
-        env["PYTHONPATH"] = str(REPO)
         return env
 
     def start(self) -> FarmServer:
         token_file = self.data_dir / "admin-token"
         token_file.unlink(missing_ok=True)
-        argv = [PYTHON, "-m", "service.cli", "--port", str(self.port), "--data-dir", str(self.data_dir),
+        argv = [PYTHON, "-m", "tessera.service.cli", "--port", str(self.port), "--data-dir", str(self.data_dir),
                 "--workers", str(self.local_workers), "--token-file", str(token_file),
                 "--lease-seconds", str(self.lease_seconds), "--heartbeat", str(self.heartbeat),
                 "--max-upload-mb", str(self.max_upload_mb)]
@@ -172,7 +171,7 @@ class FarmServer:
 
     def start_worker(self, name: str, *extra: str, render_command: str | None = "default") -> subprocess.Popen[bytes]:
         command = self.render_command if render_command == "default" else render_command
-        argv = [PYTHON, "-m", "farm.cli.worker", "--server", self.url, "--name", name,
+        argv = [PYTHON, "-m", "tessera.farm.cli.worker", "--server", self.url, "--name", name,
                 "--cache-dir", str(self.data_dir / "workers" / name), "--poll", "0.2", "--grace", "2", *extra]
         env = self.env()
         env["TESSERA_TOKEN"] = self.worker_token
@@ -242,7 +241,7 @@ def real_renderer_problem() -> str | None:
     tests then fail with that message before starting any farm)."""
     with tempfile.TemporaryDirectory() as tmp:
         proc = subprocess.run(
-            [PYTHON, "-m", "renderer.cli.main", "render", str(SCENES / "sphere.usda"), "-f", "1",
+            [PYTHON, "-m", "tessera.renderer.cli.main", "render", str(SCENES / "sphere.usda"), "-f", "1",
              "-o", f"{tmp}/probe.exr", "-r", "8", "6", "--samples", "1", "-q"],
             cwd=REPO, capture_output=True, text=True, timeout=300,
         )

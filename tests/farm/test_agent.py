@@ -10,8 +10,8 @@ import httpx
 import pytest
 from farmtest import write_fake_stage
 
-from farm.errors import ForbiddenError
-from farm.worker.agent import AgentConfig, WorkerAgent
+from tessera.farm.errors import ForbiddenError
+from tessera.farm.worker.agent import AgentConfig, WorkerAgent
 
 
 def agent_with(responses: list[httpx.Response], tmp_path) -> tuple[WorkerAgent, list[str]]:  # type: ignore[no-untyped-def]
@@ -27,7 +27,7 @@ def agent_with(responses: list[httpx.Response], tmp_path) -> tuple[WorkerAgent, 
 
 
 def test_registration_waits_out_5xx_and_connection_errors(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    monkeypatch.setattr("farm.worker.agent.time.sleep", lambda _s: None)
+    monkeypatch.setattr("tessera.farm.worker.agent.time.sleep", lambda _s: None)
     ok = httpx.Response(200, json={"worker_id": "w1", "heartbeat_interval": 2.0, "lease_seconds": 10.0})
     agent, seen = agent_with([httpx.Response(503, text="database restarting"),
                               httpx.Response(500, text="Internal Server Error"), ok], tmp_path)
@@ -148,7 +148,7 @@ def test_a_jobs_last_queued_task_starts_the_next_jobs_spare_unless_the_worker_is
     """A spare that imports beside the render of the job's last task is ready when the
     next job's task comes right after it. A single-threaded worker shares its machine
     with others, each on its core: a spare would take a neighbour's."""
-    monkeypatch.setattr("farm.worker.agent.os.cpu_count", lambda: 8)
+    monkeypatch.setattr("tessera.farm.worker.agent.os.cpu_count", lambda: 8)
     stage = write_fake_stage(tmp_path / "s.usda")
     agent = _agent(tmp_path, _FakeFarm(next_offer=None), threads=threads)
     try:

@@ -7,8 +7,8 @@ import OpenImageIO as oiio
 import pytest
 from fake_render_child import image, tile_window, write_exr
 
-from farm.errors import AssemblyError
-from farm.manager.assembly import assemble_tiles, merge_passes, read_parts
+from tessera.farm.errors import AssemblyError
+from tessera.farm.manager.assembly import assemble_tiles, merge_passes, read_parts
 
 W, H = 37, 23  # odd sizes: tile edges fall on uneven pixel boundaries
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from farm.errors import AssetOutsideRootsError, BundleError
-from farm.job.bundles import BundleLimits, find_stage, install_bundle, safe_extract
-from farm.manager.assets import check_stage
+from tessera.farm.errors import AssetOutsideRootsError, BundleError
+from tessera.farm.job.bundles import BundleLimits, find_stage, install_bundle, safe_extract
+from tessera.farm.manager.assets import check_stage
 
 LIMITS = BundleLimits(max_bytes=10 * 1024 * 1024, max_files=100, max_ratio=50.0)
 STAGE = '#usda 1.0\ndef Xform "W" {\n    asset tex = @textures/wood.png@\n}\n'
@@ -98,7 +98,7 @@ def test_checks_are_served_by_one_fork_server_that_is_replaced_when_gone(tmp_pat
     """Checks are forked from one server process (no Python and USD start-up per
     submission; each stage is parsed in a child of its own), and a server that died is
     replaced on the next check."""
-    from farm.manager import assets
+    from tessera.farm.manager import assets
 
     stage = tmp_path / "s.usda"
     stage.write_text('#usda 1.0\ndef Xform "S" {}\n')
@@ -119,7 +119,7 @@ def test_checks_are_served_by_one_fork_server_that_is_replaced_when_gone(tmp_pat
 def test_a_check_that_overruns_its_time_is_killed(tmp_path: Path) -> None:
     """A stage that never finishes reading (a FIFO nobody writes to) costs its own
     submission a clear error after the timeout, not the next submission's check."""
-    from farm.manager import assets
+    from tessera.farm.manager import assets
 
     hang = tmp_path / "hang.usda"
     os.mkfifo(hang)
@@ -133,7 +133,7 @@ def test_a_check_that_overruns_its_time_is_killed(tmp_path: Path) -> None:
 def test_a_fork_server_that_dies_mid_check_fails_only_that_check(tmp_path: Path) -> None:
     import threading
 
-    from farm.manager import assets
+    from tessera.farm.manager import assets
 
     hang = tmp_path / "hang.usda"
     os.mkfifo(hang)

@@ -7,10 +7,10 @@ import pytest
 from sqlalchemy import select
 from test_states import lease, make_job, make_worker
 
-from farm.errors import LeaseLostError
-from farm.manager import dispatch
-from farm.state_machine.tasks import expire_lease
-from farm.store.db import LogChunk, Output, Store, Task
+from tessera.farm.errors import LeaseLostError
+from tessera.farm.manager import dispatch
+from tessera.farm.state_machine.tasks import expire_lease
+from tessera.farm.store.db import LogChunk, Output, Store, Task
 
 
 def test_a_tasks_log_is_capped(store: Store, monkeypatch) -> None:  # type: ignore[no-untyped-def]
@@ -28,7 +28,7 @@ def test_a_tasks_log_is_capped(store: Store, monkeypatch) -> None:  # type: igno
 
 
 def _report_setup(store: Store, tmp_path):  # type: ignore[no-untyped-def]
-    from farm.manager.config import FarmConfig
+    from tessera.farm.manager.config import FarmConfig
 
     config = FarmConfig(data_dir=tmp_path / "data")
     job_id = make_job(store, frames="1-2")
@@ -82,7 +82,7 @@ def test_a_lease_lost_during_a_reports_upload_leaves_no_output_and_no_completion
 
 
 def test_a_lease_says_when_no_other_task_of_its_job_is_queued(store: Store, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from farm.manager.config import FarmConfig
+    from tessera.farm.manager.config import FarmConfig
 
     config = FarmConfig(data_dir=tmp_path / "data")
     make_job(store, frames="1-3")

@@ -6,10 +6,10 @@ import pytest
 from frame_cases import BAD_RANGES, FRACTIONAL_RANGES, RANGES, TOKENS
 from pydantic import ValidationError
 
-from farm.cli.submit import build_spec, parser
-from farm.job.outputs import product_output_name
-from farm.job.spec import JobSpec
-from renderer.frames import format_frame_range, parse_whole_frame_range
+from tessera.farm.cli.submit import build_spec, parser
+from tessera.farm.job.outputs import product_output_name
+from tessera.farm.job.spec import JobSpec
+from tessera.renderer.frames import format_frame_range, parse_whole_frame_range
 
 
 def submitted(*argv: str) -> JobSpec:

@@ -4,7 +4,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from sqlalchemy import inspect
 
-from farm.store.db import Base, Store
+from tessera.farm.store.db import Base, Store
 
 
 def test_migrations_match_the_models_and_are_idempotent(store: Store) -> None:
@@ -19,8 +19,8 @@ def test_migrations_match_the_models_and_are_idempotent(store: Store) -> None:
 def test_upgrading_a_0001_database_keeps_its_rows(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from sqlalchemy import text
 
-    from farm.store.db import sqlite_url
-    from farm.store.migrations.run import upgrade
+    from tessera.farm.store.db import sqlite_url
+    from tessera.farm.store.migrations.run import upgrade
 
     store = Store(sqlite_url(tmp_path / "old.db"))
     upgrade(store.engine, "0001")

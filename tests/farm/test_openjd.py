@@ -3,9 +3,9 @@
 import pytest
 from openjd.model import ParameterValue, ParameterValueType, create_job, decode_job_template
 
-from farm.errors import JobSpecError
-from farm.job.openjd import export_template, import_template
-from farm.job.spec import JobSpec
+from tessera.farm.errors import JobSpecError
+from tessera.farm.job.openjd import export_template, import_template
+from tessera.farm.job.spec import JobSpec
 
 
 @pytest.mark.parametrize("split", [

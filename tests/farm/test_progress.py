@@ -3,10 +3,10 @@
 import pytest
 from test_states import lease, make_job, make_worker
 
-from farm.manager.progress import job_progress
-from farm.state_machine.frames import frame_assembled
-from farm.state_machine.tasks import complete_task, renew_lease
-from farm.store.db import Job, Store
+from tessera.farm.manager.progress import job_progress
+from tessera.farm.state_machine.frames import frame_assembled
+from tessera.farm.state_machine.tasks import complete_task, renew_lease
+from tessera.farm.store.db import Job, Store
 
 
 def test_progress_rolls_up_to_frames_and_job_with_an_eta(store: Store) -> None:
@@ -46,7 +46,7 @@ def test_eta_before_any_task_finished_extrapolates_running_tasks(store: Store) -
     {"frames": "1-2", "split": {"mode": "tiles", "tiles_x": 2, "tiles_y": 1}},
 ])
 def test_the_grouped_summary_matches_the_detailed_roll_up(store: Store, spec: dict) -> None:
-    from farm.manager.progress import jobs_progress
+    from tessera.farm.manager.progress import jobs_progress
 
     job_id = make_job(store, **spec)
     w = make_worker(store)

@@ -15,8 +15,8 @@ from typing import Any
 import pytest
 from farmtest import write_fake_stage
 
-from farm.errors import RenderCancelledError, RenderCrashError, RenderError
-from farm.worker.render_runner import RenderRunner
+from tessera.farm.errors import RenderCancelledError, RenderCrashError, RenderError
+from tessera.farm.worker.render_runner import RenderRunner
 
 FAKE = [sys.executable, str(Path(__file__).with_name("fake_render_child.py"))]
 SCENES = Path(__file__).with_name("scenes")
@@ -122,7 +122,7 @@ def test_the_render_dies_with_its_worker(tmp_path: Path) -> None:
     stage = write_fake_stage(tmp_path / "s.usda", fake_seconds=60.0, pid_dir=str(tmp_path / "pids"))
     code = (
         "import sys, time\n"
-        "from farm.worker.render_runner import RenderRunner\n"
+        "from tessera.farm.worker.render_runner import RenderRunner\n"
         f"r = RenderRunner(lambda l: None, command={FAKE!r})\n"
         f"r.open('j', {str(stage)!r}, {{}}, {str(tmp_path / 'w')!r})\n"
         "print('ready', flush=True)\n"
@@ -232,7 +232,7 @@ def test_the_real_render_child_warms_up_cleanly_and_then_renders(tmp_path: Path)
     """The spare renders renderer/warm_up.py's scene before its first request: it must
     be a valid scene (no warning, no skipped prim), leave no file behind, and leave the
     child able to render a job's stage."""
-    from renderer.warm_up import warm_up
+    from tessera.renderer.warm_up import warm_up
 
     before = set(Path(tempfile.gettempdir()).glob("tessera-warm-up-*"))
     stats = warm_up(threads=1)

@@ -4,9 +4,9 @@ import time
 
 from test_states import lease, make_job, make_worker
 
-from farm.state_machine import persistence
-from farm.state_machine.tasks import complete_task
-from farm.store.db import Store, Worker
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.tasks import complete_task
+from tessera.farm.store.db import Store, Worker
 
 
 def test_priority_then_age(store: Store) -> None:

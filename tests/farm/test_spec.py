@@ -3,8 +3,8 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from farm.job.spec import SCHEMA_PATH, JobSpec
-from farm.job.split import plan_tasks
+from tessera.farm.job.spec import SCHEMA_PATH, JobSpec
+from tessera.farm.job.split import plan_tasks
 
 
 def test_unknown_fields_are_rejected() -> None:

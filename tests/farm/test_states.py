@@ -6,16 +6,24 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
-from farm.errors import InvalidTransitionError, LeaseLostError
-from farm.job.spec import JobSpec
-from farm.manager import scheduler
-from farm.state_machine import persistence
-from farm.state_machine.blocklist import BLOCKLIST_THRESHOLD
-from farm.state_machine.frames import frame_assembled
-from farm.state_machine.jobs import cancel_job, create_job, delete_job, pause_job, resume_job, retry_job, set_priority
-from farm.state_machine.tasks import complete_task, fail_task, release_task, renew_lease, retry_task
-from farm.state_machine.workers import register_worker, set_worker_enabled
-from farm.store.db import Blocklist, Event, Job, Store, Task, Worker
+from tessera.farm.errors import InvalidTransitionError, LeaseLostError
+from tessera.farm.job.spec import JobSpec
+from tessera.farm.manager import scheduler
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.blocklist import BLOCKLIST_THRESHOLD
+from tessera.farm.state_machine.frames import frame_assembled
+from tessera.farm.state_machine.jobs import (
+    cancel_job,
+    create_job,
+    delete_job,
+    pause_job,
+    resume_job,
+    retry_job,
+    set_priority,
+)
+from tessera.farm.state_machine.tasks import complete_task, fail_task, release_task, renew_lease, retry_task
+from tessera.farm.state_machine.workers import register_worker, set_worker_enabled
+from tessera.farm.store.db import Blocklist, Event, Job, Store, Task, Worker
 
 
 def make_job(store: Store, **spec) -> str:  # type: ignore[no-untyped-def]
@@ -240,7 +248,7 @@ def test_only_finished_jobs_are_deleted_and_nothing_of_them_remains(store: Store
     with store.session() as s:
         delete_job(s, job)
     with store.session() as s:
-        from farm.store.db import TaskFailure
+        from tessera.farm.store.db import TaskFailure
 
         assert s.get(Job, job) is None
         assert s.scalars(select(Task).where(Task.job_id == job)).all() == []
@@ -285,8 +293,8 @@ def test_priority_changes_and_drained_workers(store: Store) -> None:
     with store.session() as s:
         assert persistence.task(s, got[0]).job_id == low
         set_worker_enabled(s, w, False)
-    from farm.manager.config import FarmConfig
-    from farm.manager.dispatch import lease as dispatch_lease
+    from tessera.farm.manager.config import FarmConfig
+    from tessera.farm.manager.dispatch import lease as dispatch_lease
 
     config = FarmConfig(data_dir=Path("/tmp/unused"))
     assert dispatch_lease(store, config, worker_id=w, token_id="t", warm_job_id=None) is None

@@ -10,12 +10,12 @@ import OpenImageIO as oiio
 from farmtest import SCENES, FarmServer, write_fake_stage
 from test_states import make_job, make_worker
 
-from farm.manager import dispatch
-from farm.manager.config import FarmConfig
-from farm.state_machine.tasks import complete_task
-from farm.store.db import Store, Task
-from renderer.session import RenderOverrides, RenderSession
-from renderer.tile_costs import probe_tile_costs
+from tessera.farm.manager import dispatch
+from tessera.farm.manager.config import FarmConfig
+from tessera.farm.state_machine.tasks import complete_task
+from tessera.farm.store.db import Store, Task
+from tessera.renderer.session import RenderOverrides, RenderSession
+from tessera.renderer.tile_costs import probe_tile_costs
 
 HORIZON = SCENES / "horizon.usda"  # top half empty sky, bottom half lit floor
 GRID = (2, 4)  # tiles 0-3 see sky, 4-7 floor

@@ -4,9 +4,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from renderer.color import ColorManager
-from renderer.errors import OutputError
-from renderer.output import (
+from tessera.renderer.color import ColorManager
+from tessera.renderer.errors import OutputError
+from tessera.renderer.output import (
     ExrImage,
     channel_names,
     product_channels,
@@ -15,7 +15,7 @@ from renderer.output import (
     write_exr,
     write_preview,
 )
-from renderer.settings import RenderVarSpec, parse_data_type
+from tessera.renderer.settings import RenderVarSpec, parse_data_type
 
 
 def _var(layer, aov, data_type):

@@ -9,8 +9,8 @@ from previewkit import assert_preview_equals, default_view, un_tone_mapped
 from scipy import stats
 from stagekit import bind, cornell_like, new_stage, preview_material, render_settings
 
-from renderer.output import read_exr
-from renderer.session import RenderOverrides, RenderSession
+from tessera.renderer.output import read_exr
+from tessera.renderer.session import RenderOverrides, RenderSession
 
 
 def _scene(tmp_path, **settings):
@@ -70,7 +70,7 @@ def test_tiles_assemble_bit_identically_into_the_full_frame(tmp_path):
 
 
 def test_data_window_ndc_sets_the_exr_data_window(tmp_path):
-    from renderer._usd import Gf, Usd, UsdRender
+    from tessera.renderer._usd import Gf, Usd, UsdRender
 
     path = _scene(tmp_path)
     stage = Usd.Stage.Open(str(path))
@@ -114,7 +114,7 @@ def test_preview_png_is_written_through_the_display_transform(tmp_path, monkeypa
 
 
 def test_multi_frame_render_updates_only_what_moves(tmp_path):
-    from renderer._usd import Gf, Usd, UsdGeom
+    from tessera.renderer._usd import Gf, Usd, UsdGeom
 
     path = _scene(tmp_path)
     stage = Usd.Stage.Open(str(path))
@@ -135,7 +135,7 @@ def test_multi_frame_render_updates_only_what_moves(tmp_path):
 
 
 def test_overscan_extends_the_data_window_and_keeps_every_pixels_view(tmp_path):
-    from renderer._usd import Gf, UsdGeom
+    from tessera.renderer._usd import Gf, UsdGeom
 
     # A card covering the lower-left quadrant of the view: its corner sits on the image
     # center, at a pixel corner. Any misregistration of the overscanned image shows as a
@@ -186,7 +186,7 @@ def test_overscan_extends_the_data_window_and_keeps_every_pixels_view(tmp_path):
 
 
 def test_products_with_their_own_resolution_render_separately(tmp_path):
-    from renderer._usd import Gf, UsdRender
+    from tessera.renderer._usd import Gf, UsdRender
 
     stage = new_stage(tmp_path / "two.usda")
     cornell_like(stage)
@@ -204,7 +204,7 @@ def test_products_with_their_own_resolution_render_separately(tmp_path):
 
 
 def test_non_square_pixels_squeeze_the_image_by_the_pixel_aspect_ratio(tmp_path):
-    from renderer._usd import Gf, UsdGeom
+    from tessera.renderer._usd import Gf, UsdGeom
 
     samples = 64
 
@@ -249,7 +249,7 @@ def test_the_farms_tile_assembly_reproduces_the_full_frame_bit_for_bit(tmp_path)
     equal the whole frame, channel by channel, bit by bit."""
     from pathlib import Path
 
-    from farm.manager import assembly
+    from tessera.farm.manager import assembly
 
     path = _scene(tmp_path)
     with RenderSession(path, RenderOverrides(output_paths=[str(tmp_path / "whole.exr")])) as s:

@@ -6,8 +6,8 @@ from pathlib import Path
 import httpx
 from farmtest import FarmServer, write_fake_stage
 
-from service.openapi import PATH as OPENAPI_PATH
-from service.openapi import render as render_openapi
+from tessera.service.openapi import PATH as OPENAPI_PATH
+from tessera.service.openapi import render as render_openapi
 
 
 def test_openapi_document_is_current() -> None:

@@ -13,7 +13,7 @@ def tessera(
     farm: FarmServer, *args: str, token: str | None = None, timeout: float = 120,
 ) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, TESSERA_SERVER=farm.url, TESSERA_TOKEN=token if token is not None else farm.token)
-    return subprocess.run([PYTHON, "-m", "renderer.cli.main", *args], cwd=REPO, env=env, capture_output=True,
+    return subprocess.run([PYTHON, "-m", "tessera.renderer.cli.main", *args], cwd=REPO, env=env, capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -72,8 +72,8 @@ def test_cli_errors_have_exit_codes(farm: FarmServer, tmp_path: Path) -> None:
     no_token = tessera(farm, "jobs", "list", token="")
     assert no_token.returncode == 2
     env = dict(os.environ, TESSERA_TOKEN="x")
-    unreachable = subprocess.run([PYTHON, "-m", "renderer.cli.main", "jobs", "--server", "http://127.0.0.1:9", "list"],
-                                 cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    unreachable = subprocess.run([PYTHON, "-m", "tessera.renderer.cli.main", "jobs", "--server", "http://127.0.0.1:9",
+                                  "list"], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
     assert unreachable.returncode == 3 and "cannot reach" in unreachable.stderr
 
 

@@ -11,7 +11,7 @@ import OpenImageIO as oiio
 import pytest
 from farmtest import PYTHON, REPO, SCENES, FarmServer, create_database, real_renderer_problem
 
-from farm.job.split import PASS_SEED_STRIDE
+from tessera.farm.job.split import PASS_SEED_STRIDE
 
 STAGE = SCENES / "sphere.usda"
 
@@ -36,7 +36,7 @@ def read(path: Path) -> tuple[oiio.ImageSpec, np.ndarray]:
 
 def bare_render(tmp: Path, frame: int, *args: str) -> Path:
     out = tmp / f"bare.{frame:04d}.exr"
-    subprocess.run([PYTHON, "-m", "renderer.cli.main", "render", str(STAGE), "-f", str(frame), "-o", str(out),
+    subprocess.run([PYTHON, "-m", "tessera.renderer.cli.main", "render", str(STAGE), "-f", str(frame), "-o", str(out),
                     "-q", *args], cwd=REPO, check=True, timeout=300)
     return out
 
@@ -128,8 +128,8 @@ def test_an_exported_openjd_template_runs_with_openjd_run(tmp_path: Path) -> Non
     openjd = Path(PYTHON).with_name("openjd")
     # openjd-cli is a test requirement (pyproject.toml): missing, this must fail, not skip.
     assert openjd.exists(), "openjd-cli is not installed in the venv (make test installs it)"
-    from farm.job.openjd import export_template
-    from farm.job.spec import JobSpec
+    from tessera.farm.job.openjd import export_template
+    from tessera.farm.job.spec import JobSpec
 
     spec = JobSpec(name="ojd", stage=str(STAGE), frames="3", split={"mode": "tiles", "tiles_x": 2, "tiles_y": 2},
                    overrides={"samples": 2, "resolution": (32, 24)})
@@ -158,8 +158,8 @@ def test_every_render_product_of_a_tile_job_is_assembled(tmp_path: Path) -> None
         names = [o["name"] for o in farm.outputs(job["id"])]
         assert names == ["outputs/aux.0003.exr", "outputs/beauty.0003.exr"]  # folders of productName dropped
         bare = [tmp_path / "beauty.exr", tmp_path / "aux.exr"]
-        subprocess.run([PYTHON, "-m", "renderer.cli.main", "render", str(stage), "-f", "3", "--samples", "2", "-q",
-                        "-o", ",".join(map(str, bare))], cwd=REPO, check=True, timeout=300)
+        subprocess.run([PYTHON, "-m", "tessera.renderer.cli.main", "render", str(stage), "-f", "3", "--samples", "2",
+                        "-q", "-o", ",".join(map(str, bare))], cwd=REPO, check=True, timeout=300)
         for name, reference in (("beauty.0003.exr", bare[0]), ("aux.0003.exr", bare[1])):
             got_spec, got = read(farm.data_dir / "jobs" / job["id"] / "outputs" / name)
             ref_spec, ref = read(reference)

@@ -3,9 +3,9 @@
 import pytest
 from stagekit import new_stage, render_settings
 
-from renderer._usd import SCHEMA_PLUGIN_DIR, Gf, Sdf, Usd, UsdRender, schema_loaded
-from renderer.errors import SceneError
-from renderer.settings import (
+from tessera.renderer._usd import SCHEMA_PLUGIN_DIR, Gf, Sdf, Usd, UsdRender, schema_loaded
+from tessera.renderer.errors import SceneError
+from tessera.renderer.settings import (
     TESSERA_DEFAULTS,
     data_window_pixels,
     parse_data_type,

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from renderer.color import ColorManager
-from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN, blackbody_table
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN, blackbody_table
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "volumes.md"
 REC709_LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # ITU-R BT.709 Y row

@@ -14,13 +14,13 @@ from recording_sink import GridRecord
 from stagekit import ACESCG_TOLERANCE, REC709_TO_ACESCG, bind, new_stage, quad
 from volkit import messages, populate, volume, volume_material
 
-from renderer import _core
-from renderer._usd import Gf, Sdf, Sdr, Usd, UsdGeom, UsdShade, UsdVol
-from renderer.color import ColorManager
-from renderer.delegate.records import VolumeShaderDesc
-from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN
-from renderer.delegate.volumes.fields import expand_sequence_path, volume_files
-from renderer.delegate.volumes.shader import SHADER_ID, register_shader_definitions, shader_defaults
+from tessera.renderer import _core
+from tessera.renderer._usd import Gf, Sdf, Sdr, Usd, UsdGeom, UsdShade, UsdVol
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.records import VolumeShaderDesc
+from tessera.renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN
+from tessera.renderer.delegate.volumes.fields import expand_sequence_path, volume_files
+from tessera.renderer.delegate.volumes.shader import SHADER_ID, register_shader_definitions, shader_defaults
 
 
 def touch(path) -> str:

@@ -22,10 +22,10 @@ from scipy import stats
 from stagekit import bind, new_stage, preview_material, quad, render_settings
 from volkit import volume, volume_material
 
-from renderer import _core as core
-from renderer._usd import Gf, UsdGeom, UsdLux
-from renderer.output import read_exr
-from renderer.session import RenderSession
+from tessera.renderer import _core as core
+from tessera.renderer._usd import Gf, UsdGeom, UsdLux
+from tessera.renderer.output import read_exr
+from tessera.renderer.session import RenderSession
 
 Z = 4.5
 PIXELS = 16
@@ -72,7 +72,7 @@ def _render(tmp_path, stage, *, samples=64, max_depth=8, frame=1.0, aovs=("color
 
 
 def UsdRenderSettings(stage):
-    from renderer._usd import UsdRender
+    from tessera.renderer._usd import UsdRender
 
     return UsdRender.Settings(stage.GetPrimAtPath("/Render/Settings"))
 
@@ -466,7 +466,7 @@ def test_cli_render_with_a_missing_vdb_exits_partial(tmp_path):
     volume(stage, "/World/Smoke", {"density": "./gone.vdb"})
     _save(stage, tmp_path)
     out = tmp_path / "cli.exr"
-    proc = subprocess.run([sys.executable, "-m", "renderer.cli.main", "render", str(tmp_path / "cli.usda"),
+    proc = subprocess.run([sys.executable, "-m", "tessera.renderer.cli.main", "render", str(tmp_path / "cli.usda"),
                            "-o", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 6, proc.stderr
     assert "/World/Smoke" in proc.stderr and "gone.vdb" in proc.stderr

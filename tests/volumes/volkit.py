@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 from recording_sink import RecordingSink
 
-from renderer._usd import Gf, Sdf, Usd, UsdShade, UsdVol
-from renderer.color import ColorManager
-from renderer.delegate.scene import StageDelegate
-from renderer.delegate.sync import DelegateOptions
+from tessera.renderer._usd import Gf, Sdf, Usd, UsdShade, UsdVol
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.scene import StageDelegate
+from tessera.renderer.delegate.sync import DelegateOptions
 
 # TesseraVolume input types (schemas/tessera/shaders/shaderDefs.usda)
 INPUT_TYPES = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 from alembic import context
 from sqlalchemy import Connection, create_engine
 
-from farm.store.db import Base
+from tessera.farm.store.db import Base
 
 config = context.config
 target_metadata = Base.metadata

@@ -18,15 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom
-from renderer.delegate import materials as mat
-from renderer.delegate.bounds import Bounds, transform_bounds
-from renderer.delegate.mesh.gprims import GprimReader, is_gprim
-from renderer.delegate.mesh.reader import MeshGeometry, MeshReader
-from renderer.delegate.mesh.topology import PrimSkipped, Topology, TopologyChanged
-from renderer.delegate.records import MeshData
-from renderer.delegate.skel import SkelBindings
-from renderer.delegate.sync import RebuildNeeded, SyncContext, UpdateStats
+from tessera.renderer._usd import Usd, UsdGeom
+from tessera.renderer.delegate import materials as mat
+from tessera.renderer.delegate.bounds import Bounds, transform_bounds
+from tessera.renderer.delegate.mesh.gprims import GprimReader, is_gprim
+from tessera.renderer.delegate.mesh.reader import MeshGeometry, MeshReader
+from tessera.renderer.delegate.mesh.topology import PrimSkipped, Topology, TopologyChanged
+from tessera.renderer.delegate.records import MeshData
+from tessera.renderer.delegate.skel import SkelBindings
+from tessera.renderer.delegate.sync import RebuildNeeded, SyncContext, UpdateStats
 
 # lin_rec709, when displayColor is not authored (UsdGeomGprim's fallback).
 DEFAULT_DISPLAY_COLOR = (0.18, 0.18, 0.18)

@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom
-from renderer.delegate.mesh.reader import MeshGeometry
-from renderer.delegate.mesh.topology import (
+from tessera.renderer._usd import Usd, UsdGeom
+from tessera.renderer.delegate.mesh.reader import MeshGeometry
+from tessera.renderer.delegate.mesh.topology import (
     PrimSkipped,
     Topology,
     TopologyChanged,

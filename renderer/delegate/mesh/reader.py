@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom
-from renderer.delegate.mesh.subdiv import MAX_LEVEL, Refinement, refine
-from renderer.delegate.mesh.topology import (
+from tessera.renderer._usd import Usd, UsdGeom
+from tessera.renderer.delegate.mesh.subdiv import MAX_LEVEL, Refinement, refine
+from tessera.renderer.delegate.mesh.topology import (
     PrimSkipped,
     Topology,
     TopologyChanged,

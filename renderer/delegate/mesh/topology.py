@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom
-from renderer.delegate.mesh.subdiv import Refinement
+from tessera.renderer._usd import Usd, UsdGeom
+from tessera.renderer.delegate.mesh.subdiv import Refinement
 
 
 class PrimSkipped(Exception):

@@ -20,14 +20,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer._usd import Usd, UsdGeom, UsdVol
-from renderer.delegate.bounds import Bounds, transform_bounds
-from renderer.delegate.materials import bound_material
-from renderer.delegate.records import VolumeDesc
-from renderer.delegate.sink import Box
-from renderer.delegate.sync import Report, SyncContext, UpdateStats
-from renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN, blackbody_table
-from renderer.delegate.volumes.fields import (
+from tessera.renderer._usd import Usd, UsdGeom, UsdVol
+from tessera.renderer.delegate.bounds import Bounds, transform_bounds
+from tessera.renderer.delegate.materials import bound_material
+from tessera.renderer.delegate.records import VolumeDesc
+from tessera.renderer.delegate.sink import Box
+from tessera.renderer.delegate.sync import Report, SyncContext, UpdateStats
+from tessera.renderer.delegate.volumes.blackbody import BLACKBODY_MAX_KELVIN, blackbody_table
+from tessera.renderer.delegate.volumes.fields import (
     DEFAULT_EMISSION_FIELDS,
     VELOCITY_FIELDS,
     FieldError,
@@ -38,7 +38,7 @@ from renderer.delegate.volumes.fields import (
     might_change,
     where,
 )
-from renderer.delegate.volumes.shader import (
+from tessera.renderer.delegate.volumes.shader import (
     ShaderReading,
     default_shader,
     read_volume_shader,

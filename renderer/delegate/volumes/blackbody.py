@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from renderer.color import ColorManager
+from tessera.renderer.color import ColorManager
 
 # Blackbody table: temperatures 0..BLACKBODY_MAX_KELVIN in BLACKBODY_ENTRIES steps; the
 # core clamps hotter voxels to the last entry.

@@ -19,9 +19,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from renderer._usd import Ar, Sdf, Usd, UsdVol
-from renderer.delegate.sink import SceneSink, VolumeGrid
-from renderer.frames import expand_frame_tokens, has_frame_token
+from tessera.renderer._usd import Ar, Sdf, Usd, UsdVol
+from tessera.renderer.delegate.sink import SceneSink, VolumeGrid
+from tessera.renderer.frames import expand_frame_tokens, has_frame_token
 
 # The roles a field can play; these need a vector (float3) grid, the others a scalar one.
 VECTOR_ROLES = ("color",)

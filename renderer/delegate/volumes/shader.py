@@ -14,9 +14,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from renderer._usd import SCHEMA_PLUGIN_DIR, Sdr, Usd, UsdShade
-from renderer.color import ColorManager
-from renderer.delegate.records import VolumeShaderDesc
+from tessera.renderer._usd import SCHEMA_PLUGIN_DIR, Sdr, Usd, UsdShade
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.records import VolumeShaderDesc
 
 RENDER_CONTEXT = "tessera"
 SHADER_ID = "TesseraVolume"
