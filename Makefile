@@ -23,7 +23,13 @@ render: core
 test: core
 	$(PY) -m pytest -q -rs $(PYTEST_ARGS)
 
+# The peers the benchmarks measure against: Mitsuba 3 (the `bench` extra) and the Debian
+# LLVM its llvm_* variants load (DESIGN.md). Installed only here, not for render or test.
 bench: core
+	@dpkg-query -W -f='$${Status}\n' libllvm19 2>/dev/null | grep -q 'install ok installed' || \
+	  ($(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq libllvm19)
+	$(PY) scripts/dependencies.py bench > build/requirements-bench.txt
+	$(PIP) install -q -r build/requirements-bench.txt
 	$(PY) -m bench.cornell_box
 
 # Debian packages: installed only when one is missing, so a second run costs nothing.
