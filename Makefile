@@ -30,7 +30,17 @@ bench: core
 	  ($(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq libllvm19)
 	$(PY) scripts/dependencies.py bench > build/requirements-bench.txt
 	$(PIP) install -q -r build/requirements-bench.txt
+	$(MAKE) --no-print-directory build/venv-cycles/.stamp
 	$(PY) -m bench.cornell_box
+	$(PY) -m bench.textured
+
+# Blender Cycles, the textured bench's second peer, in an interpreter of its own: the bpy
+# wheel pins Python 3.11 and numpy < 2, which the project's venv does not share.
+CYCLES_BPY := bpy==5.0.1
+build/venv-cycles/.stamp:
+	[ -x build/venv-cycles/bin/python ] || python3 -m venv build/venv-cycles
+	build/venv-cycles/bin/pip install -q $(CYCLES_BPY)
+	touch $@
 
 # Debian packages: installed only when one is missing, so a second run costs nothing.
 system:

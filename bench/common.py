@@ -129,3 +129,53 @@ def print_equal_error(curves: dict[str, list[tuple[float, float]]], peer: str, l
     print("error curves (seconds, relMSE):")
     for name, curve in curves.items():
         print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
+
+
+CYCLES_PYTHON = Path(__file__).resolve().parents[1] / "build" / "venv-cycles" / "bin" / "python"
+
+
+class CyclesRenderer:
+    """Blender Cycles in a long-lived interpreter of its own (bench/cycles_peer.py), so that
+    its renders can take turns with the others'; each render times Cycles alone."""
+
+    def __init__(self, description: Path, work: Path):
+        import subprocess
+
+        if not CYCLES_PYTHON.exists():
+            raise FileNotFoundError(f"{CYCLES_PYTHON} is missing: `make bench` installs bpy there")
+        self.work = work
+        self.process = subprocess.Popen(
+            [str(CYCLES_PYTHON), str(Path(__file__).with_name("cycles_peer.py")), str(description)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        self._reply()  # {"ready": true} once the scene is built
+        self.warm = False
+
+    def _reply(self) -> dict:
+        import json
+
+        for line in self.process.stdout:
+            if line.startswith("{"):
+                return json.loads(line)
+        raise RuntimeError("the Cycles peer exited")
+
+    def render(self, samples: int, seed: int = 0) -> tuple[np.ndarray, float]:
+        import OpenImageIO as oiio
+
+        if not self.warm:  # the first render loads kernels and builds the BVH
+            self._render(1, seed + 1000)
+            self.warm = True
+        seconds, out = self._render(samples, seed)
+        buf = oiio.ImageBuf(str(out))
+        return buf.get_pixels(oiio.FLOAT)[..., :3], seconds
+
+    def _render(self, samples: int, seed: int) -> tuple[float, Path]:
+        out = self.work / f"cycles_{samples}_{seed}.exr"
+        self.process.stdin.write(f"render {samples} {seed} {out}\n")
+        self.process.stdin.flush()
+        return float(self._reply()["seconds"]), out
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.stdin.write("quit\n")
+            self.process.stdin.flush()
+            self.process.wait(timeout=60)

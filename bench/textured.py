@@ -1,0 +1,105 @@
+"""Textured scene: Tessera against Mitsuba 3 (llvm_ad_rgb) and Blender Cycles in one run.
+
+Diffuse, roughness and normal maps, a cut-out card and an HDR sky with a small sun
+(bench/textured_scene.py describes the scene and how the three are matched). At each
+sample count the renderers take turns (best of --repeat each). Prints samples per second,
+each renderer's relative MSE against its own high-sample reference, the references' mean
+radiance side by side, and the time Tessera needs to reach each peer's error at the
+measured sample count. Asserts nothing: the figures are for the issue notes.
+
+    .venv/bin/python -m bench.textured [--quick] [--repeat N] [--no-cycles]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from bench.common import (
+    CyclesRenderer,
+    MitsubaRenderer,
+    best_of_each,
+    print_table,
+    relative_mse,
+    render_tessera,
+    save_png,
+    time_to_reach,
+)
+from bench.textured_scene import (
+    RenderConfig,
+    mitsuba_scene_dict,
+    textured_scene,
+    write_cycles_json,
+    write_textures,
+    write_usd,
+)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="smaller references, fewer points")
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs per point; the fastest counts")
+    parser.add_argument("--no-cycles", action="store_true", help="leave Blender Cycles out")
+    args = parser.parse_args()
+    ref_spp, ref_passes = (512, 2) if args.quick else (1024, 4)
+    ladder = [16, 32, 64] if args.quick else [16, 32, 64, 128, 256]
+    measure_spp = 64
+
+    work = Path(tempfile.mkdtemp(prefix="tessera-bench-textured-"))
+    files = write_textures(work / "textures")
+    meshes = textured_scene(files)
+    config = RenderConfig(samples=measure_spp)
+    usd = write_usd(work / "textured.usda", meshes, files["sky"], config)
+    pixels = config.width * config.height
+
+    renderers = {"tessera": partial(render_tessera, usd, work / "tessera.exr")}
+    llvm = MitsubaRenderer("llvm_ad_rgb", lambda: mitsuba_scene_dict(work, meshes, files["sky"], config))
+    renderers["mitsuba llvm_ad_rgb"] = llvm.render
+    cycles = None
+    if not args.no_cycles:
+        cycles = CyclesRenderer(write_cycles_json(work / "cycles.json", work, meshes, files["sky"], config), work)
+        renderers["cycles"] = cycles.render
+    try:
+        refs = {}
+        for name, render in renderers.items():
+            refs[name] = np.mean([render(ref_spp, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
+            save_png(work / f"reference_{name.split()[0]}.png", refs[name])
+        curves = {name: [] for name in renderers}
+        rows = []
+        for spp in ladder:
+            timed = best_of_each(args.repeat, *(partial(r, spp, seed=1) for r in renderers.values()))
+            for name, (img, secs) in zip(renderers, timed):
+                curves[name].append((secs, relative_mse(img, refs[name])))
+                if spp == measure_spp:
+                    rows.append([name, spp, secs, pixels * spp / secs / 1e6, curves[name][-1][1],
+                                 float(refs[name].mean())])
+    finally:
+        if cycles:
+            cycles.close()
+
+    print(f"Textured scene {config.width}x{config.height}, max depth {config.max_depth}, box filter, 2 cores")
+    print_table("Throughput and error at equal samples",
+                ["renderer", "spp", "seconds", "Msamples/s", "relMSE", "reference mean"], rows)
+    t_rate = rows[0][3]
+    for r in rows[1:]:
+        print(f"samples/s ratio tessera / {r[0]}: {t_rate / r[3]:.2f}x (target >= 1)")
+    for peer in list(renderers)[1:]:
+        peer_seconds, target = curves[peer][ladder.index(measure_spp)]
+        t = time_to_reach(curves["tessera"], target)
+        print(f"equal error with {peer} (relMSE {target:.4g} at {measure_spp} spp): Tessera {t:.3f} s vs "
+              f"{peer_seconds:.3f} s -> time ratio {t / peer_seconds:.2f} (target <= 0.5)")
+    for peer in list(renderers)[1:]:
+        print(f"references: relMSE(tessera, {peer}) = {relative_mse(refs['tessera'], refs[peer]):.3g}, "
+              f"mean ratio {refs['tessera'].mean() / refs[peer].mean():.4f}")
+    print("error curves (seconds, relMSE):")
+    for name, curve in curves.items():
+        print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
+    print(f"images in {work}")
+
+
+if __name__ == "__main__":
+    main()
