@@ -300,3 +300,25 @@ def test_set_volume_replaces_and_empties_a_volume_in_place():
     scene.set_volume(v, core.VolumeShader(), np.eye(4))  # neither grid nor bounds: empty
     assert np.all(scenes.render(scene, s).aovs["color"][..., 0] == 1.0)
     assert scene.volume_count == 1
+
+
+def test_a_truncated_vdb_file_is_a_value_error_at_every_cut(tmp_path):
+    """Cut a real file at many lengths: each cut is reported as an unreadable file
+    (ValueError naming it), never as out of memory or as a grid the file does not have,
+    unless the cut took nothing the grid needs (it then reads whole: its last byte, here)."""
+    whole = tmp_path / "whole.vdb"
+    core.write_vdb(str(whole), [("density", _smooth_density(seed=3), 0.08, (-1.0, -1.0, -1.0))])
+    expected = core.load_vdb_grid(str(whole), "density").active_voxels
+    data = whole.read_bytes()
+    read_whole = []
+    for i, length in enumerate(sorted({*np.linspace(0, len(data) - 1, 40).astype(int), 8, 64, 256})):
+        cut = tmp_path / f"cut{i}.vdb"
+        cut.write_bytes(data[:length])
+        try:
+            grid = core.load_vdb_grid(str(cut), "density")
+        except ValueError as e:
+            assert f"cut{i}.vdb" in str(e)
+            continue
+        assert grid.active_voxels == expected, (length, grid.active_voxels)
+        read_whole.append(length)
+    assert read_whole in ([], [len(data) - 1]), read_whole

@@ -6,6 +6,8 @@
 #include <nanovdb/util/OpenToNanoVDB.h>
 
 #include <filesystem>
+#include <ios>
+#include <new>
 #include <map>
 #include <mutex>
 #include <stdexcept>
@@ -141,7 +143,17 @@ std::shared_ptr<VolumeGrid> load_vdb_grid(const std::string &path, const std::st
     file.close();
   } catch (const openvdb::Exception &e) {
     throw std::invalid_argument("cannot read VDB file " + path + ": " + e.what());
+  } catch (const std::bad_alloc &) {
+    // A truncated or corrupt file gives OpenVDB garbage sizes to allocate.
+    throw std::invalid_argument("cannot read VDB file " + path + ": it is truncated or corrupt");
+  } catch (const std::ios_base::failure &e) {
+    throw std::invalid_argument("cannot read VDB file " + path + ": " + e.what());
   }
+  // The file lists the grid but its data did not read: a truncated file, not a wrong name.
+  if (!base && names.empty())
+    throw std::invalid_argument("VDB file " + path + " holds no grids: it is truncated, corrupt or empty");
+  if (!base && (", " + names + ", ").find(", " + name + ", ") != std::string::npos)
+    throw std::invalid_argument("cannot read grid '" + name + "' of VDB file " + path + ": it is truncated or corrupt");
   if (!base) throw GridNotFound("grid '" + name + "' not in " + path + " (it has: " + names + ")");
 
   auto grid = std::make_shared<VolumeGrid>();
