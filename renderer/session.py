@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from tessera.renderer import __version__, _core
+from tessera.renderer import __version__, _core, sandbox
 from tessera.renderer._usd import Sdf, Tf, Usd, UsdGeom
 from tessera.renderer.color import ColorManager
 from tessera.renderer.delegate import camera as cam
@@ -222,6 +222,7 @@ def _tf_message(error: Tf.ErrorException) -> str:
 def open_stage(path: str | Path) -> Usd.Stage:
     """Open a USD stage or raise UsdFileError naming the file."""
     file = str(path)
+    sandbox.check_readable(file, what="stage")  # before anything looks at the file
     if not Path(file).exists():
         raise UsdFileError("no such file", file=file)
     if Path(file).is_dir():
@@ -230,12 +231,17 @@ def open_stage(path: str | Path) -> Usd.Stage:
         raise UsdFileError("not a USD file (unknown extension; expected .usd, .usda, .usdc "
                            "or .usdz)", file=file)
     try:
+        # With a job's asset roots (renderer/sandbox.py), every layer is checked before
+        # it is read, and what composition used is checked again.
+        held = sandbox.check_stage_layers(file)
         stage = Usd.Stage.Open(file)
+        del held
     except Tf.ErrorException as error:
         detail = _tf_message(error)
         raise UsdFileError(f"cannot open as a USD stage: {detail}", file=file) from None
     if stage is None:
         raise UsdFileError("cannot open as a USD stage", file=file)
+    sandbox.check_used_layers(stage)
     return stage
 
 

@@ -182,6 +182,8 @@ class LeaseOut(BaseModel):
                                    "frame's tile costs and send them with tile-costs")
     last_queued: bool = Field(False, description="no other task of this job is queued now: the worker's next "
                               "task is likely another job's (a worker may prepare a render subprocess for it)")
+    shared_roots: list[str] = Field(default_factory=list, description="the farm's shared roots: with the job's "
+                                    "bundle, the only folders its render may read (docs/security.md)")
 
 
 class HeartbeatIn(Strict):

@@ -12,7 +12,7 @@ import re
 import shutil
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -55,6 +55,8 @@ class LeaseOffer:
     # No other task of the job is queued: the worker's next task is likely another job's,
     # so it may start its spare render subprocess now (farm/worker/agent.py).
     last_queued: bool = False
+    # With the job's bundle, the only folders its render may read (renderer/sandbox.py).
+    shared_roots: list[str] = field(default_factory=list)
 
 
 def _worker(session: Session, worker_id: str, token_id: str) -> Worker:
@@ -102,6 +104,7 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
             probe_tile_costs=tile_costs.wants_probe(session, got.task),
             last_queued=not session.scalar(select(
                 select(Task.id).where(Task.job_id == job.id, Task.state == TaskState.queued).exists())),
+            shared_roots=[str(r) for r in config.shared_roots],
         )
 
 

@@ -85,13 +85,17 @@ class _Interrupted(BaseException):
 
 
 class _TaskLog:
-    """Log lines of the running task, drained into each heartbeat."""
+    """Log lines of the running task, drained into each heartbeat. Every line passes
+    `scrub` on its way in: the task log is read by the job's owner, and names no folder of
+    the render node (docs/security.md)."""
 
     def __init__(self) -> None:
         self._lines: list[str] = []
         self._lock = threading.Lock()
+        self.scrub: Callable[[str], str] = lambda text: text
 
     def __call__(self, line: str) -> None:
+        line = self.scrub(line)
         with self._lock:
             self._lines.append(line)
 
@@ -271,6 +275,36 @@ class WorkerAgent:
             raise BundleError(f"stage {offer['stage']!r} is outside its bundle")
         return str(stage)
 
+    def _asset_roots(self, offer: dict[str, Any], stage: str) -> list[str]:
+        """The folders the job's render may read: its bundle (here, in the cache) and the
+        farm's shared roots as the lease names them. A server that names none (older than
+        the roots in the lease) leaves the bundle, or the stage's own folder."""
+        shared = [str(r) for r in offer.get("shared_roots") or []]
+        if offer.get("bundle"):
+            return [str(self.config.cache_dir / "bundles" / offer["bundle"]["hash"] / "tree")] + shared
+        return shared or [os.path.dirname(stage)]
+
+    def _scrubber(self, offer: dict[str, Any], workdir: Path) -> Callable[[str], str]:
+        """Replaces the render node's folders in a task's log and messages by names: the
+        bundle's folder by `<bundle>`, the job's scratch folder by `<work>`, the cache by
+        `<worker-cache>` (the longest first; real and given spellings)."""
+        names: dict[str, str] = {}
+        places = [(workdir, "<work>"), (self.config.cache_dir, "<worker-cache>")]
+        if offer.get("bundle"):
+            places.insert(0, (self.config.cache_dir / "bundles" / offer["bundle"]["hash"] / "tree", "<bundle>"))
+        for folder, name in places:
+            for spelling in (str(folder), os.path.abspath(folder), os.path.realpath(folder)):
+                names.setdefault(spelling.rstrip("/"), name)
+        order = sorted(names, key=len, reverse=True)
+
+        def scrub(text: str) -> str:
+            for folder in order:
+                if folder in text:
+                    text = text.replace(folder, names[folder])
+            return text
+
+        return scrub
+
     def _wants_more(self) -> bool:
         limit = self.config.max_tasks
         return not self._stop.is_set() and (limit is None or self.tasks_done + 1 < limit)
@@ -329,9 +363,12 @@ class WorkerAgent:
             if self.config.threads:
                 overrides["threads"] = self.config.threads
             workdir = self.config.cache_dir / "work" / job_id
+            self._log.scrub = self._scrubber(offer, workdir)
             key = json.dumps([job_id, stage, overrides], sort_keys=True)
-            warm = self.runner.open(key, stage, overrides, str(workdir))
+            warm = self.runner.open(key, stage, overrides, str(workdir), roots=self._asset_roots(offer, stage))
             self._warm_job = job_id
+            if not warm and self.runner.confinement:
+                self._log(f"[worker] render subprocess {self.runner.confinement}")
             if offer.get("last_queued") and self._spare_ahead:
                 # The job's last queued task: have the next job's subprocess import and
                 # warm up beside this render rather than after it.
@@ -385,7 +422,7 @@ class WorkerAgent:
                 for product, path in enumerate(result.outputs):
                     hint = self.runner.products[product] if product < len(self.runner.products) else None
                     waiting = outbox / f"{frame}.{product}.exr"
-                    os.replace(path, waiting)
+                    os.replace(_child_output(path, workdir), waiting)
                     if shared:
                         uploads.append(lambda f=frame, n=product, h=hint, p=waiting: self._upload(held, f, n, h, p))
                     else:
@@ -533,6 +570,7 @@ class WorkerAgent:
                                                          hint, size, digest))
 
     def _fail(self, wid: str, task_id: str, lease_id: str, reason: str, message: str) -> None:
+        message = self._log.scrub(message)
         self._report(lambda: self.client.fail(wid, task_id, lease_id, reason, message, self._log.drain()))
 
     def _report(self, call: Callable[[], object]) -> None:
@@ -542,6 +580,17 @@ class WorkerAgent:
             pass  # the server already moved on (expired or cancelled)
         except FarmError as exc:
             log.warning("could not report task result: %s", exc.message)
+
+
+def _child_output(path: str, workdir: Path) -> Path:
+    """A file the render subprocess says it wrote: only a regular file (not a link) in the
+    job's scratch folder is taken. The child parses untrusted USD; it must not make the
+    worker move and upload another file of the node."""
+    candidate = Path(path)
+    if (candidate.is_symlink() or not candidate.is_file()
+            or not candidate.resolve().parent.is_relative_to(workdir.resolve())):
+        raise RenderError("the render subprocess reported an output outside its scratch folder")
+    return candidate
 
 
 def default_name() -> str:

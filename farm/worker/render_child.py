@@ -17,6 +17,7 @@ import os
 import re
 import signal
 import sys
+import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -38,6 +39,30 @@ def _emit(out: TextIO, **message: Any) -> None:
     out.flush()
 
 
+_confined_to: list[str] | None = None  # the roots this process is confined to (one job per process)
+
+
+def _enter_sandbox(roots: list[str], workdir: Path) -> str:
+    """Both walls for the job's `roots` (docs/security.md): the renderer's asset sandbox
+    (renderer/sandbox.py) and, where the kernel has it, Landlock (farm/worker/confine.py)
+    with writes to `workdir` and a private TMPDIR only. Irreversible: a process serves
+    the job it was confined for, and refuses another's roots."""
+    global _confined_to
+    from tessera.renderer import sandbox
+
+    if _confined_to is not None:
+        if sorted(roots) != _confined_to:
+            raise RuntimeError("this render process is confined to another job's asset roots")
+        return ""
+    from tessera.farm.worker.confine import confine
+
+    private_tmp = tempfile.mkdtemp(prefix="tessera-render-")
+    os.environ["TMPDIR"] = tempfile.tempdir = private_tmp
+    sandbox.configure(roots)
+    _confined_to = sorted(roots)
+    return confine(read=roots, write=[str(workdir), private_tmp]).describe()
+
+
 def serve(inp: TextIO, out: TextIO) -> int:
     from tessera.renderer.session import RenderOverrides, RenderSession
 
@@ -53,6 +78,10 @@ def serve(inp: TextIO, out: TextIO) -> int:
                 overrides = dict(request.get("overrides") or {})
                 workdir = Path(request["workdir"])
                 workdir.mkdir(parents=True, exist_ok=True)
+                # A farm job names its asset roots; without them (a plain client of the
+                # protocol) nothing is confined.
+                confinement = (_enter_sandbox([str(r) for r in request["roots"]], workdir)
+                               if request.get("roots") is not None else "")
                 resolution = overrides.get("resolution")
                 session = RenderSession(request["stage"], RenderOverrides(
                     settings_prim=overrides.get("settings_prim"), camera=overrides.get("camera"),
@@ -64,7 +93,8 @@ def serve(inp: TextIO, out: TextIO) -> int:
                 products = [_SAFE.sub("_", os.path.basename(name)) or f"product{i}.exr"
                             for i, name in enumerate(session.product_names())]
                 session.set_overrides(output_paths=[str(workdir / f"p{i}.$F4.exr") for i in range(len(products))])
-                _emit(out, event="opened", seconds=time.perf_counter() - started, products=products)
+                _emit(out, event="opened", seconds=time.perf_counter() - started, products=products,
+                      **({"confinement": confinement} if confinement else {}))
             elif op == "render":
                 if session is None:
                     raise RuntimeError("render before open")
@@ -102,7 +132,9 @@ def serve(inp: TextIO, out: TextIO) -> int:
             if _stop_requested:
                 _emit(out, event="error", kind="cancelled", message="stopped on SIGTERM")
                 return 0
-            traceback.print_exc(file=sys.stderr)
+            # The traceback is for the worker's own log, not the task's: it names the
+            # render node's folders and is no use to the job's owner (docs/security.md).
+            _emit(out, event="debug", text=traceback.format_exc())
             _emit(out, event="error", kind=type(exc).__name__, message=str(exc))
     if session is not None:
         session.close()

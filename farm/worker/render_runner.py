@@ -7,15 +7,19 @@ subprocess: the error is raised to the worker, which records it against the task
 goes on with a fresh subprocess.
 
 Protocol: JSON lines. The worker writes requests on the child's stdin:
-    {"op": "open", "stage": path, "overrides": {...}, "workdir": path}
+    {"op": "open", "stage": path, "overrides": {...}, "workdir": path, "roots": [folder, ...]?}
     {"op": "render", "frame": F, "tile": [tx, ty, i] | null, "samples": n?, "seed": s?,
      "probe_tile_costs": true?}
 and reads events on the child's stdout:
-    {"event": "opened", "seconds": s, "products": [name, ...]}
+    {"event": "opened", "seconds": s, "products": [name, ...], "confinement": "..."?}
     {"event": "tile_costs", "frame": F, "costs": [c, ...], "seconds": s}
     {"event": "progress", "fraction": f}
     {"event": "done", "outputs": [path, ...], "seconds": s, "stats": {...}}
     {"event": "error", "kind": "...", "message": "..."}
+    {"event": "debug", "text": "..."}          (a traceback: the worker's log, not the task's)
+`roots` are the job's asset roots: the child reads nothing outside them (renderer/sandbox.py,
+and Landlock where the kernel has it: farm/worker/confine.py), and says how in `confinement`.
+The child's environment carries no secret of the worker (`child_environment`).
 `probe_tile_costs` asks for a cheap estimate of every tile's cost of the frame before the
 tile renders (renderer/tile_costs.py): one relative cost per tile, in index order. It is
 optional both ways: a child that does not know it ignores it and sends no `tile_costs`.
@@ -34,6 +38,7 @@ know the variable just ignores it.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import resource
 import signal
@@ -47,6 +52,7 @@ from typing import Any
 from tessera.farm.errors import RenderCancelledError, RenderCrashError, RenderError
 
 DEFAULT_COMMAND = [sys.executable, "-m", "tessera.farm.worker.render_child"]
+log = logging.getLogger("tessera.worker")
 
 
 @dataclass
@@ -64,6 +70,27 @@ def describe_exit(returncode: int | None) -> str:
         hint = " (killed: out of memory, or by an operator)" if -returncode == signal.SIGKILL else ""
         return f"died on {name}{hint}"
     return f"exited with status {returncode}"
+
+
+# Environment variables a render child never gets: it parses untrusted USD, so it must
+# not hold the worker's token or any other credential (docs/security.md). Matched on
+# the upper-cased name.
+SECRET_NAME_PARTS = ("TOKEN", "SECRET", "PASSWORD", "PASSWD", "CREDENTIAL", "API_KEY", "APIKEY", "PRIVATE_KEY",
+                     "ACCESS_KEY", "AUTH", "COOKIE", "SESSION_KEY")
+SECRET_NAMES = ("TESSERA_SERVER", "DATABASE_URL", "PGPASSFILE", "PGSERVICEFILE", "SSH_AUTH_SOCK", "NETRC",
+                "AWS_PROFILE", "GOOGLE_APPLICATION_CREDENTIALS", "KUBECONFIG", "DOCKER_CONFIG")
+
+
+def child_environment(environ: dict[str, str] | os._Environ[str]) -> dict[str, str]:
+    """`environ` without anything that looks like a secret (SECRET_NAME_PARTS,
+    SECRET_NAMES, and any value that looks like a Tessera token)."""
+    kept = {}
+    for name, value in environ.items():
+        upper = name.upper()
+        if upper in SECRET_NAMES or any(part in upper for part in SECRET_NAME_PARTS) or "tsr_" in value:
+            continue
+        kept[name] = value
+    return kept
 
 
 class RenderRunner:
@@ -89,6 +116,7 @@ class RenderRunner:
         self._key: str | None = None
         self._spare: subprocess.Popen[str] | None = None  # started by prestart(), no scene yet
         self.products: list[str] = []
+        self.confinement = ""  # how the current child is confined, as it said
         self._cancel_reason: str | None = None
         self._lock = threading.Lock()
 
@@ -123,7 +151,7 @@ class RenderRunner:
             resource.setrlimit(resource.RLIMIT_AS, (size, size))
 
     def _start(self, *, warm_up: bool = False) -> subprocess.Popen[str]:
-        env = dict(os.environ if self.env is None else self.env)
+        env = child_environment(os.environ if self.env is None else self.env)
         env.setdefault("PYTHONUNBUFFERED", "1")
         if warm_up:
             env["TESSERA_RENDER_WARM_UP"] = "1"
@@ -149,8 +177,11 @@ class RenderRunner:
             return
         self._spare = self._start(warm_up=True)  # a dead one was reaped by spare_pid's poll()
 
-    def open(self, key: str, stage: str, overrides: dict[str, Any], workdir: str) -> bool:
-        """Make sure a child has this job's scene open; True if it was already warm."""
+    def open(self, key: str, stage: str, overrides: dict[str, Any], workdir: str,
+             roots: list[str] | None = None) -> bool:
+        """Make sure a child has this job's scene open; True if it was already warm. With
+        `roots` the child reads only inside them (the job's bundle and shared roots) and
+        writes only `workdir`."""
         if self._alive() and self._key == key:
             return True
         # The previous job's subprocess exits in the background (it closes its session
@@ -161,10 +192,14 @@ class RenderRunner:
         spare, self._spare = self._spare, None  # a dead spare is dropped (poll() reaped it)
         self._proc = spare if spare is not None and spare.poll() is None else self._start()
         self._cancel_reason = None
-        self._send({"op": "open", "stage": stage, "overrides": overrides, "workdir": workdir})
+        request: dict[str, Any] = {"op": "open", "stage": stage, "overrides": overrides, "workdir": workdir}
+        if roots is not None:
+            request["roots"] = list(roots)
+        self._send(request)
         reply = self._wait_for(("opened",), progress=None)
         self._key = key
         self.products = list(reply.get("products") or [])
+        self.confinement = str(reply.get("confinement") or "")
         return False
 
     def render(self, frame: float, tile: list[int] | None, progress: Callable[[float], None] | None = None, *,
@@ -258,6 +293,8 @@ class RenderRunner:
             if event == "progress":
                 if progress is not None:
                     progress(float(message.get("fraction", 0.0)))
+            elif event == "debug":  # a traceback: the worker's log, never the task's
+                log.warning("render subprocess: %s", str(message.get("text", "")).rstrip())
             elif event == "tile_costs":
                 if on_tile_costs is not None:
                     on_tile_costs([float(c) for c in message.get("costs") or []], float(message.get("seconds", 0.0)))

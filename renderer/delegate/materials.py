@@ -22,6 +22,7 @@ from pathlib import Path
 
 import OpenImageIO as oiio
 
+from tessera.renderer import sandbox
 from tessera.renderer._usd import Sdf, Usd, UsdGeom, UsdShade
 from tessera.renderer.color import ColorManager
 from tessera.renderer.delegate.records import MaterialDesc
@@ -227,7 +228,8 @@ class MaterialReader:
         output = UsdShade.Utils.GetBaseNameAndType(output_attr.GetName())[0]
         file_input = texture.GetInput("file")
         asset = file_input.Get(time) if file_input else None
-        path = (asset.resolvedPath or asset.path) if isinstance(asset, Sdf.AssetPath) else ""
+        path = (asset.resolvedPath or _anchored(file_input.GetAttr(), asset.path, time)) \
+            if isinstance(asset, Sdf.AssetPath) else ""
 
         def vec4(name: str, default: tuple[float, ...]) -> tuple[float, ...]:
             i = texture.GetInput(name)
@@ -256,7 +258,7 @@ class MaterialReader:
         key = (path, source)
         if key in self._texture_average:
             return self._texture_average[key]
-        buf = oiio.ImageBuf(path)
+        buf = oiio.ImageBuf(sandbox.check_readable(path, what=f"texture of {texture.GetPath()}"))
         if buf.has_error or buf.spec().width == 0:
             self._texture_average[key] = None
             return None
@@ -286,3 +288,12 @@ class MaterialReader:
         result = tuple(float(v) for v in rgba)
         self._texture_average[key] = result
         return result
+
+
+def _anchored(attr: Usd.Attribute, path: str, time: Usd.TimeCode) -> str:
+    """An unresolved asset path anchored to the layer that authored it (not to the
+    process's working folder), for the message and the sandbox check."""
+    if not path:
+        return ""
+    stack = attr.GetPropertyStack(time)
+    return Sdf.ComputeAssetPathRelativeToLayer(stack[0].layer, path) if stack else path

@@ -19,6 +19,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from tessera.renderer import sandbox
 from tessera.renderer._usd import Ar, Sdf, Usd, UsdVol
 from tessera.renderer.delegate.sink import SceneSink, VolumeGrid
 from tessera.renderer.frames import expand_frame_tokens, has_frame_token
@@ -122,6 +123,9 @@ def field_ref(stage: Usd.Stage, name: str, target: Sdf.Path, time: Usd.TimeCode,
     named = where(ref, role)
     if not file:
         raise FieldError(f"{named}: filePath is not authored at this time")
+    # The job's asset roots first (renderer/sandbox.py): outside them the answer is the
+    # same whether the file exists or not. `filePath` may be typed string, not asset.
+    sandbox.check_readable(file, what=f"VDB file of field:{name} ({role}, OpenVDBAsset {target})")
     if not Path(file).is_file():
         authored_note = "" if authored == file else f" (filePath @{authored}@)"
         raise FieldError(f"{named}: the file does not exist{authored_note}")
@@ -150,8 +154,10 @@ def load_field(sink: SceneSink, ref: FieldRef, role: str) -> VolumeGrid:
     raises FileNotFoundError, KeyError (no such grid) and ValueError (a file OpenVDB
     cannot read, an unsupported value type, an empty grid): renderer/core/README.md."""
     named = where(ref, role)
+    # Checked again as it is opened: a file swapped for a link since field_ref is refused.
+    real = sandbox.check_readable(ref.file, what=f"VDB file of field:{ref.name} ({role}, OpenVDBAsset {ref.asset})")
     try:
-        grid = sink.load_grid(ref.file, ref.grid, ref.index)
+        grid = sink.load_grid(real, ref.grid, ref.index)
     except FileNotFoundError as error:
         raise FieldError(f"{named}: the file cannot be opened ({error})") from None
     except KeyError as error:
