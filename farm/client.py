@@ -71,6 +71,9 @@ class FarmClient:
     def patch(self, path: str, body: Any) -> Any:
         return self._check(self.http.patch(f"/api/v1{path}", json=body)).json()
 
+    def delete(self, path: str) -> None:
+        self._check(self.http.delete(f"/api/v1{path}"))
+
     # -- submitters ---------------------------------------------------------------------
 
     def submit(self, spec: dict[str, Any]) -> dict[str, Any]:

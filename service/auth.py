@@ -16,7 +16,8 @@ _bearer = HTTPBearer(auto_error=False, description="Authorization: Bearer <token
 
 
 def role(*roles: Role) -> Callable[..., Token]:
-    """Dependency: the caller's token, which must carry one of `roles` (admin passes all)."""
+    """Dependency: the caller's token, whose role must grant one of `roles`
+    (farm/store/tokens.py GRANTS: admin passes all, a wrangler passes as a submitter)."""
 
     def dependency(request: Request, credentials: HTTPAuthorizationCredentials | None = Depends(_bearer)) -> Token:
         with request.app.state.store.session() as session:
@@ -27,6 +28,8 @@ def role(*roles: Role) -> Callable[..., Token]:
     return dependency
 
 
-submitter = role(Role.submitter)
+any_token = role(*Role)  # any live token
+submitter = role(Role.submitter)  # wranglers and admins too
+wrangler = role(Role.wrangler)  # admins too
 worker = role(Role.worker)
 admin = role(Role.admin)

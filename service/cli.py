@@ -1,8 +1,11 @@
 """`tessera serve`: the API, the store (SQLite by default) and a local worker pool.
 
-Binds 127.0.0.1 unless told otherwise, creates an admin token and prints it (the store
-keeps only its hash), and runs `--workers N` worker agents on this machine with a worker
-token that is revoked when the server stops.
+Binds 127.0.0.1 unless told otherwise. Its admin token is the database's one
+`serve-admin` token: the secret in `--token-file` is reused while it is a live admin
+token; otherwise the serve-admin token is rotated (the previous secret stops working),
+or created on the first start, and the new secret printed (the store keeps only its
+hash). Runs `--workers N` worker agents on this machine with a worker token that is
+revoked when the server stops.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import uvicorn
 
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.store.db import Store
-from tessera.farm.store.tokens import Role, create_token, revoke_token
+from tessera.farm.store.tokens import Role, create_token, revoke_token, serve_admin_token
 from tessera.service.app import create_app
 
 log = logging.getLogger("tessera.serve")
@@ -41,9 +44,21 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--max-upload-mb", type=int, default=2048)
     p.add_argument("--lease-seconds", type=float, default=30.0)
     p.add_argument("--heartbeat", type=float, default=5.0, help="seconds between worker heartbeats")
-    p.add_argument("--token-file", type=Path, help="also write the admin token here (mode 600)")
+    p.add_argument("--token-file", type=Path,
+                   help="keep the admin token here (mode 600): reused at the next start while it is valid")
     p.add_argument("--no-admin-token", action="store_true", help="do not create an admin token")
     return p
+
+
+def _read_token_file(path: Path | None) -> str | None:
+    """The secret in `--token-file`, if it is a private file of ours (not readable by
+    others: a token file anyone could have written is not trusted)."""
+    if path is None or not path.is_file():
+        return None
+    if path.stat().st_mode & 0o077:
+        log.warning("%s is readable by others: not reusing it (its admin token is rotated)", path)
+        return None
+    return path.read_text().strip() or None
 
 
 class LocalPool:
@@ -121,14 +136,18 @@ def main(argv: list[str]) -> int:
     store = Store(config.database_url)
     store.upgrade()
     with store.session() as session:
-        admin_secret = None
+        admin_secret, how = None, ""
         if not args.no_admin_token:
-            _admin, admin_secret = create_token(session, f"serve-admin-{int(time.time())}", Role.admin)
+            known = _read_token_file(args.token_file)
+            admin_secret, how = serve_admin_token(session, known)
         local = None
         if args.workers > 0:
             local, local_secret = create_token(session, f"local-pool-{os.getpid()}", Role.worker)
-    if admin_secret:
-        print(f"tessera serve: admin token {admin_secret}", flush=True)
+    if how == "reused":
+        print(f"tessera serve: admin token reused from {args.token_file}", flush=True)
+    elif admin_secret:
+        # A new secret for the serve-admin token: its previous secret no longer works.
+        print(f"tessera serve: admin token {admin_secret} ({how})", flush=True)
         if args.token_file:
             args.token_file.parent.mkdir(parents=True, exist_ok=True)
             fd = os.open(args.token_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)

@@ -255,13 +255,32 @@ class ReleaseIn(Strict):
     log: list[str] = Field(default_factory=list, max_length=10_000)
 
 
+MAX_TOKEN_LIFETIME = 10 * 366 * 24 * 3600.0  # seconds
+
+
 class TokenIn(Strict):
-    name: str = Field(min_length=1, max_length=200)
-    role: Literal["submitter", "worker", "admin"]
+    name: str = Field(min_length=1, max_length=200, description="who holds it: a submitter's jobs belong to it")
+    role: Literal["submitter", "wrangler", "worker", "admin"]
+    expires_in: float | None = Field(None, gt=0, le=MAX_TOKEN_LIFETIME,
+                                     description="seconds until the token stops working (default: never)")
+
+
+class RotateIn(Strict):
+    expires_in: float | None = Field(None, gt=0, le=MAX_TOKEN_LIFETIME,
+                                     description="lifetime of the new secret in seconds (default: as long as the "
+                                                 "previous one was given; never, if it never expired)")
 
 
 class TokenOut(BaseModel):
     id: str
     name: str
     role: str
-    token: str | None = Field(None, description="the secret, shown only when the token is created")
+    token: str | None = Field(None, description="the secret, shown only when the token is created or rotated")
+    created_at: float | None = None
+    expires_at: float | None = Field(None, description="UNIX seconds when it stops working; null: never")
+    rotated_at: float | None = None
+
+    @classmethod
+    def of(cls, token: Any, secret: str | None = None) -> TokenOut:
+        return cls(id=token.id, name=token.name, role=token.role, token=secret, created_at=token.created_at,
+                   expires_at=token.expires_at, rotated_at=token.rotated_at)

@@ -50,8 +50,26 @@ def parser() -> argparse.ArgumentParser:
     sub.add_parser("workers", help="list workers")
     tk = sub.add_parser("token", help="create a token (admin)")
     tk.add_argument("name")
-    tk.add_argument("role", choices=["submitter", "worker", "admin"])
+    tk.add_argument("role", choices=["submitter", "wrangler", "worker", "admin"])
+    tk.add_argument("--expires-in", type=_duration, help="lifetime, e.g. 3600, 12h, 30d (default: never expires)")
+    rt = sub.add_parser("rotate-token", help="a new secret for a token; the old one stops working (admin, or "
+                                             "the token itself)")
+    rt.add_argument("id", nargs="?", help="token id (default: the token in use)")
+    rt.add_argument("--expires-in", type=_duration, help="lifetime of the new secret (default: as before)")
+    rv = sub.add_parser("revoke-token", help="revoke a token (admin; never the last admin token)")
+    rv.add_argument("id")
     return p
+
+
+def _duration(text: str) -> float:
+    """Seconds from `3600`, `90m`, `12h` or `30d`."""
+    units = {"s": 1, "m": 60, "h": 3600, "d": 86400}
+    try:
+        if text and text[-1] in units:
+            return float(text[:-1]) * units[text[-1]]
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a duration: {text!r} (e.g. 3600, 90m, 12h, 30d)") from None
 
 
 def _table(rows: list[list[Any]], header: list[str]) -> None:
@@ -145,9 +163,16 @@ def main(argv: list[str]) -> int:
                          ",".join(w["pools"]), w["warm_job_id"] or ""]
                         for w in workers], ["ID", "NAME", "HOST", "STATE", "POOLS", "WARM JOB"])
         elif c == "token":
-            token = client.post("/tokens", {"name": args.name, "role": args.role})
+            token = client.post("/tokens", {"name": args.name, "role": args.role, "expires_in": args.expires_in})
             print(token["token"])
             print(f"(id {token['id']}, role {token['role']}: shown once, stored hashed)", file=sys.stderr)
+        elif c == "rotate-token":
+            target = args.id or client.get("/tokens/self")["id"]
+            token = client.post(f"/tokens/{target}/rotate", {"expires_in": args.expires_in})
+            print(token["token"])
+            print(f"(id {token['id']}: the previous secret no longer works)", file=sys.stderr)
+        elif c == "revoke-token":
+            client.delete(f"/tokens/{args.id}")
         return 0
 
     return run("tessera jobs", args, body)

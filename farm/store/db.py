@@ -193,6 +193,12 @@ class Token(Base):
     digest: Mapped[str] = mapped_column(String(64), unique=True)  # sha256 of the secret
     created_at: Mapped[float] = mapped_column(Float)
     revoked_at: Mapped[float | None] = mapped_column(Float)
+    expires_at: Mapped[float | None] = mapped_column(Float)  # None: never
+    rotated_at: Mapped[float | None] = mapped_column(Float)  # the secret's last rotation
+
+    def live(self, now: float) -> bool:
+        """Not revoked and not expired at `now`."""
+        return self.revoked_at is None and (self.expires_at is None or self.expires_at > now)
 
 
 class Bundle(Base):

@@ -27,6 +27,7 @@ from tessera.farm.state_machine import tasks as task_transitions
 from tessera.farm.state_machine.jobs import cancel_job, delete_job, pause_job, resume_job, retry_job, set_priority
 from tessera.farm.store import queries
 from tessera.farm.store.db import Job, Token
+from tessera.farm.store.tokens import require_job_owner
 from tessera.service import auth
 from tessera.service.models import (
     ErrorOut,
@@ -41,6 +42,9 @@ from tessera.service.models import (
 )
 
 router = APIRouter(tags=["jobs"], responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
+# Reading is open to every submitter; changing a job (pause, resume, cancel, retry,
+# priority, delete, a task's retry) is for its owner, a wrangler or an admin
+# (farm/store/tokens.py require_job_owner).
 Submitter = Annotated[Token, Depends(auth.submitter)]
 
 
@@ -174,52 +178,56 @@ def export_openjd(request: Request, job_id: str, _token: Submitter) -> dict[str,
     return openjd.export_template(spec, stage=job.stage_path)
 
 
-def _control(request: Request, job_id: str, transition: Callable[[Session, str], Job]) -> JobOut:
+def _control(request: Request, token: Token, job_id: str, transition: Callable[[Session, str], Job]) -> JobOut:
     with request.app.state.store.session() as session:
+        require_job_owner(session, token, job_id)
         transition(session, job_id)
     return _job_out(request, job_id, new_work=transition in (resume_job, retry_job))
 
 
 @router.post("/jobs/{job_id}/pause", response_model=JobOut, responses={409: {"model": ErrorOut}})
-def pause(request: Request, job_id: str, _token: Submitter,
+def pause(request: Request, job_id: str, token: Submitter,
           stop_running: Annotated[bool, Query(description="also stop running tasks and requeue them "
                                                           "without spending a retry")] = False) -> JobOut:
     """Stop leasing the job's tasks; running tasks finish (or stop, with stop_running)."""
     with request.app.state.store.session() as session:
+        require_job_owner(session, token, job_id)
         pause_job(session, job_id, stop_running=stop_running)
     return _job_out(request, job_id)
 
 
 @router.post("/jobs/{job_id}/resume", response_model=JobOut, responses={409: {"model": ErrorOut}})
-def resume(request: Request, job_id: str, _token: Submitter) -> JobOut:
-    return _control(request, job_id, resume_job)
+def resume(request: Request, job_id: str, token: Submitter) -> JobOut:
+    return _control(request, token, job_id, resume_job)
 
 
 @router.post("/jobs/{job_id}/cancel", response_model=JobOut, responses={409: {"model": ErrorOut}})
-def cancel(request: Request, job_id: str, _token: Submitter) -> JobOut:
+def cancel(request: Request, job_id: str, token: Submitter) -> JobOut:
     """Cancel unfinished tasks; running renders get SIGTERM, then SIGKILL after the grace."""
-    return _control(request, job_id, cancel_job)
+    return _control(request, token, job_id, cancel_job)
 
 
 @router.post("/jobs/{job_id}/retry", response_model=JobOut, responses={409: {"model": ErrorOut}})
-def retry(request: Request, job_id: str, _token: Submitter) -> JobOut:
+def retry(request: Request, job_id: str, token: Submitter) -> JobOut:
     """Requeue the job's failed and cancelled tasks with fresh retries."""
-    return _control(request, job_id, retry_job)
+    return _control(request, token, job_id, retry_job)
 
 
 @router.patch("/jobs/{job_id}", response_model=JobOut, responses={409: {"model": ErrorOut}})
-def patch_job(request: Request, job_id: str, body: JobPatch, _token: Submitter) -> JobOut:
+def patch_job(request: Request, job_id: str, body: JobPatch, token: Submitter) -> JobOut:
     """Change a live job's priority."""
     with request.app.state.store.session() as session:
+        require_job_owner(session, token, job_id)
         set_priority(session, job_id, body.priority)
     return _job_out(request, job_id, new_work=True)
 
 
 @router.delete("/jobs/{job_id}", status_code=204, responses={409: {"model": ErrorOut}})
-def delete(request: Request, job_id: str, _token: Submitter) -> Response:
+def delete(request: Request, job_id: str, token: Submitter) -> Response:
     """Delete a finished (completed, failed or cancelled) job with its tasks, logs and files
     in the job folder. Frames written to shared storage stay."""
     with request.app.state.store.session() as session:
+        require_job_owner(session, token, job_id)
         delete_job(session, job_id)
     shutil.rmtree(request.app.state.config.job_dir(job_id), ignore_errors=True)
     return Response(status_code=204)
@@ -232,8 +240,9 @@ def get_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
 
 
 @router.post("/tasks/{task_id}/retry", response_model=TaskOut, responses={409: {"model": ErrorOut}})
-def retry_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
+def retry_task(request: Request, task_id: str, token: Submitter) -> TaskOut:
     with request.app.state.store.session() as session:
+        require_job_owner(session, token, queries.get_task(session, task_id).job_id)
         task = TaskOut.of(task_transitions.retry_task(session, task_id))
     request.app.state.work.notify()
     return task

@@ -16,7 +16,7 @@ from tessera.farm.manager import dispatch
 from tessera.farm.state_machine.workers import set_worker_enabled
 from tessera.farm.store import queries
 from tessera.farm.store.db import Token
-from tessera.farm.store.tokens import Role, create_token, revoke_token
+from tessera.farm.store.tokens import Role, create_token, revoke_token, rotate_token
 from tessera.service import auth
 from tessera.service.models import (
     CompleteIn,
@@ -31,6 +31,7 @@ from tessera.service.models import (
     RegisterOut,
     ReleaseIn,
     ReportIn,
+    RotateIn,
     SharedOutputIn,
     TaskOut,
     TileCostsIn,
@@ -217,14 +218,14 @@ def list_workers(request: Request, _token: Annotated[Token, Depends(auth.submitt
 
 
 @router.post("/workers/{worker_id}/disable", response_model=WorkerOut, tags=["workers"])
-def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> WorkerOut:
+def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.wrangler)]) -> WorkerOut:
     """Drain a worker: it finishes its task and takes no more until enabled."""
     with request.app.state.store.session() as session:
         return WorkerOut.of(set_worker_enabled(session, worker_id, False))
 
 
 @router.post("/workers/{worker_id}/enable", response_model=WorkerOut, tags=["workers"])
-def enable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> WorkerOut:
+def enable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.wrangler)]) -> WorkerOut:
     with request.app.state.store.session() as session:
         worker = WorkerOut.of(set_worker_enabled(session, worker_id, True))
     request.app.state.work.notify()
@@ -241,23 +242,41 @@ def download_bundle(request: Request, bundle_hash: str, _token: WorkerToken) -> 
 @router.post("/tokens", response_model=TokenOut, status_code=201, tags=["admin"])
 def new_token(request: Request, body: TokenIn, _token: Annotated[Token, Depends(auth.admin)]) -> TokenOut:
     with request.app.state.store.session() as session:
-        token, secret = create_token(session, body.name, Role(body.role))
-        return TokenOut(id=token.id, name=token.name, role=token.role, token=secret)
+        token, secret = create_token(session, body.name, Role(body.role), expires_in=body.expires_in)
+        return TokenOut.of(token, secret)
 
 
 @router.get("/tokens", response_model=list[TokenOut], tags=["admin"])
 def list_tokens(request: Request, _token: Annotated[Token, Depends(auth.admin)]) -> list[TokenOut]:
+    """Live tokens (neither revoked nor expired), without their secrets."""
     from sqlalchemy import select
 
+    now = time.time()
     with request.app.state.store.session() as session:
-        return [TokenOut(id=t.id, name=t.name, role=t.role) for t in session.scalars(select(Token))
-                if t.revoked_at is None]
+        return [TokenOut.of(t) for t in session.scalars(select(Token)) if t.live(now)]
 
 
-@router.delete("/tokens/{token_id}", status_code=204, tags=["admin"])
+@router.post("/tokens/{token_id}/rotate", response_model=TokenOut, tags=["admin"],
+             responses={404: {"model": ErrorOut}, 409: {"model": ErrorOut}})
+def rotate(request: Request, token_id: str, token: Annotated[Token, Depends(auth.any_token)],
+           body: RotateIn | None = None) -> TokenOut:
+    """A new secret for the token (shown once); the old secret stops working now. An admin
+    may rotate any token, any other token itself (`GET /tokens/self` gives its id)."""
+    with request.app.state.store.session() as session:
+        rotated, secret = rotate_token(session, token_id, by=token, expires_in=body.expires_in if body else None)
+        return TokenOut.of(rotated, secret)
+
+
+@router.get("/tokens/self", response_model=TokenOut, tags=["admin"])
+def own_token(token: Annotated[Token, Depends(auth.any_token)]) -> TokenOut:
+    """The caller's own token (id, name, role, expiry): any role."""
+    return TokenOut.of(token)
+
+
+@router.delete("/tokens/{token_id}", status_code=204, tags=["admin"],
+               responses={404: {"model": ErrorOut}, 409: {"model": ErrorOut}})
 def delete_token(request: Request, token_id: str, _token: Annotated[Token, Depends(auth.admin)]) -> Response:
+    """Revoke a token; 409 for the farm's last live admin token."""
     with request.app.state.store.session() as session:
         revoke_token(session, token_id)
     return Response(status_code=204)
-
-
