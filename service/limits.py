@@ -46,13 +46,25 @@ class BodyLimit:
                     raise PayloadTooLargeError(f"request body larger than {limit} bytes")
             return message
 
+        started = False
+
+        async def guarded_send(message: dict[str, Any]) -> None:
+            # Past the limit, whatever the app answers instead (FastAPI turns an error
+            # while it parses a form into a 400) is dropped for the 413 below: a chunked
+            # upload has no Content-Length to refuse it by up front.
+            nonlocal started
+            if rejected and not started:
+                return
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
         try:
-            await self.app(scope, limited_receive, send)
+            await self.app(scope, limited_receive, guarded_send)
         except PayloadTooLargeError:
-            if rejected:
-                await _reject(send, limit)
-            else:
+            if not rejected:
                 raise
+        if rejected and not started:
+            await _reject(send, limit)
 
 
 async def _reject(send: Any, limit: int) -> None:

@@ -83,6 +83,28 @@ def _is_link(info: zipfile.ZipInfo) -> bool:
     return stat.S_ISLNK(info.external_attr >> 16)
 
 
+def _check_layout(infos: list[zipfile.ZipInfo]) -> None:
+    """Every entry names a distinct path, and no file or link is also the folder of
+    another entry (`d` a link and `d/x` a file: extracting `d/x` would write through the
+    link, or the link could not be made)."""
+    seen: set[PurePosixPath] = set()
+    leaves: set[PurePosixPath] = set()  # files and links
+    folders: set[PurePosixPath] = set()
+    for info in infos:
+        path = _member_path(info.filename)
+        if path in seen:
+            raise BundleError(f"bundle entry {info.filename!r} appears twice")
+        seen.add(path)
+        if info.is_dir():
+            folders.add(path)
+        else:
+            leaves.add(path)
+        folders.update(path.parents)
+    clash = sorted(str(p) for p in leaves & folders)
+    if clash:
+        raise BundleError(f"bundle entry {clash[0]!r} is a file or link and also a folder of other entries")
+
+
 def check_zip(archive: Path, limits: BundleLimits) -> list[zipfile.ZipInfo]:
     """Validate every entry's name, type and declared size; returns the entries."""
     try:
@@ -94,8 +116,8 @@ def check_zip(archive: Path, limits: BundleLimits) -> list[zipfile.ZipInfo]:
         if len(infos) > limits.max_files:
             raise BundleError(f"bundle has {len(infos)} entries; the limit is {limits.max_files}")
         total = 0
+        _check_layout(infos)
         for info in infos:
-            _member_path(info.filename)
             total += info.file_size
             if info.file_size > 1024 * 1024 and info.file_size > limits.max_ratio * max(info.compress_size, 1):
                 ratio = info.file_size // max(info.compress_size, 1)
@@ -133,19 +155,35 @@ def safe_extract(archive: Path, dest: Path, limits: BundleLimits) -> None:
                             raise BundleError(f"bundle expands past {limits.max_bytes} bytes: refused as a zip bomb")
                         out.write(chunk)
             for link, destination in links:
-                resolved = (link.parent / destination).resolve()
-                if PurePosixPath(destination).is_absolute() or not resolved.is_relative_to(root):
-                    raise BundleError(
-                        f"bundle link {link.relative_to(root)} -> {destination!r} points outside the bundle")
+                name = link.relative_to(root)
+                if PurePosixPath(destination).is_absolute() or "\x00" in destination:
+                    raise BundleError(f"bundle link {name} -> {destination!r} points outside the bundle")
+                if not _resolves_inside(link.parent / destination, root):
+                    raise BundleError(f"bundle link {name} -> {destination!r} points outside the bundle "
+                                      "(or into a loop of links)")
                 os.symlink(destination, link)
         # A link added later could make an earlier entry's parent escape; check every path.
         for path in root.rglob("*"):
-            if not path.resolve().is_relative_to(root):
-                raise BundleError(f"bundle path {path.relative_to(root)} resolves outside the bundle")
+            if not _resolves_inside(path, root):
+                raise BundleError(f"bundle path {path.relative_to(root)} resolves outside the bundle "
+                                  "(or into a loop of links)")
         os.replace(tmp, dest)
+    except OSError as exc:
+        # Whatever the layout checks missed: the entry's name, never the server's folder.
+        shutil.rmtree(tmp, ignore_errors=True)
+        where = Path(exc.filename).name if getattr(exc, "filename", None) else "an entry"
+        raise BundleError(f"bundle cannot be extracted: {exc.strerror or 'error'} at {where!r}") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _resolves_inside(path: Path, root: Path) -> bool:
+    """Whether `path`, links followed, stays inside `root`; False for a loop of links."""
+    try:
+        return path.resolve().is_relative_to(root)
+    except (RuntimeError, OSError):  # "Symlink loop" (RuntimeError before Python 3.13)
+        return False
 
 
 def find_stage(tree: Path, requested: str | None) -> str:
