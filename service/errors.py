@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import logging
+
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from tessera.farm import errors as e
+from tessera.farm.manager.redact import redacted
+
+log = logging.getLogger("tessera.service")
 
 STATUS: list[tuple[type[e.FarmError], int]] = [
     (e.FrameRangeError, 422),
@@ -40,10 +45,20 @@ def error_body(kind: str, message: str, detail: object | None = None) -> dict[st
 
 def install(app: FastAPI) -> None:
     @app.exception_handler(e.FarmError)
-    async def _farm_error(_request: Request, exc: e.FarmError) -> JSONResponse:
+    async def _farm_error(request: Request, exc: e.FarmError) -> JSONResponse:
         headers = {"WWW-Authenticate": "Bearer"} if isinstance(exc, e.UnauthorizedError) else None
-        return JSONResponse(error_body(type(exc).__name__, exc.message, exc.detail), status_code=status_of(exc),
+        # No folder of the server in an answer: USD's parse errors, assembly and preview
+        # errors name files under --data-dir (farm/manager/redact.py).
+        clean = redacted(exc, request.app.state.config)
+        return JSONResponse(error_body(type(exc).__name__, clean.message, clean.detail), status_code=status_of(exc),
                             headers=headers)
+
+    @app.exception_handler(Exception)
+    async def _internal_error(request: Request, exc: Exception) -> JSONResponse:
+        # A bug: the traceback goes to the server's log, the client gets no detail of it.
+        log.error("internal error on %s %s", request.method, request.url.path, exc_info=exc)
+        return JSONResponse(error_body("InternalError", "internal error: the server's log has the details"),
+                            status_code=500)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_request: Request, exc: RequestValidationError) -> JSONResponse:

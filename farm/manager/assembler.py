@@ -20,6 +20,7 @@ from tessera.farm.job.outputs import inside, product_output_name
 from tessera.farm.manager.assembly import assemble_tiles, merge_passes
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import parts_of, register_output, shared_output_dir
+from tessera.farm.manager.redact import redact
 from tessera.farm.state_machine.frames import frame_assembled
 from tessera.farm.state_machine.states import FrameState, TaskState
 from tessera.farm.store.db import FrameAssembly, Job, Output, Store, Task
@@ -83,7 +84,7 @@ def assemble_frame(store: Store, config: FarmConfig, job_id: str, frame: int) ->
     except FarmError as exc:
         log.warning("job %s frame %s: assembly failed: %s", job_id, frame, exc.message)
         with store.session() as session:
-            frame_assembled(session, job_id, frame, ok=False, message=exc.message)
+            frame_assembled(session, job_id, frame, ok=False, message=redact(exc.message, config))
         return []
     with store.session() as session:
         for target in written:

@@ -40,9 +40,17 @@ def dependency_report(stage: str) -> dict[str, list[str]]:
     if Sdf.Layer.FindOrOpen(stage) is None:
         return {"error": [f"{stage} is not a readable USD layer"]}
     layers, assets, unresolved = UsdUtils.ComputeAllDependencies(stage)
+    # What each layer read names by sublayer, reference or payload, anchored: a layer the
+    # check could not open (a confined check cannot open one outside the roots) is in
+    # neither list above, but is named here.
+    named: set[str] = set()
+    for layer in layers:
+        for dep in layer.GetCompositionAssetDependencies():
+            if dep and not dep.startswith("`"):  # an expression has no path to check
+                named.add(_outer_file(Sdf.ComputeAssetPathRelativeToLayer(layer, dep)))
     return {
         "layers": sorted({_outer_file(layer.realPath) for layer in layers if layer.realPath}),
-        "assets": sorted({_outer_file(str(a)) for a in assets if str(a)}),
+        "assets": sorted({_outer_file(str(a)) for a in assets if str(a)} | named),
         "unresolved": sorted({str(u) for u in unresolved if str(u)}),
     }
 
@@ -107,14 +115,14 @@ class _ForkServer:
             self._proc.communicate()
             self._proc = None
 
-    def _send(self, stage: str) -> subprocess.Popen[bytes]:
+    def _send(self, request: str) -> subprocess.Popen[bytes]:
         """Ask the server to check `stage`; a server that died since its last answer is
         replaced once."""
         for attempt in range(2):
             proc = self._ensure()
             assert proc.stdin is not None
             try:
-                proc.stdin.write(stage.encode() + b"\n")
+                proc.stdin.write(request.encode() + b"\n")
                 proc.stdin.flush()
                 return proc
             except BrokenPipeError:
@@ -127,12 +135,12 @@ class _ForkServer:
         with self._lock:
             self._ensure()
 
-    def check(self, stage: str, timeout: float) -> dict | None:
+    def check(self, stage: str, timeout: float, roots: list[str] | None = None) -> dict | None:
         """The child's verdict ({"returncode", "report", "stderr"}), or None on timeout
         (the child and the server are killed then)."""
         with self._lock:
             deadline = time.monotonic() + timeout
-            proc = self._send(stage)
+            proc = self._send(json.dumps({"stage": stage, "roots": roots}) if roots is not None else stage)
             started = None
             try:
                 started = self._read_line(proc, deadline)
@@ -168,7 +176,7 @@ def check_stage(stage: Path, roots: list[Path], timeout: float = 120.0) -> dict[
     if not any(stage.is_relative_to(r.resolve()) for r in roots):
         raise AssetOutsideRootsError(f"stage {stage} is outside the allowed roots",
                                      detail={"outside": [str(stage)]})
-    verdict = _fork_server.check(str(stage), timeout)
+    verdict = _fork_server.check(str(stage), timeout, [str(r) for r in roots])
     if verdict is None:
         raise BundleError(f"reading the dependencies of {stage.name} took longer than {timeout:g} s")
     if verdict["returncode"] != 0 or not verdict["report"].strip():
@@ -227,6 +235,9 @@ def _serve_forks() -> None:
     import pxr.UsdUtils  # noqa: F401
 
     _warm_up_usd()
+    from tessera.farm.worker.confine import interpreter_folders
+
+    system = interpreter_folders()  # once: every forked check confines itself to these and its roots
 
     def answer(message: dict) -> None:
         sys.stdout.write(json.dumps(message) + "\n")
@@ -236,6 +247,10 @@ def _serve_forks() -> None:
         path = line.strip()
         if not path:
             continue
+        roots: list[str] | None = None
+        if path.startswith("{"):  # {"stage", "roots"}; a bare line is a stage path
+            request = json.loads(path)
+            path, roots = str(request["stage"]), request.get("roots")
         read_end, write_end = os.pipe()
         with tempfile.TemporaryFile() as errors:
             pid = os.fork()
@@ -248,6 +263,14 @@ def _serve_forks() -> None:
                 os.dup2(devnull, 1)
                 os.dup2(errors.fileno(), 2)
                 try:
+                    if roots is not None:
+                        # Where the kernel allows, the check itself cannot open a file
+                        # outside the roots: one outside is unresolved whether it exists
+                        # or not, and none is parsed (no oracle, none of its text in an
+                        # error). farm/worker/confine.py; docs/security.md.
+                        from tessera.farm.worker.confine import confine
+
+                        confine(read=roots, write=[], system=system)
                     report = json.dumps(dependency_report(path))
                 except Exception as exc:  # any failure: the verdict carries it
                     report = json.dumps({"error": [f"{type(exc).__name__}: {exc}"]})

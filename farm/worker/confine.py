@@ -141,7 +141,16 @@ def interpreter_folders() -> list[str]:
         found.add(os.path.dirname(os.path.abspath(os.environ["OCIO"])))
     folders = {os.path.realpath(p) for p in found} | {os.path.abspath(p) for p in found}
     folders.discard("/")  # never the whole file system
-    return sorted(folders)
+    return outermost(folders)
+
+
+def outermost(paths: Iterable[str]) -> list[str]:
+    """`paths` without those inside another of them (a rule covers a whole tree)."""
+    kept: list[str] = []
+    for path in sorted(set(paths)):
+        if not kept or not (path == kept[-1] or path.startswith(kept[-1].rstrip("/") + "/")):
+            kept.append(path)
+    return kept
 
 
 def _add_rule(libc: ctypes.CDLL, ruleset: int, path: str, access: int, handled: int) -> bool:
@@ -160,10 +169,12 @@ def _add_rule(libc: ctypes.CDLL, ruleset: int, path: str, access: int, handled: 
         os.close(fd)
 
 
-def confine(read: Iterable[str], write: Iterable[str]) -> Confinement:
+def confine(read: Iterable[str], write: Iterable[str], *, system: list[str] | None = None) -> Confinement:
     """Restrict this process (and any child it starts) for the rest of its life: read
-    `read` plus what the interpreter needs, write `write` only. Irreversible. Returns
-    what applied; on a kernel without Landlock nothing changes."""
+    `read` plus what the interpreter needs (`system`: `interpreter_folders()`, computed
+    now unless given, e.g. once by a fork server for all its children), write `write`
+    only. Irreversible. Returns what applied; on a kernel without Landlock nothing
+    changes."""
     abi, reason = landlock_abi()
     if not abi:
         return Confinement(0, reason)
@@ -180,7 +191,9 @@ def confine(read: Iterable[str], write: Iterable[str]) -> Confinement:
     read_paths = [os.path.realpath(p) for p in read]
     write_paths = [os.path.realpath(p) for p in write]
     try:
-        readable = read_paths + interpreter_folders() + list(SYSTEM_READ) + [os.path.realpath("/proc/self")]
+        own = [os.path.realpath("/proc/self")]
+        readable = read_paths + outermost((interpreter_folders() if system is None else system)
+                                          + list(SYSTEM_READ)) + own
         for path in dict.fromkeys(readable):
             _add_rule(libc, ruleset, path, READ, handled_fs)
         for path in dict.fromkeys(write_paths + list(SYSTEM_WRITE)):
