@@ -151,6 +151,7 @@ def main(argv: list[str]) -> int:
         if args.token_file:
             args.token_file.parent.mkdir(parents=True, exist_ok=True)
             fd = os.open(args.token_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            os.fchmod(fd, 0o600)  # an existing file keeps its mode through O_CREAT
             with os.fdopen(fd, "w") as f:
                 f.write(admin_secret + "\n")
     print(f"tessera serve: http://{args.host}:{args.port}/ "

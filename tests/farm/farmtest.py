@@ -124,9 +124,12 @@ class FarmServer:
             env.pop("TESSERA_RENDER_COMMAND", None)
         return env
 
-    def start(self) -> FarmServer:
+    def start(self, *, keep_token_file: bool = False) -> FarmServer:
+        """Start `tessera serve`; its admin token comes from --token-file (removed first,
+        unless `keep_token_file`: then the server reuses the secret in it, if valid)."""
         token_file = self.data_dir / "admin-token"
-        token_file.unlink(missing_ok=True)
+        if not keep_token_file:
+            token_file.unlink(missing_ok=True)
         argv = [PYTHON, "-m", "tessera.service.cli", "--port", str(self.port), "--data-dir", str(self.data_dir),
                 "--workers", str(self.local_workers), "--token-file", str(token_file),
                 "--lease-seconds", str(self.lease_seconds), "--heartbeat", str(self.heartbeat),
