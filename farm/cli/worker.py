@@ -36,11 +36,25 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _no_dumps() -> None:
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(4, 0, 0, 0, 0)  # PR_SET_DUMPABLE 0
+    except (OSError, AttributeError):
+        pass
+
+
 def main(argv: list[str]) -> int:
     args = parser().parse_args(argv)
     if not args.token:
         print("tessera worker: --token (or $TESSERA_TOKEN) is required", file=sys.stderr)
         return 2
+    # The token lives in this process only: no child inherits it (the render child gets a
+    # scrubbed environment anyway: farm/worker/render_runner.py), and a non-dumpable
+    # process's /proc entries (environ, mem) are closed to other processes of its user.
+    os.environ.pop("TESSERA_TOKEN", None)
+    _no_dumps()
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per request drowns the task log
