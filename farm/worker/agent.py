@@ -160,8 +160,12 @@ class WorkerAgent:
         self.heartbeat_interval = 5.0
         self._stop = threading.Event()
         self._log = _TaskLog()
+        # The renderer's prepared textures live in the worker's cache (the render child
+        # may write there and nowhere else but its scratch folder: docs/security.md).
+        env = dict(os.environ)
+        env.setdefault("TESSERA_TEXTURE_CACHE", str(config.cache_dir / "textures"))
         self.runner = RenderRunner(self._log, command=config.render_command, grace_seconds=config.grace_seconds,
-                                   memory_limit_mb=config.memory_limit_mb, spare=config.spare)
+                                   memory_limit_mb=config.memory_limit_mb, spare=config.spare, env=env)
         self._warm_job: str | None = None
         # A spare started during a job's last task takes one core for about 0.5 s: worth
         # it when the render has other cores; where single-threaded workers share a

@@ -58,9 +58,16 @@ def _enter_sandbox(roots: list[str], workdir: Path) -> str:
 
     private_tmp = tempfile.mkdtemp(prefix="tessera-render-")
     os.environ["TMPDIR"] = tempfile.tempdir = private_tmp
+    writable = [str(workdir), private_tmp]
+    # The renderer's own cache of prepared textures (the worker points it into its
+    # cache folder): written and read by the renderer, never named by a stage.
+    texture_cache = os.environ.get("TESSERA_TEXTURE_CACHE")
+    if texture_cache:
+        os.makedirs(texture_cache, exist_ok=True)
+        writable.append(texture_cache)
     sandbox.configure(roots)
     _confined_to = sorted(roots)
-    return confine(read=roots, write=[str(workdir), private_tmp]).describe()
+    return confine(read=roots, write=writable).describe()
 
 
 def serve(inp: TextIO, out: TextIO) -> int:
