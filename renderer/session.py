@@ -434,6 +434,10 @@ class RenderSession:
 
         t_delegate = _time.perf_counter()
         update: UpdateStats = self.delegate.update(time)
+        # Value clips open their layers while values are read: refuse the frame if one
+        # came from outside the job's roots (renderer/sandbox.py), before anything of it
+        # is written.
+        sandbox.check_used_layers(self.stage)
         stats.delegate_seconds = _time.perf_counter() - t_delegate
         stats.rebuilt = update.rebuilt
         stats.instances_moved = update.instances_moved
