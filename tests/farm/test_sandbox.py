@@ -253,3 +253,26 @@ def test_the_render_child_environment_carries_no_secret() -> None:
     env = child_environment({"PATH": "/usr/bin", "TESSERA_TOKEN": "tsr_abc", "PGPASSWORD": "pw", "HOME": "/root",
                              "AWS_SECRET_ACCESS_KEY": "k", "MY_VAR": "has tsr_xyz inside", "OCIO": "/c.ocio"})
     assert env == {"PATH": "/usr/bin", "HOME": "/root", "OCIO": "/c.ocio"}
+
+
+def test_check_readable_wants_the_path_inside_as_written_and_resolved(tmp_path: Path) -> None:
+    from tessera.renderer import sandbox
+
+    root, outside, _work = job_folders(tmp_path)
+    (root / "in.png").write_bytes(b"x")
+    (root / "link-out.png").symlink_to(outside / "secret.png")
+    (outside / "link-in.png").symlink_to(root / "in.png")
+    try:
+        sandbox.configure(None)
+        assert sandbox.check_readable("/etc/hostname") == "/etc/hostname"  # no roots: the CLI
+        sandbox.configure([root])
+        assert sandbox.check_readable(root / "in.png") == str((root / "in.png").resolve())
+        assert sandbox.check_readable(root / "missing.png").endswith("missing.png")  # a missing file inside is fine
+        assert sandbox.check_readable(f"{root}/pkg.usdz[tex/a.png]").endswith("pkg.usdz[tex/a.png]")
+        for path in (outside / "secret.png", outside / "nothing", root / "link-out.png", outside / "link-in.png",
+                     f"{root}/../elsewhere/secret.png", "/etc/hostname", f"{outside}/p.usdz[a.png]"):
+            with pytest.raises(sandbox.AssetAccessError, match="outside the job's asset roots") as refused:
+                sandbox.check_readable(path, what="texture")
+            assert "secret" not in str(refused.value) or "secret" in str(path)  # a link's target is never shown
+    finally:
+        sandbox.configure(None)
