@@ -186,7 +186,8 @@ def test_zip_edge_cases_are_refused_with_422(farm: FarmServer) -> None:
     cases = {
         "a loop of links": [stage, ("a", "b", True), ("b", "a", True)],
         "a link to itself": [stage, ("self", "self", True)],
-        "a link then a file beneath it": [stage, ("sub/x.txt", "1", False), ("d", "sub", True), ("d/y.txt", "2", False)],
+        "a link then a file beneath it": [stage, ("sub/x.txt", "1", False), ("d", "sub", True),
+                                          ("d/y.txt", "2", False)],
         "a file then a file beneath it": [stage, ("f", "1", False), ("f/y.txt", "2", False)],
     }
     for what, entries in cases.items():
