@@ -42,6 +42,7 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/lights/cylinder.cpp
   ${CORE}/lights/distant.cpp
   ${CORE}/lights/dome.cpp
+  ${CORE}/lights/light_texture.cpp
   ${CORE}/lights/triangle.cpp
   ${CORE}/camera/camera.cpp
   ${CORE}/geometry/scene.cpp

@@ -71,7 +71,8 @@ class CoreSink:
 
     @staticmethod
     def _light(light: LightDesc) -> _core.Light:
-        fields = dataclasses.asdict(light)
+        # Shallow: asdict would deep-copy the texture image.
+        fields = {f.name: getattr(light, f.name) for f in dataclasses.fields(light)}
         fields["kind"] = getattr(_core.LightKind, light.kind)
         fields["xform"] = _matrix(light.xform)
         return _core.Light(**fields)

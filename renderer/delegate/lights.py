@@ -11,8 +11,14 @@ world-space area so its power no longer depends on its size (docs/lights.md). Sh
 from the typed schemas (with their fallbacks: a DistantLight's intensity defaults to
 50000), the transform is the light's world matrix including scale.
 
-Not supported (warned about when authored): light textures (`texture:file` on Rect and
-Dome lights: the constant color is used), light filters and shaping, light and shadow
+Light textures (`inputs:texture:file` on DomeLight and RectLight) are read by
+light_textures.py into the rendering space (a dome's converted to lat-long) and handed to
+the core beside the radiance, which multiplies them. A DomeLight_1's `poleAxis` (Z, or
+"scene" on a Z-up stage) turns the dome so that its top pole is +Z before its transform.
+A texture that cannot be read is warned about (prim and file) and the light emits its
+constant colour, as UsdLux says of a light without one.
+
+Not supported (warned about when authored): light filters and shaping, light and shadow
 linking, PortalLight, GeometryLight and plugin lights.
 
 Lights inside point-instancer prototypes become one core light per instance
@@ -21,18 +27,22 @@ lit by the default rig (`default_light_rig`, docs/lights.md), added with the sam
 calls.
 
 Between frames, a light whose inputs or transform vary is re-read and replaced with
-`set_light`; nothing about a light needs a rebuild.
+`set_light`; nothing about a light needs a rebuild. A time-sampled `texture:file` is
+resolved at each frame; a reader keeps its last image, so a file is read again only when
+the path (or the file's modification time) changes.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from tessera.renderer._usd import Usd, UsdGeom, UsdLux
 from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate import light_textures
 from tessera.renderer.delegate.records import LightDesc
 from tessera.renderer.delegate.sync import SyncContext, UpdateStats
 
@@ -48,6 +58,10 @@ if hasattr(UsdLux, "DomeLight_1"):
     _KINDS.append((UsdLux.DomeLight_1, "dome"))
 
 UNSUPPORTED_LIGHTS = ("PortalLight", "GeometryLight", "PluginLight", "MeshLight")
+
+# DomeLight_1 poleAxis Z (UsdLux): the dome's +Y pole turned to +Z and its longitude 0
+# (+Z) to -Y, applied to the dome before its transform (row vectors: R @ world).
+POLE_Z = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
 
 
 def light_kind(prim: Usd.Prim) -> str | None:
@@ -113,6 +127,9 @@ class LightReader:
         self.kind = light_kind(prim)
         self.api = UsdLux.LightAPI(prim)
         self.color = color
+        # The last texture read: (resolved path, mtime, format) -> image or error message.
+        self._texture_key: tuple | None = None
+        self._texture: light_textures.LightTexture | str | None = None
 
     def attributes(self) -> list[Usd.Attribute]:
         """Every attribute the light's description depends on (for change tracking)."""
@@ -167,8 +184,7 @@ class LightReader:
             light = UsdLux.RectLight(prim)
             desc.width = float(_value(light.GetWidthAttr(), time, 1.0))
             desc.height = float(_value(light.GetHeightAttr(), time, 1.0))
-            if _value(light.GetTextureFileAttr(), time, None):
-                warnings.append("texture:file is not supported on RectLight; its color is used")
+            desc.texture = self.texture(light.GetTextureFileAttr(), time, None, warnings)
         elif self.kind == "disk":
             desc.radius = float(_value(UsdLux.DiskLight(prim).GetRadiusAttr(), time, 0.5))
         elif self.kind == "cylinder":
@@ -178,16 +194,56 @@ class LightReader:
             if bool(_value(light.GetTreatAsLineAttr(), time, False)):
                 desc.treat_as_point = True  # the core's degenerate-shape flag: a line
         elif self.kind == "dome":
-            file_attr = prim.GetAttribute("inputs:texture:file")
-            if _value(file_attr, time, None):
-                warnings.append("DomeLight texture:file is not supported yet; the dome emits "
-                                "its constant color")
+            fmt = str(_value(prim.GetAttribute("inputs:texture:format"), time, "automatic"))
+            desc.texture = self.texture(prim.GetAttribute("inputs:texture:file"), time, fmt, warnings)
+            if self.pole_axis() == "Z":
+                desc.xform = POLE_Z @ desc.xform
         if list(api.GetFiltersRel().GetForwardedTargets()):
             warnings.append("light filters are not supported; ignored")
         if any(a.GetName().startswith(("inputs:shaping:", "shaping:")) and a.HasAuthoredValue()
                for a in prim.GetAttributes()):
             warnings.append("light shaping (cone, focus, IES) is not supported; ignored")
         return LightReading(desc, warnings)
+
+    def pole_axis(self) -> str:
+        """The dome's top pole: "Y" for a DomeLight; a DomeLight_1's `poleAxis`, "scene"
+        meaning the stage's up axis."""
+        if self.prim.GetTypeName() != "DomeLight_1":
+            return "Y"
+        axis = str(_value(self.prim.GetAttribute("poleAxis"), Usd.TimeCode.Default(), "scene"))
+        if axis == "scene":
+            axis = str(UsdGeom.GetStageUpAxis(self.prim.GetStage()))
+        return "Z" if axis == "Z" else "Y"
+
+    def texture(self, attr: Usd.Attribute, time: Usd.TimeCode, fmt: str | None,
+                warnings: list[str]):
+        """The light's `texture:file` image for the core (float32 (H, W, 3), a dome's in
+        lat-long), or None: nothing authored, or a file that cannot be used (warned)."""
+        paths = light_textures.asset_path(attr, time)
+        if paths is None:
+            return None
+        authored, resolved = paths
+        if not resolved:
+            warnings.append(f"texture:file {authored} cannot be resolved (no such file); "
+                            "the light emits its constant color")
+            return None
+        try:
+            mtime = os.path.getmtime(resolved) if os.path.isfile(resolved) else None
+        except OSError:
+            mtime = None
+        key = (resolved, mtime, fmt, self.color.rendering_space)
+        if key != self._texture_key:
+            try:
+                self._texture = light_textures.load(attr, resolved, self.color, fmt)
+            except (light_textures.LightTextureError, RuntimeError, ValueError, OSError) as error:
+                self._texture = str(error)
+            self._texture_key = key
+        if isinstance(self._texture, str):
+            warnings.append(f"texture:file {authored} cannot be used ({self._texture}); "
+                            "the light emits its constant color")
+            return None
+        warnings.extend(self._texture.notes)
+        return self._texture.rgb
 
 
 @dataclass
@@ -247,7 +303,8 @@ class LightAdapter:
         desc = self._read(reader, time, np.eye(4), prim_id)
         ids = []
         for placement in placements:
-            light_id = self.context.sink.add_light(dataclasses.replace(desc, xform=placement))
+            # desc.xform is the light's own turn (a DomeLight_1's pole axis) or identity.
+            light_id = self.context.sink.add_light(dataclasses.replace(desc, xform=desc.xform @ placement))
             record = LightRecord(light_id, reader, prim_id, reader.time_varying(), placement)
             self.records.append(record)
             self._instanced[light_id] = record
@@ -278,6 +335,8 @@ class LightAdapter:
                 continue
             world = ctx.world(light.reader.prim) if light.placement is None else light.placement
             reading = light.reader.read(time, world, light.prim_id)
+            for warning in reading.warnings:
+                ctx.problem(warning, str(light.reader.prim.GetPath()))
             ctx.sink.set_light(light.light_id, reading.desc)
             light.moved = False
             stats.lights_updated += 1

@@ -73,6 +73,9 @@ class LightDesc:
     specular: float = 1.0
     camera_visible: bool = False
     prim_id: int = 0
+    # inputs:texture:file, float32 (H, W, 3) in the rendering space (a dome's lat-long),
+    # or None; shared, never modified (renderer/delegate/light_textures.py)
+    texture: np.ndarray | None = None
 
 
 @dataclass

@@ -56,6 +56,13 @@ class Fields {
     setters_[name] = set;
     return *this;
   }
+  // A field with its own conversions: get(const T &) -> object, set(T &, handle).
+  template <class Get, class Set>
+  Fields &property(const char *name, Get get, Set set) {
+    cls_.def_prop_rw(name, get, [set](T &t, nb::handle h) { set(t, h); }, nb::for_setter(nb::arg("value").none()));
+    setters_[name] = set;
+    return *this;
+  }
   void finish() {
     auto setters = setters_;
     cls_.def("__init__", [setters](T *self, nb::kwargs kwargs) {
@@ -73,6 +80,34 @@ class Fields {
   nb::class_<T> &cls_;
   std::map<std::string, std::function<void(T &, nb::handle)>> setters_;
 };
+
+using TextureArray = nb::ndarray<const float, nb::shape<-1, -1, 3>, nb::c_contig, nb::device::cpu>;
+
+// Light.texture: float32 (H, W, 3) in the rendering space, or None. The image is copied
+// into a LightTexture (its sampling distribution built there) that lights share.
+nb::object light_texture_get(const Light &l) {
+  if (!l.texture) return nb::none();
+  std::vector<float> texels = l.texture->texels();
+  return nb::cast(to_numpy(std::move(texels), {size_t(l.texture->height()), size_t(l.texture->width()), 3}));
+}
+
+void light_texture_set(Light &l, nb::handle h) {
+  if (h.is_none()) {
+    l.texture.reset();
+    return;
+  }
+  TextureArray a;
+  if (!nb::try_cast(h, a)) throw nb::type_error("Light.texture: a C-contiguous float32 (H, W, 3) array, or None");
+  if (a.shape(0) == 0 || a.shape(1) == 0) throw nb::value_error("Light.texture: an empty image");
+  const int height = int(a.shape(0)), width = int(a.shape(1));
+  const float *data = a.data();
+  std::shared_ptr<const LightTexture> texture;
+  {
+    nb::gil_scoped_release release;
+    texture = std::make_shared<const LightTexture>(data, width, height);
+  }
+  l.texture = std::move(texture);
+}
 
 }  // namespace
 
@@ -118,6 +153,7 @@ void bind_structs(nb::module_ &m) {
       .scalar("specular", &Light::specular)
       .scalar("camera_visible", &Light::camera_visible)
       .scalar("prim_id", &Light::prim_id)
+      .property("texture", light_texture_get, light_texture_set)
       .finish();
 
   nb::class_<Camera> cam(m, "Camera");

@@ -170,6 +170,26 @@ void bind_test_entry_points(nb::module_ &m, nb::class_<Scene> &scene) {
         return to_numpy(std::move(pdf), {n});
       },
       "light"_a, "p"_a, "wi"_a, "Solid-angle pdf of sampling wi from p (0 where wi misses the light).");
+  m.def(
+      "light_radiance",
+      [](const Light &authored, Samples3 p, Samples3 wi) {
+        LightInstance l;
+        const size_t n = p.shape(0);
+        if (wi.shape(0) != n) throw std::invalid_argument("p and wi disagree");
+        std::vector<float> Le(3 * n, 0);
+        if (prepare_light(authored, &l)) {
+          for (size_t i = 0; i < n; ++i) {
+            Vec3 pi(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
+            Vec3 w(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2]);
+            float t = kInf;
+            if (!is_infinite(l) && !intersect_light(l, pi, w, 0, kInf, &t)) continue;
+            Vec3 v = light_radiance(l, pi, w, t);
+            Le[3 * i] = v.x, Le[3 * i + 1] = v.y, Le[3 * i + 2] = v.z;
+          }
+        }
+        return to_numpy(std::move(Le), {n, 3});
+      },
+      "light"_a, "p"_a, "wi"_a, "Radiance arriving at p from direction wi (0 where wi misses the light).");
   // The scene's own lights, as commit() built them (emissive triangles included).
   scene.def(
       "light_sample",

@@ -193,6 +193,9 @@ class Scene {
   std::vector<LightInstance> lights_;
   std::vector<uint32_t> area_lights_;      // indices into lights_ that rays can hit
   std::vector<uint32_t> infinite_lights_;  // distant and dome
+  // The textures the prepared lights point at (LightInstance::texture), held from one
+  // build of the lights to the next whatever happens to the authored lights between.
+  std::vector<std::shared_ptr<const LightTexture>> light_textures_;
   std::vector<std::vector<int32_t>> instance_triangle_lights_;
   AliasTable light_table_;
   Vec3 bounds_lo_{0}, bounds_hi_{0};

@@ -80,9 +80,11 @@ void Scene::build_lights() {
   lights_.clear();
   area_lights_.clear();
   infinite_lights_.clear();
+  light_textures_.clear();
   for (const Light &a : authored_lights_) {
     LightInstance l;
     if (!prepare_light(a, &l)) continue;
+    if (a.texture) light_textures_.push_back(a.texture);
     uint32_t index = uint32_t(lights_.size());
     if (is_area_light(l)) area_lights_.push_back(index);
     if (is_infinite(l)) infinite_lights_.push_back(index);

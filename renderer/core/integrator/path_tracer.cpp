@@ -155,14 +155,14 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
     for (uint32_t index : scene.infinite_lights()) {
       const LightInstance &l = lights[index];
       if (depth == 0 && !l.camera_visible) continue;
-      emitted(l, index, light_radiance(l, ray.d, kInf), kInf);
+      emitted(l, index, light_radiance(l, ray.o, ray.d, kInf), kInf);
     }
     return false;
   }
 
   if (hit.kind == Hit::light) {
     const LightInstance &l = lights[hit.light_index];
-    emitted(l, hit.light_index, light_radiance(l, ray.d, hit.t), hit.t);
+    emitted(l, hit.light_index, light_radiance(l, ray.o, ray.d, hit.t), hit.t);
     // Lights cast no shadows, so they do not stop paths either: continue behind it.
     if (++st.passes_through_lights > 16) return false;
     ray.tmin = hit.t * (1 + 1e-5f) + 1e-6f;

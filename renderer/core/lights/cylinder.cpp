@@ -64,7 +64,7 @@ float CylinderLight::pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
 }
 
 // The surface emits outwards only, and its intersection reports only hits from outside.
-Vec3 CylinderLight::radiance(const LightInstance &l, Vec3, float) { return l.L; }
+Vec3 CylinderLight::radiance(const LightInstance &l, Vec3, Vec3, float) { return l.L; }
 
 bool CylinderLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
   if (l.delta) return false;  // a line light has no surface to hit

@@ -25,7 +25,7 @@ bool DiskLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out)
 
 float DiskLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float dist) { return flat_area_pdf(l, wi, dist); }
 
-Vec3 DiskLight::radiance(const LightInstance &l, Vec3 wi, float) { return flat_radiance(l, wi); }
+Vec3 DiskLight::radiance(const LightInstance &l, Vec3, Vec3 wi, float) { return flat_radiance(l, wi); }
 
 bool DiskLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
   float denom = dot(d, l.n);

@@ -49,7 +49,7 @@ float DistantLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float) {
   return dot(wi, l.n) >= l.cos_max ? 1 / l.solid_angle : 0;
 }
 
-Vec3 DistantLight::radiance(const LightInstance &l, Vec3 wi, float) {
+Vec3 DistantLight::radiance(const LightInstance &l, Vec3, Vec3 wi, float) {
   if (l.delta) return Vec3(0);
   return dot(wi, l.n) >= l.cos_max ? l.L : Vec3(0);
 }

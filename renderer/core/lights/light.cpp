@@ -35,6 +35,7 @@ bool prepare_light(const Light &a, LightInstance *out) {
   l.specular = a.specular;
   l.camera_visible = a.camera_visible;
   l.prim_id = a.prim_id;
+  l.texture = a.texture.get();
   bool ok = false;
   switch (a.kind) {
     case LightKind::sphere: ok = SphereLight::prepare(a, xf, &l); break;
@@ -59,8 +60,8 @@ float light_pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
   return dispatch(l.kind, [&](auto kind) { return decltype(kind)::pdf(l, p, wi, dist); });
 }
 
-Vec3 light_radiance(const LightInstance &l, Vec3 wi, float dist) {
-  return dispatch(l.kind, [&](auto kind) { return decltype(kind)::radiance(l, wi, dist); });
+Vec3 light_radiance(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
+  return dispatch(l.kind, [&](auto kind) { return decltype(kind)::radiance(l, p, wi, dist); });
 }
 
 bool intersect_light(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {

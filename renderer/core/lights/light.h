@@ -6,8 +6,10 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
+#include "lights/light_texture.h"
 #include "math/vec.h"
 
 namespace tessera {
@@ -24,6 +26,9 @@ struct Light {
   float diffuse = 1, specular = 1;
   bool camera_visible = false;
   int32_t prim_id = -1;
+  // `inputs:texture:file` in the rendering space (lights/light_texture.h), or null:
+  // a DomeLight's lat-long map, a RectLight's image. It multiplies `radiance`.
+  std::shared_ptr<const LightTexture> texture;
 };
 
 struct LightInstance {
@@ -38,9 +43,13 @@ struct LightInstance {
   //  sphere: p0 centre, radius.            rect/disk: p0 centre, u/v half-axes, n normal.
   //  cylinder: p0 centre, u half-axis (length), radius, v/n unit radial frame.
   //  distant: n direction towards the light, cos_max of the cone (1 for delta).
+  //  dome: u v n the dome's X Y Z axes in the world (its transform's rotation).
   //  triangle: p0 p1 p2, n normal, u centroid.
   Vec3 p0, p1, p2, u, v, n;
   float radius = 0, area = 0, cos_max = 1, solid_angle = 0;
+  // The light's texture (dome, rect), owned by the Scene's table of light textures
+  // (or by the authored Light a test entry point prepares), or null.
+  const LightTexture *texture = nullptr;
   // Emissive triangles remember where they came from, for MIS on hits.
   uint32_t instance = 0, triangle = 0;
 };
@@ -62,8 +71,9 @@ bool sample_light(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out);
 // Solid-angle density of sampling direction wi from p, which hits the light at
 // distance `dist` (ignored for distant and dome).
 float light_pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist);
-// Radiance leaving the light towards -wi at the point hit at distance `dist` along wi.
-Vec3 light_radiance(const LightInstance &l, Vec3 wi, float dist);
+// Radiance leaving the light towards -wi at the point hit at distance `dist` along wi
+// from p (textured lights vary across their surface or their directions).
+Vec3 light_radiance(const LightInstance &l, Vec3 p, Vec3 wi, float dist);
 // Ray intersection with an area light's surface (sphere, rect, disk, cylinder).
 bool intersect_light(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t);
 // Emitted power (luminance-weighted watts-equivalent); scene_radius bounds infinite lights.
@@ -78,7 +88,7 @@ bool is_infinite(const LightInstance &l);
 #define TESSERA_LIGHT_QUERIES                                                                        \
   static bool sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out);                     \
   static float pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist);                            \
-  static Vec3 radiance(const LightInstance &l, Vec3 wi, float dist);                                \
+  static Vec3 radiance(const LightInstance &l, Vec3 p, Vec3 wi, float dist);                        \
   static bool intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t);  \
   static float power(const LightInstance &l, float scene_radius);                                   \
   static void bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi);

@@ -2,6 +2,11 @@
 // sampled uniformly in solid angle (Urena, Fajardo, King 2013, "An Area-Preserving
 // Parametrization for Spherical Rectangles"). Set-up runs in double precision so that
 // small, far rectangles keep a usable solid angle.
+// With `inputs:texture:file` the image modulates the radiance across the rectangle in
+// UsdLux's orientation: the image's first texel (top left) at the light's (+X, +Y)
+// corner, its last (bottom right) at (-X, -Y), so the image reads unmirrored from the
+// front (-Z side). Sampling stays uniform in solid angle; the texture only weighs the
+// samples.
 #include <cmath>
 
 #include "lights/area_light.h"
@@ -66,6 +71,14 @@ SphericalRect setup(const LightInstance &l, Vec3 o) {
 
 bool in_front(const LightInstance &l, Vec3 p) { return l.two_sided || dot(p - l.p0, l.n) > 0; }
 
+// The radiance at point q of the rectangle (the texture's texel there, times L).
+Vec3 radiance_at(const LightInstance &l, Vec3 q) {
+  if (!l.texture) return l.L;
+  const Vec3 d = q - l.p0;
+  const float x = dot(d, l.u) / dot(l.u, l.u), y = dot(d, l.v) / dot(l.v, l.v);  // [-1, 1]
+  return l.L * l.texture->lookup(0.5f - 0.5f * x, 0.5f - 0.5f * y, false);
+}
+
 }  // namespace
 
 bool RectLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
@@ -76,6 +89,7 @@ bool RectLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
   l->area = 4 * length(cross(l->u, l->v));
   if (!(l->area > 0)) return false;
   l->L = a.normalize ? a.radiance / l->area : a.radiance;
+  if (l->texture && !(luminance(l->texture->mean_area()) > 0)) return false;  // a black image
   return true;
 }
 
@@ -99,13 +113,16 @@ bool RectLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out)
   if (!(dist > 0)) return false;
   out->wi = local_offset / dist;
   out->dist = dist;
-  out->Li = l.L;
+  out->Li = radiance_at(l, p + local_offset);
   out->pdf = float(1 / r.S);
   out->delta = false;
   return true;
 }
 
-Vec3 RectLight::radiance(const LightInstance &l, Vec3 wi, float) { return flat_radiance(l, wi); }
+Vec3 RectLight::radiance(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
+  if (!l.texture) return flat_radiance(l, wi);
+  return (l.two_sided || dot(l.n, wi) < 0) ? radiance_at(l, p + wi * dist) : Vec3(0);
+}
 
 float RectLight::pdf(const LightInstance &l, Vec3 p, Vec3, float) {
   if (!in_front(l, p)) return 0;
@@ -124,7 +141,9 @@ bool RectLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, fl
   return true;
 }
 
-float RectLight::power(const LightInstance &l, float) { return flat_power(l); }
+float RectLight::power(const LightInstance &l, float) {
+  return l.texture ? flat_power(l) * luminance(l.L * l.texture->mean_area()) / luminance(l.L) : flat_power(l);
+}
 
 void RectLight::bounds(const LightInstance &l, Vec3 *lo, Vec3 *hi) { parallelogram_bounds(l, lo, hi); }
 

@@ -85,7 +85,7 @@ float SphereLight::pdf(const LightInstance &l, Vec3 p, Vec3, float) {
 }
 
 // The bulb emits outwards only, and its intersection reports only hits from outside.
-Vec3 SphereLight::radiance(const LightInstance &l, Vec3, float) { return l.L; }
+Vec3 SphereLight::radiance(const LightInstance &l, Vec3, Vec3, float) { return l.L; }
 
 bool SphereLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {
   if (l.delta) return false;  // a point light has no surface to hit

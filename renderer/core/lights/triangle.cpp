@@ -52,7 +52,7 @@ float TriangleLight::pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
   return flat_area_pdf(l, wi, dist);
 }
 
-Vec3 TriangleLight::radiance(const LightInstance &l, Vec3 wi, float) { return flat_radiance(l, wi); }
+Vec3 TriangleLight::radiance(const LightInstance &l, Vec3, Vec3 wi, float) { return flat_radiance(l, wi); }
 
 // Rays hit emissive triangles as the mesh's own geometry (Scene::triangle_light).
 bool TriangleLight::intersect(const LightInstance &, Vec3, Vec3, float, float, float *) { return false; }

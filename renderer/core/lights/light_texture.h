@@ -1,0 +1,89 @@
+// The image of a textured light (UsdLux `inputs:texture:file`, read and converted into
+// the rendering space by the delegate): RGB texels with bilinear lookups, and for a
+// DomeLight the 2-D piecewise-constant distribution that importance-samples it.
+// Built once when the delegate hands the image over (`_core.Light.texture`) and never
+// changed after, so every light and thread that reads it shares one copy.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "math/vec.h"
+
+namespace tessera {
+
+// A piecewise-constant density over [0,1)^2 in n_v rows of n_u cells: a row is chosen from
+// the marginal distribution of the rows' sums, then a cell within it from the row's own
+// (conditional) distribution; each by binary search of its CDF, O(log n) per sample.
+class Distribution2D {
+ public:
+  Distribution2D() = default;
+  // `func` holds n_v rows of n_u non-negative values.
+  Distribution2D(const std::vector<float> &func, int n_u, int n_v);
+  bool empty() const { return n_u_ == 0; }
+  // A point of [0,1)^2 for u in [0,1)^2 (u.x picks the cell in the row, u.y the row),
+  // with its density (with respect to area in [0,1)^2).
+  Vec2 sample(Vec2 u, float *pdf) const;
+  float pdf(Vec2 p) const;
+
+ private:
+  int n_u_ = 0, n_v_ = 0;
+  std::vector<float> marginal_cdf_;     // n_v + 1
+  std::vector<float> conditional_cdf_;  // n_v rows of n_u + 1
+};
+
+class LightTexture {
+ public:
+  // `rgb`: height rows of width RGB texels, the first row the image's top.
+  LightTexture(const float *rgb, int width, int height);
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  const std::vector<float> &texels() const { return texels_; }
+
+  // Bilinear lookup at image coordinates (s, t) in [0,1]^2, s to the right and t down
+  // from the top-left corner, texel (i, j) centred at ((i + 0.5) / width, (j + 0.5) / height).
+  // `wrap_s` repeats s (a lat-long map's longitude), otherwise edges clamp.
+  Vec3 lookup(float s, float t, bool wrap_s) const;
+
+  // The mean texel, each weighted by the solid angle it covers as a lat-long map (for
+  // a dome's power) and unweighted (a rect's).
+  Vec3 mean_latlong() const { return mean_latlong_; }
+  Vec3 mean_area() const { return mean_area_; }
+
+  // The lat-long importance-sampling distribution over (s, t): luminance x sin(theta)
+  // per texel, the luminance the largest among the texels whose bilinear footprint
+  // reaches into the texel, so the density is positive wherever the radiance is.
+  const Distribution2D &latlong_distribution() const { return distribution_; }
+
+ private:
+  Vec3 texel(int i, int j) const {
+    const float *p = &texels_[3 * (size_t(j) * size_t(width_) + size_t(i))];
+    return Vec3(p[0], p[1], p[2]);
+  }
+  int width_ = 0, height_ = 0;
+  std::vector<float> texels_;
+  Vec3 mean_latlong_{0}, mean_area_{0};
+  Distribution2D distribution_;
+};
+
+// A DomeLight's lat-long parameterisation (UsdLux DomeLight, the OpenEXR lat-long
+// convention): in the dome's own frame, latitude +pi/2 (image top, t = 0) is +Y,
+// longitude +pi at s = 0 decreasing to -pi at s = 1; latitude 0, longitude 0 is +Z and
+// longitude pi/2 is +X. Texel edges span the range (texel centres at (i + 0.5) / width).
+inline Vec3 latlong_direction(float s, float t, float *sin_theta) {
+  const float theta = kPi * t, lon = kPi * (1 - 2 * s);
+  const float st = std::sin(theta);
+  *sin_theta = st;
+  return Vec3(st * std::sin(lon), std::cos(theta), st * std::cos(lon));
+}
+inline Vec2 latlong_coordinates(Vec3 d) {
+  const float y = std::fmax(-1.0f, std::fmin(1.0f, d.y));
+  const float lon = std::atan2(d.x, d.z);
+  float s = 0.5f - lon * (0.5f * kInvPi);
+  if (s >= 1) s -= 1;
+  if (s < 0) s += 1;
+  return Vec2{s, std::acos(y) * kInvPi};
+}
+
+}  // namespace tessera
