@@ -10,12 +10,17 @@ sin(theta)), and a RectLight's image across its rectangle.
   the direction UsdLux defines (+Z at the map's centre, +X at s = 0.25, +Y at the top),
   through the dome's transform too.
 - A RectLight image: the half of the rectangle UsdLux puts it on, and only that half.
-- The path stream equals one path at a time with a textured dome.
+- The path stream equals one path at a time with a textured dome, and the AVX-512 build
+  the baseline build.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +30,7 @@ from tessera.renderer import _core as core
 
 from . import scenes
 
+REPO = Path(__file__).resolve().parents[2]
 # Z = 5 standard errors: a false failure is rarer than 1e-6.
 Z = 5.0
 
@@ -373,25 +379,65 @@ def test_half_black_rect_texture_lights_only_its_side():
 
 # -- bit identity --------------------------------------------------------------------------
 
-def test_stream_equals_one_path_at_a_time_with_a_textured_dome():
-    scene = core.Scene()
-    white = scene.add_material(scenes.lambert(0.7))
-    red = scene.add_material(scenes.lambert((0.8, 0.2, 0.1)))
+AOVS = ["color", "depth", "normal", "emission", "direct", "indirect", "albedo"]
+
+
+def textured_scene(c):
+    """A Lambert floor and sphere under a turned, camera-visible dome with a sun map."""
+    scene = c.Scene()
+    white = scene.add_material(c.PreviewSurface(diffuse_color=(0.7,) * 3, use_specular_workflow=True,
+                                                specular_color=(0, 0, 0)))
+    red = scene.add_material(c.PreviewSurface(diffuse_color=(0.8, 0.2, 0.1), use_specular_workflow=True,
+                                              specular_color=(0, 0, 0)))
+    glossy = scene.add_material(c.PreviewSurface(diffuse_color=(0.2, 0.3, 0.6), roughness=0.25))
     points, tris = scenes.quad(3.0)
-    scenes.add_mesh(scene, points, tris, white)
+    floor = scene.add_mesh(points, tris, np.full(len(tris), white, np.uint32))
+    scene.add_instance(floor, np.eye(4), prim_id=1)
     sp, st, sn = scenes.uv_sphere(0.4, rings=12)
-    mesh = scene.add_mesh(sp, st, np.full(len(st), red, np.uint32), normals=sn)
-    scene.add_instance(mesh, scenes.translate(0, 0.4, 0), prim_id=2)
-    scene.add_light(dome(sun_map(64, 32, sun=(0.3, 0.2), size=2, value=500.0), xform=scenes.rotate_x(15),
-                         camera_visible=True))
-    scene.set_camera(core.Camera(xform=scenes.rotate_x(-20) @ scenes.translate(0, 1, 3), focal_length=30))
+    for material, x in ((red, -0.5), (glossy, 0.5)):
+        mesh = scene.add_mesh(sp, st, np.full(len(st), material, np.uint32), normals=sn)
+        scene.add_instance(mesh, scenes.translate(x, 0.4, 0), prim_id=2)
+    scene.add_light(c.Light(kind=c.LightKind.dome, radiance=(1, 1, 1), xform=scenes.rotate_x(15), camera_visible=True,
+                            texture=sun_map(64, 32, sun=(0.3, 0.2), size=2, value=500.0)))
+    scene.set_camera(c.Camera(xform=scenes.rotate_x(-20) @ scenes.translate(0, 1, 3), focal_length=30))
     scene.commit()
-    aovs = ["color", "depth", "normal", "emission", "direct", "indirect", "albedo"]
+    return scene
+
+
+def render_textured(c, scene, path_stream):
+    s = c.RenderSettings(width=24, height=16, samples=8, max_depth=4, path_stream=path_stream)
+    r = c.render(scene, s, (0, 0, 24, 16), AOVS)
+    return {a: np.asarray(r.aovs[a]) for a in AOVS}
+
+
+def test_stream_equals_one_path_at_a_time_with_a_textured_dome():
+    scene = textured_scene(core)
+    one, stream = render_textured(core, scene, 0), render_textured(core, scene, 1)
+    for a in AOVS:
+        assert one[a].tobytes() == stream[a].tobytes(), a
+    assert one["color"][..., 0].mean() > 0 and np.any(one["indirect"] > 0)
+
+
+def test_the_avx512_build_gives_the_bits_of_the_baseline_build_with_a_textured_dome(tmp_path):
+    from tessera.renderer.core_build import cpu_runs_avx512
+
+    if not cpu_runs_avx512():
+        pytest.skip("this CPU does not run x86-64-v4 code")
+    if os.environ.get("TESSERA_CORE"):
+        pytest.skip("TESSERA_CORE chooses the build this process imports")
     out = {}
-    for stream in (0, 1):
-        s = core.RenderSettings(width=24, height=16, samples=8, max_depth=4, path_stream=stream)
-        r = core.render(scene, s, (0, 0, 24, 16), aovs)
-        out[stream] = {a: np.asarray(r.aovs[a]) for a in aovs}
-    for a in aovs:
-        assert out[0][a].tobytes() == out[1][a].tobytes(), a
-    assert out[0]["color"][..., 0].mean() > 0
+    for build in ("baseline", "avx512"):
+        code = (
+            "import sys, numpy as np\n"
+            "from tessera.renderer import _core as core\n"
+            "from tests.core.test_dome_texture import textured_scene, render_textured\n"
+            f"assert core.__name__ == 'tessera.renderer._core_{build}'\n"
+            "np.savez(sys.argv[1], **render_textured(core, textured_scene(core), -1))\n"
+        )
+        path = tmp_path / f"{build}.npz"
+        subprocess.run([sys.executable, "-c", code, str(path)], check=True, cwd=REPO, timeout=300,
+                       env={**os.environ, "TESSERA_CORE": build})
+        with np.load(path) as data:
+            out[build] = {name: data[name] for name in data.files}
+    for a in AOVS:
+        assert out["baseline"][a].tobytes() == out["avx512"][a].tobytes(), a

@@ -282,3 +282,61 @@ def test_latlong_pixel_is_the_usdlux_convention():
     for s, t in ((0.25, 0.5), (0.5, 0.5), (0.1, 0.3), (0.9, 0.8)):
         x, y = lt.latlong_pixel(latlong_direction(s, t), 200, 100)
         assert (x / 200, y / 100) == pytest.approx((s, t))
+
+
+# -- through the whole pipeline -------------------------------------------------------------
+
+def _render_plane_under_dome(tmp_path, img, intensity=1.0):
+    """A white (0.8) Lambertian plane facing +Y under a DomeLight with `img` as its
+    lat-long map, rendered USD -> delegate -> core -> EXR in lin_rec709; the mean and the
+    standard error of the plane's radiance (G)."""
+    from stagekit import bind, preview_material, quad, render_settings
+
+    from tessera.renderer._usd import Gf, UsdGeom
+    from tessera.renderer.output import read_exr
+    from tessera.renderer.session import RenderSession
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    file = write_image(tmp_path / "env.exr", img)
+    stage = new_stage(tmp_path / "dome.usda")
+    plane = quad(stage, "/World/Plane", size=200.0, y=0.0)
+    bind(plane.GetPrim(), preview_material(stage, "/Looks/White", diffuseColor=(0.8, 0.8, 0.8),
+                                           useSpecularWorkflow=1, specularColor=(0.0, 0.0, 0.0), roughness=1.0))
+    cam = UsdGeom.Camera.Define(stage, "/Camera")
+    cam.CreateProjectionAttr(UsdGeom.Tokens.orthographic)
+    cam.CreateHorizontalApertureAttr(0.2)
+    cam.CreateVerticalApertureAttr(0.2)
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.001, 100.0))
+    cam.AddTranslateOp().Set(Gf.Vec3d(0, 0.05, 0))
+    cam.AddRotateXOp().Set(-90.0)
+    dome = UsdLux.DomeLight.Define(stage, "/Dome")
+    dome.CreateTextureFileAttr(Sdf.AssetPath(str(file)))
+    dome.CreateTextureFormatAttr("latlong")
+    dome.CreateIntensityAttr(intensity)
+    settings = render_settings(stage, resolution=(8, 8), samples=64, maxDepth=1,
+                               products=[("P", str(tmp_path / "out.exr"), [("color", "color", "color4f")])])
+    settings.CreateRenderingColorSpaceAttr("lin_rec709_scene")
+    stage.GetRootLayer().Save()
+    with RenderSession(tmp_path / "dome.usda") as session:
+        result = session.render_frame(1)
+    assert result.stats.errors == []
+    spec, pixels = read_exr(result.outputs[0])
+    g = pixels[..., list(spec.channelnames).index("G")]
+    return float(g.mean()), float(g.std(ddof=1) / math.sqrt(g.size))
+
+
+def test_constant_map_through_usd_gives_the_furnace_value(tmp_path):
+    mean, sem = _render_plane_under_dome(tmp_path, np.full((32, 64, 3), 0.5, np.float32), intensity=2.0)
+    # Under a uniform dome of radiance L = 0.5 x 2 a Lambertian plane of albedo 0.8 reflects 0.8 L.
+    assert abs(mean - 0.8) <= 5 * sem + 1e-3, (mean, sem)
+
+
+def test_the_map_top_is_up_through_usd(tmp_path):
+    """A bright cap in the map's top rows (UsdLux: +Y) lights the plane facing +Y; the
+    same cap in the bottom rows (-Y, below the plane) does not."""
+    top = np.full((32, 64, 3), 0.01, np.float32)
+    top[:2] = 100.0
+    up, _ = _render_plane_under_dome(tmp_path / "top", top)
+    down, _ = _render_plane_under_dome(tmp_path / "bottom", top[::-1].copy())
+    # The cap (theta < 11.25 degrees) gives E = 100 pi sin^2(11.25 deg) ~ 12, radiance ~3.
+    assert up > 2.0 and down < 0.05, (up, down)
