@@ -278,6 +278,23 @@ def test_importance_sampling_has_the_uniform_mean_and_far_less_variance():
     assert ratio > 20
 
 
+def test_a_large_map_still_finds_a_small_sun():
+    """A 4096 x 2048 map (sampled on 1024 x 512 cells) with a 4 x 4 texel sun of nearly
+    all the power: the samples land on the sun, within one cell of it."""
+    w, h = 4096, 2048
+    img = np.full((h, w, 3), 0.01, np.float32)
+    img[700:704, 1000:1004] = 1e6
+    light = dome(img)
+    n = 4000
+    wi, Li, pdf, _ = core.light_sample(light, np.zeros((n, 3), np.float32),
+                                       np.random.default_rng(8).random((n, 2), dtype=np.float32))
+    sun = latlong_direction(1002 / w, 702 / h)
+    near = wi @ sun > math.cos(3 * math.pi / 512)  # three cells
+    assert near.mean() > 0.95
+    pdf2 = core.light_pdf(light, np.zeros((n, 3), np.float32), np.ascontiguousarray(wi))
+    assert np.isclose(pdf2, pdf, rtol=1e-3).mean() > 0.99
+
+
 def test_light_sample_pdf_matches_light_pdf():
     light = dome(sun_map(), xform=scenes.rotate_x(30))
     n = 5000
@@ -292,12 +309,16 @@ def test_light_sample_pdf_matches_light_pdf():
     assert close.mean() > 0.995
 
 
-def test_chi_square_of_sampled_directions_against_the_pdf():
+@pytest.mark.parametrize("width,height", [
+    (128, 64),     # a distribution cell per texel
+    (2304, 1152),  # larger than the distribution's 1024 x 512 grid: cells of 2.25 texels
+])
+def test_chi_square_of_sampled_directions_against_the_pdf(width, height):
     """Directions sampled from a map (a sun and a gradient sky, dome turned) binned in
     (cos theta, phi) of the world frame; the expected counts integrate light_pdf over each
     bin (a 32 x 32 midpoint grid per bin). Bins expecting < 5 are pooled."""
-    img = sun_map(width=128, height=64, sun=(0.7, 0.35), size=3, value=100.0)
-    img *= np.linspace(0.2, 1.5, 64, dtype=np.float32)[:, None, None]
+    img = sun_map(width=width, height=height, sun=(0.7, 0.35), size=3 * width // 128, value=100.0)
+    img *= np.linspace(0.2, 1.5, height, dtype=np.float32)[:, None, None]
     light = dome(img, xform=scenes.rotate_x(20))
     n = 400_000
     n_cos, n_phi = 24, 48
@@ -325,7 +346,7 @@ def test_chi_square_of_sampled_directions_against_the_pdf():
     obs = np.concatenate([[obs[small].sum()], obs[~small]]) if small.any() else obs
     exp = np.concatenate([[exp[small].sum()], exp[~small]]) if small.any() else exp
     chi2, p = stats.chisquare(obs, exp)
-    print(f"chi-square {chi2:.1f} over {len(obs) - 1} degrees of freedom: p = {p:.3f}")
+    print(f"{width}x{height} map: chi-square {chi2:.1f} over {len(obs) - 1} degrees of freedom: p = {p:.3f}")
     assert p > 1e-3
 
 

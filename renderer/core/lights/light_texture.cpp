@@ -110,7 +110,27 @@ LightTexture::LightTexture(const float *rgb, int width, int height)
       func[size_t(j) * width + i] = m * w;
     }
   }
-  distribution_ = Distribution2D(func, width, height);
+  // At most kMaxDistributionWidth x kMaxDistributionHeight cells (Cycles' default
+  // importance map resolution): each cell the mean over the texels it overlaps, so that
+  // the CDFs stay in cache while a large map's texels are sampled. Smaller maps get a
+  // cell per texel.
+  const int nu = std::min(width, kMaxDistributionWidth), nv = std::min(height, kMaxDistributionHeight);
+  if (nu == width && nv == height) {
+    distribution_ = Distribution2D(func, width, height);
+    return;
+  }
+  std::vector<float> cells(size_t(nu) * nv);
+  for (int cj = 0; cj < nv; ++cj) {
+    const int j0 = int(int64_t(cj) * height / nv), j1 = std::max(j0 + 1, int((int64_t(cj + 1) * height + nv - 1) / nv));
+    for (int ci = 0; ci < nu; ++ci) {
+      const int i0 = int(int64_t(ci) * width / nu), i1 = std::max(i0 + 1, int((int64_t(ci + 1) * width + nu - 1) / nu));
+      double sum = 0;
+      for (int j = j0; j < std::min(j1, height); ++j)
+        for (int i = i0; i < std::min(i1, width); ++i) sum += func[size_t(j) * width + i];
+      cells[size_t(cj) * nu + ci] = float(sum / (double(std::min(j1, height) - j0) * (std::min(i1, width) - i0)));
+    }
+  }
+  distribution_ = Distribution2D(cells, nu, nv);
 }
 
 Vec3 LightTexture::lookup(float s, float t, bool wrap_s) const {

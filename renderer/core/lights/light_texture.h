@@ -34,6 +34,10 @@ class Distribution2D {
 
 class LightTexture {
  public:
+  // The sampling distribution's largest grid; larger maps are sampled by cells of
+  // several texels (each its texels' mean), uniformly within a cell.
+  static constexpr int kMaxDistributionWidth = 1024, kMaxDistributionHeight = 512;
+
   // `rgb`: height rows of width RGB texels, the first row the image's top.
   LightTexture(const float *rgb, int width, int height);
 
@@ -53,7 +57,8 @@ class LightTexture {
 
   // The lat-long importance-sampling distribution over (s, t): luminance x sin(theta)
   // per texel, the luminance the largest among the texels whose bilinear footprint
-  // reaches into the texel, so the density is positive wherever the radiance is.
+  // reaches into the texel, so the density is positive wherever the radiance is; on a
+  // grid of at most kMaxDistributionWidth x kMaxDistributionHeight cells.
   const Distribution2D &latlong_distribution() const { return distribution_; }
 
  private:
