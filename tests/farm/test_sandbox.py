@@ -182,6 +182,24 @@ def Scope "Looks"
     assert not any("average color" in line for line in runner.lines)
 
 
+def test_a_dome_texture_linked_outside_the_roots_is_not_read(tmp_path: Path, runner) -> None:  # type: ignore[no-untyped-def]
+    root, outside, work = job_folders(tmp_path)
+    write_png(outside / "sky.png", (1.0, 1.0, 1.0))
+    (root / "sky.png").symlink_to(outside / "sky.png")
+    stage = root / "shot.usda"
+    stage.write_text(f"""#usda 1.0
+{CAMERA}
+def Sphere "Ball" {{ }}
+def DomeLight "Sky"
+{{
+    asset inputs:texture:file = @./sky.png@
+}}
+""")
+    with pytest.raises(RenderError, match="texture:file of /Sky is outside the job's asset roots"):
+        runner.open("job", str(stage), OVERRIDES, str(work), roots=[str(root)])
+        runner.render(1, None)
+
+
 def test_a_stage_inside_its_roots_renders_in_the_confined_child(tmp_path: Path, runner) -> None:  # type: ignore[no-untyped-def]
     """Both walls up, the renderer still renders: the stage, a VDB beside it, the EXR in
     the scratch folder; the child says how it is confined."""
