@@ -121,6 +121,22 @@ class ColorManager:
         cpu.applyRGB(flat)
         return flat.reshape(data.shape)
 
+    def array_convert(self, rgb: np.ndarray, source: str, target: str) -> np.ndarray:
+        """An (..., 3) float32 array from `source` to `target` (both names of the
+        config); a copy, unchanged when the two are the same space."""
+        data = np.array(rgb, dtype=np.float32, order="C", copy=True)
+        src, dst = self.resolve(source), self.resolve(target)
+        if src is None or dst is None or src == dst or data.size == 0:
+            return data
+        key = (src, dst)
+        cpu = self._cpu.get(key)
+        if cpu is None:
+            cpu = self.config.getProcessor(src, dst).getDefaultCPUProcessor()
+            self._cpu[key] = cpu
+        flat = data.reshape(-1)
+        cpu.applyRGB(flat)
+        return flat.reshape(data.shape)
+
     def source_space(self, attribute: Usd.Attribute) -> str:
         """The color space an attribute's values are authored in, by USD's rules."""
         name = Usd.ColorSpaceAPI.ComputeColorSpaceName(attribute, self._usd_cache)

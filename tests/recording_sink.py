@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tessera.renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
+from tessera.renderer.delegate.shading.program import ShadingProgramDesc
 from tessera.renderer.delegate.sink import Box, VolumeGrid
 
 
@@ -48,6 +49,7 @@ class RecordingSink:
 
     meshes: list[MeshData] = field(default_factory=list)
     materials: list[MaterialDesc] = field(default_factory=list)
+    programs: list[ShadingProgramDesc | None] = field(default_factory=list)  # per material
     instances: list[InstanceRecord] = field(default_factory=list)
     lights: list[LightDesc] = field(default_factory=list)
     camera: CameraDesc | None = None
@@ -74,8 +76,12 @@ class RecordingSink:
             mesh.normals = normals
         self.calls.append(("set_mesh_points", geometry))
 
-    def add_material(self, material: MaterialDesc) -> int:
+    def add_material(self, material: MaterialDesc,
+                     program: ShadingProgramDesc | None = None) -> int:
+        if program is not None:
+            program.validate()  # what the core's add_material checks
         self.materials.append(material)
+        self.programs.append(program)
         return len(self.materials) - 1
 
     def add_instance(self, geometry: int, xform: np.ndarray, prim_id: int, instance_id: int,

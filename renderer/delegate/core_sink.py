@@ -9,6 +9,13 @@ import numpy as np
 
 from tessera.renderer import _core
 from tessera.renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
+from tessera.renderer.delegate.shading.program import (
+    Constant,
+    PrimvarRead,
+    ShadingProgramDesc,
+    TextureLookup,
+    Transform2d,
+)
 from tessera.renderer.delegate.sink import VolumeGrid
 
 
@@ -18,6 +25,29 @@ def _matrix(m: np.ndarray) -> np.ndarray:
 
 def _float32(a: np.ndarray | None) -> np.ndarray | None:
     return None if a is None else np.ascontiguousarray(a, dtype=np.float32)
+
+
+def shading_program(desc: ShadingProgramDesc) -> _core.ShadingProgram:
+    """The description as `_core.ShadingProgram` calls, in order: textures, then the
+    instructions as written (registers were allocated in topological order), then the
+    bindings."""
+    prog = _core.ShadingProgram()
+    for texture in desc.textures:
+        prog.add_texture(texture.path, texture.wrap_s, texture.wrap_t)
+    for ins in desc.instructions:
+        if isinstance(ins, Constant):
+            prog.constant(ins.dst, ins.value)
+        elif isinstance(ins, PrimvarRead):
+            prog.primvar(ins.dst, ins.name, ins.fallback)
+        elif isinstance(ins, Transform2d):
+            prog.transform2d(ins.dst, ins.src, ins.rotation, ins.scale, ins.translation)
+        elif isinstance(ins, TextureLookup):
+            prog.texture(ins.dst, ins.st_src, ins.texture, ins.scale, ins.bias, ins.fallback)
+        else:
+            raise TypeError(f"unknown instruction {ins!r}")
+    for binding in desc.bindings:
+        prog.bind(binding.input, binding.src, binding.component)
+    return prog
 
 
 def _volume_shader(volume: VolumeDesc) -> _core.VolumeShader:
@@ -36,15 +66,32 @@ class CoreSink:
             np.ascontiguousarray(mesh.triangles, dtype=np.uint32),
             np.ascontiguousarray(mesh.material_ids, dtype=np.uint32),
             normals=_float32(mesh.normals), uvs=_float32(mesh.uvs), colors=_float32(mesh.colors),
+            **self._shading_arrays(mesh),
         ))
+
+    @staticmethod
+    def _shading_arrays(mesh: MeshData) -> dict:
+        # Passed only when there are some, so meshes without programs make the same call
+        # as before shading programs existed.
+        extra = {}
+        if mesh.primvars:
+            extra["primvars"] = {name: np.ascontiguousarray(a, dtype=np.float32)
+                                 for name, a in mesh.primvars.items()}
+        if mesh.tangents is not None:
+            extra["tangents"] = np.ascontiguousarray(mesh.tangents, dtype=np.float32)
+        return extra
 
     def set_mesh_points(self, geometry: int, points: np.ndarray,
                         normals: np.ndarray | None = None) -> None:
         self.scene.set_mesh_points(geometry, np.ascontiguousarray(points, dtype=np.float32),
                                    normals=_float32(normals))
 
-    def add_material(self, material: MaterialDesc) -> int:
-        return int(self.scene.add_material(_core.PreviewSurface(**dataclasses.asdict(material))))
+    def add_material(self, material: MaterialDesc,
+                     program: ShadingProgramDesc | None = None) -> int:
+        surface = _core.PreviewSurface(**dataclasses.asdict(material))
+        if program is None:
+            return int(self.scene.add_material(surface))
+        return int(self.scene.add_material(surface, program=shading_program(program)))
 
     def add_instance(self, geometry: int, xform: np.ndarray, prim_id: int, instance_id: int,
                      double_sided: bool = True, left_handed: bool = False) -> int:

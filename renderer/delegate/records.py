@@ -25,6 +25,10 @@ class MeshData:
     normals: np.ndarray | None = None  # float32 (T, 3, 3) per corner
     uvs: np.ndarray | None = None  # float32 (T, 3, 2) per corner
     colors: np.ndarray | None = None  # float32 (T, 3, 3) per-corner displayColor
+    # The primvars the mesh's shading programs read: name -> float32 (T, 3, k), k = 1..4.
+    primvars: dict[str, np.ndarray] | None = None
+    # Per-corner tangent (xyz) and handedness (w = +-1) for materials that bind `normal`.
+    tangents: np.ndarray | None = None  # float32 (T, 3, 4)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
         if len(self.points) == 0:

@@ -13,6 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from tessera.renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
+from tessera.renderer.delegate.shading.program import ShadingProgramDesc
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 
@@ -40,7 +41,9 @@ class SceneSink(Protocol):
     def add_mesh(self, mesh: MeshData) -> int: ...
     def set_mesh_points(self, geometry: int, points: np.ndarray,
                         normals: np.ndarray | None = None) -> None: ...
-    def add_material(self, material: MaterialDesc) -> int: ...
+    # `program` drives the inputs it binds; the others keep `material`'s constants.
+    def add_material(self, material: MaterialDesc,
+                     program: ShadingProgramDesc | None = None) -> int: ...
     def add_instance(self, geometry: int, xform: np.ndarray, prim_id: int, instance_id: int,
                      double_sided: bool = True, left_handed: bool = False) -> int: ...
     def add_instances(self, geometry: int, xforms: np.ndarray, prim_id: int,

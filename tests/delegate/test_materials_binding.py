@@ -160,9 +160,9 @@ def test_a_primvar_reader_of_display_color_makes_the_material_use_vertex_colors(
     assert np.allclose(colors, expected)
 
 
-def test_a_texture_input_uses_the_textures_average_color(tmp_path):
-    # A 2x1 sRGB texture: white and black texels. Its decoded mean is 0.5 (linear), not
-    # the decode of the encoded mean (0.214).
+def test_a_texture_input_becomes_a_texture_lookup_of_the_prepared_file(tmp_path):
+    # A 2x1 sRGB texture (white, black) driving diffuseColor with a scale: the material
+    # keeps its constants and gets a program that samples the prepared (decoded) file.
     path = tmp_path / "half.png"
     spec = oiio.ImageSpec(2, 1, 3, oiio.UINT8)
     out = oiio.ImageOutput.create(str(path))
@@ -181,8 +181,15 @@ def test_a_texture_input_uses_the_textures_average_color(tmp_path):
         texture.ConnectableAPI(), "rgb")
     bind(q.GetPrim(), material)
     delegate, sink = populate(stage)
-    assert _material_of(sink).diffuse_color == pytest.approx((0.25, 0.25, 0.25), abs=1e-3)
-    assert any("average color" in p.message for p in delegate.problems)
+    assert _material_of(sink) == MaterialDesc()  # the constants stay the spec's
+    program = sink.programs[int(sink.meshes[0].material_ids[0])]
+    lookup = program.instructions[-1]
+    assert lookup.scale == (0.5, 0.5, 0.5, 1.0)
+    assert [(b.input, b.src, b.component) for b in program.bindings] == [
+        ("diffuseColor", lookup.dst, 0)]
+    texels = oiio.ImageBuf(program.textures[lookup.texture].path).get_pixels(oiio.FLOAT)
+    assert texels[0, :, :3].tolist() == [[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]]
+    assert not any("average" in p.message for p in delegate.problems)
 
 
 # A stage as Houdini's Solaris writes it: an unnamed-purpose `material:binding` and

@@ -22,7 +22,9 @@ from tessera.renderer._usd import Usd, UsdGeom
 from tessera.renderer.delegate import materials as mat
 from tessera.renderer.delegate.bounds import Bounds, transform_bounds
 from tessera.renderer.delegate.mesh.gprims import GprimReader, is_gprim
+from tessera.renderer.delegate.mesh.primvars import export_primvars
 from tessera.renderer.delegate.mesh.reader import MeshGeometry, MeshReader
+from tessera.renderer.delegate.mesh.tangents import corner_tangents
 from tessera.renderer.delegate.mesh.topology import PrimSkipped, Topology, TopologyChanged
 from tessera.renderer.delegate.records import MeshData
 from tessera.renderer.delegate.skel import SkelBindings
@@ -179,12 +181,54 @@ class MeshAdapter:
             colors = self._vertex_colors(geometry)
         material_ids = np.asarray(ids, dtype=np.uint32)[face_material[tri_face]]
         data = build_mesh_data(geometry, material_ids, colors)
+        programs = [r.program for r in resolved if r.program is not None]
+        if programs:
+            self._shading_arrays(data, reader, geometry, programs, time, path)
         geometry_id = ctx.sink.add_mesh(data)
         record = GeometryRecord(geometry_id, path, reader, geometry.topo,
                                 geometry.normals_computed, data.bounds(), reader.points_vary(),
                                 geometry.double_sided)
         self.geometries[key] = record
         return record
+
+    def _shading_arrays(self, data: MeshData, reader: GeometryReader, geometry: MeshGeometry,
+                        programs: list, time: Usd.TimeCode, path: str) -> None:
+        """The primvars the mesh's programs read, and for normal maps the `uvs` and
+        `tangents` of the normal map's st primvar (docs/textures.md)."""
+        ctx = self.context
+        wanted: dict[str, int] = {}
+        for program in programs:
+            for name, width in program.primvars:
+                wanted[name] = max(width, wanted.get(name, 0))
+        normal_sts = list(dict.fromkeys((p.normal_st or "st") for p in programs if p.binds_normal))
+        for name in normal_sts:
+            wanted.setdefault(name, 2)
+        primvars, warnings = export_primvars(reader, geometry, wanted, time, ctx.color)
+        for warning in warnings:
+            ctx.problem(warning, path)
+        api = UsdGeom.PrimvarsAPI(reader.prim)
+        for name in primvars:
+            pv = api.GetPrimvar(name)
+            if pv and pv.GetAttr().HasAuthoredValue():
+                ctx.track(pv.GetAttr(), time)
+                if pv.GetIndicesAttr().HasAuthoredValue():
+                    ctx.track(pv.GetIndicesAttr(), time)
+        data.primvars = primvars or None
+        if not normal_sts:
+            return
+        if len(normal_sts) > 1:
+            ctx.problem(f"the mesh's materials read normal maps through different st primvars "
+                        f"({', '.join(normal_sts)}); tangents follow {normal_sts[0]}", path)
+        st = primvars.get(normal_sts[0])
+        if st is None or st.shape[2] < 2:
+            ctx.problem(f"a material binds a normal map but the mesh has no 2-component "
+                        f"primvar {normal_sts[0]!r}: no tangents; the normal map has no "
+                        "frame to follow", path)
+            return
+        data.uvs = np.ascontiguousarray(st[:, :, :2], dtype=np.float32)
+        corners = geometry.topo.corner_point
+        data.tangents = corner_tangents(corners, np.asarray(geometry.points)[corners], data.uvs,
+                                        geometry.normals)
 
     def _vertex_colors(self, geometry: MeshGeometry) -> np.ndarray:
         """Per-corner displayColor in the rendering space."""
@@ -204,9 +248,10 @@ class MeshAdapter:
     def _material_id(self, resolved: mat.ResolvedMaterial) -> int:
         found = self._material_ids.get(resolved.key)
         if found is None:
-            found = self.context.sink.add_material(resolved.desc)
+            found = self.context.sink.add_material(resolved.desc, resolved.program)
             self._material_ids[resolved.key] = found
-            self.emissive = self.emissive or max(resolved.desc.emissive_color) > 0
+            self.emissive = self.emissive or max(resolved.desc.emissive_color) > 0 or (
+                resolved.program is not None and "emissiveColor" in resolved.program.bound_inputs())
         return found
 
     def _resolve_material(self, target: Usd.Prim, mesh_path: str, geometry: MeshGeometry,

@@ -249,6 +249,8 @@ GPRIM_PARAMS = ("radius", "radiusTop", "radiusBottom", "height", "size", "width"
 class GprimReader:
     """A gprim read as a MeshGeometry, so the scene treats it like any mesh."""
 
+    tessellated = True  # its st is its own (tessellation); other primvars only constant
+
     def __init__(self, prim: Usd.Prim):
         self.prim = prim
         self.gprim = UsdGeom.Gprim(prim)

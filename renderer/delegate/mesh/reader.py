@@ -141,6 +141,7 @@ class MeshReader:
             points = refinement.points(points)
             topo = triangulate(refinement.counts, refinement.indices, refinement.point_count, left)
         self._refinement = refinement
+        self._topo, self._base_topo = topo, base_topo
         normals = None
         computed = False
         pv = find_primvar(self.primvars, "normals", authored)
@@ -207,6 +208,13 @@ class MeshReader:
             geometry.tri_base_face = refinement.base_face[topo.tri_face]
             geometry.base_face_count = base_topo.face_count
         return geometry
+
+    def read_program_primvar(self, pv: UsdGeom.Primvar, time: Usd.TimeCode,
+                             width: int) -> np.ndarray:
+        """A primvar a shading program reads, per corner of the last read() (refined
+        with the mesh); ValueError when it does not fit the topology."""
+        return read_primvar(pv, time, self._topo, np.float32, width, self._refinement,
+                            self._base_topo)
 
     def _level(self, time: Usd.TimeCode, scheme: str, authored: set[str],
                warnings: list[str]) -> int:
