@@ -12,7 +12,7 @@ import numpy as np
 from tessera.renderer._usd import Sdf, Usd, UsdGeom
 from tessera.renderer.color import ColorManager
 from tessera.renderer.delegate.mesh.reader import MeshGeometry
-from tessera.renderer.delegate.mesh.topology import expand_primvar, inherited_primvar, read_primvar
+from tessera.renderer.delegate.mesh.topology import expand_primvar, inherited_primvar
 from tessera.renderer.delegate.shading.nodes import type_width
 
 

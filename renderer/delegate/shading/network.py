@@ -190,6 +190,7 @@ class _Compilation:
         self._memo: dict[tuple[str, str], int | None] = {}
         self._active: set[str] = set()  # nodes being compiled: meeting one again is a cycle
         self._varying: dict[str, Usd.Attribute] = {}
+        self._consumer = ""  # the input whose connection is being compiled (for warnings)
 
     # -- the surface --------------------------------------------------------------------
 
@@ -230,6 +231,9 @@ class _Compilation:
                     self.out.warnings.append(f"{where} must be a constant (it is interface-only "
                                              "in the UsdPreviewSurface spec); its value is used")
                     chain = _Chain(chain.attrs)
+            if chain.error and chain.output is None:
+                self.out.warnings.append(f"{where} {chain.error}; "
+                                         f"{self._fallback_note(chain, port)}")
             self._set_constant(name, port, chain, where)
         normal_st = self.program.st_origin.get(normal_register) if normal_register is not None \
             else None
@@ -368,6 +372,8 @@ class _Compilation:
                 f"({out_port.type}){extra}: a type mismatch; {fallback}")
             return None
         role = "color" if consumer in COLOR_INPUTS else "data"
+        if output == "a" and (node_path, "color") in self._memo:
+            role = "color"  # colour conversion never touches alpha: share the texture
         key = (node_path, role if node.id == nodes.UV_TEXTURE else "")
         if key in self._memo:
             register = self._memo[key]
@@ -382,6 +388,7 @@ class _Compilation:
             return None
         else:
             self._active.add(node_path)
+            self._consumer = where
             try:
                 register = self._compile_node(shader, node, role)
             except NetworkError as error:
@@ -467,6 +474,7 @@ class _Compilation:
 
     def _texture(self, shader: UsdShade.Shader, node: nodes.NodeDef, role: str) -> int | None:
         path = shader.GetPath()
+        consumer = self._consumer
         file_chain = self._node_chain(shader, "file")
         file_attr = file_chain.value_attr()
         asset = self._constant_input(shader, node, "file")
@@ -501,8 +509,8 @@ class _Compilation:
         except TextureError as error:
             if fallback_chain.value_attr() is not None:
                 self.out.warnings.append(
-                    f"node {path} input file: {error}; the texture's authored fallback "
-                    f"{fallback} is used")
+                    f"{consumer}: node {path} input file: {error}; the texture's "
+                    f"authored fallback {fallback} is used")
                 return self.program.constant(fallback)
             raise NetworkError(f"input file: {error}") from None
         index = self.program.texture(TextureFile(prepared, wraps[0], wraps[1]))

@@ -238,12 +238,15 @@ class TexturePreparer:
         if info.wrapmodes:
             config.attribute("wrapmodes", info.wrapmodes)
         if conversion.identity:
-            buf = oiio.ImageBuf(str(source.readable))
+            buf = _read(source)
         else:
             buf = self._converted(source, info, conversion)
             config.attribute("oiio:ColorSpace", conversion.target)
         if buf.has_error:
             raise TextureError(f"{source.identifier} cannot be read: {_error(buf.geterror())}")
+        # Texels are stored as read (straight alpha): without the unassociated flag neither
+        # make_texture nor the core's TextureSystem premultiplies them.
+        buf.specmod().erase_attribute("oiio:UnassociatedAlpha")
         if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, buf, str(output), config):
             raise TextureError(f"{source.identifier} cannot be read: "
                                f"{_error(oiio.geterror())}")
@@ -251,7 +254,7 @@ class TexturePreparer:
     def _converted(self, source: _Source, info: _ImageInfo, conversion: Conversion) -> oiio.ImageBuf:
         """The image as float RGB(A) with RGB converted; 1-/2-channel images become
         (v, v, v) / (v, v, v, a) first so the conversion sees the colour the core reads."""
-        buf = oiio.ImageBuf(str(source.readable))
+        buf = _read(source)
         pixels = buf.get_pixels(oiio.FLOAT) if not buf.has_error else None
         if pixels is None or buf.has_error:
             raise TextureError(f"{source.identifier} cannot be read: {_error(buf.geterror())}")
@@ -337,6 +340,16 @@ class _ImageInfo:
     wrapmodes: str | None
     format_name: str = ""
     extra: dict = field(default_factory=dict)
+
+
+def _read(source: _Source) -> oiio.ImageBuf:
+    """The image with its colour channels as stored: UsdUVTexture's rgb and a are
+    separate signals (a PNG's colour under alpha 0.5 is the colour, not half of it)."""
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    buf = oiio.ImageBuf(str(source.readable), 0, 0, config)
+    buf.read(force=True)
+    return buf
 
 
 def _inspect(source: _Source) -> _ImageInfo:
