@@ -392,7 +392,8 @@ class _Compilation:
             try:
                 register = self._compile_node(shader, node, role)
             except NetworkError as error:
-                self.out.warnings.append(f"{where}: node {node_path}: {error}; {fallback}")
+                sep = " " if str(error).startswith("input ") else ": "
+                self.out.warnings.append(f"{where}: node {node_path}{sep}{error}; {fallback}")
                 register = None
             finally:
                 self._active.discard(node_path)

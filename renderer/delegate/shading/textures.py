@@ -148,7 +148,17 @@ class TexturePreparer:
     # -- resolution ---------------------------------------------------------------------
 
     def _anchored(self, path: str, layer: Sdf.Layer | None) -> str:
-        return Sdf.ComputeAssetPathRelativeToLayer(layer, path) if layer else path
+        """`path` as USD anchors it to the layer that authored it (used for UDIM tiles
+        and for naming what is missing; resolved paths come from USD itself)."""
+        if layer is None:
+            return path
+        if layer.GetFileFormat().IsPackage() or Ar.IsPackageRelativePath(layer.identifier):
+            # Inside a package a relative path names a member: anchor it as one.
+            if not (path.startswith(("./", "../", "/")) or Ar.IsPackageRelativePath(path)):
+                path = "./" + path
+            return Sdf.ComputeAssetPathRelativeToLayer(layer, path)
+        # Search-path-like paths ("textures/a.png") are anchored where the file exists.
+        return str(Ar.GetResolver().CreateIdentifier(path, Ar.ResolvedPath(layer.resolvedPath)))
 
     def _locate(self, request: TextureRequest) -> _Source:
         resolved = request.asset.resolvedPath
@@ -235,6 +245,7 @@ class TexturePreparer:
         config.attribute("tile_width", TILE_SIZE)
         config.attribute("tile_height", TILE_SIZE)
         config.attribute("compression", "zip")
+        config.attribute("tiff:half", 1)  # TIFF keeps half texels half (else: float)
         if info.wrapmodes:
             config.attribute("wrapmodes", info.wrapmodes)
         if conversion.identity:
