@@ -203,6 +203,11 @@ def find_primvar(api: UsdGeom.PrimvarsAPI, name: str,
     return pv if pv and pv.HasValue() else None
 
 
+def interpolation_is_scalar(pv: UsdGeom.Primvar, width: int, array: np.ndarray) -> bool:
+    """A tuple-valued primvar authored as a single value (`float2 primvars:x = (1, 2)`)."""
+    return width > 1 and not pv.GetTypeName().isArray and len(array) == width
+
+
 def read_primvar(pv: UsdGeom.Primvar, time: Usd.TimeCode, topo: Topology, dtype,
                   width: int, refinement: Refinement | None = None,
                   base_topo: Topology | None = None) -> np.ndarray:
@@ -210,6 +215,8 @@ def read_primvar(pv: UsdGeom.Primvar, time: Usd.TimeCode, topo: Topology, dtype,
     if values is None:
         raise ValueError("has no value")
     array = np.asarray(values, dtype=dtype)
+    if array.ndim == 0 or (array.ndim == 1 and interpolation_is_scalar(pv, width, array)):
+        array = array.reshape(1, -1)  # a non-array (constant) primvar: one value
     if array.ndim == 1 and width > 1:
         array = array.reshape(-1, width)
     if not np.all(np.isfinite(array)):
