@@ -35,6 +35,7 @@ TESSERA_DEFAULTS: dict[str, object] = {
     "tessera:pixelFilterWidth": 2.0,
     "tessera:compression": "zip",
     "tessera:subdivisionLevel": 0,
+    "tessera:textureCacheMemory": 1024.0,  # MB, OIIO TextureSystem's own default
 }
 PIXEL_FILTERS = ("gaussian", "blackman-harris", "box")
 EXR_COMPRESSIONS = (
@@ -170,6 +171,7 @@ class RenderSpec:
     subdivision_level: int = 0
     clamp_indirect: float = 0.0  # 0: off
     roulette_depth: int = 3  # first bounce at which Russian roulette may end a path
+    texture_cache_memory: float = 1024.0  # MB of texture tiles (tessera:textureCacheMemory)
     problems: list[PrimProblem] = field(default_factory=list)
 
 
@@ -395,6 +397,7 @@ def read_render_spec(
         subdivision_level=int(_tessera(prim, "tessera:subdivisionLevel", time)),
         clamp_indirect=float(_tessera(prim, "tessera:clampIndirect", time)),
         roulette_depth=int(_tessera(prim, "tessera:rouletteDepth", time)),
+        texture_cache_memory=float(_tessera(prim, "tessera:textureCacheMemory", time)),
         problems=problems,
     )
     _validate(spec, file)
@@ -415,6 +418,9 @@ def _validate(spec: RenderSpec, file: str) -> None:
     if spec.roulette_depth < 1:
         raise SceneError(f"tessera:rouletteDepth must be at least 1, not {spec.roulette_depth}",
                          file=file, prim=where)
+    if not spec.texture_cache_memory > 0:
+        raise SceneError(f"tessera:textureCacheMemory must be a positive number of MB, not "
+                         f"{spec.texture_cache_memory}", file=file, prim=where)
     if not spec.clamp_indirect >= 0:
         raise SceneError(f"tessera:clampIndirect must be 0 (off) or positive, not {spec.clamp_indirect}",
                          file=file, prim=where)

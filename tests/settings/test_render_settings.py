@@ -178,3 +178,13 @@ def test_invalid_tessera_values_are_scene_errors():
     render_settings(stage, pixelFilter="mitchell")
     with pytest.raises(SceneError, match="pixelFilter"):
         read_render_spec(stage, "s")
+
+
+def test_texture_cache_memory_is_read_and_must_be_positive():
+    stage = new_stage()
+    assert read_render_spec(new_stage(), "a.usda").texture_cache_memory == 1024.0
+    render_settings(stage, textureCacheMemory=256.0)
+    assert read_render_spec(stage, "a.usda").texture_cache_memory == 256.0
+    stage.GetPrimAtPath("/Render/Settings").GetAttribute("tessera:textureCacheMemory").Set(0.0)
+    with pytest.raises(SceneError, match="textureCacheMemory must be a positive"):
+        read_render_spec(stage, "a.usda")

@@ -3,11 +3,10 @@ corner, from every interpolation (indexed too, colours converted), `uvs` from th
 map's st and MikkTSpace-like tangents with their handedness on mirrored uvs."""
 
 import numpy as np
-import pytest
 from shadingkit import compile_stage, material_of, stage_from_usda, usda, warnings_of
 from stagekit import REC709_TO_ACESCG
 
-from tessera.renderer._usd import Usd, UsdGeom
+from tessera.renderer._usd import Usd
 from tessera.renderer.color import ColorManager
 from tessera.renderer.delegate.mesh.primvars import export_primvars
 from tessera.renderer.delegate.mesh.reader import MeshReader
