@@ -20,10 +20,9 @@ raw (data inputs). docs/textures.md is the user's page for all of it.
   second render (or another farm process) reuses it. Files are written to a temporary
   name and renamed into place, atomically, so concurrent processes never see half a file.
   A file that needs no conversion and is already tiled and MIP-mapped is used as it is.
-- Storage: data textures keep their format (8-bit stays 8-bit); converted textures are
-  half floats when the source has 8 bits (half's relative error, 2^-11, is below a
-  tenth of an 8-bit step everywhere above code 3 and below 1e-6 absolute under it: see
-  docs/textures.md), float otherwise.
+- Storage: textures that need no conversion keep their format (8-bit stays 8-bit);
+  converted ones are half floats when the source has 8 bits (measured over every 8-bit
+  code: at most 3.9% of an 8-bit step, docs/textures.md), float otherwise.
 """
 
 from __future__ import annotations
