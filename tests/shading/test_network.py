@@ -431,3 +431,36 @@ def test_displacement_is_ignored_with_a_warning(tmp_path):
     delegate, sink = compile_stage(stage_from_usda(tmp_path, usda(body, "/M")))
     (warning,) = warnings_of(delegate, "/M")
     assert "input displacement" in warning and "not supported" in warning
+
+
+def test_an_interface_only_input_connected_to_a_node_keeps_its_value(tmp_path, checker):
+    text = _two_materials("float inputs:opacityThreshold = 0.5\n"
+                          "float inputs:opacityThreshold.connect = </Bad/Tex.outputs:a>",
+                          _texture("Bad", file=asset(checker)) + _st_reader())
+    delegate, sink = compile_stage(stage_from_usda(tmp_path, text))
+    (warning,) = warnings_of(delegate, "/Bad")
+    assert "input opacityThreshold is interface-only" in warning and "/Bad/Tex" in warning
+    desc, program = material_of(sink)
+    assert program is None and desc.opacity_threshold == 0.5
+    _check_rest_renders(delegate, sink)
+
+
+def test_an_interface_input_without_a_value_leaves_the_shader_inputs_own(tmp_path):
+    body = """
+def Material "M"
+{
+    color3f inputs:tint
+    token outputs:surface.connect = </M/Surface.outputs:surface>
+    def Shader "Surface"
+    {
+        uniform token info:id = "UsdPreviewSurface"
+        color3f inputs:diffuseColor = (0.5, 0.25, 0.125)
+        color3f inputs:diffuseColor.connect = </M.inputs:tint>
+        token outputs:surface
+    }
+}
+"""
+    delegate, sink = compile_stage(stage_from_usda(tmp_path, usda(body, "/M")))
+    desc, program = material_of(sink)
+    assert program is None and desc.diffuse_color == pytest.approx((0.5, 0.25, 0.125))
+    assert warnings_of(delegate, "/M") == []

@@ -221,16 +221,13 @@ class _Compilation:
                 continue
             if chain.output is not None:
                 signal = self._signal(chain, port, name, where)
-                if signal is not None:
-                    if name in BINDABLE_INPUTS:
-                        self.program.bindings.append(Binding(name, signal.register,
-                                                             signal.component))
-                        if name == "normal":
-                            normal_register = signal.register
-                        continue
-                    self.out.warnings.append(f"{where} must be a constant (it is interface-only "
-                                             "in the UsdPreviewSurface spec); its value is used")
-                    chain = _Chain(chain.attrs)
+                # Interface-only inputs (useSpecularWorkflow, opacityThreshold) never get a
+                # signal: _signal warns and they fall back to their values below.
+                if signal is not None and name in BINDABLE_INPUTS:
+                    self.program.bindings.append(Binding(name, signal.register, signal.component))
+                    if name == "normal":
+                        normal_register = signal.register
+                    continue
             if chain.error and chain.output is None:
                 self.out.warnings.append(f"{where} {chain.error}; "
                                          f"{self._fallback_note(chain, port)}")
