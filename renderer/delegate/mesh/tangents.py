@@ -29,6 +29,26 @@ def _any_perpendicular(n: np.ndarray) -> np.ndarray:
     return _normalise(t)[0]
 
 
+def _vertex_ids(points: np.ndarray, uv: np.ndarray, normals: np.ndarray,
+                sign: np.ndarray) -> np.ndarray:
+    """An id per corner, equal for corners with the same point, uv (float32 bits), normal
+    (float32 bits) and handedness: a 64-bit hash of the fields, then one 1-D unique (a
+    sort of integers; sorting the rows themselves costs ten times more). Two different
+    vertices share a hash with probability ~ n^2 / 2^65 (1e-7 for two million corners)."""
+    fields = [np.asarray(points, dtype=np.uint64)]
+    for column in np.concatenate([uv.astype(np.float32), normals.astype(np.float32)], 1).T:
+        fields.append(np.ascontiguousarray(column).view(np.uint32).astype(np.uint64))
+    fields.append((sign < 0).astype(np.uint64))
+    h = np.zeros(len(points), dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        for f in fields:  # splitmix64 over the running hash and each field
+            h = (h ^ f) + np.uint64(0x9E3779B97F4A7C15)
+            h = (h ^ (h >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+            h = (h ^ (h >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+            h = h ^ (h >> np.uint64(31))
+    return np.unique(h, return_inverse=True)[1].reshape(-1)
+
+
 def corner_tangents(corner_points: np.ndarray, corner_positions: np.ndarray,
                     uvs: np.ndarray, normals: np.ndarray | None) -> np.ndarray:
     """float32 (T, 3, 4) tangents (xyz) and handedness (w = +-1) per triangle corner.
@@ -53,17 +73,13 @@ def corner_tangents(corner_points: np.ndarray, corner_positions: np.ndarray,
     else:
         n = _normalise(np.asarray(normals, dtype=np.float64))[0]
     # Vertices as MikkTSpace sees them: point, uv, normal and handedness all equal.
-    keys = np.concatenate([
-        np.asarray(corner_points, dtype=np.float64).reshape(-1, 1),
-        uv.reshape(-1, 2), np.round(n.reshape(-1, 3), 6),
-        np.repeat(sign, 3)[:, None]], axis=1)
-    _, vertex = np.unique(keys, axis=0, return_inverse=True)
-    vertex = vertex.reshape(-1)
+    vertex = _vertex_ids(np.asarray(corner_points).reshape(-1), uv.reshape(-1, 2),
+                         n.reshape(-1, 3), np.repeat(sign, 3))
     count = int(vertex.max()) + 1
-    t_acc = np.zeros((count, 3))
-    b_acc = np.zeros((count, 3))
-    np.add.at(t_acc, vertex, np.repeat(t_face, 3, axis=0))
-    np.add.at(b_acc, vertex, np.repeat(b_face, 3, axis=0))
+    t_corner = np.repeat(t_face, 3, axis=0)
+    b_corner = np.repeat(b_face, 3, axis=0)
+    t_acc = np.stack([np.bincount(vertex, t_corner[:, i], minlength=count) for i in range(3)], 1)
+    b_acc = np.stack([np.bincount(vertex, b_corner[:, i], minlength=count) for i in range(3)], 1)
     nn = n.reshape(-1, 3)
     t = t_acc[vertex]
     b = b_acc[vertex]

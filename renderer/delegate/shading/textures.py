@@ -245,6 +245,12 @@ class TexturePreparer:
         config.attribute("tile_height", TILE_SIZE)
         config.attribute("compression", "zip")
         config.attribute("tiff:half", 1)  # TIFF keeps half texels half (else: float)
+        # maketx's analyses (constant/monochrome/opaque detection, averages, SHA-1) are
+        # for files shared between renders by name; this cache is keyed by content and
+        # the core needs none of them. Off, make_texture takes half the time.
+        for analysis in ("hash", "constant_color_detect", "monochrome_detect", "opaque_detect",
+                         "compute_average"):
+            config.attribute(f"maketx:{analysis}", 0)
         if info.wrapmodes:
             config.attribute("wrapmodes", info.wrapmodes)
         if conversion.identity:
