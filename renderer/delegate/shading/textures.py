@@ -393,7 +393,21 @@ def _inspect(source: _Source) -> _ImageInfo:
     )
 
 
+# (path, mtime, size) -> sha256: scene rebuilds (animated structure) and every material
+# that names a file hash it once per process.
+_DIGESTS: dict[tuple[str, int, int], str] = {}
+
+
 def _file_digest(path: Path) -> str:
+    stat = path.stat()
+    key = (str(path), stat.st_mtime_ns, stat.st_size)
+    found = _DIGESTS.get(key)
+    if found is None:
+        found = _DIGESTS[key] = _hash_file(path)
+    return found
+
+
+def _hash_file(path: Path) -> str:
     digest = hashlib.sha256()
     with path.open("rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
