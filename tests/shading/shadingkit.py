@@ -32,7 +32,10 @@ def write_image(path: Path, pixels: np.ndarray, fmt=oiio.UINT8, **attributes) ->
 
 
 def read_texels(path: str, fmt=oiio.FLOAT) -> np.ndarray:
-    buf = oiio.ImageBuf(path)
+    """The texels as stored (straight alpha: OIIO does not premultiply them)."""
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    buf = oiio.ImageBuf(str(path), 0, 0, config)
     assert not buf.has_error, buf.geterror()
     return np.asarray(buf.get_pixels(fmt))
 

@@ -140,6 +140,51 @@ def test_auto_follows_the_files_colour_metadata(tmp_path):
     assert np.array_equal(read_texels(prepared), texels)
 
 
+def _png(path: Path, gamma: int | None) -> Path:
+    """An 8-bit RGB PNG written by hand: no colour chunk at all, or a gAMA chunk."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(
+            ">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    rows = b"".join(b"\x00" + bytes(range(3 * 16 * y % 256, 3 * 16 * y % 256 + 48))
+                    for y in range(1, 5))
+    header = chunk(b"IHDR", struct.pack(">IIBBBBB", 16, 4, 8, 2, 0, 0, 0))
+    gama = chunk(b"gAMA", struct.pack(">I", gamma)) if gamma else b""
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + header + gama + chunk(b"IDAT", zlib.compress(rows))
+                     + chunk(b"IEND", b""))
+    return path
+
+
+def test_auto_reads_a_pngs_own_gamma_and_ignores_oiios_default_guess(tmp_path):
+    bare = _png(tmp_path / "bare.png", None)  # says nothing: the spec's 8-bit rule (sRGB)
+    linear = _png(tmp_path / "linear.png", 100000)  # gAMA 1.0: linear
+    texels = read_texels(str(bare))
+    bare_prepared, _ = _prepare(bare, "lin_rec709_scene")
+    decoded = _ocio("srgb_rec709_scene", "lin_rec709_scene", texels)
+    assert np.array_equal(read_texels(bare_prepared), decoded.astype(np.float16).astype(np.float32))
+    linear_prepared, _ = _prepare(linear, "lin_rec709_scene")
+    assert np.array_equal(read_texels(linear_prepared), texels)
+
+
+# The public assets live beside the checkouts (/work/shared/assets; README there).
+ASSETS = next((p / "shared" / "assets" / "usd-wg" / "TextureFileFormatTests"
+               for p in Path(__file__).resolve().parents if (p / "shared" / "assets").is_dir()),
+              Path("/nonexistent"))
+
+
+@pytest.mark.skipif(not ASSETS.is_dir(), reason="the shared public assets are not here")
+def test_a_16_bit_png_with_an_srgb_icc_profile_is_decoded(tmp_path):
+    # usd-wg's TextureFileFormatTests: its 16-bit PNG carries an sRGB IEC61966-2.1 profile;
+    # usdrecord shows it like the 8-bit one.
+    path = ASSETS / "png_rgb_16-bit.png"
+    prepared, _ = _prepare(path, "lin_rec709_scene")
+    texels = read_texels(str(path))
+    expected = _ocio("srgb_rec709_scene", "lin_rec709_scene", texels[:, :, :3])
+    assert np.allclose(read_texels(prepared)[:, :, :3], expected, rtol=1e-6, atol=1e-7)
+
+
 def test_the_file_attributes_colour_space_metadata_names_the_source(tmp_path):
     texels = _ramp_rgba()[:, :, :3]
     write_image(tmp_path / "lin.png", texels)

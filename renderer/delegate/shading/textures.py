@@ -8,8 +8,8 @@ raw (data inputs). docs/textures.md is the user's page for all of it.
   written to the cache first: OIIO cannot open a package path.
 - Colour, per the UsdPreviewSurface spec's `sourceColorSpace`: `sRGB` decodes the sRGB
   transfer function (RGB, never alpha); `raw` takes the texels as they are; `auto` takes
-  the file's colour-space metadata where the format carries one, else sRGB for 8-bit
-  images of 3 or 4 channels, else raw. The file attribute's `colorSpace` metadata, when
+  the file's own colour-space metadata (not OIIO's default guess for PNG/JPEG), else sRGB
+  for 8-bit images of 3 or 4 channels, else raw. The file attribute's `colorSpace` metadata, when
   authored, names the source space instead. Textures driving colour inputs are then
   converted with OCIO into the rendering space (raw colour texels are linear Rec.709,
   USD's space for colour without an opinion); data textures (roughness, normal,
@@ -44,9 +44,11 @@ UDIM_TOKEN = "<UDIM>"
 UDIM_TILES = range(1001, 2000)  # ten tiles across, up to 99 rows
 SRGB_SPACE = "srgb_rec709_scene"
 TILE_SIZE = 64
-# Formats whose OIIO readers report `oiio:ColorSpace` sRGB as a default guess, not from
-# the file: for them `auto` follows the spec's 8-bit rule instead.
+# Formats whose OIIO readers report `oiio:ColorSpace` sRGB by default when the file says
+# nothing: there, sRGB counts as the file's only with an ICC profile behind it; other
+# spaces (a PNG's gAMA 1.0 reads as lin_rec709_scene) always come from the file.
 _GUESSED_METADATA = {"png", "jpeg", "gif", "bmp", "targa", "ico", "pnm", "webp"}
+_SRGB_NAMES = {"srgb_rec709_scene", "srgb", "srgb_texture", "srgb - texture", "srgb_tx"}
 # Bump when the prepared files change for the same input and conversion.
 _PREPARATION_VERSION = "1"
 
@@ -380,8 +382,11 @@ def _inspect(source: _Source) -> _ImageInfo:
     finally:
         image.close()
     space = spec.get_string_attribute("oiio:ColorSpace") or None
-    if format_name in _GUESSED_METADATA:
-        space = None
+    if space and format_name in _GUESSED_METADATA and space.lower() in _SRGB_NAMES \
+            and spec.getattribute("ICCProfile") is None:
+        space = None  # OIIO's default for the format, not read from the file
+    if space and space.endswith("_display"):
+        space = None  # a display encoding (OIIO's reading of some ICC profiles), not a texture's
     return _ImageInfo(
         channels=spec.nchannels,
         eight_bit=spec.format.basetype in (oiio.UINT8, oiio.INT8),
