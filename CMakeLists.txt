@@ -27,6 +27,12 @@ find_package(TBB REQUIRED)
 find_library(OPENVDB_LIBRARY openvdb REQUIRED)
 find_library(IMATH_LIBRARY NAMES Imath Imath-3_1 REQUIRED)
 find_path(OPENVDB_INCLUDE_DIR openvdb/openvdb.h REQUIRED)
+# Texture lookups go through OpenImageIO's TextureSystem (Debian's libopenimageio-dev).
+# Found by hand: Debian's OpenImageIOConfig.cmake names /usr/include/opencv4 among the
+# target's include directories, which CMake rejects where OpenCV's headers are absent.
+find_path(OIIO_INCLUDE_DIR OpenImageIO/texture.h REQUIRED)
+find_library(OIIO_LIBRARY OpenImageIO REQUIRED)
+find_library(OIIO_UTIL_LIBRARY OpenImageIO_Util REQUIRED)
 
 set(CORE renderer/core)
 set(TESSERA_KERNEL_SOURCES
@@ -48,6 +54,9 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/geometry/scene_queries.cpp
   ${CORE}/geometry/scene_lights.cpp
   ${CORE}/film/film.cpp
+  ${CORE}/shading/program.cpp
+  ${CORE}/shading/shade.cpp
+  ${CORE}/shading/textures.cpp
   ${CORE}/integrator/path_stream.cpp
   ${CORE}/integrator/path_tracer.cpp
   ${CORE}/integrator/render.cpp
@@ -62,6 +71,7 @@ set(TESSERA_BINDING_SOURCES
   ${CORE}/bindings/volumes.cpp
   ${CORE}/bindings/scene.cpp
   ${CORE}/bindings/render.cpp
+  ${CORE}/bindings/shading.cpp
   ${CORE}/bindings/test_entry_points.cpp
 )
 # The lanes' arithmetic must round as the scalar code's does: no fused multiply-adds
@@ -99,7 +109,9 @@ function(tessera_core_module MODULE ARCH_OPTIONS)
   add_library(${KERNEL} STATIC ${TESSERA_KERNEL_SOURCES})
   target_include_directories(${KERNEL} PUBLIC ${CORE})
   target_include_directories(${KERNEL} SYSTEM PUBLIC ${OPENVDB_INCLUDE_DIR})
-  target_link_libraries(${KERNEL} PUBLIC embree TBB::tbb ${OPENVDB_LIBRARY} ${IMATH_LIBRARY})
+  target_include_directories(${KERNEL} SYSTEM PRIVATE ${OIIO_INCLUDE_DIR})
+  target_link_libraries(${KERNEL} PUBLIC embree TBB::tbb ${OPENVDB_LIBRARY} ${IMATH_LIBRARY} ${OIIO_LIBRARY}
+                        ${OIIO_UTIL_LIBRARY})
   target_compile_options(${KERNEL} PRIVATE ${TESSERA_WARNINGS} -fno-math-errno ${TESSERA_FP_OPTIONS}
                          ${ARCH_OPTIONS} ${TESSERA_INLINE_PARAMS})
   # The kernel lives inside the Python module, where nothing replaces its functions: with

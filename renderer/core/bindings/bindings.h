@@ -19,6 +19,7 @@ namespace nb = nanobind;
 
 using Points = nb::ndarray<const float, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
 using Corners3 = nb::ndarray<const float, nb::shape<-1, 3, 3>, nb::c_contig, nb::device::cpu>;
+using CornersN = nb::ndarray<const float, nb::shape<-1, 3, -1>, nb::c_contig, nb::device::cpu>;
 using Corners2 = nb::ndarray<const float, nb::shape<-1, 3, 2>, nb::c_contig, nb::device::cpu>;
 using Triangles = nb::ndarray<const uint32_t, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
 using Indices = nb::ndarray<const uint32_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
@@ -46,6 +47,8 @@ inline std::vector<Vec3> to_vec3(const float *data, size_t count) {
 void bind_structs(nb::module_ &m);
 // volumes.cpp: VDB grids, loaded and written.
 void bind_volumes(nb::module_ &m);
+// shading.cpp: shading programs and the texture cache.
+void bind_shading(nb::module_ &m);
 // scene.cpp: the Scene the delegate fills.
 nb::class_<Scene> bind_scene(nb::module_ &m);
 // render.cpp: render() and its result.

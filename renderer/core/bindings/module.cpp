@@ -25,6 +25,7 @@ NB_MODULE(TESSERA_MODULE_NAME, m) {
 
   bind_structs(m);
   bind_volumes(m);
+  bind_shading(m);
   nb::class_<Scene> scene = bind_scene(m);
   bind_render(m);
   bind_test_entry_points(m, scene);

@@ -3,6 +3,7 @@
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/shared_ptr.h>
+#include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
 #include <memory>
@@ -49,7 +50,8 @@ nb::class_<Scene> bind_scene(nb::module_ &m) {
       .def(
           "add_mesh",
           [](Scene &s, Points points, Triangles triangles, Indices material_ids, std::optional<Corners3> normals,
-             std::optional<Corners2> uvs, std::optional<Corners3> colors) {
+             std::optional<Corners2> uvs, std::optional<Corners3> colors, std::optional<nb::dict> primvars,
+             std::optional<CornersN> tangents) {
             Mesh mesh;
             mesh.points = to_vec3(points.data(), points.shape(0));
             mesh.triangles.assign(triangles.data(), triangles.data() + triangles.size());
@@ -69,10 +71,28 @@ nb::class_<Scene> bind_scene(nb::module_ &m) {
               if (colors->shape(0) != t) throw std::invalid_argument("colors must be (T,3,3)");
               mesh.colors = to_vec3(colors->data(), 3 * t);
             }
+            if (primvars) {
+              for (auto [key, value] : *primvars) {
+                const std::string name = nb::cast<std::string>(key);
+                auto a = nb::cast<CornersN>(value);
+                if (a.shape(0) != t || a.shape(2) < 1 || a.shape(2) > 4)
+                  throw std::invalid_argument("primvar '" + name + "' must be float32 (T,3,k), k in 1..4");
+                MeshPrimvar p;
+                p.name = intern_primvar_name(name);
+                p.components = int(a.shape(2));
+                p.values.assign(a.data(), a.data() + a.size());
+                mesh.primvars.push_back(std::move(p));
+              }
+            }
+            if (tangents) {
+              if (tangents->shape(0) != t || tangents->shape(2) != 4)
+                throw std::invalid_argument("tangents must be float32 (T,3,4)");
+              mesh.tangents.assign(tangents->data(), tangents->data() + tangents->size());
+            }
             return s.add_mesh(std::move(mesh));
           },
           "points"_a, "triangles"_a, "material_ids"_a, "normals"_a = nb::none(), "uvs"_a = nb::none(),
-          "colors"_a = nb::none())
+          "colors"_a = nb::none(), "primvars"_a = nb::none(), "tangents"_a = nb::none())
       .def(
           "set_mesh_points",
           [](Scene &s, uint32_t id, Points points, std::optional<Corners3> normals) {
@@ -81,8 +101,16 @@ nb::class_<Scene> bind_scene(nb::module_ &m) {
             s.set_mesh_points(id, to_vec3(points.data(), points.shape(0)), std::move(n));
           },
           "mesh"_a, "points"_a, "normals"_a = nb::none())
-      .def("add_material", &Scene::add_material)
-      .def("set_material", &Scene::set_material)
+      .def(
+          "add_material",
+          [](Scene &s, const PreviewSurface &m, const ShadingProgram *program) { return s.add_material(m, program); },
+          "surface"_a, "program"_a = nb::none())
+      .def(
+          "set_material",
+          [](Scene &s, uint32_t id, const PreviewSurface &m, const ShadingProgram *program) {
+            s.set_material(id, m, program);
+          },
+          "material"_a, "surface"_a, "program"_a = nb::none())
       .def(
           "add_instance",
           [](Scene &s, uint32_t mesh, Matrix xform, int32_t prim_id, int32_t instance_id, bool double_sided,

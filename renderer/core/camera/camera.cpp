@@ -10,6 +10,12 @@ CameraModel::CameraModel(const Camera &c, int width, int height)
     // focalLength is in tenths of a scene unit; the aperture diameter is f / N.
     lens_radius_ = (c.focal_length / 10) / (2 * c.f_stop);
   }
+  const float pixel = c.vertical_aperture / float(std::max(1, height));  // tenths of a unit
+  if (c.orthographic) {
+    pixel_cone_.width = pixel / 10 * length(xf_.vector(Vec3(0, 1, 0)));
+  } else {
+    pixel_cone_.spread = pixel / std::max(1e-8f, c.focal_length);
+  }
 }
 
 // integrator/path_stream.cpp's generate_pinhole repeats the pinhole case's operations.

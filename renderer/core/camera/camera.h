@@ -22,6 +22,11 @@ struct Ray {
   float tmin = 0, tmax = kInf;
 };
 
+// A ray cone (integrator/vertex.h): width at the ray's origin, spread angle (radians).
+struct RayCone {
+  float width = 0, spread = 0;
+};
+
 class CameraModel {
  public:
   CameraModel() = default;
@@ -37,6 +42,9 @@ class CameraModel {
   // (integrator/path_stream.cpp, for a pinhole: perspective without a lens).
   bool is_pinhole() const { return !c_.orthographic && !(lens_radius_ > 0); }
   const Camera &camera() const { return c_; }
+  // The cone of a camera ray: a pixel's angle for a perspective camera (the lens's
+  // aperture is not counted), a pixel's width for an orthographic one.
+  RayCone pixel_cone() const { return pixel_cone_; }
   int width() const { return width_; }
   int height() const { return height_; }
 
@@ -45,6 +53,7 @@ class CameraModel {
   Transform xf_;
   int width_ = 1, height_ = 1;
   float lens_radius_ = 0;
+  RayCone pixel_cone_;
 };
 
 }  // namespace tessera

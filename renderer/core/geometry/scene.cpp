@@ -22,13 +22,27 @@ void error_callback(void *, RTCError code, const char *message) {
 
 }  // namespace
 
-// opacityThreshold cut-outs: the surface is absent where opacity < threshold.
+// opacityThreshold cut-outs: the surface is absent where opacity < threshold. A bound
+// opacity is evaluated at the hit (its slice of the program alone), for camera, path and
+// shadow rays alike (this filter is both the intersect and the occluded one).
 void mesh_cutout_filter(const RTCFilterFunctionNArguments *args) {
   auto *mesh = static_cast<const Mesh *>(args->geometryUserPtr);
+  const Scene &scene = *mesh->owner;
   for (unsigned i = 0; i < args->N; ++i) {
     if (args->valid[i] != -1) continue;
-    unsigned prim = RTCHitN_primID(args->hit, args->N, i);
-    if (mesh->owner->material_cutout_hides(mesh->material_ids[prim])) args->valid[i] = 0;
+    const unsigned prim = RTCHitN_primID(args->hit, args->N, i);
+    const uint32_t material = mesh->material_ids[prim];
+    const ShadingProgram *program = scene.program(material);
+    if (program && program->has_cutout(scene.material(material))) {
+      ShadingContext ctx;
+      ctx.mesh = mesh;
+      ctx.triangle = prim;
+      ctx.b1 = RTCHitN_u(args->hit, args->N, i);
+      ctx.b2 = RTCHitN_v(args->hit, args->N, i);
+      if (program->cutout_hides(ctx, scene.material(material))) args->valid[i] = 0;
+    } else if (scene.material_cutout_hides(material)) {
+      args->valid[i] = 0;
+    }
   }
 }
 
@@ -64,6 +78,10 @@ uint32_t Scene::add_mesh(Mesh mesh) {
   if (!mesh.normals.empty() && mesh.normals.size() != 3 * t) throw std::invalid_argument("normals must be per corner");
   if (!mesh.uvs.empty() && mesh.uvs.size() != 3 * t) throw std::invalid_argument("uvs must be per corner");
   if (!mesh.colors.empty() && mesh.colors.size() != 3 * t) throw std::invalid_argument("colors must be per corner");
+  if (!mesh.tangents.empty() && mesh.tangents.size() != 12 * t) throw std::invalid_argument("tangents must be (T,3,4)");
+  for (const MeshPrimvar &p : mesh.primvars)
+    if (p.components < 1 || p.components > 4 || p.values.size() != 3 * t * size_t(p.components))
+      throw std::invalid_argument("primvars must be (T,3,k) with k in 1..4");
   auto m = std::make_unique<Mesh>(std::move(mesh));
   m->used_materials = m->material_ids;
   std::sort(m->used_materials.begin(), m->used_materials.end());
@@ -88,14 +106,27 @@ void Scene::set_mesh_points(uint32_t id, std::vector<Vec3> points, std::vector<V
   lights_dirty_ = true;
 }
 
-uint32_t Scene::add_material(const PreviewSurface &m) {
+namespace {
+std::shared_ptr<const ShadingProgram> compiled(const ShadingProgram *program) {
+  if (!program) return nullptr;
+  auto p = std::make_shared<ShadingProgram>(*program);
+  p->compile();
+  return p;
+}
+}  // namespace
+
+uint32_t Scene::add_material(const PreviewSurface &m, const ShadingProgram *program) {
+  auto p = compiled(program);
   materials_.push_back(m);
+  programs_.push_back(std::move(p));
   lights_dirty_ = true;
   return uint32_t(materials_.size() - 1);
 }
 
-void Scene::set_material(uint32_t id, const PreviewSurface &m) {
+void Scene::set_material(uint32_t id, const PreviewSurface &m, const ShadingProgram *program) {
+  auto p = compiled(program);
   materials_.at(id) = m;
+  programs_.at(id) = std::move(p);
   lights_dirty_ = true;
   for (auto &mesh : meshes_) mesh->dirty = true;  // cut-out filters may change
   for (auto &inst : instances_) inst.dirty = true;
@@ -202,7 +233,8 @@ void Scene::build_mesh(Mesh &m) {
   std::copy(m.triangles.begin(), m.triangles.end(), idx);
   m.has_cutout = false;
   for (uint32_t mat : m.used_materials)
-    if (materials_[mat].is_cutout()) m.has_cutout = true;
+    if (materials_[mat].is_cutout() || (programs_[mat] && programs_[mat]->has_cutout(materials_[mat])))
+      m.has_cutout = true;
   if (m.has_cutout) {
     rtcSetGeometryUserData(g, &m);
     rtcSetGeometryIntersectFilterFunction(g, mesh_cutout_filter);

@@ -14,12 +14,20 @@
 #include "camera/camera.h"
 #include "lights/light.h"
 #include "materials/preview_surface.h"
+#include "shading/program.h"
 #include "math/vec.h"
 #include "sampling/alias_table.h"
 #include "volumes/tracking.h"
 #include "volumes/volume.h"
 
 namespace tessera {
+
+// A named per-corner primvar: `components` (1..4) floats per corner, 3 corners per triangle.
+struct MeshPrimvar {
+  uint32_t name = 0;  // intern_primvar_name (shading/program.h)
+  int components = 1;
+  std::vector<float> values;
+};
 
 struct Mesh {
   std::vector<Vec3> points;
@@ -28,6 +36,8 @@ struct Mesh {
   std::vector<Vec3> normals;           // 3 per triangle (corners) or empty
   std::vector<Vec2> uvs;               // 3 per triangle or empty
   std::vector<Vec3> colors;            // 3 per triangle or empty
+  std::vector<MeshPrimvar> primvars;   // what shading programs read
+  std::vector<float> tangents;         // 3 corners x (xyz, handedness w) per triangle, or empty
   // Unit geometric normal per triangle, object space, refreshed with the BLAS: an
   // identity instance's hits read it instead of a cross product and a square root.
   std::vector<Vec3> face_normals;
@@ -77,7 +87,9 @@ struct SurfacePoint {
   Vec3 p;
   Vec3 ng;        // geometric normal on the front side
   Vec3 ns;        // shading normal on the front side
-  Vec3 dpdu;      // from uvs when present (tangent for the `normal` input)
+  // The tangent frame of the `normal` input, world space: from `tangents` (dpdv is then
+  // w * cross(N, T), MikkTSpace's bitangent) or else dP/du and dP/dv of `uvs`; zero without.
+  Vec3 dpdu, dpdv;
   Vec2 uv;
   Vec3 vertex_color{1, 1, 1};
   uint32_t material = 0;
@@ -93,8 +105,9 @@ class Scene {
 
   uint32_t add_mesh(Mesh mesh);
   void set_mesh_points(uint32_t id, std::vector<Vec3> points, std::vector<Vec3> normals);
-  uint32_t add_material(const PreviewSurface &m);
-  void set_material(uint32_t id, const PreviewSurface &m);
+  // `program` (may be null) is compiled here (ShadingProgram::compile, which throws).
+  uint32_t add_material(const PreviewSurface &m, const ShadingProgram *program = nullptr);
+  void set_material(uint32_t id, const PreviewSurface &m, const ShadingProgram *program = nullptr);
   uint32_t add_instance(uint32_t mesh, const double *xform, int32_t prim_id, int32_t instance_id,
                         bool double_sided, bool left_handed);
   void set_instance_transform(uint32_t id, const double *xform);
@@ -157,10 +170,19 @@ class Scene {
 
   const Camera &camera() const { return camera_; }
   const PreviewSurface &material(uint32_t id) const { return materials_[id]; }
+  // The material's shading program, or null (its inputs are all constants).
+  const ShadingProgram *program(uint32_t id) const { return programs_[id].get(); }
   size_t material_count() const { return materials_.size(); }
   const std::vector<LightInstance> &lights() const { return lights_; }
   const AliasTable &light_table() const { return light_table_; }
   const std::vector<uint32_t> &infinite_lights() const { return infinite_lights_; }
+  // sample_light() of lights()[index] from p; a triangle of a textured emissiveColor gets
+  // its program's emission at the sampled point. Next-event estimation samples through it.
+  bool sample_scene_light(uint32_t index, Vec3 p, Vec2 u, LightSample *ls) const;
+  // Whether lights()[index] is a triangle of a textured emitter (the path stream's lanes
+  // leave those to sample_scene_light).
+  bool light_textured(uint32_t index) const { return index < light_textured_.size() && light_textured_[index]; }
+  bool has_textured_lights() const { return !light_textured_.empty(); }
   // Index into lights() of an emissive triangle, or -1.
   int32_t triangle_light(uint32_t instance, uint32_t triangle) const;
   const Instance &instance(uint32_t id) const { return instances_[id]; }
@@ -174,6 +196,8 @@ class Scene {
  private:
   void build_mesh(Mesh &m);
   void build_lights();
+  // The emissiveColor of a textured emitter's program at (b1, b2) of a triangle of m.
+  Vec3 textured_emission(const Mesh &m, uint32_t triangle, float b1, float b2) const;
 
   RTCDevice device_ = nullptr;
   RTCScene top_ = nullptr;
@@ -184,6 +208,7 @@ class Scene {
   std::vector<Instance> instances_;
   std::vector<InstanceView> instance_views_;
   std::vector<PreviewSurface> materials_;
+  std::vector<std::shared_ptr<const ShadingProgram>> programs_;  // per material, or null
   std::vector<Light> authored_lights_;
   Camera camera_;
   std::vector<VolumeInstance> volumes_;
@@ -191,6 +216,7 @@ class Scene {
   bool lights_dirty_ = true, top_dirty_ = true;
 
   std::vector<LightInstance> lights_;
+  std::vector<uint8_t> light_textured_;  // per light (empty: none is textured)
   std::vector<uint32_t> area_lights_;      // indices into lights_ that rays can hit
   std::vector<uint32_t> infinite_lights_;  // distant and dome
   std::vector<std::vector<int32_t>> instance_triangle_lights_;

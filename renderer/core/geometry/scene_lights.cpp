@@ -78,6 +78,7 @@ void Scene::build_lights() {
   scene_radius_ = std::max(1e-3f, 0.5f * length(hi - lo));
 
   lights_.clear();
+  light_textured_.clear();
   area_lights_.clear();
   infinite_lights_.clear();
   for (const Light &a : authored_lights_) {
@@ -92,27 +93,47 @@ void Scene::build_lights() {
   for (uint32_t i = 0; i < instances_.size(); ++i) {
     const Instance &inst = instances_[i];
     const Mesh &m = *meshes_[inst.mesh];
+    // A textured emissiveColor (bound to a program) makes its triangles lights too: their
+    // power from the program at a few points, their radiance evaluated where NEE samples
+    // them (sample_scene_light).
+    auto textured = [&](uint32_t id) {
+      return programs_[id] && programs_[id]->binds(ShadingInput::emissive_color);
+    };
     bool emissive = false;
-    for (uint32_t id : m.used_materials) emissive |= materials_[id].is_emissive();
+    for (uint32_t id : m.used_materials) emissive |= materials_[id].is_emissive() || textured(id);
     if (!emissive) continue;
     for (uint32_t t = 0; t < m.triangle_count(); ++t) {
-      const PreviewSurface &mat = materials_[m.material_ids[t]];
+      const uint32_t material = m.material_ids[t];
+      const bool is_textured = textured(material);
+      Vec3 emission = materials_[material].emissive_color;
+      if (is_textured) {
+        // The mean of the program's emission at the centroid and near each corner: only
+        // light selection reads it (a triangle it misses stays reachable by BSDF rays).
+        static constexpr float kPoints[4][2] = {{1 / 3.0f, 1 / 3.0f}, {0.1f, 0.1f}, {0.8f, 0.1f}, {0.1f, 0.8f}};
+        emission = Vec3(0);
+        for (const auto &b : kPoints) emission += textured_emission(m, t, b[0], b[1]) * 0.25f;
+      }
       // A non-finite emission would poison light selection for the whole scene.
-      if (!mat.is_emissive() || !is_finite(mat.emissive_color)) continue;
+      if (is_black(emission) || !is_finite(emission)) continue;
       LightInstance l{};
       if (!TriangleLight::prepare(inst.xf.point(m.points[m.triangles[3 * t]]),
                                   inst.xf.point(m.points[m.triangles[3 * t + 1]]),
                                   inst.xf.point(m.points[m.triangles[3 * t + 2]]), inst.flip, inst.double_sided,
-                                  mat.emissive_color, &l))
+                                  emission, &l))
         continue;
       l.instance = i;
       l.triangle = t;
       l.prim_id = inst.prim_id;
       if (instance_triangle_lights_[i].empty()) instance_triangle_lights_[i].assign(m.triangle_count(), -1);
       instance_triangle_lights_[i][t] = int32_t(lights_.size());
+      if (is_textured) {
+        light_textured_.resize(lights_.size() + 1, 0);
+        light_textured_.back() = 1;
+      }
       lights_.push_back(l);
     }
   }
+  if (!light_textured_.empty()) light_textured_.resize(lights_.size(), 0);
   std::vector<float> power(lights_.size());
   for (size_t i = 0; i < lights_.size(); ++i) power[i] = light_power(lights_[i], scene_radius_);
   light_table_ = AliasTable(power);
@@ -137,6 +158,36 @@ void Scene::build_lights() {
   }
   top_dirty_ = true;
   lights_dirty_ = false;
+}
+
+Vec3 Scene::textured_emission(const Mesh &m, uint32_t triangle, float b1, float b2) const {
+  const uint32_t material = m.material_ids[triangle];
+  PreviewSurface surface = materials_[material];
+  ShadingContext ctx;
+  ctx.mesh = &m;
+  ctx.triangle = triangle;
+  ctx.b1 = b1;
+  ctx.b2 = b2;
+  programs_[material]->shade(ctx, &surface);
+  return is_finite(surface.emissive_color) ? vmax(Vec3(0), surface.emissive_color) : Vec3(0);
+}
+
+bool Scene::sample_scene_light(uint32_t index, Vec3 p, Vec2 u, LightSample *ls) const {
+  const LightInstance &l = lights_[index];
+  if (!sample_light(l, p, u, ls)) return false;
+  if (index < light_textured_.size() && light_textured_[index]) {
+    // The sampled point's barycentrics on the triangle (its world corners), then the
+    // program there, with no footprint (the finest MIP level).
+    const Vec3 x = p + ls->wi * ls->dist, e1 = l.p1 - l.p0, e2 = l.p2 - l.p0, v = x - l.p0;
+    const float a11 = dot(e1, e1), a12 = dot(e1, e2), a22 = dot(e2, e2);
+    const float det = difference_of_products(a11, a22, a12, a12);
+    if (!(det > 0)) return false;
+    const float r1 = dot(v, e1), r2 = dot(v, e2);
+    const float b1 = clamp01(difference_of_products(a22, r1, a12, r2) / det);
+    const float b2 = std::min(1 - b1, clamp01(difference_of_products(a11, r2, a12, r1) / det));
+    ls->Li = textured_emission(*meshes_[instances_[l.instance].mesh], l.triangle, b1, b2);
+  }
+  return true;
 }
 
 int32_t Scene::triangle_light(uint32_t instance, uint32_t triangle) const {

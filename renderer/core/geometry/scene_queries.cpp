@@ -154,8 +154,10 @@ SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {
   if (inst.flip) ng = -ng;
   sp.ng = ng;
   sp.ns = ng;
+  Vec3 n_object(0);  // the interpolated object-space normal, when there are normals
   if (!m.normals.empty()) {
     Vec3 n = m.normals[3 * t] * b0 + m.normals[3 * t + 1] * b1 + m.normals[3 * t + 2] * b2;
+    n_object = n;
     if (!inst.identity) n = inst.xf.normal(n);
     float len = length(n);
     if (len > 0 && std::isfinite(len)) {
@@ -168,7 +170,26 @@ SurfacePoint Scene::surface_point(const Ray &ray, const Hit &hit) const {
     sp.uv = {uv0.x * b0 + uv1.x * b1 + uv2.x * b2, uv0.y * b0 + uv1.y * b1 + uv2.y * b2};
     float du1 = uv1.x - uv0.x, dv1 = uv1.y - uv0.y, du2 = uv2.x - uv0.x, dv2 = uv2.y - uv0.y;
     float det = difference_of_products(du1, dv2, dv1, du2);
-    if (std::fabs(det) > 1e-12f) sp.dpdu = ((p1 - p0) * dv2 - (p2 - p0) * dv1) / det;
+    if (std::fabs(det) > 1e-12f) {
+      sp.dpdu = ((p1 - p0) * dv2 - (p2 - p0) * dv1) / det;
+      sp.dpdv = ((p2 - p0) * du1 - (p1 - p0) * du2) / det;
+    }
+  }
+  if (!m.tangents.empty()) {
+    // MikkTSpace: the bitangent is w * cross(N, T) in the space the tangents were made in
+    // (object space, against the mesh's normal); transformed with T, so that mirroring
+    // transforms keep the handedness the author baked.
+    const float *c = &m.tangents[12 * size_t(t)];
+    const Vec3 tangent = Vec3(c[0], c[1], c[2]) * b0 + Vec3(c[4], c[5], c[6]) * b1 + Vec3(c[8], c[9], c[10]) * b2;
+    const float w = c[3] < 0 ? -1.0f : 1.0f;  // one handedness per triangle (its first corner's)
+    Vec3 n = n_object;
+    if (is_black(n)) {
+      const Vec3 q0 = m.points[m.triangles[3 * t]];
+      n = cross(m.points[m.triangles[3 * t + 1]] - q0, m.points[m.triangles[3 * t + 2]] - q0);
+    }
+    const Vec3 bitangent = cross(n, tangent) * w;
+    sp.dpdu = inst.identity ? tangent : inst.xf.vector(tangent);
+    sp.dpdv = inst.identity ? bitangent : inst.xf.vector(bitangent);
   }
   if (!m.colors.empty())
     sp.vertex_color = m.colors[3 * t] * b0 + m.colors[3 * t + 1] * b1 + m.colors[3 * t + 2] * b2;

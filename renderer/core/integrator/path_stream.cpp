@@ -78,9 +78,10 @@ class LightGather {
 constexpr uint32_t kReorder = 256;
 
 // A material whose vertices the lanes handle together: plain Lambert, not emissive, no
-// constant normal input. Every other vertex takes advance_path(), one lane at a time.
-bool lane_material(const PreviewSurface &m) {
-  return is_plain_lambert(m) && !m.is_emissive() && m.normal.x == 0 && m.normal.y == 0 && m.normal.z == 1;
+// constant normal input, no shading program. Every other vertex takes advance_path(), one lane at a time.
+bool lane_material(const PreviewSurface &m, const ShadingProgram *program) {
+  return !program && is_plain_lambert(m) && !m.is_emissive() && m.normal.x == 0 && m.normal.y == 0 &&
+         m.normal.z == 1;
 }
 
 // Whether lane vertices may run at all: not with volumes (every segment is tracked), nor
@@ -100,7 +101,7 @@ bool lanes_usable(const Scene &scene) {
 #define TESSERA_LANE_VERTEX(X)                                                                                \
   X(V3, beta, beta) X(V3, beta_before, beta_before) X(V3, w_diffuse, w_diffuse) X(V3, w_specular, w_specular) \
   X(V3, prev_p, prev_p) X(F, bsdf_pdf, bsdf_pdf) X(I, depth, depth) X(I, delta_bounce, delta_bounce)          \
-  X(I, passes_through_lights, passes_through_lights)
+  X(I, passes_through_lights, passes_through_lights) X(F, cone_width, cone_width) X(F, cone_spread, cone_spread)
 // PathSample's sums that lane vertices add to.
 #define TESSERA_LANE_SUMS(X) X(V3, L, out.L) X(V3, direct, out.direct) X(V3, indirect, out.indirect)
 #define TESSERA_LANE_FIELDS(X) TESSERA_LANE_RAY(X) TESSERA_LANE_VERTEX(X) TESSERA_LANE_SUMS(X)
@@ -145,11 +146,11 @@ class BlockStream {
       : scene_(scene), camera_(camera), filter_(filter), settings_(settings), samples_(uint32_t(samples)),
         frame_(frame), seed_(seed), block_(block), sink_(sink),
         total_(uint32_t(block.width()) * uint32_t(block.y1 - block.y0) * uint32_t(samples)),
-        initial_(scene, Ray{}, Sampler(0U, 0U)) {
+        initial_(scene, Ray{}, Sampler(0U, 0U), camera.pixel_cone()) {
     if (lanes_usable(scene))
       for (size_t m = 0; m < scene.material_count(); ++m) {
         const PreviewSurface &mat = scene.material(m);
-        lane_materials_.push_back(lane_material(mat));
+        lane_materials_.push_back(lane_material(mat, scene.program(uint32_t(m))));
         plain_base_.push_back(mat.use_vertex_color ? Vec3(1) : mat.diffuse_color);
       }
     // Lanes not traced still hold a finite ray.
@@ -286,7 +287,7 @@ class BlockStream {
     Ray ray = Scene::packet_ray(group_packet_.ray, k);
     ray.tmax = group_tmax_[k];  // Embree put the hit's distance in tfar
     seq_[index] = seq;
-    slots_[seq % kReorder].path.emplace(scene_, ray, Sampler(seeds, sample));
+    slots_[seq % kReorder].path.emplace(scene_, ray, Sampler(seeds, sample), camera_.pixel_cone());
     live_ |= 1U << index;
   }
 
@@ -534,7 +535,12 @@ void BlockStream::lane_vertex(I mask) {
     const LightGather light(lights, chosen, mask);
     l_diffuse = light.field(offsetof(LightInstance, diffuse));
     l_specular = light.field(offsetof(LightInstance, specular));
-    const I triangle = mask & (light.byte(offsetof(LightInstance, kind)) == int(LightKind::triangle));
+    I triangle = mask & (light.byte(offsetof(LightInstance, kind)) == int(LightKind::triangle));
+    // Textured emitters' triangles take sample_scene_light below, lane by lane.
+    if (scene_.has_textured_lights())
+      lanes::for_each(triangle, [&](int i) {
+        if (scene_.light_textured(chosen[i])) triangle = lanes::with_lane(triangle, i, 0);
+      });
     if (lanes::any(triangle)) {
       // Emissive triangles: triangle.cpp's TriangleLight::sample, across the lanes.
       const EmissiveTriangle<LaneMath> t{
@@ -550,9 +556,8 @@ void BlockStream::lane_vertex(I mask) {
       Li = light.field3(offsetof(LightInstance, L));
     }
     lanes::for_each(mask & ~triangle, [&](int i) {
-      const LightInstance &l = lights[chosen[i]];
       LightSample ls;
-      if (!sample_light(l, lanes::lane(p, i), {ux[i], uy[i]}, &ls)) return;
+      if (!scene_.sample_scene_light(chosen[i], lanes::lane(p, i), {ux[i], uy[i]}, &ls)) return;
       ok = lanes::with_lane(ok, i, -1);
       wi = lanes::with_lane(wi, i, ls.wi);
       Li = lanes::with_lane(Li, i, ls.Li);
@@ -607,6 +612,10 @@ void BlockStream::lane_vertex(I mask) {
   S.delta_bounce = lanes::select(alive, bs.delta, S.delta_bounce);
   S.bsdf_pdf = lanes::select(alive, bs.pdf, S.bsdf_pdf);
   S.prev_p = lanes::select(alive, p, S.prev_p);
+  // The ray cone, as advance_path carries it (integrator/vertex.h).
+  const F cone_width = cone_width_at<LaneMath>(S.cone_width, S.cone_spread, lanes::load(packet_.ray.tfar));
+  S.cone_width = lanes::select(alive, cone_width, S.cone_width);
+  S.cone_spread = lanes::select(alive, cone_spread_after_bounce<LaneMath>(S.cone_spread, bs.pdf, bs.delta), S.cone_spread);
   S.o = lanes::select(alive, offset_origin<LaneMath>(p, ng, bs.wi), S.o);
   S.d = lanes::select(alive, bs.wi, S.d);
   S.tmin = lanes::select(alive, lanes::splat(0.0f), S.tmin);
@@ -621,7 +630,7 @@ void BlockStream::lane_vertex(I mask) {
 bool stream_has_lane_work(const Scene &scene) {
   if (!lanes_usable(scene)) return false;
   for (size_t m = 0; m < scene.material_count(); ++m)
-    if (lane_material(scene.material(m))) return true;
+    if (lane_material(scene.material(m), scene.program(uint32_t(m)))) return true;
   return false;
 }
 

@@ -13,19 +13,27 @@ namespace tessera {
 
 namespace {
 
+// The shading frame, with the `normal` input (tangent space) applied: the tangent frame
+// from SurfacePoint's dpdu and dpdv (the bitangent's side from dpdv, so mirrored uvs and
+// tangents of handedness -1 flip it), the mapped normal kept on the geometric normal's side.
 Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m) {
   const Vec3 tn = m.normal;
   if (tn.x == 0 && tn.y == 0 && tn.z == 1) return Frame::from_normal(sp.ns);
-  // Constant tangent-space normal: tangent from dP/du when there are uvs.
   Vec3 t = sp.dpdu - sp.ns * dot(sp.dpdu, sp.ns);
   Frame base = Frame::from_normal(sp.ns);
   if (length_squared(t) > 0) {
     t = normalize(t);
     base.s = t;
     base.t = cross(sp.ns, t);
+    if (dot(base.t, sp.dpdv) < 0) base.t = -base.t;
   }
-  Vec3 n = base.to_world(Vec3(tn.x, tn.y, std::max(1e-4f, tn.z)));
-  return Frame::from_normal(normalize(n));
+  Vec3 n = normalize(base.to_world(Vec3(tn.x, tn.y, std::max(1e-4f, tn.z))));
+  if (!is_finite(n)) return Frame::from_normal(sp.ns);
+  // A mapped normal below the surface (strong maps on smooth normals) would shade from
+  // inside it: lift it to just above the geometric tangent plane.
+  const float c = dot(n, sp.ng);
+  if (c < 1e-3f) n = normalize(n + sp.ng * (1e-3f - c));
+  return Frame::from_normal(n);
 }
 
 // Whether the path ends by Russian roulette at the bounce after `depth` (vertex.h).
@@ -43,7 +51,7 @@ const LightInstance *sample_one_light(const Scene &scene, const Sampler &sampler
   Vec2 u = sampler.sample_2d(dim);
   const uint32_t index = scene.light_table().sample(u.x, pmf, &u.x);
   const LightInstance &l = scene.lights()[index];
-  if (!sample_light(l, p, u, ls) || !(ls->pdf > 0) || is_black(ls->Li)) return nullptr;
+  if (!scene.sample_scene_light(index, p, u, ls) || !(ls->pdf > 0) || is_black(ls->Li)) return nullptr;
   return &l;
 }
 
@@ -140,6 +148,8 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
       st.delta_bounce = false;
       st.bsdf_pdf = phase_pdf;
       st.prev_p = ev.p;
+      st.cone_width = cone_width_at<ScalarMath>(st.cone_width, st.cone_spread, length(ev.p - ray.o));
+      st.cone_spread = cone_spread_after_bounce<ScalarMath>(st.cone_spread, phase_pdf, false);
       if (roulette_ends_path(settings, sampler, depth, dim, &beta, &beta_before)) return false;
       ray.o = ev.p;
       ray.d = wi;
@@ -171,7 +181,11 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
   }
 
   const SurfacePoint sp = scene.surface_point(ray, hit);
-  const PreviewSurface &mat = scene.material(sp.material);
+  const float cone_width = cone_width_at<ScalarMath>(st.cone_width, st.cone_spread, hit.t);
+  // A material with a shading program is evaluated here; the others are read as they are.
+  const ShadingProgram *program = scene.program(sp.material);
+  const PreviewSurface shaded = program ? shade(scene, hit, sp, ray.d, cone_width) : PreviewSurface{};
+  const PreviewSurface &mat = program ? shaded : scene.material(sp.material);
   const Instance &inst = scene.instance(hit.instance);
   const Vec3 wo = -ray.d;
 
@@ -185,12 +199,17 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
   }
 
   const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
-  const PreviewSurfaceBsdf bsdf(mat, base_color, shading_frame(sp, mat), sp.ng, wo);
+  const Frame frame = shading_frame(sp, mat);
+  const PreviewSurfaceBsdf bsdf(mat, base_color, frame, sp.ng, wo);
   if (depth == 0) {
-    if (settings.surface_aovs)
-      record_first_hit(out, camera, sp, inst, bsdf.albedo());
-    else
+    if (settings.surface_aovs) {
+      // The normal AOV is the shading normal with the `normal` input applied.
+      SurfacePoint first = sp;
+      first.ns = frame.n;
+      record_first_hit(out, camera, first, inst, bsdf.albedo());
+    } else {
       record_coverage(out);
+    }
   }
   if (depth >= settings.max_depth) return false;
 
@@ -231,6 +250,8 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
   st.delta_bounce = bs.delta;
   st.bsdf_pdf = bs.pdf;
   st.prev_p = sp.p;
+  st.cone_width = cone_width;
+  st.cone_spread = cone_spread_after_bounce<ScalarMath>(st.cone_spread, bs.pdf, bs.delta);
 
   if (roulette_ends_path(settings, sampler, depth, dim, &beta, &beta_before)) return false;
   ray.o = offset_origin<ScalarMath>(sp.p, sp.ng, bs.wi);
@@ -244,7 +265,7 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
 
 PathSample trace_path(const Scene &scene, const CameraModel &camera, Ray ray, const Sampler &sampler,
                       const IntegratorSettings &settings, const Hit *camera_hit) {
-  PathState st(scene, ray, sampler);
+  PathState st(scene, ray, sampler, camera.pixel_cone());
   Hit hit = camera_hit ? *camera_hit : scene.intersect(st.ray, true);
   while (advance_path(scene, camera, settings, hit, st)) hit = scene.intersect(st.ray, st.depth == 0);
   return st.out;

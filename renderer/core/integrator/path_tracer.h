@@ -32,13 +32,16 @@ struct PathState {
   // Inline: the path stream builds one per sample from values it has just written, which
   // an out-of-line call reads back from memory a vector at a time (a store-forwarding
   // stall that showed as 2-3% of a render).
-  PathState(const Scene &scene, const Ray &camera_ray, const Sampler &s)
+  PathState(const Scene &scene, const Ray &camera_ray, const Sampler &s, RayCone cone)
       : ray(camera_ray),
+        cone_width(cone.width),
+        cone_spread(cone.spread),
         prev_p(camera_ray.o),
         sampler(s),
         // Volumes' free-flight stream; a scene without volumes never draws from it.
         rng(scene.volumes().empty() ? 0 : s.stream_seed(0x766f6c75U)) {}
   Ray ray;  // the ray to trace next
+  float cone_width, cone_spread;  // its ray cone at its origin (integrator/vertex.h)
   Vec3 beta{1};
   // The previous bounce's weights split by lobe, for UsdLux diffuse/specular multipliers
   // on emitters found by BSDF sampling; beta = beta_before * (w_diffuse + w_specular).

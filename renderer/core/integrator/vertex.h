@@ -65,4 +65,25 @@ inline typename M::V limit_indirect(typename M::V v, typename M::Mask indirect, 
   return M::select(indirect & (largest > limit), v * (limit / largest), v);
 }
 
+// Ray cones (Akenine-Moller et al., "Texture Level of Detail Strategies for Real-Time Ray
+// Tracing", Ray Tracing Gems, 2019, ch. 20): a path carries its cone's width at the ray's
+// origin and its spread angle. The width where the ray hits, `t` along it:
+template <class M>
+inline typename M::F cone_width_at(typename M::F width, typename M::F spread, typename M::F t) {
+  return width + spread * t;
+}
+
+// A bounce's widening of the cone, the rule by lobe width: a direction drawn with density
+// `pdf` (solid angle) stands for a cone of solid angle 1 / pdf, whose angle is about
+// sqrt(1 / pdf), at most kMaxBounceSpread (so a Lambert bounce, pdf <= 1/pi, adds the cap and a
+// glossy GGX lobe of alpha a about a). Delta lobes (mirrors, smooth glass) keep the spread;
+// the surface's curvature is not taken into account.
+constexpr float kMaxBounceSpread = 0.25f;
+template <class M>
+inline typename M::F cone_spread_after_bounce(typename M::F spread, typename M::F pdf, typename M::Mask delta) {
+  using F = typename M::F;
+  const F widen = M::min(F{} + kMaxBounceSpread, 1.0f / M::sqrt(M::max(pdf, F{} + 1e-12f)));
+  return M::select(delta, spread, spread + widen);
+}
+
 }  // namespace tessera
