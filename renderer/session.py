@@ -255,6 +255,8 @@ class RenderSession:
         spec = self._spec(Usd.TimeCode.Default())
         self._check_camera(spec)
         self.color = ColorManager(spec.rendering_color_space)
+        # The texture cache is process-wide: the last session opened sets its limit.
+        _core.configure_textures(float(spec.texture_cache_memory))
         self.preview_display_view = self.color.display_view(
             self.overrides.preview_display, self.overrides.preview_view)
         self.delegate = StageDelegate(

@@ -170,6 +170,21 @@ def _print_plan(session, frames: list[float], tile) -> None:
         print(f"frame {frame:g}: " + " ".join(str(p) for p in paths))
 
 
+def texture_statistics() -> str:
+    """The texture cache's counters since the process started (`_core.texture_stats`)."""
+    from tessera.renderer import _core
+
+    t = _core.texture_stats()
+    mb = 1024 * 1024
+    return (f"textures: {t.get('files_opened', 0)} files opened, cache "
+            f"{t.get('cache_memory_bytes', 0) / mb:.1f} MB in use of "
+            f"{t.get('cache_memory_limit_mb', 0):g} MB ({t.get('peak_tiles', 0)} tiles at "
+            f"most), {t.get('bytes_read', 0) / mb:.1f} MB read, "
+            f"tile hit rate {100 * t.get('hit_rate', 1.0):.1f}% "
+            f"({t.get('tile_misses', 0)} misses of {t.get('tile_lookups', 0)}), "
+            f"{t.get('lookups', 0)} lookups")
+
+
 def _say(kind: str, message: str) -> None:
     sys.stderr.write(f"tessera: {kind}: {message}\n")
     sys.stderr.flush()
@@ -279,6 +294,7 @@ def _run(args, progress: _Progress) -> int:
                     f"{s.commit_seconds:.2f} s; {'rebuilt' if s.rebuilt else 'updated'}: "
                     f"{s.instances_moved} moved, {s.meshes_refit} refit, {s.lights_updated} "
                     f"lights), write {s.write_seconds:.2f} s, {s.nan_count} NaN samples\n")
+                sys.stderr.write(f"tessera: {texture_statistics()}\n")
     finally:
         session.close()
     return int(ExitCode.PARTIAL if partial else ExitCode.OK)
