@@ -276,7 +276,8 @@ def _emitter_scene(emitters):
         uvs = np.array([[(s[i], 1 - (points[i][2] + 0.5)) for i in tri] for tri in tris], np.float32)
         mesh = scene.add_mesh(points, tris, np.full(2, m, np.uint32), uvs=uvs, primvars={"st": uvs})
         scene.add_instance(mesh, scenes.translate(0, 1.0, 0), double_sided=False)
-    scene.set_camera(core.Camera(xform=scenes.rotate_x(-90) @ scenes.translate(0, 0.9, 0), focal_length=8))
+    scene.set_camera(core.Camera(xform=scenes.rotate_x(-90) @ scenes.translate(0, 0.9, 0), focal_length=8,
+                                 near=1e-3))
     scene.commit()
     return scene
 
