@@ -184,7 +184,8 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
   const float cone_width = cone_width_at<ScalarMath>(st.cone_width, st.cone_spread, hit.t);
   // A material with a shading program is evaluated here; the others are read as they are.
   const ShadingProgram *program = scene.program(sp.material);
-  const PreviewSurface shaded = program ? shade(scene, hit, sp, ray.d, cone_width) : PreviewSurface{};
+  const PreviewSurface shaded =
+      program ? shade(scene, hit, sp, ray.d, cone_width, st.delta_bounce) : PreviewSurface{};
   const PreviewSurface &mat = program ? shaded : scene.material(sp.material);
   const Instance &inst = scene.instance(hit.instance);
   const Vec3 wo = -ray.d;

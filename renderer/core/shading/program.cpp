@@ -223,7 +223,8 @@ void ShadingProgram::run(const std::vector<uint32_t> &slice, const ShadingContex
       case Op::texture: {
         const Register &st = regs[i.src];
         float rgba[4];
-        if (textures_[size_t(i.index)]->lookup(st.v[0], st.v[1], st.dx[0], st.dx[1], st.dy[0], st.dy[1], rgba)) {
+        if (textures_[size_t(i.index)]->lookup(st.v[0], st.v[1], st.dx[0], st.dx[1], st.dy[0], st.dy[1], rgba,
+                                               ctx.anisotropic)) {
           for (int c = 0; c < 4; ++c) out.v[c] = rgba[c] * i.a[c] + i.b[c];
         } else {
           for (int c = 0; c < 4; ++c) out.v[c] = i.c[c];

@@ -35,6 +35,7 @@ struct ShadingContext {
   uint32_t triangle = 0;
   float b1 = 0, b2 = 0;
   float db1dx = 0, db2dx = 0, db1dy = 0, db2dy = 0;
+  bool anisotropic = true;  // TextureRef::lookup's filter (false after rough bounces)
 };
 
 // The UsdPreviewSurface inputs a program may drive.
@@ -121,6 +122,9 @@ class ShadingProgram {
 // The shading step after Scene::surface_point: the hit's material with its program's
 // bound inputs evaluated there, over the footprint of a ray cone of width `cone_width`
 // arriving along `dir`. A material without a program comes back as it is.
-PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width);
+// `anisotropic`: camera rays and rays after delta bounces filter anisotropically, the
+// others (wide cones after rough bounces) trilinearly.
+PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
+                     bool anisotropic = true);
 
 }  // namespace tessera

@@ -28,7 +28,8 @@ struct BarycentricGradient {
 
 }  // namespace
 
-PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width) {
+PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
+                     bool anisotropic) {
   PreviewSurface m = scene.material(sp.material);
   const ShadingProgram *program = scene.program(sp.material);
   if (!program) return m;
@@ -39,6 +40,7 @@ PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp,
   ctx.triangle = hit.triangle;
   ctx.b1 = hit.b1;
   ctx.b2 = hit.b2;
+  ctx.anisotropic = anisotropic;
   if (cone_width > 0 && std::isfinite(cone_width)) {
     // The cone's footprint on the surface is an ellipse: its minor axis is the cone's
     // width, its major axis width / |cos| along the ray's projection onto the plane.

@@ -28,6 +28,7 @@ TextureSystem *texture_system() {
     t->attribute("max_memory_MB", 1024.0f);
     // Errors are read (and reported once per texture) here, not printed by OIIO.
     t->attribute("max_errors_per_file", 1);
+    t->attribute("statistics:level", 0);
     return t;
   }();
   return ts;
@@ -127,13 +128,20 @@ void TextureRef::warn_once(const std::string &message) const {
   std::fprintf(stderr, "tessera: texture '%s': %s; using the fallback\n", path_.c_str(), message.c_str());
 }
 
-bool TextureRef::lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, float rgba[4]) const {
+bool TextureRef::lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, float rgba[4],
+                        bool anisotropic) const {
   if (!readable_ || !std::isfinite(s) || !std::isfinite(t)) return false;
   TextureSystem *ts = texture_system();
   auto *h = static_cast<TextureSystem::TextureHandle *>(handle_);
   TextureOpt opt;
   opt.swrap = oiio_wrap(wrap_s_);
   opt.twrap = oiio_wrap(wrap_t_);
+  // Bilinear within a level, at most 8 probes along the footprint's major axis (OIIO's
+  // defaults, smart bicubic and 32, cost twice the time of a textured render's lookups
+  // for a difference a path tracer's pixel filter averages away; README).
+  opt.interpmode = TextureOpt::InterpBilinear;
+  opt.anisotropic = 8;
+  if (!anisotropic) opt.mipmode = TextureOpt::MipModeTrilinear;
   if (udim_) {
     const float fu = std::floor(s), fv = std::floor(t);
     if (fu < 0 || fv < 0 || fu >= float(utiles_) || fv >= float(vtiles_)) return false;

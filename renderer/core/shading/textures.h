@@ -26,7 +26,10 @@ class TextureRef {
   // whose st derivatives along the two screen axes are given; the channel rules of
   // UsdUVTexture: 1 channel (v, v, v, 1), 2 (v, v, v, a), 3 (r, g, b, 1). Returns false
   // (rgba untouched) where the file or the UDIM tile cannot be read: the caller's fallback.
-  bool lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, float rgba[4]) const;
+  // `anisotropic` false filters trilinearly over the footprint's major axis (one probe per
+  // level instead of up to 8): for rays after rough bounces, whose footprints are wide.
+  bool lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, float rgba[4],
+              bool anisotropic = true) const;
   const std::string &path() const { return path_; }
   bool readable() const { return readable_; }
   int channels() const { return channels_; }
