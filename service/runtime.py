@@ -9,6 +9,7 @@ from collections.abc import Callable
 from tessera.farm.manager.assembler import assemble_ready
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.scheduler import sweep
+from tessera.farm.manager.submit import abandon_stale_submissions
 from tessera.farm.store.db import Store
 
 log = logging.getLogger("tessera.service")
@@ -45,6 +46,7 @@ class Background:
                 with self.store.lease_lock, self.store.session() as session:
                     result = sweep(session, offline_after=self.config.offline_after,
                                    event_retention=self.config.event_retention)
+                abandon_stale_submissions(self.store)
                 if result.expired or result.timed_out:
                     log.info("sweep: %s", result)
                     self._assemble.set()

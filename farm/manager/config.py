@@ -26,6 +26,8 @@ class FarmConfig:
     max_bundle_files: int = 20_000
     max_compression_ratio: float = 200.0  # per entry; zip bombs reach 1000x and more
     asset_check_timeout: float = 120.0
+    # A submission is written this many task rows per transaction (farm/manager/submit.py).
+    submit_batch_rows: int = 1000
 
     def __post_init__(self) -> None:
         self.data_dir = Path(self.data_dir).resolve()

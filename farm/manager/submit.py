@@ -17,10 +17,12 @@ from sqlalchemy import select
 from tessera.farm.errors import AssetOutsideRootsError, JobSpecError
 from tessera.farm.job.bundles import BundleInfo, BundleLimits, find_stage, install_bundle
 from tessera.farm.job.spec import JobSpec
+from tessera.farm.job.split import plan_tasks
 from tessera.farm.manager.assets import check_stage
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import shared_output_dir
-from tessera.farm.state_machine.jobs import create_job
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.jobs import add_frames, add_tasks, finish_submission, frame_keys, open_submission
 from tessera.farm.store.db import Bundle, Job, Store
 
 
@@ -88,7 +90,51 @@ def _looks_inside(stage: str) -> bool:
 
 
 def _create(store: Store, spec: JobSpec, stage_path: str, submitted_by: str, config: FarmConfig) -> Job:
+    """Write the job in bounded transactions: the job's row (`submitting`, invisible to
+    the scheduler), its tasks and frames `config.submit_batch_rows` at a time, then the
+    switch to `queued`. One transaction for a whole big job held SQLite's only write lock
+    for most of a minute (256,000 tasks: 51 s), so heartbeats failed and leases were lost
+    farm-wide; a batch holds it for milliseconds, and the rows of the next batch are built
+    with the lock free, so waiting writers get in between."""
     JobSpec.model_validate(spec.model_dump())  # re-check after the server's own updates
+    plans = plan_tasks(spec)
     with store.session() as session:
-        return create_job(session, spec, stage_path=stage_path, submitted_by=submitted_by)
+        job = open_submission(session, spec, stage_path=stage_path, submitted_by=submitted_by,
+                              task_count=len(plans))
+    size = max(1, config.submit_batch_rows)
+    try:
+        for start in range(0, len(plans), size):
+            with store.session() as session:
+                add_tasks(session, job.id, plans[start : start + size], time.time())
+        frames = frame_keys(plans)
+        for start in range(0, len(frames), size):
+            with store.session() as session:
+                add_frames(session, job.id, frames[start : start + size], time.time())
+        with store.session() as session:
+            return finish_submission(session, job.id)
+    except BaseException:
+        abandon_submission(store, job.id, batch=size)
+        raise
+
+
+def abandon_submission(store: Store, job_id: str, *, batch: int = 1000) -> None:
+    """Remove a job that never finished being submitted, in bounded transactions."""
+    while True:
+        with store.session() as session:
+            if persistence.delete_some_tasks(session, job_id, batch) < batch:
+                break
+    with store.session() as session:
+        job = session.get(Job, job_id)
+        if job is not None:
+            persistence.delete_job_rows(session, job)
+
+
+def abandon_stale_submissions(store: Store, *, older_than: float = 120.0) -> int:
+    """Jobs left `submitting` by a submission that died half-way (a batch is written every
+    few milliseconds while one is alive); the sweeper calls this."""
+    with store.session() as session:
+        stale = persistence.stale_submissions(session, time.time() - older_than)
+    for job_id in stale:
+        abandon_submission(store, job_id)
+    return len(stale)
 

@@ -7,12 +7,13 @@ change, so the feed never shows a state the database does not have.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 from sqlalchemy.orm import Session
 
 from tessera.farm.errors import InvalidTransitionError
 from tessera.farm.job.spec import JobSpec
-from tessera.farm.job.split import plan_tasks
+from tessera.farm.job.split import TaskPlan, plan_tasks
 from tessera.farm.state_machine import persistence
 from tessera.farm.state_machine.frames import cancel_frames, reopen_frames
 from tessera.farm.state_machine.settle import set_job_state, settle_job
@@ -29,30 +30,72 @@ def create_job(
     submitted_by: str,
     now: float | None = None,
 ) -> Job:
-    """A new job with all its tasks queued."""
+    """A new job with all its tasks queued, in one transaction (small jobs, tests; the
+    service writes big ones in batches through the three steps below)."""
     now = time.time() if now is None else now
     plans = plan_tasks(spec)
+    job = open_submission(session, spec, stage_path=stage_path, submitted_by=submitted_by,
+                          task_count=len(plans), now=now)
+    add_tasks(session, job.id, plans, now)
+    add_frames(session, job.id, frame_keys(plans), now)
+    return finish_submission(session, job.id, now)
+
+
+def open_submission(session: Session, spec: JobSpec, *, stage_path: str, submitted_by: str, task_count: int,
+                    now: float | None = None) -> Job:
+    """→ submitting: the job's row, before its tasks; no worker sees it yet."""
+    now = time.time() if now is None else now
     job = Job(
-        id=persistence.new_id(), name=spec.name, state=JobState.queued, priority=spec.priority,
+        id=persistence.new_id(), name=spec.name, state=JobState.submitting, priority=spec.priority,
         pool=spec.pool, tags=sorted(set(spec.tags)), spec=spec.model_dump(mode="json"),
         stage_path=stage_path, bundle_hash=spec.bundle, submitted_by=submitted_by,
-        message="", task_count=len(plans), created_at=now, updated_at=now,
+        message="", task_count=task_count, created_at=now, updated_at=now,
     )
     persistence.add(session, job)
     persistence.flush(session)  # no ORM relationships: insert the job before rows that reference it
-    persistence.add(session, *(
-        Task(id=persistence.new_id(), job_id=job.id, index=plan.index, name=plan.name, frames=plan.frames,
-             payload=plan.payload, frame_key=plan.frame_key, state=TaskState.queued,
-             attempts=0, progress=0.0, last_error="", updated_at=now)
+    return job
+
+
+def add_tasks(session: Session, job_id: str, plans: Sequence[TaskPlan], now: float) -> None:
+    """Queued tasks of a submitting job (one batch of them)."""
+    persistence.insert_rows(session, Task, [
+        {"id": persistence.new_id(), "job_id": job_id, "index": plan.index, "name": plan.name,
+         "frames": plan.frames, "payload": plan.payload, "frame_key": plan.frame_key, "state": TaskState.queued,
+         "attempts": 0, "progress": 0.0, "last_error": "", "updated_at": now}
         for plan in plans
-    ))
-    persistence.add(session, *(
-        FrameAssembly(job_id=job.id, frame=frame, state=FrameState.pending, message="", updated_at=now)
-        for frame in sorted({p.frame_key for p in plans if p.frame_key is not None})
-    ))
+    ])
+    persistence.touch_job(session, job_id, now)  # a submission that stops here is found stale by the sweep
+
+
+def frame_keys(plans: Sequence[TaskPlan]) -> list[int]:
+    """The frames a tile or sample-pass job assembles."""
+    return sorted({p.frame_key for p in plans if p.frame_key is not None})
+
+
+def add_frames(session: Session, job_id: str, frames: Sequence[int], now: float) -> None:
+    """Pending frame assemblies of a submitting job (one batch of them)."""
+    persistence.insert_rows(session, FrameAssembly, [
+        {"job_id": job_id, "frame": frame, "state": FrameState.pending, "message": "", "updated_at": now}
+        for frame in frames
+    ])
+
+
+def finish_submission(session: Session, job_id: str, now: float | None = None) -> Job:
+    """submitting → queued: every task is in; workers may lease them now."""
+    now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)
+    if job.state != JobState.submitting:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}, not being submitted")
+    job.state = JobState.queued
+    job.updated_at = now
     persistence.emit(session, "job", job.id, state=job.state, message="submitted", name=job.name)
     persistence.flush(session)
     return job
+
+
+def _refuse_while_submitting(job: Job) -> None:
+    if job.state == JobState.submitting:
+        raise InvalidTransitionError(f"job {job.id} is still being submitted")
 
 
 def pause_job(session: Session, job_id: str, now: float | None = None, *, stop_running: bool = False) -> Job:
@@ -61,6 +104,7 @@ def pause_job(session: Session, job_id: str, now: float | None = None, *, stop_r
     next heartbeat: the machines are wanted elsewhere now)."""
     now = time.time() if now is None else now
     job = persistence.job(session, job_id, lock=True)
+    _refuse_while_submitting(job)
     if job.state in JobState.terminal:
         raise InvalidTransitionError(f"job {job_id} is {job.state}; only a live job can be paused")
     set_job_state(session, job, JobState.paused, now)
@@ -88,6 +132,7 @@ def cancel_job(session: Session, job_id: str, now: float | None = None) -> Job:
     (LeaseLostError) and stop the render: SIGTERM, a grace period, then SIGKILL."""
     now = time.time() if now is None else now
     job = persistence.job(session, job_id, lock=True)
+    _refuse_while_submitting(job)
     if job.state in JobState.terminal:
         raise InvalidTransitionError(f"job {job_id} is already {job.state}")
     for task in persistence.job_tasks_in(session, job_id, [TaskState.queued, TaskState.active]):
@@ -127,6 +172,7 @@ def set_priority(session: Session, job_id: str, priority: int, now: float | None
     """Change a live job's priority (takes effect at the next lease)."""
     now = time.time() if now is None else now
     job = persistence.job(session, job_id, lock=True)
+    _refuse_while_submitting(job)
     if not 0 <= priority <= 100:
         raise InvalidTransitionError(f"priority {priority} is outside 0-100")
     if job.state in JobState.terminal:

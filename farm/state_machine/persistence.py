@@ -14,7 +14,7 @@ import time
 from collections.abc import Iterable
 from typing import Any
 
-from sqlalchemy import delete, exists, func, select, update
+from sqlalchemy import delete, exists, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from tessera.farm.errors import NotFoundError
@@ -72,6 +72,17 @@ def worker_named(session: Session, name: str, token_id: str) -> Worker | None:
 
 def add(session: Session, *rows: Any) -> None:
     session.add_all(rows)
+
+
+def insert_rows(session: Session, table: type[Any], rows: list[dict[str, Any]]) -> None:
+    """Many new rows in one executemany, below the ORM's unit of work (a submission's
+    tasks: as ORM objects, 256,000 of them took most of a minute)."""
+    if rows:
+        session.connection().execute(insert(table.__table__), rows)
+
+
+def touch_job(session: Session, job_id: str, now: float) -> None:
+    session.execute(update(Job).where(Job.id == job_id).values(updated_at=now))
 
 
 def flush(session: Session) -> None:
@@ -164,6 +175,23 @@ def other_available_workers(session: Session, job_id: str, worker_id: str) -> in
 
 def clear_blocklist(session: Session, job_id: str) -> None:
     session.execute(delete(Blocklist).where(Blocklist.job_id == job_id))
+
+
+def delete_some_tasks(session: Session, job_id: str, limit: int) -> int:
+    """Delete up to `limit` of the job's tasks with their logs and failures; returns how
+    many went (a big job is removed in bounded transactions, like it was written)."""
+    ids = list(session.scalars(select(Task.id).where(Task.job_id == job_id).limit(limit)))
+    if ids:
+        for table in (LogChunk, TaskFailure):
+            session.execute(delete(table).where(table.task_id.in_(ids)))
+        session.execute(delete(Task).where(Task.id.in_(ids)))
+    return len(ids)
+
+
+def stale_submissions(session: Session, before: float) -> list[str]:
+    """Jobs still `submitting` whose last batch was written before `before`: their
+    submitter died (or the service was killed) half-way."""
+    return list(session.scalars(select(Job.id).where(Job.state == "submitting", Job.updated_at < before)))
 
 
 def delete_job_rows(session: Session, row: Job) -> None:

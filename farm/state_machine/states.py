@@ -7,8 +7,10 @@ Task states
                               └──► failed (attempts > max_retries)
     any non-terminal ──cancel_job──► cancelled;  failed|cancelled ──retry_*──► queued
 
-Job states: queued → active → completed | failed; paused (no new leases; running tasks
-finish), cancelled. A job's state follows from its tasks and frames (settle.py) except
+Job states: submitting → queued → active → completed | failed; paused (no new leases;
+running tasks finish), cancelled. A job is `submitting` while its tasks are written in
+batches (farm/manager/submit.py); the scheduler does not see it and no transition applies
+to it until the last batch is in. A job's state follows from its tasks and frames (settle.py) except
 for paused and cancelled, which are the wrangler's decisions.
 
 Frame-assembly states (tile and sample-pass jobs, one per frame)
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 
 class JobState:
+    submitting = "submitting"
     queued = "queued"
     active = "active"
     paused = "paused"
@@ -28,7 +31,7 @@ class JobState:
     failed = "failed"
     cancelled = "cancelled"
     terminal = frozenset({"completed", "failed", "cancelled"})
-    all = ("queued", "active", "paused", "completed", "failed", "cancelled")
+    all = ("submitting", "queued", "active", "paused", "completed", "failed", "cancelled")
 
 
 class TaskState:
