@@ -24,6 +24,11 @@ class FrameRangeError(JobSpecError):
     """A frame range expression that cannot be parsed (`1-100x2`, `1,5,9`...)."""
 
 
+class LimitExceededError(FarmError):
+    """A job bigger than this farm takes: tasks, frames, resolution, samples, or the queue
+    as a whole (the limits are the server's settings, farm/manager/limits.py)."""
+
+
 class NotFoundError(FarmError):
     """A job, task, worker, output or bundle that does not exist."""
 

@@ -64,8 +64,9 @@ def has_frame_token(template: str) -> bool:
     return _TOKEN.search(template) is not None
 
 
-_NUMBER = r"-?\d+(?:\.\d+)?"
-_ITEM = re.compile(rf"^(?P<start>{_NUMBER})(?:-(?P<end>{_NUMBER})(?:[x:](?P<step>\d+(?:\.\d+)?))?)?$")
+# ASCII digits only: `\d` and float() also take full-width and other Unicode digits.
+_NUMBER = r"-?[0-9]+(?:\.[0-9]+)?"
+_ITEM = re.compile(rf"^(?P<start>{_NUMBER})(?:-(?P<end>{_NUMBER})(?:[x:](?P<step>[0-9]+(?:\.[0-9]+)?))?)?$")
 
 # A list of more frames than this is almost certainly a typo (1-1000000).
 MAX_FRAMES = 100_000
@@ -83,6 +84,9 @@ def parse_frame_range(text: str) -> list[float]:
             raise FrameRangeError(f"bad frame range item {raw.strip()!r} in {text!r} (expected START, "
                                   "START-END or START-ENDxSTEP, comma-separated)")
         start = float(match["start"])
+        end_text = match["end"] or match["start"]
+        if not all(math.isfinite(float(v)) for v in (start, end_text, match["step"] or 1)):
+            raise FrameRangeError(f"frame number too large in {raw.strip()!r}")
         if match["end"] is None:
             frames.add(start)
             continue

@@ -16,6 +16,7 @@ from tessera.service import errors
 from tessera.service.limits import BodyLimit
 from tessera.service.routes import jobs, ops, workers
 from tessera.service.runtime import Background
+from tessera.service.urls import RefuseNul
 from tessera.service.wakeup import WorkSignal
 
 API_VERSION = "1"
@@ -54,6 +55,7 @@ def create_app(config: FarmConfig, store: Store | None = None, *, background: bo
     app.include_router(workers.router, prefix="/api/v1")
     app.include_router(ops.router)
     app.add_middleware(BodyLimit, upload_limit=config.max_upload_bytes)
+    app.add_middleware(RefuseNul)
     return app
 
 

@@ -41,6 +41,16 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--max-upload-mb", type=int, default=2048)
     p.add_argument("--lease-seconds", type=float, default=30.0)
     p.add_argument("--heartbeat", type=float, default=5.0, help="seconds between worker heartbeats")
+    limits = p.add_argument_group("limits", "bounded work: a bigger submission gets 422 (docs/farm.md)")
+    defaults = FarmConfig(data_dir=Path("."))
+    limits.add_argument("--max-tasks-per-job", type=int, default=defaults.max_tasks_per_job)
+    limits.add_argument("--max-queued-tasks", type=int, default=defaults.max_queued_tasks,
+                        help="queued tasks over the whole farm")
+    limits.add_argument("--max-frames-per-job", type=int, default=defaults.max_frames_per_job)
+    limits.add_argument("--max-resolution", type=int, default=defaults.max_resolution,
+                        help="pixels on either side of a resolution override")
+    limits.add_argument("--max-samples", type=int, default=defaults.max_samples,
+                        help="samples per pixel (override, or a sample-pass job's passes together)")
     p.add_argument("--token-file", type=Path, help="also write the admin token here (mode 600)")
     p.add_argument("--no-admin-token", action="store_true", help="do not create an admin token")
     return p
@@ -114,7 +124,10 @@ def main(argv: list[str]) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     config = FarmConfig(data_dir=args.data_dir, db_url=args.db_url, shared_roots=args.shared_root,
                         lease_seconds=args.lease_seconds, heartbeat_interval=args.heartbeat,
-                        max_upload_bytes=args.max_upload_mb * 1024 * 1024)
+                        max_upload_bytes=args.max_upload_mb * 1024 * 1024,
+                        max_tasks_per_job=args.max_tasks_per_job, max_queued_tasks=args.max_queued_tasks,
+                        max_frames_per_job=args.max_frames_per_job, max_resolution=args.max_resolution,
+                        max_samples=args.max_samples)
     config.data_dir.mkdir(parents=True, exist_ok=True)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         log.warning("binding %s: the farm is reachable from other machines; use TLS in front of it", args.host)

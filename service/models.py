@@ -3,22 +3,58 @@ from these and checked in as schemas/openapi.json)."""
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from tessera.farm.job.spec import FRAME_MAX, FRAME_MIN, refuse_nul
 from tessera.farm.manager.progress import JobProgress
 from tessera.farm.store.db import Job, Task, Worker
 
+INT64_MAX = 2**63 - 1  # ids and offsets: what the database's BIGINT holds
+FrameNumber = Annotated[int, Field(ge=FRAME_MIN, le=FRAME_MAX)]
+JobStateName = Literal["submitting", "queued", "active", "paused", "completed", "failed", "cancelled"]
+TaskStateName = Literal["queued", "active", "completed", "failed", "cancelled"]
+
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """A request body: unknown fields, infinities and NaNs (no JSON can carry them back)
+    and NUL characters (no text column stores one) are refused. Log lines and messages
+    are exempt from the NUL check: a render's output is kept, with the NULs replaced
+    (farm/manager/dispatch.py)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_nul(cls, data: object) -> object:
+        if isinstance(data, dict):
+            refuse_nul({k: v for k, v in data.items() if k not in ("log", "message")})
+        return data
 
 
 class ErrorOut(BaseModel):
-    error: str
+    """Every error the service answers has this body (service/errors.py)."""
+
+    error: str = Field(description="the kind of failure, e.g. NotFoundError, ValidationError, LeaseLostError")
     message: str
-    detail: Any | None = None
+    detail: Any | None = Field(None, description="ValidationError: a list of {field, message}; "
+                               "LimitExceededError: {limit, value, max}; else kind-specific or absent")
+
+
+_ERROR_WHEN = {
+    401: "no token, or an unknown or revoked one",
+    403: "the token's role may not do this, or a worker speaks for another worker",
+    404: "no such job, task, output, bundle or worker",
+    409: "not allowed from the current state, or the worker's lease is lost",
+    413: "the request body is over the limit",
+    422: "malformed input: bad JSON, unknown fields, out-of-range values, a job over this farm's limits",
+}
+
+
+def errors(*statuses: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI `responses` for these error statuses, all with the ErrorOut body."""
+    return {status: {"model": ErrorOut, "description": _ERROR_WHEN[status]} for status in statuses}
 
 
 class ProgressOut(BaseModel):
@@ -196,16 +232,16 @@ class HeartbeatOut(BaseModel):
 
 class SharedOutputIn(Strict):
     lease_id: str
-    frame: int
+    frame: FrameNumber
     product: int = Field(0, ge=0, lt=64)
     name: str | None = None
-    size: int = Field(ge=0)
+    size: int = Field(ge=0, le=INT64_MAX)
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
 
 
 class TileCostsIn(Strict):
     lease_id: str
-    frame: int
+    frame: FrameNumber
     costs: list[float] = Field(max_length=65_536, description="one relative cost per tile of the frame, "
                                "in tile index order")
 
@@ -223,7 +259,7 @@ class CompleteIn(Strict):
 
 
 class ReportedOutput(Strict):
-    frame: int
+    frame: FrameNumber
     product: int = Field(0, ge=0, lt=64)
     name: str | None = Field(None, description="the product's file name, only a hint")
 

@@ -21,7 +21,11 @@ from tessera.renderer import frames as frame_grammar
 
 SCHEMA_PATH = Path(__file__).resolve().parents[2] / "schemas" / "job.schema.json"
 
-_STRICT = ConfigDict(extra="forbid", frozen=True)
+# allow_inf_nan: an infinite timeout is not a timeout, and a NaN cannot be sent back as JSON.
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+# Frames are keyed by a 32-bit integer column in the store.
+FRAME_MIN, FRAME_MAX = -(2**31), 2**31 - 1
 
 # Output names may use the renderer's frame tokens ($F4, ${F4}, <F4>, %04d, $FF:
 # renderer/frames.py), hence $ { } < > % beside the portable file name characters.
@@ -45,7 +49,7 @@ class Split(BaseModel):
     )
     tiles_x: Annotated[int, Field(ge=1, le=64)] = Field(1, description="columns (mode=tiles)")
     tiles_y: Annotated[int, Field(ge=1, le=64)] = Field(1, description="rows (mode=tiles)")
-    passes: list[Annotated[int, Field(ge=1)]] | None = Field(
+    passes: list[Annotated[int, Field(ge=1, le=1_000_000)]] | None = Field(
         None,
         description="samples of each pass (mode=samples); the passes are merged with "
         "weights proportional to their sample counts",
@@ -84,6 +88,21 @@ class Overrides(BaseModel):
         return value
 
 
+def refuse_nul(value: object, where: str = "") -> None:
+    """ValueError if a string anywhere in `value` holds a NUL: PostgreSQL cannot store one
+    in a text column, and no path or name has one."""
+    if isinstance(value, str):
+        if "\x00" in value:
+            raise ValueError(f"{where or 'a string'} contains a NUL character")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            refuse_nul(key, f"{where}.{key}" if where else str(key))
+            refuse_nul(item, f"{where}.{key}" if where else str(key))
+    elif isinstance(value, (list, tuple)):
+        for item in value:
+            refuse_nul(item, where)
+
+
 def check_output_name(name: str) -> str:
     """An output name relative to the job's output folder that cannot escape it."""
     if not name or "\\" in name or "\x00" in name:
@@ -102,9 +121,12 @@ def job_frames(text: str) -> list[int]:
     """The frames of a job's `frames` expression (renderer/frames.py's grammar, whole
     frames only), or the farm's FrameRangeError."""
     try:
-        return frame_grammar.parse_whole_frame_range(text)
+        frames = frame_grammar.parse_whole_frame_range(text)
     except frame_grammar.FrameRangeError as exc:
         raise FrameRangeError(exc.message) from None
+    if frames and (frames[0] < FRAME_MIN or frames[-1] > FRAME_MAX):
+        raise FrameRangeError(f"frame range {text!r} has frames outside {FRAME_MIN}..{FRAME_MAX}")
+    return frames
 
 
 class JobSpec(BaseModel):
@@ -149,6 +171,12 @@ class JobSpec(BaseModel):
         default_factory=list, description="a worker must carry every tag to take a task"
     )
     kind: Literal["render"] = "render"
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_nul(cls, data: object) -> object:
+        refuse_nul(data)
+        return data
 
     @field_validator("frames")
     @classmethod

@@ -28,6 +28,12 @@ class FarmConfig:
     asset_check_timeout: float = 120.0
     # A submission is written this many task rows per transaction (farm/manager/submit.py).
     submit_batch_rows: int = 1000
+    # Bounded work (farm/manager/limits.py): a submission over any of these gets 422.
+    max_tasks_per_job: int = 100_000
+    max_queued_tasks: int = 1_000_000  # queued tasks over the whole farm, this job's included
+    max_frames_per_job: int = 100_000
+    max_resolution: int = 16_384  # pixels on either side of a resolution override
+    max_samples: int = 65_536  # per pixel: the samples override, and the sum of a job's sample passes
 
     def __post_init__(self) -> None:
         self.data_dir = Path(self.data_dir).resolve()

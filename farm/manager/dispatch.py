@@ -108,7 +108,7 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
 def _append_log(session: Session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:
     """Keep a task's log, up to MAX_TASK_LOG characters over all its attempts: a render
     printing a warning per pixel must not fill the database."""
-    text = "\n".join(lines)
+    text = "\n".join(lines).replace("\x00", "\ufffd")  # no text column stores a NUL
     if not text:
         return
     stored = session.scalar(select(func.coalesce(func.sum(func.length(LogChunk.text)), 0))
@@ -256,8 +256,9 @@ def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)
-        _append_log(session, task_id, worker_id, log)
-        return complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+        task = complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+        _append_log(session, task_id, worker_id, log)  # after the lease check: the task exists
+        return task
 
 
 def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
@@ -293,8 +294,9 @@ def fail(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, tas
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)
+        task = fail_task(session, task_id, worker_id, lease_id, reason=reason,
+                         message=message.replace("\x00", "\ufffd"))
         _append_log(session, task_id, worker_id, log)
-        task = fail_task(session, task_id, worker_id, lease_id, reason=reason, message=message)
         # Parts of a failed attempt must not be assembled with the next attempt's.
         session.execute(delete(Output).where(Output.task_id == task_id, Output.kind == "part"))
     shutil.rmtree(config.job_dir(task.job_id) / "parts" / task_id, ignore_errors=True)
@@ -305,8 +307,9 @@ def release(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_
     """A worker shutting down hands its task back without spending a retry."""
     with store.session() as session:
         _worker(session, worker_id, token_id)
+        task = release_task(session, task_id, worker_id, lease_id)
         _append_log(session, task_id, worker_id, log)
-        return release_task(session, task_id, worker_id, lease_id)
+        return task
 
 
 def sign_off(store: Store, *, worker_id: str, token_id: str) -> None:

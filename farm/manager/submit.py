@@ -18,6 +18,7 @@ from tessera.farm.errors import AssetOutsideRootsError, JobSpecError
 from tessera.farm.job.bundles import BundleInfo, BundleLimits, find_stage, install_bundle
 from tessera.farm.job.spec import JobSpec
 from tessera.farm.job.split import plan_tasks
+from tessera.farm.manager import limits
 from tessera.farm.manager.assets import check_stage
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import shared_output_dir
@@ -32,6 +33,7 @@ def bundle_limits(config: FarmConfig) -> BundleLimits:
 
 def submit_job(store: Store, config: FarmConfig, spec: JobSpec, *, submitted_by: str) -> Job:
     """A job whose stage is on shared storage."""
+    limits.check_spec(spec, config)
     shared_output_dir(spec.model_dump(), config.shared_roots)  # OutputPathError if outside the roots
     if spec.bundle is not None:
         # The hash of an earlier upload: the same content may be rendered again.
@@ -61,6 +63,7 @@ def submit_job(store: Store, config: FarmConfig, spec: JobSpec, *, submitted_by:
 def submit_upload(store: Store, config: FarmConfig, spec: JobSpec, upload: Path, filename: str, *,
                   submitted_by: str) -> Job:
     """A job whose stage arrived as an uploaded file (already size-limited on receipt)."""
+    limits.check_spec(spec, config)  # the caller removes the upload
     shared_output_dir(spec.model_dump(), config.shared_roots)  # before anything is stored
     config.bundles_dir.mkdir(parents=True, exist_ok=True)
     with store.session() as session:
@@ -97,6 +100,9 @@ def _create(store: Store, spec: JobSpec, stage_path: str, submitted_by: str, con
     farm-wide; a batch holds it for milliseconds, and the rows of the next batch are built
     with the lock free, so waiting writers get in between."""
     JobSpec.model_validate(spec.model_dump())  # re-check after the server's own updates
+    tasks = limits.check_spec(spec, config)
+    with store.session() as session:
+        limits.check_queue(session, tasks, config)
     plans = plan_tasks(spec)
     with store.session() as session:
         job = open_submission(session, spec, stage_path=stage_path, submitted_by=submitted_by,

@@ -7,10 +7,10 @@ import json
 import shutil
 import tempfile
 from collections.abc import AsyncIterator, Callable
-from pathlib import Path
+from pathlib import Path as FsPath
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Header, Path, Query, Request, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, Response, StreamingResponse
 from pydantic import ValidationError
@@ -29,18 +29,21 @@ from tessera.farm.store import queries
 from tessera.farm.store.db import Job, Token
 from tessera.service import auth
 from tessera.service.models import (
-    ErrorOut,
+    INT64_MAX,
     FrameOut,
     JobOut,
     JobPage,
     JobPatch,
+    JobStateName,
     LogLine,
     OutputOut,
     TaskLog,
     TaskOut,
+    TaskStateName,
+    errors,
 )
 
-router = APIRouter(tags=["jobs"], responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
+router = APIRouter(tags=["jobs"], responses=errors(401, 403, 404, 413, 422))
 Submitter = Annotated[Token, Depends(auth.submitter)]
 
 
@@ -52,15 +55,14 @@ def _job_out(request: Request, job_id: str, *, new_work: bool = False) -> JobOut
         return JobOut.of(job, job_progress(session, job))
 
 
-@router.post("/jobs", status_code=201, response_model=JobOut, responses={422: {"model": ErrorOut}})
+@router.post("/jobs", status_code=201, response_model=JobOut)
 def submit(request: Request, spec: JobSpec, token: Submitter) -> JobOut:
     """Submit a job whose stage is on shared storage (or an earlier upload, by `bundle`)."""
     job = submit_job(request.app.state.store, request.app.state.config, spec, submitted_by=token.name)
     return _job_out(request, job.id, new_work=True)
 
 
-@router.post("/jobs/upload", status_code=201, response_model=JobOut,
-             responses={413: {"model": ErrorOut}, 422: {"model": ErrorOut}})
+@router.post("/jobs/upload", status_code=201, response_model=JobOut)
 def submit_with_upload(
     request: Request,
     token: Submitter,
@@ -80,7 +82,7 @@ def submit_with_upload(
         raise JobSpecError(_pydantic_message(exc), detail=json.loads(exc.json(include_url=False))) from None
     config = request.app.state.config
     config.data_dir.mkdir(parents=True, exist_ok=True)
-    incoming = Path(tempfile.mkdtemp(prefix="upload-", dir=config.data_dir))
+    incoming = FsPath(tempfile.mkdtemp(prefix="upload-", dir=config.data_dir))
     try:
         target = incoming / "upload"
         size = 0
@@ -102,12 +104,13 @@ def _pydantic_message(exc: ValidationError) -> str:
     return "invalid job spec: " + "; ".join(parts)
 
 
-@router.post("/jobs/openjd", status_code=201, response_model=JobOut, responses={422: {"model": ErrorOut}})
+@router.post("/jobs/openjd", status_code=201, response_model=JobOut)
 def submit_openjd(
     request: Request, token: Submitter, template: dict[str, Any],
     parameters: Annotated[
         str | None, Query(description="job parameters as JSON, e.g. {\"Stage\": \"/x.usda\"}")] = None,
-    priority: int | None = None, pool: str | None = None,
+    priority: Annotated[int | None, Query(ge=0, le=100)] = None,
+    pool: Annotated[str | None, Query(pattern=r"^[A-Za-z0-9_.\-]{1,64}$")] = None,
 ) -> JobOut:
     """Submit an Open Job Description template of the shape Tessera exports."""
     try:
@@ -132,9 +135,9 @@ def submit_openjd(
 @router.get("/jobs", response_model=JobPage)
 def list_jobs(
     request: Request, _token: Submitter,
-    state: Annotated[list[str] | None, Query()] = None, pool: str | None = None, name: str | None = None,
+    state: Annotated[list[JobStateName] | None, Query()] = None, pool: str | None = None, name: str | None = None,
     submitted_by: str | None = None, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=INT64_MAX)] = 0,
 ) -> JobPage:
     with request.app.state.store.session() as session:
         rows, total = queries.list_jobs(session, queries.JobFilter(state, pool, name, submitted_by, limit, offset))
@@ -142,7 +145,7 @@ def list_jobs(
         return JobPage(jobs=[JobOut.of(j, progress[j.id]) for j in rows], total=total)
 
 
-@router.get("/jobs/{job_id}", response_model=JobOut, responses={404: {"model": ErrorOut}})
+@router.get("/jobs/{job_id}", response_model=JobOut)
 def get_job(request: Request, job_id: str, _token: Submitter) -> JobOut:
     return _job_out(request, job_id)
 
@@ -157,9 +160,9 @@ def job_frames(request: Request, job_id: str, _token: Submitter) -> list[FrameOu
 
 @router.get("/jobs/{job_id}/tasks", response_model=list[TaskOut])
 def job_tasks(request: Request, job_id: str, _token: Submitter,
-              state: Annotated[list[str] | None, Query()] = None,
+              state: Annotated[list[TaskStateName] | None, Query()] = None,
               limit: Annotated[int | None, Query(ge=1, le=10000, description="at most this many (default all)")] = None,
-              offset: Annotated[int, Query(ge=0, description="skip this many, in index order")] = 0,
+              offset: Annotated[int, Query(ge=0, le=INT64_MAX, description="skip this many, in index order")] = 0,
               ) -> list[TaskOut]:
     with request.app.state.store.session() as session:
         return [TaskOut.of(t) for t in queries.job_tasks(session, job_id, state, limit=limit, offset=offset)]
@@ -180,7 +183,7 @@ def _control(request: Request, job_id: str, transition: Callable[[Session, str],
     return _job_out(request, job_id, new_work=transition in (resume_job, retry_job))
 
 
-@router.post("/jobs/{job_id}/pause", response_model=JobOut, responses={409: {"model": ErrorOut}})
+@router.post("/jobs/{job_id}/pause", response_model=JobOut, responses=errors(409))
 def pause(request: Request, job_id: str, _token: Submitter,
           stop_running: Annotated[bool, Query(description="also stop running tasks and requeue them "
                                                           "without spending a retry")] = False) -> JobOut:
@@ -190,24 +193,24 @@ def pause(request: Request, job_id: str, _token: Submitter,
     return _job_out(request, job_id)
 
 
-@router.post("/jobs/{job_id}/resume", response_model=JobOut, responses={409: {"model": ErrorOut}})
+@router.post("/jobs/{job_id}/resume", response_model=JobOut, responses=errors(409))
 def resume(request: Request, job_id: str, _token: Submitter) -> JobOut:
     return _control(request, job_id, resume_job)
 
 
-@router.post("/jobs/{job_id}/cancel", response_model=JobOut, responses={409: {"model": ErrorOut}})
+@router.post("/jobs/{job_id}/cancel", response_model=JobOut, responses=errors(409))
 def cancel(request: Request, job_id: str, _token: Submitter) -> JobOut:
     """Cancel unfinished tasks; running renders get SIGTERM, then SIGKILL after the grace."""
     return _control(request, job_id, cancel_job)
 
 
-@router.post("/jobs/{job_id}/retry", response_model=JobOut, responses={409: {"model": ErrorOut}})
+@router.post("/jobs/{job_id}/retry", response_model=JobOut, responses=errors(409))
 def retry(request: Request, job_id: str, _token: Submitter) -> JobOut:
     """Requeue the job's failed and cancelled tasks with fresh retries."""
     return _control(request, job_id, retry_job)
 
 
-@router.patch("/jobs/{job_id}", response_model=JobOut, responses={409: {"model": ErrorOut}})
+@router.patch("/jobs/{job_id}", response_model=JobOut, responses=errors(409))
 def patch_job(request: Request, job_id: str, body: JobPatch, _token: Submitter) -> JobOut:
     """Change a live job's priority."""
     with request.app.state.store.session() as session:
@@ -215,7 +218,7 @@ def patch_job(request: Request, job_id: str, body: JobPatch, _token: Submitter) 
     return _job_out(request, job_id, new_work=True)
 
 
-@router.delete("/jobs/{job_id}", status_code=204, responses={409: {"model": ErrorOut}})
+@router.delete("/jobs/{job_id}", status_code=204, responses=errors(409))
 def delete(request: Request, job_id: str, _token: Submitter) -> Response:
     """Delete a finished (completed, failed or cancelled) job with its tasks, logs and files
     in the job folder. Frames written to shared storage stay."""
@@ -225,13 +228,13 @@ def delete(request: Request, job_id: str, _token: Submitter) -> Response:
     return Response(status_code=204)
 
 
-@router.get("/tasks/{task_id}", response_model=TaskOut, responses={404: {"model": ErrorOut}})
+@router.get("/tasks/{task_id}", response_model=TaskOut)
 def get_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
     with request.app.state.store.session() as session:
         return TaskOut.of(queries.get_task(session, task_id))
 
 
-@router.post("/tasks/{task_id}/retry", response_model=TaskOut, responses={409: {"model": ErrorOut}})
+@router.post("/tasks/{task_id}/retry", response_model=TaskOut, responses=errors(409))
 def retry_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
     with request.app.state.store.session() as session:
         task = TaskOut.of(task_transitions.retry_task(session, task_id))
@@ -240,7 +243,9 @@ def retry_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
 
 
 @router.get("/tasks/{task_id}/log", response_model=TaskLog)
-def task_log(request: Request, task_id: str, _token: Submitter, after: int = 0) -> TaskLog:
+def task_log(request: Request, task_id: str, _token: Submitter,
+             after: Annotated[int, Query(ge=0, le=INT64_MAX, description="log chunks after this id")] = 0,
+             ) -> TaskLog:
     with request.app.state.store.session() as session:
         chunks = queries.task_log(session, task_id, after)
         failures = queries.task_failures(session, task_id)
@@ -258,12 +263,15 @@ def outputs(request: Request, job_id: str, _token: Submitter) -> list[OutputOut]
                           sha256=o.sha256) for o in queries.job_outputs(session, job_id)]
 
 
-def _output_path(request: Request, job_id: str, output_id: int) -> Path:
+OutputId = Annotated[int, Path(ge=0, le=INT64_MAX)]
+
+
+def _output_path(request: Request, job_id: str, output_id: int) -> FsPath:
     config = request.app.state.config
     with request.app.state.store.session() as session:
         row = queries.get_output(session, job_id, output_id)
     if row.location == "shared":
-        path = Path(row.name).resolve()
+        path = FsPath(row.name).resolve()
         if not any(path.is_relative_to(r) for r in config.shared_roots):  # roots may have changed since
             raise NotFoundError(f"output {row.name} is no longer inside a shared root")
     else:
@@ -274,13 +282,13 @@ def _output_path(request: Request, job_id: str, output_id: int) -> Path:
 
 
 @router.get("/jobs/{job_id}/outputs/{output_id}", response_class=FileResponse)
-def download_output(request: Request, job_id: str, output_id: int, _token: Submitter) -> FileResponse:
+def download_output(request: Request, job_id: str, output_id: OutputId, _token: Submitter) -> FileResponse:
     path = _output_path(request, job_id, output_id)
     return FileResponse(path, media_type="image/x-exr", filename=path.name)
 
 
 @router.get("/jobs/{job_id}/outputs/{output_id}/preview", response_class=FileResponse)
-def preview(request: Request, job_id: str, output_id: int, _token: Submitter) -> FileResponse:
+def preview(request: Request, job_id: str, output_id: OutputId, _token: Submitter) -> FileResponse:
     """An sRGB PNG of the output, made on first request and kept."""
     path = _output_path(request, job_id, output_id)
     job_dir = request.app.state.config.job_dir(job_id)
@@ -294,13 +302,16 @@ def preview(request: Request, job_id: str, output_id: int, _token: Submitter) ->
             responses={200: {"content": {"text/event-stream": {}}, "description": "server-sent events"}})
 async def events(
     request: Request, _token: Submitter, job_id: str | None = None,
-    last_event_id: Annotated[str | None, Header()] = None, after: int | None = None,
+    last_event_id: Annotated[str | None, Header()] = None,
+    after: Annotated[int | None, Query(ge=0, le=INT64_MAX)] = None,
 ) -> StreamingResponse:
     """Server-sent events of job, task, frame and worker changes. Resume with
     `Last-Event-ID` (or `?after=`); events are read from the database, so a client
     resumes across service restarts without missing one."""
     store = request.app.state.store
-    start = after if after is not None else int(last_event_id) if (last_event_id or "").isdigit() else None
+    resume = last_event_id or ""
+    start = after if after is not None else (
+        int(resume) if resume.isascii() and resume.isdigit() and int(resume) <= INT64_MAX else None)
     if start is None:
         def newest() -> int:
             with store.session() as session:

@@ -12,6 +12,7 @@ from fastapi.responses import FileResponse
 from pydantic import ValidationError
 
 from tessera.farm.errors import JobSpecError, PayloadTooLargeError
+from tessera.farm.job.spec import FRAME_MAX, FRAME_MIN
 from tessera.farm.manager import dispatch
 from tessera.farm.state_machine.workers import set_worker_enabled
 from tessera.farm.store import queries
@@ -38,9 +39,10 @@ from tessera.service.models import (
     TokenIn,
     TokenOut,
     WorkerOut,
+    errors,
 )
 
-router = APIRouter(responses={401: {"model": ErrorOut}, 403: {"model": ErrorOut}})
+router = APIRouter(responses=errors(401, 403, 404, 413, 422))
 WorkerToken = Annotated[Token, Depends(auth.worker)]
 LEASE_LOST = {409: {"model": ErrorOut, "description": "the lease is lost: stop the task"}}
 
@@ -90,10 +92,11 @@ def heartbeat(request: Request, worker_id: str, task_id: str, body: HeartbeatIn,
 
 
 @router.put("/workers/{worker_id}/tasks/{task_id}/outputs", tags=["workers"], status_code=201,
-            responses={**LEASE_LOST, 413: {"model": ErrorOut}})
+            responses=LEASE_LOST)
 async def upload_output(
     request: Request, worker_id: str, task_id: str, token: WorkerToken,
-    lease_id: str, frame: int, product: Annotated[int, Query(ge=0, lt=64)] = 0, name: str | None = None,
+    lease_id: str, frame: Annotated[int, Query(ge=FRAME_MIN, le=FRAME_MAX)],
+    product: Annotated[int, Query(ge=0, lt=64)] = 0, name: str | None = None,
 ) -> dict[str, object]:
     """Upload one EXR of the task (raw body)."""
     config = request.app.state.config
@@ -128,7 +131,7 @@ def shared_output(request: Request, worker_id: str, task_id: str, body: SharedOu
 
 
 @router.post("/workers/{worker_id}/tasks/{task_id}/tile-costs", response_model=TileCostsOut, tags=["workers"],
-             responses={**LEASE_LOST, 422: {"model": ErrorOut}})
+             responses=LEASE_LOST)
 def tile_costs(request: Request, worker_id: str, task_id: str, body: TileCostsIn, token: WorkerToken) -> TileCostsOut:
     """The relative cost of each tile of the held tile's frame, from the worker's probe
     (asked for by `probe_tile_costs` in the lease): the frame's queued tiles are then
@@ -157,7 +160,7 @@ def complete(request: Request, worker_id: str, task_id: str, body: CompleteIn, t
 
 
 @router.post("/workers/{worker_id}/tasks/{task_id}/report", response_model=TaskOut, tags=["workers"],
-             responses={**LEASE_LOST, 413: {"model": ErrorOut}, 422: {"model": ErrorOut}})
+             responses=LEASE_LOST)
 def report(
     request: Request, worker_id: str, task_id: str, token: WorkerToken,
     report: Annotated[str, Form(description="ReportIn as JSON: the completion and what each output part is")],

@@ -111,6 +111,7 @@ class FarmServer:
     token: str = ""
     workers: list[subprocess.Popen[bytes]] = field(default_factory=list)
     worker_token: str = ""
+    extra_args: list[str] = field(default_factory=list)  # more `tessera serve` options
 
     @property
     def url(self) -> str:
@@ -135,6 +136,7 @@ class FarmServer:
             argv += ["--db-url", self.db_url]
         for root in self.shared_roots:
             argv += ["--shared-root", str(root)]
+        argv += self.extra_args
         self.data_dir.mkdir(parents=True, exist_ok=True)
         log = open(self.data_dir / "serve.log", "ab")
         self.proc = subprocess.Popen(argv, cwd=REPO, env=self.env(), stdout=log, stderr=subprocess.STDOUT)
