@@ -43,7 +43,7 @@ class Background:
     def _sweep_loop(self) -> None:
         while not self._stop.wait(self.config.sweep_interval):
             try:
-                with self.store.lease_lock, self.store.session() as session:
+                with self.store.session() as session:
                     result = sweep(session, offline_after=self.config.offline_after,
                                    event_retention=self.config.event_retention)
                 abandon_stale_submissions(self.store)

@@ -73,7 +73,7 @@ def register(store: Store, *, token_id: str, name: str, hostname: str, pools: li
 
 def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
           warm_job_id: str | None) -> LeaseOffer | None:
-    with store.lease_lock, store.session() as session:
+    with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)
         # The worker reports what it really has loaded (its subprocess may have died).

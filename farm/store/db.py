@@ -70,6 +70,8 @@ class Task(Base):
     __table_args__ = (
         UniqueConstraint("job_id", "index"),
         Index("ix_tasks_state_job", "state", "job_id"),
+        # The scheduler's task order within a job (farm/manager/scheduler.py).
+        Index("ix_tasks_lease_order", "job_id", "state", "frame_key", "index"),
     )
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
@@ -214,6 +216,48 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor.close()
 
 
+class SqliteWriter:
+    """SQLite's one writer, taken in this process rather than by SQLite's busy handler.
+
+    SQLite lets one connection write at a time and makes the others retry, sleeping up to
+    100 ms between tries: under a farm's load (hundreds of heartbeats a second) the lock
+    sat free while every waiter slept, and the service ran at a quarter of a core with
+    heartbeats waiting tens of seconds. Here a connection takes a process-wide lock at its
+    first row-locking read (`with_for_update`, which SQLite itself ignores) or its first
+    write, and gives it back when its transaction ends: waiters are woken at once, and a
+    transaction's locked reads stay true until it commits, as PostgreSQL's row locks make
+    them. Only the service process writes the farm's database, so the lock is the whole
+    story; another process (a migration, a probe) still meets SQLite's own lock.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.RLock()
+
+    def acquire(self, connection: Any) -> None:
+        if not connection.info.get("tessera_writer"):
+            self._lock.acquire()
+            connection.info["tessera_writer"] = True
+
+    def install(self, engine: Engine, sessions: sessionmaker[Session]) -> None:
+        @event.listens_for(engine, "before_cursor_execute")
+        def _before(conn: Any, _cursor: Any, statement: str, *_args: Any) -> None:
+            if statement.lstrip()[:6].upper() in ("INSERT", "UPDATE", "DELETE", "REPLAC"):
+                self.acquire(conn)
+
+        # Given back when the connection goes back to the pool: after the commit or the
+        # rollback has run (the engine's "commit" event comes before it, too early: the
+        # next writer would read what this one has not committed yet).
+        @event.listens_for(engine.pool, "checkin")
+        def _checkin(_dbapi: Any, record: Any) -> None:
+            if record is not None and record.info.pop("tessera_writer", False):
+                self._lock.release()
+
+        @event.listens_for(sessions, "do_orm_execute")
+        def _locking_read(state: Any) -> None:
+            if state.is_select and getattr(state.statement, "_for_update_arg", None) is not None:
+                self.acquire(state.session.connection())
+
+
 def sqlite_url(path: Path) -> str:
     return f"sqlite:///{Path(path).resolve()}"
 
@@ -233,9 +277,11 @@ class Store:
         if self.is_sqlite:
             event.listen(self.engine, "connect", _sqlite_pragmas)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
-        # SQLite has one writer; serialising lease decisions in-process avoids busy
-        # retries. PostgreSQL uses row locks (FOR UPDATE SKIP LOCKED) instead.
-        self.lease_lock = threading.Lock()
+        # Concurrent transitions (two leases, a heartbeat and the sweeper) are kept apart
+        # by row locks on PostgreSQL (FOR UPDATE, SKIP LOCKED for leases) and by the one
+        # writer on SQLite; there is no lock of the farm's own around leasing.
+        if self.is_sqlite:
+            SqliteWriter().install(self.engine, self._sessions)
 
     @contextmanager
     def session(self) -> Iterator[Session]:
