@@ -73,6 +73,15 @@ class FarmClient:
 
     # -- submitters ---------------------------------------------------------------------
 
+    def job_tasks(self, job_id: str, page: int = 1000) -> list[dict[str, Any]]:
+        """Every task of a job, a page at a time."""
+        tasks: list[dict[str, Any]] = []
+        while True:
+            batch = self.get(f"/jobs/{job_id}/tasks", limit=page, offset=len(tasks))
+            tasks += batch
+            if len(batch) < page:
+                return tasks
+
     def submit(self, spec: dict[str, Any]) -> dict[str, Any]:
         return self.post("/jobs", spec)
 

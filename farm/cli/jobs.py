@@ -97,7 +97,7 @@ def main(argv: list[str]) -> int:
                 if job["message"]:
                     print(job["message"])
         elif c == "tasks":
-            tasks = client.get(f"/jobs/{args.job}/tasks")
+            tasks = client.job_tasks(args.job)
             if args.json:
                 print(json.dumps(tasks, indent=2))
             else:

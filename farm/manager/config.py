@@ -27,7 +27,7 @@ class FarmConfig:
     max_compression_ratio: float = 200.0  # per entry; zip bombs reach 1000x and more
     asset_check_timeout: float = 120.0
     # A submission is written this many task rows per transaction (farm/manager/submit.py).
-    submit_batch_rows: int = 1000
+    submit_batch_rows: int = 500
     # Bounded work (farm/manager/limits.py): a submission over any of these gets 422.
     max_tasks_per_job: int = 100_000
     max_queued_tasks: int = 1_000_000  # queued tasks over the whole farm, this job's included

@@ -63,6 +63,13 @@ def job_tasks(session: Session, job_id: str, state: list[str] | None = None, *,
     return list(session.scalars(query))
 
 
+def count_job_tasks(session: Session, job_id: str, state: list[str] | None = None) -> int:
+    query = select(func.count()).select_from(Task).where(Task.job_id == job_id)
+    if state:
+        query = query.where(Task.state.in_(state))
+    return int(session.scalar(query) or 0)
+
+
 def task_log(session: Session, task_id: str, after_id: int = 0) -> list[LogChunk]:
     get_task(session, task_id)
     return list(session.scalars(

@@ -52,7 +52,9 @@ def _job_out(request: Request, job_id: str, *, new_work: bool = False) -> JobOut
         request.app.state.work.notify()  # wake idle workers waiting in a lease request
     with request.app.state.store.session() as session:
         job = queries.get_job(session, job_id)
-        return JobOut.of(job, job_progress(session, job))
+        # The summary from grouped queries: a 100,000-task job is not read row by row
+        # (that took 3 s); per-frame detail is GET /jobs/{id}/frames.
+        return JobOut.of(job, jobs_progress(session, [job])[job.id])
 
 
 @router.post("/jobs", status_code=201, response_model=JobOut)
@@ -158,14 +160,22 @@ def job_frames(request: Request, job_id: str, _token: Submitter) -> list[FrameOu
     return [FrameOut(frame=f, percent=round(v, 2), assembly=p.assembly.get(f)) for f, v in sorted(p.frames.items())]
 
 
-@router.get("/jobs/{job_id}/tasks", response_model=list[TaskOut])
-def job_tasks(request: Request, job_id: str, _token: Submitter,
+TASK_PAGE = 1000
+
+
+@router.get("/jobs/{job_id}/tasks", response_model=list[TaskOut],
+            responses={200: {"headers": {"X-Total-Count": {"description": "tasks of the job in the asked states, "
+                                                           "over all pages", "schema": {"type": "integer"}}}}})
+def job_tasks(request: Request, response: Response, job_id: str, _token: Submitter,
               state: Annotated[list[TaskStateName] | None, Query()] = None,
-              limit: Annotated[int | None, Query(ge=1, le=10000, description="at most this many (default all)")] = None,
+              limit: Annotated[int, Query(ge=1, le=10000, description="at most this many")] = TASK_PAGE,
               offset: Annotated[int, Query(ge=0, le=INT64_MAX, description="skip this many, in index order")] = 0,
               ) -> list[TaskOut]:
+    """A page of the job's tasks in index order (`X-Total-Count` says how many there are)."""
     with request.app.state.store.session() as session:
-        return [TaskOut.of(t) for t in queries.job_tasks(session, job_id, state, limit=limit, offset=offset)]
+        tasks = queries.job_tasks(session, job_id, state, limit=limit, offset=offset)
+        response.headers["X-Total-Count"] = str(queries.count_job_tasks(session, job_id, state))
+        return [TaskOut.of(t) for t in tasks]
 
 
 @router.get("/jobs/{job_id}/openjd")

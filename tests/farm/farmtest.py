@@ -212,7 +212,13 @@ class FarmServer:
 
     def tasks(self, job_id: str) -> list[dict]:
         with self.api() as api:
-            return api.get(f"/api/v1/jobs/{job_id}/tasks").raise_for_status().json()
+            tasks: list[dict] = []
+            while True:  # a page at a time
+                page = api.get(f"/api/v1/jobs/{job_id}/tasks",
+                               params={"limit": 1000, "offset": len(tasks)}).raise_for_status().json()
+                tasks += page
+                if len(page) < 1000:
+                    return tasks
 
     def wait_job(self, job_id: str, states: tuple[str, ...] = ("completed", "failed", "cancelled"),
                  timeout: float = 120.0) -> dict:

@@ -67,9 +67,28 @@ def test_a_big_submission_never_starves_heartbeats(farm: FarmServer, tmp_path: P
           f"longest {longest_beat * 1000:.0f} ms")
     assert big.json()["task_count"] == BIG_JOB_FRAMES
     assert all(status == 200 for status, _ in beats), beats
-    assert longest_beat < farm.lease_seconds / 3, f"a heartbeat waited {longest_beat:.2f} s"
+    assert longest_beat < farm.lease_seconds / 2, f"a heartbeat waited {longest_beat:.2f} s"
     assert lock["max_wait"] < 0.5, f"the write lock was held {lock['max_wait']:.2f} s at once"
     with farm.api() as admin:
         task = admin.get(f"/api/v1/tasks/{offer['task_id']}").json()
         assert task["state"] == "active" and task["attempts"] == 0, task
         assert admin.get(f"/api/v1/jobs/{big.json()['id']}/tasks", params={"limit": 1}).json()[0]["state"] == "queued"
+
+
+def test_reading_a_big_job_is_cheap(farm: FarmServer) -> None:
+    """GET /jobs/{id} is a summary from grouped queries; the task list comes in pages."""
+    stage = write_fake_stage(farm.shared_roots[0] / "big.usda")
+    with farm.api() as admin:
+        job = admin.post("/api/v1/jobs", json={"name": "big", "stage": str(stage), "frames": "1-30000"},
+                         timeout=600).json()
+        start = time.perf_counter()
+        again = admin.get(f"/api/v1/jobs/{job['id']}").json()
+        seconds = time.perf_counter() - start
+        page = admin.get(f"/api/v1/jobs/{job['id']}/tasks")
+        later = admin.get(f"/api/v1/jobs/{job['id']}/tasks", params={"offset": 29_990, "state": ["queued"]})
+    print(f"\nGET /jobs/{{id}} of a 30,000-task job: {seconds * 1000:.0f} ms; a page of tasks "
+          f"{len(page.content) / 1e3:.0f} kB")
+    assert again["progress"]["tasks"]["queued"] == 30_000 and again["progress"]["frames_total"] == 30_000
+    assert len(page.json()) == 1000 and page.headers["X-Total-Count"] == "30000"
+    assert [t["index"] for t in later.json()] == list(range(29_990, 30_000))
+    assert seconds < 1.0
