@@ -193,7 +193,7 @@ def _spool(upload: _Upload, body: BinaryIO, max_bytes: int) -> None:
 
 def _still_held(session: Session, worker_id: str, task_id: str, lease_id: str) -> Task:
     """The lease may have been lost while the bytes were in flight."""
-    task = session.get(Task, task_id, with_for_update=True)
+    task = session.get(Task, task_id, with_for_update={"key_share": True})
     if task is None or task.state != TaskState.active or task.lease_id != lease_id:
         raise LeaseLostError(f"worker {worker_id} lost task {task_id} during the upload")
     return task
@@ -280,8 +280,8 @@ def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, t
             _spool(upload, body, max_bytes)
         with store.session() as session:
             worker = _worker(session, worker_id, token_id)
+            worker_seen(session, worker)  # the worker's row first: the lock order of every transition
             _register_uploads(session, config, _still_held(session, worker_id, task_id, lease_id), uploads)
-            worker_seen(session, worker)
             _append_log(session, task_id, worker_id, log)
             return complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
     finally:

@@ -98,7 +98,7 @@ def _lease_among(session: Session, worker: Worker, job: Job, *, limit: int, leas
     query = _task_order(job, select(Task).where(Task.job_id == job.id, Task.state == TaskState.queued))
     # PostgreSQL: concurrent leases (threads or service replicas) skip each other's rows
     # instead of queueing on them; SQLite takes its one writer here (farm/store/db.py).
-    tasks = list(session.scalars(query.limit(limit).with_for_update(skip_locked=True)))
+    tasks = list(session.scalars(query.limit(limit).with_for_update(skip_locked=True, key_share=True)))
     if not tasks:
         return None, 0
     failed_on: dict[str, set[str]] = {}
@@ -140,7 +140,7 @@ def sweep(session: Session, *, offline_after: float, event_retention: float | No
     result = SweepResult()
     expired = session.scalars(
         select(Task).where(Task.state == TaskState.active, Task.lease_expires_at < now)
-        .with_for_update(skip_locked=True)
+        .with_for_update(skip_locked=True, key_share=True)
     ).all()
     for task in expired:
         expire_lease(session, task, now)

@@ -17,6 +17,7 @@ def frame_assembled(session: Session, job_id: str, frame: int, *, ok: bool, mess
                     now: float | None = None) -> None:
     """pending → done|failed for one frame of a tile or sample-pass job."""
     now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)  # the job before its frame (persistence.py: lock order)
     row = persistence.frame(session, job_id, frame)
     if row is None:
         raise NotFoundError(f"job {job_id} has no frame {frame} to assemble")
@@ -26,7 +27,7 @@ def frame_assembled(session: Session, job_id: str, frame: int, *, ok: bool, mess
     row.message = message
     row.updated_at = now
     persistence.emit(session, "frame", job_id, frame=frame, state=row.state, message=message)
-    settle_job(session, persistence.job(session, job_id, lock=True), now)
+    settle_job(session, job, now)
 
 
 def fail_frame(session: Session, job_id: str, frame: int, message: str, now: float) -> None:

@@ -103,13 +103,14 @@ def pause_job(session: Session, job_id: str, now: float | None = None, *, stop_r
     go back to the queue without spending a retry (their workers stop the render at the
     next heartbeat: the machines are wanted elsewhere now)."""
     now = time.time() if now is None else now
+    running = persistence.job_tasks_in(session, job_id, [TaskState.active]) if stop_running else []  # lock order
     job = persistence.job(session, job_id, lock=True)
     _refuse_while_submitting(job)
     if job.state in JobState.terminal:
         raise InvalidTransitionError(f"job {job_id} is {job.state}; only a live job can be paused")
     set_job_state(session, job, JobState.paused, now)
     if stop_running:
-        for task in persistence.job_tasks_in(session, job_id, [TaskState.active]):
+        for task in running:
             task.state = TaskState.queued
             drop_lease(task)
             task_changed(session, task, now, message="requeued by pause")
@@ -131,11 +132,12 @@ def cancel_job(session: Session, job_id: str, now: float | None = None) -> Job:
     """Cancel every unfinished task. Workers running one learn it at their next heartbeat
     (LeaseLostError) and stop the render: SIGTERM, a grace period, then SIGKILL."""
     now = time.time() if now is None else now
+    unfinished = persistence.job_tasks_in(session, job_id, [TaskState.queued, TaskState.active])  # lock order
     job = persistence.job(session, job_id, lock=True)
     _refuse_while_submitting(job)
     if job.state in JobState.terminal:
         raise InvalidTransitionError(f"job {job_id} is already {job.state}")
-    for task in persistence.job_tasks_in(session, job_id, [TaskState.queued, TaskState.active]):
+    for task in unfinished:
         task.state = TaskState.cancelled
         task.lease_id = None
         task.lease_expires_at = None

@@ -5,6 +5,16 @@ The transitions (jobs, tasks, workers, frames, blocklist) decide; this module re
 writes rows for them, as Flamenco's task state machine calls its PersistenceService
 rather than writing SQL. Reads of rows a transition changes take a row lock (FOR UPDATE
 on PostgreSQL), so two service replicas never apply two transitions to one row at once.
+
+Lock order, so that two transactions never wait on each other (PostgreSQL's
+DeadlockDetected): a worker, then tasks, then their job, then the job's frames. Row locks
+are FOR NO KEY UPDATE (`key_share=True`): inserting a row that references a job (an
+output, a log line) takes a KEY SHARE lock on the job, which FOR UPDATE waits for, so
+two reports of one job each held one and waited for the other's; no transition changes a
+key, and NO KEY UPDATE still excludes every other transition. A
+transition that finds a row it needs out of order takes it only if it is free
+(`worker_if_free`), or locks the later rows first (cancel and pause lock the job's tasks
+before the job).
 """
 
 from __future__ import annotations
@@ -43,7 +53,8 @@ def emit(session: Session, kind: str, job_id: str | None, task_id: str | None = 
 
 def job(session: Session, job_id: str, *, lock: bool = False) -> Job:
     if lock:
-        row = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).one_or_none()
+        row = session.scalars(select(Job).where(Job.id == job_id).with_for_update(key_share=True)
+                              .execution_options(populate_existing=True)).one_or_none()
     else:
         row = session.get(Job, job_id)  # no SQL when this session already loaded the job
     if row is None:
@@ -53,20 +64,27 @@ def job(session: Session, job_id: str, *, lock: bool = False) -> Job:
 
 def task(session: Session, task_id: str) -> Task:
     """The task, row-locked."""
-    row = session.scalars(select(Task).where(Task.id == task_id).with_for_update()).one_or_none()
+    row = session.scalars(select(Task).where(Task.id == task_id).with_for_update(key_share=True)).one_or_none()
     if row is None:
         raise NotFoundError(f"no task {task_id!r}")
     return row
 
 
 def worker(session: Session, worker_id: str, *, lock: bool = False) -> Worker | None:
-    return session.get(Worker, worker_id, with_for_update=lock)
+    return session.get(Worker, worker_id, with_for_update={"key_share": True} if lock else None)
+
+
+def worker_if_free(session: Session, worker_id: str) -> Worker | None:
+    """The worker, row-locked, or None if another transaction holds it (SKIP LOCKED)."""
+    return session.scalars(
+        select(Worker).where(Worker.id == worker_id).with_for_update(skip_locked=True, key_share=True)
+    ).one_or_none()
 
 
 def worker_named(session: Session, name: str, token_id: str) -> Worker | None:
     """The worker registered under this name with this token, row-locked."""
     return session.scalars(
-        select(Worker).where(Worker.name == name, Worker.token_id == token_id).with_for_update()
+        select(Worker).where(Worker.name == name, Worker.token_id == token_id).with_for_update(key_share=True)
     ).first()
 
 
@@ -104,27 +122,29 @@ def count_tasks_in(session: Session, job_id: str, state: str) -> int:
 def job_tasks_in(session: Session, job_id: str, states: Iterable[str]) -> list[Task]:
     """The job's tasks in these states, row-locked."""
     return list(session.scalars(
-        select(Task).where(Task.job_id == job_id, Task.state.in_(list(states))).with_for_update()
+        select(Task).where(Task.job_id == job_id, Task.state.in_(list(states))).order_by(Task.index)
+        .with_for_update(key_share=True)
     ))
 
 
 def frame_tasks_in(session: Session, job_id: str, frame: int, state: str) -> list[Task]:
     """The tasks (tiles or passes) of one frame in this state, row-locked."""
     return list(session.scalars(
-        select(Task).where(Task.job_id == job_id, Task.frame_key == frame, Task.state == state).with_for_update()
+        select(Task).where(Task.job_id == job_id, Task.frame_key == frame, Task.state == state)
+        .order_by(Task.index).with_for_update(key_share=True)
     ))
 
 
 def worker_tasks_in(session: Session, worker_id: str, state: str) -> list[Task]:
     """The tasks this worker holds in this state, row-locked."""
     return list(session.scalars(
-        select(Task).where(Task.worker_id == worker_id, Task.state == state).with_for_update()
+        select(Task).where(Task.worker_id == worker_id, Task.state == state).with_for_update(key_share=True)
     ))
 
 
 def frame(session: Session, job_id: str, frame: int) -> FrameAssembly | None:
     """The frame's assembly record, row-locked."""
-    return session.get(FrameAssembly, (job_id, frame), with_for_update=True)
+    return session.get(FrameAssembly, (job_id, frame), with_for_update={"key_share": True})
 
 
 def frame_state_counts(session: Session, job_id: str) -> dict[str, int]:

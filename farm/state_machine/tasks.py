@@ -181,7 +181,10 @@ def record_failure(session: Session, task: Task, worker_id: str | None, reason: 
     task_changed(session, task, now, reason=reason, message=message[-500:])
     if worker_id is not None:
         maybe_blocklist(session, job, worker_id, now)
-        worker = persistence.worker(session, worker_id)
+        # The worker's row comes before the task's in the lock order, and this transaction
+        # holds the task: take the worker only if nobody holds it (its next request
+        # sets its state anyway), never wait for it.
+        worker = persistence.worker_if_free(session, worker_id)
         if worker is not None and worker.state == WorkerState.busy:
             worker.state = WorkerState.idle
     settle_job(session, job, now)
