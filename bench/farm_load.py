@@ -9,9 +9,11 @@ leases the next. Nothing renders: this measures the service's worker protocol al
 
 Printed per configuration: registration (wall time for all N workers to register, and
 p99 of one registration), p50/p99/max of heartbeat and lease latency, requests per
-second, and leases lost (a heartbeat or completion answered 409, and tasks the server
-expired). `--workers 5000` is allowed but slow on a small machine: the load generator
-itself then needs a core.
+second, the service's CPU (from /proc: cores used, and milliseconds a request, which
+moves less with the machine's other load than the latencies do), and leases lost (a
+heartbeat or completion answered 409, and tasks the server expired). `--workers 200 1000
+5000` adds the 5,000-worker run, slow on a small machine: the load generator itself then
+needs a core.
 """
 
 from __future__ import annotations
@@ -202,6 +204,7 @@ def run(db: str, workers: int, args: argparse.Namespace, pg_url: str | None) -> 
         "lease_p50_ms": round(pct(stats.lease, 0.5) * 1e3, 1), "lease_p99_ms": round(pct(stats.lease, 0.99) * 1e3, 1),
         "heartbeats": len(stats.heartbeat), "leases": len(stats.lease),
         "requests_per_s": round(stats.requests / wall, 1), "service_cpu_per_s": round(cpu / wall, 2),
+        "service_cpu_ms_per_request": round(1e3 * cpu / max(stats.requests, 1), 2),
         "leases_lost": stats.lost, "leases_expired": int(expired), "errors": stats.errors,
     }
 
@@ -230,7 +233,8 @@ def main(argv: list[str]) -> int:
                           f"(p99 {row['register_p99_ms']} ms); heartbeat p50 {row['heartbeat_p50_ms']} ms p99 "
                           f"{row['heartbeat_p99_ms']} ms max {row['heartbeat_max_ms']} ms ({row['heartbeats']}); "
                           f"lease p50 {row['lease_p50_ms']} ms p99 {row['lease_p99_ms']} ms ({row['leases']}); "
-                          f"{row['requests_per_s']} req/s, service CPU {row['service_cpu_per_s']} cores; "
+                          f"{row['requests_per_s']} req/s, service CPU {row['service_cpu_per_s']} cores "
+                          f"({row['service_cpu_ms_per_request']} ms a request); "
                           f"leases lost {row['leases_lost']}, expired {row['leases_expired']}; "
                           f"errors {row['errors'] or 'none'}", flush=True)
     return 0
