@@ -25,7 +25,14 @@ from tessera.farm.manager import scheduler, tile_costs
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import register_output, shared_output_dir
 from tessera.farm.state_machine.states import TaskState
-from tessera.farm.state_machine.tasks import complete_task, fail_task, held_task, release_task, renew_lease
+from tessera.farm.state_machine.tasks import (
+    complete_task,
+    fail_task,
+    held_task,
+    release_task,
+    renew_lease,
+    renew_lease_quickly,
+)
 from tessera.farm.state_machine.workers import register_worker, worker_idle, worker_offline, worker_seen
 from tessera.farm.store.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 
@@ -124,6 +131,14 @@ def _append_log(session: Session, task_id: str, worker_id: str, lines: Iterable[
 def heartbeat(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
               progress: float | None, log: list[str]) -> float:
     """Renew the lease; returns its new expiry. LeaseLostError tells the worker to stop."""
+    if not log:  # most heartbeats: two UPDATEs, no rows loaded (1,000 workers send 200 a second)
+        with store.session() as session:
+            expires = renew_lease_quickly(session, task_id, worker_id, token_id, lease_id, progress=progress,
+                                          lease_seconds=config.lease_seconds)
+            if expires is None:
+                session.rollback()  # the full path below decides, and says why
+        if expires is not None:
+            return expires
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)

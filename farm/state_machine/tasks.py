@@ -101,6 +101,24 @@ def renew_lease(
     return task
 
 
+def renew_lease_quickly(session: Session, task_id: str, worker_id: str, token_id: str, lease_id: str, *,
+                        progress: float | None, lease_seconds: float, now: float | None = None) -> float | None:
+    """The common heartbeat in two UPDATEs and no row loaded (the worker's row, then the
+    task's: the lock order): an online worker renewing a lease it holds, its progress in
+    the same whole percent. Returns the new expiry, or None when anything else applies
+    (the caller then runs `renew_lease`, which decides and raises)."""
+    now = time.time() if now is None else now
+    if progress is not None:
+        progress = min(max(float(progress), 0.0), 1.0)
+    expires = now + lease_seconds
+    if not persistence.touch_worker(session, worker_id, token_id, now):
+        return None
+    if not persistence.extend_held_lease(session, task_id, worker_id, lease_id, expires_at=expires,
+                                         progress=progress, now=now):
+        return None
+    return expires
+
+
 def complete_task(
     session: Session, task_id: str, worker_id: str, lease_id: str, *,
     render_seconds: float | None, now: float | None = None,

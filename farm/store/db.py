@@ -252,6 +252,10 @@ class SqliteWriter:
             if record is not None and record.info.pop("tessera_writer", False):
                 self._lock.release()
 
+        @event.listens_for(engine.pool, "invalidate")
+        def _invalidate(_dbapi: Any, record: Any, _exc: Any) -> None:  # a connection that broke mid-transaction
+            _checkin(_dbapi, record)
+
         @event.listens_for(sessions, "do_orm_execute")
         def _locking_read(state: Any) -> None:
             if state.is_select and getattr(state.statement, "_for_update_arg", None) is not None:
