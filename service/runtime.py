@@ -9,6 +9,7 @@ from collections.abc import Callable
 from tessera.farm.manager.assembler import assemble_ready
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.scheduler import sweep
+from tessera.farm.manager.submit import abandon_stale_submissions
 from tessera.farm.store.db import Store
 
 log = logging.getLogger("tessera.service")
@@ -42,9 +43,10 @@ class Background:
     def _sweep_loop(self) -> None:
         while not self._stop.wait(self.config.sweep_interval):
             try:
-                with self.store.lease_lock, self.store.session() as session:
+                with self.store.session() as session:
                     result = sweep(session, offline_after=self.config.offline_after,
                                    event_retention=self.config.event_retention)
+                abandon_stale_submissions(self.store)
                 if result.expired or result.timed_out:
                     log.info("sweep: %s", result)
                     self._assemble.set()

@@ -25,7 +25,14 @@ from tessera.farm.manager import scheduler, tile_costs
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import register_output, shared_output_dir
 from tessera.farm.state_machine.states import TaskState
-from tessera.farm.state_machine.tasks import complete_task, fail_task, held_task, release_task, renew_lease
+from tessera.farm.state_machine.tasks import (
+    complete_task,
+    fail_task,
+    held_task,
+    release_task,
+    renew_lease,
+    renew_lease_quickly,
+)
 from tessera.farm.state_machine.workers import register_worker, worker_idle, worker_offline, worker_seen
 from tessera.farm.store.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 
@@ -75,7 +82,7 @@ def register(store: Store, *, token_id: str, name: str, hostname: str, pools: li
 
 def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
           warm_job_id: str | None) -> LeaseOffer | None:
-    with store.lease_lock, store.session() as session:
+    with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)
         # The worker reports what it really has loaded (its subprocess may have died).
@@ -111,7 +118,7 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
 def _append_log(session: Session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:
     """Keep a task's log, up to MAX_TASK_LOG characters over all its attempts: a render
     printing a warning per pixel must not fill the database."""
-    text = "\n".join(lines)
+    text = "\n".join(lines).replace("\x00", "\ufffd")  # no text column stores a NUL
     if not text:
         return
     stored = session.scalar(select(func.coalesce(func.sum(func.length(LogChunk.text)), 0))
@@ -127,6 +134,14 @@ def _append_log(session: Session, task_id: str, worker_id: str, lines: Iterable[
 def heartbeat(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
               progress: float | None, log: list[str]) -> float:
     """Renew the lease; returns its new expiry. LeaseLostError tells the worker to stop."""
+    if not log:  # most heartbeats: two UPDATEs, no rows loaded (1,000 workers send 200 a second)
+        with store.session() as session:
+            expires = renew_lease_quickly(session, task_id, worker_id, token_id, lease_id, progress=progress,
+                                          lease_seconds=config.lease_seconds)
+            if expires is None:
+                session.rollback()  # the full path below decides, and says why
+        if expires is not None:
+            return expires
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)
@@ -196,7 +211,7 @@ def _spool(upload: _Upload, body: BinaryIO, max_bytes: int) -> None:
 
 def _still_held(session: Session, worker_id: str, task_id: str, lease_id: str) -> Task:
     """The lease may have been lost while the bytes were in flight."""
-    task = session.get(Task, task_id, with_for_update=True)
+    task = session.get(Task, task_id, with_for_update={"key_share": True})
     if task is None or task.state != TaskState.active or task.lease_id != lease_id:
         raise LeaseLostError(f"worker {worker_id} lost task {task_id} during the upload")
     return task
@@ -259,8 +274,9 @@ def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)
-        _append_log(session, task_id, worker_id, log)
-        return complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+        task = complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
+        _append_log(session, task_id, worker_id, log)  # after the lease check: the task exists
+        return task
 
 
 def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
@@ -282,8 +298,8 @@ def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, t
             _spool(upload, body, max_bytes)
         with store.session() as session:
             worker = _worker(session, worker_id, token_id)
+            worker_seen(session, worker)  # the worker's row first: the lock order of every transition
             _register_uploads(session, config, _still_held(session, worker_id, task_id, lease_id), uploads)
-            worker_seen(session, worker)
             _append_log(session, task_id, worker_id, log)
             return complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
     finally:
@@ -296,8 +312,9 @@ def fail(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, tas
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)
+        task = fail_task(session, task_id, worker_id, lease_id, reason=reason,
+                         message=message.replace("\x00", "\ufffd"))
         _append_log(session, task_id, worker_id, log)
-        task = fail_task(session, task_id, worker_id, lease_id, reason=reason, message=message)
         # Parts of a failed attempt must not be assembled with the next attempt's.
         session.execute(delete(Output).where(Output.task_id == task_id, Output.kind == "part"))
     shutil.rmtree(config.job_dir(task.job_id) / "parts" / task_id, ignore_errors=True)
@@ -308,8 +325,9 @@ def release(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_
     """A worker shutting down hands its task back without spending a retry."""
     with store.session() as session:
         _worker(session, worker_id, token_id)
+        task = release_task(session, task_id, worker_id, lease_id)
         _append_log(session, task_id, worker_id, log)
-        return release_task(session, task_id, worker_id, lease_id)
+        return task
 
 
 def sign_off(store: Store, *, worker_id: str, token_id: str) -> None:

@@ -111,6 +111,7 @@ class FarmServer:
     token: str = ""
     workers: list[subprocess.Popen[bytes]] = field(default_factory=list)
     worker_token: str = ""
+    extra_args: list[str] = field(default_factory=list)  # more `tessera serve` options
 
     @property
     def url(self) -> str:
@@ -138,6 +139,7 @@ class FarmServer:
             argv += ["--db-url", self.db_url]
         for root in self.shared_roots:
             argv += ["--shared-root", str(root)]
+        argv += self.extra_args
         self.data_dir.mkdir(parents=True, exist_ok=True)
         log = open(self.data_dir / "serve.log", "ab")
         self.proc = subprocess.Popen(argv, cwd=REPO, env=self.env(), stdout=log, stderr=subprocess.STDOUT)
@@ -213,7 +215,13 @@ class FarmServer:
 
     def tasks(self, job_id: str) -> list[dict]:
         with self.api() as api:
-            return api.get(f"/api/v1/jobs/{job_id}/tasks").raise_for_status().json()
+            tasks: list[dict] = []
+            while True:  # a page at a time
+                page = api.get(f"/api/v1/jobs/{job_id}/tasks",
+                               params={"limit": 1000, "offset": len(tasks)}).raise_for_status().json()
+                tasks += page
+                if len(page) < 1000:
+                    return tasks
 
     def wait_job(self, job_id: str, states: tuple[str, ...] = ("completed", "failed", "cancelled"),
                  timeout: float = 120.0) -> dict:

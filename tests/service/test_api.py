@@ -12,7 +12,7 @@ from tessera.service.openapi import render as render_openapi
 
 def test_openapi_document_is_current() -> None:
     assert json.loads(OPENAPI_PATH.read_text()) == json.loads(render_openapi()), \
-        "schemas/openapi.json is stale: run python -m service.openapi"
+        "schemas/openapi.json is stale: run python -m tessera.service.openapi"
 
 
 def test_health_metrics_and_dashboard_need_no_token(farm: FarmServer) -> None:
