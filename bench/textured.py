@@ -45,7 +45,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per point; the fastest counts")
     parser.add_argument("--no-cycles", action="store_true", help="leave Blender Cycles out")
     args = parser.parse_args()
-    ref_spp, ref_passes = (512, 2) if args.quick else (1024, 4)
+    ref_spp, ref_passes = (256, 2) if args.quick else (1024, 4)
     ladder = [16, 32, 64] if args.quick else [16, 32, 64, 128, 256]
     measure_spp = 64
 

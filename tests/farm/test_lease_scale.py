@@ -4,11 +4,13 @@ an in-process lock nor hand one task out twice, on SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
+import re
 import statistics
 import threading
 import time
 from pathlib import Path
 
+from sqlalchemy import event
 from test_states import make_worker
 
 from tessera.farm.job.spec import JobSpec
@@ -34,15 +36,62 @@ def lease_times(store: Store, worker_id: str, count: int) -> list[float]:
     return times
 
 
-def test_a_lease_costs_the_same_at_any_queue_depth(store: Store, tmp_path: Path) -> None:
+def lease_statements(store: Store, worker_id: str) -> list[tuple[str, object]]:
+    """The SQL statements (with their parameters) that one lease runs."""
+    seen: list[tuple[str, object]] = []
+
+    def capture(_conn, _cursor, statement, parameters, _context, _many):  # type: ignore[no-untyped-def]
+        seen.append((statement, parameters))
+
+    event.listen(store.engine, "before_cursor_execute", capture)
+    try:
+        with store.session() as s:
+            assert scheduler.lease_next(s, s.get(Worker, worker_id), lease_seconds=30) is not None
+    finally:
+        event.remove(store.engine, "before_cursor_execute", capture)
+    return seen
+
+
+def task_plans(store: Store, statements: list[tuple[str, object]]) -> list[tuple[str, str]]:
+    """(the outer query's table, the database's query plan) of every SELECT among
+    `statements` that reads tasks."""
+    sqlite = store.engine.dialect.name == "sqlite"
+    plans = []
+    with store.engine.connect() as conn:
+        if not sqlite:
+            conn.exec_driver_sql("ANALYZE tasks")  # what autovacuum does after a big insert
+        for statement, parameters in statements:
+            if not statement.lstrip().upper().startswith("SELECT") or "tasks" not in statement:
+                continue
+            prefix = "EXPLAIN QUERY PLAN " if sqlite else "EXPLAIN "
+            rows = conn.exec_driver_sql(prefix + statement, parameters).fetchall()
+            main_table = re.search(r"\bFROM (\w+)", statement).group(1)
+            plans.append((main_table, "\n".join(str(row[-1]) for row in rows)))
+        conn.rollback()
+    return plans
+
+
+def test_a_lease_reads_the_queue_by_index_not_by_sorting_it(store: Store, tmp_path: Path) -> None:
+    """With 90,000 tasks queued, no statement of a lease scans or sorts the task table: the
+    planner walks ix_tasks_lease_order (a plan, not a stopwatch: the machine's load does not
+    change it). Timings are printed for the notes."""
     queue(store, tmp_path, 500)
-    shallow = statistics.median(lease_times(store, make_worker(store, "a"), 30))
+    shallow = statistics.median(lease_times(store, make_worker(store, "a"), 15))
     queue(store, tmp_path, 50_000)  # older job first: the 500 are still leased before these
     queue(store, tmp_path, 20_000, split={"mode": "tiles", "tiles_x": 2, "tiles_y": 1})
-    deep = statistics.median(lease_times(store, make_worker(store, "b"), 30))
+    worker = make_worker(store, "b")
+    deep = statistics.median(lease_times(store, worker, 15))
     print(f"\nmedian lease: {shallow * 1e3:.2f} ms with 500 queued, {deep * 1e3:.2f} ms with 90,000 queued")
-    # Linear in the queue this was 180 times slower; allow the machine's noise.
-    assert deep < 3 * shallow + 0.005, (shallow, deep)
+    plans = task_plans(store, lease_statements(store, worker))
+    assert plans, "a lease reads no tasks?"
+    for table, plan in plans:
+        # Sorting the few candidate jobs is fine; scanning or sorting the tasks is not.
+        if store.engine.dialect.name == "sqlite":
+            assert not re.search(r"SCAN tasks(?! USING)", plan), plan
+            assert table != "tasks" or "TEMP B-TREE" not in plan, plan
+        else:
+            assert "Seq Scan on tasks" not in plan, plan
+            assert table != "tasks" or "Sort" not in plan, plan
 
 
 def test_concurrent_leases_never_share_a_task(store: Store, tmp_path: Path) -> None:
