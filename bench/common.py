@@ -179,3 +179,54 @@ class CyclesRenderer:
             self.process.stdin.write("quit\n")
             self.process.stdin.flush()
             self.process.wait(timeout=60)
+
+
+def look_at_matrix(origin, target) -> np.ndarray:
+    """USD camera-to-world (row vectors) looking from `origin` at `target`, +Y up."""
+    o, t = np.asarray(origin, float), np.asarray(target, float)
+    back = (o - t) / np.linalg.norm(o - t)  # USD cameras look along -Z
+    right = np.cross((0, 1, 0), back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3], m[3, :3] = right, up, back, o
+    return m
+
+
+def write_usd_camera_and_settings(stage, camera_to_world: np.ndarray, fov_degrees: float, config) -> None:
+    """The benches' camera (horizontal field of view) and RenderSettings (box filter,
+    linear Rec.709, `config`'s resolution, samples, depth and seed), saved with the stage."""
+    from pxr import Gf, Sdf, UsdGeom, UsdRender
+
+    cam = UsdGeom.Camera.Define(stage, "/World/Camera")
+    aperture = 20.955
+    cam.CreateHorizontalApertureAttr(aperture)
+    cam.CreateVerticalApertureAttr(aperture * config.height / config.width)
+    cam.CreateFocalLengthAttr(aperture / (2 * math.tan(math.radians(fov_degrees) / 2)))
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.01, 100))
+    cam.AddTransformOp().Set(Gf.Matrix4d(*camera_to_world.reshape(-1).tolist()))
+    settings = UsdRender.Settings.Define(stage, "/Render/Settings")
+    settings.CreateResolutionAttr(Gf.Vec2i(config.width, config.height))
+    settings.CreateCameraRel().SetTargets([cam.GetPath()])
+    settings.CreateRenderingColorSpaceAttr("lin_rec709_scene")
+    prim = settings.GetPrim()
+    prim.CreateAttribute("tessera:samples", Sdf.ValueTypeNames.Int).Set(config.samples)
+    prim.CreateAttribute("tessera:maxDepth", Sdf.ValueTypeNames.Int).Set(config.max_depth)
+    prim.CreateAttribute("tessera:seed", Sdf.ValueTypeNames.Int).Set(config.seed)
+    prim.CreateAttribute("tessera:pixelFilter", Sdf.ValueTypeNames.Token).Set("box")
+    prim.CreateAttribute("tessera:pixelFilterWidth", Sdf.ValueTypeNames.Float).Set(1.0)
+    stage.SetMetadata("renderSettingsPrimPath", "/Render/Settings")
+    stage.GetRootLayer().Save()
+
+
+def mitsuba_sensor(origin, target, fov_degrees: float, config, sampler: str = "independent") -> dict:
+    """Mitsuba's perspective sensor matching write_usd_camera_and_settings (box filter, RGB)."""
+    import mitsuba as mi
+
+    return {
+        "type": "perspective", "fov": fov_degrees, "fov_axis": "x", "near_clip": 0.01, "far_clip": 100.0,
+        "to_world": mi.ScalarTransform4f().look_at(origin=origin, target=target, up=(0, 1, 0)),
+        "sampler": {"type": sampler, "sample_count": config.samples, "seed": config.seed},
+        "film": {"type": "hdrfilm", "width": config.width, "height": config.height,
+                 "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+    }

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.common import look_at_matrix, mitsuba_sensor, write_usd_camera_and_settings
+
 WHITE = (0.725, 0.71, 0.68)
 RED = (0.63, 0.065, 0.05)
 GREEN = (0.14, 0.45, 0.091)
@@ -68,14 +70,7 @@ def cornell_box() -> list[Shape]:
 
 def _camera_matrix() -> np.ndarray:
     """USD camera-to-world (row vectors) looking from CAMERA_ORIGIN at CAMERA_TARGET."""
-    o, t = np.array(CAMERA_ORIGIN), np.array(CAMERA_TARGET)
-    back = (o - t) / np.linalg.norm(o - t)  # USD cameras look along -Z
-    right = np.cross((0, 1, 0), back)
-    right /= np.linalg.norm(right)
-    up = np.cross(back, right)
-    m = np.eye(4)
-    m[0, :3], m[1, :3], m[2, :3], m[3, :3] = right, up, back, o
-    return m
+    return look_at_matrix(CAMERA_ORIGIN, CAMERA_TARGET)
 
 
 @dataclass
@@ -89,7 +84,7 @@ class RenderConfig:
 
 
 def write_usd(path: Path, shapes: list[Shape], config: RenderConfig) -> Path:
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdRender, UsdShade, Vt
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
     stage = Usd.Stage.CreateNew(str(path))
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
@@ -111,25 +106,7 @@ def write_usd(path: Path, shapes: list[Shape], config: RenderConfig) -> Path:
             shader.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*shape.emission))
         mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
         UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
-    cam = UsdGeom.Camera.Define(stage, "/World/Camera")
-    aperture = 20.955
-    cam.CreateHorizontalApertureAttr(aperture)
-    cam.CreateVerticalApertureAttr(aperture * config.height / config.width)
-    cam.CreateFocalLengthAttr(aperture / (2 * math.tan(math.radians(FOV_DEGREES) / 2)))
-    cam.CreateClippingRangeAttr(Gf.Vec2f(0.01, 100))
-    cam.AddTransformOp().Set(Gf.Matrix4d(*_camera_matrix().reshape(-1).tolist()))
-    settings = UsdRender.Settings.Define(stage, "/Render/Settings")
-    settings.CreateResolutionAttr(Gf.Vec2i(config.width, config.height))
-    settings.CreateCameraRel().SetTargets([cam.GetPath()])
-    settings.CreateRenderingColorSpaceAttr("lin_rec709_scene")
-    prim = settings.GetPrim()
-    prim.CreateAttribute("tessera:samples", Sdf.ValueTypeNames.Int).Set(config.samples)
-    prim.CreateAttribute("tessera:maxDepth", Sdf.ValueTypeNames.Int).Set(config.max_depth)
-    prim.CreateAttribute("tessera:seed", Sdf.ValueTypeNames.Int).Set(config.seed)
-    prim.CreateAttribute("tessera:pixelFilter", Sdf.ValueTypeNames.Token).Set("box")
-    prim.CreateAttribute("tessera:pixelFilterWidth", Sdf.ValueTypeNames.Float).Set(1.0)
-    stage.SetMetadata("renderSettingsPrimPath", "/Render/Settings")
-    stage.GetRootLayer().Save()
+    write_usd_camera_and_settings(stage, _camera_matrix(), FOV_DEGREES, config)
     return path
 
 
@@ -143,21 +120,10 @@ def _write_ply(path: Path, shape: Shape) -> None:
 
 
 def mitsuba_scene_dict(folder: Path, shapes: list[Shape], config: RenderConfig, sampler: str = "independent") -> dict:
-    import mitsuba as mi
 
     scene: dict = {"type": "scene"}
     scene["integrator"] = {"type": "path", "max_depth": config.max_depth + 1, "rr_depth": 3}
-    scene["sensor"] = {
-        "type": "perspective",
-        "fov": FOV_DEGREES,
-        "fov_axis": "x",
-        "near_clip": 0.01,
-        "far_clip": 100.0,
-        "to_world": mi.ScalarTransform4f().look_at(origin=CAMERA_ORIGIN, target=CAMERA_TARGET, up=(0, 1, 0)),
-        "sampler": {"type": sampler, "sample_count": config.samples, "seed": config.seed},
-        "film": {"type": "hdrfilm", "width": config.width, "height": config.height,
-                 "rfilter": {"type": "box"}, "pixel_format": "rgb"},
-    }
+    scene["sensor"] = mitsuba_sensor(CAMERA_ORIGIN, CAMERA_TARGET, FOV_DEGREES, config, sampler)
     for shape in shapes:
         ply = folder / f"{shape.name}.ply"
         _write_ply(ply, shape)

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.common import look_at_matrix, mitsuba_sensor, write_usd_camera_and_settings
+
 CAMERA_ORIGIN = (0.0, 1.5, 5.2)
 CAMERA_TARGET = (0.0, 0.7, 0.0)
 FOV_DEGREES = 40.0  # horizontal
@@ -192,14 +194,7 @@ class RenderConfig:
 
 def camera_matrix() -> np.ndarray:
     """USD camera-to-world (row vectors) looking from CAMERA_ORIGIN at CAMERA_TARGET."""
-    o, t = np.array(CAMERA_ORIGIN), np.array(CAMERA_TARGET)
-    back = (o - t) / np.linalg.norm(o - t)  # USD cameras look along -Z
-    right = np.cross((0, 1, 0), back)
-    right /= np.linalg.norm(right)
-    up = np.cross(back, right)
-    m = np.eye(4)
-    m[0, :3], m[1, :3], m[2, :3], m[3, :3] = right, up, back, o
-    return m
+    return look_at_matrix(CAMERA_ORIGIN, CAMERA_TARGET)
 
 
 def _texture_node(stage, path: str, file: str, st, colour: bool):
@@ -216,7 +211,7 @@ def _texture_node(stage, path: str, file: str, st, colour: bool):
 
 
 def write_usd(path: Path, meshes: list[TexturedMesh], sky: Path, config: RenderConfig) -> Path:
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, Vt
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade, Vt
 
     stage = Usd.Stage.CreateNew(str(path))
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
@@ -276,25 +271,7 @@ def write_usd(path: Path, meshes: list[TexturedMesh], sky: Path, config: RenderC
     dome = UsdLux.DomeLight.Define(stage, "/World/Sky")
     dome.CreateTextureFileAttr(str(sky))
     dome.CreateTextureFormatAttr("latlong")
-    cam = UsdGeom.Camera.Define(stage, "/World/Camera")
-    aperture = 20.955
-    cam.CreateHorizontalApertureAttr(aperture)
-    cam.CreateVerticalApertureAttr(aperture * config.height / config.width)
-    cam.CreateFocalLengthAttr(aperture / (2 * math.tan(math.radians(FOV_DEGREES) / 2)))
-    cam.CreateClippingRangeAttr(Gf.Vec2f(0.01, 100))
-    cam.AddTransformOp().Set(Gf.Matrix4d(*camera_matrix().reshape(-1).tolist()))
-    settings = UsdRender.Settings.Define(stage, "/Render/Settings")
-    settings.CreateResolutionAttr(Gf.Vec2i(config.width, config.height))
-    settings.CreateCameraRel().SetTargets([cam.GetPath()])
-    settings.CreateRenderingColorSpaceAttr("lin_rec709_scene")
-    prim = settings.GetPrim()
-    prim.CreateAttribute("tessera:samples", Sdf.ValueTypeNames.Int).Set(config.samples)
-    prim.CreateAttribute("tessera:maxDepth", Sdf.ValueTypeNames.Int).Set(config.max_depth)
-    prim.CreateAttribute("tessera:seed", Sdf.ValueTypeNames.Int).Set(config.seed)
-    prim.CreateAttribute("tessera:pixelFilter", Sdf.ValueTypeNames.Token).Set("box")
-    prim.CreateAttribute("tessera:pixelFilterWidth", Sdf.ValueTypeNames.Float).Set(1.0)
-    stage.SetMetadata("renderSettingsPrimPath", "/Render/Settings")
-    stage.GetRootLayer().Save()
+    write_usd_camera_and_settings(stage, camera_matrix(), FOV_DEGREES, config)
     return path
 
 
@@ -317,17 +294,10 @@ def _write_ply(path: Path, m: TexturedMesh) -> None:
 
 
 def mitsuba_scene_dict(folder: Path, meshes: list[TexturedMesh], sky: Path, config: RenderConfig) -> dict:
-    import mitsuba as mi
 
     scene: dict = {"type": "scene"}
     scene["integrator"] = {"type": "path", "max_depth": config.max_depth + 1, "rr_depth": 3}
-    scene["sensor"] = {
-        "type": "perspective", "fov": FOV_DEGREES, "fov_axis": "x", "near_clip": 0.01, "far_clip": 100.0,
-        "to_world": mi.ScalarTransform4f().look_at(origin=CAMERA_ORIGIN, target=CAMERA_TARGET, up=(0, 1, 0)),
-        "sampler": {"type": "independent", "sample_count": config.samples, "seed": config.seed},
-        "film": {"type": "hdrfilm", "width": config.width, "height": config.height,
-                 "rfilter": {"type": "box"}, "pixel_format": "rgb"},
-    }
+    scene["sensor"] = mitsuba_sensor(CAMERA_ORIGIN, CAMERA_TARGET, FOV_DEGREES, config)
     # Mitsuba's envmap is the same lat-long convention as UsdLux's (u 0.5 is +Z, u 0.25 +X).
     scene["sky"] = {"type": "envmap", "filename": str(sky)}
 
