@@ -230,3 +230,18 @@ def mitsuba_sensor(origin, target, fov_degrees: float, config, sampler: str = "i
         "film": {"type": "hdrfilm", "width": config.width, "height": config.height,
                  "rfilter": {"type": "box"}, "pixel_format": "rgb"},
     }
+
+
+def wait_for_service(url: str, token_file: Path, seconds: float) -> None:
+    """Until a starting `tessera serve` answers /healthz and has written its token file."""
+    import httpx
+
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        try:
+            if token_file.exists() and httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+    raise RuntimeError(f"tessera serve at {url} did not come up in {seconds:.0f} s")

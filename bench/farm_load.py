@@ -35,6 +35,8 @@ from pathlib import Path
 
 import httpx
 
+from bench.common import wait_for_service
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "farm"))  # the tests' PostgreSQL helper
 
@@ -79,16 +81,7 @@ def service(data: Path, db_url: str | None, lease_seconds: float, heartbeat: flo
     proc = subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline:
-            try:
-                if token_file.exists() and httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        else:
-            raise RuntimeError("tessera serve did not come up")
+        wait_for_service(url, token_file, 120)
         yield url, token_file.read_text().strip(), proc
     finally:
         proc.send_signal(signal.SIGTERM)

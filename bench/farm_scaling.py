@@ -50,6 +50,8 @@ from pathlib import Path
 
 import httpx
 
+from bench.common import wait_for_service
+
 REPO = Path(__file__).resolve().parents[1]
 STAGE = REPO / "tests" / "farm" / "scenes" / "sphere.usda"
 PY = sys.executable
@@ -109,14 +111,7 @@ def farm_service(workers: int, data: Path) -> Iterator[httpx.Client]:
     )
     url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            try:
-                if token_file.exists() and httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
+        wait_for_service(url, token_file, 60)
         api = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token_file.read_text().strip()}"},
                            timeout=60)
         while len([w for w in api.get("/api/v1/workers").json() if w["state"] == "idle"]) < workers:
