@@ -312,3 +312,32 @@ def test_a_two_tone_emission_map_lights_as_two_constant_emitters(tmp_path):
     assert abs(diff.mean()) < 4 * se + 1e-6
     # The left of the floor is the brighter, as the map's left half is.
     assert textured[:, :8].mean() > 1.5 * textured[:, 16:].mean()
+
+
+def _grazing_mirror(tilt_away: float) -> float:
+    """Mean radiance of a smooth white metal floor under a white dome (radiance 1), seen at
+    10 degrees above the horizon, its normal input tilted away from the camera."""
+    s = core.Scene()
+    mat = core.PreviewSurface(diffuse_color=(1, 1, 1), metallic=1.0, roughness=0.05,
+                              normal=(0.0, float(np.sin(tilt_away)), float(np.cos(tilt_away))))
+    m = s.add_material(mat)
+    points = np.array([(-50, 0, 50), (50, 0, 50), (50, 0, -50), (-50, 0, -50)], np.float32)
+    tris = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+    uvs = np.array([(0, 0), (1, 0), (1, 1), (0, 1)], np.float32)[tris]  # +t along -Z: away
+    s.add_instance(s.add_mesh(points, tris, np.full(2, m, np.uint32), uvs=uvs), np.eye(4))
+    s.add_light(core.Light(kind=core.LightKind.dome, radiance=(1, 1, 1)))
+    s.set_camera(core.Camera(xform=scenes.rotate_x(-10) @ scenes.translate(0, 1, 5), orthographic=True,
+                             horizontal_aperture=10, vertical_aperture=10))
+    s.commit()
+    r = core.render(s, core.RenderSettings(width=8, height=8, samples=16, max_depth=2), (0, 0, 8, 8), ["color"])
+    return float(r.aovs["color"][..., :3].mean())
+
+
+def test_a_normal_that_would_mirror_the_view_into_the_surface_is_bent_not_black():
+    """A smooth mirror whose mapped normal faces away from a grazing view reflects the
+    dome, as it does without the map (radiance about 1), instead of losing its specular
+    samples below the surface (about 0 before the normal was bent)."""
+    flat = _grazing_mirror(0.0)
+    tilted = _grazing_mirror(np.radians(30))
+    assert flat > 0.9, flat
+    assert tilted > 0.9 * flat, (flat, tilted)

@@ -15,8 +15,9 @@ namespace {
 
 // The shading frame, with the `normal` input (tangent space) applied: the tangent frame
 // from SurfacePoint's dpdu and dpdv (the bitangent's side from dpdv, so mirrored uvs and
-// tangents of handedness -1 flip it), the mapped normal kept on the geometric normal's side.
-Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m) {
+// tangents of handedness -1 flip it), the mapped normal kept on the geometric normal's side
+// and bent where it would mirror `wo` (towards the viewer) into the surface.
+Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m, Vec3 wo) {
   const Vec3 tn = m.normal;
   if (tn.x == 0 && tn.y == 0 && tn.z == 1) return Frame::from_normal(sp.ns);
   Vec3 t = sp.dpdu - sp.ns * dot(sp.dpdu, sp.ns);
@@ -33,6 +34,21 @@ Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m) {
   // inside it: lift it to just above the geometric tangent plane.
   const float c = dot(n, sp.ng);
   if (c < 1e-3f) n = normalize(n + sp.ng * (1e-3f - c));
+  // Seen at a grazing angle, a normal tilted towards the viewer mirrors wo into the
+  // surface, where the specular lobe's samples die and its highlights go black (dark
+  // blotches on a glossy normal-mapped floor). Bend it to the normal that mirrors wo just
+  // above the geometric plane instead, as Cycles and Iray do; normals that mirror wo
+  // above it are left alone.
+  const float wo_ng = dot(wo, sp.ng);
+  if (wo_ng > 0) {
+    const Vec3 r = n * (2 * dot(wo, n)) - wo;
+    const float floor = std::min(0.9f * wo_ng, 0.01f);
+    if (dot(r, sp.ng) < floor) {
+      const Vec3 lifted = normalize(r + sp.ng * (floor - dot(r, sp.ng)));
+      const Vec3 half = normalize(wo + lifted);
+      if (is_finite(half)) n = half;
+    }
+  }
   return Frame::from_normal(n);
 }
 
@@ -200,7 +216,7 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
   }
 
   const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
-  const Frame frame = shading_frame(sp, mat);
+  const Frame frame = shading_frame(sp, mat, wo);
   const PreviewSurfaceBsdf bsdf(mat, base_color, frame, sp.ng, wo);
   if (depth == 0) {
     if (settings.surface_aovs) {
