@@ -12,6 +12,12 @@ from stagekit import populate
 from tessera.renderer._usd import Sdf, Usd
 from tessera.renderer.color import ColorManager
 
+# usd-wg's TextureFileFormatTests among the public assets beside the checkouts
+# (/work/shared/assets; README there), or a path that does not exist.
+TEXTURE_FORMAT_TESTS = next((p / "shared" / "assets" / "usd-wg" / "TextureFileFormatTests"
+                             for p in Path(__file__).resolve().parents if (p / "shared" / "assets").is_dir()),
+                            Path("/nonexistent"))
+
 
 def write_image(path: Path, pixels: np.ndarray, fmt=oiio.UINT8, **attributes) -> Path:
     """An image file of `pixels` (H, W, C), stored as `fmt` (ints are taken as stored)."""

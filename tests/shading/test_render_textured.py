@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from shadingkit import read_texels, write_image
+from shadingkit import TEXTURE_FORMAT_TESTS, read_texels, write_image
 
 from tessera.renderer import _core
 from tessera.renderer.cli.render import texture_statistics
@@ -98,9 +98,7 @@ def test_texture_statistics_count_the_lookups(tmp_path):
     assert "files opened" in texture_statistics() and "hit rate" in texture_statistics()
 
 
-ASSETS = next((p / "shared" / "assets" / "usd-wg" / "TextureFileFormatTests"
-               for p in Path(__file__).resolve().parents if (p / "shared" / "assets").is_dir()),
-              Path("/nonexistent"))
+ASSETS = TEXTURE_FORMAT_TESTS
 
 
 @pytest.mark.skipif(not ASSETS.is_dir(), reason="the shared public assets are not here")

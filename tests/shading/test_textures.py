@@ -12,7 +12,16 @@ import numpy as np
 import OpenImageIO as oiio
 import PyOpenColorIO as ocio
 import pytest
-from shadingkit import compile_stage, material_of, read_texels, stage_from_usda, usda, warnings_of, write_image
+from shadingkit import (
+    TEXTURE_FORMAT_TESTS,
+    compile_stage,
+    material_of,
+    read_texels,
+    stage_from_usda,
+    usda,
+    warnings_of,
+    write_image,
+)
 
 from tessera.renderer._usd import Sdf, Usd
 from tessera.renderer.color import BUILTIN_CONFIG, ColorManager
@@ -168,10 +177,7 @@ def test_auto_reads_a_pngs_own_gamma_and_ignores_oiios_default_guess(tmp_path):
     assert np.array_equal(read_texels(linear_prepared), texels)
 
 
-# The public assets live beside the checkouts (/work/shared/assets; README there).
-ASSETS = next((p / "shared" / "assets" / "usd-wg" / "TextureFileFormatTests"
-               for p in Path(__file__).resolve().parents if (p / "shared" / "assets").is_dir()),
-              Path("/nonexistent"))
+ASSETS = TEXTURE_FORMAT_TESTS
 
 
 @pytest.mark.skipif(not ASSETS.is_dir(), reason="the shared public assets are not here")
