@@ -1,0 +1,90 @@
+"""The MaterialX standard library (the `materialx` package's data libraries) and the
+nodedef a node instantiates, found the way usdMtlx finds it (reader.cpp,
+_FindMatchingNodeDef): first among the document's own nodedefs, then by the node's
+`nodedef` attribute, then among the standard library's nodedefs of the node's category
+whose output type is the node's type and whose inputs match the node's exactly; the
+nodedef flagged `isdefaultversion` (or one with no version) wins.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import MaterialX as mx
+
+from tessera.renderer.delegate.mtlx.values import SHADER_TYPES
+
+
+@functools.cache
+def standard_library() -> mx.Document:
+    """The standard library as one document (loaded once per process, read-only)."""
+    library = mx.createDocument()
+    mx.loadLibraries(mx.getDefaultDataLibraryFolders(), mx.getDefaultDataSearchPath(), library)
+    return library
+
+
+def _version_match(nodedef: mx.NodeDef, version: str) -> tuple[bool, bool]:
+    """(matches, explicitly the default) for a node asking for `version` ("" = default)."""
+    if version:
+        return nodedef.getVersionString() == version, False
+    return True, nodedef.getDefaultVersion()
+
+
+def _matching(document: mx.Document, node: mx.Node, interface: mx.Node | None) -> mx.NodeDef | None:
+    best = None
+    version = node.getVersionString()
+    for nodedef in document.getMatchingNodeDefs(node.getCategory()):
+        if not mx.targetStringsMatch(node.getTarget(), nodedef.getTarget()):
+            continue
+        if interface is not None and not interface.hasExactInputMatch(nodedef, ""):
+            continue
+        if nodedef.getType() != node.getType():
+            continue
+        matches, explicit_default = _version_match(nodedef, version)
+        if not matches:
+            continue
+        if version or explicit_default:
+            return nodedef
+        best = nodedef  # implicitly a default: the last such one, as usdMtlx
+    return best
+
+
+def node_definition(node: mx.Node, match_inputs: bool | None = None) -> mx.NodeDef | None:
+    """The nodedef `node` instantiates (its document's own, else the standard library's),
+    or None for a node MaterialX does not know. `match_inputs`: whether the inputs' types
+    must match too; by default not for shader nodes inside graphs, as usdMtlx's
+    _GetNodeDef (a material's shader nodes are matched with inputs: AddShaderNode)."""
+    nodedef = node.getNodeDef()
+    if nodedef is not None:
+        return nodedef
+    if match_inputs is None:
+        match_inputs = node.getType() not in SHADER_TYPES
+    interface = node if match_inputs else None
+    nodedef = _matching(node.getDocument(), node, interface)
+    if nodedef is not None:
+        return nodedef
+    library = standard_library()
+    if node.hasNodeDefString():
+        nodedef = library.getNodeDef(node.getNodeDefString())
+        if nodedef is not None:
+            return nodedef
+    return _matching(library, node, interface)
+
+
+def inheritance_stack(nodedef: mx.NodeDef) -> list[mx.NodeDef]:
+    """`nodedef` and the nodedefs it inherits from, most derived last."""
+    stack: list[mx.NodeDef] = []
+    seen: set[str] = set()
+    current: mx.NodeDef | None = nodedef
+    while current is not None:
+        if current.getNamePath() in seen:
+            raise ValueError(f"nodedef inheritance cycle at {current.getName()}")
+        seen.add(current.getNamePath())
+        stack.append(current)
+        parent = current.getInheritString()
+        found = current.getDocument().getChild(parent) if parent else None
+        current = found if isinstance(found, mx.NodeDef) else None
+    return stack[::-1]
+
+
+__all__ = ["inheritance_stack", "node_definition", "standard_library"]
