@@ -59,6 +59,7 @@ from tessera.renderer._usd import Sdf, Tf, Usd, UsdGeom
 from tessera.renderer.color import ColorManager
 from tessera.renderer.delegate import camera as cam
 from tessera.renderer.delegate.core_sink import CoreSink
+from tessera.renderer.delegate.mtlx import compose as mtlx_compose
 from tessera.renderer.delegate.records import CameraDesc
 from tessera.renderer.delegate.scene import StageDelegate
 from tessera.renderer.delegate.sync import DelegateOptions, UpdateStats
@@ -234,7 +235,9 @@ def open_stage(path: str | Path) -> Usd.Stage:
         # With a job's asset roots (renderer/sandbox.py), every layer is checked before
         # it is read, and what composition used is checked again.
         held = sandbox.check_stage_layers(file)
-        stage = Usd.Stage.Open(file)
+        # .mtlx documents are translated and registered so that they compose
+        # (delegate/mtlx/compose.py); their files are checked against the roots as read.
+        stage, _mtlx_layers = mtlx_compose.open_stage(file)
         del held
     except Tf.ErrorException as error:
         detail = _tf_message(error)
@@ -243,6 +246,22 @@ def open_stage(path: str | Path) -> Usd.Stage:
         raise UsdFileError("cannot open as a USD stage", file=file)
     sandbox.check_used_layers(stage)
     return stage
+
+
+def _composition_problems(stage: Usd.Stage, file: str) -> list[PrimProblem]:
+    """The stage's composition errors (each skips what it would have composed: a partial
+    render), and the warnings of its .mtlx documents. An arc to a .mtlx that could not be
+    read is a warning, not an error: the document's own warning names the file, and the
+    prims bound to its materials fall back as unbound ones do."""
+    mtlx = mtlx_compose.MtlxLayers.of(stage)
+    problems = [PrimProblem(w, None, None) for w in mtlx.warnings]
+    for error in stage.GetCompositionErrors():
+        text = str(error)
+        if any(f"@{failed}@" in text for failed in mtlx.failed):
+            problems.append(PrimProblem(f"composed without an unreadable MaterialX document: {text}", file))
+        else:
+            problems.append(PrimProblem(f"composition error: {text}", file, None, skipped=True))
+    return problems
 
 
 class RenderSession:
@@ -255,9 +274,7 @@ class RenderSession:
         self.stage = open_stage(stage_path)
         self.open_seconds = 0.0  # stage open, settings, OCIO config, core import
         self.first_render_at: float | None = None  # perf_counter() when the core first rendered
-        self._stage_problems = [
-            PrimProblem(f"composition error: {e}", self.file, None, skipped=True)
-            for e in self.stage.GetCompositionErrors()]
+        self._stage_problems = _composition_problems(self.stage, self.file)
         spec = self._spec(Usd.TimeCode.Default())
         self._check_camera(spec)
         self.color = ColorManager(spec.rendering_color_space)

@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-
-import MaterialX as mx
+from typing import Any
 
 from tessera.renderer import sandbox
 
@@ -30,7 +29,7 @@ class MtlxReadError(Exception):
 
 @dataclass
 class MtlxDocument:
-    document: mx.Document
+    document: Any  # MaterialX.Document
     file: str  # the path it was read from (as given)
     includes: list[str] = field(default_factory=list)  # every include read, anchored
     warnings: list[str] = field(default_factory=list)
@@ -40,11 +39,12 @@ def _one_line(error: Exception) -> str:
     return " ".join(str(error).split()) or type(error).__name__
 
 
-def _read_options(including: str, result: MtlxDocument, stack: tuple[str, ...]) -> mx.XmlReadOptions:
+def _read_options(including: str, result: MtlxDocument, stack: tuple[str, ...]) -> Any:
+    import MaterialX as mx
+
     options = mx.XmlReadOptions()
 
-    def read_include(library: mx.Document, filename: mx.FilePath, search_path: mx.FileSearchPath,
-                     _options: mx.XmlReadOptions | None = None) -> None:
+    def read_include(library: Any, filename: Any, search_path: Any, _options: Any = None) -> None:
         href = filename.asString()
         path = os.path.normpath(os.path.join(os.path.dirname(including), href))
         # Outside the roots: AssetAccessError propagates and refuses the stage.
@@ -73,6 +73,8 @@ def _read_options(including: str, result: MtlxDocument, stack: tuple[str, ...]) 
 
 def read_document(path: str) -> MtlxDocument:
     """Read `path` and its includes (see the module doc for what fails how)."""
+    import MaterialX as mx
+
     real = sandbox.check_readable(path, what="MaterialX document")
     if not os.path.isfile(real):
         raise MtlxReadError(path, "no such MaterialX document")
