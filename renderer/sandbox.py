@@ -92,7 +92,8 @@ def check_readable(path: str | os.PathLike[str], *, what: str = "file") -> str:
 def check_stage_layers(root_layer: str) -> list[object]:
     """Check and open, before the stage is composed, every layer the stage's root layer
     reaches by sublayers, references and payloads (in every variant: the layers' own
-    dependency lists, not a composed stage's). Returns the opened layers: the caller
+    dependency lists, not a composed stage's). A `.mtlx` is checked here and its
+    includes as the document is read (delegate/mtlx/document.py). Returns the opened layers: the caller
     keeps them alive while it opens the stage, which then finds them already loaded and
     reads nothing else by these arcs. Raises AssetAccessError before a layer outside the
     roots is opened. Without roots it does nothing."""
@@ -120,6 +121,10 @@ def check_stage_layers(root_layer: str) -> list[object]:
             anchored = Sdf.ComputeAssetPathRelativeToLayer(layer, dep)
             target = str(resolver.Resolve(anchored)) or anchored
             check_readable(target, what=f"layer @{dep}@")
+            if resolver.GetExtension(Sdf.Layer.SplitIdentifier(anchored)[0]).lower() == "mtlx":
+                # A MaterialX document: read (and its xi:includes checked) by
+                # delegate/mtlx/document.py when it is translated, not by Sdf.
+                continue
             todo.append(target)
     return held
 

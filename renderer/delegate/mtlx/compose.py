@@ -17,7 +17,8 @@ The registered layer is an in-memory usda layer: Sdf.Layer.New cannot take an id
 with arguments and SetIdentifier keeps a layer's arguments, so the layer is created
 anonymous with a tag ending in ":SDF_FORMAT_ARGS:target=usd" (its arguments are then
 `target=usd`) and renamed. It is made read-only (permission to save and edit off), so
-`Usd.Stage.Save` can never write usda over the `.mtlx`; its realPath is the `.mtlx` file,
+`Usd.Stage.Save` can never write usda over the `.mtlx` (it raises "saving not allowed":
+the layer counts as dirty, being authored in memory); its realPath is the `.mtlx` file,
 so the sandbox's checks of used layers see the document. The layers are held by the
 returned MtlxLayers, which the caller keeps for the stage's life (`attach`); a document
 whose file (or an include) changed since it was translated is translated again.

@@ -1,0 +1,185 @@
+"""`.mtlx` documents referenced, payloaded or sublayered from USD compose when a stage is
+opened (renderer/delegate/mtlx/compose.py), and the stage's own composition is unchanged."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from stagekit import cornell_like, new_stage, render_settings
+
+from tessera.renderer import sandbox
+from tessera.renderer._usd import Sdf, UsdShade
+from tessera.renderer.delegate.mtlx import compose
+from tessera.renderer.session import RenderSession, open_stage
+
+DOCUMENTS = Path(__file__).resolve().parent / "documents"
+REPO = Path(__file__).resolve().parents[2]
+
+
+def write_layer(path: Path, text: str) -> Path:
+    path.write_text("#usda 1.0\n" + text)
+    return path
+
+
+@pytest.fixture
+def folder(tmp_path):
+    shutil.copytree(DOCUMENTS, tmp_path / "mtlx")
+    return tmp_path
+
+
+def test_a_referenced_mtlx_composes_with_no_error(folder):
+    root = write_layer(folder / "scene.usda", '''
+def Scope "Looks" (references = @./mtlx/graph.mtlx@</MaterialX>) {}
+''')
+    stage = open_stage(root)
+    assert stage.GetCompositionErrors() == []
+    material = UsdShade.Material(stage.GetPrimAtPath("/Looks/Materials/M_wood"))
+    output, name, _ = material.GetSurfaceOutput("mtlx").GetConnectedSource()
+    assert output.GetPath() == Sdf.Path("/Looks/Materials/M_wood/SR_wood") and name == "surface"
+    assert UsdShade.Shader(output.GetPrim()).GetIdAttr().Get() == "ND_open_pbr_surface_surfaceshader"
+    # The graph's texture is anchored to the .mtlx, as the document's own layer would be.
+    file = stage.GetAttributeAtPath("/Looks/NodeGraphs/NG_wood/albedo.inputs:file").Get()
+    assert file.resolvedPath == "" and file.path == "textures/wood.png"  # no such file: unresolved
+    layer = [la for la in stage.GetUsedLayers() if la.realPath.endswith("graph.mtlx")]
+    assert len(layer) == 1 and layer[0].identifier == f"{folder}/mtlx/graph.mtlx:SDF_FORMAT_ARGS:target=usd"
+
+
+def test_a_sublayered_and_a_payloaded_mtlx_compose(folder):
+    root = write_layer(folder / "scene.usda", '''(
+    subLayers = [@./mtlx/graphless.mtlx@]
+)
+def "Payloaded" (payload = @./mtlx/include/main.mtlx@</MaterialX/Materials>) {}
+''')
+    stage = open_stage(root)
+    assert stage.GetCompositionErrors() == []
+    assert stage.GetPrimAtPath("/MaterialX/Materials/M_half_red/SR_half_red")
+    assert stage.GetPrimAtPath("/Payloaded/M_included/SR_included")
+    assert [str(la.identifier) for la in stage.GetLayerStack()][-1] == \
+        f"{folder}/mtlx/graphless.mtlx:SDF_FORMAT_ARGS:target=usd"
+
+
+def test_the_stage_own_layers_are_unchanged_and_the_translation_is_never_saved(folder):
+    root = write_layer(folder / "scene.usda", '''
+def "A" (references = @./mtlx/graph.mtlx@</MaterialX/Materials/M_wood>) {}
+''')
+    before = root.read_text()
+    stage = open_stage(root)
+    assert stage.GetRootLayer().ExportToString().split("\n", 1)[1] == \
+        Sdf.Layer.OpenAsAnonymous(str(root)).ExportToString().split("\n", 1)[1]
+    # The translation is an in-memory layer under the .mtlx's name: saving it is refused
+    # (an error), never usda written over the document.
+    with pytest.raises(Exception, match="saving not allowed"):
+        stage.Save()
+    assert root.read_text() == before
+    assert (folder / "mtlx" / "graph.mtlx").read_text() == (DOCUMENTS / "graph.mtlx").read_text()
+    translated = next(la for la in stage.GetUsedLayers() if la.realPath.endswith("graph.mtlx"))
+    assert not translated.permissionToSave and not translated.permissionToEdit
+
+
+def test_an_mtlx_in_a_variant_composes_when_selected(folder):
+    root = write_layer(folder / "scene.usda", '''
+def "Asset" (
+    variants = { string look = "plain" }
+    prepend variantSets = "look"
+)
+{
+    variantSet "look" = {
+        "plain" {}
+        "wood" {
+            def "Mtl" (references = @./mtlx/graph.mtlx@</MaterialX>) {}
+        }
+    }
+}
+''')
+    stage = open_stage(root)
+    stage.GetPrimAtPath("/Asset").GetVariantSet("look").SetVariantSelection("wood")
+    assert stage.GetCompositionErrors() == []
+    assert stage.GetPrimAtPath("/Asset/Mtl/Materials/M_wood")
+
+
+def test_a_changed_document_is_translated_again(folder):
+    doc = folder / "mtlx" / "graphless.mtlx"
+    root = write_layer(folder / "scene.usda", '''
+def "M" (references = @./mtlx/graphless.mtlx@</MaterialX>) {}
+''')
+    stage = open_stage(root)
+    assert stage.GetAttributeAtPath("/M/Materials/M_half_red.inputs:roughness").Get() == pytest.approx(0.25)
+    del stage
+    doc.write_text(doc.read_text().replace('value="0.25"', 'value="0.75"'))
+    st = os.stat(doc)
+    os.utime(doc, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    stage = open_stage(root)
+    assert stage.GetAttributeAtPath("/M/Materials/M_half_red.inputs:roughness").Get() == pytest.approx(0.75)
+
+
+def test_an_mtlx_that_does_not_parse_is_a_warning_and_the_rest_composes(folder):
+    (folder / "mtlx" / "broken.mtlx").write_text("<materialx version='1.39'><oops")
+    root = write_layer(folder / "scene.usda", '''
+def "Good" (references = @./mtlx/graphless.mtlx@</MaterialX>) {}
+def "Bad" (references = @./mtlx/broken.mtlx@</MaterialX>) {}
+''')
+    layers = compose.prepare(str(root))
+    assert layers.failed == [f"{folder}/mtlx/broken.mtlx"]
+    assert any("broken.mtlx" in w and "not a readable MaterialX document" in w for w in layers.warnings)
+    stage = open_stage(root)
+    assert stage.GetPrimAtPath("/Good/Materials/M_half_red")
+
+
+def test_mtlx_files_and_includes_are_checked_against_the_job_roots(folder, tmp_path_factory):
+    outside = tmp_path_factory.mktemp("outside")
+    shutil.copy(DOCUMENTS / "graphless.mtlx", outside / "elsewhere.mtlx")
+    (folder / "mtlx" / "sneaky.mtlx").write_text(f'''<?xml version="1.0"?>
+<materialx version="1.39"><xi:include href="{outside}/elsewhere.mtlx" /></materialx>''')
+    direct = write_layer(folder / "direct.usda", f'''
+def "M" (references = @{outside}/elsewhere.mtlx@</MaterialX>) {{}}
+''')
+    included = write_layer(folder / "included.usda", '''
+def "M" (references = @./mtlx/sneaky.mtlx@</MaterialX>) {}
+''')
+    sandbox.configure([folder])
+    try:
+        for stage in (direct, included):
+            with pytest.raises(sandbox.AssetAccessError) as caught:
+                open_stage(stage)
+            assert "outside the job's asset roots" in str(caught.value)
+        assert "xi:include" in str(caught.value)
+        fine = write_layer(folder / "fine.usda", '''
+def "M" (references = @./mtlx/include/main.mtlx@</MaterialX>) {}
+''')
+        assert open_stage(fine).GetPrimAtPath("/M/Materials/M_included")
+    finally:
+        sandbox.configure(None)
+
+
+def test_tessera_render_warns_about_a_bad_mtlx_and_renders_the_rest(folder):
+    (folder / "mtlx" / "broken.mtlx").write_text("not xml at all")
+    stage = new_stage(folder / "scene.usda")
+    cornell_like(stage)
+    stage.DefinePrim("/MaterialX").GetReferences().AddReference("./mtlx/graphless.mtlx", "/MaterialX")
+    stage.DefinePrim("/Broken").GetReferences().AddReference("./mtlx/broken.mtlx", "/MaterialX")
+    binding = UsdShade.MaterialBindingAPI.Apply(stage.GetPrimAtPath("/World/Ball"))
+    binding.GetDirectBindingRel().SetTargets([Sdf.Path("/Broken/Materials/M")])
+    render_settings(stage, resolution=(16, 12), samples=2, camera_path="/Camera",
+                    products=[("Beauty", str(folder / "beauty.exr"), [("color", "color", "color4f")])])
+    stage.GetRootLayer().Save()
+    proc = subprocess.run([sys.executable, "-m", "tessera.renderer.cli.main", "render", str(folder / "scene.usda")],
+                          capture_output=True, text=True, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    assert f"{folder}/mtlx/broken.mtlx" in proc.stderr and "not a readable MaterialX document" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (folder / "beauty.exr").is_file()
+
+
+def test_a_session_holds_no_partial_render_for_a_good_mtlx(folder):
+    stage = new_stage(folder / "scene.usda")
+    cornell_like(stage)
+    stage.DefinePrim("/MaterialX").GetReferences().AddReference("./mtlx/graphless.mtlx", "/MaterialX")
+    render_settings(stage, resolution=(8, 6), samples=1, camera_path="/Camera",
+                    products=[("Beauty", str(folder / "b.exr"), [("color", "color", "color4f")])])
+    stage.GetRootLayer().Save()
+    with RenderSession(folder / "scene.usda") as session:
+        result = session.render_frame(1.0)
+    assert not result.stats.partial and result.stats.errors == []
