@@ -2,7 +2,7 @@
 
 Every layer (sublayers, references, payloads, in every variant) and every asset path
 (textures, VDBs) is collected with `UsdUtils.ComputeAllDependencies`, resolved, and must
-lie under an allowed root; an unresolved path that is absolute or climbs out with `..`
+lie under an allowed root (a `.mtlx` adds its xi:includes and the textures it names); an unresolved path that is absolute or climbs out with `..`
 is refused too (a missing texture inside the bundle is the renderer's warning to give,
 not a security matter). The check opens untrusted USD, so every stage is parsed in a
 process of its own: a parser crash costs a 4xx, not the service, and a hostile layer
@@ -48,9 +48,17 @@ def dependency_report(stage: str) -> dict[str, list[str]]:
         for dep in layer.GetCompositionAssetDependencies():
             if dep and not dep.startswith("`"):  # an expression has no path to check
                 named.add(_outer_file(Sdf.ComputeAssetPathRelativeToLayer(layer, dep)))
+    # A .mtlx (which usd-core cannot open) makes the render read its xi:includes and
+    # the textures it names: renderer/delegate/mtlx/dependencies.py.
+    mtlx_files: set[str] = set()
+    for path in sorted(named):
+        if path.lower().endswith(".mtlx") and os.path.isfile(path):
+            from tessera.renderer.delegate.mtlx.dependencies import mtlx_dependencies
+
+            mtlx_files.update(mtlx_dependencies(path)[0])
     return {
         "layers": sorted({_outer_file(layer.realPath) for layer in layers if layer.realPath}),
-        "assets": sorted({_outer_file(str(a)) for a in assets if str(a)} | named),
+        "assets": sorted({_outer_file(str(a)) for a in assets if str(a)} | named | mtlx_files),
         "unresolved": sorted({str(u) for u in unresolved if str(u)}),
     }
 
@@ -234,6 +242,10 @@ def _serve_forks() -> None:
     import pxr.Sdf
     import pxr.UsdUtils  # noqa: F401
 
+    # Imported here, before any check confines itself (a confined check cannot read the
+    # checkout): what reads a .mtlx's includes and textures.
+    import tessera.renderer.delegate.mtlx.dependencies
+    import tessera.renderer.delegate.mtlx.values  # noqa: F401
     _warm_up_usd()
     from tessera.farm.worker.confine import interpreter_folders
 

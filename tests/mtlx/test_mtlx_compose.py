@@ -183,3 +183,32 @@ def test_a_session_holds_no_partial_render_for_a_good_mtlx(folder):
     with RenderSession(folder / "scene.usda") as session:
         result = session.render_frame(1.0)
     assert not result.stats.partial and result.stats.errors == []
+
+
+def test_the_farm_submission_check_sees_includes_and_textures_of_an_mtlx(folder, tmp_path_factory):
+    from tessera.farm.errors import AssetOutsideRootsError
+    from tessera.farm.manager.assets import check_stage, stop_checker
+
+    outside = tmp_path_factory.mktemp("outside")
+    shutil.copy(DOCUMENTS / "include" / "parts" / "shader.mtlx", outside / "shader.mtlx")
+    (folder / "mtlx" / "escapes.mtlx").write_text(f'''<?xml version="1.0"?>
+<materialx version="1.39">
+  <xi:include href="{outside}/shader.mtlx" />
+  <image name="tex" type="color3"><input name="file" type="filename" value="{outside}/t.png" /></image>
+</materialx>''')
+    fine = write_layer(folder / "fine.usda", '''
+def "M" (references = @./mtlx/graph.mtlx@</MaterialX>) {}
+def "N" (references = @./mtlx/include/main.mtlx@</MaterialX>) {}
+''')
+    bad = write_layer(folder / "bad.usda", '''
+def "M" (references = @./mtlx/escapes.mtlx@</MaterialX>) {}
+''')
+    try:
+        report = check_stage(fine, [folder])
+        assert f"{folder}/mtlx/include/parts/shader.mtlx" in report["assets"]
+        assert f"{folder}/mtlx/textures/wood.png" in report["assets"]
+        with pytest.raises(AssetOutsideRootsError) as caught:
+            check_stage(bad, [folder])
+        assert set(caught.value.detail["outside"]) == {str(outside / "shader.mtlx"), str(outside / "t.png")}
+    finally:
+        stop_checker()

@@ -32,6 +32,7 @@ class MtlxDocument:
     document: Any  # MaterialX.Document
     file: str  # the path it was read from (as given)
     includes: list[str] = field(default_factory=list)  # every include read, anchored
+    named: list[str] = field(default_factory=list)  # every include named (read or not)
     warnings: list[str] = field(default_factory=list)
 
 
@@ -47,6 +48,7 @@ def _read_options(including: str, result: MtlxDocument, stack: tuple[str, ...]) 
     def read_include(library: Any, filename: Any, search_path: Any, _options: Any = None) -> None:
         href = filename.asString()
         path = os.path.normpath(os.path.join(os.path.dirname(including), href))
+        result.named.append(path)
         # Outside the roots: AssetAccessError propagates and refuses the stage.
         real = sandbox.check_readable(path, what=f"xi:include '{href}' of {including}")
         if path in stack or real in stack:
