@@ -2,10 +2,11 @@
 
 Every layer (sublayers, references, payloads, in every variant) and every asset path
 (textures, VDBs) is collected with `UsdUtils.ComputeAllDependencies`, resolved, and must
-lie under an allowed root (a `.mtlx` adds its xi:includes and the textures it names); an unresolved path that is absolute or climbs out with `..`
-is refused too (a missing texture inside the bundle is the renderer's warning to give,
-not a security matter). The check opens untrusted USD, so every stage is parsed in a
-process of its own: a parser crash costs a 4xx, not the service, and a hostile layer
+lie under an allowed root (a `.mtlx` adds its xi:includes and the textures it names);
+an unresolved path that is absolute or climbs out with `..` is refused too (a missing
+texture inside the bundle is the renderer's warning to give, not a security matter).
+The check opens untrusted USD, so every stage is parsed in a process of its own: a
+parser crash costs a 4xx, not the service, and a hostile layer
 cannot touch another submission's check. Those processes are forked, one per check, from
 a fork server (`python -m farm.manager.assets --fork-server`) that has imported USD and loaded
 its plugins (on a built-in layer) but never opens a submitted stage itself: a check
