@@ -7,6 +7,7 @@
 - lights.py: UsdLux
 - volumes/: UsdVol (shader, fields, blackbody, adapter)
 - materials.py: UsdShade binding and UsdPreviewSurface
+- mtlx/: `.mtlx` documents composed into the stage as usdMtlx would (reader, composition hook)
 - skel.py: UsdSkel skinning
 - camera.py: UsdGeom.Camera, aperture conforming, the default camera
 - records.py: the records handed to the core; sink.py: the interface they go through;
