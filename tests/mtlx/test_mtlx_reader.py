@@ -201,3 +201,13 @@ def test_looks_become_variants_collections_and_look_variants():
     root.GetVariantSet("LookVariant").SetVariantSelection("blue_car")
     blue = stage.GetPrimAtPath("/ModelRoot/Materials/ma_body")
     assert blue.GetAttribute("inputs:base_color").Get() == Gf.Vec3f(0.1, 0.1, 0.8)
+
+
+def test_a_type_mismatch_is_a_warning_naming_file_node_and_input():
+    stage, warnings = translated("type_mismatch.mtlx")
+    text = "\n".join(warnings)
+    assert "type_mismatch.mtlx" in text
+    assert "'SR_wrong'" in text and "input 'base_color' is float" in text and "color3" in text
+    assert "'sum'" in text and "input 'in2' is string" in text
+    assert not UsdShade.Material(stage.GetPrimAtPath("/MaterialX/Materials/M_wrong")).GetSurfaceOutput("mtlx")
+    assert UsdShade.Material(stage.GetPrimAtPath("/MaterialX/Materials/M_graph")).GetSurfaceOutput("mtlx")

@@ -87,4 +87,30 @@ def inheritance_stack(nodedef: mx.NodeDef) -> list[mx.NodeDef]:
     return stack[::-1]
 
 
-__all__ = ["inheritance_stack", "node_definition", "standard_library"]
+def why_no_definition(node: mx.Node) -> str:
+    """Why `node` matched no nodedef, for the warning: an unknown category, no nodedef of
+    its output type, or the inputs whose types no nodedef of its category takes."""
+    category, output_type = node.getCategory(), node.getType()
+    candidates = [nd for doc in (node.getDocument(), standard_library())
+                  for nd in doc.getMatchingNodeDefs(category)]
+    if not candidates:
+        return f"no node definition for '{category}' in the document or the standard library"
+    typed = [nd for nd in candidates if nd.getType() == output_type]
+    if not typed:
+        types = sorted({nd.getType() for nd in candidates})
+        return f"'{category}' has no node definition of type {output_type} (it has: {', '.join(types)})"
+    mismatches = []
+    for mtlx_input in node.getInputs():
+        declared = {nd.getActiveInput(mtlx_input.getName()).getType() for nd in typed
+                    if nd.getActiveInput(mtlx_input.getName()) is not None}
+        if not declared:
+            mismatches.append(f"input '{mtlx_input.getName()}' is not an input of '{category}'")
+        elif mtlx_input.getType() not in declared:
+            mismatches.append(f"input '{mtlx_input.getName()}' is {mtlx_input.getType()}, the node "
+                              f"definitions take {' or '.join(sorted(declared))}")
+    if mismatches:
+        return "a type mismatch: " + "; ".join(mismatches)
+    return f"no node definition of '{category}' ({output_type}) matches its inputs and version"
+
+
+__all__ = ["inheritance_stack", "node_definition", "standard_library", "why_no_definition"]

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import MaterialX as mx
 
 from tessera.renderer._usd import Sdf, Usd, UsdShade
-from tessera.renderer.delegate.mtlx.library import inheritance_stack, node_definition
+from tessera.renderer.delegate.mtlx.library import inheritance_stack, node_definition, why_no_definition
 from tessera.renderer.delegate.mtlx.ports import Warn, copy_value, make_input, make_output, set_ui, usd_name
 
 DEFAULT_OUTPUT = "out"
@@ -78,8 +78,8 @@ class NodeGraphBuilder:
         if nodedef is None:
             self.warn(f"{self.file}: unknown MaterialX node '{node.getName()}' "
                       f"({node.getCategory()}, type {node.getType()}) at <{shader.GetPath()}>: "
-                      f"no node definition in the document or the standard library; its outputs "
-                      f"are not added, so what it feeds keeps its default")
+                      f"{why_no_definition(node)}; its outputs are not added, so what it feeds "
+                      f"keeps its value")
             return
         for definition in inheritance_stack(nodedef):
             for mtlx_output in definition.getOutputs():

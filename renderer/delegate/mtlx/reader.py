@@ -27,7 +27,7 @@ from collections.abc import Callable
 import MaterialX as mx
 
 from tessera.renderer._usd import Sdf, Usd, UsdGeom, UsdShade
-from tessera.renderer.delegate.mtlx.library import inheritance_stack, node_definition
+from tessera.renderer.delegate.mtlx.library import inheritance_stack, node_definition, why_no_definition
 from tessera.renderer.delegate.mtlx.looks import read_looks
 from tessera.renderer.delegate.mtlx.nodegraph import DEFAULT_OUTPUT, NodeGraph, NodeGraphBuilder
 from tessera.renderer.delegate.mtlx.ports import (
@@ -129,9 +129,9 @@ class Context:
             for shader_node in mx.getShaderNodes(material_node, shader_type):
                 if not self._add_shader_node(material, name, shader_node):
                     self.warn(f"{self.file}: material '{name}': shader node '{shader_node.getName()}' "
-                              f"({shader_node.getCategory()}, {shader_type}) has no node definition "
-                              f"in the document or the standard library; the material has no "
-                              f"{shader_type} (the prim falls back as an unbound one would)")
+                              f"({shader_node.getCategory()}, {shader_type}): "
+                              f"{why_no_definition(shader_node)}; the material has no {shader_type} "
+                              f"(the prim falls back as an unbound one would)")
 
     def _add_shader_node(self, material: UsdShade.Material, material_name: str,
                          shader_node: mx.Node) -> UsdShade.Shader | None:
