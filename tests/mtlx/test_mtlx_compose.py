@@ -212,3 +212,20 @@ def "M" (references = @./mtlx/escapes.mtlx@</MaterialX>) {}
         assert set(caught.value.detail["outside"]) == {str(outside / "shader.mtlx"), str(outside / "t.png")}
     finally:
         stop_checker()
+
+
+def test_an_mtlx_inside_a_usdz_package_composes_with_its_include(folder):
+    package = folder / "asset.usdz"
+    write_layer(folder / "root.usda", '''
+def "M" (references = @./mtlx/include/main.mtlx@</MaterialX>) {}
+''')
+    writer = Sdf.ZipFileWriter.CreateNew(str(package))
+    for member in ("root.usda", "mtlx/include/main.mtlx", "mtlx/include/parts/shader.mtlx"):
+        writer.AddFile(str(folder / member), member)
+    writer.Save()
+    shutil.rmtree(folder / "mtlx")  # only the package's copies remain
+    stage = open_stage(package)
+    assert stage.GetCompositionErrors() == []
+    shader = UsdShade.Shader(stage.GetPrimAtPath("/M/Materials/M_included/SR_included"))
+    assert shader.GetIdAttr().Get() == "ND_gltf_pbr_surfaceshader"
+    assert compose.MtlxLayers.of(stage).warnings == []

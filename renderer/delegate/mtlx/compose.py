@@ -90,8 +90,8 @@ def composition_identifier(anchored: str) -> str:
 def _signature(files: list[str]) -> tuple:
     stamps = []
     for f in files:
-        try:
-            st = os.stat(f)
+        try:  # a file inside a package changes with its package
+            st = os.stat(Ar.SplitPackageRelativePathOuter(f)[0] if Ar.IsPackageRelativePath(f) else f)
             stamps.append((f, st.st_mtime_ns, st.st_size))
         except OSError:
             stamps.append((f, None, None))

@@ -7,9 +7,7 @@ stage's dependencies, as it adds a layer's textures.
 
 from __future__ import annotations
 
-import os
-
-from tessera.renderer.delegate.mtlx.document import MtlxReadError, read_document
+from tessera.renderer.delegate.mtlx.document import MtlxReadError, anchor, read_document
 
 
 def mtlx_dependencies(path: str) -> tuple[list[str], list[str]]:
@@ -24,12 +22,11 @@ def mtlx_dependencies(path: str) -> tuple[list[str], list[str]]:
     except MtlxReadError as error:
         return [], [str(error)]
     files = list(read.named)  # read or not: a confined check cannot read one outside
-    folder = os.path.dirname(path)
     for element in read.document.traverseTree():
         if isinstance(element, mx.Input) and element.getType() == "filename":
             value = usd_value(element)
             if value is not None and value.path:
-                files.append(os.path.normpath(os.path.join(folder, value.path)))
+                files.append(anchor(path, value.path))
     return sorted(set(files)), list(read.warnings)
 
 

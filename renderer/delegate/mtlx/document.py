@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tessera.renderer import sandbox
+from tessera.renderer._usd import Ar
 
 
 class MtlxReadError(Exception):
@@ -40,6 +41,41 @@ def _one_line(error: Exception) -> str:
     return " ".join(str(error).split()) or type(error).__name__
 
 
+def anchor(including: str, href: str) -> str:
+    """`href` (an include, a texture) anchored to the file `including` names; inside a
+    package (`/a/b.usdz[c/d.mtlx]`) it stays inside the package, as usdMtlx anchors it."""
+    if os.path.isabs(href):
+        return os.path.normpath(href)
+    if Ar.IsPackageRelativePath(including):
+        outer, inner = Ar.SplitPackageRelativePathInner(including)
+        return Ar.JoinPackageRelativePath(outer, os.path.normpath(os.path.join(os.path.dirname(inner), href)))
+    return os.path.normpath(os.path.join(os.path.dirname(including), href))
+
+
+def _package_text(path: str) -> str | None:
+    """The text of a file inside a package (through Ar), or None when it is not there."""
+    resolver = Ar.GetResolver()
+    resolved = resolver.Resolve(path)
+    asset = resolver.OpenAsset(resolved) if resolved else None
+    return asset.GetBuffer().decode("utf-8", errors="replace") if asset is not None else None
+
+
+def _read_into(document: Any, path: str, real: str, search_path: Any, options: Any) -> bool:
+    """Read the file at `path` (real path `real`) into `document`; False if it is missing."""
+    import MaterialX as mx
+
+    if Ar.IsPackageRelativePath(path):
+        text = _package_text(path)
+        if text is None:
+            return False
+        mx.readFromXmlString(document, text, search_path, options)
+        return True
+    if not os.path.isfile(real):
+        return False
+    mx.readFromXmlFile(document, real, search_path, options)
+    return True
+
+
 def _read_options(including: str, result: MtlxDocument, stack: tuple[str, ...]) -> Any:
     import MaterialX as mx
 
@@ -47,7 +83,7 @@ def _read_options(including: str, result: MtlxDocument, stack: tuple[str, ...]) 
 
     def read_include(library: Any, filename: Any, search_path: Any, _options: Any = None) -> None:
         href = filename.asString()
-        path = os.path.normpath(os.path.join(os.path.dirname(including), href))
+        path = anchor(including, href)
         result.named.append(path)
         # Outside the roots: AssetAccessError propagates and refuses the stage.
         real = sandbox.check_readable(path, what=f"xi:include '{href}' of {including}")
@@ -55,17 +91,17 @@ def _read_options(including: str, result: MtlxDocument, stack: tuple[str, ...]) 
             result.warnings.append(f"{including}: xi:include '{href}' includes itself (a cycle); "
                                    f"not read again")
             return
-        if not os.path.isfile(real):
-            result.warnings.append(f"{including}: xi:include '{href}' not found ({path}); "
-                                   f"what it defines is missing")
-            return
         try:
-            mx.readFromXmlFile(library, real, search_path, _read_options(path, result, (*stack, path)))
+            found = _read_into(library, path, real, search_path, _read_options(path, result, (*stack, path)))
         except sandbox.AssetAccessError:
             raise
         except Exception as error:  # MaterialX's parse errors
             result.warnings.append(f"{path}: xi:include of {including} cannot be read "
                                    f"({_one_line(error)}); what it defines is missing")
+            return
+        if not found:
+            result.warnings.append(f"{including}: xi:include '{href}' not found ({path}); "
+                                   f"what it defines is missing")
             return
         result.includes.append(path)
 
@@ -78,17 +114,17 @@ def read_document(path: str) -> MtlxDocument:
     import MaterialX as mx
 
     real = sandbox.check_readable(path, what="MaterialX document")
-    if not os.path.isfile(real):
-        raise MtlxReadError(path, "no such MaterialX document")
     document = mx.createDocument()
     result = MtlxDocument(document, path)
     try:
-        mx.readFromXmlFile(document, real, mx.FileSearchPath(), _read_options(path, result, (path,)))
+        found = _read_into(document, path, real, mx.FileSearchPath(), _read_options(path, result, (path,)))
     except sandbox.AssetAccessError:
         raise
     except Exception as error:
         raise MtlxReadError(path, f"not a readable MaterialX document ({_one_line(error)})") from None
+    if not found:
+        raise MtlxReadError(path, "no such MaterialX document")
     return result
 
 
-__all__ = ["MtlxDocument", "MtlxReadError", "read_document"]
+__all__ = ["MtlxDocument", "MtlxReadError", "anchor", "read_document"]
