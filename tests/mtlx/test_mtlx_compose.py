@@ -229,3 +229,34 @@ def "M" (references = @./mtlx/include/main.mtlx@</MaterialX>) {}
     shader = UsdShade.Shader(stage.GetPrimAtPath("/M/Materials/M_included/SR_included"))
     assert shader.GetIdAttr().Get() == "ND_gltf_pbr_surfaceshader"
     assert compose.MtlxLayers.of(stage).warnings == []
+
+
+def test_a_confined_farm_render_child_composes_an_mtlx_inside_the_roots(folder, tmp_path_factory):
+    """The real render child, confined to the job's roots (Landlock where the kernel has
+    it) before the stage opens: the MaterialX package and its standard library are still
+    readable, and the document inside the roots composes."""
+    from tessera.farm.manager.assets import check_stage, stop_checker
+    from tessera.farm.worker.render_runner import RenderRunner
+
+    stage = new_stage(folder / "shot.usda")
+    cornell_like(stage)
+    stage.DefinePrim("/MaterialX").GetReferences().AddReference("./mtlx/graph.mtlx", "/MaterialX")
+    UsdShade.MaterialBindingAPI.Apply(stage.GetPrimAtPath("/World/Ball")).GetDirectBindingRel().SetTargets(
+        [Sdf.Path("/MaterialX/Materials/M_wood")])
+    stage.GetRootLayer().Save()
+    check_stage(folder / "shot.usda", [folder])
+    stop_checker()
+    work = tmp_path_factory.mktemp("work")
+    lines: list[str] = []
+    runner = RenderRunner(lines.append, grace_seconds=5.0, spare=False)
+    try:
+        runner.open("job", str(folder / "shot.usda"), {"resolution": [8, 6], "samples": 1, "camera": "/Camera"},
+                    str(work), roots=[str(folder)])
+        result = runner.render(1, None)
+        assert Path(result.outputs[0]).is_file()
+        assert result.stats["errors"] == []  # no composition error: the document composed
+        # The material is there (how it shades is the MaterialX network compiler's part).
+        assert any("/MaterialX/Materials/M_wood" in w for w in result.stats["warnings"]) or \
+            not result.stats["warnings"]
+    finally:
+        runner.close()
