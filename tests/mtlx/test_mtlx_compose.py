@@ -255,8 +255,6 @@ def test_a_confined_farm_render_child_composes_an_mtlx_inside_the_roots(folder, 
         result = runner.render(1, None)
         assert Path(result.outputs[0]).is_file()
         assert result.stats["errors"] == []  # no composition error: the document composed
-        # The material is there (how it shades is the MaterialX network compiler's part).
-        assert any("/MaterialX/Materials/M_wood" in w for w in result.stats["warnings"]) or \
-            not result.stats["warnings"]
+        assert not any("MaterialX document" in w or "composed without" in w for w in result.stats["warnings"])
     finally:
         runner.close()
