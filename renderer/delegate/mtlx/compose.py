@@ -60,6 +60,8 @@ class MtlxLayers:
     documents: list[str] = field(default_factory=list)  # the .mtlx files translated
     failed: list[str] = field(default_factory=list)  # .mtlx files that could not be read
     warnings: list[str] = field(default_factory=list)
+    # The USD layers walked, held open until the stage has opened them itself.
+    held: list[Sdf.Layer] = field(default_factory=list, repr=False)
 
     def attach(self, stage: Usd.Stage) -> None:
         _by_stage[stage] = self
@@ -159,7 +161,7 @@ def prepare(root_layer: str) -> MtlxLayers:
     result = MtlxLayers()
     if plugin_installed():
         return result
-    held: list[Sdf.Layer] = []  # the USD layers walked, kept open until the stage opens
+    held = result.held
     seen: set[str] = set()
     todo = [os.path.abspath(root_layer)]
     resolver = Ar.GetResolver()
@@ -191,7 +193,6 @@ def prepare(root_layer: str) -> MtlxLayers:
                     result.warnings.extend(translation.warnings)
             else:
                 todo.append(str(resolver.Resolve(anchored)) or anchored)
-    result.held_usd_layers = held  # type: ignore[attr-defined]  # released by the caller
     return result
 
 
@@ -200,7 +201,7 @@ def open_stage(root_layer: str) -> tuple[Usd.Stage, MtlxLayers]:
     adds the sandbox and error handling around it)."""
     layers = prepare(root_layer)
     stage = Usd.Stage.Open(root_layer)
-    layers.held_usd_layers = []  # type: ignore[attr-defined]
+    layers.held.clear()  # the stage holds what it composed
     if stage is not None:
         layers.attach(stage)
     return stage, layers
