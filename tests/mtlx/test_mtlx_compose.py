@@ -258,3 +258,18 @@ def test_a_confined_farm_render_child_composes_an_mtlx_inside_the_roots(folder, 
         assert not any("MaterialX document" in w or "composed without" in w for w in result.stats["warnings"])
     finally:
         runner.close()
+
+
+def test_a_broken_usd_layer_beside_an_mtlx_is_still_composition_s_to_report(folder):
+    """The walk that finds .mtlx files opens the stage's layers first: a corrupt or
+    missing one must stay a composition error of that arc, as without the walk."""
+    (folder / "corrupt.usda").write_text("garbage {{")
+    root = write_layer(folder / "scene.usda", '''
+def "A" (references = @./corrupt.usda@) {}
+def "B" (references = @./nothere.usda@) {}
+def "C" (references = @./mtlx/graphless.mtlx@</MaterialX>) {}
+''')
+    stage = open_stage(root)
+    errors = [str(e) for e in stage.GetCompositionErrors()]
+    assert len(errors) == 2 and "corrupt.usda" in errors[0] + errors[1] and "nothere.usda" in errors[0] + errors[1]
+    assert stage.GetPrimAtPath("/C/Materials/M_half_red")

@@ -33,7 +33,7 @@ import os
 import weakref
 from dataclasses import dataclass, field
 
-from tessera.renderer._usd import Ar, Sdf, Usd
+from tessera.renderer._usd import Ar, Sdf, Tf, Usd
 from tessera.renderer.delegate.mtlx.document import MtlxReadError
 
 TARGET_ARGS = {"target": "usd"}  # what a UsdStage's PcpCache adds to every arc
@@ -161,6 +161,15 @@ def prepare(root_layer: str) -> MtlxLayers:
     result = MtlxLayers()
     if plugin_installed():
         return result
+    # Resolved as the stage will resolve them: under the context Usd.Stage.Open makes
+    # for its root layer (search paths relative to it, for the default resolver).
+    context = Ar.GetResolver().CreateDefaultContextForAsset(os.path.abspath(root_layer))
+    with Ar.ResolverContextBinder(context):
+        _walk(root_layer, result)
+    return result
+
+
+def _walk(root_layer: str, result: MtlxLayers) -> None:
     held = result.held
     seen: set[str] = set()
     todo = [os.path.abspath(root_layer)]
@@ -170,8 +179,11 @@ def prepare(root_layer: str) -> MtlxLayers:
         if identifier in seen:
             continue
         seen.add(identifier)
-        layer = Sdf.Layer.FindOrOpen(identifier)
-        if layer is None:  # missing or unreadable: composition reports it
+        try:
+            layer = Sdf.Layer.FindOrOpen(identifier)
+        except Tf.ErrorException:
+            layer = None
+        if layer is None:  # missing or unreadable: composition reports it, as without .mtlx
             continue
         held.append(layer)
         for dep in layer.GetCompositionAssetDependencies():
@@ -193,7 +205,6 @@ def prepare(root_layer: str) -> MtlxLayers:
                     result.warnings.extend(translation.warnings)
             else:
                 todo.append(str(resolver.Resolve(anchored)) or anchored)
-    return result
 
 
 def open_stage(root_layer: str) -> tuple[Usd.Stage, MtlxLayers]:
