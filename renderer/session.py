@@ -257,7 +257,7 @@ def _composition_problems(stage: Usd.Stage, file: str) -> list[PrimProblem]:
     problems = [PrimProblem(w, None, None) for w in mtlx.warnings]
     for error in stage.GetCompositionErrors():
         text = str(error)
-        if any(f"@{failed}@" in text for failed in mtlx.failed):
+        if any(f"@{failed}@" in text or f"@{failed}:SDF_FORMAT_ARGS:" in text for failed in mtlx.failed):
             problems.append(PrimProblem(f"composed without an unreadable MaterialX document: {text}", file))
         else:
             problems.append(PrimProblem(f"composition error: {text}", file, None, skipped=True))

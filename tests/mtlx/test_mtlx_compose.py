@@ -13,7 +13,7 @@ from stagekit import cornell_like, new_stage, render_settings
 from tessera.renderer import sandbox
 from tessera.renderer._usd import Sdf, UsdShade
 from tessera.renderer.delegate.mtlx import compose
-from tessera.renderer.session import RenderSession, open_stage
+from tessera.renderer.session import RenderSession, _composition_problems, open_stage
 
 DOCUMENTS = Path(__file__).resolve().parent / "documents"
 REPO = Path(__file__).resolve().parents[2]
@@ -273,3 +273,20 @@ def "C" (references = @./mtlx/graphless.mtlx@</MaterialX>) {}
     errors = [str(e) for e in stage.GetCompositionErrors()]
     assert len(errors) == 2 and "corrupt.usda" in errors[0] + errors[1] and "nothere.usda" in errors[0] + errors[1]
     assert stage.GetPrimAtPath("/C/Materials/M_half_red")
+
+
+def test_a_document_that_becomes_unreadable_composes_as_missing_not_as_it_was(folder):
+    doc = folder / "mtlx" / "graphless.mtlx"
+    root = write_layer(folder / "scene.usda", '''
+def "M" (references = @./mtlx/graphless.mtlx@</MaterialX>) {}
+''')
+    first = open_stage(root)
+    assert first.GetPrimAtPath("/M/Materials/M_half_red")
+    doc.write_text("<materialx broken")
+    st = os.stat(doc)
+    os.utime(doc, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    second = open_stage(root)
+    assert not second.GetPrimAtPath("/M/Materials/M_half_red")
+    problems = _composition_problems(second, str(root))
+    assert problems and not any(p.skipped for p in problems)
+    assert any("graphless.mtlx" in p.message and "not a readable MaterialX document" in p.message for p in problems)

@@ -120,7 +120,7 @@ def _translate(identifier: str, file: str) -> _Translation | MtlxReadError:
         return error
     warnings.extend(read.warnings)
     existing = _registered.get(identifier)
-    if existing is not None and Sdf.Layer.Find(identifier) is existing.layer:
+    if existing is not None and Sdf.Layer.Find(identifier) == existing.layer:
         layer = existing.layer  # a changed document: translated again in place
         layer.SetPermissionToEdit(True)
         layer.Clear()
@@ -131,7 +131,7 @@ def _translate(identifier: str, file: str) -> _Translation | MtlxReadError:
         layer.identifier = identifier
     layer.SetPermissionToSave(False)
     layer.SetPermissionToEdit(False)
-    return _Translation(layer, _signature([file, *read.includes]), warnings)
+    return _Translation(layer, _signature([file, *read.named]), warnings)  # a missing include may appear
 
 
 def register(anchored: str) -> tuple[_Translation | None, MtlxReadError | None]:
@@ -142,7 +142,7 @@ def register(anchored: str) -> tuple[_Translation | None, MtlxReadError | None]:
     file = str(Ar.GetResolver().Resolve(path)) or path
     existing = _registered.get(identifier)
     found = Sdf.Layer.Find(identifier)
-    if existing is not None and found is existing.layer:
+    if existing is not None and found == existing.layer:
         files = [f for f, *_ in existing.signature]
         if _signature(files) == existing.signature:
             return existing, None
@@ -150,6 +150,12 @@ def register(anchored: str) -> tuple[_Translation | None, MtlxReadError | None]:
         return None, None  # someone else's layer (a plugin's): composition uses it
     result = _translate(identifier, file)
     if isinstance(result, MtlxReadError):
+        if existing is not None and found == existing.layer:
+            # Translated before, unreadable now: composed as missing, not as it was.
+            existing.layer.SetPermissionToEdit(True)
+            existing.layer.Clear()
+            existing.layer.SetPermissionToEdit(False)
+            del _registered[identifier]
         return None, result
     _registered[identifier] = result
     return result, None
