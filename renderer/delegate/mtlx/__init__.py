@@ -8,5 +8,6 @@ plugin would compose them (usd-core's wheels ship no usdMtlx plugin).
 - reader.py: a document as a USD layer, usdMtlx's layout; nodegraph.py: node graphs;
   looks.py: looks, collections, material variants; ports.py: inputs and outputs;
   values.py: MaterialX types and values as USD ones
-- library.py: the standard library and the nodedef a node instantiates
+- library.py: the standard library and the nodedef a node instantiates (usdMtlx's match)
+- dependencies.py: the files a document makes a render read (the farm's submission check)
 """
