@@ -211,3 +211,16 @@ def test_a_type_mismatch_is_a_warning_naming_file_node_and_input():
     assert "'sum'" in text and "input 'in2' is string" in text
     assert not UsdShade.Material(stage.GetPrimAtPath("/MaterialX/Materials/M_wrong")).GetSurfaceOutput("mtlx")
     assert UsdShade.Material(stage.GetPrimAtPath("/MaterialX/Materials/M_graph")).GetSurfaceOutput("mtlx")
+
+
+def test_a_custom_nodedef_graph_is_translated_and_its_node_keeps_the_custom_id():
+    stage, warnings = translated("custom_node.mtlx")
+    assert warnings == []
+    graph = UsdShade.NodeGraph(stage.GetPrimAtPath("/MaterialX/NodeGraphs/ND_tint_color3"))
+    assert sorted(i.GetBaseName() for i in graph.GetInputs()) == ["amount", "in"]
+    assert graph.GetInput("amount").Get() == pytest.approx(0.5)
+    assert source(stage, "/MaterialX/NodeGraphs/ND_tint_color3/scaled.inputs:in2") == \
+        "/MaterialX/NodeGraphs/ND_tint_color3.inputs:amount"
+    node = UsdShade.Shader(stage.GetPrimAtPath("/MaterialX/NodeGraphs/NG_main/tinted"))
+    assert node.GetIdAttr().Get() == "ND_tint_color3" and node.GetOutput("out")
+    assert node.GetInput("in").Get() == Gf.Vec3f(0.2, 0.4, 0.8)
