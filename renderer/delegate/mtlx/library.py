@@ -17,10 +17,17 @@ from tessera.renderer.delegate.mtlx.values import SHADER_TYPES
 
 @functools.cache
 def standard_library() -> mx.Document:
-    """The standard library as one document (loaded once per process, read-only)."""
-    library = mx.createDocument()
-    mx.loadLibraries(mx.getDefaultDataLibraryFolders(), mx.getDefaultDataSearchPath(), library)
-    return library
+    """The standard library as one document (loaded once per process, read-only: about
+    0.35 s). The MaterialX network compiler's loader (stdlib.py) is the same document when
+    it is there, so a process loads the library once."""
+    try:
+        from tessera.renderer.delegate.mtlx import stdlib  # type: ignore[attr-defined]
+
+        return stdlib.library()
+    except (ImportError, AttributeError):
+        library = mx.createDocument()
+        mx.loadLibraries(mx.getDefaultDataLibraryFolders(), mx.getDefaultDataSearchPath(), library)
+        return library
 
 
 def _version_match(nodedef: mx.NodeDef, version: str) -> tuple[bool, bool]:
