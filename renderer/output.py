@@ -30,7 +30,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from tessera.renderer.color import ColorManager, DisplayView
-from tessera.renderer.errors import OutputError
+from tessera.renderer.errors import OutputError, SceneError
 from tessera.renderer.settings import AOV_KIND, RenderVarSpec
 
 MAX_PRIM_PATHS_METADATA = 20_000  # beyond this the id -> path table is left out
@@ -209,6 +209,70 @@ def write_preview(path: Path, rgba: np.ndarray, display_size: tuple[int, int],
         raise OutputError(f"cannot write the preview: {out.geterror()}", file=str(path))
     os.replace(temporary, path)
     return path
+
+
+def read_color_layer(path: Path) -> tuple[np.ndarray, tuple[int, int], tuple[int, int, int, int], oiio.ImageSpec]:
+    """The first RGB(A) layer of an EXR as float32 (h, w, 4) over its data window, with the
+    display size and the data window. Every channel is read converted to float by the file
+    reader itself: a file mixes half and float channels (color4h beside float depth), and
+    a per-channel copy of such a buffer gives garbage."""
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        raise OutputError(f"cannot read the image: {oiio.geterror()}", file=str(path))
+    try:
+        spec = image.spec()
+        pixels = image.read_image(0, 0, 0, spec.nchannels, "float")
+        if pixels is None:
+            raise OutputError(f"cannot read the image: {image.geterror()}", file=str(path))
+    finally:
+        image.close()
+    pixels = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    names = list(spec.channelnames)
+    picked = [names.index(n) for n in ("R", "G", "B") if n in names]
+    if len(picked) < 3:  # no unprefixed rgba layer: the first three channels
+        picked = list(range(min(3, len(names))))
+    rgba = np.zeros((spec.height, spec.width, 4), dtype=np.float32)
+    for c, index in enumerate(picked):
+        rgba[..., c] = pixels[..., index]
+    rgba[..., 3] = pixels[..., names.index("A")] if "A" in names else 1.0
+    window = (spec.x, spec.y, spec.x + spec.width, spec.y + spec.height)
+    return rgba, (spec.full_width, spec.full_height), window, spec
+
+
+def exr_color_manager(spec: oiio.ImageSpec) -> ColorManager:
+    """The color management an EXR was written with: Tessera's tags (`tessera:ocioConfig`,
+    `tessera:colorSpace`), else the config in use with the file's `oiio:ColorSpace`
+    (an interop ID such as `lin_ap1_scene`), else the config's scene_linear role."""
+    config = spec.getattribute("tessera:ocioConfig") or None
+    for space in (spec.getattribute("tessera:colorSpace"), spec.getattribute("oiio:ColorSpace"), None):
+        for source in ((config, None) if config else (None,)):
+            try:
+                return ColorManager(space or None, config=source)
+            except SceneError:
+                continue
+    return ColorManager()
+
+
+def write_preview_of_exr(exr: Path, png: Path, *, max_size: int | None = None,
+                         display_view: DisplayView | None = None) -> Path:
+    """The preview `tessera render --preview` writes, made from an EXR on disk: the file's
+    own color space through the OCIO display/view (write_preview), so a frame's preview
+    from the farm and the CLI's preview of the same render are the same pixels (up to the
+    rounding of half channels). Frames larger than `max_size` are box-filtered down by a
+    whole factor in scene-linear before the view transform."""
+    rgba, (width, height), window, spec = read_color_layer(exr)
+    color = exr_color_manager(spec)
+    if max_size and max(width, height) > max_size:
+        frame = np.zeros((height, width, 4), dtype=np.float32)
+        x0, y0, x1, y1 = window
+        cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+        if cx1 > cx0 and cy1 > cy0:
+            frame[cy0:cy1, cx0:cx1] = rgba[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0]
+        k = -(-max(width, height) // max_size)
+        width, height = max(1, width // k), max(1, height // k)
+        rgba = frame[:height * k, :width * k].reshape(height, k, width, k, 4).mean(axis=(1, 3))
+        window = (0, 0, width, height)
+    return write_preview(png, rgba, (width, height), window, color, display_view)
 
 
 def prim_paths_metadata(paths: list[str]) -> str | None:

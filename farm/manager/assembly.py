@@ -196,27 +196,18 @@ def merge_passes(pass_paths: list[Path], weights: list[float], out_path: Path) -
 
 
 def write_preview(exr_path: Path, png_path: Path, max_size: int = 1024) -> None:
-    """An sRGB PNG of the first RGB(A) layer, for the dashboard."""
-    buf = oiio.ImageBuf(str(exr_path))
-    if buf.has_error:
-        raise AssemblyError(f"cannot read {exr_path}: {buf.geterror()}")
-    names = list(buf.spec().channelnames)
-    wanted = [n for n in ("R", "G", "B") if n in names]
-    if len(wanted) < 3:
-        wanted = names[:3]
-    indices = tuple(names.index(n) for n in wanted)
-    rgb = oiio.ImageBufAlgo.channels(buf, indices)
-    spec = rgb.spec()
-    if max(spec.full_width, spec.full_height) > max_size:
-        scale = max_size / max(spec.full_width, spec.full_height)
-        width, height = max(1, int(spec.full_width * scale)), max(1, int(spec.full_height * scale))
-        rgb = oiio.ImageBufAlgo.resize(rgb, roi=oiio.ROI(0, width, 0, height, 0, 1, 0, 3))
-    rgb = oiio.ImageBufAlgo.colorconvert(rgb, "linear", "sRGB")
-    png_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = png_path.with_name(f".{png_path.name}.{os.getpid()}.tmp.png")
-    if not rgb.write(str(tmp), "uint8"):
-        raise AssemblyError(f"cannot write {png_path}: {rgb.geterror()}")
-    os.replace(tmp, png_path)
+    """The dashboard's preview of a frame: the renderer's own preview of the EXR (the
+    file's color space through the OCIO view, renderer/output.py), as `tessera render
+    --preview` writes it."""
+    # Imported here: the renderer's color module loads USD, which the service needs
+    # for nothing else.
+    from tessera.renderer.errors import OutputError
+    from tessera.renderer.output import write_preview_of_exr
+
+    try:
+        write_preview_of_exr(exr_path, png_path, max_size=max_size)
+    except OutputError as exc:
+        raise AssemblyError(f"cannot make the preview of {exr_path.name}: {exc.message}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
