@@ -13,6 +13,7 @@ from typing import Any
 import httpx
 
 from tessera.farm import errors
+from tessera.farm.worker.host_stats import HostStats
 
 _BY_NAME: dict[str, type[errors.FarmError]] = {
     cls.__name__: cls for cls in vars(errors).values()
@@ -35,6 +36,7 @@ class FarmClient:
         self.server = server.rstrip("/")
         self.http = httpx.Client(base_url=self.server, headers={"Authorization": f"Bearer {token}"},
                                  timeout=httpx.Timeout(timeout, connect=10.0))
+        self.host_stats: HostStats | None = None  # made by a worker's first lease or heartbeat
 
     def close(self) -> None:
         self.http.close()
@@ -112,14 +114,21 @@ class FarmClient:
     def register(self, name: str, hostname: str, pools: list[str], tags: list[str]) -> dict[str, Any]:
         return self.post("/workers/register", {"name": name, "hostname": hostname, "pools": pools, "tags": tags})
 
+    def _with_host(self, body: dict[str, Any]) -> dict[str, Any]:
+        """The machine's CPU and memory ride along when a report is due (every 30 s)."""
+        if self.host_stats is None:
+            self.host_stats = HostStats()
+        host = self.host_stats.due()
+        return {**body, "host": host} if host else body
+
     def lease(self, worker_id: str, warm_job_id: str | None, wait: float = 0.0) -> dict[str, Any] | None:
-        return self.post(f"/workers/{worker_id}/lease", {"warm_job_id": warm_job_id}, wait=wait or None,
-                         timeout=wait + 30.0)
+        return self.post(f"/workers/{worker_id}/lease", self._with_host({"warm_job_id": warm_job_id}),
+                         wait=wait or None, timeout=wait + 30.0)
 
     def heartbeat(self, worker_id: str, task_id: str, lease_id: str, progress: float | None, log: list[str],
                   timeout: float | None = None) -> dict[str, Any]:
         return self.post(f"/workers/{worker_id}/tasks/{task_id}/heartbeat",
-                         {"lease_id": lease_id, "progress": progress, "log": log}, timeout=timeout)
+                         self._with_host({"lease_id": lease_id, "progress": progress, "log": log}), timeout=timeout)
 
     def upload_output(self, worker_id: str, task_id: str, lease_id: str, frame: int, product: int,
                       name: str | None, path: Path) -> dict[str, Any]:

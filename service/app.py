@@ -14,7 +14,7 @@ from tessera.farm.manager.config import FarmConfig
 from tessera.farm.store.db import Store
 from tessera.service import errors
 from tessera.service.limits import BodyLimit
-from tessera.service.routes import jobs, ops, workers
+from tessera.service.routes import dashboard, jobs, ops, workers
 from tessera.service.runtime import Background
 from tessera.service.urls import RefuseNul
 from tessera.service.wakeup import WorkSignal
@@ -54,6 +54,7 @@ def create_app(config: FarmConfig, store: Store | None = None, *, background: bo
     app.include_router(jobs.router, prefix="/api/v1")
     app.include_router(workers.router, prefix="/api/v1")
     app.include_router(ops.router)
+    app.include_router(dashboard.router)
     app.add_middleware(BodyLimit, upload_limit=config.max_upload_bytes)
     app.add_middleware(RefuseNul)
     return app

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from tessera.farm.job.spec import FRAME_MAX, FRAME_MIN, refuse_nul
+from tessera.farm.manager.error_summary import user_message
 from tessera.farm.manager.progress import JobProgress
 from tessera.farm.store.db import Job, Task, Worker
 
@@ -121,13 +122,18 @@ class TaskOut(BaseModel):
     last_error: str
     cost_estimate: float | None = Field(None, description="a tile's relative render cost among its frame's "
                                         "(from a worker's probe); tiles are leased costliest first")
+    worker_name: str | None = Field(None, description="the name of the worker running it or that ran it last")
+    runs: int | None = Field(None, description="times it was run: every failed attempt on record plus the run "
+                             "under way or the one that completed (`attempts` counts the failures that spend "
+                             "retries only)")
 
     @classmethod
-    def of(cls, t: Task) -> TaskOut:
+    def of(cls, t: Task, *, worker_name: str | None = None, runs: int | None = None) -> TaskOut:
         return cls(id=t.id, job_id=t.job_id, index=t.index, name=t.name, frames=t.frames, payload=t.payload,
                    state=t.state, attempts=t.attempts, worker_id=t.worker_id, progress=t.progress,
                    started_at=t.started_at, finished_at=t.finished_at, render_seconds=t.render_seconds,
-                   last_error=t.last_error, cost_estimate=t.cost_estimate)
+                   last_error=user_message(t.last_error), cost_estimate=t.cost_estimate, worker_name=worker_name,
+                   runs=runs)
 
 
 class LogLine(BaseModel):
@@ -152,6 +158,16 @@ class OutputOut(BaseModel):
     sha256: str
 
 
+class HostStats(Strict):
+    """A render node's load, as its worker reads it from /proc (farm/worker/host_stats.py)."""
+
+    cpu_count: int = Field(ge=0, le=1 << 20)
+    cpu_percent: float = Field(ge=0.0, le=100.0, description="busy share of all CPUs since the last report")
+    load1: float = Field(ge=0.0, le=1e6)
+    memory_total_mb: int = Field(ge=0, le=1 << 40)
+    memory_available_mb: int = Field(ge=0, le=1 << 40)
+
+
 class WorkerOut(BaseModel):
     id: str
     name: str
@@ -162,15 +178,19 @@ class WorkerOut(BaseModel):
     warm_job_id: str | None
     enabled: bool
     last_seen_at: float
+    host: HostStats | None = Field(None, description="the machine's CPU and memory as the worker last reported "
+                                   "them (about every 30 s)")
 
     @classmethod
     def of(cls, w: Worker) -> WorkerOut:
+        host = HostStats.model_validate(w.host) if getattr(w, "host", None) else None
         return cls(id=w.id, name=w.name, hostname=w.hostname, pools=w.pools, tags=w.tags, state=w.state,
-                   warm_job_id=w.warm_job_id, enabled=w.enabled, last_seen_at=w.last_seen_at)
+                   warm_job_id=w.warm_job_id, enabled=w.enabled, last_seen_at=w.last_seen_at, host=host)
 
 
 class JobPatch(Strict):
-    priority: int = Field(ge=0, le=100)
+    priority: int | None = Field(None, ge=0, le=100)
+    pool: str | None = Field(None, pattern=r"^[A-Za-z0-9_.\-]{1,64}$")
 
 
 class RegisterIn(Strict):
@@ -188,6 +208,7 @@ class RegisterOut(BaseModel):
 
 class LeaseIn(Strict):
     warm_job_id: str | None = None
+    host: HostStats | None = None
 
 
 class BundleRef(BaseModel):
@@ -226,6 +247,7 @@ class HeartbeatIn(Strict):
     lease_id: str
     progress: float | None = Field(None, ge=0.0, le=1.0)
     log: list[str] = Field(default_factory=list, max_length=10_000)
+    host: HostStats | None = Field(None, description="the machine's CPU and memory, sent about every 30 s")
 
 
 class HeartbeatOut(BaseModel):
@@ -320,3 +342,36 @@ class TokenOut(BaseModel):
     def of(cls, token: Any, secret: str | None = None) -> TokenOut:
         return cls(id=token.id, name=token.name, role=token.role, token=secret, created_at=token.created_at,
                    expires_at=token.expires_at, rotated_at=token.rotated_at)
+
+
+class ErrorGroupOut(BaseModel):
+    """One distinct problem of a job: its failed attempts with the same reason and message."""
+
+    reason: str = Field(description="error | crash | timeout | lease-expired")
+    message: str = Field(description="what the renderer or the worker said (no traceback, no server or cache folder)")
+    count: int = Field(description="failed attempts with this message")
+    tasks: int = Field(description="distinct tasks that failed so")
+    workers: list[str] = Field(description="names of the workers it failed on")
+    last_at: float
+    last_task_id: str
+
+
+class RecentOutputOut(BaseModel):
+    id: int
+    job_id: str
+    job_name: str
+    frame: int
+    name: str
+    created_at: float
+
+
+class SessionIn(Strict):
+    token: str = Field(min_length=1, max_length=400)
+
+
+class SessionOut(BaseModel):
+    name: str
+    role: str
+    expires_at: float | None
+    csrf_token: str = Field(description="send it back as the X-CSRF-Token header with every change (it is also "
+                            "the tessera_csrf cookie)")

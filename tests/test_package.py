@@ -66,7 +66,8 @@ def test_wheel_holds_one_tessera_package_without_sources(wheel: Path) -> None:
     assert any(n.startswith("tessera/renderer/_core_avx512") and n.endswith(".so") for n in names)
     assert any(n.startswith("tessera/renderer/_core_baseline") and n.endswith(".so") for n in names)
     assert "tessera/schemas/tessera/plugInfo.json" in names
-    assert "tessera/service/dashboard.html" in names
+    for page in ("index.html", "dashboard.js", "dashboard.css"):
+        assert f"tessera/service/dashboard/{page}" in names
     assert not [n for n in names if n.endswith((".cpp", ".h"))], "C++ sources belong to the sdist only"
 
 

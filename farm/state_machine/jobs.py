@@ -186,6 +186,21 @@ def set_priority(session: Session, job_id: str, priority: int, now: float | None
     return job
 
 
+def set_pool(session: Session, job_id: str, pool: str, now: float | None = None) -> Job:
+    """Move a live job to another pool (its queued tasks go to that pool's workers from the
+    next lease; running ones finish where they are)."""
+    now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)
+    _refuse_while_submitting(job)
+    if job.state in JobState.terminal:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}; its pool no longer matters")
+    job.pool = pool
+    job.spec = {**job.spec, "pool": pool}
+    job.updated_at = now
+    persistence.emit(session, "job", job.id, state=job.state, message=f"pool {pool}", pool=pool)
+    return job
+
+
 def delete_job(session: Session, job_id: str) -> None:
     """Remove a finished job and everything recorded about it (the caller removes its
     folder). Live jobs must be cancelled first, so no worker is left holding a lease."""

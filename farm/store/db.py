@@ -107,6 +107,7 @@ class Worker(Base):
     state: Mapped[str] = mapped_column(String(16))
     warm_job_id: Mapped[str | None] = mapped_column(String(32))
     enabled: Mapped[bool] = mapped_column(Boolean, server_default=true())  # False: drained by a wrangler
+    host: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # CPU and memory, last reported
     token_id: Mapped[str] = mapped_column(String(32))
     registered_at: Mapped[float] = mapped_column(Float)
     last_seen_at: Mapped[float] = mapped_column(Float)

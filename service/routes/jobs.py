@@ -24,9 +24,17 @@ from tessera.farm.manager.assembly import write_preview
 from tessera.farm.manager.progress import job_progress, jobs_progress
 from tessera.farm.manager.submit import submit_job, submit_upload
 from tessera.farm.state_machine import tasks as task_transitions
-from tessera.farm.state_machine.jobs import cancel_job, delete_job, pause_job, resume_job, retry_job, set_priority
-from tessera.farm.store import queries
-from tessera.farm.store.db import Job, Token
+from tessera.farm.state_machine.jobs import (
+    cancel_job,
+    delete_job,
+    pause_job,
+    resume_job,
+    retry_job,
+    set_pool,
+    set_priority,
+)
+from tessera.farm.store import overview, queries
+from tessera.farm.store.db import Job, Task, Token
 from tessera.farm.store.tokens import require_job_owner
 from tessera.service import auth
 from tessera.service.models import (
@@ -179,7 +187,14 @@ def job_tasks(request: Request, response: Response, job_id: str, _token: Submitt
     with request.app.state.store.session() as session:
         tasks = queries.job_tasks(session, job_id, state, limit=limit, offset=offset)
         response.headers["X-Total-Count"] = str(queries.count_job_tasks(session, job_id, state))
-        return [TaskOut.of(t) for t in tasks]
+        return _tasks_out(session, tasks)
+
+
+def _tasks_out(session: Session, tasks: list[Task]) -> list[TaskOut]:
+    """Tasks with their worker's name and how many times each ran (farm/store/overview.py)."""
+    names = overview.task_workers(session, tasks)
+    runs = overview.task_runs(session, tasks)
+    return [TaskOut.of(t, worker_name=names.get(t.id), runs=runs[t.id]) for t in tasks]
 
 
 @router.get("/jobs/{job_id}/openjd")
@@ -228,10 +243,13 @@ def retry(request: Request, job_id: str, token: Submitter) -> JobOut:
 
 @router.patch("/jobs/{job_id}", response_model=JobOut, responses=errors(409))
 def patch_job(request: Request, job_id: str, body: JobPatch, token: Submitter) -> JobOut:
-    """Change a live job's priority."""
+    """Change a live job's priority and/or pool."""
     with request.app.state.store.session() as session:
         require_job_owner(session, token, job_id)
-        set_priority(session, job_id, body.priority)
+        if body.priority is not None:
+            set_priority(session, job_id, body.priority)
+        if body.pool is not None:
+            set_pool(session, job_id, body.pool)
     return _job_out(request, job_id, new_work=True)
 
 
@@ -249,7 +267,7 @@ def delete(request: Request, job_id: str, token: Submitter) -> Response:
 @router.get("/tasks/{task_id}", response_model=TaskOut)
 def get_task(request: Request, task_id: str, _token: Submitter) -> TaskOut:
     with request.app.state.store.session() as session:
-        return TaskOut.of(queries.get_task(session, task_id))
+        return _tasks_out(session, [queries.get_task(session, task_id)])[0]
 
 
 @router.post("/tasks/{task_id}/retry", response_model=TaskOut, responses=errors(409))

@@ -1,17 +1,14 @@
-"""/healthz, /metrics and the dashboard page."""
+"""/healthz and /metrics (the dashboard page is service/routes/dashboard.py)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from fastapi import APIRouter, Request
-from fastapi.responses import HTMLResponse, PlainTextResponse
+from fastapi.responses import PlainTextResponse
 from sqlalchemy import text
 
 from tessera.farm.manager import metrics
 
 router = APIRouter(tags=["ops"])
-DASHBOARD = Path(__file__).resolve().parents[1] / "dashboard.html"
 
 
 @router.get("/healthz")
@@ -30,7 +27,3 @@ def prometheus(request: Request) -> PlainTextResponse:
         body = metrics.render(session)
     return PlainTextResponse(body, media_type="text/plain; version=0.0.4")
 
-
-@router.get("/", response_class=HTMLResponse, include_in_schema=False)
-def dashboard() -> HTMLResponse:
-    return HTMLResponse(DASHBOARD.read_text())

@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from tessera.farm.errors import JobSpecError, PayloadTooLargeError
 from tessera.farm.job.spec import FRAME_MAX, FRAME_MIN
-from tessera.farm.manager import dispatch
+from tessera.farm.manager import dispatch, host_stats
 from tessera.farm.state_machine.workers import set_worker_enabled
 from tessera.farm.store import queries
 from tessera.farm.store.db import Token
@@ -66,6 +66,9 @@ async def lease(request: Request, worker_id: str, body: LeaseIn, token: WorkerTo
     until work appears (or the time is up) instead of the worker polling."""
     work = request.app.state.work
     deadline = time.monotonic() + wait
+    if body.host is not None:
+        await run_in_threadpool(host_stats.record, request.app.state.store, worker_id=worker_id,
+                                token_id=token.id, host=body.host.model_dump())
     while True:
         event = work.current()  # before looking: a notification during the look still wakes us
         offer = await run_in_threadpool(dispatch.lease, request.app.state.store, request.app.state.config,
@@ -89,6 +92,9 @@ def heartbeat(request: Request, worker_id: str, task_id: str, body: HeartbeatIn,
     expires = dispatch.heartbeat(request.app.state.store, request.app.state.config, worker_id=worker_id,
                                  token_id=token.id, task_id=task_id, lease_id=body.lease_id,
                                  progress=body.progress, log=body.log)
+    if body.host is not None:  # after the renewal: a lost lease answers 409 without it
+        host_stats.record(request.app.state.store, worker_id=worker_id, token_id=token.id,
+                          host=body.host.model_dump())
     return HeartbeatOut(lease_expires_at=expires)
 
 
