@@ -10,7 +10,7 @@ PIP := $(VENV)/bin/pip
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SYSTEM_PACKAGES := build-essential cmake ninja-build ccache python3-venv python3-dev \
   libembree-dev libopenvdb-dev libnanovdb-dev libtbb-dev libboost-dev libimath-dev \
-  libopenimageio-dev postgresql
+  libopenimageio-dev postgresql chromium-headless-shell
 EXAMPLE := examples/cornell_box.usda
 OUT := out
 

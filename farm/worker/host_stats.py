@@ -9,6 +9,7 @@ import time
 from typing import Any
 
 REPORT_EVERY = 30.0  # seconds between reports (heartbeats come every 5 s)
+FIRST_REPORT_AFTER = 3.0
 
 
 class HostStats:
@@ -16,8 +17,8 @@ class HostStats:
 
     def __init__(self, every: float = REPORT_EVERY) -> None:
         self.every = every
-        self._last_report = float("-inf")
-        self._last_cpu: tuple[int, int] | None = self._cpu_times()
+        self._last_report: float | None = None
+        self._last_cpu: tuple[int, int] | None = None
         self._lock = threading.Lock()  # the heartbeat thread and the lease loop both ask
 
     @staticmethod
@@ -61,6 +62,12 @@ class HostStats:
     def due(self) -> dict[str, Any] | None:
         with self._lock:
             now = time.monotonic()
+            if self._last_report is None:
+                # The first call only reads the CPU counters that the next one's busy share
+                # is measured from; the first report follows a few seconds later.
+                self._last_cpu = self._cpu_times()
+                self._last_report = now - self.every + FIRST_REPORT_AFTER
+                return None
             if now - self._last_report < self.every:
                 return None
             self._last_report = now

@@ -123,7 +123,7 @@ async function refreshJobs() {
   const body = $("jobs"); body.replaceChildren();
   for (const job of page.jobs) {
     const tr = row(job.name, el("td", { class: job.state }, job.state), bar(job.progress?.percent),
-      job.progress ? duration(job.progress.eta_seconds) : "", job.priority, job.pool, job.submitted_by, when(job.created_at));
+      job.progress && !TERMINAL.includes(job.state) ? duration(job.progress.eta_seconds) : "", job.priority, job.pool, job.submitted_by, when(job.created_at));
     tr.dataset.job = job.id;
     if (job.id === view.job) tr.className = "sel";
     tr.onclick = () => { view.job = job.id; view.taskOffset = 0; $("t-state").value = ""; shownPreviews.clear(); refresh(); };
@@ -255,7 +255,7 @@ function memory(host) {
 }
 
 async function refreshWorkers() {
-  const [workers, jobs] = await Promise.all([api("/workers"), api("/jobs?limit=200&state=queued&state=active&state=paused")]);
+  const [workers, jobs] = await Promise.all([api("/workers"), api("/jobs?limit=200")]);
   const names = new Map(jobs.jobs.map((j) => [j.id, j.name]));
   const body = $("workers"); body.replaceChildren();
   for (const w of workers) {

@@ -56,8 +56,11 @@ def current_session(request: Request, token: Submitter) -> SessionOut:
 
 
 @router.delete("/api/v1/session", status_code=204, tags=["session"])
-def logout() -> Response:
-    """End the session: both cookies are cleared (the token itself stays valid)."""
+def logout(request: Request) -> Response:
+    """End the session: both cookies are cleared (the token itself stays valid). With the
+    session cookie it needs the CSRF header too: another site cannot sign a user out."""
+    if request.cookies.get(auth.SESSION_COOKIE):
+        auth.check_csrf(request)
     response = Response(status_code=204)
     response.delete_cookie(auth.SESSION_COOKIE, path="/", httponly=True, samesite="strict")
     response.delete_cookie(auth.CSRF_COOKIE, path="/", samesite="strict")
