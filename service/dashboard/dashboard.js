@@ -261,7 +261,10 @@ async function refreshWorkers() {
   for (const w of workers) {
     const controls = el("td");
     if (isWrangler()) {
-      if (w.enabled) controls.appendChild(act("Drain", () => api(`/workers/${w.id}/disable`, { method: "POST" })));
+      if (w.enabled) {
+        controls.appendChild(act("Drain", () => api(`/workers/${w.id}/disable`, { method: "POST" })));
+        controls.appendChild(act("Disable now", () => api(`/workers/${w.id}/disable?stop_running=true`, { method: "POST" }), "danger"));
+      }
       else controls.appendChild(act("Enable", () => api(`/workers/${w.id}/enable`, { method: "POST" })));
     }
     const tr = row(w.name, w.hostname, el("td", { class: w.state }, w.state), w.enabled ? "yes" : "drained",

@@ -14,6 +14,7 @@ from pydantic import ValidationError
 from tessera.farm.errors import JobSpecError, PayloadTooLargeError
 from tessera.farm.job.spec import FRAME_MAX, FRAME_MIN
 from tessera.farm.manager import dispatch, host_stats
+from tessera.farm.state_machine.worker_control import disable_worker as disable_worker_now
 from tessera.farm.state_machine.workers import set_worker_enabled
 from tessera.farm.store import queries
 from tessera.farm.store.db import Token
@@ -227,10 +228,17 @@ def list_workers(request: Request, _token: Annotated[Token, Depends(auth.submitt
 
 
 @router.post("/workers/{worker_id}/disable", response_model=WorkerOut, tags=["workers"])
-def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.wrangler)]) -> WorkerOut:
-    """Drain a worker: it finishes its task and takes no more until enabled."""
+def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.wrangler)],
+                   stop_running: Annotated[bool, Query(description="also requeue the tasks it runs now (without "
+                                                                   "spending a retry); else it drains")] = False,
+                   ) -> WorkerOut:
+    """Drain a worker: it finishes its task and takes no more until enabled. With
+    `stop_running` its running tasks go back to the queue at once."""
     with request.app.state.store.session() as session:
-        return WorkerOut.of(set_worker_enabled(session, worker_id, False))
+        worker = WorkerOut.of(disable_worker_now(session, worker_id, stop_running=stop_running))
+    if stop_running:
+        request.app.state.work.notify()  # the requeued tasks wake idle workers
+    return worker
 
 
 @router.post("/workers/{worker_id}/enable", response_model=WorkerOut, tags=["workers"])

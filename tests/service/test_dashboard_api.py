@@ -89,3 +89,19 @@ def test_workers_report_host_stats_and_tasks_show_worker_names_and_runs(farm: Fa
     with farm.api() as api:
         sim = next(x for x in api.get("/api/v1/workers").json() if x["name"] == "sim")
         assert sim["host"] == HOST
+
+
+def test_disable_now_requeues_the_running_task_and_drain_lets_it_finish(farm: FarmServer) -> None:
+    stage = write_fake_stage(farm.shared_roots[0] / "slow.usda", fake_seconds=30.0)
+    with farm.api() as api:
+        job = api.post("/api/v1/jobs", json={"name": "slow", "stage": str(stage), "frames": "1"}).json()
+    farm.start_worker("node-b")
+    running = farm.wait_task(job["id"], lambda t: t["state"] == "active")
+    with farm.api() as api:
+        wid = next(w["id"] for w in api.get("/api/v1/workers").json() if w["name"] == "node-b")
+        disabled = api.post(f"/api/v1/workers/{wid}/disable", params={"stop_running": True})
+        assert disabled.status_code == 200 and disabled.json()["enabled"] is False
+        task = api.get(f"/api/v1/tasks/{running['id']}").json()
+        assert task["state"] == "queued" and task["attempts"] == 0 and task["worker_id"] is None  # no retry spent
+        assert api.post(f"/api/v1/workers/{wid}/enable").json()["enabled"] is True
+    farm.wait_task(job["id"], lambda t: t["state"] == "active", timeout=60)  # enabled, it takes the task again

@@ -102,6 +102,9 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     page.reload()
     page.wait_for_selector(f'#jobs tr[data-job="{good["id"]}"]')
     assert page.inner_text("#who") == "night-shift (wrangler)"
+    # The event stream opens with the cookie (EventSource sends no headers of its own).
+    assert page.evaluate("new Promise(r => { const s = new EventSource('/api/v1/events'); "
+                         "s.onopen = () => { s.close(); r(true); }; s.onerror = () => { s.close(); r(false); }; })")
     # CSRF: a change through the cookie without the header is refused.
     status = page.evaluate(f"fetch('/api/v1/jobs/{bad['id']}/retry', {{method: 'POST'}}).then(r => r.status)")
     assert status == 403
@@ -160,6 +163,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     row.wait_for()
     _wait(lambda: "GB" in row.inner_text(), 60, "the worker's memory")
     page.screenshot(path=str(shots / "04-workers.png"), full_page=True)
+    assert [b.inner_text() for b in row.locator("button").all()] == ["Drain", "Disable now"]
     row.locator("button", has_text="Drain").click()
     _wait(lambda: "drained" in row.inner_text(), 20, "the drain")
 
