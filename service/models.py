@@ -81,6 +81,8 @@ class JobOut(BaseModel):
     finished_at: float | None
     spec: dict[str, Any]
     progress: ProgressOut | None = None
+    archived_at: float | None = Field(None, description="when it was archived (then left out of job lists "
+                                      "unless `archived` asks for it)")
 
     @classmethod
     def of(cls, job: Job, progress: JobProgress | None = None) -> JobOut:
@@ -88,6 +90,7 @@ class JobOut(BaseModel):
             id=job.id, name=job.name, state=job.state, priority=job.priority, pool=job.pool, tags=job.tags,
             message=job.message, submitted_by=job.submitted_by, task_count=job.task_count,
             created_at=job.created_at, started_at=job.started_at, finished_at=job.finished_at, spec=job.spec,
+            archived_at=job.archived_at,
             progress=ProgressOut(percent=progress.percent, tasks=progress.tasks, frames_total=progress.frames_total,
                                  frames_done=progress.frames_done, eta_seconds=progress.eta_seconds)
             if progress else None,

@@ -201,6 +201,19 @@ def set_pool(session: Session, job_id: str, pool: str, now: float | None = None)
     return job
 
 
+def archive_job(session: Session, job_id: str, archived: bool = True, now: float | None = None) -> Job:
+    """Archive (or bring back) a finished job: it keeps everything, tasks, logs and frames,
+    and leaves the job lists unless they ask for archived jobs."""
+    now = time.time() if now is None else now
+    job = persistence.job(session, job_id, lock=True)
+    if job.state not in JobState.terminal:
+        raise InvalidTransitionError(f"job {job_id} is {job.state}; only a finished job can be archived")
+    job.archived_at = now if archived else None
+    job.updated_at = now
+    persistence.emit(session, "job", job.id, state=job.state, message="archived" if archived else "unarchived")
+    return job
+
+
 def delete_job(session: Session, job_id: str) -> None:
     """Remove a finished job and everything recorded about it (the caller removes its
     folder). Live jobs must be cancelled first, so no worker is left holding a lease."""

@@ -63,6 +63,7 @@ class Job(Base):
     updated_at: Mapped[float] = mapped_column(Float)
     started_at: Mapped[float | None] = mapped_column(Float)
     finished_at: Mapped[float | None] = mapped_column(Float)
+    archived_at: Mapped[float | None] = mapped_column(Float, nullable=True)  # hidden from lists unless asked
 
 
 class Task(Base):

@@ -19,6 +19,7 @@ class JobFilter:
     submitted_by: str | None = None
     limit: int = 100
     offset: int = 0
+    archived: bool | None = False  # False: not archived (the default lists), True: only archived, None: all
 
 
 def list_jobs(session: Session, f: JobFilter) -> tuple[list[Job], int]:
@@ -31,6 +32,8 @@ def list_jobs(session: Session, f: JobFilter) -> tuple[list[Job], int]:
         query = query.where(Job.name.contains(f.name, autoescape=True))
     if f.submitted_by:
         query = query.where(Job.submitted_by == f.submitted_by)
+    if f.archived is not None:
+        query = query.where(Job.archived_at.is_not(None) if f.archived else Job.archived_at.is_(None))
     total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
     rows = session.scalars(query.order_by(Job.created_at.desc()).limit(f.limit).offset(f.offset)).all()
     return list(rows), int(total)

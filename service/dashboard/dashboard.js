@@ -96,7 +96,7 @@ for (const b of document.querySelectorAll("#tabs button")) {
     refresh();
   };
 }
-for (const id of ["f-name", "f-state", "f-pool", "f-owner"]) $(id).oninput = () => { view.jobOffset = 0; refresh(); };
+for (const id of ["f-name", "f-state", "f-pool", "f-owner", "f-archived"]) $(id).oninput = () => { view.jobOffset = 0; refresh(); };
 $("jobs-prev").onclick = () => { view.jobOffset = Math.max(0, view.jobOffset - JOB_PAGE); refresh(); };
 $("jobs-next").onclick = () => { view.jobOffset += JOB_PAGE; refresh(); };
 $("t-state").oninput = () => { view.taskOffset = 0; refresh(); };
@@ -106,7 +106,7 @@ $("tasks-next").onclick = () => { view.taskOffset += TASK_PAGE; refresh(); };
 // -- jobs ------------------------------------------------------------------------------
 
 function jobQuery() {
-  const q = new URLSearchParams({ limit: JOB_PAGE, offset: view.jobOffset });
+  const q = new URLSearchParams({ limit: JOB_PAGE, offset: view.jobOffset, archived: $("f-archived").value });
   const state = $("f-state").value;
   for (const s of state === "live" ? LIVE : state ? [state] : []) q.append("state", s);
   if ($("f-name").value.trim()) q.set("name", $("f-name").value.trim());
@@ -146,6 +146,7 @@ function jobActions(job) {
   if (LIVE.includes(job.state)) out.push(act("Cancel", post("cancel"), "danger"));
   if (retriable && job.state !== "submitting") out.push(act("Retry failed", post("retry")));
   if (TERMINAL.includes(job.state)) {
+    out.push(job.archived_at ? act("Unarchive", post("unarchive")) : act("Archive", post("archive")));
     out.push(act("Delete", async () => {
       if (!confirm(`Delete job ${job.name} with its tasks, logs and frames on the server?`)) return;
       await api(`/jobs/${job.id}`, { method: "DELETE" }); view.job = null;
@@ -159,7 +160,7 @@ async function refreshJob(jobId) {
   try { job = await api(`/jobs/${jobId}`); } catch (e) { view.job = null; $("job").hidden = true; throw e; }
   $("job").hidden = false;
   $("job-name").textContent = job.name;
-  $("job-state").textContent = job.state; $("job-state").className = "state " + job.state;
+  $("job-state").textContent = job.state + (job.archived_at ? " (archived)" : ""); $("job-state").className = "state " + job.state;
   const spec = job.spec || {};
   const split = spec.split ? `${spec.split.mode}${spec.split.tiles_x ? ` ${spec.split.tiles_x}x${spec.split.tiles_y}` : ""}` : "frames";
   const facts = [["id", job.id], ["message", job.message], ["submitted by", job.submitted_by],

@@ -14,12 +14,22 @@ from fastapi.responses import FileResponse, HTMLResponse
 from tessera.farm.errors import NotFoundError
 from tessera.farm.job.spec import FRAME_MAX, FRAME_MIN
 from tessera.farm.manager.error_summary import job_errors
+from tessera.farm.manager.progress import jobs_progress
+from tessera.farm.state_machine.jobs import archive_job
 from tessera.farm.state_machine.tasks import retry_task
 from tessera.farm.store import overview, queries
 from tessera.farm.store.db import Token
 from tessera.farm.store.tokens import authenticate, require_job_owner
 from tessera.service import auth
-from tessera.service.models import ErrorGroupOut, RecentOutputOut, SessionIn, SessionOut, TaskOut, errors
+from tessera.service.models import (
+    ErrorGroupOut,
+    JobOut,
+    RecentOutputOut,
+    SessionIn,
+    SessionOut,
+    TaskOut,
+    errors,
+)
 
 router = APIRouter(responses=errors(401, 403, 404, 422))
 Submitter = Annotated[Token, Depends(auth.submitter)]
@@ -91,6 +101,24 @@ def retry_frame(request: Request, job_id: str, frame: Annotated[int, Path(ge=FRA
         out = TaskOut.of(task)
     request.app.state.work.notify()
     return out
+
+
+@router.post("/api/v1/jobs/{job_id}/archive", response_model=JobOut, tags=["jobs"], responses=errors(409))
+def archive(request: Request, job_id: str, token: Submitter) -> JobOut:
+    """Archive a finished job: kept whole, but left out of job lists unless asked for."""
+    return _archive(request, job_id, token, True)
+
+
+@router.post("/api/v1/jobs/{job_id}/unarchive", response_model=JobOut, tags=["jobs"], responses=errors(409))
+def unarchive(request: Request, job_id: str, token: Submitter) -> JobOut:
+    return _archive(request, job_id, token, False)
+
+
+def _archive(request: Request, job_id: str, token: Token, archived: bool) -> JobOut:
+    with request.app.state.store.session() as session:
+        require_job_owner(session, token, job_id)
+        job = archive_job(session, job_id, archived)
+        return JobOut.of(job, jobs_progress(session, [job])[job.id])
 
 
 @router.get("/api/v1/outputs/recent", response_model=list[RecentOutputOut], tags=["jobs"])

@@ -8,7 +8,7 @@ import shutil
 import tempfile
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path as FsPath
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, File, Form, Header, Path, Query, Request, UploadFile
 from fastapi.concurrency import run_in_threadpool
@@ -152,9 +152,13 @@ def list_jobs(
     state: Annotated[list[JobStateName] | None, Query()] = None, pool: str | None = None, name: str | None = None,
     submitted_by: str | None = None, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0, le=INT64_MAX)] = 0,
+    archived: Annotated[Literal["false", "true", "all"], Query(description="archived jobs: left out (false, the "
+                                                                          "default), only them, or all")] = "false",
 ) -> JobPage:
+    only = {"false": False, "true": True, "all": None}[archived]
     with request.app.state.store.session() as session:
-        rows, total = queries.list_jobs(session, queries.JobFilter(state, pool, name, submitted_by, limit, offset))
+        rows, total = queries.list_jobs(session, queries.JobFilter(state, pool, name, submitted_by, limit, offset,
+                                                                   only))
         progress = jobs_progress(session, rows)
         return JobPage(jobs=[JobOut.of(j, progress[j.id]) for j in rows], total=total)
 

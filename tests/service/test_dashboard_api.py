@@ -69,6 +69,13 @@ def test_workers_report_host_stats_and_tasks_show_worker_names_and_runs(farm: Fa
         (group,) = api.get(f"/api/v1/jobs/{job['id']}/errors").json()
         assert group["count"] == 2 and group["tasks"] == 1 and group["workers"] == ["node-a"]
         assert "prim </bad> is broken" in group["message"]
+        # Archived: kept whole, left out of the lists unless asked for.
+        assert api.post(f"/api/v1/jobs/{job['id']}/archive").json()["archived_at"] is not None
+        assert api.get("/api/v1/jobs").json()["total"] == 0
+        assert [j["id"] for j in api.get("/api/v1/jobs", params={"archived": "true"}).json()["jobs"]] == [job["id"]]
+        assert api.get("/api/v1/jobs", params={"archived": "all"}).json()["total"] == 1
+        assert api.post(f"/api/v1/jobs/{job['id']}/unarchive").json()["archived_at"] is None
+        assert api.get("/api/v1/jobs").json()["total"] == 1
         recent = api.get("/api/v1/outputs/recent").json()
         assert [(o["job_name"], o["frame"]) for o in recent] == [("mixed", 1)]
         # Re-render frame 1: its task is queued again and renders once more.
@@ -99,6 +106,7 @@ def test_disable_now_requeues_the_running_task_and_drain_lets_it_finish(farm: Fa
     running = farm.wait_task(job["id"], lambda t: t["state"] == "active")
     with farm.api() as api:
         wid = next(w["id"] for w in api.get("/api/v1/workers").json() if w["name"] == "node-b")
+        assert api.post(f"/api/v1/jobs/{job['id']}/archive").status_code == 409  # a live job
         disabled = api.post(f"/api/v1/workers/{wid}/disable", params={"stop_running": True})
         assert disabled.status_code == 200 and disabled.json()["enabled"] is False
         task = api.get(f"/api/v1/tasks/{running['id']}").json()

@@ -128,7 +128,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
                                 "&& i.naturalWidth > 0)") and page.locator("#previews img").count() == 2, 60,
           "the previews to load")
     assert page.evaluate("document.querySelector('#previews img').naturalWidth") == 64
-    assert [b.inner_text() for b in page.locator("#job-actions button").all()] == ["Delete"]
+    assert [b.inner_text() for b in page.locator("#job-actions button").all()] == ["Archive", "Delete"]
     assert page.locator("#job-edit").is_hidden()  # no priority or pool for a finished job
     rows = page.locator("#tasks tr").all()
     assert len(rows) == 2
@@ -146,8 +146,8 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     # The failed job: Retry and Delete only, and an error summary a wrangler can read.
     page.click(f'#jobs tr[data-job="{bad["id"]}"]')
     page.wait_for_selector("#job-errors tr td.error-text")
-    _wait(lambda: [b.inner_text() for b in page.locator("#job-actions button").all()] == ["Retry failed", "Delete"],
-          20, "the failed job's buttons")
+    _wait(lambda: [b.inner_text() for b in page.locator("#job-actions button").all()]
+          == ["Retry failed", "Archive", "Delete"], 20, "the failed job's buttons")
     summary = page.inner_text("#job-errors")
     assert "NoSuchCamera" in summary, summary
     for leak in ("Traceback", str(farm.data_dir), "/workers/", ".py\""):
@@ -156,6 +156,13 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     assert task_cells[3] == "failed" and task_cells[4] == "2" and task_cells[5] == "render-node-1", task_cells
     assert "Traceback" not in task_cells[8]
     page.screenshot(path=str(shots / "03-failed-job.png"), full_page=True)
+    # Archive it: it leaves the list, and comes back with the archived filter.
+    page.locator("#job-actions button", has_text="Archive").click()
+    _wait(lambda: page.locator(f'#jobs tr[data-job="{bad["id"]}"]').count() == 0, 20, "the archived job to go")
+    page.select_option("#f-archived", "true")
+    page.wait_for_selector(f'#jobs tr[data-job="{bad["id"]}"]')
+    assert page.locator("#jobs tr").count() == 1
+    page.select_option("#f-archived", "false")
 
     # Workers: host CPU and memory, drain from the page.
     page.click('#tabs button[data-view="workers"]')

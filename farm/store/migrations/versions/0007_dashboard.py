@@ -1,4 +1,4 @@
-"""worker host stats (the dashboard's CPU and memory per render node)
+"""dashboard: worker host stats (CPU and memory per render node), archived jobs
 
 Revision ID: 0007
 Revises: 0006
@@ -19,8 +19,12 @@ depends_on = None
 def upgrade() -> None:
     with op.batch_alter_table('workers', schema=None) as batch_op:
         batch_op.add_column(sa.Column('host', sa.JSON(), nullable=True))
+    with op.batch_alter_table('jobs', schema=None) as batch_op:
+        batch_op.add_column(sa.Column('archived_at', sa.Float(), nullable=True))
 
 
 def downgrade() -> None:
+    with op.batch_alter_table('jobs', schema=None) as batch_op:
+        batch_op.drop_column('archived_at')
     with op.batch_alter_table('workers', schema=None) as batch_op:
         batch_op.drop_column('host')
