@@ -119,9 +119,10 @@ def main(argv: list[str]) -> int:
             if args.json:
                 print(json.dumps(tasks, indent=2))
             else:
-                _table([[t["index"], t["id"], t["name"], t["state"], t["attempts"], t["worker_id"] or "",
+                _table([[t["index"], t["id"], t["name"], t["state"], t.get("runs", t["attempts"]),
+                         t.get("worker_name") or t["worker_id"] or "",
                          f"{100 * t['progress']:.0f}%", (t["last_error"] or "")[:60]] for t in tasks],
-                       ["#", "ID", "NAME", "STATE", "TRIES", "WORKER", "DONE", "LAST ERROR"])
+                       ["#", "ID", "NAME", "STATE", "RUNS", "WORKER", "DONE", "LAST ERROR"])
         elif c == "log":
             for chunk in client.get(f"/tasks/{args.task}/log")["chunks"]:
                 stamp = time.strftime("%H:%M:%S", time.localtime(chunk["at"]))

@@ -165,6 +165,8 @@ async function refreshJob(jobId) {
   const split = spec.split ? `${spec.split.mode}${spec.split.tiles_x ? ` ${spec.split.tiles_x}x${spec.split.tiles_y}` : ""}` : "frames";
   const facts = [["id", job.id], ["message", job.message], ["submitted by", job.submitted_by],
     ["stage", spec.stage || ""], ["frames", spec.frames || ""], ["split", split],
+    ["overrides", Object.entries(spec.overrides || {}).filter(([, v]) => v !== null).map(([k, v]) => `${k} ${Array.isArray(v) ? v.join("x") : v}`).join(", ")],
+    ["retries", spec.max_retries ?? ""], ["max workers", spec.max_workers ?? ""],
     ["tasks", Object.entries(job.progress?.tasks || {}).filter(([, n]) => n).map(([s, n]) => `${n} ${s}`).join(", ")],
     ["frames done", job.progress ? `${job.progress.frames_done} of ${job.progress.frames_total}` : ""],
     ["submitted", when(job.created_at)], ["started", when(job.started_at)], ["finished", when(job.finished_at)]];
