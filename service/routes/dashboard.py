@@ -20,7 +20,7 @@ from tessera.farm.state_machine.tasks import retry_task
 from tessera.farm.store import overview, queries
 from tessera.farm.store.db import Token
 from tessera.farm.store.tokens import authenticate, require_job_owner
-from tessera.service import auth
+from tessera.service import auth, session_cookie
 from tessera.service.models import (
     ErrorGroupOut,
     JobOut,
@@ -51,9 +51,9 @@ def login(request: Request, response: Response, body: SessionIn) -> SessionOut:
         max_age = max(1, min(max_age, int(token.expires_at - time.time())))
     csrf = secrets.token_urlsafe(24)
     secure = request.url.scheme == "https"
-    response.set_cookie(auth.SESSION_COOKIE, body.token, max_age=max_age, httponly=True, samesite="strict",
+    response.set_cookie(session_cookie.SESSION_COOKIE, body.token, max_age=max_age, httponly=True, samesite="strict",
                         secure=secure, path="/")
-    response.set_cookie(auth.CSRF_COOKIE, csrf, max_age=max_age, httponly=False, samesite="strict",
+    response.set_cookie(session_cookie.CSRF_COOKIE, csrf, max_age=max_age, httponly=False, samesite="strict",
                         secure=secure, path="/")
     return SessionOut(name=token.name, role=token.role, expires_at=token.expires_at, csrf_token=csrf)
 
@@ -62,18 +62,18 @@ def login(request: Request, response: Response, body: SessionIn) -> SessionOut:
 def current_session(request: Request, token: Submitter) -> SessionOut:
     """Who the session (or bearer token) is; the page asks this when it loads."""
     return SessionOut(name=token.name, role=token.role, expires_at=token.expires_at,
-                      csrf_token=request.cookies.get(auth.CSRF_COOKIE, ""))
+                      csrf_token=request.cookies.get(session_cookie.CSRF_COOKIE, ""))
 
 
 @router.delete("/api/v1/session", status_code=204, tags=["session"])
 def logout(request: Request) -> Response:
     """End the session: both cookies are cleared (the token itself stays valid). With the
     session cookie it needs the CSRF header too: another site cannot sign a user out."""
-    if request.cookies.get(auth.SESSION_COOKIE):
-        auth.check_csrf(request)
+    if request.cookies.get(session_cookie.SESSION_COOKIE):
+        session_cookie.check_csrf(request)
     response = Response(status_code=204)
-    response.delete_cookie(auth.SESSION_COOKIE, path="/", httponly=True, samesite="strict")
-    response.delete_cookie(auth.CSRF_COOKIE, path="/", samesite="strict")
+    response.delete_cookie(session_cookie.SESSION_COOKIE, path="/", httponly=True, samesite="strict")
+    response.delete_cookie(session_cookie.CSRF_COOKIE, path="/", samesite="strict")
     return response
 
 
