@@ -316,7 +316,9 @@ let pending = 0;
 function listen() {
   stopListening();
   source = new EventSource("/api/v1/events");
-  const poke = () => { if (!pending) pending = setTimeout(() => { pending = 0; refresh(); }, 300); };
+  // At most one refresh a second however busy the farm is (a thousand workers' progress
+  // events would otherwise be a refresh each).
+  const poke = () => { if (!pending) pending = setTimeout(() => { pending = 0; refresh(); }, 1000); };
   for (const kind of ["job", "task", "progress", "frame", "worker", "blocklist"]) source.addEventListener(kind, poke);
 }
 function stopListening() { if (source) { source.close(); source = null; } }
