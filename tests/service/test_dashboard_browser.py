@@ -213,7 +213,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
 def test_a_submitter_sees_no_buttons_for_another_owners_job(browser, farm: FarmServer) -> None:  # type: ignore[no-untyped-def]
     alice = _token(farm, "alice", "submitter")
     bob = _token(farm, "bob", "submitter")
-    job = farm.upload({"name": "alices-shot", "frames": "1", "overrides": SMALL}, EXAMPLE, token=alice).json()
+    job = farm.upload({"name": "alices-shot", "frames": "1-250", "overrides": SMALL}, EXAMPLE, token=alice).json()
     context = browser.new_context()
     page = context.new_page()
     page.goto(farm.url + "/")
@@ -223,6 +223,15 @@ def test_a_submitter_sees_no_buttons_for_another_owners_job(browser, farm: FarmS
     page.wait_for_selector("#job:not([hidden])")
     assert page.locator("#job-actions button").count() == 0
     assert "only its owner or a wrangler" in page.inner_text("#job-actions")
+    # The task list comes a page at a time.
+    _wait(lambda: page.inner_text("#taskpage") == "1-100 of 250", 20, "the first page of tasks")
+    assert page.locator("#tasks tr").count() == 100
+    page.click("#tasks-next")
+    _wait(lambda: page.inner_text("#taskpage") == "101-200 of 250", 20, "the second page")
+    assert page.locator("#tasks tr").first.locator("td").first.inner_text() == "100"
+    page.click("#tasks-next")
+    _wait(lambda: page.inner_text("#taskpage") == "201-250 of 250", 20, "the last page")
+    assert page.locator("#tasks-next").is_disabled()
     # A worker token does not open a session.
     worker = httpx.post(farm.url + "/api/v1/session", json={"token": farm.worker_token})
     assert worker.status_code == 403
