@@ -55,7 +55,8 @@ def test_a_session_cookie_replaces_the_token_and_changes_need_the_csrf_header(fa
 
 
 def test_workers_report_host_stats_and_tasks_show_worker_names_and_runs(farm: FarmServer) -> None:
-    stage = write_fake_stage(farm.shared_roots[0] / "shot.usda", fail_frames=[2])
+    # A crash is retried (a stage's own error would fail at once: farm-replicas' change).
+    stage = write_fake_stage(farm.shared_roots[0] / "shot.usda", crash_frames=[2])
     with farm.api() as api:
         job = api.post("/api/v1/jobs", json={"name": "mixed", "stage": str(stage), "frames": "1-2",
                                              "max_retries": 1}).json()
@@ -68,7 +69,7 @@ def test_workers_report_host_stats_and_tasks_show_worker_names_and_runs(farm: Fa
     with farm.api() as api:
         (group,) = api.get(f"/api/v1/jobs/{job['id']}/errors").json()
         assert group["count"] == 2 and group["tasks"] == 1 and group["workers"] == ["node-a"]
-        assert "prim </bad> is broken" in group["message"]
+        assert group["reason"] == "crash" and "SIGSEGV" in group["message"], group
         # Archived: kept whole, left out of the lists unless asked for.
         assert api.post(f"/api/v1/jobs/{job['id']}/archive").json()["archived_at"] is not None
         assert api.get("/api/v1/jobs").json()["total"] == 0

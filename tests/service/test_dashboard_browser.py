@@ -152,8 +152,13 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     assert "NoSuchCamera" in summary, summary
     for leak in ("Traceback", str(farm.data_dir), "/workers/", ".py\""):
         assert leak not in summary, summary
+    # As many runs as failed attempts: 2 while a stage's own error is retried, 1 once it
+    # fails at once (issue 16's other half).
+    with farm.api() as api:
+        (group,) = api.get(f"/api/v1/jobs/{bad['id']}/errors").json()
     task_cells = [c.inner_text() for c in page.locator("#tasks tr").first.locator("td").all()]
-    assert task_cells[3] == "failed" and task_cells[4] == "2" and task_cells[5] == "render-node-1", task_cells
+    assert task_cells[3] == "failed" and task_cells[4] == str(group["count"]) and task_cells[5] == "render-node-1", \
+        task_cells
     assert "Traceback" not in task_cells[8]
     page.screenshot(path=str(shots / "03-failed-job.png"), full_page=True)
     # Archive it: it leaves the list, and comes back with the archived filter.
