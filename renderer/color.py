@@ -57,7 +57,7 @@ class ColorManager:
         self.config_source = config or config_source()
         try:
             self.config = _load_config(self.config_source)
-        except ocio.Exception as error:
+        except (ocio.Exception, ocio.ExceptionMissingFile) as error:  # the second is no subclass of the first
             raise SceneError(f"cannot load the OCIO config: {error}", file=self.config_source) from error
         requested = rendering_space or "scene_linear"
         space = self.config.getColorSpace(requested)

@@ -139,3 +139,11 @@ def test_unknown_rendering_space_is_a_scene_error():
 
     with pytest.raises(SceneError, match="not a color space"):
         ColorManager("lin_banana_scene")
+
+
+def test_a_config_file_that_does_not_exist_is_a_scene_error(tmp_path):
+    # OCIO raises ExceptionMissingFile, which is not an ocio.Exception: it escaped as a traceback.
+    from tessera.renderer.errors import SceneError
+
+    with pytest.raises(SceneError, match="cannot load the OCIO config"):
+        ColorManager(config=str(tmp_path / "missing" / "config.ocio"))

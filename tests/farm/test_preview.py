@@ -56,3 +56,18 @@ def test_large_frame_previews_are_box_filtered_in_scene_linear(tmp_path: Path) -
     # preview averaged (the view is smooth over a 2x2 block of a noisy render, not linear).
     full = _png(cli_png).astype(float).reshape(24, 2, 24, 2, 3).mean(axis=(1, 3))
     assert np.abs(_png(small) - full).mean() < 12
+
+
+def test_the_color_space_comes_from_the_file_and_survives_a_config_the_server_lacks() -> None:
+    from tessera.renderer.output import exr_color_manager
+
+    spec = oiio.ImageSpec(4, 4, 4, oiio.TypeHalf)
+    spec.attribute("tessera:ocioConfig", "ocio://cg-config-latest")
+    spec.attribute("tessera:colorSpace", "Linear Rec.709 (sRGB)")
+    assert exr_color_manager(spec).rendering_space == "Linear Rec.709 (sRGB)"
+    # A studio config path that exists only on the render nodes: the config in use, with
+    # the file's interop ID.
+    spec.attribute("tessera:ocioConfig", "/studio/nowhere/config.ocio")
+    spec.attribute("tessera:colorSpace", "studio_linear")
+    spec.attribute("oiio:ColorSpace", "lin_ap1_scene")
+    assert exr_color_manager(spec).rendering_space == "ACEScg"
