@@ -13,7 +13,8 @@ from pydantic import ValidationError
 
 from tessera.farm.errors import JobSpecError, PayloadTooLargeError
 from tessera.farm.job.spec import FRAME_MAX, FRAME_MIN
-from tessera.farm.manager import dispatch
+from tessera.farm.manager import dispatch, host_stats
+from tessera.farm.state_machine.worker_control import disable_worker as disable_worker_now
 from tessera.farm.state_machine.workers import set_worker_enabled
 from tessera.farm.store import queries
 from tessera.farm.store.db import Token
@@ -66,6 +67,9 @@ async def lease(request: Request, worker_id: str, body: LeaseIn, token: WorkerTo
     until work appears (or the time is up) instead of the worker polling."""
     work = request.app.state.work
     deadline = time.monotonic() + wait
+    if body.host is not None:
+        await run_in_threadpool(host_stats.record, request.app.state.store, worker_id=worker_id,
+                                token_id=token.id, host=body.host.model_dump())
     while True:
         event = work.current()  # before looking: a notification during the look still wakes us
         offer = await run_in_threadpool(dispatch.lease, request.app.state.store, request.app.state.config,
@@ -89,6 +93,9 @@ def heartbeat(request: Request, worker_id: str, task_id: str, body: HeartbeatIn,
     expires = dispatch.heartbeat(request.app.state.store, request.app.state.config, worker_id=worker_id,
                                  token_id=token.id, task_id=task_id, lease_id=body.lease_id,
                                  progress=body.progress, log=body.log)
+    if body.host is not None:  # after the renewal: a lost lease answers 409 without it
+        host_stats.record(request.app.state.store, worker_id=worker_id, token_id=token.id,
+                          host=body.host.model_dump())
     return HeartbeatOut(lease_expires_at=expires)
 
 
@@ -221,10 +228,17 @@ def list_workers(request: Request, _token: Annotated[Token, Depends(auth.submitt
 
 
 @router.post("/workers/{worker_id}/disable", response_model=WorkerOut, tags=["workers"])
-def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.wrangler)]) -> WorkerOut:
-    """Drain a worker: it finishes its task and takes no more until enabled."""
+def disable_worker(request: Request, worker_id: str, _token: Annotated[Token, Depends(auth.wrangler)],
+                   stop_running: Annotated[bool, Query(description="also requeue the tasks it runs now (without "
+                                                                   "spending a retry); else it drains")] = False,
+                   ) -> WorkerOut:
+    """Drain a worker: it finishes its task and takes no more until enabled. With
+    `stop_running` its running tasks go back to the queue at once."""
     with request.app.state.store.session() as session:
-        return WorkerOut.of(set_worker_enabled(session, worker_id, False))
+        worker = WorkerOut.of(disable_worker_now(session, worker_id, stop_running=stop_running))
+    if stop_running:
+        request.app.state.work.notify()  # the requeued tasks wake idle workers
+    return worker
 
 
 @router.post("/workers/{worker_id}/enable", response_model=WorkerOut, tags=["workers"])
