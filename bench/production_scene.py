@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.common import look_at_matrix, mitsuba_sensor, write_usd_camera_and_settings
 from bench.cornell_scene import (
     CAMERA_ORIGIN,
     CAMERA_TARGET,
@@ -36,7 +37,6 @@ from bench.cornell_scene import (
     _write_ply,
     cornell_box,
 )
-from bench.common import look_at_matrix, mitsuba_sensor, write_usd_camera_and_settings
 
 GOLD = (1.0, 0.766, 0.336)
 COPPER = (0.955, 0.638, 0.538)

@@ -11,6 +11,7 @@
 #include "integrator/vertex.h"
 #include "lights/spherical_triangle.h"
 #include "materials/lambert.h"
+#include "materials/opaque_base.h"
 #include "math/lanes.h"
 #include "sampling/sobol.h"
 
@@ -77,11 +78,33 @@ class LightGather {
 // pixel's samples must be summed in sample order. Issue stalls while the ring is full.
 constexpr uint32_t kReorder = 256;
 
-// A material whose vertices the lanes handle together: plain Lambert, not emissive, no
-// constant normal input, no shading program. Every other vertex takes advance_path(), one lane at a time.
+// A material whose vertices the lanes handle together: plain Lambert or an opaque base
+// (a rough GGX lobe over a diffuse one, no coat: materials/opaque_base.h), not emissive,
+// no constant normal input, no shading program. Every other vertex takes advance_path(),
+// one lane at a time.
 bool lane_material(const PreviewSurface &m, const ShadingProgram *program) {
-  return !program && is_plain_lambert(m) && !m.is_emissive() && m.normal.x == 0 && m.normal.y == 0 &&
-         m.normal.z == 1;
+  return !program && (is_plain_lambert(m) || is_opaque_base(m)) && !m.is_emissive() && m.normal.x == 0 &&
+         m.normal.y == 0 && m.normal.z == 1;
+}
+
+// A lane material's inputs as the lanes read them (PreviewSurfaceBsdf's, from the same
+// expressions): glossy is false for a plain Lambertian.
+struct LaneSurface {
+  Vec3 diffuse_color, specular_color;
+  float metallic = 0, ior = 1.5f, alpha = 1;
+  bool use_vertex_color = false, specular_workflow = false, glossy = false;
+};
+LaneSurface lane_surface(const PreviewSurface &m) {
+  LaneSurface s;
+  s.diffuse_color = m.diffuse_color;
+  s.specular_color = m.specular_color;
+  s.metallic = clamp01(m.metallic);
+  s.ior = std::max(1.0f + 1e-4f, m.ior);
+  s.alpha = roughness_to_alpha(m.roughness);
+  s.use_vertex_color = m.use_vertex_color;
+  s.specular_workflow = m.use_specular_workflow;
+  s.glossy = !is_plain_lambert(m);
+  return s;
 }
 
 // Whether lane vertices may run at all: not with volumes (every segment is tracked), nor
@@ -152,6 +175,7 @@ class BlockStream {
         const PreviewSurface &mat = scene.material(m);
         lane_materials_.push_back(lane_material(mat, scene.program(uint32_t(m))));
         plain_base_.push_back(mat.use_vertex_color ? Vec3(1) : mat.diffuse_color);
+        surfaces_.push_back(lane_surface(mat));
       }
     // Lanes not traced still hold a finite ray.
     state_.o = state_.d = lanes::splat(Vec3(0, 0, 1));
@@ -438,6 +462,7 @@ class BlockStream {
   // Each material's base colour on a plain instance, whose mesh has no colours: a
   // displayColor material gets SurfacePoint's default vertex colour, 1.
   std::vector<Vec3> plain_base_;
+  std::vector<LaneSurface> surfaces_;  // each material's, for its lane vertices
   const bool misses_end_paths_ = scene_.infinite_lights().empty() && scene_.volumes().empty();
 };
 
@@ -464,7 +489,10 @@ void BlockStream::lane_vertex(I mask) {
   // Lanes are filled in registers (lanes::with_lane), not through memory.
   V3 corner0{}, corner1{}, corner2{}, normal{}, base{};
   V3 general_p{}, general_ng{};
-  uint32_t general_lanes = 0;
+  uint32_t general_lanes = 0, glossy_lanes = 0, specular_workflow_lanes = 0;
+  // The glossy lanes' inputs (LaneSurface).
+  V3 specular_color{};
+  F metallic{}, ior{}, alpha{};
   lanes::for_each(mask, [&](int i) {
     const uint32_t triangle = packet_.hit.primID[i];
     const InstanceView &view = scene_.instance_view(packet_.hit.instID[0][i] - 1);
@@ -491,6 +519,15 @@ void BlockStream::lane_vertex(I mask) {
     // The shading normal (the geometric one on the gathered lanes).
     normal = lanes::with_lane(normal, i, n);
     base = lanes::with_lane(base, i, base_color);
+    const LaneSurface &s = surfaces_[material];
+    if (s.glossy) {
+      glossy_lanes |= 1U << i;
+      if (s.specular_workflow) specular_workflow_lanes |= 1U << i;
+      specular_color = lanes::with_lane(specular_color, i, s.specular_color);
+      metallic = lanes::with_lane(metallic, i, s.metallic);
+      ior = lanes::with_lane(ior, i, s.ior);
+      alpha = lanes::with_lane(alpha, i, s.alpha);
+    }
   });
   // The hits' barycentrics (what lane_hit() copies into a Hit's b1, b2).
   const F w1 = lanes::load(packet_.hit.u), w2 = lanes::load(packet_.hit.v), w0 = 1.0f - w1 - w2;
@@ -498,8 +535,22 @@ void BlockStream::lane_vertex(I mask) {
   const V3 ns = normal;
   const V3 p = lanes::select(general, general_p, corner0 * w0 + corner1 * w1 + corner2 * w2);
   const V3 ng = lanes::select(general, general_ng, ns);
-  const V3 diffuse = lanes::select(mask, lanes::vmax(V3{}, lanes::vmin(lanes::splat(Vec3(1)), base)), V3{});
-  // The first vertex's AOVs. A lane material's albedo is its clamped diffuse colour, as
+  V3 diffuse = lanes::select(mask, lanes::vmax(V3{}, lanes::vmin(lanes::splat(Vec3(1)), base)), V3{});
+  // The glossy lanes' lobes (materials/opaque_base.h), set up where there are any.
+  const I glossy = mask & lanes::from_bits(glossy_lanes);
+  const bool any_glossy = lanes::any(glossy);
+  const Frame3 frame = Frame3::from_normal(ns);
+  const ShadingFrame<LaneMath> shading{frame, ng, frame.to_local(wo).z, lanes::dot(wo, ng)};
+  std::optional<OpaqueBase<LaneMath>> lobes;
+  V3 albedo = diffuse;
+  if (any_glossy) {
+    V3 glossy_diffuse, f0;
+    preview_base<LaneMath>(base, lanes::from_bits(specular_workflow_lanes), specular_color, metallic, ior,
+                           &glossy_diffuse, &f0);
+    lobes.emplace(shading, wo, glossy_diffuse, f0, alpha, glossy);
+    albedo = lanes::select(glossy, lobes->albedo(glossy), diffuse);
+  }
+  // The first vertex's AOVs. A Lambert lane's albedo is its clamped diffuse colour, as
   // PreviewSurfaceBsdf::albedo() gives for a plain Lambertian.
   if (!set.surface_aovs) {
     lanes::for_each(mask & (depth == 0), [&](int i) { record_coverage(path(i).out); });
@@ -508,7 +559,7 @@ void BlockStream::lane_vertex(I mask) {
       SurfacePoint sp;
       sp.p = lanes::lane(p, i);
       sp.ns = lanes::lane(ns, i);
-      record_first_hit(path(i).out, camera_, sp, scene_.instance(packet_.hit.instID[0][i] - 1), lanes::lane(diffuse, i));
+      record_first_hit(path(i).out, camera_, sp, scene_.instance(packet_.hit.instID[0][i] - 1), lanes::lane(albedo, i));
     });
   }
   const I deepest = mask & (depth >= set.max_depth);
@@ -520,8 +571,6 @@ void BlockStream::lane_vertex(I mask) {
   const V3 beta = S.beta;
 
   const I dim = int(kFirstPathDimension) + int(kDimensionsPerBounce) * depth;
-  const Frame3 frame = Frame3::from_normal(ns);
-  const ShadingFrame<LaneMath> shading{frame, ng, frame.to_local(wo).z, lanes::dot(wo, ng)};
 
   // Next-event estimation.
   if (!table.empty()) {
@@ -567,7 +616,13 @@ void BlockStream::lane_vertex(I mask) {
     });
     ok &= mask & (pdf > 0) & ~lanes::is_black(Li);
     F bsdf_pdf;
-    const V3 f_lit = lambert_eval<LaneMath>(shading, diffuse, wi, &bsdf_pdf).lit(l_diffuse, l_specular);
+    V3 f_lit = lambert_eval<LaneMath>(shading, diffuse, wi, &bsdf_pdf).lit(l_diffuse, l_specular);
+    if (any_glossy) {
+      F glossy_pdf;
+      const V3 f_glossy = lobes->eval(wi, &glossy_pdf, glossy & ok).lit(l_diffuse, l_specular);
+      f_lit = lanes::select(glossy, f_glossy, f_lit);
+      bsdf_pdf = lanes::select(glossy, glossy_pdf, bsdf_pdf);
+    }
     ok &= ~lanes::is_black(f_lit);
     if (lanes::any(ok)) {
       const V3 o = offset_origin<LaneMath>(p, ng, wi);
@@ -587,11 +642,23 @@ void BlockStream::lane_vertex(I mask) {
     }
   }
 
-  // The Lambert lobe's sample; a lone Lambert lobe draws no lobe choice.
+  // The BSDF's sample; a lone Lambert lobe draws no lobe choice.
   F ux, uy;
   draw_2d<LaneMath>(lane_reversed_index_, lane_seeds(dim + 3), &ux, &uy);
   BsdfSampleOf<LaneMath> bs;
-  I alive = mask & lambert_sample<LaneMath>(shading, diffuse, ux, uy, &bs);
+  I sampled = lambert_sample<LaneMath>(shading, diffuse, ux, uy, &bs);
+  if (any_glossy) {
+    const F u_lobe = draw_1d<LaneMath>(lane_reversed_index_, lane_seeds(dim + 2));
+    BsdfSampleOf<LaneMath> gs;
+    const I glossy_sampled = lobes->sample(u_lobe, ux, uy, &gs, glossy);
+    sampled = lanes::select(glossy, glossy_sampled, sampled);
+    bs.wi = lanes::select(glossy, gs.wi, bs.wi);
+    bs.weight_diffuse = lanes::select(glossy, gs.weight_diffuse, bs.weight_diffuse);
+    bs.weight_specular = lanes::select(glossy, gs.weight_specular, bs.weight_specular);
+    bs.pdf = lanes::select(glossy, gs.pdf, bs.pdf);
+    bs.delta = lanes::select(glossy, gs.delta, bs.delta);
+  }
+  I alive = mask & sampled;
   const V3 weight = bs.weight();
   alive &= ~lanes::is_black(weight) & lanes::is_finite(weight);
   V3 beta_before = beta;

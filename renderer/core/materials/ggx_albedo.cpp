@@ -14,7 +14,7 @@ namespace tessera {
 
 namespace {
 
-constexpr int kMu = 32, kRough = 32, kSamples = 1024;
+constexpr int kMu = GgxAlbedoTables::kMu, kRough = GgxAlbedoTables::kRough, kSamples = 1024;
 
 struct Tables {
   std::array<float, kMu * kRough> scale{}, bias{};
@@ -67,39 +67,14 @@ const Tables &tables() {
   return t;
 }
 
-// Linear interpolation coordinate into a table of n cell-centred (or end-point) samples.
-void locate(float x, int n, bool centred, int *i0, int *i1, float *t) {
-  float f = centred ? x * n - 0.5f : x * (n - 1);
-  f = std::clamp(f, 0.0f, float(n - 1));
-  *i0 = std::min(int(f), n - 1);
-  *i1 = std::min(*i0 + 1, n - 1);
-  *t = f - float(*i0);
-}
-
-float roughness_of(float alpha) { return std::sqrt(std::clamp(alpha, 0.0f, 1.0f)); }
-
 }  // namespace
 
-GgxAlbedo ggx_albedo(float mu, float alpha) {
-  const Tables &tb = tables();
-  int m0, m1, r0, r1;
-  float tm, tr;
-  locate(clamp01(mu), kMu, true, &m0, &m1, &tm);
-  locate(roughness_of(alpha), kRough, false, &r0, &r1, &tr);
-  auto bilerp = [&](const std::array<float, kMu * kRough> &a) {
-    float lo = a[r0 * kMu + m0] * (1 - tm) + a[r0 * kMu + m1] * tm;
-    float hi = a[r1 * kMu + m0] * (1 - tm) + a[r1 * kMu + m1] * tm;
-    return lo * (1 - tr) + hi * tr;
-  };
-  return {bilerp(tb.scale), bilerp(tb.bias)};
-}
-
-GgxAlbedo ggx_average_albedo(float alpha) {
-  const Tables &tb = tables();
-  int r0, r1;
-  float tr;
-  locate(roughness_of(alpha), kRough, false, &r0, &r1, &tr);
-  return {tb.avg_scale[r0] * (1 - tr) + tb.avg_scale[r1] * tr, tb.avg_bias[r0] * (1 - tr) + tb.avg_bias[r1] * tr};
+const GgxAlbedoTables &ggx_albedo_tables() {
+  static const GgxAlbedoTables pointers = [] {
+    const Tables &tb = tables();
+    return GgxAlbedoTables{tb.scale.data(), tb.bias.data(), tb.avg_scale.data(), tb.avg_bias.data()};
+  }();
+  return pointers;
 }
 
 }  // namespace tessera

@@ -17,6 +17,12 @@ bool is_plain_lambert(const PreviewSurface &m) {
          (m.is_cutout() || m.opacity >= 1);
 }
 
+bool is_opaque_base(const PreviewSurface &m) {
+  const float transmission = m.is_cutout() ? 0.0f : (1 - clamp01(m.opacity)) * (m.use_specular_workflow ? 1.0f : 1 - clamp01(m.metallic));
+  return clamp01(m.clearcoat) == 0 && transmission == 0 &&
+         !GGX{roughness_to_alpha(m.roughness)}.effectively_smooth();
+}
+
 PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color, const Frame &frame,
                                        Vec3 ng, Vec3 wo_world)
     : frame_(frame), ng_(ng) {
@@ -42,15 +48,12 @@ PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color,
   const float ior = std::max(1.0f + 1e-4f, m.ior);
   ior_ = ior;
   const float metallic = clamp01(m.metallic);
+  // Specular workflow: specularColor is F0 (normal incidence), metallic is ignored.
+  // Metallic workflow: F0 blends from the dielectric value (from ior) to the base colour.
+  preview_base<ScalarMath>(base_color, m.use_specular_workflow, m.specular_color, metallic, ior, &diffuse_, &spec_f0_);
   if (m.use_specular_workflow) {
-    // Specular workflow: specularColor is F0 (normal incidence), metallic is ignored.
-    spec_f0_ = vmax(Vec3(0), vmin(Vec3(1), m.specular_color));
-    diffuse_ = base;
     transmission_ = m.is_cutout() ? 0.0f : 1 - clamp01(m.opacity);
   } else {
-    // Metallic workflow: F0 blends from the dielectric value (from ior) to the base colour.
-    spec_f0_ = lerp(metallic, Vec3(f0_from_ior(ior)), base);
-    diffuse_ = base * (1 - metallic);
     transmission_ = m.is_cutout() ? 0.0f : (1 - clamp01(m.opacity)) * (1 - metallic);
   }
   coat_ = clamp01(m.clearcoat);
@@ -65,6 +68,13 @@ PreviewSurfaceBsdf::PreviewSurfaceBsdf(const PreviewSurface &m, Vec3 base_color,
     diffuse_norm_ = Vec3(1) / vmax(Vec3(1e-4f), Vec3(1) - ggx_average_albedo(spec_.alpha).at(spec_f0_));
   }
 
+  if (coat_ == 0 && transmission_ == 0 && (!has_specular_ || !spec_.effectively_smooth())) {
+    opaque_.emplace(shading_frame(), wo_world_, diffuse_, spec_f0_, spec_.alpha, true);
+    w_coat_ = w_trans_ = 0;
+    w_spec_ = opaque_->w_spec;
+    w_diff_ = opaque_->w_diff;
+    return;
+  }
   const float co = std::fabs(wo_.z);
   const float fc = coat_albedo(co);
   const float base_w = 1 - fc;
@@ -177,6 +187,12 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const
 }
 
 BsdfValue PreviewSurfaceBsdf::eval(Vec3 wi_world, float *pdf) const {
+  if (opaque_) {
+    float p;
+    const BsdfValue v = opaque_->eval(wi_world, &p, true);
+    if (pdf) *pdf = p;
+    return v;
+  }
   if (lambert_only_) {
     // eval_local's opaque branch with every layering factor equal to one.
     float p;
@@ -195,6 +211,10 @@ BsdfValue PreviewSurfaceBsdf::eval(Vec3 wi_world, float *pdf) const {
 
 float PreviewSurfaceBsdf::pdf(Vec3 wi_world) const {
   float p;
+  if (opaque_) {
+    opaque_->eval(wi_world, &p, true);
+    return p;
+  }
   eval_local(wo_, frame_.to_local(wi_world), &p);
   return p;
 }
@@ -202,6 +222,7 @@ float PreviewSurfaceBsdf::pdf(Vec3 wi_world) const {
 bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
   // Cosine sampling is exact for a Lambertian: f |cos| / pdf is the reflectance.
   if (lambert_only_) return lambert_sample<ScalarMath>(shading_frame(), diffuse_, u.x, u.y, out);
+  if (opaque_) return opaque_->sample(u_lobe, u.x, u.y, out, true);
   const Vec3 wo = wo_;
   if (wo.z == 0) return false;
   const float co = std::fabs(wo.z);
@@ -290,6 +311,7 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
 }
 
 Vec3 PreviewSurfaceBsdf::albedo() const {
+  if (opaque_) return opaque_->albedo(true);
   const float co = std::fabs(wo_.z);
   const float fc = coat_albedo(co);
   Vec3 es = specular_albedo(co);

@@ -5,11 +5,13 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 
 #include "materials/fresnel.h"
 #include "materials/ggx_albedo.h"
 #include "materials/lobe.h"
 #include "materials/microfacet.h"
+#include "materials/opaque_base.h"
 #include "math/vec.h"
 
 namespace tessera {
@@ -91,6 +93,13 @@ class PreviewSurfaceBsdf {
   // Nothing but the Lambert lobe (no coat, no specular, opaque): eval and sample take a
   // short path that skips the layering arithmetic, which is all zeros then.
   bool lambert_only_ = false;
+  // No coat, opaque, a rough specular lobe or none: the lobes of materials/opaque_base.h,
+  // which the path stream's lanes compute with the same arithmetic.
+  std::optional<OpaqueBase<ScalarMath>> opaque_;
 };
+
+// Whether a material's base is all of it: opaque (or a cut-out), no coat, and a specular
+// lobe that is rough (not a delta lobe) or absent (materials/opaque_base.h).
+bool is_opaque_base(const PreviewSurface &m);
 
 }  // namespace tessera

@@ -1,0 +1,100 @@
+"""The path stream's glossy lanes (materials/opaque_base.h: UsdPreviewSurface's GGX lobe
+over its diffuse one, in both workflows, metals included) give the bits of one path at a
+time on every AOV, under each kind of UsdLux light, with vertex colours, on flat meshes
+and on smooth-normal ones, beside Lambert lanes and the materials that stay lane by lane
+(clearcoat, glass, mirrors). The baseline build runs this file too (TESSERA_CORE=baseline),
+so the baseline build's lanes are checked against its one path at a time as well."""
+
+import numpy as np
+import pytest
+
+from tessera.renderer import _core as core
+
+from . import scenes
+from .test_path_stream import _assert_same_bits, _render
+
+LIGHTS = {
+    "quad": None,  # the emissive quad alone
+    "rect": dict(kind=core.LightKind.rect, xform=scenes.facing_down(1.6, x=0.3), radiance=(4, 4, 4),
+                 width=0.4, height=0.3),
+    "sphere": dict(kind=core.LightKind.sphere, xform=scenes.translate(-0.3, 1.5, 0.2), radiance=(6, 5, 4),
+                   radius=0.12),
+    "disk": dict(kind=core.LightKind.disk, xform=scenes.facing_down(1.7, z=-0.2), radiance=(5, 5, 5),
+                 radius=0.15),
+    "distant": dict(kind=core.LightKind.distant, xform=scenes.rotate_x(-60), radiance=(2, 2, 2), angle=3.0),
+    "cylinder": dict(kind=core.LightKind.cylinder, xform=scenes.translate(0, 1.7, 0), radiance=(3, 3, 3),
+                     radius=0.05, length=0.6),
+    "dome": dict(kind=core.LightKind.dome, radiance=(0.3, 0.35, 0.4), camera_visible=True),
+}
+
+
+def _rotate_z(degrees: float) -> np.ndarray:
+    """USD row-vector rotation about Z."""
+    a = np.radians(degrees)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, s, 0, 0], [-s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=np.float64)
+
+
+def _glossy_scene(light: str):
+    """An open box (a distant light and a dome reach in) of glossy walls: the default
+    material, a specular-workflow wall, a rough metal floor, vertex-coloured metallic
+    workflow, Lambert beside them, and spheres of gold, clearcoat and glass."""
+    c = core
+    scene = c.Scene()
+    default = scene.add_material(c.PreviewSurface(diffuse_color=(0.7, 0.6, 0.5)))
+    specular = scene.add_material(c.PreviewSurface(diffuse_color=(0.2, 0.4, 0.6), use_specular_workflow=True,
+                                                   specular_color=(0.3, 0.2, 0.1), roughness=0.4))
+    metal = scene.add_material(c.PreviewSurface(diffuse_color=(0.9, 0.6, 0.3), metallic=1.0, roughness=0.25))
+    tinted = scene.add_material(c.PreviewSurface(use_vertex_color=True, metallic=0.5, roughness=0.6, ior=1.8))
+    white = scene.add_material(scenes.lambert(0.7))
+    gold = scene.add_material(c.PreviewSurface(diffuse_color=(1.0, 0.77, 0.34), metallic=1.0, roughness=0.1))
+    coat = scene.add_material(c.PreviewSurface(diffuse_color=(0.5, 0.1, 0.1), clearcoat=1.0, roughness=0.5))
+    glass = scene.add_material(c.PreviewSurface(opacity=0.0, roughness=0.1))
+    emitter = scene.add_material(c.PreviewSurface(diffuse_color=(0, 0, 0), use_specular_workflow=True,
+                                                  specular_color=(0, 0, 0), emissive_color=(10, 9, 8)))
+    points, tris = scenes.quad(2.0)
+    floor = scene.add_mesh(points, tris, np.full(2, metal, np.uint32))
+    scene.add_instance(floor, np.eye(4), prim_id=1)
+    colors = np.array([[[1, 0, 0], [0, 1, 0], [0, 0, 1]]] * 2, np.float32)
+    back = scene.add_mesh(points, tris, np.full(2, tinted, np.uint32), colors=colors)
+    scene.add_instance(back, scenes.rotate_x(90) @ scenes.translate(0, 1, -1), prim_id=2)
+    side = scene.add_mesh(points, tris, np.array([default, specular], np.uint32))
+    scene.add_instance(side, _rotate_z(-90) @ scenes.translate(-1, 1, 0), prim_id=3)  # facing +X
+    scene.add_instance(side, _rotate_z(90) @ scenes.translate(1, 1, 0), prim_id=4)  # facing -X
+    sp, st, sn = scenes.uv_sphere(0.25, rings=16)
+    for material, x, z in ((gold, -0.5, 0.1), (coat, 0.0, 0.3), (glass, 0.5, 0.1), (white, 0.0, -0.5),
+                           (default, 0.5, -0.5)):
+        mesh = scene.add_mesh(sp, st, np.full(len(st), material, np.uint32), normals=sn)
+        scene.add_instance(mesh, scenes.translate(x, 0.25, z), prim_id=5)
+    if LIGHTS[light] is None:
+        lp, lt = scenes.quad(0.5)
+        lamp = scene.add_mesh(lp, lt[:, ::-1].copy(), np.full(2, emitter, np.uint32))
+        scene.add_instance(lamp, scenes.translate(0, 1.9, 0), prim_id=6, double_sided=False)
+    else:
+        scene.add_light(c.Light(**LIGHTS[light]))
+    scene.set_camera(c.Camera(xform=scenes.translate(0, 1, 3.5), focal_length=28))
+    scene.commit()
+    return scene
+
+
+@pytest.mark.parametrize("light", list(LIGHTS))
+def test_glossy_lanes_give_the_bits_of_one_path_at_a_time(light):
+    scene = _glossy_scene(light)
+    one = _render(core, scene, 0)
+    assert np.any(one["direct"] > 0) and np.any(one["indirect"] > 0)
+    _assert_same_bits(one, _render(core, scene, 1))
+
+
+@pytest.mark.parametrize("kw", [{"max_depth": 1}, {"clamp_indirect": 0.3, "seed": 3}, {"roulette_depth": 1}])
+def test_glossy_lanes_keep_the_bits_under_other_settings(kw):
+    scene = _glossy_scene("rect")
+    _assert_same_bits(_render(core, scene, 0, **kw), _render(core, scene, 1, **kw))
+
+
+def test_glossy_lanes_keep_the_bits_without_data_aovs():
+    scene = _glossy_scene("sphere")
+    beauty = []
+    for path_stream in (0, 1):
+        s = core.RenderSettings(width=40, height=30, samples=12, path_stream=path_stream)
+        beauty.append(np.asarray(core.render(scene, s, (0, 0, 40, 30), ["color"]).aovs["color"]))
+    assert beauty[0].tobytes() == beauty[1].tobytes()
