@@ -61,7 +61,7 @@ def main() -> None:
     ref_spp, ref_passes = (256, 1) if args.quick else (256, 8)
     ladder = [16, 64] if args.quick else [16, 32, 64, 128]
     measure_spp = 64
-    repeat = 1 if args.quick else args.repeat
+    repeat = min(2, args.repeat) if args.quick else args.repeat
     work = Path(tempfile.mkdtemp(prefix="tessera-bench-production-"))
     config = RenderConfig(width=res, height=res, samples=measure_spp, max_depth=8)
     pixels = res * res

@@ -5,13 +5,18 @@ and on smooth-normal ones, beside Lambert lanes and the materials that stay lane
 (clearcoat, glass, mirrors). The baseline build runs this file too (TESSERA_CORE=baseline),
 so the baseline build's lanes are checked against its one path at a time as well."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from tessera.renderer import _core as core
+from tessera.renderer.core_build import cpu_runs_avx512
 
 from . import scenes
-from .test_path_stream import _assert_same_bits, _render
+from .test_path_stream import REPO, _assert_same_bits, _render
 
 LIGHTS = {
     "quad": None,  # the emissive quad alone
@@ -98,3 +103,26 @@ def test_glossy_lanes_keep_the_bits_without_data_aovs():
         s = core.RenderSettings(width=40, height=30, samples=12, path_stream=path_stream)
         beauty.append(np.asarray(core.render(scene, s, (0, 0, 40, 30), ["color"]).aovs["color"]))
     assert beauty[0].tobytes() == beauty[1].tobytes()
+
+
+def test_the_avx512_build_gives_the_bits_of_the_baseline_build_on_glossy_lanes(tmp_path):
+    if not cpu_runs_avx512():
+        pytest.skip("this CPU does not run x86-64-v4 code")
+    if os.environ.get("TESSERA_CORE"):
+        pytest.skip("TESSERA_CORE chooses the build this process imports")
+    images = {}
+    for build in ("baseline", "avx512"):
+        code = (
+            "import sys, numpy as np\n"
+            "from tessera.renderer import _core as core\n"
+            "from tests.core.test_path_stream_materials import _glossy_scene\n"
+            "from tests.core.test_path_stream import _render\n"
+            f"assert core.__name__ == 'tessera.renderer._core_{build}'\n"
+            "np.savez(sys.argv[1], **_render(core, _glossy_scene('sphere'), -1))\n"
+        )
+        out = tmp_path / f"{build}.npz"
+        env = {**os.environ, "TESSERA_CORE": build}
+        subprocess.run([sys.executable, "-c", code, str(out)], check=True, env=env, cwd=REPO, timeout=300)
+        with np.load(out) as data:
+            images[build] = {name: data[name] for name in data.files}
+    _assert_same_bits(images["baseline"], images["avx512"])
