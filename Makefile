@@ -33,6 +33,7 @@ bench: core
 	$(MAKE) --no-print-directory build/venv-cycles/.stamp
 	$(PY) -m bench.cornell_box
 	$(PY) -m bench.textured
+	$(PY) -m bench.production
 
 # Blender Cycles, the textured bench's second peer, in an interpreter of its own: the bpy
 # wheel pins Python 3.11 and numpy < 2, which the project's venv does not share.
