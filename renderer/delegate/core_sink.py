@@ -11,6 +11,7 @@ from tessera.renderer import _core
 from tessera.renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
 from tessera.renderer.delegate.shading.program import (
     Constant,
+    Op,
     PrimvarRead,
     ShadingProgramDesc,
     TextureLookup,
@@ -43,6 +44,8 @@ def shading_program(desc: ShadingProgramDesc) -> _core.ShadingProgram:
             prog.transform2d(ins.dst, ins.src, ins.rotation, ins.scale, ins.translation)
         elif isinstance(ins, TextureLookup):
             prog.texture(ins.dst, ins.st_src, ins.texture, ins.scale, ins.bias, ins.fallback)
+        elif isinstance(ins, Op):
+            prog.op(ins.name, ins.dst, list(ins.srcs), list(ins.params))
         else:
             raise TypeError(f"unknown instruction {ins!r}")
     for binding in desc.bindings:

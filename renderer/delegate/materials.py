@@ -7,8 +7,9 @@ bindings of that purpose (an allPurpose binding counts only where allPurpose is 
 so the list means exactly what UsdRender says. GeomSubsets of family `materialBind` give
 per-face materials.
 
-Surface: the material's `surface` output for the `tessera` render context, else the
-universal one. A UsdPreviewSurface is compiled by shading/network.py: unconnected inputs
+Surface: the material's `mtlx` surface output when it has one (a MaterialX node
+definition, ND_..., compiled by shading/mtlx_network.py), else its `surface` output for
+the `tessera` render context, else the universal one. A UsdPreviewSurface is compiled by shading/network.py: unconnected inputs
 become MaterialDesc constants (through interface connections, colours converted), inputs
 driven by UsdUVTexture / UsdPrimvarReader_* / UsdTransform2d networks become a
 ShadingProgramDesc the core evaluates per shading point. A UsdPrimvarReader of
@@ -24,11 +25,18 @@ from dataclasses import dataclass, field
 from tessera.renderer._usd import Usd, UsdGeom, UsdShade
 from tessera.renderer.color import ColorManager
 from tessera.renderer.delegate.records import MaterialDesc
+from tessera.renderer.delegate.mtlx import stdlib
+from tessera.renderer.delegate.shading.mtlx_network import MtlxCompiler
 from tessera.renderer.delegate.shading.network import NetworkCompiler
 from tessera.renderer.delegate.shading.program import ShadingProgramDesc
 from tessera.renderer.delegate.shading.textures import TexturePreparer
 
 RENDER_CONTEXT = "tessera"
+MTLX_CONTEXT = "mtlx"
+
+
+SURFACE_SHADERS = {"ND_UsdPreviewSurface_surfaceshader", "ND_open_pbr_surface_surfaceshader",
+                   "ND_standard_surface_surfaceshader", "ND_gltf_pbr_surfaceshader"}
 
 
 @dataclass
@@ -89,6 +97,7 @@ class MaterialReader:
         self.file = file
         self.textures = textures or TexturePreparer(color)
         self.compiler = NetworkCompiler(color, self.textures.prepare)
+        self.mtlx_compiler = MtlxCompiler(color, self.textures.prepare)
         self._cache: dict[str, ResolvedMaterial] = {}
         self.last_warning: str | None = None
 
@@ -116,14 +125,42 @@ class MaterialReader:
         cached = self._cache.get(path)
         if cached is not None:
             return cached
-        shader = self._surface_shader(material)
-        if shader is None:
-            return None
-        compiled = self.compiler.compile(material, shader, time)
+        mtlx = self._mtlx_surface_shader(material)
+        if mtlx is not None:
+            compiled = self.mtlx_compiler.compile(material, mtlx, time)
+        else:
+            if self.last_warning is not None:
+                return None
+            shader = self._surface_shader(material)
+            if shader is None:
+                return None
+            compiled = self.compiler.compile(material, shader, time)
         resolved = ResolvedMaterial(path, compiled.desc, path, compiled.warnings,
                                     compiled.time_varying, compiled.program)
         self._cache[path] = resolved
         return resolved
+
+    def _mtlx_surface_shader(self, material: UsdShade.Material) -> UsdShade.Shader | None:
+        """The shader behind `outputs:mtlx:surface` when the material has one (preferred
+        over the universal output, as usdview and Karma do): a MaterialX node definition
+        (ND_...). Not one: None with `last_warning` set."""
+        self.last_warning = None
+        output = material.GetSurfaceOutput(MTLX_CONTEXT)
+        if not output or not output.HasConnectedSource():
+            return None
+        sources, _invalid = output.GetConnectedSources()
+        shader = UsdShade.Shader(sources[0].source.GetPrim()) if sources else None
+        if not shader:
+            self.last_warning = f"{output.GetAttr().GetPath()} connects to no shader"
+            return None
+        shader_id = str(shader.GetShaderId() or "")
+        if stdlib.nodedef(shader_id) is None or shader_id not in SURFACE_SHADERS:
+            self.last_warning = (
+                f"shader {shader.GetPath()} is {shader_id or 'of no known id'!s}, not a "
+                f"MaterialX surface Tessera renders ({', '.join(sorted(SURFACE_SHADERS))}); "
+                "the displayColor fallback is used")
+            return None
+        return shader
 
     def _surface_shader(self, material: UsdShade.Material) -> UsdShade.Shader | None:
         self.last_warning = None

@@ -39,6 +39,11 @@ void mesh_cutout_filter(const RTCFilterFunctionNArguments *args) {
       ctx.triangle = prim;
       ctx.b1 = RTCHitN_u(args->hit, args->N, i);
       ctx.b2 = RTCHitN_v(args->hit, args->N, i);
+      // Instances are attached to the top scene as geometry i + 1 (commit).
+      const unsigned inst = args->context->instID[0];
+      if (inst != RTC_INVALID_GEOMETRY_ID && inst >= 1 && inst - 1 < scene.instance_count() &&
+          !scene.instance(inst - 1).identity)
+        ctx.xf = &scene.instance(inst - 1).xf;
       if (program->cutout_hides(ctx, scene.material(material))) args->valid[i] = 0;
     } else if (scene.material_cutout_hides(material)) {
       args->valid[i] = 0;

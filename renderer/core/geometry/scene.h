@@ -186,6 +186,7 @@ class Scene {
   // Index into lights() of an emissive triangle, or -1.
   int32_t triangle_light(uint32_t instance, uint32_t triangle) const;
   const Instance &instance(uint32_t id) const { return instances_[id]; }
+  size_t instance_count() const { return instances_.size(); }
   const Mesh &mesh(uint32_t id) const { return *meshes_[id]; }
   Vec3 bounds_min() const { return bounds_lo_; }
   Vec3 bounds_max() const { return bounds_hi_; }

@@ -99,6 +99,27 @@ void ShadingProgram::texture(int dst, int st_src, int texture, Value scale, Valu
   primvar_names_.emplace_back();
 }
 
+void ShadingProgram::op(const std::string &name, int dst, const std::vector<int> &srcs,
+                        const std::vector<float> &params) {
+  const OpInfo *info = find_op(name);
+  if (!info) throw std::invalid_argument("shading program: unknown op '" + name + "'");
+  if (int(srcs.size()) < info->min_sources || int(srcs.size()) > info->max_sources)
+    throw std::invalid_argument("shading program: op '" + name + "' takes " + std::to_string(info->min_sources) +
+                                ".." + std::to_string(info->max_sources) + " sources, not " +
+                                std::to_string(srcs.size()));
+  if (params.size() > size_t(kMaxOpParams))
+    throw std::invalid_argument("shading program: op '" + name + "' takes at most 4 params");
+  Instruction i{Op::generic};
+  i.dst = dst;
+  i.code = info->code;
+  i.nsrc = int(srcs.size());
+  for (size_t k = 0; k < srcs.size(); ++k) i.srcs[k] = srcs[k];
+  for (size_t k = 0; k < params.size(); ++k) i.params[k] = params[k];
+  i.src = srcs.empty() ? -1 : srcs[0];
+  code_.push_back(i);
+  primvar_names_.emplace_back();
+}
+
 void ShadingProgram::bind(const std::string &input, int src, int component) {
   Binding b{ShadingInput::count, input, src, component};
   for (const InputInfo &i : kInputs)
@@ -108,8 +129,9 @@ void ShadingProgram::bind(const std::string &input, int src, int component) {
 }
 
 std::string ShadingProgram::describe(size_t k) const {
-  static const char *names[] = {"constant", "primvar", "transform2d", "texture"};
+  static const char *names[] = {"constant", "primvar", "transform2d", "texture", "op"};
   std::string s = "instruction " + std::to_string(k) + " (" + names[int(code_[k].op)];
+  if (code_[k].op == Op::generic) s += std::string(" ") + op_info(code_[k].code).name;
   if (code_[k].op == Op::primvar) s += " '" + primvar_names_[k] + "'";
   return s + ")";
 }
@@ -124,7 +146,7 @@ std::vector<uint32_t> ShadingProgram::slice_for(const std::vector<int> &register
     const Instruction &i = code_[k];
     if (!needed[i.dst]) continue;
     needed[i.dst] = false;
-    if (i.src >= 0) needed[i.src] = true;
+    for (int s = 0; s < i.source_count(); ++s) needed[i.source(s)] = true;
     slice.push_back(uint32_t(k));
   }
   return {slice.rbegin(), slice.rend()};
@@ -137,10 +159,10 @@ void ShadingProgram::compile() {
     const Instruction &i = code_[k];
     if (i.dst < 0 || i.dst >= kRegisters)
       fail(describe(k) + " writes register " + std::to_string(i.dst) + ", outside 0..63");
-    if (i.op == Op::transform2d || i.op == Op::texture) {
-      if (i.src < 0 || i.src >= kRegisters)
-        fail(describe(k) + " reads register " + std::to_string(i.src) + ", outside 0..63");
-      if (!written[i.src]) fail(describe(k) + " reads register " + std::to_string(i.src) + " before it is written");
+    for (int s = 0; s < i.source_count(); ++s) {
+      const int r = i.source(s);
+      if (r < 0 || r >= kRegisters) fail(describe(k) + " reads register " + std::to_string(r) + ", outside 0..63");
+      if (!written[r]) fail(describe(k) + " reads register " + std::to_string(r) + " before it is written");
     }
     if (i.op == Op::texture && (i.index < 0 || size_t(i.index) >= texture_specs_.size()))
       fail(describe(k) + " names texture " + std::to_string(i.index) + ", but the program has " +
@@ -232,6 +254,14 @@ void ShadingProgram::run(const std::vector<uint32_t> &slice, const ShadingContex
         for (int c = 0; c < 4; ++c) out.dx[c] = out.dy[c] = 0;
         break;
       }
+      case Op::generic: {
+        // Sources are copied first: an op may write a register it reads.
+        Register in[kMaxOpSources];
+        const Register *srcs[kMaxOpSources];
+        for (int s = 0; s < i.nsrc; ++s) in[s] = regs[i.srcs[size_t(s)]], srcs[s] = &in[s];
+        run_op(i.code, srcs, i.nsrc, i.params, ctx, &out);
+        break;
+      }
     }
   }
 }
@@ -263,6 +293,17 @@ void ShadingProgram::shade(const ShadingContext &ctx, PreviewSurface *m) const {
       case ShadingInput::count: break;
     }
   }
+}
+
+std::vector<ShadingRegister> ShadingProgram::evaluate(const ShadingContext &ctx,
+                                                     const std::vector<int> &registers) const {
+  for (int r : registers)
+    if (r < 0 || r >= kRegisters) throw std::invalid_argument("register " + std::to_string(r) + " outside 0..63");
+  Register regs[kRegisters] = {};
+  run(slice_for(registers), ctx, regs);
+  std::vector<ShadingRegister> out;
+  for (int r : registers) out.push_back(regs[r]);
+  return out;
 }
 
 bool ShadingProgram::cutout_hides(const ShadingContext &ctx, const PreviewSurface &surface) const {

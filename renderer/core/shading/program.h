@@ -15,11 +15,13 @@
 
 #include "materials/preview_surface.h"
 #include "math/vec.h"
+#include "shading/ops.h"
 #include "shading/textures.h"
 
 namespace tessera {
 
 struct Mesh;
+struct Transform;
 struct Hit;
 struct SurfacePoint;
 class Scene;
@@ -36,6 +38,7 @@ struct ShadingContext {
   float b1 = 0, b2 = 0;
   float db1dx = 0, db2dx = 0, db1dy = 0, db2dy = 0;
   bool anisotropic = true;  // TextureRef::lookup's filter (false after rough bounces)
+  const Transform *xf = nullptr;  // the instance's object to world; null: the identity
 };
 
 // The UsdPreviewSurface inputs a program may drive.
@@ -66,6 +69,10 @@ class ShadingProgram {
   void transform2d(int dst, int src, float rotation_degrees, std::array<float, 2> scale,
                    std::array<float, 2> translation);
   void texture(int dst, int st_src, int texture, Value scale, Value bias, Value fallback);
+  // A generic instruction (shading/ops.h): `name` one of its ops, sources registers,
+  // params its constants; an unknown name or a wrong source count is invalid_argument
+  // at once (it names no instruction yet).
+  void op(const std::string &name, int dst, const std::vector<int> &srcs, const std::vector<float> &params);
   void bind(const std::string &input, int src, int component);
 
   // What Scene::add_material does with a copy: checks every instruction and binding
@@ -83,14 +90,22 @@ class ShadingProgram {
   // opacityThreshold > 0 (constant) or bound, with opacity bound: a per-point cut-out.
   bool has_cutout(const PreviewSurface &surface) const;
   size_t instruction_count() const { return code_.size(); }
+  // The registers `registers` at ctx (the test entry point shading_program_eval).
+  std::vector<ShadingRegister> evaluate(const ShadingContext &ctx, const std::vector<int> &registers) const;
 
  private:
-  enum class Op : uint8_t { constant, primvar, transform2d, texture };
+  enum class Op : uint8_t { constant, primvar, transform2d, texture, generic };
   struct Instruction {
     Op op;
-    int dst = 0, src = -1;
+    int dst = 0, src = -1;  // src: the first source (transform2d, texture, generic)
     int index = 0;       // primvar name id, texture index
     Value a{}, b{}, c{};  // constant / fallback; texture scale, bias, fallback; transform
+    OpCode code = OpCode::count;  // generic: the op, its other sources and its params
+    int nsrc = 0;
+    std::array<int, kMaxOpSources> srcs{};
+    std::array<float, kMaxOpParams> params{};
+    int source_count() const { return op == Op::generic ? nsrc : (src >= 0 ? 1 : 0); }
+    int source(int k) const { return op == Op::generic ? srcs[size_t(k)] : src; }
   };
   struct Binding {
     ShadingInput input;
@@ -100,9 +115,7 @@ class ShadingProgram {
   struct TextureSpec {
     std::string path, wrap_s, wrap_t;
   };
-  struct Register {
-    float v[4], dx[4], dy[4];
-  };
+  using Register = ShadingRegister;
 
   void run(const std::vector<uint32_t> &slice, const ShadingContext &ctx, Register *regs) const;
   std::vector<uint32_t> slice_for(const std::vector<int> &registers) const;

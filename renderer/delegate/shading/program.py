@@ -84,7 +84,30 @@ class TextureLookup:
     fallback: Vec4 = (0.0, 0.0, 0.0, 1.0)
 
 
-Instruction = Constant | PrimvarRead | Transform2d | TextureLookup
+@dataclass(frozen=True)
+class Op:
+    """`prog.op(name, dst, srcs, params)`: a generic instruction of the core
+    (renderer/core/shading/ops.h; per-component math with derivatives, geometric inputs,
+    MaterialX's noises), as MaterialX graphs compile (shading/mtlx_nodes.py)."""
+
+    dst: int
+    name: str
+    srcs: tuple[int, ...] = ()
+    params: tuple[float, ...] = ()
+
+
+Instruction = Constant | PrimvarRead | Transform2d | TextureLookup | Op
+
+
+def instruction_reads(ins: Instruction) -> tuple[int, ...]:
+    """The registers an instruction reads."""
+    if isinstance(ins, Transform2d):
+        return (ins.src,)
+    if isinstance(ins, TextureLookup):
+        return (ins.st_src,)
+    if isinstance(ins, Op):
+        return ins.srcs
+    return ()
 
 
 @dataclass(frozen=True)
@@ -121,11 +144,8 @@ class ShadingProgramDesc:
         registers read before written, bad texture indices, unknown inputs."""
         written: set[int] = set()
         for i, ins in enumerate(self.instructions):
-            reads = []
-            if isinstance(ins, Transform2d):
-                reads = [ins.src]
-            elif isinstance(ins, TextureLookup):
-                reads = [ins.st_src]
+            reads = instruction_reads(ins)
+            if isinstance(ins, TextureLookup):
                 if not 0 <= ins.texture < len(self.textures):
                     raise ValueError(f"instruction {i}: texture index {ins.texture} out of range")
             for r in reads:

@@ -1,0 +1,656 @@
+"""The MaterialX network compiler: a Material's `outputs:mtlx:surface` shader (info:id an
+`ND_...` node definition of MaterialX's standard library) and the graph behind its
+inputs become MaterialDesc constants and a ShadingProgramDesc, the same core program
+UsdPreviewSurface networks compile to (network.py).
+
+- Node definitions (input types, defaults, default geometric properties) come from the
+  `materialx` package's standard library (renderer/delegate/mtlx/stdlib.py).
+- Connections are followed with UsdShade through NodeGraph outputs and Material /
+  NodeGraph interface inputs, as network.py does.
+- A node the library defines as a node graph is compiled by expanding that graph; a node
+  it implements in code is one of mtlx_nodes.IMPLEMENTATIONS.
+- Registers are virtual while compiling (a node output each) and allocated at the end by
+  liveness, so a graph needs 64 registers live at once, not 64 nodes.
+- Bad networks never stop the material: an unsupported node, a connection of another
+  width than its input (a type mismatch), a cycle or a texture that cannot be read gives
+  a warning naming the node and the input, and the input takes its own value (authored,
+  else the node definition's default).
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field, replace
+
+import MaterialX as mx
+
+from tessera.renderer._usd import Sdf, Usd, UsdShade
+from tessera.renderer.color import ColorManager
+from tessera.renderer.delegate.mtlx import stdlib
+from tessera.renderer.delegate.records import MaterialDesc
+from tessera.renderer.delegate.shading import mtlx_nodes
+from tessera.renderer.delegate.shading.network import DESC_FIELDS, CompiledMaterial, Prepare
+from tessera.renderer.delegate.shading.program import (
+    BINDABLE_INPUTS,
+    COLOR_INPUTS,
+    REGISTER_COUNT,
+    Binding,
+    Constant,
+    Instruction,
+    Op,
+    PrimvarRead,
+    ShadingProgramDesc,
+    TextureFile,
+    TextureLookup,
+    Vec4,
+    instruction_reads,
+)
+from tessera.renderer.delegate.shading.textures import TextureError, TextureRequest
+
+PREVIEW_SURFACE = "ND_UsdPreviewSurface_surfaceshader"
+OPENPBR_SURFACES = {"ND_open_pbr_surface_surfaceshader", "ND_standard_surface_surfaceshader",
+                    "ND_gltf_pbr_surfaceshader"}
+# MaterialX address modes -> the core's wraps ("constant" reads black outside [0, 1], not
+# the node's default: docs/materials.md).
+_ADDRESS = {"periodic": "repeat", "clamp": "clamp", "mirror": "mirror", "constant": "black"}
+# UV set `index` of texcoord / the UV0 geomprop: the USD primvar usdMtlx and Hydra read.
+UV_PRIMVAR = "st"
+
+
+class GraphError(Exception):
+    """A node that cannot be compiled; the message names it."""
+
+
+# -- the graph, from USD and from the library's node graphs ----------------------------
+
+@dataclass(frozen=True)
+class Value:
+    """An input's own value; `attr` is the USD attribute that holds it (asset paths,
+    colour spaces), None inside a library graph."""
+
+    value: object
+    attr: Usd.Attribute | None = None
+
+
+@dataclass(frozen=True)
+class Link:
+    node: GraphNode
+    output: str
+
+
+@dataclass(frozen=True)
+class Interface:
+    """A library-graph input bound to an input of the node the graph implements."""
+
+    node: GraphNode
+    input: str
+
+
+Source = Value | Link | Interface | None
+
+
+class GraphNode:
+    key: str  # unique in the compilation
+    path: str  # for messages
+    nodedef: stdlib.NodeDef
+
+    def source(self, name: str) -> Source:
+        raise NotImplementedError
+
+
+class UsdNode(GraphNode):
+    def __init__(self, shader: UsdShade.Shader, nodedef: stdlib.NodeDef, time: Usd.TimeCode):
+        self.shader = shader
+        self.path = str(shader.GetPath())
+        self.key = self.path
+        self.nodedef = nodedef
+        self.time = time
+
+    def source(self, name: str) -> Source:
+        shader_input = self.shader.GetInput(name)
+        if not shader_input:
+            return None
+        return follow(shader_input.GetAttr(), self.time)
+
+
+def follow(attr: Usd.Attribute, time: Usd.TimeCode) -> Source:
+    """Where a USD input's value comes from: a shader output, else the deepest authored
+    value along its interface connections (None: nothing authored)."""
+    value: Value | None = Value(attr.Get(time), attr) if attr.HasAuthoredValue() else None
+    seen = {str(attr.GetPath())}
+    current = attr
+    while True:
+        sources, invalid = UsdShade.ConnectableAPI.GetConnectedSources(current)
+        if not sources:
+            if invalid:
+                raise GraphError(f"is connected to {invalid[0]}, which does not exist")
+            return value
+        source = sources[0]
+        prim = source.source.GetPrim()
+        is_output = source.sourceType == UsdShade.AttributeType.Output
+        target = (source.source.GetOutput(source.sourceName) if is_output
+                  else source.source.GetInput(source.sourceName)).GetAttr()
+        if str(target.GetPath()) in seen:
+            raise GraphError(f"its connections form a cycle through {target.GetPath()}")
+        seen.add(str(target.GetPath()))
+        if is_output and prim.IsA(UsdShade.Shader):
+            shader = UsdShade.Shader(prim)
+            shader_id = str(shader.GetShaderId() or "")
+            nodedef = stdlib.nodedef(shader_id)
+            if nodedef is None:
+                raise GraphError(f"is connected to {prim.GetPath()}, whose id "
+                                 f"{shader_id or '(none)'!r} is no MaterialX node definition")
+            return Link(UsdNode(shader, nodedef, time), str(source.sourceName))
+        if not is_output and target.HasAuthoredValue():
+            value = Value(target.Get(time), target)
+        current = target
+
+
+class LibraryNode(GraphNode):
+    """A node inside a library node graph, expanded for one `parent` node."""
+
+    def __init__(self, element: mx.Node, graph: mx.NodeGraph, parent: GraphNode):
+        self.element = element
+        self.graph = graph
+        self.parent = parent
+        self.key = f"{parent.key}/{graph.getName()}/{element.getName()}"
+        self.path = f"{parent.path} ({graph.getName()}/{element.getName()})"
+        nd = element.getNodeDef()
+        found = stdlib.nodedef(nd.getName()) if nd is not None else None
+        if found is None:
+            raise GraphError(f"library graph {graph.getName()} node {element.getName()} has no "
+                             "node definition")
+        self.nodedef = found
+
+    def source(self, name: str) -> Source:
+        inp = self.element.getInput(name)
+        if inp is None:
+            return None
+        if inp.getNodeName():
+            return Link(LibraryNode(self.graph.getNode(inp.getNodeName()), self.graph, self.parent),
+                        inp.getOutputString() or "out")
+        if inp.getInterfaceName():
+            return Interface(self.parent, inp.getInterfaceName())
+        value = stdlib.value_of(inp)
+        return None if value is None else Value(value)
+
+
+# -- registers --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Signal:
+    """A node output in a (virtual) register: components [component, component + width)."""
+
+    register: int
+    component: int
+    width: int
+
+
+def _vec4(value, pad: float | None = None) -> Vec4:
+    if isinstance(value, (bool, int, float)):
+        v = float(value)
+        return (v, v, v, v) if pad is None else (v, pad, pad, pad)
+    values = [float(v) for v in value]
+    fill = 0.0 if pad is None else pad
+    values = (values + [fill] * 4)[:4]
+    return (values[0], values[1], values[2], values[3])
+
+
+class _Builder:
+    """Instructions over virtual registers, then allocated onto the core's 64."""
+
+    def __init__(self) -> None:
+        self.instructions: list[Instruction] = []
+        self.textures: list[TextureFile] = []
+        self.primvars: dict[str, int] = {}
+        self._constants: dict[Vec4, int] = {}
+        self._ops: dict[tuple, int] = {}  # common subexpressions: (name, srcs, params)
+        self.uniform: set[int] = set()  # registers whose four components are equal
+        self._next = 0
+
+    def fresh(self) -> int:
+        self._next += 1
+        return self._next - 1
+
+    def emit(self, instruction: Instruction) -> int:
+        self.instructions.append(instruction)
+        return instruction.dst
+
+    def constant(self, value: Vec4) -> int:
+        if value not in self._constants:
+            self._constants[value] = self.emit(Constant(self.fresh(), value))
+            if len(set(value)) == 1:
+                self.uniform.add(self._constants[value])
+        return self._constants[value]
+
+    def op(self, name: str, srcs: tuple[int, ...], params: tuple[float, ...]) -> int:
+        if name == "gather" and len(set(srcs)) == 1 and srcs[0] in self.uniform:
+            return srcs[0]  # a uniform register reads the same in every lane
+        key = (name, srcs, params)
+        if key not in self._ops:
+            self._ops[key] = self.emit(Op(self.fresh(), name, srcs, params))
+            if name == "gather" and len(set(params)) == 1 and len(set(srcs)) == 1:
+                self.uniform.add(self._ops[key])
+        return self._ops[key]
+
+    def texture(self, file: TextureFile) -> int:
+        if file not in self.textures:
+            self.textures.append(file)
+        return self.textures.index(file)
+
+    def build(self, bindings: list[Binding], normal_st: str | None) -> ShadingProgramDesc | None:
+        if not bindings:
+            return None
+        # Keep only what the bindings need, then allocate by liveness (linear scan): a
+        # register is free after its last reader; bindings hold theirs to the end.
+        needed = {b.src for b in bindings}
+        kept: list[Instruction] = []
+        for ins in reversed(self.instructions):
+            if ins.dst in needed:
+                needed.discard(ins.dst)
+                needed.update(instruction_reads(ins))
+                kept.append(ins)
+        kept.reverse()
+        last_use: dict[int, int] = {}
+        for k, ins in enumerate(kept):
+            for r in instruction_reads(ins):
+                last_use[r] = k
+        for b in bindings:
+            last_use[b.src] = len(kept)
+        physical: dict[int, int] = {}
+        free = list(range(REGISTER_COUNT - 1, -1, -1))
+        out: list[Instruction] = []
+        for k, ins in enumerate(kept):
+            reads = instruction_reads(ins)
+            mapped = tuple(physical[r] for r in reads)
+            for r in set(reads):
+                if last_use.get(r) == k:
+                    free.append(physical.pop(r))
+            if not free:
+                raise GraphError(f"the graph needs more than {REGISTER_COUNT} registers at once")
+            physical[ins.dst] = free.pop()
+            out.append(_remap(ins, physical[ins.dst], mapped))
+            if ins.dst not in last_use:  # never read (a dead write the slice kept)
+                free.append(physical.pop(ins.dst))
+        final = [replace(b, src=physical[b.src]) for b in bindings]
+        program = ShadingProgramDesc(tuple(self.textures), tuple(out), tuple(final),
+                                     tuple(sorted(self.primvars.items())), normal_st)
+        program.validate()
+        return program
+
+
+def _remap(ins: Instruction, dst: int, reads: tuple[int, ...]) -> Instruction:
+    if isinstance(ins, Op):
+        return replace(ins, dst=dst, srcs=reads)
+    if isinstance(ins, TextureLookup):
+        return replace(ins, dst=dst, st_src=reads[0])
+    return replace(ins, dst=dst)
+
+
+# -- the compilation --------------------------------------------------------------------
+
+@dataclass
+class _Surface:
+    constants: dict[str, object] = field(default_factory=dict)  # input -> value (+ attr)
+    bound: dict[str, Signal] = field(default_factory=dict)
+
+
+class MtlxCompiler:
+    def __init__(self, color: ColorManager, prepare: Prepare):
+        self.color = color
+        self.prepare = prepare
+
+    def compile(self, material: UsdShade.Material, surface: UsdShade.Shader,
+                time: Usd.TimeCode) -> CompiledMaterial:
+        return MtlxCompilation(self, material, surface, time).run()
+
+
+class MtlxCompilation:
+    """One material: its warnings, registers and memo. mtlx_nodes calls `arg`, `signal`,
+    `value`, `op`, `const` and the geometric / texture helpers."""
+
+    def __init__(self, compiler: MtlxCompiler, material: UsdShade.Material,
+                 surface: UsdShade.Shader, time: Usd.TimeCode):
+        self.color = compiler.color
+        self.prepare = compiler.prepare
+        self.material = material
+        self.surface = surface
+        self.time = time
+        self.out = CompiledMaterial(MaterialDesc(), None)
+        self.builder = _Builder()
+        self._memo: dict[tuple[str, str], Signal] = {}
+        self._failed: dict[tuple[str, str], str] = {}
+        self._active: set[tuple[str, str]] = set()
+        self._varying: dict[str, Usd.Attribute] = {}
+        self.st_origin: dict[int, str] = {}
+
+    # -- the surface --------------------------------------------------------------------
+
+    def run(self) -> CompiledMaterial:
+        shader_id = str(self.surface.GetShaderId() or "")
+        nodedef = stdlib.nodedef(shader_id)
+        node = UsdNode(self.surface, nodedef, self.time)
+        if shader_id == PREVIEW_SURFACE:
+            self._preview_surface(node)
+        else:
+            self._openpbr_surface(node)
+        self.out.time_varying = list(self._varying.values())
+        return self.out
+
+    def _preview_surface(self, node: UsdNode) -> None:
+        bindings: list[Binding] = []
+        normal_register = None
+        for name, port in node.nodedef.inputs.items():
+            source = self._source(node, name)
+            if name in ("displacement", "occlusion"):
+                if source is not None:
+                    self.out.warnings.append(f"input {name} of {node.path} is ignored "
+                                             "(docs/materials.md)")
+                continue
+            if isinstance(source, (Link, Interface)) and name in BINDABLE_INPUTS:
+                signal = self.signal(node, name, quiet_default=True)
+                if signal is not None:
+                    bindings.append(Binding(name, *self._bindable(signal)))
+                    if name == "normal":
+                        normal_register = bindings[-1].src
+                    continue
+                if isinstance(source, Link):
+                    continue  # warned: the input keeps UsdPreviewSurface's default
+            self._set_constant(node, name, port)
+        normal_st = UV_PRIMVAR if normal_register is not None and self.builder.primvars.get(
+            UV_PRIMVAR) else None
+        try:
+            self.out.program = self.builder.build(bindings, normal_st)
+        except GraphError as error:
+            self.out.warnings.append(f"{node.path}: {error}; its inputs keep their values")
+
+    def _bindable(self, signal: Signal) -> tuple[int, int]:
+        if signal.component + signal.width <= 4:
+            return signal.register, signal.component
+        return self.aligned(signal), 0
+
+    def _set_constant(self, node: UsdNode, name: str, port: stdlib.PortDef) -> None:
+        if name not in DESC_FIELDS:
+            return
+        value, attr = self._constant_of(node, name)
+        if value is None:
+            return  # MaterialDesc holds UsdPreviewSurface's defaults (the nodedef's too)
+        field_name = DESC_FIELDS[name]
+        if name == "useSpecularWorkflow":
+            value = bool(int(value))
+        elif name in COLOR_INPUTS:
+            value = tuple(float(v) for v in value)
+            if attr is not None:
+                value = self.color.attribute_color(attr, value)
+        elif port.width == 1:
+            value = float(value)
+        else:
+            value = tuple(float(v) for v in value)
+        setattr(self.out.desc, field_name, value)
+
+    def _openpbr_surface(self, node: UsdNode) -> None:
+        """open_pbr_surface, standard_surface, gltf_pbr: through openpbr-core's parameter
+        mapping onto `_core.OpenPbrSurface` where this build has it."""
+        from tessera.renderer import _core
+
+        try:
+            surfaces = importlib.import_module("tessera.renderer.delegate.shading.openpbr_surfaces")
+        except ImportError:
+            surfaces = None
+        if surfaces is None or not hasattr(_core, "OpenPbrSurface"):
+            self.out.warnings.append(
+                f"shader {node.path} is {node.nodedef.name}: OpenPBR surfaces are not in this "
+                "build (no _core.OpenPbrSurface); the material renders as a default "
+                "UsdPreviewSurface")
+            return
+        bound_marker = getattr(surfaces, "Bound", None)
+        inputs: dict[str, object] = {}
+        bound: dict[str, Signal] = {}
+        for name, port in node.nodedef.inputs.items():
+            if port.width == 0:
+                continue
+            source = self._source(node, name)
+            if isinstance(source, (Link, Interface)) and bound_marker is not None:
+                signal = self.signal(node, name, quiet_default=True)
+                if signal is not None:
+                    bound[name] = signal
+                    inputs[name] = bound_marker(name) if callable(bound_marker) else bound_marker
+                    continue
+            value, _attr = self._constant_of(node, name)
+            inputs[name] = port.default if value is None else value
+        params, warnings = surfaces.openpbr_parameters(node.nodedef.name, inputs)
+        self.out.warnings += [f"{node.path}: {w}" for w in warnings]
+        self.out.openpbr = params  # the lead wires OpenPbrSurface + program bindings at merge
+        self.out.openpbr_signals = bound
+
+    # -- inputs -------------------------------------------------------------------------
+
+    def _source(self, node: GraphNode, name: str) -> Source:
+        try:
+            return node.source(name)
+        except GraphError as error:
+            self.out.warnings.append(f"node {node.path} input {name} {error}; "
+                                     f"{self._default_note(node, name)}")
+            return None
+
+    def _constant_of(self, node: GraphNode, name: str) -> tuple[object, Usd.Attribute | None]:
+        """An input's constant (through interfaces); a connected one warns and gives None."""
+        source = self._source(node, name)
+        while isinstance(source, Interface):
+            node, name = source.node, source.input
+            source = self._source(node, name)
+        if isinstance(source, Value):
+            if source.attr is not None and source.attr.ValueMightBeTimeVarying():
+                self._varying[str(source.attr.GetPath())] = source.attr
+            return source.value, source.attr
+        if isinstance(source, Link):
+            self.out.warnings.append(f"node {node.path} input {name} is connected, but Tessera "
+                                     f"reads it as a constant; {self._default_note(node, name)}")
+        return None, None
+
+    def value(self, node: GraphNode, name: str) -> object:
+        """A uniform input (strings, enums, indices) as a Python value."""
+        value, _ = self._constant_of(node, name)
+        if value is None:
+            port = node.nodedef.inputs.get(name)
+            return port.default if port is not None else None
+        return value.path if isinstance(value, Sdf.AssetPath) else value
+
+    def _default_note(self, node: GraphNode, name: str) -> str:
+        port = node.nodedef.inputs.get(name)
+        if port is not None and port.defaultgeomprop:
+            return f"its default ({port.defaultgeomprop}) is used"
+        return f"its default {port.default if port else None} is used"
+
+    def signal(self, node: GraphNode, name: str, quiet_default: bool = False) -> Signal | None:
+        """Input `name` of `node` as a signal of the input's width: its connection, its
+        value, or the node definition's default (a geometric property or a constant).
+        `quiet_default`: None instead of the default when nothing drives the input (the
+        surface keeps its constant)."""
+        port = node.nodedef.inputs[name]
+        source = self._source(node, name)
+        if isinstance(source, Interface):
+            return self.signal(source.node, source.input, quiet_default)
+        if isinstance(source, Link):
+            fallback = self._default_note(node, name)
+            try:
+                signal = self.output(source.node, source.output)
+            except GraphError as error:
+                self.out.warnings.append(f"node {node.path} input {name}: {error}; {fallback}")
+                signal = None
+            if signal is not None and port.width and signal.width != port.width:
+                out_type = source.node.nodedef.outputs.get(source.output)
+                self.out.warnings.append(
+                    f"node {node.path} input {name} ({port.type}) is connected to "
+                    f"{source.node.path} output {source.output} "
+                    f"({out_type.type if out_type else '?'}): a type mismatch; {fallback}")
+                signal = None
+            if signal is not None:
+                return signal
+            source = None
+            if quiet_default:
+                return None
+        if isinstance(source, Value):
+            value = source.value
+            if source.attr is not None and source.attr.ValueMightBeTimeVarying():
+                self._varying[str(source.attr.GetPath())] = source.attr
+            if isinstance(value, (str, Sdf.AssetPath)) or port.width == 0:
+                raise GraphError(f"input {name} is a {port.type}, not a signal")
+            if port.type == "color3" and source.attr is not None:
+                value = self.color.attribute_color(source.attr, tuple(value))
+            return Signal(self.builder.constant(_vec4(value)), 0, port.width)
+        if quiet_default:
+            return None
+        if port.defaultgeomprop:
+            gp = stdlib.geomprop(port.defaultgeomprop)
+            if gp is not None:
+                kind, space, index = gp
+                if kind == "texcoord":
+                    return Signal(self.texcoord(index, port.width), 0, port.width)
+                return Signal(self.geometric(kind, space), 0, port.width)
+        default = port.default if port.default is not None else 0.0
+        return Signal(self.builder.constant(_vec4(default)), 0, port.width)
+
+    def aligned(self, signal: Signal) -> int:
+        """The signal at component 0 of a register; a float broadcast to all four."""
+        if signal.width == 1:
+            if signal.register in self.builder.uniform:
+                return signal.register
+            return self.op("gather", [signal.register], [signal.component] * 4)
+        if signal.component == 0:
+            return signal.register
+        return self.op("gather", [signal.register],
+                       [min(signal.component + k, 3) for k in range(4)])
+
+    def arg(self, node: GraphNode, name: str) -> int:
+        """An input as a register for per-component ops: at component 0, floats broadcast."""
+        return self.aligned(self.signal(node, name))
+
+    # -- node outputs -------------------------------------------------------------------
+
+    def output(self, node: GraphNode, output: str) -> Signal:
+        key = (node.key, output)
+        if key in self._memo:
+            return self._memo[key]
+        if key in self._failed:
+            raise GraphError(self._failed[key])
+        if key in self._active:
+            raise GraphError(f"node {node.path} is part of a cycle (it depends on its own output)")
+        out_port = node.nodedef.outputs.get(output)
+        if out_port is None:
+            raise GraphError(f"node {node.path} ({node.nodedef.name}) has no output {output!r} "
+                             f"(outputs: {', '.join(node.nodedef.outputs)})")
+        self._active.add(key)
+        try:
+            signal = self._compile(node, output, out_port)
+        except GraphError as error:
+            self._failed[key] = str(error)
+            raise
+        finally:
+            self._active.discard(key)
+        self._memo[key] = signal
+        return signal
+
+    def _compile(self, node: GraphNode, output: str, port: stdlib.PortDef) -> Signal:
+        nd = node.nodedef
+        if nd.graph:
+            graph = stdlib.nodegraph(nd.graph)
+            out = graph.getOutput(output) if graph is not None else None
+            if out is None:
+                raise GraphError(f"library graph {nd.graph} has no output {output!r}")
+            if out.getInterfaceName():
+                return self.signal(node, out.getInterfaceName())
+            inner = LibraryNode(graph.getNode(out.getNodeName()), graph, node)
+            return self.output(inner, out.getOutputString() or "out")
+        emit = mtlx_nodes.IMPLEMENTATIONS.get(nd.node)
+        if emit is None or port.width == 0:
+            raise GraphError(f"node {node.path} ({nd.name}) is not supported by Tessera")
+        return Signal(emit(self, node, port.width), 0, port.width)
+
+    # -- emitters (mtlx_nodes) ----------------------------------------------------------
+
+    def op(self, name: str, srcs: list[int], params: list[float] | tuple = ()) -> int:
+        register = self.builder.op(name, tuple(srcs), tuple(float(p) for p in params))
+        origins = {self.st_origin[s] for s in srcs if s in self.st_origin}
+        if len(origins) == 1:
+            self.st_origin[register] = origins.pop()
+        return register
+
+    def const(self, value: float) -> int:
+        return self.builder.constant(_vec4(value))
+
+    def geometric(self, kind: str, space: str) -> int:
+        if kind not in ("position", "normal", "tangent", "bitangent"):
+            raise GraphError(f"geometric property {kind!r} is not supported")
+        return self.op(kind, [], [1.0 if space == "world" else 0.0])
+
+    def primvar(self, name: str, default: object, width: int) -> int:
+        if not name:
+            return self.builder.constant(_vec4(default if default is not None else 0.0, 0.0))
+        fallback = _vec4(default if default is not None else 0.0, 0.0)
+        register = self.builder.emit(PrimvarRead(self.builder.fresh(), name, fallback))
+        self.builder.primvars[name] = max(width, self.builder.primvars.get(name, 0))
+        if width == 2:
+            self.st_origin[register] = name
+        return register
+
+    def texcoord(self, index: int, width: int) -> int:
+        return self.primvar(UV_PRIMVAR if index == 0 else f"{UV_PRIMVAR}{index}", (0.0, 0.0), width)
+
+    def image(self, node: GraphNode, width: int) -> int:
+        """MaterialX image: the file through the texture cache at `texcoord`; `default`
+        where it cannot be read."""
+        value, attr = self._constant_of(node, "file")
+        default = self.signal(node, "default")
+        default_value = self._constant_value(node, "default")
+        fallback = _vec4(default_value if default_value is not None else 0.0, 1.0) \
+            if width > 1 else _vec4(default_value or 0.0)
+        wraps = []
+        for name in ("uaddressmode", "vaddressmode"):
+            mode = str(self.value(node, name) or "periodic")
+            if mode not in _ADDRESS:
+                self.out.warnings.append(f"node {node.path} input {name}: unknown address "
+                                         f"mode {mode!r}; periodic is used")
+                mode = "periodic"
+            wraps.append(_ADDRESS[mode])
+        st = self.arg(node, "texcoord")
+        color_space = str(attr.GetColorSpace()) if attr is not None and attr.HasColorSpace() \
+            else None
+        is_color = node.nodedef.outputs["out"].type in ("color3", "color4")
+        try:
+            if not isinstance(value, Sdf.AssetPath) or not value.path:
+                raise TextureError("no file is authored")
+            layer = _authoring_layer(attr, self.time)
+            source_space = "raw"
+            if color_space and not is_color and "srgb" in color_space.lower():
+                source_space, color_space = "sRGB", None
+            request = TextureRequest(asset=value, layer=layer, source_color_space=source_space,
+                                     color_space=color_space if is_color else None,
+                                     role="color" if is_color else "data",
+                                     what=f"texture of {node.path}")
+            prepared = self.prepare(request)
+        except TextureError as error:
+            self.out.warnings.append(f"node {node.path} input file: {error}; its default "
+                                     f"{default_value} is used")
+            return self.aligned(default)
+        index = self.builder.texture(TextureFile(prepared, wraps[0], wraps[1]))
+        register = self.builder.emit(TextureLookup(self.builder.fresh(), st, index,
+                                                   (1.0,) * 4, (0.0,) * 4, fallback))
+        if st in self.st_origin:
+            self.st_origin[register] = self.st_origin[st]
+        return register
+
+    def _constant_value(self, node: GraphNode, name: str) -> object:
+        value, _ = self._constant_of(node, name)
+        if value is None:
+            return node.nodedef.inputs[name].default
+        return value
+
+
+def _authoring_layer(attr: Usd.Attribute | None, time: Usd.TimeCode) -> Sdf.Layer | None:
+    if attr is None:
+        return None
+    for spec in attr.GetPropertyStack(time):
+        if spec.HasDefaultValue() or spec.layer.GetNumTimeSamplesForPath(spec.path):
+            return spec.layer
+    return None
