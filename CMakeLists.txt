@@ -55,6 +55,7 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/geometry/scene_queries.cpp
   ${CORE}/geometry/scene_lights.cpp
   ${CORE}/film/film.cpp
+  ${CORE}/shading/ops_color.cpp
   ${CORE}/shading/ops_geometry.cpp
   ${CORE}/shading/ops_math.cpp
   ${CORE}/shading/ops_noise.cpp

@@ -1,7 +1,7 @@
 // The generic instructions of a shading program (`ShadingProgram::op`): per-component
 // math over 4-float registers with their footprint derivatives (ops_math.cpp), the
-// geometric inputs of the shading point (ops_geometry.cpp) and MaterialX's noises
-// (ops_noise.cpp). Each is named by a string when the program is built and runs by an
+// geometric inputs of the shading point (ops_geometry.cpp), MaterialX's noises
+// (ops_noise.cpp) and its HSV conversions (ops_color.cpp). Each is named by a string when the program is built and runs by an
 // opcode; the delegate composes MaterialX's nodes from them (renderer/delegate/shading/
 // mtlx_nodes.py).
 #pragma once
@@ -44,6 +44,8 @@ enum class OpCode : uint8_t {
   fractal2d, fractal3d,    // (p, octaves, lacunarity, diminish)
   cellnoise2d, cellnoise3d,  // (p); width 1 or 3
   worley2d, worley3d,      // (p, jitter, style); params[1] the metric (0 euclidean)
+  // MaterialX's HSV conversions (ops_color.cpp); w passes through
+  hsvtorgb, rgbtohsv,
   count
 };
 
@@ -68,6 +70,7 @@ bool run_math_op(OpCode code, const ShadingRegister *const *srcs, int nsrc,
                  const std::array<float, kMaxOpParams> &params, ShadingRegister *out);
 bool run_geometry_op(OpCode code, const std::array<float, kMaxOpParams> &params, const ShadingContext &ctx,
                      ShadingRegister *out);
+bool run_color_op(OpCode code, const ShadingRegister *const *srcs, ShadingRegister *out);
 bool run_noise_op(OpCode code, const ShadingRegister *const *srcs, int nsrc,
                   const std::array<float, kMaxOpParams> &params, ShadingRegister *out);
 

@@ -208,6 +208,7 @@ constexpr OpInfo kOps[] = {
     {"fractal2d", OpCode::fractal2d, 4, 4}, {"fractal3d", OpCode::fractal3d, 4, 4},
     {"cellnoise2d", OpCode::cellnoise2d, 1, 1}, {"cellnoise3d", OpCode::cellnoise3d, 1, 1},
     {"worley2d", OpCode::worley2d, 3, 3},  {"worley3d", OpCode::worley3d, 3, 3},
+    {"hsvtorgb", OpCode::hsvtorgb, 1, 1},  {"rgbtohsv", OpCode::rgbtohsv, 1, 1},
 };
 static_assert(sizeof(kOps) / sizeof(kOps[0]) == size_t(OpCode::count), "every opcode has a name");
 
@@ -229,6 +230,7 @@ void run_op(OpCode code, const ShadingRegister *const *srcs, int nsrc, const std
             const ShadingContext &ctx, ShadingRegister *out) {
   if (run_math_op(code, srcs, nsrc, params, out)) return;
   if (run_geometry_op(code, params, ctx, out)) return;
+  if (run_color_op(code, srcs, out)) return;
   run_noise_op(code, srcs, nsrc, params, out);
 }
 

@@ -51,13 +51,6 @@ u32 hash(int x, int y, int z) {
   a += u32(x), b += u32(y), c += u32(z);
   return bjfinal(a, b, c);
 }
-u32 hash(int x, int y, int z, int w) {
-  u32 a = seed(4), b = a, c = a;
-  a += u32(x), b += u32(y), c += u32(z);
-  bjmix(a, b, c);
-  a += u32(w);
-  return bjfinal(a, b, c);
-}
 
 float bits_to_01(u32 bits) { return float(bits) / float(0xffffffffu); }
 float fade(float t) { return t * t * t * (t * (t * 6 - 15) + 10); }

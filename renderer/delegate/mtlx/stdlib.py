@@ -49,8 +49,11 @@ class NodeDef:
 
 def value_of(element: mx.ValueElement) -> object:
     """A MaterialX value as Python: float, tuple of floats, bool, int or str."""
-    if not element.getValueString():
+    text = element.getValueString()
+    if not text:
         return None
+    if element.getType().startswith("matrix"):
+        return tuple(float(v) for v in text.split(","))  # row-major, as written
     value = element.getValue()
     if isinstance(value, (bool, int, float, str)):
         return value

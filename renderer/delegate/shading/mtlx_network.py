@@ -579,6 +579,29 @@ class MtlxCompilation:
     def const(self, value: float) -> int:
         return self.builder.constant(_vec4(value))
 
+    def const_vector(self, value) -> int:
+        return self.builder.constant(_vec4(tuple(value), 0.0))
+
+    def matrix(self, node: GraphNode, name: str) -> tuple[float, ...]:
+        """A matrix input's constant value (row-major): authored, or a `constant` node's."""
+        source = self._source(node, name)
+        while isinstance(source, Interface):
+            node, name = source.node, source.input
+            source = self._source(node, name)
+        if isinstance(source, Link):
+            if source.node.nodedef.node != "constant":
+                raise GraphError(f"input {name} of {node.path} is a matrix driven by "
+                                 f"{source.node.path}; only constant matrices are supported")
+            return self.matrix(source.node, "value")
+        if isinstance(source, Value):
+            value = source.value
+            return tuple(float(v) for row in value for v in row) if hasattr(value, "GetRow") \
+                else tuple(float(v) for v in value)
+        default = node.nodedef.inputs[name].default
+        if default is None:
+            raise GraphError(f"input {name} of {node.path} has no matrix")
+        return tuple(default)
+
     def geometric(self, kind: str, space: str) -> int:
         if kind not in ("position", "normal", "tangent", "bitangent"):
             raise GraphError(f"geometric property {kind!r} is not supported")

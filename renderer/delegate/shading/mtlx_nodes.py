@@ -172,6 +172,32 @@ def _normalmap(c: MtlxCompilation, node: GraphNode, width: int) -> int:
     return c.op("normalize", [c.op("multiply", [value, xy])], [3])
 
 
+def _rotate2d(c: MtlxCompilation, node: GraphNode, width: int) -> int:
+    # mx_rotate_vector2: (ca x + sa y, -sa x + ca y), the amount in degrees.
+    radians = c.op("multiply", [c.arg(node, "amount"), c.const(0.017453292519943295)])
+    sa, ca = c.op("sin", [radians]), c.op("cos", [radians])
+    v = c.arg(node, "in")
+    x, y = c.op("gather", [v], [0] * 4), c.op("gather", [v], [1] * 4)
+    rx = c.op("add", [c.op("multiply", [ca, x]), c.op("multiply", [sa, y])])
+    ry = c.op("subtract", [c.op("multiply", [ca, y]), c.op("multiply", [sa, x])])
+    return c.op("gather", [rx, ry], [0, 0, 0, 0])
+
+
+def _transformmatrix(c: MtlxCompilation, node: GraphNode, width: int) -> int:
+    # mx_transformmatrix: GLSL's mat * v over MaterialX's row-major values is v as a row
+    # vector times the matrix as written (padded with w = 1 up to the matrix's size).
+    rows = c.matrix(node, "mat")
+    size = 3 if len(rows) == 9 else 4
+    v = c.arg(node, "in")
+    total = None
+    for k in range(size):
+        row = rows[k * size:(k + 1) * size]
+        term = c.const_vector(row) if k >= width else \
+            c.op("multiply", [c.op("gather", [v], [k] * 4), c.const_vector(row)])
+        total = term if total is None else c.op("add", [total, term])
+    return total
+
+
 def _image(c: MtlxCompilation, node: GraphNode, width: int) -> int:
     return c.image(node, width)
 
@@ -221,4 +247,8 @@ IMPLEMENTATIONS: dict[str, Emit] = {
     "splitlr": _split("valuel", "valuer", 0),
     "splittb": _split("valueb", "valuet", 1),
     "normalmap": _normalmap,
+    "rotate2d": _rotate2d,
+    "transformmatrix": _transformmatrix,
+    "hsvtorgb": _unary("hsvtorgb"),
+    "rgbtohsv": _unary("rgbtohsv"),
 }

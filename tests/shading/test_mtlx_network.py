@@ -1,0 +1,283 @@
+"""MaterialX networks in USD (info:id = ND_..., outputs:mtlx:surface): a MaterialX graph
+and the same network written with UsdPreviewSurface nodes render the same pixels; the
+compiler's warnings for bad nodes; the mtlx render context preferred over the universal
+one; library node graphs (tiledimage, the colour-space transforms) expanded."""
+
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+from shadingkit import compile_stage, material_of, read_texels, stage_from_usda, usda, warnings_of, write_image
+
+from tessera.renderer.session import RenderOverrides, RenderSession
+
+SCENE = """#usda 1.0
+(
+    upAxis = "Y"
+)
+def Camera "Cam"
+{
+    double3 xformOp:translate = (0.5, 0.5, 2)
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+    float focalLength = 35
+}
+def DistantLight "Sun"
+{
+    float inputs:intensity = 3
+    bool inputs:normalize = 1
+}
+MATERIAL
+def Mesh "Quad" (prepend apiSchemas = ["MaterialBindingAPI"])
+{
+    rel material:binding = </M>
+    int[] faceVertexCounts = [4]
+    int[] faceVertexIndices = [0, 1, 2, 3]
+    point3f[] points = [(-1, -1, 0), (2, -1, 0), (2, 2, 0), (-1, 2, 0)]
+    float2[] primvars:st = [(0, 0), (3, 0), (3, 3), (0, 3)] (interpolation = "vertex")
+    uniform token subdivisionScheme = "none"
+}
+"""
+
+PREVIEW = """
+def Material "M"
+{
+    token outputs:surface.connect = </M/Surface.outputs:surface>
+    def Shader "Surface"
+    {
+        uniform token info:id = "UsdPreviewSurface"
+        float inputs:roughness.connect = </M/Rough.outputs:r>
+        color3f inputs:diffuseColor.connect = </M/Tex.outputs:rgb>
+        token outputs:surface
+    }
+    def Shader "Tex"
+    {
+        uniform token info:id = "UsdUVTexture"
+        asset inputs:file = @./checker.exr@
+        token inputs:wrapS = "repeat"
+        token inputs:wrapT = "repeat"
+        float2 inputs:st.connect = </M/Xf.outputs:result>
+        float3 outputs:rgb
+    }
+    def Shader "Rough"
+    {
+        uniform token info:id = "UsdUVTexture"
+        asset inputs:file = @./rough.exr@
+        token inputs:wrapS = "repeat"
+        token inputs:wrapT = "repeat"
+        float2 inputs:st.connect = </M/St.outputs:result>
+        float outputs:r
+    }
+    def Shader "Xf"
+    {
+        uniform token info:id = "UsdTransform2d"
+        float2 inputs:in.connect = </M/St.outputs:result>
+        float2 inputs:scale = (2, 2)
+        float2 outputs:result
+    }
+    def Shader "St"
+    {
+        uniform token info:id = "UsdPrimvarReader_float2"
+        string inputs:varname = "st"
+        float2 outputs:result
+    }
+}
+"""
+
+MATERIALX = """
+def Material "M"
+{
+    token outputs:mtlx:surface.connect = </M/Surface.outputs:out>
+    def Shader "Surface"
+    {
+        uniform token info:id = "ND_UsdPreviewSurface_surfaceshader"
+        float inputs:roughness.connect = </M/Graph.outputs:rough>
+        color3f inputs:diffuseColor.connect = </M/Graph.outputs:color>
+        token outputs:out
+    }
+    def NodeGraph "Graph"
+    {
+        color3f outputs:color.connect = </M/Graph/Tiled.outputs:out>
+        float outputs:rough.connect = </M/Graph/Rough.outputs:out>
+        def Shader "Tiled"
+        {
+            uniform token info:id = "ND_tiledimage_color3"
+            asset inputs:file = @./checker.exr@
+            float2 inputs:uvtiling = (2, 2)
+            color3f outputs:out
+        }
+        def Shader "Rough"
+        {
+            uniform token info:id = "ND_image_float"
+            asset inputs:file = @./rough.exr@
+            float2 inputs:texcoord.connect = </M/Graph/Uv.outputs:out>
+            float outputs:out
+        }
+        def Shader "Uv"
+        {
+            uniform token info:id = "ND_texcoord_vector2"
+            float2 outputs:out
+        }
+    }
+}
+"""
+
+
+def _textures(directory: Path) -> None:
+    checker = np.indices((8, 8)).sum(axis=0) % 2
+    rgb = np.stack([0.1 + 0.8 * checker, 0.3 + 0.0 * checker, 0.9 - 0.7 * checker], axis=2)
+    write_image(directory / "checker.exr", rgb.astype(np.float32), oiio.FLOAT)
+    rough = np.linspace(0.1, 0.9, 16, dtype=np.float32)[None, :].repeat(16, axis=0)
+    write_image(directory / "rough.exr", rough, oiio.FLOAT)
+
+
+def _render(directory: Path, name: str, material: str) -> tuple[np.ndarray, list[str]]:
+    stage = directory / f"{name}.usda"
+    stage.write_text(SCENE.replace("MATERIAL", material))
+    out = directory / f"{name}.exr"
+    session = RenderSession(stage, RenderOverrides(resolution=(48, 32), samples=4,
+                                                   output_paths=[str(out)]))
+    try:
+        result = session.render_frame(1.0)
+    finally:
+        session.close()
+    return read_texels(str(out)), list(result.stats.warnings)
+
+
+def test_a_materialx_graph_renders_the_pixels_of_the_same_usdpreviewsurface_network(tmp_path):
+    _textures(tmp_path)
+    preview, preview_warnings = _render(tmp_path, "preview", PREVIEW)
+    mtlx, mtlx_warnings = _render(tmp_path, "mtlx", MATERIALX)
+    assert not preview_warnings and not mtlx_warnings, (preview_warnings, mtlx_warnings)
+    # The checker is there (two colours, red-ish and blue-ish texels both in view)...
+    rgb = preview[..., :3]
+    assert (rgb[..., 0] > 2 * rgb[..., 2]).sum() > 50 and (rgb[..., 2] > 2 * rgb[..., 0]).sum() > 50
+    # ...and tiledimage (texcoord x uvtiling through the library's own graph, with the
+    # derivatives carried) filters exactly as UsdTransform2d's scale does.
+    assert np.array_equal(preview, mtlx)
+
+
+def _compiled(tmp_path, body: str):
+    stage = stage_from_usda(tmp_path, usda(body, "/M"))
+    delegate, sink = compile_stage(stage)
+    desc, program = material_of(sink)
+    return desc, program, warnings_of(delegate, "/M")
+
+
+def test_an_unsupported_node_warns_with_its_fallback(tmp_path):
+    desc, program, warnings = _compiled(tmp_path, """
+def Material "M"
+{
+    token outputs:mtlx:surface.connect = </M/S.outputs:out>
+    def Shader "S"
+    {
+        uniform token info:id = "ND_UsdPreviewSurface_surfaceshader"
+        color3f inputs:diffuseColor.connect = </M/Hsv.outputs:out>
+        float inputs:roughness.connect = </M/Unknown.outputs:out>
+        float inputs:metallic = 0.25
+        token outputs:out
+    }
+    def Shader "Hsv"
+    {
+        uniform token info:id = "ND_hsvtorgb_color3"
+        color3f outputs:out
+    }
+    def Shader "Unknown"
+    {
+        uniform token info:id = "ND_frobnicate_float"
+        float outputs:out
+    }
+}
+""")
+    assert program is None and desc.metallic == 0.25
+    assert desc.diffuse_color == (0.18, 0.18, 0.18) and desc.roughness == 0.5
+    text = "\n".join(warnings)
+    assert "/M/Hsv (ND_hsvtorgb_color3) is not supported" in text
+    assert "input diffuseColor" in text and "default (0.18, 0.18, 0.18) is used" in text
+    assert "/M/Unknown" in text and "'ND_frobnicate_float' is no MaterialX node definition" in text
+
+
+def test_a_type_mismatch_and_a_cycle_fall_back(tmp_path):
+    desc, program, warnings = _compiled(tmp_path, """
+def Material "M"
+{
+    token outputs:mtlx:surface.connect = </M/S.outputs:out>
+    def Shader "S"
+    {
+        uniform token info:id = "ND_UsdPreviewSurface_surfaceshader"
+        float inputs:roughness.connect = </M/Color.outputs:out>
+        float inputs:metallic.connect = </M/A.outputs:out>
+        float inputs:clearcoat.connect = </M/Ok.outputs:out>
+        token outputs:out
+    }
+    def Shader "Color"
+    {
+        uniform token info:id = "ND_constant_color3"
+        color3f inputs:value = (1, 0, 0)
+        color3f outputs:out
+    }
+    def Shader "A"
+    {
+        uniform token info:id = "ND_add_float"
+        float inputs:in1.connect = </M/B.outputs:out>
+        float outputs:out
+    }
+    def Shader "B"
+    {
+        uniform token info:id = "ND_multiply_float"
+        float inputs:in1.connect = </M/A.outputs:out>
+        float outputs:out
+    }
+    def Shader "Ok"
+    {
+        uniform token info:id = "ND_multiply_float"
+        float inputs:in1 = 0.5
+        float inputs:in2 = 0.5
+        float outputs:out
+    }
+}
+""")
+    text = "\n".join(warnings)
+    assert "input roughness (float) is connected to /M/Color output out (color3): a type mismatch" in text
+    assert "cycle" in text and "/M/A" in text
+    assert [b.input for b in program.bindings] == ["clearcoat"]
+
+
+def test_the_mtlx_context_is_preferred_and_library_graphs_expand(tmp_path):
+    desc, program, warnings = _compiled(tmp_path, """
+def Material "M"
+{
+    token outputs:surface.connect = </M/Preview.outputs:surface>
+    token outputs:mtlx:surface.connect = </M/S.outputs:out>
+    def Shader "Preview"
+    {
+        uniform token info:id = "UsdPreviewSurface"
+        float inputs:roughness = 0.9
+        token outputs:surface
+    }
+    def Shader "S"
+    {
+        uniform token info:id = "ND_UsdPreviewSurface_surfaceshader"
+        float inputs:roughness = 0.2
+        color3f inputs:emissiveColor.connect = </M/Lin.outputs:out>
+        token outputs:out
+    }
+    def Shader "Lin"
+    {
+        uniform token info:id = "ND_srgb_texture_to_lin_rec709_color3"
+        color3f inputs:in = (0.5, 0.02, 1)
+        color3f outputs:out
+    }
+}
+""")
+    assert not warnings, warnings
+    assert abs(desc.roughness - 0.2) < 1e-7
+    # The library's own sRGB decode, evaluated by the core at one point.
+    from tessera.renderer import _core
+    from tessera.renderer.delegate.core_sink import shading_program
+
+    (binding,) = program.bindings
+    got = _core.shading_program_eval(shading_program(program), [binding.src],
+                                     np.array([[0.2, 0.2]], np.float32))[0, 0, 0, :3]
+    x = np.array([0.5, 0.02, 1.0])
+    expect = np.where(x > 0.04045, ((x + 0.055) / 1.055) ** 2.4, x / 12.92)
+    np.testing.assert_allclose(got, expect, rtol=1e-5)
