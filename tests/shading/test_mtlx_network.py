@@ -171,14 +171,14 @@ def Material "M"
     def Shader "S"
     {
         uniform token info:id = "ND_UsdPreviewSurface_surfaceshader"
-        color3f inputs:diffuseColor.connect = </M/Hsv.outputs:out>
+        color3f inputs:diffuseColor.connect = </M/Black.outputs:out>
         float inputs:roughness.connect = </M/Unknown.outputs:out>
         float inputs:metallic = 0.25
         token outputs:out
     }
-    def Shader "Hsv"
+    def Shader "Black"
     {
-        uniform token info:id = "ND_hsvtorgb_color3"
+        uniform token info:id = "ND_blackbody"
         color3f outputs:out
     }
     def Shader "Unknown"
@@ -191,7 +191,7 @@ def Material "M"
     assert program is None and desc.metallic == 0.25
     assert desc.diffuse_color == (0.18, 0.18, 0.18) and desc.roughness == 0.5
     text = "\n".join(warnings)
-    assert "/M/Hsv (ND_hsvtorgb_color3) is not supported" in text
+    assert "/M/Black (ND_blackbody) is not supported" in text
     assert "input diffuseColor" in text and "default (0.18, 0.18, 0.18) is used" in text
     assert "/M/Unknown" in text and "'ND_frobnicate_float' is no MaterialX node definition" in text
 
@@ -238,8 +238,9 @@ def Material "M"
 """)
     text = "\n".join(warnings)
     assert "input roughness (float) is connected to /M/Color output out (color3): a type mismatch" in text
-    assert "cycle" in text and "/M/A" in text
-    assert [b.input for b in program.bindings] == ["clearcoat"]
+    # The cycle is cut where it closes: B's in1 (which would read A again) takes its default.
+    assert "node /M/B input in1: node /M/A is part of a cycle" in text and "default 0 is used" in text
+    assert [b.input for b in program.bindings] == ["metallic", "clearcoat"]
 
 
 def test_the_mtlx_context_is_preferred_and_library_graphs_expand(tmp_path):
@@ -281,3 +282,78 @@ def Material "M"
     x = np.array([0.5, 0.02, 1.0])
     expect = np.where(x > 0.04045, ((x + 0.055) / 1.055) ** 2.4, x / 12.92)
     np.testing.assert_allclose(got, expect, rtol=1e-5)
+
+
+def _read_material(stage, path="/M"):
+    from tessera.renderer._usd import Usd, UsdShade
+    from tessera.renderer.color import ColorManager
+    from tessera.renderer.delegate.materials import MaterialReader
+
+    reader = MaterialReader(ColorManager("lin_rec709_scene"), "test.usda")
+    resolved = reader.read(UsdShade.Material(stage.GetPrimAtPath(path)), Usd.TimeCode.Default())
+    assert resolved is not None, reader.last_warning
+    return resolved
+
+
+# Library nodes (most defined by node graphs, the FA variants by code) whose leaves
+# Tessera implements: each compiles, alone in front of a surface input, without a warning.
+LIBRARY_GRAPH_NODES = [
+    ("ND_tiledimage_color3", "color3"), ("ND_triplanarprojection_color3", "color3"),
+    ("ND_ramp4_color3", "color3"), ("ND_checkerboard_color3", "color3"),
+    ("ND_acescg_to_lin_rec709_color3", "color3"), ("ND_g22_rec709_to_lin_rec709_color3", "color3"),
+    ("ND_colorcorrect_color3", "color3"), ("ND_hsvadjust_color3", "color3"),
+    ("ND_noise3d_color3", "color3"), ("ND_fractal3d_color3", "color3"),
+    ("ND_noise2d_color3FA", "color3"), ("ND_remap_color3FA", "color3"),
+    ("ND_UsdUVTexture_23", "color3"), ("ND_contrast_color3", "color3"),
+    ("ND_place2d_vector2", "vector2"), ("ND_UsdTransform2d", "vector2"),
+    ("ND_separate3_color3", "float"), ("ND_range_float", "float"), ("ND_distance_vector3", "float"),
+]
+
+
+def test_library_graph_nodes_compile_without_warnings():
+    from tessera.renderer._usd import Sdf, Usd, UsdShade
+    from tessera.renderer.delegate.mtlx import stdlib
+
+    types = {"color3": Sdf.ValueTypeNames.Color3f, "float": Sdf.ValueTypeNames.Float,
+             "vector2": Sdf.ValueTypeNames.Float2}
+    for name, out_type in LIBRARY_GRAPH_NODES:
+        nodedef = stdlib.nodedef(name)
+        assert nodedef is not None, name
+        output = next(n for n, p in nodedef.outputs.items() if p.type == out_type)
+        stage = Usd.Stage.CreateInMemory()
+        material = UsdShade.Material.Define(stage, "/M")
+        surface = UsdShade.Shader.Define(stage, "/M/S")
+        surface.SetShaderId("ND_UsdPreviewSurface_surfaceshader")
+        material.CreateSurfaceOutput("mtlx").ConnectToSource(
+            surface.CreateOutput("out", Sdf.ValueTypeNames.Token))
+        node = UsdShade.Shader.Define(stage, "/M/N")
+        node.SetShaderId(name)
+        source = node.CreateOutput(output, types[out_type])
+        if out_type == "vector2":  # through a texture lookup's texcoord
+            image = UsdShade.Shader.Define(stage, "/M/Image")
+            image.SetShaderId("ND_image_color3")
+            image.CreateInput("file", Sdf.ValueTypeNames.Asset).Set("missing.exr")
+            image.CreateInput("texcoord", types["vector2"]).ConnectToSource(source)
+            source, out_type = image.CreateOutput("out", types["color3"]), "color3"
+        target = "emissiveColor" if out_type == "color3" else "roughness"
+        surface.CreateInput(target, types[out_type]).ConnectToSource(source)
+        resolved = _read_material(stage)
+        warnings = [w for w in resolved.warnings if "no file is authored" not in w
+                    and "cannot be resolved" not in w]
+        assert not warnings, (name, warnings)
+
+
+BASIC = Path("/work/shared/assets/usd-wg/MaterialXTest/basic_flatten.usda")
+
+
+def test_usd_wg_materialx_plastic_reads_its_usdpreviewsurface_node():
+    import pytest
+
+    if not BASIC.is_file():
+        pytest.skip("the shared public assets are not here")
+    from tessera.renderer._usd import Usd
+
+    resolved = _read_material(Usd.Stage.Open(str(BASIC)), "/MaterialX/Materials/USD_Plastic")
+    assert not resolved.warnings, resolved.warnings
+    np.testing.assert_allclose(resolved.desc.diffuse_color, (0.10470402, 0.24188282, 0.818), rtol=1e-6)
+    assert abs(resolved.desc.roughness - 0.32467532) < 1e-6 and resolved.program is None

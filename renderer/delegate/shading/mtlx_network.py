@@ -196,6 +196,15 @@ def _vec4(value, pad: float | None = None) -> Vec4:
     return (values[0], values[1], values[2], values[3])
 
 
+def _format(value: object) -> str:
+    """A value for messages: floats to 6 significant digits."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_format(v) for v in value) + ")"
+    return str(value)
+
+
 class _Builder:
     """Instructions over virtual registers, then allocated onto the core's 64."""
 
@@ -460,7 +469,7 @@ class MtlxCompilation:
         port = node.nodedef.inputs.get(name)
         if port is not None and port.defaultgeomprop:
             return f"its default ({port.defaultgeomprop}) is used"
-        return f"its default {port.default if port else None} is used"
+        return f"its default {_format(port.default if port else None)} is used"
 
     def signal(self, node: GraphNode, name: str, quiet_default: bool = False) -> Signal | None:
         """Input `name` of `node` as a signal of the input's width: its connection, its
@@ -654,7 +663,7 @@ class MtlxCompilation:
             prepared = self.prepare(request)
         except TextureError as error:
             self.out.warnings.append(f"node {node.path} input file: {error}; its default "
-                                     f"{default_value} is used")
+                                     f"{_format(default_value)} is used")
             return self.aligned(default)
         index = self.builder.texture(TextureFile(prepared, wraps[0], wraps[1]))
         register = self.builder.emit(TextureLookup(self.builder.fresh(), st, index,
