@@ -9,10 +9,11 @@ per-face materials.
 
 Surface: the material's `mtlx` surface output when it has one (a MaterialX node
 definition, ND_..., compiled by shading/mtlx_network.py), else its `surface` output for
-the `tessera` render context, else the universal one. A UsdPreviewSurface is compiled by shading/network.py: unconnected inputs
-become MaterialDesc constants (through interface connections, colours converted), inputs
-driven by UsdUVTexture / UsdPrimvarReader_* / UsdTransform2d networks become a
-ShadingProgramDesc the core evaluates per shading point. A UsdPrimvarReader of
+the `tessera` render context, else the universal one. A UsdPreviewSurface is compiled
+by shading/network.py: unconnected inputs become MaterialDesc constants (through
+interface connections, colours converted), inputs driven by UsdUVTexture /
+UsdPrimvarReader_* / UsdTransform2d networks become a ShadingProgramDesc the core
+evaluates per shading point. A UsdPrimvarReader of
 `displayColor` straight into diffuseColor uses the mesh's vertex colours instead. Any
 other surface shader is replaced by the displayColor fallback material, with a warning
 naming the prim.
@@ -24,8 +25,8 @@ from dataclasses import dataclass, field
 
 from tessera.renderer._usd import Usd, UsdGeom, UsdShade
 from tessera.renderer.color import ColorManager
-from tessera.renderer.delegate.records import MaterialDesc
 from tessera.renderer.delegate.mtlx import stdlib
+from tessera.renderer.delegate.records import MaterialDesc
 from tessera.renderer.delegate.shading.mtlx_network import MtlxCompiler
 from tessera.renderer.delegate.shading.network import NetworkCompiler
 from tessera.renderer.delegate.shading.program import ShadingProgramDesc
