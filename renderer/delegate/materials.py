@@ -50,6 +50,9 @@ class ResolvedMaterial:
     warnings: list[str] = field(default_factory=list)
     time_varying: list[Usd.Attribute] = field(default_factory=list)
     program: ShadingProgramDesc | None = None
+    # OpenPBR parameters (constants) of an OpenPBR surface, whose program binds OpenPBR
+    # names; None for a UsdPreviewSurface (desc). The sink makes an _core.OpenPbrSurface.
+    openpbr: dict[str, object] | None = None
 
 
 def binding_purpose(purpose: str) -> str:
@@ -137,7 +140,7 @@ class MaterialReader:
                 return None
             compiled = self.compiler.compile(material, shader, time)
         resolved = ResolvedMaterial(path, compiled.desc, path, compiled.warnings,
-                                    compiled.time_varying, compiled.program)
+                                    compiled.time_varying, compiled.program, compiled.openpbr)
         self._cache[path] = resolved
         return resolved
 

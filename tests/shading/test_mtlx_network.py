@@ -357,3 +357,55 @@ def test_usd_wg_materialx_plastic_reads_its_usdpreviewsurface_node():
     assert not resolved.warnings, resolved.warnings
     np.testing.assert_allclose(resolved.desc.diffuse_color, (0.10470402, 0.24188282, 0.818), rtol=1e-6)
     assert abs(resolved.desc.roughness - 0.32467532) < 1e-6 and resolved.program is None
+
+
+def test_an_openpbr_surface_goes_through_openpbr_parameters(tmp_path, monkeypatch):
+    """The three OpenPBR-family surfaces are mapped by openpbr_surfaces.openpbr_parameters
+    (openpbr-core's; a stand-in here): driven inputs go in as its Bound markers, and the
+    markers that come back (renamed) are bound to the graph's registers."""
+    import sys
+    import types
+
+    from tessera.renderer import _core
+
+    calls = []
+
+    class Bound:
+        def __init__(self, name):
+            self.name = name
+
+    def openpbr_parameters(node_id, inputs):
+        calls.append((node_id, dict(inputs)))
+        return {"base_color": inputs["base_color"], "specular_roughness": inputs["specular_roughness"]}, \
+            ["coat_affect_color became a constant"]
+
+    module = types.ModuleType("openpbr_surfaces")
+    module.Bound, module.openpbr_parameters = Bound, openpbr_parameters
+    monkeypatch.setitem(sys.modules, "tessera.renderer.delegate.shading.openpbr_surfaces", module)
+    if not hasattr(_core, "OpenPbrSurface"):
+        monkeypatch.setattr(_core, "OpenPbrSurface", object, raising=False)
+    stage = stage_from_usda(tmp_path, usda("""
+def Material "M"
+{
+    token outputs:mtlx:surface.connect = </M/S.outputs:out>
+    def Shader "S"
+    {
+        uniform token info:id = "ND_standard_surface_surfaceshader"
+        color3f inputs:base_color.connect = </M/Checker.outputs:out>
+        float inputs:specular_roughness = 0.25
+        token outputs:out
+    }
+    def Shader "Checker"
+    {
+        uniform token info:id = "ND_checkerboard_color3"
+        color3f outputs:out
+    }
+}
+""", "/M"))
+    resolved = _read_material(stage)
+    (node_id, inputs), = calls
+    assert node_id == "ND_standard_surface_surfaceshader"
+    assert isinstance(inputs["base_color"], Bound) and abs(inputs["specular_roughness"] - 0.25) < 1e-7
+    assert resolved.openpbr == {"specular_roughness": inputs["specular_roughness"]}
+    assert [b.input for b in resolved.program.bindings] == ["base_color"]
+    assert any("coat_affect_color became a constant" in w for w in resolved.warnings)

@@ -247,7 +247,8 @@ class _Builder:
             self.textures.append(file)
         return self.textures.index(file)
 
-    def build(self, bindings: list[Binding], normal_st: str | None) -> ShadingProgramDesc | None:
+    def build(self, bindings: list[Binding], normal_st: str | None,
+              check_inputs: bool = True) -> ShadingProgramDesc | None:
         if not bindings:
             return None
         # Keep only what the bindings need, then allocate by liveness (linear scan): a
@@ -284,7 +285,8 @@ class _Builder:
         final = [replace(b, src=physical[b.src]) for b in bindings]
         program = ShadingProgramDesc(tuple(self.textures), tuple(out), tuple(final),
                                      tuple(sorted(self.primvars.items())), normal_st)
-        program.validate()
+        if check_inputs:  # OpenPBR names are checked by the core (openpbr-core's bind)
+            program.validate()
         return program
 
 
@@ -343,6 +345,10 @@ class MtlxCompilation:
             self._preview_surface(node)
         else:
             self._openpbr_surface(node)
+        displacement = self.material.GetDisplacementOutput("mtlx")
+        if displacement and displacement.HasConnectedSource():
+            self.out.warnings.append(f"{displacement.GetAttr().GetPath()}: displacement is not "
+                                     "supported (no bump or displacement mapping); ignored")
         self.out.time_varying = list(self._varying.values())
         return self.out
 
@@ -412,9 +418,11 @@ class MtlxCompilation:
                 "build (no _core.OpenPbrSurface); the material renders as a default "
                 "UsdPreviewSurface")
             return
+        # Driven inputs go in as `Bound` markers; the mapping passes them through (renamed
+        # where the mapping is 1:1), so each comes back as the same object.
         bound_marker = getattr(surfaces, "Bound", None)
         inputs: dict[str, object] = {}
-        bound: dict[str, Signal] = {}
+        signals: dict[int, Signal] = {}
         for name, port in node.nodedef.inputs.items():
             if port.width == 0:
                 continue
@@ -422,15 +430,30 @@ class MtlxCompilation:
             if isinstance(source, (Link, Interface)) and bound_marker is not None:
                 signal = self.signal(node, name, quiet_default=True)
                 if signal is not None:
-                    bound[name] = signal
-                    inputs[name] = bound_marker(name) if callable(bound_marker) else bound_marker
+                    marker = bound_marker(name)
+                    signals[id(marker)] = signal
+                    inputs[name] = marker
                     continue
-            value, _attr = self._constant_of(node, name)
+            value, attr = self._constant_of(node, name)
+            if value is not None and port.type == "color3" and attr is not None:
+                value = self.color.attribute_color(attr, tuple(value))
             inputs[name] = port.default if value is None else value
         params, warnings = surfaces.openpbr_parameters(node.nodedef.name, inputs)
         self.out.warnings += [f"{node.path}: {w}" for w in warnings]
-        self.out.openpbr = params  # the lead wires OpenPbrSurface + program bindings at merge
-        self.out.openpbr_signals = bound
+        bindings = []
+        constants: dict[str, object] = {}
+        for param, value in params.items():
+            if id(value) in signals:
+                bindings.append(Binding(param, *self._bindable(signals[id(value)])))
+            else:
+                constants[param] = value
+        self.out.openpbr = constants
+        normal_st = UV_PRIMVAR if any(b.input in ("normal", "coat_normal") for b in bindings) \
+            and self.builder.primvars.get(UV_PRIMVAR) else None
+        try:
+            self.out.program = self.builder.build(bindings, normal_st, check_inputs=False)
+        except GraphError as error:
+            self.out.warnings.append(f"{node.path}: {error}; its inputs keep their values")
 
     # -- inputs -------------------------------------------------------------------------
 

@@ -70,6 +70,9 @@ class CompiledMaterial:
     program: ShadingProgramDesc | None
     warnings: list[str] = field(default_factory=list)
     time_varying: list[Usd.Attribute] = field(default_factory=list)
+    # An OpenPBR surface (mtlx_network.py): OpenPBR parameter name -> constant; `program`
+    # then binds OpenPBR parameter names. None: a UsdPreviewSurface (`desc`).
+    openpbr: dict[str, object] | None = None
 
 
 class NetworkError(Exception):
