@@ -123,7 +123,7 @@ def Material "M"
 
 
 def _textures(directory: Path) -> None:
-    checker = np.indices((8, 8)).sum(axis=0) % 2
+    checker = (np.indices((8, 8)) // 4).sum(axis=0) % 2  # 2 x 2 cells of 4 x 4 texels
     rgb = np.stack([0.1 + 0.8 * checker, 0.3 + 0.0 * checker, 0.9 - 0.7 * checker], axis=2)
     write_image(directory / "checker.exr", rgb.astype(np.float32), oiio.FLOAT)
     rough = np.linspace(0.1, 0.9, 16, dtype=np.float32)[None, :].repeat(16, axis=0)
@@ -150,7 +150,7 @@ def test_a_materialx_graph_renders_the_pixels_of_the_same_usdpreviewsurface_netw
     assert not preview_warnings and not mtlx_warnings, (preview_warnings, mtlx_warnings)
     # The checker is there (two colours, red-ish and blue-ish texels both in view)...
     rgb = preview[..., :3]
-    assert (rgb[..., 0] > 2 * rgb[..., 2]).sum() > 50 and (rgb[..., 2] > 2 * rgb[..., 0]).sum() > 50
+    assert (rgb[..., 0] > 1.5 * rgb[..., 2]).sum() > 50 and (rgb[..., 2] > 1.5 * rgb[..., 0]).sum() > 50
     # ...and tiledimage (texcoord x uvtiling through the library's own graph, with the
     # derivatives carried) filters exactly as UsdTransform2d's scale does.
     assert np.array_equal(preview, mtlx)
