@@ -409,3 +409,62 @@ def Material "M"
     assert resolved.openpbr == {"specular_roughness": inputs["specular_roughness"]}
     assert [b.input for b in resolved.program.bindings] == ["base_color"]
     assert any("coat_affect_color became a constant" in w for w in resolved.warnings)
+
+
+def _evaluate_node(node_id: str, inputs: dict, output_type: str, at, st_scale: float = 1.0):
+    """Node `node_id` with constant `inputs` ({name: (Sdf type, value)}) compiled in front of
+    a surface input and run by the core at barycentrics `at` of the unit triangle whose st is
+    st_scale x (b1, b2): (N, 3) values."""
+    from tessera.renderer import _core
+    from tessera.renderer._usd import Sdf, Usd, UsdShade
+    from tessera.renderer.delegate.core_sink import shading_program
+
+    types = {"color3": Sdf.ValueTypeNames.Color3f, "vector3": Sdf.ValueTypeNames.Float3}
+    stage = Usd.Stage.CreateInMemory()
+    material = UsdShade.Material.Define(stage, "/M")
+    surface = UsdShade.Shader.Define(stage, "/M/S")
+    surface.SetShaderId("ND_UsdPreviewSurface_surfaceshader")
+    material.CreateSurfaceOutput("mtlx").ConnectToSource(surface.CreateOutput("out", Sdf.ValueTypeNames.Token))
+    node = UsdShade.Shader.Define(stage, "/M/N")
+    node.SetShaderId(node_id)
+    for name, (sdf_type, value) in inputs.items():
+        node.CreateInput(name, sdf_type).Set(value)
+    target = "emissiveColor" if output_type == "color3" else "normal"
+    surface.CreateInput(target, types[output_type]).ConnectToSource(node.CreateOutput("out", types[output_type]))
+    resolved = _read_material(stage)
+    assert not resolved.warnings, resolved.warnings
+    (binding,) = resolved.program.bindings
+    st = np.array([[0, 0], [st_scale, 0], [0, st_scale]], np.float32)
+    out = _core.shading_program_eval(shading_program(resolved.program), [binding.src],
+                                     np.asarray(at, np.float32), primvars={"st": st})
+    return out[:, 0, 0, binding.component:binding.component + 3]
+
+
+def test_composed_nodes_evaluate_as_materialx_defines_them():
+    import sys
+
+    from tessera.renderer._usd import Gf, Sdf
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
+    import mx_noise_reference as ref
+
+    at = np.random.default_rng(3).uniform(0, 0.5, (40, 2)).astype(np.float32)
+    # noise2d: perlin(texcoord) * amplitude + pivot, texcoord from the UV0 default (st).
+    got = _evaluate_node("ND_noise2d_vector3", {
+        "amplitude": (Sdf.ValueTypeNames.Float3, Gf.Vec3f(0.5, 0.25, 2.0)),
+        "pivot": (Sdf.ValueTypeNames.Float, 0.25)}, "vector3", at, st_scale=9.0)
+    expect = ref.noise(at * 9.0, False, 3) * np.array([0.5, 0.25, 2.0]) + 0.25
+    np.testing.assert_allclose(got, expect, atol=3e-6)
+    # rotate3d: Rodrigues as MaterialX writes it (v c + cross(v, axis) s + axis (axis.v)(1 - c)).
+    got = _evaluate_node("ND_rotate3d_vector3", {
+        "in": (Sdf.ValueTypeNames.Float3, Gf.Vec3f(1, 2, 3)), "amount": (Sdf.ValueTypeNames.Float, 30.0),
+        "axis": (Sdf.ValueTypeNames.Float3, Gf.Vec3f(0, 0, 2))}, "vector3", at[:1])
+    c, s = np.cos(np.radians(30)), np.sin(np.radians(30))
+    np.testing.assert_allclose(got[0], (c + 2 * s, 2 * c - s, 3), rtol=1e-6)
+    # screen: mix (1 - (1 - fg)(1 - bg)) + (1 - mix) bg, the float mix broadcast.
+    got = _evaluate_node("ND_screen_color3", {
+        "fg": (Sdf.ValueTypeNames.Color3f, Gf.Vec3f(0.2, 0.5, 0.9)),
+        "bg": (Sdf.ValueTypeNames.Color3f, Gf.Vec3f(0.6, 0.1, 0.3)),
+        "mix": (Sdf.ValueTypeNames.Float, 0.75)}, "color3", at[:1])
+    fg, bg = np.array([0.2, 0.5, 0.9]), np.array([0.6, 0.1, 0.3])
+    np.testing.assert_allclose(got[0], 0.75 * (1 - (1 - fg) * (1 - bg)) + 0.25 * bg, rtol=1e-6)

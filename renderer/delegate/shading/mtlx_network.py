@@ -597,7 +597,11 @@ class MtlxCompilation:
         emit = mtlx_nodes.IMPLEMENTATIONS.get(nd.node)
         if emit is None or port.width == 0:
             raise GraphError(f"node {node.path} ({nd.name}) is not supported by Tessera")
-        return Signal(emit(self, node, port.width), 0, port.width)
+        try:
+            return Signal(emit(self, node, port.width), 0, port.width)
+        except KeyError as error:  # a variant whose inputs the implementation does not know
+            raise GraphError(f"node {node.path} ({nd.name}) has no input {error}; it is not "
+                             "supported by Tessera") from None
 
     # -- emitters (mtlx_nodes) ----------------------------------------------------------
 

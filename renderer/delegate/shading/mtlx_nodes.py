@@ -198,6 +198,55 @@ def _transformmatrix(c: MtlxCompilation, node: GraphNode, width: int) -> int:
     return total
 
 
+def _rotate3d(c: MtlxCompilation, node: GraphNode, width: int) -> int:
+    # mx_rotate_vector3: in c + cross(in, axis) s + axis dot(axis, in) (1 - c), degrees.
+    v = c.arg(node, "in")
+    axis = c.op("normalize", [c.arg(node, "axis")], [3])
+    radians = c.op("multiply", [c.arg(node, "amount"), c.const(0.017453292519943295)])
+    sa, ca = c.op("sin", [radians]), c.op("cos", [radians])
+    along = c.op("multiply", [axis, c.op("dot", [axis, v], [3])])
+    return c.op("add", [c.op("add", [c.op("multiply", [v, ca]),
+                                     c.op("multiply", [c.op("cross", [v, axis]), sa])]),
+                        c.op("multiply", [along, c.op("subtract", [c.const(1.0), ca])])])
+
+
+def _blend(kind: str) -> Emit:
+    # The compositing nodes (stdlib_genglsl_impl.mtlx): mix * blend(fg, bg) + (1 - mix) * bg;
+    # burn and dodge are 0 where their division would be by (nearly) zero.
+    def emit(c: MtlxCompilation, node: GraphNode, width: int) -> int:
+        fg, bg = c.arg(node, "fg"), c.arg(node, "bg")
+        one = c.const(1.0)
+        if kind == "plus":
+            blended = c.op("add", [bg, fg])
+        elif kind == "minus":
+            blended = c.op("subtract", [bg, fg])
+        elif kind == "difference":
+            blended = c.op("absval", [c.op("subtract", [bg, fg])])
+        elif kind == "screen":
+            blended = c.op("subtract", [one, c.op("multiply", [c.op("subtract", [one, fg]),
+                                                               c.op("subtract", [one, bg])])])
+        elif kind == "burn":
+            blended = c.op("subtract", [one, c.op("divide", [c.op("subtract", [one, bg]), fg])])
+        else:  # dodge
+            blended = c.op("divide", [bg, c.op("subtract", [one, fg])])
+        result = c.op("mix", [blended, bg, c.arg(node, "mix")])
+        if kind in ("burn", "dodge"):
+            denominator = fg if kind == "burn" else c.op("subtract", [one, fg])
+            result = c.op("ifgreatereq", [c.op("absval", [denominator]), c.const(1.1920929e-07),
+                                          result, c.const(0.0)])
+        return result
+    return emit
+
+
+def _mask(inside: bool) -> Emit:
+    def emit(c: MtlxCompilation, node: GraphNode, width: int) -> int:
+        mask = c.arg(node, "mask")
+        if not inside:
+            mask = c.op("subtract", [c.const(1.0), mask])
+        return c.op("multiply", [c.arg(node, "in"), mask])
+    return emit
+
+
 def _image(c: MtlxCompilation, node: GraphNode, width: int) -> int:
     return c.image(node, width)
 
@@ -248,6 +297,10 @@ IMPLEMENTATIONS: dict[str, Emit] = {
     "splittb": _split("valueb", "valuet", 1),
     "normalmap": _normalmap,
     "rotate2d": _rotate2d,
+    "rotate3d": _rotate3d,
+    **{kind: _blend(kind) for kind in ("plus", "minus", "difference", "screen", "burn", "dodge")},
+    "inside": _mask(True),
+    "outside": _mask(False),
     "transformmatrix": _transformmatrix,
     "hsvtorgb": _unary("hsvtorgb"),
     "rgbtohsv": _unary("rgbtohsv"),
