@@ -162,6 +162,19 @@ def test_geometric_inputs_on_the_unit_triangle():
     np.testing.assert_allclose(out[4, 0, :3], (0, 1, 0), atol=1e-7)
 
 
+def test_view_direction_is_the_arriving_ray():
+    xform = np.eye(4)
+    xform[0, 0] = 2.0  # object x is stretched: the object-space direction leans to y
+    prog = core.ShadingProgram()
+    prog.op("viewdirection", 0, [], [1])
+    prog.op("viewdirection", 1, [], [0])
+    view = np.array([0.6, 0.0, -0.8], np.float32)
+    out = core.shading_program_eval(prog, [0, 1], CENTRE, xform=xform, view=tuple(view))[0]
+    np.testing.assert_allclose(out[0, 0, :3], view, atol=1e-7)
+    local = np.array([0.3, 0.0, -0.8])
+    np.testing.assert_allclose(out[1, 0, :3], local / np.linalg.norm(local), atol=1e-6)
+
+
 def _noise_points(dims: int, n: int = 160) -> np.ndarray:
     return RNG.uniform(-20, 20, (n, dims)).astype(np.float32)
 

@@ -39,7 +39,8 @@ void bind_shading(nb::module_ &m) {
   m.def(
       "shading_program_eval",
       [](const ShadingProgram &program, const std::vector<int> &registers, Samples2 at,
-         std::array<float, 4> derivs, std::optional<nb::dict> primvars, std::optional<Matrix> xform) {
+         std::array<float, 4> derivs, std::optional<nb::dict> primvars, std::optional<Matrix> xform,
+         std::array<float, 3> view) {
         ShadingProgram p = program;
         p.compile();
         Mesh mesh;
@@ -67,6 +68,7 @@ void bind_shading(nb::module_ &m) {
           ctx.b1 = at.data()[2 * i], ctx.b2 = at.data()[2 * i + 1];
           ctx.db1dx = derivs[0], ctx.db2dx = derivs[1], ctx.db1dy = derivs[2], ctx.db2dy = derivs[3];
           ctx.xf = xform ? &xf : nullptr;
+          ctx.view = Vec3(view[0], view[1], view[2]);
           const std::vector<ShadingRegister> regs = p.evaluate(ctx, registers);
           for (size_t k = 0; k < r; ++k)
             for (int c = 0; c < 4; ++c) {
@@ -77,7 +79,7 @@ void bind_shading(nb::module_ &m) {
         return to_numpy(std::move(out), {n, r, 3, 4});
       },
       "program"_a, "registers"_a, "at"_a, "derivs"_a = std::array<float, 4>{0, 0, 0, 0}, "primvars"_a = nb::none(),
-      "xform"_a = nb::none(),
+      "xform"_a = nb::none(), "view"_a = std::array<float, 3>{0, 0, 0},
       "Test entry point: registers (N, R, 3, 4) (value, d/dx, d/dy) of the program on a unit triangle.");
 
   m.def("configure_textures", &configure_textures, "max_memory_mb"_a, "filtering"_a = true,

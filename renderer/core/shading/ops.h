@@ -37,8 +37,9 @@ enum class OpCode : uint8_t {
   cross,       // 3 components
   // lane k = srcs[min(k, n - 1)] component params[k] (swizzle, extract, combine, convert)
   gather,
-  // the shading point; params[0] 0 object space, 1 world space
-  position, normal, tangent, bitangent,
+  // the shading point; params[0] 0 object space, 1 world space (viewdirection: the
+  // arriving ray's direction, from the viewer to the point)
+  position, normal, tangent, bitangent, viewdirection,
   // MaterialX noises (mx_noise.glsl); params[0] the output width 1..4
   perlin2d, perlin3d,      // (p)
   fractal2d, fractal3d,    // (p, octaves, lacunarity, diminish)

@@ -1,5 +1,5 @@
-// The shading point's geometric inputs (MaterialX position, normal, tangent, bitangent),
-// in object or world space. All come from the mesh at the hit's barycentrics, so the
+// The shading point's geometric inputs (MaterialX position, normal, tangent, bitangent,
+// viewdirection), in object or world space. All come from the mesh at the hit's barycentrics, so the
 // cut-out filter and the light sampler (which have no SurfacePoint) see the same values
 // as the shading step: position carries its footprint derivatives (a 3-D pattern or a
 // triplanar lookup filters by them), the directions none.
@@ -66,10 +66,14 @@ Vec3 object_tangent(const ShadingContext &ctx, const Corners &k, float *handedne
 
 bool run_geometry_op(OpCode code, const std::array<float, kMaxOpParams> &params, const ShadingContext &ctx,
                      ShadingRegister *out) {
-  if (code < OpCode::position || code > OpCode::bitangent) return false;
+  if (code < OpCode::position || code > OpCode::viewdirection) return false;
   put3(out, Vec3(0));
-  if (!ctx.mesh) return true;
   const bool world = params[0] != 0 && ctx.xf != nullptr;
+  if (code == OpCode::viewdirection) {
+    put3(out, params[0] != 0 || !ctx.xf ? ctx.view : safe_normalize(ctx.xf->inverse_vector(ctx.view)));
+    return true;
+  }
+  if (!ctx.mesh) return true;
   const Corners k = corners(ctx);
   switch (code) {
     case OpCode::position: {

@@ -204,6 +204,7 @@ constexpr OpInfo kOps[] = {
     {"cross", OpCode::cross, 2, 2},        {"gather", OpCode::gather, 1, 4},
     {"position", OpCode::position, 0, 0},  {"normal", OpCode::normal, 0, 0},
     {"tangent", OpCode::tangent, 0, 0},    {"bitangent", OpCode::bitangent, 0, 0},
+    {"viewdirection", OpCode::viewdirection, 0, 0},
     {"perlin2d", OpCode::perlin2d, 1, 1},  {"perlin3d", OpCode::perlin3d, 1, 1},
     {"fractal2d", OpCode::fractal2d, 4, 4}, {"fractal3d", OpCode::fractal3d, 4, 4},
     {"cellnoise2d", OpCode::cellnoise2d, 1, 1}, {"cellnoise3d", OpCode::cellnoise3d, 1, 1},

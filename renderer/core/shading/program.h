@@ -39,6 +39,7 @@ struct ShadingContext {
   float db1dx = 0, db2dx = 0, db1dy = 0, db2dy = 0;
   bool anisotropic = true;  // TextureRef::lookup's filter (false after rough bounces)
   const Transform *xf = nullptr;  // the instance's object to world; null: the identity
+  Vec3 view{0, 0, 0};  // the arriving ray's direction (world, unit); zero where there is none
 };
 
 // The UsdPreviewSurface inputs a program may drive.

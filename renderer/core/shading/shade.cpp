@@ -42,6 +42,7 @@ PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp,
   ctx.b2 = hit.b2;
   ctx.anisotropic = anisotropic;
   ctx.xf = inst.identity ? nullptr : &inst.xf;
+  ctx.view = dir;
   if (cone_width > 0 && std::isfinite(cone_width)) {
     // The cone's footprint on the surface is an ellipse: its minor axis is the cone's
     // width, its major axis width / |cos| along the ray's projection onto the plane.

@@ -187,11 +187,14 @@ class Signal:
 
 
 def _vec4(value, pad: float | None = None) -> Vec4:
+    """A value as a register constant. `pad` None: the components past the value's width
+    repeat its last one (nothing reads them, and (1, 1) then reads as the uniform 1 the
+    identity folding below recognises); else they are `pad` (fallbacks)."""
     if isinstance(value, (bool, int, float)):
         v = float(value)
         return (v, v, v, v) if pad is None else (v, pad, pad, pad)
     values = [float(v) for v in value]
-    fill = 0.0 if pad is None else pad
+    fill = values[-1] if pad is None and values else (0.0 if pad is None else pad)
     values = (values + [fill] * 4)[:4]
     return (values[0], values[1], values[2], values[3])
 
@@ -215,6 +218,7 @@ class _Builder:
         self._constants: dict[Vec4, int] = {}
         self._ops: dict[tuple, int] = {}  # common subexpressions: (name, srcs, params)
         self.uniform: set[int] = set()  # registers whose four components are equal
+        self.values: dict[int, Vec4] = {}  # constant registers' values
         self._next = 0
 
     def fresh(self) -> int:
@@ -228,6 +232,7 @@ class _Builder:
     def constant(self, value: Vec4) -> int:
         if value not in self._constants:
             self._constants[value] = self.emit(Constant(self.fresh(), value))
+            self.values[self._constants[value]] = value
             if len(set(value)) == 1:
                 self.uniform.add(self._constants[value])
         return self._constants[value]
@@ -235,6 +240,16 @@ class _Builder:
     def op(self, name: str, srcs: tuple[int, ...], params: tuple[float, ...]) -> int:
         if name == "gather" and len(set(srcs)) == 1 and srcs[0] in self.uniform:
             return srcs[0]  # a uniform register reads the same in every lane
+        # Identities of the library graphs' defaults (tiledimage's x 1 / 1, - 0): exact in
+        # value and derivatives, so they cost nothing.
+        one, zero = (1.0,) * 4, (0.0,) * 4
+        if len(srcs) == 2:
+            a, b = (self.values.get(r) for r in srcs)
+            if (name in ("multiply", "divide") and b == one) or \
+                    (name in ("add", "subtract") and b == zero):
+                return srcs[0]
+            if (name == "multiply" and a == one) or (name == "add" and a == zero):
+                return srcs[1]
         key = (name, srcs, params)
         if key not in self._ops:
             self._ops[key] = self.emit(Op(self.fresh(), name, srcs, params))
@@ -639,7 +654,7 @@ class MtlxCompilation:
         return tuple(default)
 
     def geometric(self, kind: str, space: str) -> int:
-        if kind not in ("position", "normal", "tangent", "bitangent"):
+        if kind not in ("position", "normal", "tangent", "bitangent", "viewdirection"):
             raise GraphError(f"geometric property {kind!r} is not supported")
         return self.op(kind, [], [1.0 if space == "world" else 0.0])
 

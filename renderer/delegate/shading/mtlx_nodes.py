@@ -279,6 +279,7 @@ IMPLEMENTATIONS: dict[str, Emit] = {
     "normal": _geometric("normal"),
     "tangent": _geometric("tangent"),
     "bitangent": _geometric("bitangent"),
+    "viewdirection": _geometric("viewdirection"),
     "texcoord": _texcoord,
     "geompropvalue": _geompropvalue,
     "geomcolor": _geomcolor,
