@@ -1,9 +1,9 @@
 // The generic instructions of a shading program (`ShadingProgram::op`): per-component
 // math over 4-float registers with their footprint derivatives (ops_math.cpp), the
 // geometric inputs of the shading point (ops_geometry.cpp), MaterialX's noises
-// (ops_noise.cpp) and its HSV conversions (ops_color.cpp). Each is named by a string when the program is built and runs by an
-// opcode; the delegate composes MaterialX's nodes from them (renderer/delegate/shading/
-// mtlx_nodes.py).
+// (ops_noise.cpp) and its HSV conversions (ops_color.cpp). Each is named by a string
+// when the program is built and runs by an opcode; the delegate composes MaterialX's
+// nodes from them (renderer/delegate/shading/mtlx_nodes.py).
 #pragma once
 
 #include <array>

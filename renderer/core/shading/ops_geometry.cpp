@@ -1,8 +1,9 @@
 // The shading point's geometric inputs (MaterialX position, normal, tangent, bitangent,
-// viewdirection), in object or world space. All come from the mesh at the hit's barycentrics, so the
-// cut-out filter and the light sampler (which have no SurfacePoint) see the same values
-// as the shading step: position carries its footprint derivatives (a 3-D pattern or a
-// triplanar lookup filters by them), the directions none.
+// viewdirection), in object or world space. All but the view direction come from the
+// mesh at the hit's barycentrics, so the cut-out filter and the light sampler (which have
+// no SurfacePoint) see the same values as the shading step: position carries its
+// footprint derivatives (a 3-D pattern or a triplanar lookup filters by them), the
+// directions none.
 #include <cmath>
 
 #include "geometry/scene.h"
