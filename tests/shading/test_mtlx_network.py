@@ -307,6 +307,7 @@ LIBRARY_GRAPH_NODES = [
     ("ND_UsdUVTexture_23", "color3"), ("ND_contrast_color3", "color3"),
     ("ND_place2d_vector2", "vector2"), ("ND_UsdTransform2d", "vector2"),
     ("ND_separate3_color3", "float"), ("ND_range_float", "float"), ("ND_distance_vector3", "float"),
+    ("ND_facingratio_float", "float"), ("ND_plus_color3", "color3"), ("ND_unifiednoise3d_float", "float"),
 ]
 
 
