@@ -6,7 +6,8 @@
 - instancers.py: UsdGeom.PointInstancer
 - lights.py: UsdLux
 - volumes/: UsdVol (shader, fields, blackbody, adapter)
-- materials.py: UsdShade binding and UsdPreviewSurface
+- materials.py: UsdShade binding, UsdPreviewSurface and MaterialX surfaces
+- mtlx/: MaterialX (stdlib.py: the standard library's node definitions and graphs)
 - skel.py: UsdSkel skinning
 - camera.py: UsdGeom.Camera, aperture conforming, the default camera
 - records.py: the records handed to the core; sink.py: the interface they go through;

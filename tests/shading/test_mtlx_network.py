@@ -367,8 +367,6 @@ def test_an_openpbr_surface_goes_through_openpbr_parameters(tmp_path, monkeypatc
     import sys
     import types
 
-    from tessera.renderer import _core
-
     calls = []
 
     class Bound:
@@ -383,8 +381,6 @@ def test_an_openpbr_surface_goes_through_openpbr_parameters(tmp_path, monkeypatc
     module = types.ModuleType("openpbr_surfaces")
     module.Bound, module.openpbr_parameters = Bound, openpbr_parameters
     monkeypatch.setitem(sys.modules, "tessera.renderer.delegate.shading.openpbr_surfaces", module)
-    if not hasattr(_core, "OpenPbrSurface"):
-        monkeypatch.setattr(_core, "OpenPbrSurface", object, raising=False)
     stage = stage_from_usda(tmp_path, usda("""
 def Material "M"
 {

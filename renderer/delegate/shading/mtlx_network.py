@@ -419,19 +419,17 @@ class MtlxCompilation:
         setattr(self.out.desc, field_name, value)
 
     def _openpbr_surface(self, node: UsdNode) -> None:
-        """open_pbr_surface, standard_surface, gltf_pbr: through openpbr-core's parameter
-        mapping onto `_core.OpenPbrSurface` where this build has it."""
-        from tessera.renderer import _core
-
+        """open_pbr_surface, standard_surface, gltf_pbr: through openpbr_surfaces' parameter
+        mapping (OpenPBR parameter names; the sink makes the core's OpenPbrSurface)."""
         try:
             surfaces = importlib.import_module("tessera.renderer.delegate.shading.openpbr_surfaces")
         except ImportError:
             surfaces = None
-        if surfaces is None or not hasattr(_core, "OpenPbrSurface"):
+        if surfaces is None or not hasattr(surfaces, "openpbr_parameters"):
             self.out.warnings.append(
                 f"shader {node.path} is {node.nodedef.name}: OpenPBR surfaces are not in this "
-                "build (no _core.OpenPbrSurface); the material renders as a default "
-                "UsdPreviewSurface")
+                "build (no openpbr_surfaces.openpbr_parameters); the material renders as a "
+                "default UsdPreviewSurface")
             return
         # Driven inputs go in as `Bound` markers; the mapping passes them through (renamed
         # where the mapping is 1:1), so each comes back as the same object.
