@@ -465,3 +465,32 @@ def test_composed_nodes_evaluate_as_materialx_defines_them():
         "mix": (Sdf.ValueTypeNames.Float, 0.75)}, "color3", at[:1])
     fg, bg = np.array([0.2, 0.5, 0.9]), np.array([0.6, 0.1, 0.3])
     np.testing.assert_allclose(got[0], 0.75 * (1 - (1 - fg) * (1 - bg)) + 0.25 * bg, rtol=1e-6)
+
+
+def test_constant_address_mode_gives_the_default_outside_the_image(tmp_path):
+    from tessera.renderer import _core
+    from tessera.renderer._usd import Gf, Sdf, Usd, UsdShade
+    from tessera.renderer.delegate.core_sink import shading_program
+
+    write_image(tmp_path / "grey.exr", np.full((4, 4, 3), 0.5, np.float32), oiio.FLOAT)
+    stage = Usd.Stage.CreateInMemory()
+    material = UsdShade.Material.Define(stage, "/M")
+    surface = UsdShade.Shader.Define(stage, "/M/S")
+    surface.SetShaderId("ND_UsdPreviewSurface_surfaceshader")
+    material.CreateSurfaceOutput("mtlx").ConnectToSource(surface.CreateOutput("out", Sdf.ValueTypeNames.Token))
+    image = UsdShade.Shader.Define(stage, "/M/Image")
+    image.SetShaderId("ND_image_color3")
+    image.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(str(tmp_path / "grey.exr"))
+    image.CreateInput("default", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(1, 0, 0))
+    image.CreateInput("uaddressmode", Sdf.ValueTypeNames.String).Set("constant")
+    surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+        image.CreateOutput("out", Sdf.ValueTypeNames.Color3f))
+    resolved = _read_material(stage)
+    assert not resolved.warnings, resolved.warnings
+    (binding,) = resolved.program.bindings
+    st = np.array([[0, 0], [2, 0], [0, 2]], np.float32)  # s = 2 b1: outside [0, 1] past b1 = 0.5
+    at = np.array([[0.25, 0.25], [0.75, 0.25]], np.float32)
+    got = _core.shading_program_eval(shading_program(resolved.program), [binding.src], at,
+                                     primvars={"st": st})[:, 0, 0, :3]
+    np.testing.assert_allclose(got[0], (0.5, 0.5, 0.5), rtol=1e-6)  # inside: the texture
+    np.testing.assert_array_equal(got[1], (1, 0, 0))  # s = 1.5: the default

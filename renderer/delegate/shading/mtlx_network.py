@@ -50,9 +50,9 @@ from tessera.renderer.delegate.shading.textures import TextureError, TextureRequ
 PREVIEW_SURFACE = "ND_UsdPreviewSurface_surfaceshader"
 OPENPBR_SURFACES = {"ND_open_pbr_surface_surfaceshader", "ND_standard_surface_surfaceshader",
                     "ND_gltf_pbr_surfaceshader"}
-# MaterialX address modes -> the core's wraps ("constant" reads black outside [0, 1], not
-# the node's default: docs/materials.md).
-_ADDRESS = {"periodic": "repeat", "clamp": "clamp", "mirror": "mirror", "constant": "black"}
+# MaterialX address modes -> the core's wraps; "constant" clamps the lookup and the
+# compiler selects the node's `default` outside [0, 1].
+_ADDRESS = {"periodic": "repeat", "clamp": "clamp", "mirror": "mirror", "constant": "clamp"}
 # UV set `index` of texcoord / the UV0 geomprop: the USD primvar usdMtlx and Hydra read.
 UV_PRIMVAR = "st"
 
@@ -677,14 +677,16 @@ class MtlxCompilation:
         default_value = self._constant_value(node, "default")
         fallback = _vec4(default_value if default_value is not None else 0.0, 1.0) \
             if width > 1 else _vec4(default_value or 0.0)
-        wraps = []
-        for name in ("uaddressmode", "vaddressmode"):
+        wraps, constant_axes = [], []
+        for axis, name in enumerate(("uaddressmode", "vaddressmode")):
             mode = str(self.value(node, name) or "periodic")
             if mode not in _ADDRESS:
                 self.out.warnings.append(f"node {node.path} input {name}: unknown address "
                                          f"mode {mode!r}; periodic is used")
                 mode = "periodic"
             wraps.append(_ADDRESS[mode])
+            if mode == "constant":
+                constant_axes.append(axis)
         st = self.arg(node, "texcoord")
         color_space = str(attr.GetColorSpace()) if attr is not None and attr.HasColorSpace() \
             else None
@@ -710,6 +712,12 @@ class MtlxCompilation:
                                                    (1.0,) * 4, (0.0,) * 4, fallback))
         if st in self.st_origin:
             self.st_origin[register] = self.st_origin[st]
+        if constant_axes:  # MaterialX "constant": the default outside [0, 1]
+            outside = self.aligned(default)
+            for axis in constant_axes:
+                coord = self.op("gather", [st], [axis] * 4)
+                register = self.op("ifgreatereq", [coord, self.const(0.0), register, outside])
+                register = self.op("ifgreatereq", [self.const(1.0), coord, register, outside])
         return register
 
     def _constant_value(self, node: GraphNode, name: str) -> object:
