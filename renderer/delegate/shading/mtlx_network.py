@@ -9,8 +9,9 @@ UsdPreviewSurface networks compile to (network.py).
   NodeGraph interface inputs, as network.py does.
 - A node the library defines as a node graph is compiled by expanding that graph; a node
   it implements in code is one of mtlx_nodes.IMPLEMENTATIONS.
-- Registers are virtual while compiling (a node output each) and allocated at the end by
-  liveness, so a graph needs 64 registers live at once, not 64 nodes.
+- The graph comes from USD and from the library's graphs alike (mtlx_graph.py); registers
+  are virtual while compiling and allocated at the end by liveness (mtlx_registers.py), so
+  a graph may have any number of nodes while at most 64 values are live at once.
 - Bad networks never stop the material: an unsupported node, a connection of another
   width than its input (a type mismatch), a cycle or a texture that cannot be read gives
   a warning naming the node and the input, and the input takes its own value (authored,
@@ -20,32 +21,41 @@ UsdPreviewSurface networks compile to (network.py).
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass, field, replace
-
-import MaterialX as mx
 
 from tessera.renderer._usd import Sdf, Usd, UsdShade
 from tessera.renderer.color import ColorManager
 from tessera.renderer.delegate.mtlx import stdlib
 from tessera.renderer.delegate.records import MaterialDesc
 from tessera.renderer.delegate.shading import mtlx_nodes
+from tessera.renderer.delegate.shading.mtlx_graph import (
+    GraphError,
+    GraphNode,
+    Interface,
+    LibraryNode,
+    Link,
+    Source,
+    UsdNode,
+    Value,
+)
+from tessera.renderer.delegate.shading.mtlx_registers import (
+    RegisterBuilder,
+    RegisterError,
+    Signal,
+    format_value,
+    vec4,
+)
 from tessera.renderer.delegate.shading.network import DESC_FIELDS, CompiledMaterial, Prepare
 from tessera.renderer.delegate.shading.program import (
     BINDABLE_INPUTS,
     COLOR_INPUTS,
-    REGISTER_COUNT,
     Binding,
-    Constant,
-    Instruction,
-    Op,
     PrimvarRead,
-    ShadingProgramDesc,
     TextureFile,
     TextureLookup,
-    Vec4,
-    instruction_reads,
 )
 from tessera.renderer.delegate.shading.textures import TextureError, TextureRequest
+
+__all__ = ["GraphError", "GraphNode", "MtlxCompilation", "MtlxCompiler"]
 
 PREVIEW_SURFACE = "ND_UsdPreviewSurface_surfaceshader"
 OPENPBR_SURFACES = {"ND_open_pbr_surface_surfaceshader", "ND_standard_surface_surfaceshader",
@@ -57,269 +67,7 @@ _ADDRESS = {"periodic": "repeat", "clamp": "clamp", "mirror": "mirror", "constan
 UV_PRIMVAR = "st"
 
 
-class GraphError(Exception):
-    """A node that cannot be compiled; the message names it."""
-
-
-# -- the graph, from USD and from the library's node graphs ----------------------------
-
-@dataclass(frozen=True)
-class Value:
-    """An input's own value; `attr` is the USD attribute that holds it (asset paths,
-    colour spaces), None inside a library graph."""
-
-    value: object
-    attr: Usd.Attribute | None = None
-
-
-@dataclass(frozen=True)
-class Link:
-    node: GraphNode
-    output: str
-
-
-@dataclass(frozen=True)
-class Interface:
-    """A library-graph input bound to an input of the node the graph implements."""
-
-    node: GraphNode
-    input: str
-
-
-Source = Value | Link | Interface | None
-
-
-class GraphNode:
-    key: str  # unique in the compilation
-    path: str  # for messages
-    nodedef: stdlib.NodeDef
-
-    def source(self, name: str) -> Source:
-        raise NotImplementedError
-
-
-class UsdNode(GraphNode):
-    def __init__(self, shader: UsdShade.Shader, nodedef: stdlib.NodeDef, time: Usd.TimeCode):
-        self.shader = shader
-        self.path = str(shader.GetPath())
-        self.key = self.path
-        self.nodedef = nodedef
-        self.time = time
-
-    def source(self, name: str) -> Source:
-        shader_input = self.shader.GetInput(name)
-        if not shader_input:
-            return None
-        return follow(shader_input.GetAttr(), self.time)
-
-
-def follow(attr: Usd.Attribute, time: Usd.TimeCode) -> Source:
-    """Where a USD input's value comes from: a shader output, else the deepest authored
-    value along its interface connections (None: nothing authored)."""
-    value: Value | None = Value(attr.Get(time), attr) if attr.HasAuthoredValue() else None
-    seen = {str(attr.GetPath())}
-    current = attr
-    while True:
-        sources, invalid = UsdShade.ConnectableAPI.GetConnectedSources(current)
-        if not sources:
-            if invalid:
-                raise GraphError(f"is connected to {invalid[0]}, which does not exist")
-            return value
-        source = sources[0]
-        prim = source.source.GetPrim()
-        is_output = source.sourceType == UsdShade.AttributeType.Output
-        target = (source.source.GetOutput(source.sourceName) if is_output
-                  else source.source.GetInput(source.sourceName)).GetAttr()
-        if str(target.GetPath()) in seen:
-            raise GraphError(f"its connections form a cycle through {target.GetPath()}")
-        seen.add(str(target.GetPath()))
-        if is_output and prim.IsA(UsdShade.Shader):
-            shader = UsdShade.Shader(prim)
-            shader_id = str(shader.GetShaderId() or "")
-            nodedef = stdlib.nodedef(shader_id)
-            if nodedef is None:
-                raise GraphError(f"is connected to {prim.GetPath()}, whose id "
-                                 f"{shader_id or '(none)'!r} is no MaterialX node definition")
-            return Link(UsdNode(shader, nodedef, time), str(source.sourceName))
-        if not is_output and target.HasAuthoredValue():
-            value = Value(target.Get(time), target)
-        current = target
-
-
-class LibraryNode(GraphNode):
-    """A node inside a library node graph, expanded for one `parent` node."""
-
-    def __init__(self, element: mx.Node, graph: mx.NodeGraph, parent: GraphNode):
-        self.element = element
-        self.graph = graph
-        self.parent = parent
-        self.key = f"{parent.key}/{graph.getName()}/{element.getName()}"
-        self.path = f"{parent.path} ({graph.getName()}/{element.getName()})"
-        nd = element.getNodeDef()
-        found = stdlib.nodedef(nd.getName()) if nd is not None else None
-        if found is None:
-            raise GraphError(f"library graph {graph.getName()} node {element.getName()} has no "
-                             "node definition")
-        self.nodedef = found
-
-    def source(self, name: str) -> Source:
-        inp = self.element.getInput(name)
-        if inp is None:
-            return None
-        if inp.getNodeName():
-            return Link(LibraryNode(self.graph.getNode(inp.getNodeName()), self.graph, self.parent),
-                        inp.getOutputString() or "out")
-        if inp.getInterfaceName():
-            return Interface(self.parent, inp.getInterfaceName())
-        value = stdlib.value_of(inp)
-        return None if value is None else Value(value)
-
-
-# -- registers --------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Signal:
-    """A node output in a (virtual) register: components [component, component + width)."""
-
-    register: int
-    component: int
-    width: int
-
-
-def _vec4(value, pad: float | None = None) -> Vec4:
-    """A value as a register constant. `pad` None: the components past the value's width
-    repeat its last one (nothing reads them, and (1, 1) then reads as the uniform 1 the
-    identity folding below recognises); else they are `pad` (fallbacks)."""
-    if isinstance(value, (bool, int, float)):
-        v = float(value)
-        return (v, v, v, v) if pad is None else (v, pad, pad, pad)
-    values = [float(v) for v in value]
-    fill = values[-1] if pad is None and values else (0.0 if pad is None else pad)
-    values = (values + [fill] * 4)[:4]
-    return (values[0], values[1], values[2], values[3])
-
-
-def _format(value: object) -> str:
-    """A value for messages: floats to 6 significant digits."""
-    if isinstance(value, float):
-        return f"{value:.6g}"
-    if isinstance(value, tuple):
-        return "(" + ", ".join(_format(v) for v in value) + ")"
-    return str(value)
-
-
-class _Builder:
-    """Instructions over virtual registers, then allocated onto the core's 64."""
-
-    def __init__(self) -> None:
-        self.instructions: list[Instruction] = []
-        self.textures: list[TextureFile] = []
-        self.primvars: dict[str, int] = {}
-        self._constants: dict[Vec4, int] = {}
-        self._ops: dict[tuple, int] = {}  # common subexpressions: (name, srcs, params)
-        self.uniform: set[int] = set()  # registers whose four components are equal
-        self.values: dict[int, Vec4] = {}  # constant registers' values
-        self._next = 0
-
-    def fresh(self) -> int:
-        self._next += 1
-        return self._next - 1
-
-    def emit(self, instruction: Instruction) -> int:
-        self.instructions.append(instruction)
-        return instruction.dst
-
-    def constant(self, value: Vec4) -> int:
-        if value not in self._constants:
-            self._constants[value] = self.emit(Constant(self.fresh(), value))
-            self.values[self._constants[value]] = value
-            if len(set(value)) == 1:
-                self.uniform.add(self._constants[value])
-        return self._constants[value]
-
-    def op(self, name: str, srcs: tuple[int, ...], params: tuple[float, ...]) -> int:
-        if name == "gather" and len(set(srcs)) == 1 and srcs[0] in self.uniform:
-            return srcs[0]  # a uniform register reads the same in every lane
-        # Identities of the library graphs' defaults (tiledimage's x 1 / 1, - 0): exact in
-        # value and derivatives, so they cost nothing.
-        one, zero = (1.0,) * 4, (0.0,) * 4
-        if len(srcs) == 2:
-            a, b = (self.values.get(r) for r in srcs)
-            if (name in ("multiply", "divide") and b == one) or \
-                    (name in ("add", "subtract") and b == zero):
-                return srcs[0]
-            if (name == "multiply" and a == one) or (name == "add" and a == zero):
-                return srcs[1]
-        key = (name, srcs, params)
-        if key not in self._ops:
-            self._ops[key] = self.emit(Op(self.fresh(), name, srcs, params))
-            if name == "gather" and len(set(params)) == 1 and len(set(srcs)) == 1:
-                self.uniform.add(self._ops[key])
-        return self._ops[key]
-
-    def texture(self, file: TextureFile) -> int:
-        if file not in self.textures:
-            self.textures.append(file)
-        return self.textures.index(file)
-
-    def build(self, bindings: list[Binding], normal_st: str | None,
-              check_inputs: bool = True) -> ShadingProgramDesc | None:
-        if not bindings:
-            return None
-        # Keep only what the bindings need, then allocate by liveness (linear scan): a
-        # register is free after its last reader; bindings hold theirs to the end.
-        needed = {b.src for b in bindings}
-        kept: list[Instruction] = []
-        for ins in reversed(self.instructions):
-            if ins.dst in needed:
-                needed.discard(ins.dst)
-                needed.update(instruction_reads(ins))
-                kept.append(ins)
-        kept.reverse()
-        last_use: dict[int, int] = {}
-        for k, ins in enumerate(kept):
-            for r in instruction_reads(ins):
-                last_use[r] = k
-        for b in bindings:
-            last_use[b.src] = len(kept)
-        physical: dict[int, int] = {}
-        free = list(range(REGISTER_COUNT - 1, -1, -1))
-        out: list[Instruction] = []
-        for k, ins in enumerate(kept):
-            reads = instruction_reads(ins)
-            mapped = tuple(physical[r] for r in reads)
-            for r in set(reads):
-                if last_use.get(r) == k:
-                    free.append(physical.pop(r))
-            if not free:
-                raise GraphError(f"the graph needs more than {REGISTER_COUNT} registers at once")
-            physical[ins.dst] = free.pop()
-            out.append(_remap(ins, physical[ins.dst], mapped))
-            if ins.dst not in last_use:  # never read (a dead write the slice kept)
-                free.append(physical.pop(ins.dst))
-        final = [replace(b, src=physical[b.src]) for b in bindings]
-        program = ShadingProgramDesc(tuple(self.textures), tuple(out), tuple(final),
-                                     tuple(sorted(self.primvars.items())), normal_st)
-        if check_inputs:  # OpenPBR names are checked by the core (openpbr-core's bind)
-            program.validate()
-        return program
-
-
-def _remap(ins: Instruction, dst: int, reads: tuple[int, ...]) -> Instruction:
-    if isinstance(ins, Op):
-        return replace(ins, dst=dst, srcs=reads)
-    if isinstance(ins, TextureLookup):
-        return replace(ins, dst=dst, st_src=reads[0])
-    return replace(ins, dst=dst)
-
-
 # -- the compilation --------------------------------------------------------------------
-
-@dataclass
-class _Surface:
-    constants: dict[str, object] = field(default_factory=dict)  # input -> value (+ attr)
-    bound: dict[str, Signal] = field(default_factory=dict)
-
 
 class MtlxCompiler:
     def __init__(self, color: ColorManager, prepare: Prepare):
@@ -343,7 +91,7 @@ class MtlxCompilation:
         self.surface = surface
         self.time = time
         self.out = CompiledMaterial(MaterialDesc(), None)
-        self.builder = _Builder()
+        self.builder = RegisterBuilder()
         self._memo: dict[tuple[str, str], Signal] = {}
         self._failed: dict[tuple[str, str], str] = {}
         self._active: set[tuple[str, str]] = set()
@@ -391,7 +139,7 @@ class MtlxCompilation:
             UV_PRIMVAR) else None
         try:
             self.out.program = self.builder.build(bindings, normal_st)
-        except GraphError as error:
+        except RegisterError as error:
             self.out.warnings.append(f"{node.path}: {error}; its inputs keep their values")
 
     def _bindable(self, signal: Signal) -> tuple[int, int]:
@@ -465,7 +213,7 @@ class MtlxCompilation:
             and self.builder.primvars.get(UV_PRIMVAR) else None
         try:
             self.out.program = self.builder.build(bindings, normal_st, check_inputs=False)
-        except GraphError as error:
+        except RegisterError as error:
             self.out.warnings.append(f"{node.path}: {error}; its inputs keep their values")
 
     # -- inputs -------------------------------------------------------------------------
@@ -505,7 +253,7 @@ class MtlxCompilation:
         port = node.nodedef.inputs.get(name)
         if port is not None and port.defaultgeomprop:
             return f"its default ({port.defaultgeomprop}) is used"
-        return f"its default {_format(port.default if port else None)} is used"
+        return f"its default {format_value(port.default if port else None)} is used"
 
     def signal(self, node: GraphNode, name: str, quiet_default: bool = False) -> Signal | None:
         """Input `name` of `node` as a signal of the input's width: its connection, its
@@ -543,7 +291,7 @@ class MtlxCompilation:
                 raise GraphError(f"input {name} is a {port.type}, not a signal")
             if port.type == "color3" and source.attr is not None:
                 value = self.color.attribute_color(source.attr, tuple(value))
-            return Signal(self.builder.constant(_vec4(value)), 0, port.width)
+            return Signal(self.builder.constant(vec4(value)), 0, port.width)
         if quiet_default:
             return None
         if port.defaultgeomprop:
@@ -554,7 +302,7 @@ class MtlxCompilation:
                     return Signal(self.texcoord(index, port.width), 0, port.width)
                 return Signal(self.geometric(kind, space), 0, port.width)
         default = port.default if port.default is not None else 0.0
-        return Signal(self.builder.constant(_vec4(default)), 0, port.width)
+        return Signal(self.builder.constant(vec4(default)), 0, port.width)
 
     def aligned(self, signal: Signal) -> int:
         """The signal at component 0 of a register; a float broadcast to all four."""
@@ -626,10 +374,10 @@ class MtlxCompilation:
         return register
 
     def const(self, value: float) -> int:
-        return self.builder.constant(_vec4(value))
+        return self.builder.constant(vec4(value))
 
     def const_vector(self, value) -> int:
-        return self.builder.constant(_vec4(tuple(value), 0.0))
+        return self.builder.constant(vec4(tuple(value), 0.0))
 
     def matrix(self, node: GraphNode, name: str) -> tuple[float, ...]:
         """A matrix input's constant value (row-major): authored, or a `constant` node's."""
@@ -658,8 +406,8 @@ class MtlxCompilation:
 
     def primvar(self, name: str, default: object, width: int) -> int:
         if not name:
-            return self.builder.constant(_vec4(default if default is not None else 0.0, 0.0))
-        fallback = _vec4(default if default is not None else 0.0, 0.0)
+            return self.builder.constant(vec4(default if default is not None else 0.0, 0.0))
+        fallback = vec4(default if default is not None else 0.0, 0.0)
         register = self.builder.emit(PrimvarRead(self.builder.fresh(), name, fallback))
         self.builder.primvars[name] = max(width, self.builder.primvars.get(name, 0))
         if width == 2:
@@ -675,8 +423,8 @@ class MtlxCompilation:
         value, attr = self._constant_of(node, "file")
         default = self.signal(node, "default")
         default_value = self._constant_value(node, "default")
-        fallback = _vec4(default_value if default_value is not None else 0.0, 1.0) \
-            if width > 1 else _vec4(default_value or 0.0)
+        fallback = vec4(default_value if default_value is not None else 0.0, 1.0) \
+            if width > 1 else vec4(default_value or 0.0)
         wraps, constant_axes = [], []
         for axis, name in enumerate(("uaddressmode", "vaddressmode")):
             mode = str(self.value(node, name) or "periodic")
@@ -705,7 +453,7 @@ class MtlxCompilation:
             prepared = self.prepare(request)
         except TextureError as error:
             self.out.warnings.append(f"node {node.path} input file: {error}; its default "
-                                     f"{_format(default_value)} is used")
+                                     f"{format_value(default_value)} is used")
             return self.aligned(default)
         index = self.builder.texture(TextureFile(prepared, wraps[0], wraps[1]))
         register = self.builder.emit(TextureLookup(self.builder.fresh(), st, index,

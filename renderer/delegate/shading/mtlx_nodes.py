@@ -15,7 +15,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from tessera.renderer.delegate.shading.mtlx_network import GraphNode, MtlxCompilation
+    from tessera.renderer.delegate.shading.mtlx_graph import GraphNode
+    from tessera.renderer.delegate.shading.mtlx_network import MtlxCompilation
 
 # c, node, output width -> register holding the output at component 0.
 Emit = Callable[["MtlxCompilation", "GraphNode", int], int]
