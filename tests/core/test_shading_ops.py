@@ -227,3 +227,18 @@ def test_worley_noise_matches_materialx_reference(dims, style):
     for width in (1, 2, 3) if style == 0 else (1, 3):
         got = _run_noise(f"worley{dims}d", points, width, extra=(0.8, style), params=[width, 0])
         np.testing.assert_allclose(got, ref.worley(points, width, 0.8, style), atol=2e-6)
+
+
+def test_hsv_conversions_match_colorsys():
+    # MaterialX's mx_hsv.glsl is Foley & van Dam's, as Python's colorsys (hue in [0, 1)).
+    import colorsys
+
+    for rgb in RNG.uniform(0, 1, (40, 3)):
+        prog = core.ShadingProgram()
+        prog.constant(0, (*rgb, 0.5))
+        prog.op("rgbtohsv", 1, [0])
+        prog.op("hsvtorgb", 2, [1])
+        out = core.shading_program_eval(prog, [1, 2], CENTRE)[0, :, 0]
+        np.testing.assert_allclose(out[0, :3], colorsys.rgb_to_hsv(*rgb), atol=2e-6)
+        np.testing.assert_allclose(out[1, :3], rgb, atol=2e-6)
+        assert out[0, 3] == out[1, 3] == 0.5
