@@ -77,6 +77,12 @@ class RenderError(FarmError):
     """The renderer reported an error for a task (bad scene, missing camera...)."""
 
 
+class SceneRenderError(RenderError):
+    """A render that failed for a reason of the stage itself (it does not open, a camera
+    or settings prim is missing, a render setting is invalid, a file is outside the job's
+    roots): the same attempt fails the same way on any worker, so it is not retried."""
+
+
 class RenderCrashError(FarmError):
     """The render subprocess died (signal, out-of-memory kill, non-zero exit)."""
 

@@ -281,7 +281,9 @@ class CompleteOut(BaseModel):
 
 class FailIn(Strict):
     lease_id: str
-    reason: Literal["error", "crash", "timeout", "cancelled"] = "error"
+    reason: Literal["error", "scene", "crash", "timeout", "cancelled"] = Field(
+        "error", description="scene: the stage's own error (does not open, missing camera, bad setting): "
+        "the task fails at once, without a retry; the others are retried up to max_retries")
     message: str = Field(max_length=100_000)
     log: list[str] = Field(default_factory=list, max_length=10_000)
 

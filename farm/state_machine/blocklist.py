@@ -17,8 +17,9 @@ def maybe_blocklist(session: Session, job: Job, worker_id: str, now: float) -> N
     of it: one task that always crashes is the task's fault, not the machine's. The last
     worker able to take the job is never blocklisted (that would stall the job silently);
     its tasks then run out of retries and fail, which the wrangler sees."""
-    # A dead machine is not a bad machine: expired leases do not count.
-    failed_tasks = persistence.tasks_failed_by(session, job.id, worker_id, excluding_reason="lease-expired")
+    # A dead machine is not a bad machine: expired leases do not count, nor a stage's own
+    # errors (any machine fails those).
+    failed_tasks = persistence.tasks_failed_by(session, job.id, worker_id, excluding=("lease-expired", "scene"))
     if failed_tasks < BLOCKLIST_THRESHOLD or persistence.is_blocklisted(session, job.id, worker_id):
         return
     if not persistence.other_available_workers(session, job.id, worker_id):

@@ -192,12 +192,12 @@ def set_frame_states(session: Session, job_id: str, *, to: str, now: float, amon
     session.execute(query.values(**values))
 
 
-def tasks_failed_by(session: Session, job_id: str, worker_id: str, *, excluding_reason: str) -> int:
+def tasks_failed_by(session: Session, job_id: str, worker_id: str, *, excluding: tuple[str, ...]) -> int:
     """How many different tasks of the job failed on this worker."""
     return session.scalar(
         select(func.count(func.distinct(TaskFailure.task_id))).where(
             TaskFailure.job_id == job_id, TaskFailure.worker_id == worker_id,
-            TaskFailure.reason != excluding_reason,
+            TaskFailure.reason.not_in(excluding),
         )
     ) or 0
 

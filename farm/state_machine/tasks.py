@@ -181,9 +181,15 @@ def time_out_task(session: Session, task: Task, now: float | None = None) -> Non
     record_failure(session, task, task.worker_id, "timeout", f"task ran longer than {limit} s", now)
 
 
+# A failure of the stage itself (it does not open, a camera is missing, a render setting
+# is invalid): every attempt anywhere would fail the same way, so the task fails at once.
+FINAL_REASONS = frozenset({"scene"})
+
+
 def record_failure(session: Session, task: Task, worker_id: str | None, reason: str, message: str, now: float) -> None:
     """active → queued|failed: one failed attempt, counted against the task's retries and
-    towards its worker's blocklisting."""
+    towards its worker's blocklisting; a FINAL_REASONS failure fails the task at once and
+    counts against no worker."""
     job = persistence.job(session, task.job_id, lock=True)
     persistence.add(session, TaskFailure(task_id=task.id, job_id=task.job_id, worker_id=worker_id,
                                    reason=reason, message=message[-4000:], at=now))
@@ -191,14 +197,16 @@ def record_failure(session: Session, task: Task, worker_id: str | None, reason: 
     task.last_error = f"{reason}: {message}"[-4000:]
     drop_lease(task)
     max_retries = int(job.spec.get("max_retries", 3))
-    task.state = TaskState.failed if task.attempts > max_retries else TaskState.queued
+    final = reason in FINAL_REASONS
+    task.state = TaskState.failed if final or task.attempts > max_retries else TaskState.queued
     if task.state == TaskState.failed:
         task.finished_at = now
         if task.frame_key is not None:
             fail_frame(session, job.id, task.frame_key, f"task {task.id} failed", now)
     task_changed(session, task, now, reason=reason, message=message[-500:])
     if worker_id is not None:
-        maybe_blocklist(session, job, worker_id, now)
+        if not final:
+            maybe_blocklist(session, job, worker_id, now)
         # The worker's row comes before the task's in the lock order, and this transaction
         # holds the task: take the worker only if nobody holds it (its next request
         # sets its state anyway), never wait for it.

@@ -43,6 +43,7 @@ from tessera.farm.errors import (
     RenderCancelledError,
     RenderCrashError,
     RenderError,
+    SceneRenderError,
 )
 from tessera.farm.job.bundles import BundleLimits, materialize, sha256_file
 from tessera.farm.job.outputs import inside, product_output_name
@@ -465,6 +466,8 @@ class WorkerAgent:
         except RenderCrashError as exc:
             self._warm_job = None
             self._fail(wid, task_id, lease_id, "crash", exc.message)
+        except SceneRenderError as exc:  # the stage's own error: final, on any worker
+            self._fail(wid, task_id, lease_id, "scene", exc.message)
         except (RenderError, BundleError) as exc:
             self._fail(wid, task_id, lease_id, "error", exc.message)
         except LeaseLostError as exc:

@@ -142,10 +142,18 @@ def serve(inp: TextIO, out: TextIO) -> int:
             # The traceback is for the worker's own log, not the task's: it names the
             # render node's folders and is no use to the job's owner (docs/security.md).
             _emit(out, event="debug", text=traceback.format_exc())
-            _emit(out, event="error", kind=type(exc).__name__, message=str(exc))
+            _emit(out, event="error", kind=type(exc).__name__, message=str(exc), exit_code=_exit_code(exc))
     if session is not None:
         session.close()
     return 0
+
+
+def _exit_code(exc: BaseException) -> int:
+    """The `tessera render` exit code of the failure (renderer/errors.py): the worker tells
+    the stage's own errors, which no retry mends, from the rest by it."""
+    from tessera.renderer.errors import exit_code_for
+
+    return int(exit_code_for(exc))
 
 
 def _probe_tile_costs(session: Any, frame: float, tiles: tuple[int, int], out: TextIO) -> None:

@@ -15,7 +15,7 @@ and reads events on the child's stdout:
     {"event": "tile_costs", "frame": F, "costs": [c, ...], "seconds": s}
     {"event": "progress", "fraction": f}
     {"event": "done", "outputs": [path, ...], "seconds": s, "stats": {...}}
-    {"event": "error", "kind": "...", "message": "..."}
+    {"event": "error", "kind": "...", "message": "...", "exit_code": n?}
     {"event": "debug", "text": "..."}          (a traceback: the worker's log, not the task's)
 `roots` are the job's asset roots: the child reads nothing outside them (renderer/sandbox.py,
 and Landlock where the kernel has it: farm/worker/confine.py), and says how in `confinement`.
@@ -23,6 +23,13 @@ The child's environment carries no secret of the worker (`child_environment`).
 `probe_tile_costs` asks for a cheap estimate of every tile's cost of the frame before the
 tile renders (renderer/tile_costs.py): one relative cost per tile, in index order. It is
 optional both ways: a child that does not know it ignores it and sends no `tile_costs`.
+`exit_code` is what `tessera render` would exit with for that failure (renderer/errors.py,
+docs/cli.md): 2 (a bad render setting), 3 (the stage does not open) and 4 (the stage cannot
+be rendered as asked: a missing camera, a file outside the job's roots) are the stage's own
+errors, raised as SceneRenderError and never retried; any other failure may be transient.
+A command that exits instead of answering (a wrapper around `tessera render`) is judged
+by its exit status the same way, 3 and 4 only: Python itself exits with 2 for a command
+line it cannot run, which is the worker's fault, not the stage's.
 Anything the child writes on stderr is forwarded line by line into the task's log.
 Cancel: SIGTERM, then SIGKILL after the grace period.
 
@@ -49,7 +56,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from tessera.farm.errors import RenderCancelledError, RenderCrashError, RenderError
+from tessera.farm.errors import RenderCancelledError, RenderCrashError, RenderError, SceneRenderError
+from tessera.renderer.errors import ExitCode
 
 DEFAULT_COMMAND = [sys.executable, "-m", "tessera.farm.worker.render_child"]
 log = logging.getLogger("tessera.worker")
@@ -60,6 +68,20 @@ class RenderResult:
     outputs: list[str]
     seconds: float
     stats: dict[str, Any] = field(default_factory=dict)
+
+
+# `tessera render` exit codes that say the stage itself is at fault: every worker would
+# fail the same way, so such a failure is final (docs/farm.md, "Retries").
+SCENE_EXIT_CODES = frozenset({ExitCode.USAGE, ExitCode.BAD_USD, ExitCode.SCENE})
+_SCENE_EXITS = {ExitCode.USAGE: "a render setting is invalid", ExitCode.BAD_USD: "the stage does not open",
+                ExitCode.SCENE: "the stage cannot be rendered as asked"}
+
+
+def is_scene_failure(exit_code: object) -> bool:
+    try:
+        return int(exit_code) in SCENE_EXIT_CODES  # type: ignore[call-overload]
+    except (TypeError, ValueError):
+        return False
 
 
 def describe_exit(returncode: int | None) -> str:
@@ -302,7 +324,8 @@ class RenderRunner:
                 if message.get("kind") == "cancelled" and self._cancel_reason:
                     self._reap()
                     raise RenderCancelledError(f"render stopped: {self._cancel_reason}")
-                raise RenderError(f"{message.get('kind', 'error')}: {message.get('message', '')}")
+                text = f"{message.get('kind', 'error')}: {message.get('message', '')}"
+                raise (SceneRenderError if is_scene_failure(message.get("exit_code")) else RenderError)(text)
             else:
                 self._log(line.rstrip("\n"))
         self._raise_dead()
@@ -324,4 +347,6 @@ class RenderRunner:
         code = proc.returncode if proc is not None else None
         if reason:
             raise RenderCancelledError(f"render stopped: {reason} ({describe_exit(code)})")
+        if code in (ExitCode.BAD_USD, ExitCode.SCENE):
+            raise SceneRenderError(f"render subprocess {describe_exit(code)}: {_SCENE_EXITS[ExitCode(code)]}")
         raise RenderCrashError(f"render subprocess {describe_exit(code)}")

@@ -125,7 +125,7 @@ def main() -> int:
                 time.sleep(seconds / steps)
                 emit(event="progress", fraction=(i + 1) / steps)
             if int(frame) in list(behaviour.get("fail_frames", [])):
-                emit(event="error", kind="SceneError", message=f"frame {frame}: prim </bad> is broken")
+                emit(event="error", kind="SceneError", message=f"frame {frame}: prim </bad> is broken", exit_code=4)
                 continue
             width, height = overrides.get("resolution") or (32, 24)
             seed = int(overrides.get("seed") or 0)

@@ -120,6 +120,23 @@ def test_a_worker_failing_repeatedly_on_a_job_is_blocklisted(store: Store) -> No
     assert lease(store, good) is not None
 
 
+def test_a_stages_own_error_fails_the_task_at_once_and_blocklists_no_worker(store: Store) -> None:
+    job = make_job(store, frames="1-5", max_retries=10)
+    unlucky, other = make_worker(store, "unlucky"), make_worker(store, "other")
+    for _ in range(BLOCKLIST_THRESHOLD):
+        task_id, lease_id, _ = lease(store, unlucky)
+        with store.session() as s:
+            fail_task(s, task_id, unlucky, lease_id, reason="scene", message="/Cam: camera prim not found")
+        with store.session() as s:
+            task = s.get(Task, task_id)
+            assert task.state == "failed" and task.attempts == 1  # no retry, whatever max_retries says
+            assert task.last_error == "scene: /Cam: camera prim not found"
+    with store.session() as s:
+        assert s.get(Blocklist, (job, unlucky)) is None  # any machine fails such a stage
+    assert lease(store, unlucky) is not None and lease(store, other) is not None
+    assert task_states(store, job).count("failed") == BLOCKLIST_THRESHOLD
+
+
 def test_the_last_worker_able_to_take_a_job_is_never_blocklisted(store: Store) -> None:
     # Each failure spends the task's only try, so the worker's failures are all on
     # different tasks and count towards the blocklist.
