@@ -4,8 +4,9 @@ Binds 127.0.0.1 unless told otherwise. Its admin token is the database's one
 `serve-admin` token: the secret in `--token-file` is reused while it is a live admin
 token; otherwise the serve-admin token is rotated (the previous secret stops working),
 or created on the first start, and the new secret printed (the store keeps only its
-hash). Runs `--workers N` worker agents on this machine with a worker token that is
-revoked when the server stops.
+hash). Runs `--workers N` worker agents on this machine (service/local_pool.py) with a
+worker token of their own, revoked when the server stops and given a new secret at the
+next start.
 """
 
 from __future__ import annotations
@@ -13,19 +14,18 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import signal
-import subprocess
+import socket
 import sys
 import threading
-import time
 from pathlib import Path
 
 import uvicorn
 
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.store.db import Store
-from tessera.farm.store.tokens import Role, create_token, revoke_token, serve_admin_token
+from tessera.farm.store.tokens import local_pool_token, revoke_token, serve_admin_token
 from tessera.service.app import create_app
+from tessera.service.local_pool import LocalPool
 
 log = logging.getLogger("tessera.serve")
 
@@ -71,51 +71,6 @@ def _read_token_file(path: Path | None) -> str | None:
     return path.read_text().strip() or None
 
 
-class LocalPool:
-    """Worker agents on this machine, restarted if one dies."""
-
-    def __init__(self, count: int, server: str, token: str, data_dir: Path, threads: int | None) -> None:
-        self.count, self.server, self.token = count, server, token
-        self.cache = data_dir / "local-workers"
-        self.threads = threads
-        self.procs: list[subprocess.Popen[bytes] | None] = [None] * count
-        self._stop = threading.Event()
-
-    def _spawn(self, i: int) -> subprocess.Popen[bytes]:
-        argv = [sys.executable, "-m", "tessera.farm.cli.worker", "--server", self.server, "--name", f"local-{i}",
-                "--cache-dir", str(self.cache / str(i)), "--poll", "0.25"]
-        if self.threads:
-            argv += ["--threads", str(self.threads)]
-        env = dict(os.environ, TESSERA_TOKEN=self.token)  # not on the command line: ps shows argv
-        return subprocess.Popen(argv, env=env)
-
-    def start(self) -> None:
-        threading.Thread(target=self._supervise, name="tessera-local-pool", daemon=True).start()
-
-    def _supervise(self) -> None:
-        while not self._stop.is_set():
-            for i, proc in enumerate(self.procs):
-                if proc is None or proc.poll() is not None:
-                    if proc is not None:
-                        log.warning("local worker %d exited with %s; restarting", i, proc.returncode)
-                    self.procs[i] = self._spawn(i)
-            self._stop.wait(2.0)
-
-    def stop(self) -> None:
-        self._stop.set()
-        for proc in self.procs:
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)  # hands its task back, then exits
-        deadline = time.time() + 20
-        for proc in self.procs:
-            if proc is not None:
-                try:
-                    proc.wait(max(0.1, deadline - time.time()))
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-
-
 class _Server(uvicorn.Server):
     """Stops the local workers (which hand their tasks back over HTTP) before the API."""
 
@@ -155,7 +110,9 @@ def main(argv: list[str]) -> int:
             admin_secret, how = serve_admin_token(session, known)
         local = None
         if args.workers > 0:
-            local, local_secret = create_token(session, f"local-pool-{os.getpid()}", Role.worker)
+            # One token per host and port: a pool that died with its serve (kill -9) loses
+            # its secret now, and its workers' rows are this pool's again.
+            local, local_secret = local_pool_token(session, f"local-pool {socket.gethostname()}:{args.port}")
     if how == "reused":
         print(f"tessera serve: admin token reused from {args.token_file}", flush=True)
     elif admin_secret:

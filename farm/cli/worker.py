@@ -8,6 +8,7 @@ import os
 import shlex
 import signal
 import sys
+import threading
 from pathlib import Path
 
 from tessera.farm.errors import FarmError
@@ -45,6 +46,28 @@ def _no_dumps() -> None:
         pass
 
 
+def watch_parent(fd: int, grace: float) -> None:
+    """A worker of `tessera serve`'s local pool (service/local_pool.py) holds the read end
+    of a pipe whose write end only serve has: end of file means serve is gone, even by
+    kill -9. The worker then stops as on SIGTERM (it hands its task back if a server
+    answers), and if that takes longer than `grace`, it exits regardless: a pool's worker
+    never lives on without its serve."""
+
+    def watch() -> None:
+        try:
+            while os.read(fd, 1):
+                pass
+        except OSError:
+            pass
+        logging.getLogger("tessera.worker").warning("the tessera serve that started this worker is gone; stopping")
+        os.kill(os.getpid(), signal.SIGTERM)
+        deadline = threading.Timer(grace, lambda: os._exit(3))
+        deadline.daemon = True  # a clean exit before it does not wait for it
+        deadline.start()
+
+    threading.Thread(target=watch, name="tessera-parent-watch", daemon=True).start()
+
+
 def main(argv: list[str]) -> int:
     args = parser().parse_args(argv)
     if not args.token:
@@ -66,6 +89,9 @@ def main(argv: list[str]) -> int:
     ))
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda _s, _f: agent.shutdown())
+    parent_fd = os.environ.pop("TESSERA_PARENT_FD", None)  # set by a local pool (service/local_pool.py)
+    if parent_fd is not None:
+        watch_parent(int(parent_fd), grace=args.grace + 15.0)
     try:
         return agent.run()
     except FarmError as exc:

@@ -157,3 +157,26 @@ def serve_admin_token(session: Session, known_secret: str | None) -> tuple[str, 
         return secret, "rotated"
     _token, secret = create_token(session, SERVE_ADMIN, Role.admin)
     return secret, "created"
+
+
+LOCAL_POOL_PREFIX = "local-pool"
+
+
+def local_pool_token(session: Session, name: str) -> tuple[Token, str]:
+    """The worker token of `tessera serve`'s local pool called `name` (one per host and
+    port), with a new secret: the previous pool's secret stops working, whether that
+    serve stopped (its token was revoked) or was killed; the row stays, so the pool's
+    workers stay the same workers (a worker is its name and token). Tokens of the older
+    one-per-start kind (`local-pool-<pid>`), which a killed serve left live, are revoked."""
+    now = time.time()
+    for stale in session.scalars(select(Token).where(Token.name.like(f"{LOCAL_POOL_PREFIX}-%"),
+                                                     Token.role == Role.worker.value, Token.revoked_at.is_(None))):
+        stale.revoked_at = now
+    row = session.scalars(select(Token).where(Token.name == name, Token.role == Role.worker.value)
+                          .order_by(Token.created_at).limit(1).with_for_update()).one_or_none()
+    if row is None:
+        return create_token(session, name, Role.worker)
+    secret = _new_secret()
+    row.digest, row.revoked_at, row.rotated_at, row.expires_at = digest(secret), None, now, None
+    session.flush()
+    return row, secret

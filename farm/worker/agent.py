@@ -587,6 +587,8 @@ class WorkerAgent:
             pass  # the server already moved on (expired or cancelled)
         except FarmError as exc:
             log.warning("could not report task result: %s", exc.message)
+        except httpx.HTTPError as exc:  # unreachable while stopping: its lease runs out on the server
+            log.warning("could not report task result: %s", exc)
 
 
 def _child_output(path: str, workdir: Path) -> Path:
