@@ -7,6 +7,7 @@ service puts in every error body), so callers handle LeaseLostError, not status 
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -31,10 +32,27 @@ class ApiError(errors.FarmError):
 
 
 class FarmClient:
+    """`server` is a URL, or several replicas of one farm separated by commas (services
+    on one PostgreSQL: any of them serves any request); `fail_over` moves to the next."""
+
     def __init__(self, server: str, token: str, *, timeout: float = 30.0) -> None:
-        self.server = server.rstrip("/")
+        self.servers = [url.strip().rstrip("/") for url in server.split(",") if url.strip()] or [server]
+        self.server = self.servers[0]
+        self._switch = threading.Lock()
         self.http = httpx.Client(base_url=self.server, headers={"Authorization": f"Bearer {token}"},
                                  timeout=httpx.Timeout(timeout, connect=10.0))
+
+    def fail_over(self, failed: str) -> str | None:
+        """Move on from `failed` (a replica that did not answer) to the next one, unless
+        another thread did already; returns the replica now in use, or None if there is
+        only one. Requests already under way finish where they are."""
+        if len(self.servers) < 2:
+            return None
+        with self._switch:
+            if self.server == failed:
+                self.server = self.servers[(self.servers.index(failed) + 1) % len(self.servers)]
+                self.http.base_url = httpx.URL(self.server)
+            return self.server
 
     def close(self) -> None:
         self.http.close()

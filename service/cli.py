@@ -23,6 +23,7 @@ import uvicorn
 
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.store.db import Store
+from tessera.farm.store.locks import exclusive
 from tessera.farm.store.tokens import local_pool_token, revoke_token, serve_admin_token
 from tessera.service.app import create_app
 from tessera.service.local_pool import LocalPool
@@ -37,6 +38,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--data-dir", type=Path, default=Path(os.environ.get("TESSERA_DATA", "tessera-data")))
     p.add_argument("--db-url",
                    help="SQLAlchemy URL, e.g. postgresql+psycopg://farm@db/tessera (default: SQLite in --data-dir)")
+    p.add_argument("--store-dir", type=Path,
+                   help="bundles and job outputs (default: --data-dir); replicas of one farm on one PostgreSQL "
+                        "name the same folder on shared storage (docs/farm.md)")
     p.add_argument("--shared-root", action="append", type=Path, default=[],
                    help="folder on shared storage that stages and their assets may come from (repeatable)")
     p.add_argument("--workers", type=int, default=1, help="local worker agents to run (0: none)")
@@ -71,6 +75,14 @@ def _read_token_file(path: Path | None) -> str | None:
     return path.read_text().strip() or None
 
 
+def _write_token_file(path: Path, secret: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.fchmod(fd, 0o600)  # an existing file keeps its mode through O_CREAT
+    with os.fdopen(fd, "w") as f:
+        f.write(secret + "\n")
+
+
 class _Server(uvicorn.Server):
     """Stops the local workers (which hand their tasks back over HTTP) before the API."""
 
@@ -93,6 +105,7 @@ def main(argv: list[str]) -> int:
     args = parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     config = FarmConfig(data_dir=args.data_dir, db_url=args.db_url, shared_roots=args.shared_root,
+                        store_dir=args.store_dir,
                         lease_seconds=args.lease_seconds, heartbeat_interval=args.heartbeat,
                         max_upload_bytes=args.max_upload_mb * 1024 * 1024,
                         max_tasks_per_job=args.max_tasks_per_job, max_queued_tasks=args.max_queued_tasks,
@@ -104,10 +117,15 @@ def main(argv: list[str]) -> int:
     store = Store(config.database_url)
     store.upgrade()
     with store.session() as session:
+        # Replicas starting together take turns here, and the token file is written before
+        # the next one reads it: replicas sharing a --token-file share the admin token.
+        exclusive(session, "start-up")
         admin_secret, how = None, ""
         if not args.no_admin_token:
             known = _read_token_file(args.token_file)
             admin_secret, how = serve_admin_token(session, known)
+            if how != "reused" and args.token_file:
+                _write_token_file(args.token_file, admin_secret)
         local = None
         if args.workers > 0:
             # One token per host and port: a pool that died with its serve (kill -9) loses
@@ -118,14 +136,10 @@ def main(argv: list[str]) -> int:
     elif admin_secret:
         # A new secret for the serve-admin token: its previous secret no longer works.
         print(f"tessera serve: admin token {admin_secret} ({how})", flush=True)
-        if args.token_file:
-            args.token_file.parent.mkdir(parents=True, exist_ok=True)
-            fd = os.open(args.token_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-            os.fchmod(fd, 0o600)  # an existing file keeps its mode through O_CREAT
-            with os.fdopen(fd, "w") as f:
-                f.write(admin_secret + "\n")
     print(f"tessera serve: http://{args.host}:{args.port}/ "
-          f"(data in {config.data_dir}, db {store.engine.url.render_as_string()})", flush=True)
+          f"(data in {config.data_dir}, "
+          + (f"store in {config.store_dir}, " if config.store_dir else "")
+          + f"db {store.engine.url.render_as_string()})", flush=True)
     app = create_app(config, store)
     server = _Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning",
                                            timeout_graceful_shutdown=5))

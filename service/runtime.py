@@ -1,4 +1,9 @@
-"""Background duties of the service: the lease sweeper and the frame assembler."""
+"""Background duties of the service: the lease sweeper and the frame assembler.
+
+Each runs in one replica at a time when several services share a PostgreSQL database
+(farm/store/locks.py `Leadership`): every replica's loop ticks, and only the leader's
+does the work; a replica that finds the lead free takes it over (its first round then
+catches up: expired leases, frames whose parts came in meanwhile)."""
 
 from __future__ import annotations
 
@@ -11,6 +16,7 @@ from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.scheduler import sweep
 from tessera.farm.manager.submit import abandon_stale_submissions
 from tessera.farm.store.db import Store
+from tessera.farm.store.locks import Leadership
 
 log = logging.getLogger("tessera.service")
 
@@ -23,6 +29,12 @@ class Background:
         self._stop = threading.Event()
         self._assemble = threading.Event()
         self._threads: list[threading.Thread] = []
+        self.sweeper = Leadership(store.engine, "sweeper")
+        self.assembler = Leadership(store.engine, "assembler")
+
+    def leads(self) -> list[str]:
+        """The duties this replica runs now (as of their last round)."""
+        return [lead.duty for lead in (self.sweeper, self.assembler) if lead.leading]
 
     def start(self) -> None:
         self._assemble.set()  # frames completed before a restart are assembled now
@@ -39,9 +51,13 @@ class Background:
         self._assemble.set()
         for thread in self._threads:
             thread.join(timeout=10)
+        self.sweeper.release()  # the next replica takes over at its next round
+        self.assembler.release()
 
     def _sweep_loop(self) -> None:
         while not self._stop.wait(self.config.sweep_interval):
+            if not self.sweeper.held():
+                continue
             try:
                 with self.store.session() as session:
                     result = sweep(session, offline_after=self.config.offline_after,
@@ -60,6 +76,8 @@ class Background:
             self._assemble.clear()
             if self._stop.is_set():
                 return
+            if not self.assembler.held():
+                continue
             try:
                 assemble_ready(self.store, self.config)
             except Exception:

@@ -17,7 +17,9 @@ from tessera.farm.worker.agent import AgentConfig, WorkerAgent, default_name
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="tessera worker", description="Render tasks of a Tessera farm.")
-    p.add_argument("--server", required=True, help="farm URL, e.g. http://farm:8440")
+    p.add_argument("--server", required=True,
+                   help="farm URL, e.g. http://farm:8440, or several replicas of one farm separated by commas "
+                        "(tried in turn when one does not answer)")
     p.add_argument("--token", default=os.environ.get("TESSERA_TOKEN"), help="worker token (or $TESSERA_TOKEN)")
     p.add_argument("--name", default=default_name())
     p.add_argument("--pool", action="append", dest="pools", help="pool to take tasks from (repeatable)")

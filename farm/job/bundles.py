@@ -10,6 +10,7 @@ enforced on the bytes actually written, not on what the zip headers claim).
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import os
 import shutil
@@ -236,8 +237,23 @@ def install_bundle(upload: Path, filename: str, bundles_dir: Path, limits: Bundl
         if not existed:
             shutil.rmtree(home, ignore_errors=True)  # a refused bundle leaves nothing behind
         raise
-    os.replace(upload, archive)
+    _move_into(upload, archive)
     return BundleInfo(digest, kind, filename, archive, tree, size)
+
+
+def _move_into(source: Path, target: Path) -> None:
+    """Rename `source` to `target`; across file systems (uploads spooled on the server's
+    own disk, the bundle store on shared storage) a copy beside the target, then a rename,
+    so no reader sees half a file."""
+    try:
+        os.replace(source, target)
+    except OSError as exc:
+        if exc.errno != errno.EXDEV:
+            raise
+        partial = target.with_name(f".{target.name}.{os.getpid()}.partial")
+        shutil.copyfile(source, partial)
+        os.replace(partial, target)
+        source.unlink(missing_ok=True)
 
 
 def materialize(archive: Path, filename: str, dest: Path, limits: BundleLimits) -> Path:

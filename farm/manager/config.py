@@ -16,6 +16,10 @@ class FarmConfig:
     data_dir: Path
     db_url: str | None = None  # default: SQLite file in data_dir
     shared_roots: list[Path] = field(default_factory=list)  # stages and assets may live here
+    # Bundles and job outputs (default: data_dir). Replicas of one farm (several services on
+    # one PostgreSQL) name the same folder on shared storage here: any replica serves any
+    # worker's download and upload, and the assembler reads what another replica stored.
+    store_dir: Path | None = None
     lease_seconds: float = 30.0  # a worker silent this long loses its task
     heartbeat_interval: float = 5.0  # told to workers; well below lease_seconds
     offline_after: float = 60.0  # a worker silent this long is shown offline
@@ -38,18 +42,23 @@ class FarmConfig:
     def __post_init__(self) -> None:
         self.data_dir = Path(self.data_dir).resolve()
         self.shared_roots = [Path(p).resolve() for p in self.shared_roots]
+        self.store_dir = Path(self.store_dir).resolve() if self.store_dir is not None else None
 
     @property
     def database_url(self) -> str:
         return self.db_url or sqlite_url(self.data_dir / "tessera.db")
 
     @property
+    def store_root(self) -> Path:
+        return self.store_dir or self.data_dir
+
+    @property
     def bundles_dir(self) -> Path:
-        return self.data_dir / "bundles"
+        return self.store_root / "bundles"
 
     @property
     def jobs_dir(self) -> Path:
-        return self.data_dir / "jobs"
+        return self.store_root / "jobs"
 
     def job_dir(self, job_id: str) -> Path:
         return self.jobs_dir / job_id

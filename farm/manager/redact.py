@@ -27,6 +27,9 @@ def redact(text: str, config: FarmConfig) -> str:
     for bundles in _spellings(config.bundles_dir):
         text = re.sub(re.escape(bundles) + r"/[0-9a-f]{64}/tree", "<bundle>", text)
         text = re.sub(re.escape(bundles) + r"/[0-9a-f]{64}", "<bundle-store>", text)
+    if config.store_dir is not None and config.store_dir != config.data_dir:
+        for store in _spellings(config.store_dir):
+            text = text.replace(store, "<store>")
     for data in _spellings(config.data_dir):
         text = text.replace(data, "<data>")
     return text

@@ -245,9 +245,12 @@ class WorkerAgent:
         return 0
 
     def _retrying(self, call: Callable[[], T]) -> T:
-        """Retry a call while the server is unreachable (it may be restarting)."""
+        """Retry a call while the server is unreachable (it may be restarting); with
+        several replicas (`--server A,B`), try the next one first, then wait."""
         delay = 0.5
+        tries = 0
         while True:
+            used = self.client.server
             try:
                 return call()
             except (httpx.TransportError, ApiError) as exc:
@@ -255,6 +258,11 @@ class WorkerAgent:
                 # an answer, not an outage, and goes to the caller.
                 if self._stop.is_set() or (isinstance(exc, ApiError) and exc.status < 500):
                     raise
+                tries += 1
+                other = self.client.fail_over(used)  # another replica of the farm, if it has them
+                if other is not None and tries % len(self.client.servers):
+                    log.warning("server %s unavailable (%s); trying %s", used, exc, other)
+                    continue
                 log.warning("server unavailable (%s); retrying in %.1f s", exc, delay)
                 time.sleep(delay)
                 delay = min(delay * 2, 10.0)
@@ -338,6 +346,7 @@ class WorkerAgent:
                     # A heartbeat must not outlive the lease it renews: short timeout. While
                     # the task is being reported the log belongs to the next task's render.
                     sent = time.monotonic()
+                    used = self.client.server
                     self.client.heartbeat(wid, task_id, lease_id, held.progress,
                                           self._log.drain() if held.rendering else [],
                                           timeout=max(1.0, float(offer["lease_seconds"]) / 3))
@@ -346,8 +355,11 @@ class WorkerAgent:
                     self._lose(held, f"lease lost: {exc.message}")
                     return
                 except (httpx.HTTPError, FarmError) as exc:
-                    # Unreachable server: keep going while the lease would still be valid;
-                    # past its expiry the server has requeued the task.
+                    # Unreachable server: keep going while the lease would still be valid
+                    # (the next beat goes to another replica, if there are several); past
+                    # its expiry the server has requeued the task.
+                    if isinstance(exc, httpx.TransportError):
+                        self.client.fail_over(used)
                     if time.monotonic() > held.expires:
                         self._lose(held, f"lease expired while the server was unreachable ({exc})")
                         return

@@ -16,10 +16,12 @@ DASHBOARD = Path(__file__).resolve().parents[1] / "dashboard.html"
 
 @router.get("/healthz")
 def healthz(request: Request) -> dict[str, str]:
-    """Liveness and database reachability (no token: for load balancers)."""
+    """Liveness and database reachability (no token: for load balancers). `leads`: the
+    background duties this replica runs (sweeper, assembler; one replica each when
+    several share a database)."""
     with request.app.state.store.session() as session:
         session.execute(text("SELECT 1"))
-    return {"status": "ok"}
+    return {"status": "ok", "leads": " ".join(request.app.state.background.leads())}
 
 
 @router.get("/metrics", response_class=PlainTextResponse)

@@ -34,3 +34,23 @@ def test_upgrading_a_0001_database_keeps_its_rows(tmp_path) -> None:  # type: ig
     with store.engine.connect() as conn:
         assert conn.execute(text("SELECT location FROM outputs")).scalar_one() == "job"
     store.dispose()
+
+
+def test_replicas_migrating_one_postgresql_at_once_all_succeed(pg_server: str) -> None:
+    """Several `tessera serve` replicas start together on one new database: each runs the
+    migrations, one at a time (an advisory lock); before, the second crashed on a table
+    the first had just made."""
+    import subprocess
+    import sys
+
+    from farmtest import create_database
+
+    url = create_database(pg_server)
+    runs = [subprocess.Popen([sys.executable, "-m", "tessera.farm.store.migrations.run", url],
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for _ in range(4)]
+    outputs = [(run.wait(120), run.stdout.read() if run.stdout else "") for run in runs]
+    assert all(code == 0 for code, _ in outputs), outputs
+    store = Store(url)
+    with store.engine.connect() as conn:
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []
+    store.dispose()

@@ -1,7 +1,7 @@
 """Run the farm's Alembic migrations programmatically (no alembic.ini needed).
 
 `tessera serve` upgrades the database at start; a wrangler can also run
-`python -m farm.store.migrations.run URL`.
+`python -m tessera.farm.store.migrations.run URL` (safe beside running replicas).
 """
 
 from __future__ import annotations
@@ -27,7 +27,13 @@ def alembic_config(engine: Engine | None = None) -> Config:
 
 
 def upgrade(engine: Engine, revision: str = "head") -> None:
+    """Upgrade the schema; replicas starting at once on one PostgreSQL take turns (an
+    advisory lock for the transaction: PostgreSQL's DDL is transactional, so the second
+    finds the schema at head and does nothing)."""
+    from tessera.farm.store.locks import exclusive
+
     with engine.begin() as connection:
+        exclusive(connection, "migrations")
         config = alembic_config(engine)
         config.attributes["connection"] = connection
         command.upgrade(config, revision)
