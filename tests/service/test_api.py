@@ -16,7 +16,7 @@ def test_openapi_document_is_current() -> None:
 
 
 def test_health_metrics_and_dashboard_need_no_token(farm: FarmServer) -> None:
-    assert httpx.get(f"{farm.url}/healthz").json() == {"status": "ok"}
+    assert httpx.get(f"{farm.url}/healthz").json() == {"status": "ok", "leads": "sweeper assembler"}
     metrics = httpx.get(f"{farm.url}/metrics").text
     assert 'tessera_jobs{state="queued"} 0' in metrics and "# TYPE tessera_tasks gauge" in metrics
     page = httpx.get(f"{farm.url}/")
