@@ -77,8 +77,12 @@ def worker(session: Session, worker_id: str, *, lock: bool = False) -> Worker | 
 def touch_worker(session: Session, worker_id: str, token_id: str, now: float) -> bool:
     """last_seen_at = now for an online worker registered with this token, in one UPDATE;
     False if there is no such worker (the caller takes the full path and its errors)."""
-    result = session.execute(update(Worker).where(
-        Worker.id == worker_id, Worker.token_id == token_id, Worker.state != WorkerState.offline,
+    # Core, on the session's connection: the ORM's bulk UPDATE would first compile an
+    # evaluator of the WHERE clause for objects in the session (there are none here), a
+    # good part of a heartbeat's CPU.
+    workers = Worker.__table__.c
+    result = session.connection().execute(update(Worker.__table__).where(
+        workers.id == worker_id, workers.token_id == token_id, workers.state != WorkerState.offline,
     ).values(last_seen_at=now))
     return (result.rowcount or 0) == 1
 
@@ -88,13 +92,14 @@ def extend_held_lease(session: Session, task_id: str, worker_id: str, lease_id: 
     """Extend a lease this worker still holds, in one UPDATE, if the heartbeat changes
     nothing else worth an event (its progress stays within the same whole percent);
     False otherwise, and the caller takes the full path."""
-    where = [Task.id == task_id, Task.worker_id == worker_id, Task.lease_id == lease_id, Task.state == "active"]
+    tasks = Task.__table__.c  # Core, as in touch_worker
+    where = [tasks.id == task_id, tasks.worker_id == worker_id, tasks.lease_id == lease_id, tasks.state == "active"]
     values: dict[str, Any] = {"lease_expires_at": expires_at}
     if progress is not None:
         percent = int(progress * 100)
-        where += [Task.progress >= percent / 100, Task.progress < (percent + 1) / 100]
+        where += [tasks.progress >= percent / 100, tasks.progress < (percent + 1) / 100]
         values.update(progress=progress, updated_at=now)
-    return (session.execute(update(Task).where(*where).values(**values)).rowcount or 0) == 1
+    return (session.connection().execute(update(Task.__table__).where(*where).values(**values)).rowcount or 0) == 1
 
 
 def worker_if_free(session: Session, worker_id: str) -> Worker | None:
