@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 from farmtest import write_fake_stage
 
-from tessera.farm.errors import RenderCancelledError, RenderCrashError, RenderError
+from tessera.farm.errors import RenderCancelledError, RenderCrashError, RenderError, SceneRenderError
 from tessera.farm.worker.render_runner import RenderRunner
 
 FAKE = [sys.executable, str(Path(__file__).with_name("fake_render_child.py"))]
@@ -248,5 +248,22 @@ def test_the_real_render_child_warms_up_cleanly_and_then_renders(tmp_path: Path)
         result = r.render(1, None)
         assert Path(result.outputs[0]).stat().st_size > 0
         assert not [line for line in lines if "warm-up failed" in line], lines
+    finally:
+        r.close()
+
+
+@pytest.mark.parametrize(("status", "final"), [(3, True), (4, True), (2, False), (1, False), (5, False)])
+def test_a_render_command_exiting_with_a_scene_exit_code_is_a_scene_error(tmp_path: Path, status: int,
+                                                                          final: bool) -> None:
+    """A command that exits instead of answering (a wrapper around `tessera render`) is
+    judged by `tessera render`'s exit codes: 3 (the stage does not open) and 4 (cannot be
+    rendered as asked) are the stage's own, never retried; 2 is also what Python says of
+    a command line it cannot run (the worker's fault), 1 a bug, 5 an unwritable output."""
+    r = RenderRunner(lambda _line: None, command=["sh", "-c", f"read line; exit {status}"], grace_seconds=1.0)
+    try:
+        with pytest.raises((SceneRenderError, RenderCrashError), match=f"exited with status {status}") as raised:
+            r.open("j", str(tmp_path / "s.usda"), {}, str(tmp_path / "w"))
+        assert isinstance(raised.value, SceneRenderError) == final
+        assert isinstance(raised.value, RenderCrashError) == (not final)
     finally:
         r.close()
