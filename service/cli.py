@@ -4,8 +4,9 @@ Binds 127.0.0.1 unless told otherwise. Its admin token is the database's one
 `serve-admin` token: the secret in `--token-file` is reused while it is a live admin
 token; otherwise the serve-admin token is rotated (the previous secret stops working),
 or created on the first start, and the new secret printed (the store keeps only its
-hash). Runs `--workers N` worker agents on this machine with a worker token that is
-revoked when the server stops.
+hash). Runs `--workers N` worker agents on this machine (service/local_pool.py) with a
+worker token of their own, revoked when the server stops and given a new secret at the
+next start.
 """
 
 from __future__ import annotations
@@ -13,19 +14,19 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import signal
-import subprocess
+import socket
 import sys
 import threading
-import time
 from pathlib import Path
 
 import uvicorn
 
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.store.db import Store
-from tessera.farm.store.tokens import Role, create_token, revoke_token, serve_admin_token
+from tessera.farm.store.locks import exclusive
+from tessera.farm.store.tokens import local_pool_token, revoke_token, serve_admin_token
 from tessera.service.app import create_app
+from tessera.service.local_pool import LocalPool
 
 log = logging.getLogger("tessera.serve")
 
@@ -37,6 +38,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--data-dir", type=Path, default=Path(os.environ.get("TESSERA_DATA", "tessera-data")))
     p.add_argument("--db-url",
                    help="SQLAlchemy URL, e.g. postgresql+psycopg://farm@db/tessera (default: SQLite in --data-dir)")
+    p.add_argument("--store-dir", type=Path,
+                   help="bundles and job outputs (default: --data-dir); replicas of one farm on one PostgreSQL "
+                        "name the same folder on shared storage (docs/farm.md)")
     p.add_argument("--shared-root", action="append", type=Path, default=[],
                    help="folder on shared storage that stages and their assets may come from (repeatable)")
     p.add_argument("--workers", type=int, default=1, help="local worker agents to run (0: none)")
@@ -71,49 +75,12 @@ def _read_token_file(path: Path | None) -> str | None:
     return path.read_text().strip() or None
 
 
-class LocalPool:
-    """Worker agents on this machine, restarted if one dies."""
-
-    def __init__(self, count: int, server: str, token: str, data_dir: Path, threads: int | None) -> None:
-        self.count, self.server, self.token = count, server, token
-        self.cache = data_dir / "local-workers"
-        self.threads = threads
-        self.procs: list[subprocess.Popen[bytes] | None] = [None] * count
-        self._stop = threading.Event()
-
-    def _spawn(self, i: int) -> subprocess.Popen[bytes]:
-        argv = [sys.executable, "-m", "tessera.farm.cli.worker", "--server", self.server, "--name", f"local-{i}",
-                "--cache-dir", str(self.cache / str(i)), "--poll", "0.25"]
-        if self.threads:
-            argv += ["--threads", str(self.threads)]
-        env = dict(os.environ, TESSERA_TOKEN=self.token)  # not on the command line: ps shows argv
-        return subprocess.Popen(argv, env=env)
-
-    def start(self) -> None:
-        threading.Thread(target=self._supervise, name="tessera-local-pool", daemon=True).start()
-
-    def _supervise(self) -> None:
-        while not self._stop.is_set():
-            for i, proc in enumerate(self.procs):
-                if proc is None or proc.poll() is not None:
-                    if proc is not None:
-                        log.warning("local worker %d exited with %s; restarting", i, proc.returncode)
-                    self.procs[i] = self._spawn(i)
-            self._stop.wait(2.0)
-
-    def stop(self) -> None:
-        self._stop.set()
-        for proc in self.procs:
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)  # hands its task back, then exits
-        deadline = time.time() + 20
-        for proc in self.procs:
-            if proc is not None:
-                try:
-                    proc.wait(max(0.1, deadline - time.time()))
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+def _write_token_file(path: Path, secret: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.fchmod(fd, 0o600)  # an existing file keeps its mode through O_CREAT
+    with os.fdopen(fd, "w") as f:
+        f.write(secret + "\n")
 
 
 class _Server(uvicorn.Server):
@@ -138,6 +105,7 @@ def main(argv: list[str]) -> int:
     args = parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     config = FarmConfig(data_dir=args.data_dir, db_url=args.db_url, shared_roots=args.shared_root,
+                        store_dir=args.store_dir,
                         lease_seconds=args.lease_seconds, heartbeat_interval=args.heartbeat,
                         max_upload_bytes=args.max_upload_mb * 1024 * 1024,
                         max_tasks_per_job=args.max_tasks_per_job, max_queued_tasks=args.max_queued_tasks,
@@ -149,26 +117,29 @@ def main(argv: list[str]) -> int:
     store = Store(config.database_url)
     store.upgrade()
     with store.session() as session:
+        # Replicas starting together take turns here, and the token file is written before
+        # the next one reads it: replicas sharing a --token-file share the admin token.
+        exclusive(session, "start-up")
         admin_secret, how = None, ""
         if not args.no_admin_token:
             known = _read_token_file(args.token_file)
             admin_secret, how = serve_admin_token(session, known)
+            if how != "reused" and args.token_file:
+                _write_token_file(args.token_file, admin_secret)
         local = None
         if args.workers > 0:
-            local, local_secret = create_token(session, f"local-pool-{os.getpid()}", Role.worker)
+            # One token per host and port: a pool that died with its serve (kill -9) loses
+            # its secret now, and its workers' rows are this pool's again.
+            local, local_secret = local_pool_token(session, f"local-pool {socket.gethostname()}:{args.port}")
     if how == "reused":
         print(f"tessera serve: admin token reused from {args.token_file}", flush=True)
     elif admin_secret:
         # A new secret for the serve-admin token: its previous secret no longer works.
         print(f"tessera serve: admin token {admin_secret} ({how})", flush=True)
-        if args.token_file:
-            args.token_file.parent.mkdir(parents=True, exist_ok=True)
-            fd = os.open(args.token_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-            os.fchmod(fd, 0o600)  # an existing file keeps its mode through O_CREAT
-            with os.fdopen(fd, "w") as f:
-                f.write(admin_secret + "\n")
     print(f"tessera serve: http://{args.host}:{args.port}/ "
-          f"(data in {config.data_dir}, db {store.engine.url.render_as_string()})", flush=True)
+          f"(data in {config.data_dir}, "
+          + (f"store in {config.store_dir}, " if config.store_dir else "")
+          + f"db {store.engine.url.render_as_string()})", flush=True)
     app = create_app(config, store)
     server = _Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning",
                                            timeout_graceful_shutdown=5))
