@@ -41,6 +41,8 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/sampling/pixel_filter.cpp
   ${CORE}/materials/ggx_albedo.cpp
   ${CORE}/materials/preview_surface.cpp
+  ${CORE}/materials/openpbr.cpp
+  ${CORE}/materials/sheen.cpp
   ${CORE}/lights/light.cpp
   ${CORE}/lights/sphere.cpp
   ${CORE}/lights/rect.cpp
@@ -57,6 +59,7 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/film/film.cpp
   ${CORE}/shading/program.cpp
   ${CORE}/shading/shade.cpp
+  ${CORE}/shading/openpbr_inputs.cpp
   ${CORE}/shading/textures.cpp
   ${CORE}/integrator/path_stream.cpp
   ${CORE}/integrator/path_tracer.cpp

@@ -74,12 +74,10 @@ def _expected_bin_mass(mat, wo) -> np.ndarray:
     return mass
 
 
-@pytest.mark.parametrize("name,theta", CHI2_CASES)
-def test_sampling_matches_pdf_chi_square(name, theta):
-    mat = _material(name)
-    wo = _direction(theta)
-    n = 200_000
-    wi, weight, pdf, delta, ok = _sample(mat, wo, n, seed=int(theta * 1000) + len(name))
+def chi_square_p_value(mat, wo, n: int, seed: int) -> tuple[float, float]:
+    """Pearson's chi-square of n samples of `mat` at wo against its pdf, on a (cos theta,
+    phi) histogram with sparse bins pooled: (p-value, chi2). Also tests/core/test_openpbr.py's."""
+    wi, weight, pdf, delta, ok = _sample(mat, wo, n, seed=seed)
     assert not delta.any(), "rough materials must not produce delta samples"
     good = ok.astype(bool)
     cos_bin = np.clip(((wi[good, 2] + 1) / 2 * N_COS).astype(int), 0, N_COS - 1)
@@ -103,7 +101,12 @@ def test_sampling_matches_pdf_chi_square(name, theta):
         pooled_exp[-2] += pooled_exp[-1]
         pooled_obs, pooled_exp = pooled_obs[:-1], pooled_exp[:-1]
     chi2 = float(((pooled_obs - pooled_exp) ** 2 / pooled_exp).sum())
-    p_value = stats.chi2.sf(chi2, len(pooled_obs) - 1)
+    return float(stats.chi2.sf(chi2, len(pooled_obs) - 1)), chi2
+
+
+@pytest.mark.parametrize("name,theta", CHI2_CASES)
+def test_sampling_matches_pdf_chi_square(name, theta):
+    p_value, chi2 = chi_square_p_value(_material(name), _direction(theta), 200_000, int(theta * 1000) + len(name))
     assert p_value > ALPHA, f"{name} at {theta} deg: chi2={chi2:.1f}, p={p_value:.2e}"
 
 

@@ -112,6 +112,16 @@ nb::class_<Scene> bind_scene(nb::module_ &m) {
           },
           "material"_a, "surface"_a, "program"_a = nb::none())
       .def(
+          "add_material",
+          [](Scene &s, const OpenPbrSurface &m, const ShadingProgram *program) { return s.add_material(m, program); },
+          "surface"_a, "program"_a = nb::none())
+      .def(
+          "set_material",
+          [](Scene &s, uint32_t id, const OpenPbrSurface &m, const ShadingProgram *program) {
+            s.set_material(id, m, program);
+          },
+          "material"_a, "surface"_a, "program"_a = nb::none())
+      .def(
           "add_instance",
           [](Scene &s, uint32_t mesh, Matrix xform, int32_t prim_id, int32_t instance_id, bool double_sided,
              bool left_handed) {

@@ -11,6 +11,7 @@
 #include "camera/camera.h"
 #include "integrator/render.h"
 #include "lights/light.h"
+#include "materials/openpbr.h"
 #include "materials/preview_surface.h"
 #include "volumes/volume.h"
 
@@ -135,6 +136,49 @@ void bind_structs(nb::module_ &m) {
       .scalar("ior", &PreviewSurface::ior)
       .vec3("normal", &PreviewSurface::normal)
       .scalar("use_vertex_color", &PreviewSurface::use_vertex_color)
+      .finish();
+  nb::class_<OpenPbrSurface> op(m, "OpenPbrSurface");
+  Fields<OpenPbrSurface>(op)
+      .scalar("base_weight", &OpenPbrSurface::base_weight)
+      .vec3("base_color", &OpenPbrSurface::base_color)
+      .scalar("base_diffuse_roughness", &OpenPbrSurface::base_diffuse_roughness)
+      .scalar("base_metalness", &OpenPbrSurface::base_metalness)
+      .scalar("specular_weight", &OpenPbrSurface::specular_weight)
+      .vec3("specular_color", &OpenPbrSurface::specular_color)
+      .scalar("specular_roughness", &OpenPbrSurface::specular_roughness)
+      .scalar("specular_roughness_anisotropy", &OpenPbrSurface::specular_roughness_anisotropy)
+      .scalar("specular_ior", &OpenPbrSurface::specular_ior)
+      .scalar("transmission_weight", &OpenPbrSurface::transmission_weight)
+      .vec3("transmission_color", &OpenPbrSurface::transmission_color)
+      .scalar("transmission_depth", &OpenPbrSurface::transmission_depth)
+      .vec3("transmission_scatter", &OpenPbrSurface::transmission_scatter)
+      .scalar("transmission_scatter_anisotropy", &OpenPbrSurface::transmission_scatter_anisotropy)
+      .scalar("transmission_dispersion_scale", &OpenPbrSurface::transmission_dispersion_scale)
+      .scalar("transmission_dispersion_abbe_number", &OpenPbrSurface::transmission_dispersion_abbe_number)
+      .scalar("subsurface_weight", &OpenPbrSurface::subsurface_weight)
+      .vec3("subsurface_color", &OpenPbrSurface::subsurface_color)
+      .scalar("subsurface_radius", &OpenPbrSurface::subsurface_radius)
+      .vec3("subsurface_radius_scale", &OpenPbrSurface::subsurface_radius_scale)
+      .scalar("subsurface_scatter_anisotropy", &OpenPbrSurface::subsurface_scatter_anisotropy)
+      .scalar("fuzz_weight", &OpenPbrSurface::fuzz_weight)
+      .vec3("fuzz_color", &OpenPbrSurface::fuzz_color)
+      .scalar("fuzz_roughness", &OpenPbrSurface::fuzz_roughness)
+      .scalar("coat_weight", &OpenPbrSurface::coat_weight)
+      .vec3("coat_color", &OpenPbrSurface::coat_color)
+      .scalar("coat_roughness", &OpenPbrSurface::coat_roughness)
+      .scalar("coat_roughness_anisotropy", &OpenPbrSurface::coat_roughness_anisotropy)
+      .scalar("coat_ior", &OpenPbrSurface::coat_ior)
+      .scalar("coat_darkening", &OpenPbrSurface::coat_darkening)
+      .scalar("thin_film_weight", &OpenPbrSurface::thin_film_weight)
+      .scalar("thin_film_thickness", &OpenPbrSurface::thin_film_thickness)
+      .scalar("thin_film_ior", &OpenPbrSurface::thin_film_ior)
+      .scalar("emission_luminance", &OpenPbrSurface::emission_luminance)
+      .vec3("emission_color", &OpenPbrSurface::emission_color)
+      .scalar("geometry_opacity", &OpenPbrSurface::geometry_opacity)
+      .scalar("geometry_thin_walled", &OpenPbrSurface::geometry_thin_walled)
+      .vec3("normal", &OpenPbrSurface::normal)
+      .vec3("coat_normal", &OpenPbrSurface::coat_normal)
+      .vec3("tangent", &OpenPbrSurface::tangent)
       .finish();
 
   nb::class_<Light> light(m, "Light");

@@ -10,6 +10,7 @@
 
 #include "bindings/bindings.h"
 #include "lights/light.h"
+#include "materials/openpbr.h"
 #include "materials/preview_surface.h"
 #include "math/polynomial_trig.h"
 #include "sampling/sobol.h"
@@ -24,6 +25,76 @@ namespace {
 PreviewSurfaceBsdf local_bsdf(const PreviewSurface &m, const float *wo) {
   Frame f = Frame::from_normal(Vec3(0, 0, 1));
   return PreviewSurfaceBsdf(m, m.diffuse_color, f, Vec3(0, 0, 1), Vec3(wo[0], wo[1], wo[2]));
+}
+
+// An OpenPBR material in the same frame: s = +x is its tangent.
+OpenPbrBsdf local_bsdf(const OpenPbrSurface &m, const float *wo) {
+  const Frame f{Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, 0, 1)};
+  return OpenPbrBsdf(m, f, Vec3(0, 0, 1), Vec3(wo[0], wo[1], wo[2]));
+}
+
+// The BSDF test entry points over either material kind.
+template <class Material>
+void bind_bsdf_queries(nb::module_ &m) {
+  m.def(
+      "bsdf_eval",
+      [](const Material &mat, Samples3 wo, Samples3 wi) {
+        const size_t n = wo.shape(0);
+        std::vector<float> out(3 * n);
+        for (size_t i = 0; i < n; ++i) {
+          const auto b = local_bsdf(mat, wo.data() + 3 * i);
+          Vec3 f = b.eval(Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2])).total();
+          out[3 * i] = f.x, out[3 * i + 1] = f.y, out[3 * i + 2] = f.z;
+        }
+        return to_numpy(std::move(out), {n, 3});
+      },
+      "material"_a, "wo"_a, "wi"_a, "f(wo, wi) |cos theta_i| per pair.");
+  m.def(
+      "bsdf_pdf",
+      [](const Material &mat, Samples3 wo, Samples3 wi) {
+        const size_t n = wo.shape(0);
+        std::vector<float> out(n);
+        for (size_t i = 0; i < n; ++i) {
+          const auto b = local_bsdf(mat, wo.data() + 3 * i);
+          out[i] = b.pdf(Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2]));
+        }
+        return to_numpy(std::move(out), {n});
+      },
+      "material"_a, "wo"_a, "wi"_a);
+  m.def(
+      "bsdf_sample",
+      [](const Material &mat, Samples3 wo, Samples3 u) {
+        const size_t n = wo.shape(0);
+        std::vector<float> wi(3 * n, 0), weight(3 * n, 0), pdf(n, 0);
+        std::vector<uint8_t> delta(n, 0), ok(n, 0);
+        for (size_t i = 0; i < n; ++i) {
+          const auto b = local_bsdf(mat, wo.data() + 3 * i);
+          BsdfSample s;
+          if (!b.sample(u.data()[3 * i], {u.data()[3 * i + 1], u.data()[3 * i + 2]}, &s)) continue;
+          Vec3 w = s.weight();
+          wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
+          weight[3 * i] = w.x, weight[3 * i + 1] = w.y, weight[3 * i + 2] = w.z;
+          pdf[i] = s.pdf;
+          delta[i] = s.delta;
+          ok[i] = 1;
+        }
+        return std::make_tuple(to_numpy(std::move(wi), {n, 3}), to_numpy(std::move(weight), {n, 3}),
+                               to_numpy(std::move(pdf), {n}), to_numpy(std::move(delta), {n}),
+                               to_numpy(std::move(ok), {n}));
+      },
+      "material"_a, "wo"_a, "u"_a, "(wi, f|cos|/pdf, pdf, delta, ok) per row of u = (u_lobe, u1, u2).");
+  m.def(
+      "bsdf_albedo",
+      [](const Material &mat, Samples3 wo) {
+        const size_t n = wo.shape(0);
+        std::vector<float> out(3 * n);
+        for (size_t i = 0; i < n; ++i) {
+          const Vec3 a = local_bsdf(mat, wo.data() + 3 * i).albedo();
+          out[3 * i] = a.x, out[3 * i + 1] = a.y, out[3 * i + 2] = a.z;
+        }
+        return to_numpy(std::move(out), {n, 3});
+      },
+      "material"_a, "wo"_a, "The albedo AOV's estimate at each wo.");
 }
 
 // Light samples of l from each p by u: (wi, Li, pdf, dist), zero where there is none
@@ -96,53 +167,8 @@ void bind_test_entry_points(nb::module_ &m, nb::class_<Scene> &scene) {
       "through the per-pixel seed cache the renderer uses.");
 
   // Statistical-test entry points: BSDF queries in a local frame with normal +z.
-  m.def(
-      "bsdf_eval",
-      [](const PreviewSurface &mat, Samples3 wo, Samples3 wi) {
-        const size_t n = wo.shape(0);
-        std::vector<float> out(3 * n);
-        for (size_t i = 0; i < n; ++i) {
-          PreviewSurfaceBsdf b = local_bsdf(mat, wo.data() + 3 * i);
-          Vec3 f = b.eval(Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2])).total();
-          out[3 * i] = f.x, out[3 * i + 1] = f.y, out[3 * i + 2] = f.z;
-        }
-        return to_numpy(std::move(out), {n, 3});
-      },
-      "material"_a, "wo"_a, "wi"_a, "f(wo, wi) |cos theta_i| per pair.");
-  m.def(
-      "bsdf_pdf",
-      [](const PreviewSurface &mat, Samples3 wo, Samples3 wi) {
-        const size_t n = wo.shape(0);
-        std::vector<float> out(n);
-        for (size_t i = 0; i < n; ++i) {
-          PreviewSurfaceBsdf b = local_bsdf(mat, wo.data() + 3 * i);
-          out[i] = b.pdf(Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2]));
-        }
-        return to_numpy(std::move(out), {n});
-      },
-      "material"_a, "wo"_a, "wi"_a);
-  m.def(
-      "bsdf_sample",
-      [](const PreviewSurface &mat, Samples3 wo, Samples3 u) {
-        const size_t n = wo.shape(0);
-        std::vector<float> wi(3 * n, 0), weight(3 * n, 0), pdf(n, 0);
-        std::vector<uint8_t> delta(n, 0), ok(n, 0);
-        for (size_t i = 0; i < n; ++i) {
-          PreviewSurfaceBsdf b = local_bsdf(mat, wo.data() + 3 * i);
-          BsdfSample s;
-          if (!b.sample(u.data()[3 * i], {u.data()[3 * i + 1], u.data()[3 * i + 2]}, &s)) continue;
-          Vec3 w = s.weight();
-          wi[3 * i] = s.wi.x, wi[3 * i + 1] = s.wi.y, wi[3 * i + 2] = s.wi.z;
-          weight[3 * i] = w.x, weight[3 * i + 1] = w.y, weight[3 * i + 2] = w.z;
-          pdf[i] = s.pdf;
-          delta[i] = s.delta;
-          ok[i] = 1;
-        }
-        return std::make_tuple(to_numpy(std::move(wi), {n, 3}), to_numpy(std::move(weight), {n, 3}),
-                               to_numpy(std::move(pdf), {n}), to_numpy(std::move(delta), {n}),
-                               to_numpy(std::move(ok), {n}));
-      },
-      "material"_a, "wo"_a, "u"_a, "(wi, f|cos|/pdf, pdf, delta, ok) per row of u = (u_lobe, u1, u2).");
+  bind_bsdf_queries<PreviewSurface>(m);
+  bind_bsdf_queries<OpenPbrSurface>(m);
 
   // Light queries, for sampling tests.
   m.def(

@@ -107,11 +107,20 @@ void Scene::set_mesh_points(uint32_t id, std::vector<Vec3> points, std::vector<V
 }
 
 namespace {
-std::shared_ptr<const ShadingProgram> compiled(const ShadingProgram *program) {
+std::shared_ptr<const ShadingProgram> compiled(const ShadingProgram *program,
+                                               MaterialKind kind = MaterialKind::preview_surface) {
   if (!program) return nullptr;
   auto p = std::make_shared<ShadingProgram>(*program);
-  p->compile();
+  p->compile(kind);
   return p;
+}
+
+// What materials_ holds for an OpenPBR material: its emission alone (the emitter scan and
+// the lights read it), nothing the cut-out filter or the lanes would act on.
+PreviewSurface openpbr_stand_in(const OpenPbrSurface &m) {
+  PreviewSurface s;
+  s.emissive_color = m.emission_radiance();
+  return s;
 }
 }  // namespace
 
@@ -119,14 +128,37 @@ uint32_t Scene::add_material(const PreviewSurface &m, const ShadingProgram *prog
   auto p = compiled(program);
   materials_.push_back(m);
   programs_.push_back(std::move(p));
+  openpbr_.push_back(nullptr);
   lights_dirty_ = true;
   return uint32_t(materials_.size() - 1);
+}
+
+uint32_t Scene::add_material(const OpenPbrSurface &m, const ShadingProgram *program) {
+  auto p = compiled(program, MaterialKind::openpbr);
+  warn_openpbr_approximations(m);
+  materials_.push_back(openpbr_stand_in(m));
+  programs_.push_back(std::move(p));
+  openpbr_.push_back(std::make_shared<const OpenPbrSurface>(m));
+  lights_dirty_ = true;
+  return uint32_t(materials_.size() - 1);
+}
+
+void Scene::set_material(uint32_t id, const OpenPbrSurface &m, const ShadingProgram *program) {
+  auto p = compiled(program, MaterialKind::openpbr);
+  warn_openpbr_approximations(m);
+  materials_.at(id) = openpbr_stand_in(m);
+  programs_.at(id) = std::move(p);
+  openpbr_.at(id) = std::make_shared<const OpenPbrSurface>(m);
+  lights_dirty_ = true;
+  for (auto &mesh : meshes_) mesh->dirty = true;
+  for (auto &inst : instances_) inst.dirty = true;
 }
 
 void Scene::set_material(uint32_t id, const PreviewSurface &m, const ShadingProgram *program) {
   auto p = compiled(program);
   materials_.at(id) = m;
   programs_.at(id) = std::move(p);
+  openpbr_.at(id) = nullptr;
   lights_dirty_ = true;
   for (auto &mesh : meshes_) mesh->dirty = true;  // cut-out filters may change
   for (auto &inst : instances_) inst.dirty = true;

@@ -13,6 +13,7 @@
 
 #include "camera/camera.h"
 #include "lights/light.h"
+#include "materials/openpbr.h"
 #include "materials/preview_surface.h"
 #include "shading/program.h"
 #include "math/vec.h"
@@ -108,6 +109,10 @@ class Scene {
   // `program` (may be null) is compiled here (ShadingProgram::compile, which throws).
   uint32_t add_material(const PreviewSurface &m, const ShadingProgram *program = nullptr);
   void set_material(uint32_t id, const PreviewSurface &m, const ShadingProgram *program = nullptr);
+  // An OpenPBR material; its program binds OpenPBR parameter names. materials_ holds a
+  // stand-in PreviewSurface for it that carries only its emission (for the emitters).
+  uint32_t add_material(const OpenPbrSurface &m, const ShadingProgram *program = nullptr);
+  void set_material(uint32_t id, const OpenPbrSurface &m, const ShadingProgram *program = nullptr);
   uint32_t add_instance(uint32_t mesh, const double *xform, int32_t prim_id, int32_t instance_id,
                         bool double_sided, bool left_handed);
   void set_instance_transform(uint32_t id, const double *xform);
@@ -170,6 +175,11 @@ class Scene {
 
   const Camera &camera() const { return camera_; }
   const PreviewSurface &material(uint32_t id) const { return materials_[id]; }
+  // The OpenPBR parameters of an OpenPBR material, null for a PreviewSurface.
+  const OpenPbrSurface *openpbr(uint32_t id) const { return openpbr_[id].get(); }
+  MaterialKind material_kind(uint32_t id) const {
+    return openpbr_[id] ? MaterialKind::openpbr : MaterialKind::preview_surface;
+  }
   // The material's shading program, or null (its inputs are all constants).
   const ShadingProgram *program(uint32_t id) const { return programs_[id].get(); }
   size_t material_count() const { return materials_.size(); }
@@ -209,6 +219,7 @@ class Scene {
   std::vector<InstanceView> instance_views_;
   std::vector<PreviewSurface> materials_;
   std::vector<std::shared_ptr<const ShadingProgram>> programs_;  // per material, or null
+  std::vector<std::shared_ptr<const OpenPbrSurface>> openpbr_;   // per material, or null
   std::vector<Light> authored_lights_;
   Camera camera_;
   std::vector<VolumeInstance> volumes_;

@@ -99,7 +99,7 @@ void Scene::build_lights() {
     // power from the program at a few points, their radiance evaluated where NEE samples
     // them (sample_scene_light).
     auto textured = [&](uint32_t id) {
-      return programs_[id] && programs_[id]->binds(ShadingInput::emissive_color);
+      return programs_[id] && programs_[id]->binds_emission();
     };
     bool emissive = false;
     for (uint32_t id : m.used_materials) emissive |= materials_[id].is_emissive() || textured(id);
@@ -164,12 +164,18 @@ void Scene::build_lights() {
 
 Vec3 Scene::textured_emission(const Mesh &m, uint32_t triangle, float b1, float b2) const {
   const uint32_t material = m.material_ids[triangle];
-  PreviewSurface surface = materials_[material];
   ShadingContext ctx;
   ctx.mesh = &m;
   ctx.triangle = triangle;
   ctx.b1 = b1;
   ctx.b2 = b2;
+  if (openpbr_[material]) {
+    OpenPbrSurface pbr = *openpbr_[material];
+    programs_[material]->shade(ctx, &pbr);
+    const Vec3 e = pbr.emission_radiance();
+    return is_finite(e) ? vmax(Vec3(0), e) : Vec3(0);
+  }
+  PreviewSurface surface = materials_[material];
   programs_[material]->shade(ctx, &surface);
   return is_finite(surface.emissive_color) ? vmax(Vec3(0), surface.emissive_color) : Vec3(0);
 }

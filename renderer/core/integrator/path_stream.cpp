@@ -150,7 +150,8 @@ class BlockStream {
     if (lanes_usable(scene))
       for (size_t m = 0; m < scene.material_count(); ++m) {
         const PreviewSurface &mat = scene.material(m);
-        lane_materials_.push_back(lane_material(mat, scene.program(uint32_t(m))));
+        // OpenPBR materials are never lane work (their stand-in PreviewSurface is not theirs).
+        lane_materials_.push_back(lane_material(mat, scene.program(uint32_t(m))) && !scene.openpbr(uint32_t(m)));
         plain_base_.push_back(mat.use_vertex_color ? Vec3(1) : mat.diffuse_color);
       }
     // Lanes not traced still hold a finite ray.

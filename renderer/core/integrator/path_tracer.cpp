@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "integrator/surface_bsdf.h"
 #include "integrator/vertex.h"
 #include "sampling/rng.h"
 #include "sampling/warp.h"
@@ -17,8 +18,7 @@ namespace {
 // from SurfacePoint's dpdu and dpdv (the bitangent's side from dpdv, so mirrored uvs and
 // tangents of handedness -1 flip it), the mapped normal kept on the geometric normal's side
 // and bent where it would mirror `wo` (towards the viewer) into the surface.
-Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m, Vec3 wo) {
-  const Vec3 tn = m.normal;
+Frame shading_frame(const SurfacePoint &sp, Vec3 tn, Vec3 wo) {
   if (tn.x == 0 && tn.y == 0 && tn.z == 1) return Frame::from_normal(sp.ns);
   Vec3 t = sp.dpdu - sp.ns * dot(sp.dpdu, sp.ns);
   Frame base = Frame::from_normal(sp.ns);
@@ -50,6 +50,46 @@ Frame shading_frame(const SurfacePoint &sp, const PreviewSurface &m, Vec3 wo) {
     }
   }
   return Frame::from_normal(n);
+}
+
+// An OpenPBR frame turned about its normal so that s is the tangent (the `tangent`
+// input in the uv frame: dP/du, the bitangent on dP/dv's side), for anisotropic lobes.
+Frame tangent_frame(const SurfacePoint &sp, const Frame &f, Vec3 tangent) {
+  Vec3 t = sp.dpdu - f.n * dot(sp.dpdu, f.n);
+  if (!(length_squared(t) > 0)) return f;  // no uvs: the frame's own tangent
+  t = normalize(t);
+  Vec3 b = cross(f.n, t);
+  if (dot(b, sp.dpdv) < 0) b = -b;
+  Vec3 x = t * tangent.x + b * tangent.y;
+  if (!(length_squared(x) > 1e-12f) || !is_finite(x)) x = t;
+  x = normalize(x);
+  return Frame{x, cross(f.n, x), f.n};
+}
+
+// The hit's emission, shading frame and BSDF, by material kind.
+struct ShadedHit {
+  Vec3 emission;
+  Frame frame;
+  SurfaceBsdf bsdf;
+};
+
+ShadedHit shade_hit(const Scene &scene, const Hit &hit, const SurfacePoint &sp, const Ray &ray, float cone_width,
+                    bool anisotropic) {
+  const Vec3 wo = -ray.d;
+  // A material with a shading program is evaluated here; the others are read as they are.
+  const ShadingProgram *program = scene.program(sp.material);
+  if (const OpenPbrSurface *constant = scene.openpbr(sp.material)) {
+    const OpenPbrSurface m = program ? shade_openpbr(scene, hit, sp, ray.d, cone_width, anisotropic) : *constant;
+    Frame frame = shading_frame(sp, m.normal, wo);
+    if (m.specular_roughness_anisotropy > 0 || m.coat_roughness_anisotropy > 0)
+      frame = tangent_frame(sp, frame, m.tangent);
+    return {m.emission_radiance(), frame, SurfaceBsdf(OpenPbrBsdf(m, frame, sp.ng, wo))};
+  }
+  const PreviewSurface shaded = program ? shade(scene, hit, sp, ray.d, cone_width, anisotropic) : PreviewSurface{};
+  const PreviewSurface &mat = program ? shaded : scene.material(sp.material);
+  const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
+  const Frame frame = shading_frame(sp, mat.normal, wo);
+  return {mat.emissive_color, frame, SurfaceBsdf(PreviewSurfaceBsdf(mat, base_color, frame, sp.ng, wo))};
 }
 
 // Whether the path ends by Russian roulette at the bounce after `depth` (vertex.h).
@@ -198,26 +238,19 @@ bool advance_path(const Scene &scene, const CameraModel &camera, const Integrato
 
   const SurfacePoint sp = scene.surface_point(ray, hit);
   const float cone_width = cone_width_at<ScalarMath>(st.cone_width, st.cone_spread, hit.t);
-  // A material with a shading program is evaluated here; the others are read as they are.
-  const ShadingProgram *program = scene.program(sp.material);
-  const PreviewSurface shaded =
-      program ? shade(scene, hit, sp, ray.d, cone_width, st.delta_bounce) : PreviewSurface{};
-  const PreviewSurface &mat = program ? shaded : scene.material(sp.material);
   const Instance &inst = scene.instance(hit.instance);
-  const Vec3 wo = -ray.d;
+  const ShadedHit shaded = shade_hit(scene, hit, sp, ray, cone_width, st.delta_bounce);
+  const Frame &frame = shaded.frame;
+  const SurfaceBsdf &bsdf = shaded.bsdf;
 
-  if (mat.is_emissive() && (sp.front || inst.double_sided)) {
+  if (!is_black(shaded.emission) && (sp.front || inst.double_sided)) {
     int32_t index = scene.triangle_light(hit.instance, hit.triangle);
     if (index >= 0) {
-      emitted(lights[index], uint32_t(index), mat.emissive_color, hit.t);
+      emitted(lights[index], uint32_t(index), shaded.emission, hit.t);
     } else {
-      record(out, depth, beta * mat.emissive_color, st.volume_path, settings.clamp_indirect);
+      record(out, depth, beta * shaded.emission, st.volume_path, settings.clamp_indirect);
     }
   }
-
-  const Vec3 base_color = mat.use_vertex_color ? sp.vertex_color : mat.diffuse_color;
-  const Frame frame = shading_frame(sp, mat, wo);
-  const PreviewSurfaceBsdf bsdf(mat, base_color, frame, sp.ng, wo);
   if (depth == 0) {
     if (settings.surface_aovs) {
       // The normal AOV is the shading normal with the `normal` input applied.

@@ -6,6 +6,7 @@
 #include <unordered_map>
 
 #include "geometry/scene.h"
+#include "shading/openpbr_inputs.h"
 
 namespace tessera {
 
@@ -100,10 +101,7 @@ void ShadingProgram::texture(int dst, int st_src, int texture, Value scale, Valu
 }
 
 void ShadingProgram::bind(const std::string &input, int src, int component) {
-  Binding b{ShadingInput::count, input, src, component};
-  for (const InputInfo &i : kInputs)
-    if (input == i.name) b.input = i.input;
-  bindings_.push_back(b);
+  bindings_.push_back(Binding{-1, input, src, component});
   compiled_ = false;
 }
 
@@ -130,7 +128,9 @@ std::vector<uint32_t> ShadingProgram::slice_for(const std::vector<int> &register
   return {slice.rbegin(), slice.rend()};
 }
 
-void ShadingProgram::compile() {
+void ShadingProgram::compile(MaterialKind kind) {
+  kind_ = kind;
+  const bool openpbr = kind == MaterialKind::openpbr;
   auto fail = [](const std::string &what) { throw std::invalid_argument("shading program: " + what); };
   bool written[kRegisters] = {};
   for (size_t k = 0; k < code_.size(); ++k) {
@@ -147,25 +147,39 @@ void ShadingProgram::compile() {
            std::to_string(texture_specs_.size()));
     written[i.dst] = true;
   }
-  bound_.fill(-1);
+  bound_.assign(openpbr ? size_t(openpbr_input_count()) : size_t(ShadingInput::count), -1);
   std::vector<int> all_registers, cutout_registers;
   for (size_t k = 0; k < bindings_.size(); ++k) {
-    const Binding &b = bindings_[k];
+    Binding &b = bindings_[k];
     const std::string what = "binding " + std::to_string(k) + " ('" + b.name + "')";
-    if (b.input == ShadingInput::count) {
-      std::string names;
-      for (const InputInfo &i : kInputs) names += std::string(names.empty() ? "" : ", ") + i.name;
-      fail(what + " names no UsdPreviewSurface input (expected one of " + names + ")");
+    b.input = -1;
+    if (openpbr) {
+      b.input = openpbr_input_index(b.name);
+    } else {
+      for (const InputInfo &i : kInputs)
+        if (b.name == i.name) b.input = int(i.input);
     }
-    const int n = input_components(b.input);
+    if (b.input < 0) {
+      std::string names;
+      if (openpbr) {
+        for (int i = 0; i < openpbr_input_count(); ++i)
+          names += std::string(names.empty() ? "" : ", ") + openpbr_input_name(i);
+      } else {
+        for (const InputInfo &i : kInputs) names += std::string(names.empty() ? "" : ", ") + i.name;
+      }
+      fail(what + " names no " + (openpbr ? "OpenPBR parameter" : "UsdPreviewSurface input") + " (expected one of " +
+           names + ")");
+    }
+    const int n = openpbr ? openpbr_input_components(b.input) : input_components(ShadingInput(b.input));
     if (b.src < 0 || b.src >= kRegisters) fail(what + " reads register " + std::to_string(b.src) + ", outside 0..63");
     if (b.component < 0 || b.component + n > 4)
       fail(what + " reads components " + std::to_string(b.component) + ".." + std::to_string(b.component + n - 1) +
            " of a 4-component register");
     if (!written[b.src]) fail(what + " reads register " + std::to_string(b.src) + ", which no instruction writes");
-    bound_[size_t(b.input)] = int8_t(k);  // a later binding of the same input wins
+    bound_[size_t(b.input)] = int16_t(k);  // a later binding of the same input wins
     all_registers.push_back(b.src);
-    if (b.input == ShadingInput::opacity || b.input == ShadingInput::opacity_threshold)
+    if (!openpbr && (ShadingInput(b.input) == ShadingInput::opacity ||
+                     ShadingInput(b.input) == ShadingInput::opacity_threshold))
       cutout_registers.push_back(b.src);
   }
   all_ = slice_for(all_registers);
@@ -175,6 +189,13 @@ void ShadingProgram::compile() {
     textures_.push_back(
         std::make_shared<TextureRef>(t.path, parse_texture_wrap(t.wrap_s), parse_texture_wrap(t.wrap_t)));
   compiled_ = true;
+}
+
+bool ShadingProgram::binds_emission() const {
+  if (kind_ == MaterialKind::preview_surface) return binds(ShadingInput::emissive_color);
+  for (size_t k = 0; k < bound_.size(); ++k)
+    if (bound_[k] >= 0 && openpbr_input_is_emission(int(k))) return true;
+  return false;
 }
 
 bool ShadingProgram::has_cutout(const PreviewSurface &surface) const {
@@ -241,14 +262,14 @@ Vec3 vec3_of(const float *v) { return {v[0], v[1], v[2]}; }
 }  // namespace
 
 void ShadingProgram::shade(const ShadingContext &ctx, PreviewSurface *m) const {
-  if (all_.empty() && bindings_.empty()) return;
+  if (kind_ != MaterialKind::preview_surface || (all_.empty() && bindings_.empty())) return;
   Register regs[kRegisters];
   run(all_, ctx, regs);
   for (size_t k = 0; k < size_t(ShadingInput::count); ++k) {
     if (bound_[k] < 0) continue;
     const Binding &b = bindings_[size_t(bound_[k])];
     const float *v = &regs[b.src].v[b.component];
-    switch (b.input) {
+    switch (ShadingInput(b.input)) {
       case ShadingInput::diffuse_color: m->diffuse_color = vec3_of(v); break;
       case ShadingInput::emissive_color: m->emissive_color = vec3_of(v); break;
       case ShadingInput::specular_color: m->specular_color = vec3_of(v); break;
@@ -265,7 +286,19 @@ void ShadingProgram::shade(const ShadingContext &ctx, PreviewSurface *m) const {
   }
 }
 
+void ShadingProgram::shade(const ShadingContext &ctx, OpenPbrSurface *m) const {
+  if (kind_ != MaterialKind::openpbr || (all_.empty() && bindings_.empty())) return;
+  Register regs[kRegisters];
+  run(all_, ctx, regs);
+  for (size_t k = 0; k < bound_.size(); ++k) {
+    if (bound_[k] < 0) continue;
+    const Binding &b = bindings_[size_t(bound_[k])];
+    set_openpbr_input(m, int(k), &regs[b.src].v[b.component]);
+  }
+}
+
 bool ShadingProgram::cutout_hides(const ShadingContext &ctx, const PreviewSurface &surface) const {
+  if (kind_ != MaterialKind::preview_surface) return false;
   Register regs[kRegisters];
   run(cutout_, ctx, regs);
   auto value = [&](ShadingInput input, float constant) {

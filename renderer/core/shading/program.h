@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "materials/material_kind.h"
+#include "materials/openpbr.h"
 #include "materials/preview_surface.h"
 #include "math/vec.h"
 #include "shading/textures.h"
@@ -66,20 +68,29 @@ class ShadingProgram {
   void transform2d(int dst, int src, float rotation_degrees, std::array<float, 2> scale,
                    std::array<float, 2> translation);
   void texture(int dst, int st_src, int texture, Value scale, Value bias, Value fallback);
+  // `input`: a UsdPreviewSurface input name, or an OpenPBR parameter name for a program
+  // on an OpenPBR material; resolved by compile() against the material's kind.
   void bind(const std::string &input, int src, int component);
 
   // What Scene::add_material does with a copy: checks every instruction and binding
   // (std::invalid_argument naming the first bad one: a register read before it is
   // written, a register or texture index out of range, an unknown input), opens the
   // textures in the TextureSystem and cuts the slices.
-  void compile();
+  void compile(MaterialKind kind = MaterialKind::preview_surface);
+  MaterialKind kind() const { return kind_; }
 
   // `surface` with every bound input replaced by its value at ctx.
   void shade(const ShadingContext &ctx, PreviewSurface *surface) const;
+  // The same for a program compiled for an OpenPBR material.
+  void shade(const ShadingContext &ctx, OpenPbrSurface *surface) const;
   // Whether the cut-out hides the surface at ctx: opacity < opacityThreshold, either of
   // them bound or the constant of `surface`. Runs opacity's (and the threshold's) slice.
   bool cutout_hides(const ShadingContext &ctx, const PreviewSurface &surface) const;
-  bool binds(ShadingInput input) const { return bound_[size_t(input)] >= 0; }
+  bool binds(ShadingInput input) const {
+    return kind_ == MaterialKind::preview_surface && bound_[size_t(input)] >= 0;
+  }
+  // Whether a bound input feeds the emission (emissiveColor; OpenPBR's emission_*).
+  bool binds_emission() const;
   // opacityThreshold > 0 (constant) or bound, with opacity bound: a per-point cut-out.
   bool has_cutout(const PreviewSurface &surface) const;
   size_t instruction_count() const { return code_.size(); }
@@ -93,7 +104,7 @@ class ShadingProgram {
     Value a{}, b{}, c{};  // constant / fallback; texture scale, bias, fallback; transform
   };
   struct Binding {
-    ShadingInput input;
+    int input = -1;  // ShadingInput, or the openpbr_input_index; -1 until compile()
     std::string name;
     int src = 0, component = 0;
   };
@@ -114,7 +125,9 @@ class ShadingProgram {
   std::vector<std::string> primvar_names_;  // of primvar instructions, for messages
   // After compile():
   std::vector<std::shared_ptr<const TextureRef>> textures_;
-  std::array<int8_t, size_t(ShadingInput::count)> bound_{};  // index into bindings_, or -1
+  // Per input of the kind's table: index into bindings_, or -1.
+  std::vector<int16_t> bound_ = std::vector<int16_t>(size_t(ShadingInput::count), -1);
+  MaterialKind kind_ = MaterialKind::preview_surface;
   std::vector<uint32_t> all_, cutout_;  // instructions every binding needs; the cut-out's
   bool compiled_ = false;
 };
@@ -126,5 +139,8 @@ class ShadingProgram {
 // others (wide cones after rough bounces) trilinearly.
 PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
                      bool anisotropic = true);
+// The same for an OpenPBR material (Scene::openpbr(sp.material) is not null).
+OpenPbrSurface shade_openpbr(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
+                             bool anisotropic = true);
 
 }  // namespace tessera

@@ -26,13 +26,9 @@ struct BarycentricGradient {
   }
 };
 
-}  // namespace
-
-PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
-                     bool anisotropic) {
-  PreviewSurface m = scene.material(sp.material);
-  const ShadingProgram *program = scene.program(sp.material);
-  if (!program) return m;
+// Where a hit's program runs: its triangle, barycentrics and footprint.
+ShadingContext shading_context(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
+                               bool anisotropic) {
   const Instance &inst = scene.instance(hit.instance);
   const Mesh &mesh = scene.mesh(inst.mesh);
   ShadingContext ctx;
@@ -65,7 +61,27 @@ PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp,
     g.along(ax, &ctx.db1dx, &ctx.db2dx);
     g.along(ay, &ctx.db1dy, &ctx.db2dy);
   }
-  program->shade(ctx, &m);
+  return ctx;
+}
+
+}  // namespace
+
+PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
+                     bool anisotropic) {
+  PreviewSurface m = scene.material(sp.material);
+  const ShadingProgram *program = scene.program(sp.material);
+  if (!program) return m;
+  program->shade(shading_context(scene, hit, sp, dir, cone_width, anisotropic), &m);
+  return m;
+}
+
+OpenPbrSurface shade_openpbr(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
+                             bool anisotropic) {
+  const OpenPbrSurface *constant = scene.openpbr(sp.material);
+  OpenPbrSurface m = constant ? *constant : OpenPbrSurface{};
+  const ShadingProgram *program = scene.program(sp.material);
+  if (!program) return m;
+  program->shade(shading_context(scene, hit, sp, dir, cone_width, anisotropic), &m);
   return m;
 }
 
