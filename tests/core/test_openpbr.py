@@ -16,19 +16,35 @@ MATERIALS = {
     "eon_rough_diffuse": dict(base_color=(0.7, 0.5, 0.3), base_diffuse_roughness=0.8, specular_weight=0.0),
     "default": dict(),
     "anisotropic_plastic": dict(specular_roughness=0.4, specular_roughness_anisotropy=0.7),
-    "f82_metal": dict(base_metalness=1.0, base_color=(0.9, 0.6, 0.3), specular_color=(0.8, 0.9, 1.0),
-                      specular_roughness=0.35, specular_roughness_anisotropy=0.5),
+    "f82_metal": dict(
+        base_metalness=1.0,
+        base_color=(0.9, 0.6, 0.3),
+        specular_color=(0.8, 0.9, 1.0),
+        specular_roughness=0.35,
+        specular_roughness_anisotropy=0.5,
+    ),
     "rough_glass": dict(transmission_weight=1.0, specular_roughness=0.3),
     "thin_rough_glass": dict(transmission_weight=1.0, specular_roughness=0.3, geometry_thin_walled=True),
     "coated": dict(coat_weight=1.0, coat_roughness=0.25, base_color=(0.2, 0.4, 0.8)),
     "fuzz": dict(fuzz_weight=1.0, fuzz_roughness=0.5, base_color=(0.3, 0.3, 0.6)),
-    "full_stack": dict(base_metalness=0.3, transmission_weight=0.3, coat_weight=0.5, coat_roughness=0.3,
-                       coat_color=(0.9, 0.8, 0.7), fuzz_weight=0.4, specular_roughness=0.5,
-                       base_diffuse_roughness=0.5, specular_roughness_anisotropy=0.3),
+    "full_stack": dict(
+        base_metalness=0.3,
+        transmission_weight=0.3,
+        coat_weight=0.5,
+        coat_roughness=0.3,
+        coat_color=(0.9, 0.8, 0.7),
+        fuzz_weight=0.4,
+        specular_roughness=0.5,
+        base_diffuse_roughness=0.5,
+        specular_roughness_anisotropy=0.3,
+    ),
 }
 REFLECTIVE = [m for m in MATERIALS if m not in ("rough_glass",)]
 CHI2_CASES = [(m, a) for m in MATERIALS for a in (10.0, 50.0, 80.0)] + [
-    ("rough_glass", 130.0), ("thin_rough_glass", 160.0), ("full_stack", 120.0)]
+    ("rough_glass", 130.0),
+    ("thin_rough_glass", 160.0),
+    ("full_stack", 120.0),
+]
 # Significance 1% over the whole family of chi-square tests (Bonferroni).
 ALPHA = 0.01 / len(CHI2_CASES)
 
@@ -160,24 +176,47 @@ def test_white_furnace_smooth_glass_keeps_all_energy(theta):
 
 NO_GAIN = {
     "metal_white": dict(base_metalness=1.0, base_color=(1, 1, 1), specular_roughness=0.6),
-    "metal_f82_tinted": dict(base_metalness=1.0, base_color=(1, 1, 1), specular_color=(0.5, 0.8, 1.0),
-                             specular_roughness=0.3),
+    "metal_f82_tinted": dict(
+        base_metalness=1.0, base_color=(1, 1, 1), specular_color=(0.5, 0.8, 1.0), specular_roughness=0.3
+    ),
     "rough_glass": dict(transmission_weight=1.0, specular_roughness=0.5),
     "thin_rough_glass": dict(transmission_weight=1.0, specular_roughness=0.5, geometry_thin_walled=True),
     "coat_over_white": dict(base_color=(1, 1, 1), coat_weight=1.0, coat_roughness=0.2),
     "smooth_coat_over_white": dict(base_color=(1, 1, 1), coat_weight=1.0, coat_roughness=0.0),
     "fuzz_over_white": dict(base_color=(1, 1, 1), fuzz_weight=1.0, fuzz_roughness=0.3),
-    "full_stack_white": dict(base_color=(1, 1, 1), base_metalness=0.3, transmission_weight=0.3, coat_weight=0.5,
-                             coat_roughness=0.3, fuzz_weight=0.4, specular_roughness=0.5,
-                             base_diffuse_roughness=0.5, specular_roughness_anisotropy=0.5,
-                             subsurface_weight=0.2, subsurface_color=(1, 1, 1)),
+    # Charlie's lobe alone reflects 1.32 at grazing when this smooth: normalised (sheen.h).
+    "smooth_fuzz_over_white": dict(base_color=(1, 1, 1), fuzz_weight=1.0, fuzz_roughness=0.0),
+    "full_stack_white": dict(
+        base_color=(1, 1, 1),
+        base_metalness=0.3,
+        transmission_weight=0.3,
+        coat_weight=0.5,
+        coat_roughness=0.3,
+        fuzz_weight=0.4,
+        specular_roughness=0.5,
+        base_diffuse_roughness=0.5,
+        specular_roughness_anisotropy=0.5,
+        subsurface_weight=0.2,
+        subsurface_color=(1, 1, 1),
+    ),
 }
-# What the albedo-scaling layering is known to lose at most, measured (docs/materials.md):
-# single-scattering GGX (metal at roughness 0.6), the coat's and the fuzz's
-# (1 - E(wo)) (1 - E(wi)) coupling at both ends.
-KNOWN_LOSS = {"metal_white": 0.12, "metal_f82_tinted": 0.6, "rough_glass": 0.15, "thin_rough_glass": 0.15,
-              "coat_over_white": 0.15, "smooth_coat_over_white": 0.15, "fuzz_over_white": 0.35,
-              "full_stack_white": 0.35}
+# The lowest directional albedo each may have, from the model's known losses, measured
+# over these angles with 100k samples (docs/materials.md): single-scattering GGX (metal at
+# roughness 0.6 keeps 0.80 at 45 degrees, as PreviewSurface's metal does), F82's tint
+# dipping the grazing reflectance (0.54 at 85 degrees), solid glass's 1/eta^2 radiance
+# scale on the refracted part (0.46: radiance, not energy), the coat's and the fuzz's
+# (1 - E(wo)) (1 - E(wi)) coupling (0.90 and 0.84), the whole stack 0.79.
+FLOOR = {
+    "metal_white": 0.75,
+    "metal_f82_tinted": 0.5,
+    "rough_glass": 0.42,
+    "thin_rough_glass": 0.8,
+    "coat_over_white": 0.87,
+    "smooth_coat_over_white": 0.87,
+    "fuzz_over_white": 0.8,
+    "smooth_fuzz_over_white": 0.5,
+    "full_stack_white": 0.75,
+}
 
 
 @pytest.mark.parametrize("name", list(NO_GAIN))
@@ -185,7 +224,7 @@ KNOWN_LOSS = {"metal_white": 0.12, "metal_f82_tinted": 0.6, "rough_glass": 0.15,
 def test_white_furnace_never_gains_energy(name, theta):
     mean, err = _albedo(core.OpenPbrSurface(**NO_GAIN[name]), theta)
     assert np.all(mean <= 1 + 5 * err + TABLE_ERROR), (mean, err)
-    assert np.all(mean >= 1 - KNOWN_LOSS[name]), mean
+    assert np.all(mean >= FLOOR[name]), mean
 
 
 def test_geometry_opacity_passes_the_rest_straight_through():
@@ -200,17 +239,22 @@ def test_geometry_opacity_passes_the_rest_straight_through():
 
 
 PREVIEW_EQUIVALENTS = [
-    (dict(base_color=(0.6, 0.3, 0.2), specular_roughness=0.45, specular_ior=1.5),
-     dict(diffuse_color=(0.6, 0.3, 0.2), roughness=0.45, ior=1.5)),
-    (dict(base_color=(0.9, 0.6, 0.3), base_metalness=1.0, specular_roughness=0.3),
-     dict(diffuse_color=(0.9, 0.6, 0.3), metallic=1.0, roughness=0.3)),
+    (
+        dict(base_color=(0.6, 0.3, 0.2), specular_roughness=0.45, specular_ior=1.5),
+        dict(diffuse_color=(0.6, 0.3, 0.2), roughness=0.45, ior=1.5),
+    ),
+    (
+        dict(base_color=(0.9, 0.6, 0.3), base_metalness=1.0, specular_roughness=0.3),
+        dict(diffuse_color=(0.9, 0.6, 0.3), metallic=1.0, roughness=0.3),
+    ),
 ]
 
 
 @pytest.mark.parametrize("openpbr,preview", PREVIEW_EQUIVALENTS)
 def test_base_and_specular_alone_equal_the_preview_surface(openpbr, preview):
     """With every other lobe off, OpenPBR's base is UsdPreviewSurface's metallic workflow:
-    the same values and the same sampling density, to float rounding."""
+    the same values and the same sampling density, to float rounding (two formulations of
+    the GGX D: measured within 2.3e-5 relative at the metal's peak)."""
     a, b = core.OpenPbrSurface(**openpbr), core.PreviewSurface(**preview)
     rng = np.random.default_rng(8)
     wo = rng.normal(size=(3000, 3)).astype(np.float32)
@@ -218,23 +262,24 @@ def test_base_and_specular_alone_equal_the_preview_surface(openpbr, preview):
     wo[:, 2] = np.abs(wo[:, 2]) + 0.02
     wo /= np.linalg.norm(wo, axis=1, keepdims=True)
     wi /= np.linalg.norm(wi, axis=1, keepdims=True)
-    np.testing.assert_allclose(core.bsdf_eval(a, wo, wi), core.bsdf_eval(b, wo, wi), rtol=1e-5, atol=1e-7)
-    np.testing.assert_allclose(core.bsdf_pdf(a, wo, wi), core.bsdf_pdf(b, wo, wi), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(core.bsdf_eval(a, wo, wi), core.bsdf_eval(b, wo, wi), rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(core.bsdf_pdf(a, wo, wi), core.bsdf_pdf(b, wo, wi), rtol=1e-4, atol=1e-7)
 
 
 # --- through a Scene -------------------------------------------------------------------
+
 
 def _sphere_scene(material, light_radiance=1.0, sun=True):
     scene = core.Scene()
     m = scene.add_material(material)
     points, tris, normals = scenes.uv_sphere(1.0, rings=48)
-    mesh = scene.add_mesh(points, tris, np.full(len(tris), m, dtype=np.uint32), normals=normals,
-                          uvs=None)
+    mesh = scene.add_mesh(points, tris, np.full(len(tris), m, dtype=np.uint32), normals=normals, uvs=None)
     scene.add_instance(mesh, np.eye(4), prim_id=0)
     scene.add_light(core.Light(kind=core.LightKind.dome, radiance=(light_radiance,) * 3, camera_visible=True))
     if sun:
-        scene.add_light(core.Light(kind=core.LightKind.distant, radiance=(3, 3, 3), angle=5.0,
-                                   xform=scenes.rotate_x(-50)))
+        scene.add_light(
+            core.Light(kind=core.LightKind.distant, radiance=(3, 3, 3), angle=5.0, xform=scenes.rotate_x(-50))
+        )
     scene.set_camera(core.Camera(xform=scenes.translate(0, 0, 4), focal_length=50))
     scene.commit()
     return scene
@@ -253,17 +298,17 @@ def test_render_of_base_only_openpbr_matches_preview_surface(openpbr, preview):
     a = scenes.render(_sphere_scene(core.OpenPbrSurface(**openpbr)), s, ["color", "albedo", "normal"])
     s2 = scenes.settings(40, 40, samples=32, max_depth=6, seed=11)
     b = scenes.render(_sphere_scene(core.PreviewSurface(**preview)), s2, ["color", "albedo", "normal"])
-    hit = a.aovs["color"][..., 3] == 1
+    # Pixels the sphere covers in both (edge pixels' coverage differs with the seed).
+    hit = (a.aovs["color"][..., 3] == 1) & (b.aovs["color"][..., 3] == 1)
     assert hit.sum() > 300
     _assert_images_agree(a.aovs["color"][hit][:, :3], b.aovs["color"][hit][:, :3], 32, 32)
-    np.testing.assert_allclose(a.aovs["albedo"], b.aovs["albedo"], atol=2e-2)
+    np.testing.assert_allclose(a.aovs["albedo"][hit], b.aovs["albedo"][hit], atol=2e-2)
     np.testing.assert_array_equal(a.aovs["normal"][hit], b.aovs["normal"][hit])
 
 
 def test_white_furnace_render_of_a_white_openpbr_sphere_returns_the_dome():
     mat = core.OpenPbrSurface(base_color=(1, 1, 1), specular_roughness=0.5, base_diffuse_roughness=0.5)
-    r = scenes.render(_sphere_scene(mat, 0.5, sun=False), scenes.settings(40, 40, samples=32, max_depth=32),
-                      ["color"])
+    r = scenes.render(_sphere_scene(mat, 0.5, sun=False), scenes.settings(40, 40, samples=32, max_depth=32), ["color"])
     color = r.aovs["color"]
     hit = color[..., 3] == 1
     v = color[hit][:, :3].reshape(-1)
@@ -274,8 +319,9 @@ def test_white_furnace_render_of_a_white_openpbr_sphere_returns_the_dome():
 
 def test_full_stack_openpbr_sphere_renders_without_gain_or_nans():
     mat = core.OpenPbrSurface(**NO_GAIN["full_stack_white"])
-    r = scenes.render(_sphere_scene(mat, 0.5, sun=False), scenes.settings(32, 32, samples=32, max_depth=32),
-                      ["color", "albedo"])
+    r = scenes.render(
+        _sphere_scene(mat, 0.5, sun=False), scenes.settings(32, 32, samples=32, max_depth=32), ["color", "albedo"]
+    )
     color = r.aovs["color"]
     hit = color[..., 3] == 1
     v = color[hit][:, :3].reshape(-1)
@@ -288,8 +334,11 @@ def test_full_stack_openpbr_sphere_renders_without_gain_or_nans():
 
 def test_openpbr_emission_is_luminance_times_colour():
     scene = core.Scene()
-    m = scene.add_material(core.OpenPbrSurface(emission_luminance=3.0, emission_color=(1.0, 0.5, 0.25),
-                                               base_weight=0.0, specular_weight=0.0))
+    m = scene.add_material(
+        core.OpenPbrSurface(
+            emission_luminance=3.0, emission_color=(1.0, 0.5, 0.25), base_weight=0.0, specular_weight=0.0
+        )
+    )
     points, tris = scenes.quad(4.0)
     scenes.add_mesh(scene, points, tris, m)
     scene.set_camera(scenes.looking_down_camera(2.0, 10.0))
@@ -314,8 +363,7 @@ def test_program_binds_openpbr_parameters_by_name():
     points, tris, normals = scenes.uv_sphere(1.0, rings=48)
     scenes.add_mesh(scene, points, tris, m, normals)
     scene.add_light(core.Light(kind=core.LightKind.dome, radiance=(1, 1, 1), camera_visible=True))
-    scene.add_light(core.Light(kind=core.LightKind.distant, radiance=(3, 3, 3), angle=5.0,
-                               xform=scenes.rotate_x(-50)))
+    scene.add_light(core.Light(kind=core.LightKind.distant, radiance=(3, 3, 3), angle=5.0, xform=scenes.rotate_x(-50)))
     scene.set_camera(core.Camera(xform=scenes.translate(0, 0, 4), focal_length=50))
     scene.commit()
     b = scenes.render(scene, s, ["color"]).aovs["color"]

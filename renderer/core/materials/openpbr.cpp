@@ -333,6 +333,8 @@ bool OpenPbrBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
       const Vec3 h = coat_ggx_.sample_visible_normal(wo_mirror, u);
       wi = reflect(wo_mirror, h);
       wi.z *= side;
+      // A reflection below the surface is not this lobe's (its pdf counts wo's side only).
+      if (!same_hemisphere(wo, wi)) return false;
       break;
     }
     case kMetal:
@@ -346,6 +348,8 @@ bool OpenPbrBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
       const Vec3 h = spec_.sample_visible_normal(wo_mirror, u);
       wi = reflect(wo_mirror, h);
       wi.z *= side;
+      // A reflection below the surface is not this lobe's (its pdf counts wo's side only).
+      if (!same_hemisphere(wo, wi)) return false;
       break;
     }
     case kDielectric: {

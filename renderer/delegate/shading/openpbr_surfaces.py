@@ -30,8 +30,9 @@ OPENPBR_NODEDEF = "ND_open_pbr_surface_surfaceshader"
 _STANDARD_TO_OPENPBR = "NG_standard_surface_to_open_pbr_surface"
 # The geometry inputs that are vectors in tangent space in the core (normal maps): only a
 # driven one means anything; a constant is MaterialX's world-space default geomprop.
-GEOMETRY_VECTORS = {"geometry_normal": "normal", "geometry_coat_normal": "coat_normal",
-                    "geometry_tangent": "tangent"}
+GEOMETRY_VECTORS = {"geometry_normal": "normal", "geometry_coat_normal": "coat_normal", "geometry_tangent": "tangent"}
+# Not honoured: the coat's anisotropy follows geometry_tangent.
+UNSUPPORTED_GEOMETRY = {"geometry_coat_tangent"}
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ class Bound:
 def is_bound(value: object) -> bool:
     if isinstance(value, Bound):
         return True
-    if isinstance(value, (bool, int, float)):
+    if value is None or isinstance(value, (bool, int, float)):
         return False
     if isinstance(value, Sequence) and not isinstance(value, str):
         return not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
@@ -87,7 +88,11 @@ def nodedef_defaults(nodedef: str) -> dict[str, object]:
 
 def openpbr_defaults() -> dict[str, object]:
     """The OpenPBR parameters (without the geometry vectors) and their defaults."""
-    return {k: v for k, v in nodedef_defaults(OPENPBR_NODEDEF).items() if k not in GEOMETRY_VECTORS}
+    return {
+        k: v
+        for k, v in nodedef_defaults(OPENPBR_NODEDEF).items()
+        if k not in GEOMETRY_VECTORS and k not in UNSUPPORTED_GEOMETRY
+    }
 
 
 # --- the mappings -------------------------------------------------------------------------
@@ -113,7 +118,12 @@ def _constant(name: str, value: object, default: object, warnings: list[str], wh
 
 def _open_pbr(inputs: Mapping[str, object], warnings: list[str]) -> dict[str, object]:
     values = _with_defaults(OPENPBR_NODEDEF, inputs, warnings)
-    return {k: v for k, v in values.items() if k not in GEOMETRY_VECTORS or is_bound(v)}
+    for name in UNSUPPORTED_GEOMETRY:
+        if is_bound(values.get(name)):
+            warnings.append(f"input '{name}' is not honoured (the coat follows geometry_tangent)")
+    return {
+        k: v for k, v in values.items() if k not in UNSUPPORTED_GEOMETRY and (k not in GEOMETRY_VECTORS or is_bound(v))
+    }
 
 
 def _vec(x: object) -> tuple[float, ...] | float:
@@ -191,8 +201,11 @@ class _TranslationGraph:
         if cat == "multiply":
             a, b = get("in1"), get("in2")
             driven = a.driven | b.driven
-            through = a.passthrough if not b.driven and _is_one(b.value) else (
-                b.passthrough if not a.driven and _is_one(a.value) else None)
+            through = (
+                a.passthrough
+                if not b.driven and _is_one(b.value)
+                else (b.passthrough if not a.driven and _is_one(a.value) else None)
+            )
             return _Term(_binary(lambda x, y: x * y, a.value, b.value), through, driven)
         if cat == "mix":
             fg, bg, m = get("fg"), get("bg"), get("mix")
@@ -208,15 +221,13 @@ class _TranslationGraph:
             taken = in1 if ((v1.value > v2.value) if cat == "ifgreater" else (v1.value == v2.value)) else in2
             # The branch taken is exact only when the condition is a constant.
             cond_driven = v1.driven | v2.driven
-            return _Term(taken.value, None if cond_driven else taken.passthrough,
-                         taken.driven | cond_driven)
+            return _Term(taken.value, None if cond_driven else taken.passthrough, taken.driven | cond_driven)
         if cat == "dotproduct":
             a, b = get("in1"), get("in2")
             return _Term(float(sum(x * y for x, y in zip(a.value, b.value))), None, a.driven | b.driven)
         if cat == "power":
             a, b = get("in1"), get("in2")
-            return _Term(_binary(lambda x, y: math.pow(max(x, 0.0), y), a.value, b.value), None,
-                         a.driven | b.driven)
+            return _Term(_binary(lambda x, y: math.pow(max(x, 0.0), y), a.value, b.value), None, a.driven | b.driven)
         if cat == "extract":
             t, i = get("in"), get("index")
             return _Term(float(t.value[int(i.value)]), None, t.driven | i.driven)
@@ -242,13 +253,18 @@ def _standard_surface(inputs: Mapping[str, object], warnings: list[str]) -> dict
             out[param] = term.passthrough
             continue
         for name in sorted(term.driven):
-            warnings.append(f"input '{name}' is driven by a graph, but standard_surface's {param} is computed "
-                            f"from it (MaterialX's translation to OpenPBR): it uses its default "
-                            f"{defaults.get(name)}")
+            warnings.append(
+                f"input '{name}' is driven by a graph, but standard_surface's {param} is computed "
+                f"from it (MaterialX's translation to OpenPBR): it uses its default "
+                f"{defaults.get(name)}"
+            )
         value = term.value
         out[param] = bool(value) if param == "geometry_thin_walled" else value
-    for src, dst in (("normal", "geometry_normal"), ("coat_normal", "geometry_coat_normal"),
-                     ("tangent", "geometry_tangent")):
+    for src, dst in (
+        ("normal", "geometry_normal"),
+        ("coat_normal", "geometry_coat_normal"),
+        ("tangent", "geometry_tangent"),
+    ):
         if src in values and is_bound(values[src]):
             out[dst] = values[src]
     # Inputs the translation does not carry over, when set away from their defaults.
@@ -270,22 +286,38 @@ def _gltf_pbr(inputs: Mapping[str, object], warnings: list[str]) -> dict[str, ob
 
     # Renamed 1:1 (glTF's metallic-roughness core and KHR_materials_{ior, specular,
     # transmission, clearcoat, iridescence}).
-    for src, dst in (("base_color", "base_color"), ("metallic", "base_metalness"),
-                     ("roughness", "specular_roughness"), ("ior", "specular_ior"),
-                     ("specular", "specular_weight"), ("specular_color", "specular_color"),
-                     ("transmission", "transmission_weight"), ("clearcoat", "coat_weight"),
-                     ("clearcoat_roughness", "coat_roughness"), ("iridescence", "thin_film_weight"),
-                     ("iridescence_ior", "thin_film_ior"), ("sheen_roughness", "fuzz_roughness"),
-                     ("emissive", "emission_color"), ("emissive_strength", "emission_luminance"),
-                     ("anisotropy_strength", "specular_roughness_anisotropy"),
-                     ("normal", "geometry_normal"), ("clearcoat_normal", "geometry_coat_normal"),
-                     ("tangent", "geometry_tangent")):
+    for src, dst in (
+        ("base_color", "base_color"),
+        ("metallic", "base_metalness"),
+        ("roughness", "specular_roughness"),
+        ("ior", "specular_ior"),
+        ("specular", "specular_weight"),
+        ("specular_color", "specular_color"),
+        ("transmission", "transmission_weight"),
+        ("clearcoat", "coat_weight"),
+        ("clearcoat_roughness", "coat_roughness"),
+        ("iridescence", "thin_film_weight"),
+        ("iridescence_ior", "thin_film_ior"),
+        ("sheen_roughness", "fuzz_roughness"),
+        ("emissive", "emission_color"),
+        ("emissive_strength", "emission_luminance"),
+        ("anisotropy_strength", "specular_roughness_anisotropy"),
+        ("normal", "geometry_normal"),
+        ("clearcoat_normal", "geometry_coat_normal"),
+        ("tangent", "geometry_tangent"),
+    ):
         if v.get(src) is not None:
             out[dst] = v[src]
     for name in ("normal", "clearcoat_normal", "tangent"):
         if v.get(name) is not None and not is_bound(v[name]):
-            out.pop({"normal": "geometry_normal", "clearcoat_normal": "geometry_coat_normal",
-                     "tangent": "geometry_tangent"}[name], None)
+            out.pop(
+                {
+                    "normal": "geometry_normal",
+                    "clearcoat_normal": "geometry_coat_normal",
+                    "tangent": "geometry_tangent",
+                }[name],
+                None,
+            )
     out["base_weight"] = 1.0
     # KHR_materials_clearcoat: a fixed IOR of 1.5, layered by albedo scaling alone.
     out["coat_ior"] = 1.5
