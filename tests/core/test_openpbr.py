@@ -302,8 +302,11 @@ def test_render_of_base_only_openpbr_matches_preview_surface(openpbr, preview):
     hit = (a.aovs["color"][..., 3] == 1) & (b.aovs["color"][..., 3] == 1)
     assert hit.sum() > 300
     _assert_images_agree(a.aovs["color"][hit][:, :3], b.aovs["color"][hit][:, :3], 32, 32)
-    np.testing.assert_allclose(a.aovs["albedo"][hit], b.aovs["albedo"][hit], atol=2e-2)
-    np.testing.assert_array_equal(a.aovs["normal"][hit], b.aovs["normal"][hit])
+    # With the same seed the first hits are the same points: the normal AOV is the same
+    # and the albedo AOV the same estimate (to the rounding of the two BSDFs).
+    c = scenes.render(_sphere_scene(core.PreviewSurface(**preview)), s, ["color", "albedo", "normal"])
+    np.testing.assert_array_equal(a.aovs["normal"], c.aovs["normal"])
+    np.testing.assert_allclose(a.aovs["albedo"], c.aovs["albedo"], rtol=1e-4, atol=1e-6)
 
 
 def test_white_furnace_render_of_a_white_openpbr_sphere_returns_the_dome():
@@ -378,3 +381,67 @@ def test_program_on_openpbr_rejects_preview_surface_names():
         core.Scene().add_material(core.OpenPbrSurface(), prog)
     # The same program is fine on a PreviewSurface.
     core.Scene().add_material(core.PreviewSurface(), prog)
+
+
+# --- bit identity ------------------------------------------------------------------------
+
+OPENPBR_IN_BOX = dict(
+    base_color=(0.6, 0.2, 0.1),
+    coat_weight=0.6,
+    coat_roughness=0.2,
+    fuzz_weight=0.3,
+    base_metalness=0.2,
+    specular_roughness_anisotropy=0.4,
+    geometry_opacity=0.8,
+)
+
+
+def _box_with_openpbr(core_module):
+    """tests/core/test_path_stream.py's box with its glossy sphere made OpenPBR and its
+    glass sphere OpenPBR glass."""
+    from .test_path_stream import _box_scene
+
+    scene = _box_scene(core_module)
+    scene.set_material(2, core_module.OpenPbrSurface(**OPENPBR_IN_BOX))
+    scene.set_material(3, core_module.OpenPbrSurface(transmission_weight=1.0, specular_roughness=0.1))
+    scene.commit()
+    return scene
+
+
+def test_the_stream_gives_the_bits_of_one_path_at_a_time_with_openpbr():
+    from .test_path_stream import _assert_same_bits, _render
+
+    scene = _box_with_openpbr(core)
+    _assert_same_bits(_render(core, scene, 0), _render(core, scene, 1))
+
+
+def test_the_avx512_build_gives_the_bits_of_the_baseline_build_with_openpbr(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from tessera.renderer.core_build import cpu_runs_avx512
+
+    from .test_path_stream import _assert_same_bits
+
+    if not cpu_runs_avx512():
+        pytest.skip("this CPU does not run x86-64-v4 code")
+    if os.environ.get("TESSERA_CORE"):
+        pytest.skip("TESSERA_CORE chooses the build this process imports")
+    repo = Path(__file__).resolve().parents[2]
+    out = {}
+    for build in ("baseline", "avx512"):
+        path = tmp_path / f"{build}.npz"
+        code = (
+            "import sys\nimport numpy as np\nfrom tessera.renderer import _core as core\n"
+            "from tests.core.test_openpbr import _box_with_openpbr\n"
+            "from tests.core.test_path_stream import _render\n"
+            f"assert core.__name__ == 'tessera.renderer._core_{build}'\n"
+            "np.savez(sys.argv[1], **_render(core, _box_with_openpbr(core), -1))\n"
+        )
+        env = {**os.environ, "TESSERA_CORE": build}
+        subprocess.run([sys.executable, "-c", code, str(path)], check=True, env=env, cwd=repo, timeout=300)
+        with np.load(path) as data:
+            out[build] = {name: data[name] for name in data.files}
+    _assert_same_bits(out["baseline"], out["avx512"])

@@ -1,4 +1,6 @@
 """UsdShade networks for the core's shading programs: nodes.py (the UsdPreviewSurface
 spec's nodes, inputs and defaults), network.py (the compiler: connections, registers,
 bad-network warnings), program.py (the program description CoreSink hands the core),
-textures.py (texture preparation: Ar resolution, usdz, UDIM, colour, the .tx cache)."""
+textures.py (texture preparation: Ar resolution, usdz, UDIM, colour, the .tx cache),
+openpbr_surfaces.py (MaterialX open_pbr_surface, standard_surface and gltf_pbr onto the
+core's OpenPbrSurface parameters)."""
