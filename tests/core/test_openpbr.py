@@ -445,3 +445,18 @@ def test_the_avx512_build_gives_the_bits_of_the_baseline_build_with_openpbr(tmp_
         with np.load(path) as data:
             out[build] = {name: data[name] for name in data.files}
     _assert_same_bits(out["baseline"], out["avx512"])
+
+
+def test_a_program_driving_openpbr_emission_makes_its_triangles_lights():
+    prog = core.ShadingProgram()
+    prog.constant(0, (2.0, 1.0, 0.5, 1.0))
+    prog.bind("emission_color", 0, 0)
+    scene = core.Scene()
+    m = scene.add_material(core.OpenPbrSurface(emission_luminance=1.5, base_weight=0.0, specular_weight=0.0), prog)
+    points, tris = scenes.quad(4.0)
+    scenes.add_mesh(scene, points, tris, m)
+    scene.set_camera(scenes.looking_down_camera(2.0, 10.0))
+    scene.commit()
+    assert scene.light_count == 2
+    r = scenes.render(scene, scenes.settings(8, 8, samples=4), ["color"])
+    np.testing.assert_allclose(r.aovs["color"][..., :3], np.broadcast_to((3.0, 1.5, 0.75), (8, 8, 3)), rtol=1e-5)
