@@ -460,3 +460,17 @@ def test_a_program_driving_openpbr_emission_makes_its_triangles_lights():
     assert scene.light_count == 2
     r = scenes.render(scene, scenes.settings(8, 8, samples=4), ["color"])
     np.testing.assert_allclose(r.aovs["color"][..., :3], np.broadcast_to((3.0, 1.5, 0.75), (8, 8, 3)), rtol=1e-5)
+
+
+def test_set_material_switches_kinds_both_ways():
+    preview = core.PreviewSurface(diffuse_color=(0.6, 0.3, 0.2), roughness=0.45)
+    s = scenes.settings(24, 24, samples=8, seed=4)
+    expected = scenes.render(_sphere_scene(preview), s, ["color"]).aovs["color"]
+    scene = _sphere_scene(core.OpenPbrSurface(base_color=(0.1, 0.9, 0.1), coat_weight=1.0))
+    scene.set_material(0, preview)
+    scene.commit()
+    np.testing.assert_array_equal(scenes.render(scene, s, ["color"]).aovs["color"], expected)
+    scene.set_material(0, core.OpenPbrSurface(base_color=(0.6, 0.3, 0.2), specular_roughness=0.45))
+    scene.commit()
+    again = scenes.render(scene, s, ["color"]).aovs["color"]
+    np.testing.assert_allclose(again, expected, rtol=1e-4, atol=1e-5)
