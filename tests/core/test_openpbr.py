@@ -474,3 +474,45 @@ def test_set_material_switches_kinds_both_ways():
     scene.commit()
     again = scenes.render(scene, s, ["color"]).aovs["color"]
     np.testing.assert_allclose(again, expected, rtol=1e-4, atol=1e-5)
+
+
+def test_extreme_parameters_give_finite_non_negative_values():
+    """Random materials from the parameters' corners (0, 1, index-matched IORs, thin or
+    not): samples, values, densities and albedos stay finite and non-negative."""
+    rng = np.random.default_rng(0)
+    floats = [
+        "base_weight",
+        "base_diffuse_roughness",
+        "base_metalness",
+        "specular_weight",
+        "specular_roughness",
+        "specular_roughness_anisotropy",
+        "transmission_weight",
+        "subsurface_weight",
+        "fuzz_weight",
+        "fuzz_roughness",
+        "coat_weight",
+        "coat_roughness",
+        "coat_roughness_anisotropy",
+        "coat_darkening",
+        "geometry_opacity",
+    ]
+    colours = ["base_color", "specular_color", "transmission_color", "coat_color", "fuzz_color", "subsurface_color"]
+    for _ in range(150):
+        kw = {f: float(rng.choice([0.0, 1.0, rng.random()])) for f in floats}
+        kw["specular_ior"] = float(rng.choice([1.0, 0.5, 1.5, 3.0, rng.uniform(0.3, 4)]))
+        kw["coat_ior"] = float(rng.choice([1.0, 1.6, 3.0]))
+        kw["geometry_thin_walled"] = bool(rng.random() < 0.3)
+        kw.update({c: tuple(float(x) for x in rng.choice([0.0, 0.5, 1.0], 3)) for c in colours})
+        mat = core.OpenPbrSurface(**kw)
+        wo = rng.normal(size=(500, 3)).astype(np.float32)
+        wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+        wi, weight, pdf, delta, ok = core.bsdf_sample(mat, wo, rng.random((500, 3), dtype=np.float32))
+        for name, values in (
+            ("weight", weight),
+            ("pdf", pdf),
+            ("f", core.bsdf_eval(mat, wo, wi)),
+            ("bsdf_pdf", core.bsdf_pdf(mat, wo, wi)),
+            ("albedo", core.bsdf_albedo(mat, wo)),
+        ):
+            assert np.all(np.isfinite(values)) and np.all(values >= 0), (name, kw)

@@ -64,6 +64,10 @@ OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, V
   const float f0 = std::min(0.99999f, tessera::clamp01(m.specular_weight) * f0_from_ior(eta_s));
   const float eps = (eta_s >= 1 ? 1.0f : -1.0f) * std::sqrt(f0);
   eta_ = (1 + eps) / (1 - eps);
+  // An index-matched dielectric (specular_weight 0, or ior 1 against its medium) does not
+  // bend light at any roughness, where Walter's half vector degenerates: its transmission
+  // is then a straight pass-through (a delta lobe), its reflection nothing.
+  index_matched_ = std::fabs(eta_ - 1) < 1e-3f;
   spec_f0_ = f0;
   has_specular_ = f0 > 0;
   spec_tint_ = clamp01(m.specular_color);
@@ -174,7 +178,8 @@ Vec3 OpenPbrBsdf::base_attenuation(float a, float b) const {
 
 bool OpenPbrBsdf::has_non_delta_lobe() const {
   return w_[kFuzz] > 0 || w_[kDiffuse] > 0 || (w_[kCoat] > 0 && !coat_ggx_.effectively_smooth()) ||
-         ((w_[kMetal] > 0 || w_[kSpecular] > 0 || w_[kDielectric] > 0) && !spec_.effectively_smooth());
+         ((w_[kMetal] > 0 || w_[kSpecular] > 0 || (w_[kDielectric] > 0 && !index_matched_)) &&
+          !spec_.effectively_smooth());
 }
 
 BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
@@ -186,7 +191,7 @@ BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
   const float op = opacity_;
   const bool rough = !spec_.effectively_smooth();
   const float opaque = (1 - metal_) * (1 - trans_);
-  const float dielectric = (1 - metal_) * trans_;
+  const float dielectric = index_matched_ ? 0.0f : (1 - metal_) * trans_;
   const float eta_thin = eta_ < 1 ? 1 / eta_ : eta_;
 
   if (same_hemisphere(wo, wi)) {
@@ -353,6 +358,8 @@ bool OpenPbrBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
       break;
     }
     case kDielectric: {
+      if (index_matched_)
+        return delta(-wo_world_, base_attenuation(co, co) * trans_tint_ * (op * dielectric / w_[kDielectric]));
       const float eta_thin = eta_ < 1 ? 1 / eta_ : eta_;
       if (spec_.effectively_smooth()) {
         const float F = thin_ ? fresnel_dielectric(co, eta_thin) : fresnel_dielectric(wo.z, eta_);

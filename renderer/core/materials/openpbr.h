@@ -109,6 +109,7 @@ class OpenPbrBsdf {
   Vec3 spec_tint_;     // specular_color
   bool has_specular_;
   float eta_;          // the dielectric's relative IOR (after the coat and specular_weight)
+  bool index_matched_; // eta_ within 1e-3 of 1: transmission passes straight through
   Vec3 trans_tint_;
   Vec3 metal_f0_, metal_b_;  // F82: F = Schlick(F0) - b mu (1 - mu)^6
   float metal_weight_;       // specular_weight
