@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "materials/material_kind.h"
+#include "materials/openpbr.h"
 #include "materials/preview_surface.h"
 #include "math/vec.h"
 #include "shading/ops.h"
@@ -74,20 +76,29 @@ class ShadingProgram {
   // params its constants; an unknown name or a wrong source count is invalid_argument
   // at once (it names no instruction yet).
   void op(const std::string &name, int dst, const std::vector<int> &srcs, const std::vector<float> &params);
+  // `input`: a UsdPreviewSurface input name, or an OpenPBR parameter name for a program
+  // on an OpenPBR material; resolved by compile() against the material's kind.
   void bind(const std::string &input, int src, int component);
 
   // What Scene::add_material does with a copy: checks every instruction and binding
   // (std::invalid_argument naming the first bad one: a register read before it is
   // written, a register or texture index out of range, an unknown input), opens the
   // textures in the TextureSystem and cuts the slices.
-  void compile();
+  void compile(MaterialKind kind = MaterialKind::preview_surface);
+  MaterialKind kind() const { return kind_; }
 
   // `surface` with every bound input replaced by its value at ctx.
   void shade(const ShadingContext &ctx, PreviewSurface *surface) const;
+  // The same for a program compiled for an OpenPBR material.
+  void shade(const ShadingContext &ctx, OpenPbrSurface *surface) const;
   // Whether the cut-out hides the surface at ctx: opacity < opacityThreshold, either of
   // them bound or the constant of `surface`. Runs opacity's (and the threshold's) slice.
   bool cutout_hides(const ShadingContext &ctx, const PreviewSurface &surface) const;
-  bool binds(ShadingInput input) const { return bound_[size_t(input)] >= 0; }
+  bool binds(ShadingInput input) const {
+    return kind_ == MaterialKind::preview_surface && bound_[size_t(input)] >= 0;
+  }
+  // Whether a bound input feeds the emission (emissiveColor; OpenPBR's emission_*).
+  bool binds_emission() const;
   // opacityThreshold > 0 (constant) or bound, with opacity bound: a per-point cut-out.
   bool has_cutout(const PreviewSurface &surface) const;
   size_t instruction_count() const { return code_.size(); }
@@ -109,7 +120,7 @@ class ShadingProgram {
     int source(int k) const { return op == Op::generic ? srcs[size_t(k)] : src; }
   };
   struct Binding {
-    ShadingInput input;
+    int input = -1;  // ShadingInput, or the openpbr_input_index; -1 until compile()
     std::string name;
     int src = 0, component = 0;
   };
@@ -128,7 +139,9 @@ class ShadingProgram {
   std::vector<std::string> primvar_names_;  // of primvar instructions, for messages
   // After compile():
   std::vector<std::shared_ptr<const TextureRef>> textures_;
-  std::array<int8_t, size_t(ShadingInput::count)> bound_{};  // index into bindings_, or -1
+  // Per input of the kind's table: index into bindings_, or -1.
+  std::vector<int16_t> bound_ = std::vector<int16_t>(size_t(ShadingInput::count), -1);
+  MaterialKind kind_ = MaterialKind::preview_surface;
   std::vector<uint32_t> all_, cutout_;  // instructions every binding needs; the cut-out's
   bool compiled_ = false;
 };
@@ -140,5 +153,8 @@ class ShadingProgram {
 // others (wide cones after rough bounces) trilinearly.
 PreviewSurface shade(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
                      bool anisotropic = true);
+// The same for an OpenPBR material (Scene::openpbr(sp.material) is not null).
+OpenPbrSurface shade_openpbr(const Scene &scene, const Hit &hit, const SurfacePoint &sp, Vec3 dir, float cone_width,
+                             bool anisotropic = true);
 
 }  // namespace tessera
