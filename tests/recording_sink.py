@@ -50,6 +50,7 @@ class RecordingSink:
     meshes: list[MeshData] = field(default_factory=list)
     materials: list[MaterialDesc] = field(default_factory=list)
     programs: list[ShadingProgramDesc | None] = field(default_factory=list)  # per material
+    openpbr: list[dict | None] = field(default_factory=list)  # per material: OpenPBR constants
     instances: list[InstanceRecord] = field(default_factory=list)
     lights: list[LightDesc] = field(default_factory=list)
     camera: CameraDesc | None = None
@@ -76,10 +77,11 @@ class RecordingSink:
             mesh.normals = normals
         self.calls.append(("set_mesh_points", geometry))
 
-    def add_material(self, material: MaterialDesc,
-                     program: ShadingProgramDesc | None = None) -> int:
-        if program is not None:
+    def add_material(self, material: MaterialDesc, program: ShadingProgramDesc | None = None,
+                     openpbr: dict[str, object] | None = None) -> int:
+        if program is not None and openpbr is None:
             program.validate()  # what the core's add_material checks
+        self.openpbr.append(openpbr)
         self.materials.append(material)
         self.programs.append(program)
         return len(self.materials) - 1

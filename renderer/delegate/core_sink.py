@@ -9,6 +9,7 @@ import numpy as np
 
 from tessera.renderer import _core
 from tessera.renderer.delegate.records import CameraDesc, LightDesc, MaterialDesc, MeshData, VolumeDesc
+from tessera.renderer.delegate.shading.openpbr_surfaces import openpbr_surface
 from tessera.renderer.delegate.shading.program import (
     Constant,
     Op,
@@ -89,9 +90,10 @@ class CoreSink:
         self.scene.set_mesh_points(geometry, np.ascontiguousarray(points, dtype=np.float32),
                                    normals=_float32(normals))
 
-    def add_material(self, material: MaterialDesc,
-                     program: ShadingProgramDesc | None = None) -> int:
-        surface = _core.PreviewSurface(**dataclasses.asdict(material))
+    def add_material(self, material: MaterialDesc, program: ShadingProgramDesc | None = None,
+                     openpbr: dict[str, object] | None = None) -> int:
+        surface = (openpbr_surface(openpbr) if openpbr is not None
+                   else _core.PreviewSurface(**dataclasses.asdict(material)))
         if program is None:
             return int(self.scene.add_material(surface))
         return int(self.scene.add_material(surface, program=shading_program(program)))

@@ -55,6 +55,17 @@ class ResolvedMaterial:
     openpbr: dict[str, object] | None = None
 
 
+def is_emissive(resolved: ResolvedMaterial) -> bool:
+    """Whether a material may emit: a constant emission, or a program driving one."""
+    bound = resolved.program.bound_inputs() if resolved.program is not None else set()
+    if resolved.openpbr is not None:
+        luminance = resolved.openpbr.get("emission_luminance", 0.0)
+        color = resolved.openpbr.get("emission_color", (1.0, 1.0, 1.0))
+        constant = isinstance(luminance, (int, float)) and luminance > 0 and max(color) > 0
+        return constant or bool(bound & {"emission_luminance", "emission_color"})
+    return max(resolved.desc.emissive_color) > 0 or "emissiveColor" in bound
+
+
 def binding_purpose(purpose: str) -> str:
     """A `materialBindingPurposes` entry as a UsdShade material purpose. UsdShade's
     `allPurpose` token is the empty token (UsdShadeTokens->allPurpose); Houdini writes the

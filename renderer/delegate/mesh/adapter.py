@@ -248,10 +248,9 @@ class MeshAdapter:
     def _material_id(self, resolved: mat.ResolvedMaterial) -> int:
         found = self._material_ids.get(resolved.key)
         if found is None:
-            found = self.context.sink.add_material(resolved.desc, resolved.program)
+            found = self.context.sink.add_material(resolved.desc, resolved.program, resolved.openpbr)
             self._material_ids[resolved.key] = found
-            self.emissive = self.emissive or max(resolved.desc.emissive_color) > 0 or (
-                resolved.program is not None and "emissiveColor" in resolved.program.bound_inputs())
+            self.emissive = self.emissive or mat.is_emissive(resolved)
         return found
 
     def _resolve_material(self, target: Usd.Prim, mesh_path: str, geometry: MeshGeometry,
