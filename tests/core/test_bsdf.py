@@ -110,9 +110,9 @@ def test_sampling_matches_pdf_chi_square(name, theta):
     assert p_value > ALPHA, f"{name} at {theta} deg: chi2={chi2:.1f}, p={p_value:.2e}"
 
 
-@pytest.mark.parametrize("name", list(MATERIALS))
-def test_sample_weight_is_value_over_pdf(name):
-    mat = _material(name)
+def check_sample_weight_is_value_over_pdf(mat) -> None:
+    """sample()'s weight and pdf are eval()'s f / pdf and pdf() at the sampled directions
+    (shared with the OpenPBR tests: any BSDF kind)."""
     wo = _direction(35.0)
     wi, weight, pdf, delta, ok = _sample(mat, wo, 4000, seed=7)
     good = ok.astype(bool) & ~delta.astype(bool)
@@ -125,9 +125,8 @@ def test_sample_weight_is_value_over_pdf(name):
     np.testing.assert_allclose(f / p[:, None], weight[good], rtol=1e-5, atol=0)
 
 
-@pytest.mark.parametrize("name", OPAQUE)
-def test_reflection_is_reciprocal(name):
-    mat = _material(name)
+def check_reflection_is_reciprocal(mat, atol: float = 0.0) -> None:
+    """f(a, b) / |cos b| == f(b, a) / |cos a| over random pairs above the surface."""
     rng = np.random.default_rng(3)
     n = 2000
     a = rng.normal(size=(n, 3)).astype(np.float32)
@@ -140,7 +139,17 @@ def test_reflection_is_reciprocal(name):
     f_ba = core.bsdf_eval(mat, b, a) / a[:, 2:3]
     # Float32 evaluations in either order: equal up to rounding (2e-5 is some 160 ulps;
     # measured: within 4e-6).
-    np.testing.assert_allclose(f_ab, f_ba, rtol=2e-5, atol=0)
+    np.testing.assert_allclose(f_ab, f_ba, rtol=2e-5, atol=atol)
+
+
+@pytest.mark.parametrize("name", list(MATERIALS))
+def test_sample_weight_is_value_over_pdf(name):
+    check_sample_weight_is_value_over_pdf(_material(name))
+
+
+@pytest.mark.parametrize("name", OPAQUE)
+def test_reflection_is_reciprocal(name):
+    check_reflection_is_reciprocal(_material(name))
 
 
 @pytest.mark.parametrize("name", list(MATERIALS))

@@ -10,7 +10,13 @@ import pytest
 from tessera.renderer import _core as core
 
 from . import scenes
-from .test_bsdf import _direction, _sample, chi_square_p_value
+from .test_bsdf import (
+    _direction,
+    _sample,
+    check_reflection_is_reciprocal,
+    check_sample_weight_is_value_over_pdf,
+    chi_square_p_value,
+)
 
 MATERIALS = {
     "eon_rough_diffuse": dict(base_color=(0.7, 0.5, 0.3), base_diffuse_roughness=0.8, specular_weight=0.0),
@@ -93,32 +99,12 @@ def test_sampling_matches_pdf_chi_square(name, theta):
 
 @pytest.mark.parametrize("name", list(MATERIALS))
 def test_sample_weight_is_value_over_pdf(name):
-    mat = _material(name)
-    wo = _direction(35.0)
-    wi, weight, pdf, delta, ok = _sample(mat, wo, 4000, seed=7)
-    good = ok.astype(bool) & ~delta.astype(bool)
-    wos = np.ascontiguousarray(np.broadcast_to(wo, (good.sum(), 3)), dtype=np.float32)
-    f = core.bsdf_eval(mat, wos, np.ascontiguousarray(wi[good]))
-    p = core.bsdf_pdf(mat, wos, np.ascontiguousarray(wi[good]))
-    np.testing.assert_allclose(p, pdf[good], rtol=1e-5, atol=0)
-    np.testing.assert_allclose(f / p[:, None], weight[good], rtol=1e-5, atol=0)
+    check_sample_weight_is_value_over_pdf(_material(name))
 
 
 @pytest.mark.parametrize("name", REFLECTIVE)
 def test_reflection_is_reciprocal(name):
-    mat = _material(name)
-    rng = np.random.default_rng(3)
-    n = 2000
-    a = rng.normal(size=(n, 3)).astype(np.float32)
-    b = rng.normal(size=(n, 3)).astype(np.float32)
-    a[:, 2] = np.abs(a[:, 2]) + 0.05
-    b[:, 2] = np.abs(b[:, 2]) + 0.05
-    a /= np.linalg.norm(a, axis=1, keepdims=True)
-    b /= np.linalg.norm(b, axis=1, keepdims=True)
-    f_ab = core.bsdf_eval(mat, a, b) / b[:, 2:3]
-    f_ba = core.bsdf_eval(mat, b, a) / a[:, 2:3]
-    # Float32 evaluations in either order: equal up to rounding.
-    np.testing.assert_allclose(f_ab, f_ba, rtol=2e-5, atol=1e-7)
+    check_reflection_is_reciprocal(_material(name), atol=1e-7)
 
 
 def test_thin_walled_transmission_is_reciprocal():
