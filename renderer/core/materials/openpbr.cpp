@@ -8,6 +8,7 @@
 #include "materials/eon.h"
 #include "materials/fresnel.h"
 #include "materials/ggx_albedo.h"
+#include "materials/rough_dielectric.h"
 #include "materials/sheen.h"
 #include "sampling/warp.h"
 
@@ -248,31 +249,15 @@ BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
   }
 
   if (dielectric > 0 && !thin_ && rough) {
-    // Rough dielectric (Walter et al. 2007); the side of wo picks the relative IOR.
-    const float cos_o = wo.z, cos_i = wi.z;
-    const bool reflect = cos_o * cos_i > 0;
-    float etap = 1;
-    if (!reflect) etap = cos_o > 0 ? eta_ : 1 / eta_;
-    Vec3 wm = wi * etap + wo;
-    if (length_squared(wm) > 0) {
-      wm = normalize(wm);
-      if (wm.z < 0) wm = -wm;
-      if (!(dot(wm, wi) * cos_i < 0 || dot(wm, wo) * cos_o < 0)) {
-        const float F = fresnel_dielectric(dot(wo, wm), eta_);
-        const Vec3 k = base_attenuation(co, ci) * (op * dielectric);
-        const float vn = spec_.visible_normal_pdf(wo.z < 0 ? -wo : wo, wm);
-        if (reflect) {
-          v.specular += k * spec_tint_ * (spec_.D(wm) * spec_.G2(wo, wi) * F / (4 * co));
-          pdf += w_[kDielectric] * F * vn / (4 * std::fabs(dot(wo, wm)));
-        } else {
-          const float s = dot(wi, wm) + dot(wo, wm) / etap;
-          const float denom = sqr(s) * cos_i * cos_o;
-          float f = spec_.D(wm) * (1 - F) * spec_.G2(wo, wi) * std::fabs(dot(wi, wm) * dot(wo, wm) / denom);
-          f /= sqr(etap);  // radiance is compressed entering a denser medium
-          v.specular += k * trans_tint_ * (f * ci);
-          pdf += w_[kDielectric] * (1 - F) * vn * std::fabs(dot(wi, wm)) / sqr(s);
-        }
+    const RoughDielectricValue r = rough_dielectric(spec_, wo, wi, eta_);
+    if (r.valid) {
+      const Vec3 k = base_attenuation(co, ci) * (op * dielectric);
+      if (r.reflect) {
+        v.specular += k * spec_tint_ * r.f;
+      } else {
+        v.specular += k * trans_tint_ * (r.f * ci);
       }
+      pdf += w_[kDielectric] * r.pdf;
     }
   }
   if (pdf_out) *pdf_out = pdf;

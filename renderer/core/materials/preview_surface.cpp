@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "materials/lambert.h"
+#include "materials/rough_dielectric.h"
 #include "sampling/warp.h"
 
 namespace tessera {
@@ -154,32 +155,11 @@ BsdfValue PreviewSurfaceBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const
   }
 
   if (transmission_ > 0 && !spec_.effectively_smooth()) {
-    // Rough dielectric (Walter et al. 2007), the side of wo picks the relative ior.
-    const float cos_o = wo.z, cos_i = wi.z;
-    const bool reflect = cos_o * cos_i > 0;
-    float etap = 1;
-    if (!reflect) etap = cos_o > 0 ? ior_ : 1 / ior_;
-    Vec3 wm = wi * etap + wo;
-    if (length_squared(wm) > 0) {
-      wm = normalize(wm);
-      if (wm.z < 0) wm = -wm;
-      if (!(dot(wm, wi) * cos_i < 0 || dot(wm, wo) * cos_o < 0)) {
-        const float F = fresnel_dielectric(dot(wo, wm), ior_);
-        const float k = atten * transmission_;
-        const float vn = spec_.visible_normal_pdf(wo.z < 0 ? -wo : wo, wm);
-        if (reflect) {
-          v.specular += Vec3(k * spec_.D(wm) * spec_.G2(wo, wi) * F / (4 * std::fabs(wo.z)));
-          pdf += w_trans_ * F * vn / (4 * std::fabs(dot(wo, wm)));
-        } else {
-          const float s = dot(wi, wm) + dot(wo, wm) / etap;
-          float denom = sqr(s) * cos_i * cos_o;
-          float f = spec_.D(wm) * (1 - F) * spec_.G2(wo, wi) * std::fabs(dot(wi, wm) * dot(wo, wm) / denom);
-          // Radiance is compressed entering a denser medium (1/eta^2).
-          f /= sqr(etap);
-          v.specular += Vec3(k * f * ci_abs);
-          pdf += w_trans_ * (1 - F) * vn * std::fabs(dot(wi, wm)) / sqr(s);
-        }
-      }
+    const RoughDielectricValue r = rough_dielectric(spec_, wo, wi, ior_);
+    if (r.valid) {
+      const float k = atten * transmission_;
+      v.specular += Vec3(r.reflect ? k * r.f : k * r.f * ci_abs);
+      pdf += w_trans_ * r.pdf;
     }
   }
   if (pdf_out) *pdf_out = pdf;
