@@ -20,10 +20,14 @@ MATERIALS = {
                               specular_color=(0.5, 0.4, 0.2), roughness=0.45),
     "rough_glass": dict(opacity=0.0, roughness=0.4, ior=1.5),
     "half_glass": dict(diffuse_color=(0.5, 0.5, 0.5), opacity=0.5, roughness=0.5, ior=1.33),
+    # Rough reflection lobes over a dielectric part: their samples that fall under the
+    # surface must be rejected (pdf() there is the transmission's alone).
+    "coated_half_glass": dict(opacity=0.5, roughness=0.8, clearcoat=1.0, clearcoat_roughness=0.7, ior=1.5),
 }
 OPAQUE = [m for m in MATERIALS if "glass" not in m]
 ANGLES_DEG = [10.0, 50.0, 80.0]
-CHI2_CASES = [(m, a) for m in MATERIALS for a in ANGLES_DEG] + [("rough_glass", 130.0), ("half_glass", 160.0)]
+CHI2_CASES = [(m, a) for m in MATERIALS for a in ANGLES_DEG] + [("rough_glass", 130.0), ("half_glass", 160.0),
+                                                               ("coated_half_glass", 88.0)]
 # Significance 1% over the whole family of chi-square tests (Bonferroni).
 ALPHA = 0.01 / len(CHI2_CASES)
 

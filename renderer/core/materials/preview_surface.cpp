@@ -224,6 +224,9 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     Vec3 h = coat_ggx_.sample_visible_normal(wo_mirror, u);
     wi = reflect(wo_mirror, h);
     wi.z *= side;
+    // A reflection lobe's direction under the surface is not one of its samples: pdf()
+    // there counts only the dielectric's transmission, so keeping it would over-weight it.
+    if (!same_hemisphere(wo, wi)) return false;
   } else if (u_lobe < w_coat_ + w_spec_) {
     if (spec_.effectively_smooth()) {
       const float atten = sqr(1 - coat_albedo(co));
@@ -238,6 +241,7 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     Vec3 h = spec_.sample_visible_normal(wo_mirror, u);
     wi = reflect(wo_mirror, h);
     wi.z *= side;
+    if (!same_hemisphere(wo, wi)) return false;  // as the coat's, above
   } else if (u_lobe < w_coat_ + w_spec_ + w_diff_) {
     wi = sample_cosine_hemisphere(u);
     wi.z *= side;
