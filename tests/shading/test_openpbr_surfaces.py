@@ -151,3 +151,11 @@ def test_subsurface_and_thin_film_warn():
 def test_unknown_surface_node_is_a_key_error():
     with pytest.raises(KeyError):
         openpbr_parameters("ND_UsdPreviewSurface_surfaceshader", {})
+
+
+def test_the_translation_graph_uses_only_nodes_the_evaluation_knows():
+    from tessera.renderer.delegate.mtlx import stdlib
+
+    graph = stdlib.library().getNodeGraph("NG_standard_surface_to_open_pbr_surface")
+    assert graph is not None
+    assert {n.getCategory() for n in graph.getNodes()} <= ops.TRANSLATION_CATEGORIES

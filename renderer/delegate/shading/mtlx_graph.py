@@ -5,6 +5,7 @@ expanded for one node (LibraryNode, whose interface inputs are that node's input
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import MaterialX as mx
@@ -45,13 +46,17 @@ class Interface:
 Source = Value | Link | Interface | None
 
 
-class GraphNode:
+class GraphNode(ABC):
+    """A node of a network: a USD shader (UsdNode) or a node of a library graph."""
+
     key: str  # unique in the compilation
     path: str  # for messages
     nodedef: stdlib.NodeDef
 
+    @abstractmethod
     def source(self, name: str) -> Source:
-        raise NotImplementedError
+        """Where input `name` gets its value: a constant, a link, an interface input, or
+        None (unauthored)."""
 
 
 class UsdNode(GraphNode):

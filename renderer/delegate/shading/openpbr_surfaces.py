@@ -28,6 +28,9 @@ SURFACE_NODES = {
 }
 OPENPBR_NODEDEF = "ND_open_pbr_surface_surfaceshader"
 _STANDARD_TO_OPENPBR = "NG_standard_surface_to_open_pbr_surface"
+# The node categories _TranslationGraph.node evaluates: all that graph uses (tested).
+TRANSLATION_CATEGORIES = frozenset({"convert", "dot", "dotproduct", "extract", "ifequal", "ifgreater",
+                                    "mix", "multiply", "power"})
 # The geometry inputs that are vectors in tangent space in the core (normal maps): only a
 # driven one means anything; a constant is MaterialX's world-space default geomprop.
 GEOMETRY_VECTORS = {"geometry_normal": "normal", "geometry_coat_normal": "coat_normal", "geometry_tangent": "tangent"}
@@ -231,7 +234,10 @@ class _TranslationGraph:
         if cat == "extract":
             t, i = get("in"), get("index")
             return _Term(float(t.value[int(i.value)]), None, t.driven | i.driven)
-        raise NotImplementedError(f"translation graph node '{cat}'")
+        # TRANSLATION_CATEGORIES, all the graph uses in the installed MaterialX (tested); a
+        # newer library's new node stops here, by name.
+        raise ValueError(f"MaterialX's {_STANDARD_TO_OPENPBR} uses a '{cat}' node, which Tessera's "
+                         f"evaluation of it does not know (node {node.getName()})")
 
     def output(self, name: str) -> _Term:
         out = self.graph.getOutput(name)
