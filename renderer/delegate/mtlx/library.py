@@ -8,26 +8,16 @@ nodedef flagged `isdefaultversion` (or one with no version) wins.
 
 from __future__ import annotations
 
-import functools
-
 import MaterialX as mx
 
+from tessera.renderer.delegate.mtlx import stdlib
 from tessera.renderer.delegate.mtlx.values import SHADER_TYPES
 
 
-@functools.cache
 def standard_library() -> mx.Document:
-    """The standard library as one document (loaded once per process, read-only: about
-    0.35 s). The MaterialX network compiler's loader (stdlib.py) is the same document when
-    it is there, so a process loads the library once."""
-    try:
-        from tessera.renderer.delegate.mtlx import stdlib  # type: ignore[attr-defined]
-
-        return stdlib.library()
-    except (ImportError, AttributeError):
-        library = mx.createDocument()
-        mx.loadLibraries(mx.getDefaultDataLibraryFolders(), mx.getDefaultDataSearchPath(), library)
-        return library
+    """The standard library as one document: the network compiler's (stdlib.py), loaded
+    once per process (about 0.35 s) and read-only."""
+    return stdlib.library()
 
 
 def _version_match(nodedef: mx.NodeDef, version: str) -> tuple[bool, bool]:
