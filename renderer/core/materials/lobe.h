@@ -37,4 +37,20 @@ struct BsdfSampleOf {
   typename M::V weight() const { return weight_diffuse + weight_specular; }
 };
 
+// The non-delta sample `wi_world` of a layered BSDF that picked one lobe to draw it but
+// weighs it by the whole mixture: eval()'s f |cos| over the mixture's pdf (the one-sample
+// MIS of PreviewSurfaceBsdf and OpenPbrBsdf). False where that pdf is zero.
+template <class Bsdf, class Sample>
+inline bool weigh_by_mixture(const Bsdf &bsdf, typename ScalarMath::V wi_world, Sample *out) {
+  out->wi = wi_world;
+  float pdf;
+  const auto v = bsdf.eval(wi_world, &pdf);
+  if (!(pdf > 0)) return false;
+  out->weight_diffuse = v.diffuse / pdf;
+  out->weight_specular = v.specular / pdf;
+  out->pdf = pdf;
+  out->delta = false;
+  return true;
+}
+
 }  // namespace tessera

@@ -283,15 +283,7 @@ bool PreviewSurfaceBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     }
   }
   if (wi.z == 0) return false;
-  out->wi = frame_.to_world(wi);
-  float pdf;
-  BsdfValue v = eval(out->wi, &pdf);
-  if (!(pdf > 0)) return false;
-  out->weight_diffuse = v.diffuse / pdf;
-  out->weight_specular = v.specular / pdf;
-  out->pdf = pdf;
-  out->delta = false;
-  return true;
+  return weigh_by_mixture(*this, frame_.to_world(wi), out);
 }
 
 Vec3 PreviewSurfaceBsdf::albedo() const {
