@@ -63,6 +63,12 @@ def _token(farm: FarmServer, name: str, role: str) -> str:
         return api.post("/api/v1/tokens", json={"name": name, "role": role}).raise_for_status().json()["token"]
 
 
+def _table_cells(page, rows: str) -> list[list[str]]:  # type: ignore[no-untyped-def]
+    """Every row's cell texts, read in one evaluation: the page re-renders its tables as it
+    polls, so reading row by row can meet a row that has just been replaced."""
+    return page.eval_on_selector_all(rows, "trs => trs.map(tr => [...tr.cells].map(td => td.innerText))")
+
+
 def _wait(predicate, timeout: float = 120.0, what: str = "") -> None:  # type: ignore[no-untyped-def]
     deadline = time.time() + timeout
     while time.time() < deadline:
@@ -128,12 +134,11 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
                                 "&& i.naturalWidth > 0)") and page.locator("#previews img").count() == 2, 60,
           "the previews to load")
     assert page.evaluate("document.querySelector('#previews img').naturalWidth") == 64
-    assert [b.inner_text() for b in page.locator("#job-actions button").all()] == ["Archive", "Delete"]
+    assert page.locator("#job-actions button").all_inner_texts() == ["Archive", "Delete"]
     assert page.locator("#job-edit").is_hidden()  # no priority or pool for a finished job
-    rows = page.locator("#tasks tr").all()
+    rows = _table_cells(page, "#tasks tr")
     assert len(rows) == 2
-    for tr in rows:
-        cells = [c.inner_text() for c in tr.locator("td").all()]
+    for cells in rows:
         assert cells[3] == "completed" and cells[4] == "1" and cells[5] == "render-node-1", cells
     page.screenshot(path=str(shots / "02-completed-job.png"), full_page=True)
 
@@ -146,7 +151,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     # The failed job: Retry and Delete only, and an error summary a wrangler can read.
     page.click(f'#jobs tr[data-job="{bad["id"]}"]')
     page.wait_for_selector("#job-errors tr td.error-text")
-    _wait(lambda: [b.inner_text() for b in page.locator("#job-actions button").all()]
+    _wait(lambda: page.locator("#job-actions button").all_inner_texts()
           == ["Retry failed", "Archive", "Delete"], 20, "the failed job's buttons")
     summary = page.inner_text("#job-errors")
     assert "NoSuchCamera" in summary, summary
@@ -156,7 +161,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     # fails at once (issue 16's other half).
     with farm.api() as api:
         (group,) = api.get(f"/api/v1/jobs/{bad['id']}/errors").json()
-    task_cells = [c.inner_text() for c in page.locator("#tasks tr").first.locator("td").all()]
+    task_cells = _table_cells(page, "#tasks tr")[0]
     assert task_cells[3] == "failed" and task_cells[4] == str(group["count"]) and task_cells[5] == "render-node-1", \
         task_cells
     assert "Traceback" not in task_cells[8]
@@ -175,7 +180,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     row.wait_for()
     _wait(lambda: "GB" in row.inner_text(), 60, "the worker's memory")
     page.screenshot(path=str(shots / "04-workers.png"), full_page=True)
-    assert [b.inner_text() for b in row.locator("button").all()] == ["Drain", "Disable now"]
+    assert row.locator("button").all_inner_texts() == ["Drain", "Disable now"]
     row.locator("button", has_text="Drain").click()
     _wait(lambda: "drained" in row.inner_text(), 20, "the drain")
 
@@ -183,7 +188,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     live = farm.upload({"name": "waiting", "frames": "1", "overrides": SMALL}, EXAMPLE, token=alice).json()
     page.click('#tabs button[data-view="jobs"]')
     page.click(f'#jobs tr[data-job="{live["id"]}"]')
-    _wait(lambda: [b.inner_text() for b in page.locator("#job-actions button").all()] == ["Pause", "Cancel"], 20,
+    _wait(lambda: page.locator("#job-actions button").all_inner_texts() == ["Pause", "Cancel"], 20,
           "the queued job's buttons")
     page.fill("#job-priority", "80")
     page.click("#job-priority-set")
@@ -191,7 +196,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     page.click("#job-pool-set")
     _wait(lambda: (lambda j: j["priority"] == 80 and j["pool"] == "night")(farm.job(live["id"])), 20, "the edits")
     page.locator("#job-actions button", has_text="Pause").click()
-    _wait(lambda: [b.inner_text() for b in page.locator("#job-actions button").all()] == ["Resume", "Cancel"], 20,
+    _wait(lambda: page.locator("#job-actions button").all_inner_texts() == ["Resume", "Cancel"], 20,
           "the paused job's buttons")
     page.screenshot(path=str(shots / "05-paused-job.png"), full_page=True)
     page.locator("#job-actions button", has_text="Cancel").click()
