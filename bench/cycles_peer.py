@@ -3,7 +3,7 @@
 
     build/venv-cycles/bin/python bench/cycles_peer.py scene.json
 
-builds the scene that bench/textured_scene.py described, then answers one command per line
+builds the scene that bench/textured_scene.py or bench/material_ball_scene.py described, then answers one command per line
 on stdin, `render <spp> <seed> <out.exr>`, with one JSON line on stdout:
 {"seconds": ..., "file": ...}. The seconds are bpy.ops.render.render's (Cycles' sync of
 an unchanged scene, its render and the film; the EXR write after it is not counted).
@@ -37,17 +37,40 @@ def _image(path: str, non_color: bool):
     return image
 
 
+def _emission(mat, radiance) -> None:
+    """An Emission shader whose strength 1 and colour `radiance` is that radiance."""
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    out = nodes.new("ShaderNodeOutputMaterial")
+    emit = nodes.new("ShaderNodeEmission")
+    emit.inputs["Color"].default_value = (*radiance, 1.0)
+    emit.inputs["Strength"].default_value = 1.0
+    links.new(emit.outputs["Emission"], out.inputs["Surface"])
+
+
 def _material(name: str, spec: dict):
+    """A Principled BSDF from `spec`: base_color and roughness (a value or an image file),
+    and optionally metallic, normal, opacity, transmission, ior, coat_weight,
+    coat_roughness, coat_ior, distribution ("GGX" or "MULTI_GGX"); or, with `emission`
+    (linear RGB radiance), an Emission shader alone."""
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
     nodes.clear()
+    if "emission" in spec:
+        _emission(mat, spec["emission"])
+        return mat
     out = nodes.new("ShaderNodeOutputMaterial")
     bsdf = nodes.new("ShaderNodeBsdfPrincipled")
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    bsdf.inputs["IOR"].default_value = 1.5
+    if "distribution" in spec:
+        bsdf.distribution = spec["distribution"]
+    bsdf.inputs["IOR"].default_value = float(spec.get("ior", 1.5))
     bsdf.inputs["Specular IOR Level"].default_value = 0.5
     bsdf.inputs["Metallic"].default_value = float(spec.get("metallic", 0.0))
+    bsdf.inputs["Transmission Weight"].default_value = float(spec.get("transmission", 0.0))
+    bsdf.inputs["Coat Weight"].default_value = float(spec.get("coat_weight", 0.0))
+    bsdf.inputs["Coat Roughness"].default_value = float(spec.get("coat_roughness", 0.03))
+    bsdf.inputs["Coat IOR"].default_value = float(spec.get("coat_ior", 1.5))
     uv = nodes.new("ShaderNodeUVMap")
 
     def texture(path: str, non_color: bool):
@@ -84,7 +107,7 @@ def _material(name: str, spec: dict):
     return mat
 
 
-def _mesh(name: str, arrays, material) -> None:
+def _mesh(name: str, arrays, material, camera_visible: bool = True) -> None:
     points = arrays[f"{name}_points"].astype(np.float64) @ USD_TO_BLENDER.T
     tris = arrays[f"{name}_triangles"]
     uvs = arrays[f"{name}_uvs"]
@@ -99,10 +122,12 @@ def _mesh(name: str, arrays, material) -> None:
         poly.use_smooth = True
     mesh.materials.append(material)
     obj = bpy.data.objects.new(name, mesh)
+    obj.visible_camera = camera_visible
     bpy.context.scene.collection.objects.link(obj)
 
 
-def _world(sky: str) -> None:
+def _world(sky: str | None, color=None) -> None:
+    """The background: the lat-long map `sky`, or the constant radiance `color`."""
     world = bpy.data.worlds.new("sky")
     bpy.context.scene.world = world
     world.use_nodes = True
@@ -110,6 +135,11 @@ def _world(sky: str) -> None:
     nodes.clear()
     out = nodes.new("ShaderNodeOutputWorld")
     bg = nodes.new("ShaderNodeBackground")
+    if sky is None:
+        bg.inputs["Color"].default_value = (*color, 1.0)
+        bg.inputs["Strength"].default_value = 1.0
+        links.new(bg.outputs["Background"], out.inputs["Surface"])
+        return
     env = nodes.new("ShaderNodeTexEnvironment")
     env.image = bpy.data.images.load(sky)
     env.image.colorspace_settings.name = "Linear Rec.709"
@@ -144,8 +174,8 @@ def build(description: dict) -> None:
     scene = bpy.context.scene
     arrays = np.load(description["arrays"])
     for entry in description["meshes"]:
-        _mesh(entry["name"], arrays, _material(entry["name"], entry["material"]))
-    _world(description["sky"])
+        _mesh(entry["name"], arrays, _material(entry["name"], entry["material"]), entry.get("camera_visible", True))
+    _world(description.get("sky"), description.get("sky_color"))
     _camera(description["camera_matrix"], description["fov_degrees"])
     scene.render.engine = "CYCLES"
     cycles = scene.cycles

@@ -1,0 +1,126 @@
+"""Material balls: OpenPBR coat, metal and glass in Tessera against Mitsuba 3 (llvm_ad_rgb,
+`principled`) and Blender Cycles (Principled BSDF) in one run (issue 17).
+
+bench/material_ball_scene.py describes the scene and how each OpenPBR parameter is
+matched in the peers. At each sample count the renderers take turns (best of --repeat
+each). Prints samples per second, each renderer's relative MSE against its own
+high-sample reference, the references' mean radiance side by side (whole image and per
+material region), and the time Tessera needs to reach each peer's error at the measured
+sample count, as ratios against the issue's targets (at most 0.5x Mitsuba llvm's time, at
+most Cycles'). Asserts nothing: the figures are for docs/materials.md and the issue.
+
+    .venv/bin/python -m bench.material_ball [--quick] [--repeat N] [--no-cycles]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from bench.common import (
+    CyclesRenderer,
+    MitsubaRenderer,
+    best_of_each,
+    print_table,
+    relative_mse,
+    render_tessera,
+    save_png,
+    time_to_reach,
+)
+from bench.material_ball_scene import (
+    RenderConfig,
+    material_ball_scene,
+    mitsuba_scene_dict,
+    region_masks,
+    write_cycles_json,
+    write_usd,
+)
+
+TARGETS = {"mitsuba llvm_ad_rgb": 0.5, "cycles": 1.0}  # Tessera's time / the peer's, at equal error
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="smaller references, fewer points")
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs per point; the fastest counts")
+    parser.add_argument("--no-cycles", action="store_true", help="leave Blender Cycles out")
+    args = parser.parse_args()
+    ref_spp, ref_passes = (256, 2) if args.quick else (1024, 4)
+    ladder = [16, 32, 64] if args.quick else [16, 32, 64, 128, 256]
+    measure_spp = 64
+
+    work = Path(tempfile.mkdtemp(prefix="tessera-bench-material-ball-"))
+    objects = material_ball_scene()
+    config = RenderConfig(samples=measure_spp)
+    usd = write_usd(work / "material_ball.usda", objects, config)
+    pixels = config.width * config.height
+
+    renderers = {"tessera": partial(render_tessera, usd, work / "tessera.exr")}
+    llvm = MitsubaRenderer("llvm_ad_rgb", lambda: mitsuba_scene_dict(work, objects, config))
+    renderers["mitsuba llvm_ad_rgb"] = llvm.render
+    cycles = None
+    if not args.no_cycles:
+        cycles = CyclesRenderer(write_cycles_json(work / "cycles.json", work, objects, config), work)
+        renderers["cycles"] = cycles.render
+    try:
+        refs = {}
+        for name, render in renderers.items():
+            refs[name] = np.mean([render(ref_spp, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
+            save_png(work / f"reference_{name.split()[0]}.png", refs[name])
+        curves = {name: [] for name in renderers}
+        rows = []
+        for spp in ladder:
+            timed = best_of_each(args.repeat, *(partial(r, spp, seed=1) for r in renderers.values()))
+            for name, (img, secs) in zip(renderers, timed):
+                curves[name].append((secs, relative_mse(img, refs[name])))
+                if spp == measure_spp:
+                    save_png(work / f"{name.split()[0]}_{spp}spp.png", img)
+                    rows.append([name, spp, secs, pixels * spp / secs / 1e6, curves[name][-1][1],
+                                 float(refs[name].mean())])
+    finally:
+        if cycles:
+            cycles.close()
+
+    load = os.getloadavg()
+    print(f"Material balls {config.width}x{config.height}, max depth {config.max_depth}, box filter, 2 cores; "
+          f"references {ref_passes} x {ref_spp} spp; load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    print_table("Throughput and error at equal samples",
+                ["renderer", "spp", "seconds", "Msamples/s", "relMSE", "reference mean"], rows)
+    print_regions(refs, region_masks(objects, config))
+    t_rate = rows[0][3]
+    for r in rows[1:]:
+        print(f"samples/s ratio tessera / {r[0]}: {t_rate / r[3]:.2f}x")
+    for peer in list(renderers)[1:]:
+        peer_seconds, target = curves[peer][ladder.index(measure_spp)]
+        t = time_to_reach(curves["tessera"], target)
+        print(f"equal error with {peer} (relMSE {target:.4g} at {measure_spp} spp): Tessera {t:.3f} s vs "
+              f"{peer_seconds:.3f} s -> time ratio {t / peer_seconds:.2f} (target <= {TARGETS[peer]})")
+    for peer in list(renderers)[1:]:
+        print(f"references: relMSE(tessera, {peer}) = {relative_mse(refs['tessera'], refs[peer]):.3g}, "
+              f"mean ratio {refs['tessera'].mean() / refs[peer].mean():.4f}")
+    print("error curves (seconds, relMSE):")
+    for name, curve in curves.items():
+        print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
+    print(f"images in {work}")
+
+
+def print_regions(refs: dict[str, np.ndarray], masks: dict[str, np.ndarray]) -> None:
+    """Each reference's mean radiance (R, G, B averaged) over each material region, and
+    Tessera's over each peer's."""
+    names = list(refs)
+    header = ["region", "pixels", *(f"{n.split()[0]} mean" for n in names),
+              *(f"tessera/{n.split()[0]}" for n in names[1:])]
+    rows = []
+    for region, mask in masks.items():
+        means = [float(refs[n][mask].mean()) for n in names]
+        rows.append([region, int(mask.sum()), *means, *(means[0] / m if m else float("nan") for m in means[1:])])
+    print_table("Reference mean radiance per material region (primary-hit pixels)", header, rows)
+
+
+if __name__ == "__main__":
+    main()
