@@ -34,9 +34,10 @@ bench: core
 	$(PY) -m bench.cornell_box
 	$(PY) -m bench.textured
 	$(PY) -m bench.production
+	$(PY) -m bench.material_ball
 
-# Blender Cycles, the textured bench's second peer, in an interpreter of its own: the bpy
-# wheel pins Python 3.11 and numpy < 2, which the project's venv does not share.
+# Blender Cycles, the textured and material-ball benches' second peer, in an interpreter of
+# its own: the bpy wheel pins Python 3.11 and numpy < 2, which the project's venv does not share.
 CYCLES_BPY := bpy==5.0.1
 build/venv-cycles/.stamp:
 	[ -x build/venv-cycles/bin/python ] || python3 -m venv build/venv-cycles

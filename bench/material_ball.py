@@ -50,8 +50,10 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per point; the fastest counts")
     parser.add_argument("--no-cycles", action="store_true", help="leave Blender Cycles out")
     args = parser.parse_args()
-    ref_spp, ref_passes = (256, 2) if args.quick else (1024, 4)
-    ladder = [16, 32, 64] if args.quick else [16, 32, 64, 128, 256]
+    # OpenPBR paths are one at a time in Tessera and Cycles takes ~0.25 s per sample here on
+    # a loaded machine: the full run (references of 2048 samples) takes ~40 minutes.
+    ref_spp, ref_passes = (256, 2) if args.quick else (1024, 2)
+    ladder = [16, 32, 64] if args.quick else [16, 32, 64, 128]
     measure_spp = 64
 
     work = Path(tempfile.mkdtemp(prefix="tessera-bench-material-ball-"))
