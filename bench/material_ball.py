@@ -75,13 +75,14 @@ def main() -> None:
             refs[name] = np.mean([render(ref_spp, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
             save_png(work / f"reference_{name.split()[0]}.png", refs[name])
         curves = {name: [] for name in renderers}
-        rows = []
+        rows, measured = [], {}
         for spp in ladder:
             timed = best_of_each(args.repeat, *(partial(r, spp, seed=1) for r in renderers.values()))
             for name, (img, secs) in zip(renderers, timed):
                 curves[name].append((secs, relative_mse(img, refs[name])))
                 if spp == measure_spp:
                     save_png(work / f"{name.split()[0]}_{spp}spp.png", img)
+                    measured[name] = img
                     rows.append([name, spp, secs, pixels * spp / secs / 1e6, curves[name][-1][1],
                                  float(refs[name].mean())])
     finally:
@@ -93,7 +94,9 @@ def main() -> None:
           f"references {ref_passes} x {ref_spp} spp; load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     print_table("Throughput and error at equal samples",
                 ["renderer", "spp", "seconds", "Msamples/s", "relMSE", "reference mean"], rows)
-    print_regions(refs, region_masks(objects, config))
+    print_regions(refs, measured, region_masks(objects, config), measure_spp)
+    np.savez(work / "images.npz", **{f"reference_{n.split()[0]}": r for n, r in refs.items()},
+             **{f"{n.split()[0]}_{measure_spp}spp": m for n, m in measured.items()})
     t_rate = rows[0][3]
     for r in rows[1:]:
         print(f"samples/s ratio tessera / {r[0]}: {t_rate / r[3]:.2f}x")
@@ -111,17 +114,20 @@ def main() -> None:
     print(f"images in {work}")
 
 
-def print_regions(refs: dict[str, np.ndarray], masks: dict[str, np.ndarray]) -> None:
-    """Each reference's mean radiance (R, G, B averaged) over each material region, and
-    Tessera's over each peer's."""
-    names = list(refs)
-    header = ["region", "pixels", *(f"{n.split()[0]} mean" for n in names),
-              *(f"tessera/{n.split()[0]}" for n in names[1:])]
+def print_regions(refs: dict[str, np.ndarray], measured: dict[str, np.ndarray], masks: dict[str, np.ndarray],
+                  spp: int) -> None:
+    """Each reference's mean radiance (R, G, B averaged) over each material region,
+    Tessera's over each peer's, and each renderer's relMSE there at `spp` samples."""
+    names = [n.split()[0] for n in refs]
+    header = ["region", "pixels", *(f"{n} mean" for n in names), *(f"tessera/{n}" for n in names[1:]),
+              *(f"{n} relMSE" for n in names)]
     rows = []
     for region, mask in masks.items():
-        means = [float(refs[n][mask].mean()) for n in names]
-        rows.append([region, int(mask.sum()), *means, *(means[0] / m if m else float("nan") for m in means[1:])])
-    print_table("Reference mean radiance per material region (primary-hit pixels)", header, rows)
+        means = [float(r[mask].mean()) for r in refs.values()]
+        errors = [relative_mse(measured[n][mask], refs[n][mask]) for n in refs]
+        rows.append([region, int(mask.sum()), *means, *(means[0] / m if m else float("nan") for m in means[1:]),
+                     *errors])
+    print_table(f"Per material region (primary-hit pixels): reference means, relMSE at {spp} spp", header, rows)
 
 
 if __name__ == "__main__":
