@@ -3,10 +3,11 @@
 
     build/venv-cycles/bin/python bench/cycles_peer.py scene.json
 
-builds the scene that bench/textured_scene.py or bench/material_ball_scene.py described, then answers one command per line
-on stdin, `render <spp> <seed> <out.exr>`, with one JSON line on stdout:
-{"seconds": ..., "file": ...}. The seconds are bpy.ops.render.render's (Cycles' sync of
-an unchanged scene, its render and the film; the EXR write after it is not counted).
+builds the scene that bench/textured_scene.py or bench/material_ball_scene.py described,
+then answers one command per line on stdin, `render <spp> <seed> <out.exr>`, with one JSON
+line on stdout: {"seconds": ..., "file": ...}. The seconds are bpy.ops.render.render's
+(Cycles' sync of an unchanged scene, its render and the film; the EXR write after it is not
+counted).
 
 USD is Y-up and Blender Z-up: points map as (x, y, z) -> (x, -z, y), and the environment
 texture is turned by a quarter turn about Z so that the lat-long map's centre (+Z in
