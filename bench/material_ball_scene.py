@@ -37,7 +37,8 @@ How each parameter is matched (OpenPBR 1.1 -> Mitsuba `principled` -> Cycles Pri
   dimmed by the coat. coat_darkening is 0 on Tessera's side: neither peer models the
   darkening of the base by light trapped under the coat.
 - transmission_weight 1 (transmission_color white) -> spec_trans 1, eta 1.5 (Mitsuba's
-  transmission is tinted by sqrt(base_color): base white) -> Transmission Weight 1,
+  transmission is tinted by sqrt(base_color): base white; its GGX alpha is clamped to
+  0.001, so its "smooth" glass is very slightly rough) -> Transmission Weight 1,
   Base Color white. All three: exact dielectric Fresnel, radiance scaled by 1/eta^2 on
   refraction.
 - RectLight (width x height, intensity x color = radiance, normalize off, emitting along
