@@ -89,3 +89,15 @@ class RenderCrashError(FarmError):
 
 class RenderCancelledError(FarmError):
     """The render subprocess was stopped on purpose (cancel, lost lease, shutdown)."""
+
+
+class DependencyError(JobSpecError):
+    """Job dependencies that cannot be: an unknown job, the job itself, one that failed or
+    was cancelled (the dependent could never run), or a cycle."""
+
+
+class StageRenderError(SceneRenderError):
+    """A scene error that holds for every task of the job: the stage does not open, or
+    opening it for rendering failed (a missing camera or settings prim, a setting refused
+    at the stage's default time), before any frame was asked for. The whole job fails at
+    once (farm/state_machine/tasks.py JOB_REASONS)."""

@@ -170,6 +170,11 @@ class JobSpec(BaseModel):
     tags: list[Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-:]{1,64}$")]] = Field(
         default_factory=list, description="a worker must carry every tag to take a task"
     )
+    depends_on: list[Annotated[str, Field(pattern=r"^[A-Za-z0-9]{1,32}$")]] = Field(
+        default_factory=list, max_length=100,
+        description="ids of jobs that must complete first: the job is `waiting` until then, and fails (or is "
+        "cancelled) if one of them fails (or is cancelled)",
+    )
     kind: Literal["render"] = "render"
 
     @model_validator(mode="before")

@@ -22,7 +22,7 @@ from tessera.farm.manager import limits
 from tessera.farm.manager.assets import check_stage
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import shared_output_dir
-from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine import dependencies, persistence
 from tessera.farm.state_machine.jobs import add_frames, add_tasks, finish_submission, frame_keys, open_submission
 from tessera.farm.store.db import Bundle, Job, Store
 
@@ -34,6 +34,7 @@ def bundle_limits(config: FarmConfig) -> BundleLimits:
 def submit_job(store: Store, config: FarmConfig, spec: JobSpec, *, submitted_by: str) -> Job:
     """A job whose stage is on shared storage."""
     limits.check_spec(spec, config)
+    _check_dependencies(store, spec)
     shared_output_dir(spec.model_dump(), config.shared_roots)  # OutputPathError if outside the roots
     if spec.bundle is not None:
         # The hash of an earlier upload: the same content may be rendered again.
@@ -64,6 +65,7 @@ def submit_upload(store: Store, config: FarmConfig, spec: JobSpec, upload: Path,
                   submitted_by: str) -> Job:
     """A job whose stage arrived as an uploaded file (already size-limited on receipt)."""
     limits.check_spec(spec, config)  # the caller removes the upload
+    _check_dependencies(store, spec)
     shared_output_dir(spec.model_dump(), config.shared_roots)  # before anything is stored
     config.bundles_dir.mkdir(parents=True, exist_ok=True)
     with store.session() as session:
@@ -84,6 +86,14 @@ def submit_upload(store: Store, config: FarmConfig, spec: JobSpec, upload: Path,
             session.add(Bundle(hash=info.hash, filename=info.filename, kind=info.kind, size=info.size,
                                created_at=time.time()))
     return _create(store, spec, stage_rel, submitted_by, config)
+
+
+def _check_dependencies(store: Store, spec: JobSpec) -> None:
+    """Refuse unknown, failed or cancelled dependencies before anything is stored
+    (open_submission checks again in the transaction that records them)."""
+    if spec.depends_on:
+        with store.session() as session:
+            dependencies.check(session, None, spec.depends_on)
 
 
 def _looks_inside(stage: str) -> bool:

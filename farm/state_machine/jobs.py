@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 from tessera.farm.errors import InvalidTransitionError
 from tessera.farm.job.spec import JobSpec
 from tessera.farm.job.split import TaskPlan, plan_tasks
-from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine import dependencies, persistence
 from tessera.farm.state_machine.frames import cancel_frames, reopen_frames
 from tessera.farm.state_machine.settle import set_job_state, settle_job
 from tessera.farm.state_machine.states import FrameState, JobState, TaskState
@@ -43,8 +43,10 @@ def create_job(
 
 def open_submission(session: Session, spec: JobSpec, *, stage_path: str, submitted_by: str, task_count: int,
                     now: float | None = None) -> Job:
-    """→ submitting: the job's row, before its tasks; no worker sees it yet."""
+    """→ submitting: the job's row, before its tasks; no worker sees it yet. Its
+    dependencies are checked (DependencyError) and recorded with it."""
     now = time.time() if now is None else now
+    depends_on = dependencies.check(session, None, spec.depends_on)
     job = Job(
         id=persistence.new_id(), name=spec.name, state=JobState.submitting, priority=spec.priority,
         pool=spec.pool, tags=sorted(set(spec.tags)), spec=spec.model_dump(mode="json"),
@@ -53,6 +55,7 @@ def open_submission(session: Session, spec: JobSpec, *, stage_path: str, submitt
     )
     persistence.add(session, job)
     persistence.flush(session)  # no ORM relationships: insert the job before rows that reference it
+    dependencies.insert(session, job.id, depends_on, now)
     return job
 
 
@@ -81,12 +84,14 @@ def add_frames(session: Session, job_id: str, frames: Sequence[int], now: float)
 
 
 def finish_submission(session: Session, job_id: str, now: float | None = None) -> Job:
-    """submitting → queued: every task is in; workers may lease them now."""
+    """submitting → queued (workers may lease its tasks now), or waiting while a job it
+    depends on is unfinished. InvalidTransitionError if one failed meanwhile."""
     now = time.time() if now is None else now
+    deps = dependencies.lock_for_gate(session, job_id)
     job = persistence.job(session, job_id, lock=True)
     if job.state != JobState.submitting:
         raise InvalidTransitionError(f"job {job_id} is {job.state}, not being submitted")
-    job.state = JobState.queued
+    job.state = dependencies.gate(session, job, deps)
     job.updated_at = now
     persistence.emit(session, "job", job.id, state=job.state, message="submitted", name=job.name)
     persistence.flush(session)
@@ -119,10 +124,11 @@ def pause_job(session: Session, job_id: str, now: float | None = None, *, stop_r
 
 def resume_job(session: Session, job_id: str, now: float | None = None) -> Job:
     now = time.time() if now is None else now
+    deps = dependencies.lock_for_gate(session, job_id)
     job = persistence.job(session, job_id, lock=True)
     if job.state != JobState.paused:
         raise InvalidTransitionError(f"job {job_id} is {job.state}, not paused")
-    job.state = JobState.queued if job.started_at is None else JobState.active
+    job.state = dependencies.gate(session, job, deps) if job.started_at is None else JobState.active
     settle_job(session, job, now)
     persistence.emit(session, "job", job.id, state=job.state, message="resumed")
     return job
@@ -150,10 +156,14 @@ def cancel_job(session: Session, job_id: str, now: float | None = None) -> Job:
 
 def retry_job(session: Session, job_id: str, now: float | None = None) -> Job:
     """Requeue every failed or cancelled task with fresh retries (the wrangler's
-    "requeue failed"); clears the job's blocklist since the cause may be fixed."""
+    "requeue failed"); clears the job's blocklist since the cause may be fixed. A job that
+    never started waits again for its unfinished dependencies; one of them failed or
+    cancelled refuses the retry (InvalidTransitionError)."""
     now = time.time() if now is None else now
+    deps = dependencies.lock_for_gate(session, job_id)
     job = persistence.job(session, job_id, lock=True)
-    if job.state not in (JobState.failed, JobState.cancelled, JobState.active, JobState.paused, JobState.queued):
+    if job.state not in (JobState.failed, JobState.cancelled, JobState.active, JobState.paused, JobState.queued,
+                         JobState.waiting):
         raise InvalidTransitionError(f"job {job_id} is {job.state}; nothing to retry")
     tasks = persistence.job_tasks_in(session, job_id, [TaskState.failed, TaskState.cancelled])
     if not tasks:
@@ -163,7 +173,7 @@ def retry_job(session: Session, job_id: str, now: float | None = None) -> Job:
     reopen_frames(session, job_id, now)
     persistence.clear_blocklist(session, job_id)
     if job.state != JobState.paused:  # a paused job stays paused with its tasks requeued
-        job.state = JobState.active if job.started_at else JobState.queued
+        job.state = JobState.active if job.started_at else dependencies.gate(session, job, deps)
     job.message = ""
     persistence.emit(session, "job", job.id, state=job.state, message=f"requeued {len(tasks)} task(s)")
     settle_job(session, job, now)

@@ -34,6 +34,7 @@ from tessera.farm.store.db import (
     Event,
     FrameAssembly,
     Job,
+    JobDependency,
     LogChunk,
     Output,
     Task,
@@ -249,5 +250,6 @@ def delete_job_rows(session: Session, row: Job) -> None:
         session.execute(delete(table).where(table.task_id.in_(task_ids)))
     for table in (Task, Output, FrameAssembly, Blocklist):
         session.execute(delete(table).where(table.job_id == row.id))
+    session.execute(delete(JobDependency).where((JobDependency.job_id == row.id) | (JobDependency.depends_on == row.id)))
     session.delete(row)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from sqlalchemy.orm import Session
 
-from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine import dependencies, persistence
 from tessera.farm.state_machine.states import FrameState, JobState, TaskState
 from tessera.farm.store.db import Job
 
@@ -23,6 +23,8 @@ def set_job_state(session: Session, job: Job, state: str, now: float, message: s
     elif job.finished_at is not None:
         job.finished_at = None
     persistence.emit(session, "job", job.id, state=state, message=job.message)
+    if state in JobState.terminal:
+        dependencies.dependency_ended(session, job, now)  # in this transaction: no waiting for a sweep
 
 
 def settle_job(session: Session, job: Job, now: float) -> None:
@@ -30,8 +32,8 @@ def settle_job(session: Session, job: Job, now: float) -> None:
     change, so it asks whether a task in a state exists (one index probe) rather than
     counting the job's tasks: counting made each completion cost O(tasks), 2 ms at
     10,000 tasks."""
-    if job.state == JobState.cancelled:
-        return
+    if job.state in (JobState.cancelled, JobState.waiting):
+        return  # the wrangler's decision; its dependencies' (dependencies.py)
     persistence.flush(session)
     active = persistence.job_has_task_in(session, job.id, TaskState.active)
     queued = not active and persistence.job_has_task_in(session, job.id, TaskState.queued)

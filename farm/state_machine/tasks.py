@@ -14,7 +14,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from tessera.farm.errors import InvalidTransitionError, LeaseLostError
-from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine import dependencies, persistence
 from tessera.farm.state_machine.blocklist import maybe_blocklist
 from tessera.farm.state_machine.frames import fail_frame, reopen_frame
 from tessera.farm.state_machine.settle import settle_job
@@ -224,6 +224,7 @@ def retry_task(session: Session, task_id: str, now: float | None = None) -> Task
     task = persistence.task(session, task_id)
     if task.state not in (TaskState.failed, TaskState.cancelled, TaskState.completed):
         raise InvalidTransitionError(f"task {task_id} is {task.state}; it is already queued or running")
+    deps = dependencies.lock_for_gate(session, task.job_id)
     job = persistence.job(session, task.job_id, lock=True)
     again = [task]
     if task.frame_key is not None and task.state == TaskState.completed:
@@ -233,7 +234,7 @@ def retry_task(session: Session, task_id: str, now: float | None = None) -> Task
     if task.frame_key is not None:
         reopen_frame(session, job.id, task.frame_key, now)
     if job.state in JobState.terminal:
-        job.state = JobState.active if job.started_at else JobState.queued
+        job.state = JobState.active if job.started_at else dependencies.gate(session, job, deps)
         job.message = ""
         job.finished_at = None
         persistence.emit(session, "job", job.id, state=job.state, message=f"requeued {len(again)} task(s)")

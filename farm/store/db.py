@@ -66,6 +66,17 @@ class Job(Base):
     archived_at: Mapped[float | None] = mapped_column(Float, nullable=True)  # hidden from lists unless asked
 
 
+class JobDependency(Base):
+    """`job_id` waits (state `waiting`) until `depends_on` completes (farm/state_machine/dependencies.py)."""
+
+    __tablename__ = "job_dependencies"
+
+    job_id: Mapped[str] = mapped_column(String(32), ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    depends_on: Mapped[str] = mapped_column(String(32), ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True,
+                                            index=True)  # the index finds a job's dependents
+    created_at: Mapped[float] = mapped_column(Float)
+
+
 class Task(Base):
     __tablename__ = "tasks"
     __table_args__ = (
