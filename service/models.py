@@ -11,10 +11,11 @@ from tessera.farm.job.spec import FRAME_MAX, FRAME_MIN, refuse_nul
 from tessera.farm.manager.error_summary import user_message
 from tessera.farm.manager.progress import JobProgress
 from tessera.farm.store.db import Job, Task, Worker
+from tessera.farm.store.overview import JobLink
 
 INT64_MAX = 2**63 - 1  # ids and offsets: what the database's BIGINT holds
 FrameNumber = Annotated[int, Field(ge=FRAME_MIN, le=FRAME_MAX)]
-JobStateName = Literal["submitting", "queued", "active", "paused", "completed", "failed", "cancelled"]
+JobStateName = Literal["submitting", "waiting", "queued", "active", "paused", "completed", "failed", "cancelled"]
 TaskStateName = Literal["queued", "active", "completed", "failed", "cancelled"]
 
 
@@ -66,10 +67,21 @@ class ProgressOut(BaseModel):
     eta_seconds: float | None
 
 
-class JobOut(BaseModel):
+class JobLinkOut(BaseModel):
     id: str
     name: str
     state: str
+
+
+class DependenciesIn(Strict):
+    depends_on: list[str] = Field(min_length=1, max_length=100, description="ids of jobs this job waits for as well")
+
+
+class JobOut(BaseModel):
+    id: str
+    name: str
+    state: str = Field(description="submitting | waiting (for its dependencies) | queued | active | paused | "
+                       "completed | failed | cancelled")
     priority: int
     pool: str
     tags: list[str]
@@ -83,12 +95,19 @@ class JobOut(BaseModel):
     progress: ProgressOut | None = None
     archived_at: float | None = Field(None, description="when it was archived (then left out of job lists "
                                       "unless `archived` asks for it)")
+    depends_on: list[JobLinkOut] = Field(default_factory=list, description="the jobs it waits for (it is "
+                                         "`waiting` until all of them completed)")
+    dependents: list[JobLinkOut] = Field(default_factory=list, description="the jobs that wait for it")
 
     @classmethod
-    def of(cls, job: Job, progress: JobProgress | None = None) -> JobOut:
+    def of(cls, job: Job, progress: JobProgress | None = None,
+           links: tuple[list[JobLink], list[JobLink]] | None = None) -> JobOut:
+        deps, dependents = links or ([], [])
         return cls(
             id=job.id, name=job.name, state=job.state, priority=job.priority, pool=job.pool, tags=job.tags,
-            message=job.message, submitted_by=job.submitted_by, task_count=job.task_count,
+            depends_on=[JobLinkOut(id=d.id, name=d.name, state=d.state) for d in deps],
+            dependents=[JobLinkOut(id=d.id, name=d.name, state=d.state) for d in dependents],
+            message=user_message(job.message), submitted_by=job.submitted_by, task_count=job.task_count,
             created_at=job.created_at, started_at=job.started_at, finished_at=job.finished_at, spec=job.spec,
             archived_at=job.archived_at,
             progress=ProgressOut(percent=progress.percent, tasks=progress.tasks, frames_total=progress.frames_total,
@@ -306,9 +325,11 @@ class CompleteOut(BaseModel):
 
 class FailIn(Strict):
     lease_id: str
-    reason: Literal["error", "scene", "crash", "timeout", "cancelled"] = Field(
-        "error", description="scene: the stage's own error (does not open, missing camera, bad setting): "
-        "the task fails at once, without a retry; the others are retried up to max_retries")
+    reason: Literal["error", "scene", "stage", "crash", "timeout", "cancelled"] = Field(
+        "error", description="scene: the stage's own error at a frame (a setting refused at that time): the "
+        "task fails at once, without a retry; stage: the stage's own error for every task (it does not open, a "
+        "camera or settings prim is missing): the whole job fails at once; the others are retried up to "
+        "max_retries")
     message: str = Field(max_length=100_000)
     log: list[str] = Field(default_factory=list, max_length=10_000)
 

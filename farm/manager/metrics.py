@@ -40,10 +40,10 @@ def render(session: Session, extra: dict[str, float] | None = None) -> str:
             "# TYPE tessera_task_failed_attempts gauge", _line("tessera_task_failed_attempts", int(retries))]
     reasons = dict(session.execute(select(TaskFailure.reason, func.count()).group_by(TaskFailure.reason)).all())
     out += ["# HELP tessera_task_failures_total Failed attempts by reason "
-            "(error, scene, crash, timeout, lease-expired).",
+            "(error, scene, stage, crash, timeout, lease-expired).",
             "# TYPE tessera_task_failures_total counter"]
     out += [_line("tessera_task_failures_total", reasons.get(r, 0), reason=r)
-            for r in sorted({"error", "scene", "crash", "timeout", "lease-expired", "cancelled", *reasons})]
+            for r in sorted({"error", "scene", "stage", "crash", "timeout", "lease-expired", "cancelled", *reasons})]
     queued = session.execute(
         select(Job.pool, func.count()).join(Task, Task.job_id == Job.id)
         .where(Task.state == TaskState.queued, Job.state.in_([JobState.queued, JobState.active])).group_by(Job.pool)

@@ -71,6 +71,14 @@ def task(session: Session, task_id: str) -> Task:
     return row
 
 
+def task_job_id(session: Session, task_id: str) -> str:
+    """The task's job, read without a lock (to lock the job's tasks in order first)."""
+    job_id = session.scalar(select(Task.job_id).where(Task.id == task_id))
+    if job_id is None:
+        raise NotFoundError(f"no task {task_id!r}")
+    return job_id
+
+
 def worker(session: Session, worker_id: str, *, lock: bool = False) -> Worker | None:
     return session.get(Worker, worker_id, with_for_update={"key_share": True} if lock else None)
 
@@ -250,6 +258,7 @@ def delete_job_rows(session: Session, row: Job) -> None:
         session.execute(delete(table).where(table.task_id.in_(task_ids)))
     for table in (Task, Output, FrameAssembly, Blocklist):
         session.execute(delete(table).where(table.job_id == row.id))
-    session.execute(delete(JobDependency).where((JobDependency.job_id == row.id) | (JobDependency.depends_on == row.id)))
+    session.execute(delete(JobDependency).where((JobDependency.job_id == row.id)
+                                                | (JobDependency.depends_on == row.id)))
     session.delete(row)
 

@@ -16,10 +16,10 @@ from sqlalchemy.orm import Session
 from tessera.farm.errors import InvalidTransitionError, LeaseLostError
 from tessera.farm.state_machine import dependencies, persistence
 from tessera.farm.state_machine.blocklist import maybe_blocklist
-from tessera.farm.state_machine.frames import fail_frame, reopen_frame
-from tessera.farm.state_machine.settle import settle_job
+from tessera.farm.state_machine.frames import cancel_frames, fail_frame, reopen_frame
+from tessera.farm.state_machine.settle import set_job_state, settle_job
 from tessera.farm.state_machine.states import JobState, TaskState, WorkerState
-from tessera.farm.store.db import Task, TaskFailure, Worker
+from tessera.farm.store.db import Job, Task, TaskFailure, Worker
 
 
 def held_task(session: Session, task_id: str, worker_id: str, lease_id: str) -> Task:
@@ -145,6 +145,9 @@ def fail_task(
 ) -> Task:
     """active → queued (to be retried, preferably elsewhere) or failed (retries spent)."""
     now = time.time() if now is None else now
+    if reason in JOB_REASONS:  # the job's other tasks are ended too: lock them first, in index order
+        persistence.job_tasks_in(session, persistence.task_job_id(session, task_id),
+                                 [TaskState.queued, TaskState.active])
     task = held_task(session, task_id, worker_id, lease_id)
     record_failure(session, task, worker_id, reason, message, now)
     return task
@@ -183,7 +186,11 @@ def time_out_task(session: Session, task: Task, now: float | None = None) -> Non
 
 # A failure of the stage itself (it does not open, a camera is missing, a render setting
 # is invalid): every attempt anywhere would fail the same way, so the task fails at once.
-FINAL_REASONS = frozenset({"scene"})
+# `stage`: the worker saw it while opening the stage for rendering, before any frame was
+# asked for (farm/worker/render_runner.py), so it holds for every task of the job, and
+# the whole job fails at once; `scene` is a frame's own (a setting refused at that time).
+FINAL_REASONS = frozenset({"scene", "stage"})
+JOB_REASONS = frozenset({"stage"})
 
 
 def record_failure(session: Session, task: Task, worker_id: str | None, reason: str, message: str, now: float) -> None:
@@ -213,7 +220,23 @@ def record_failure(session: Session, task: Task, worker_id: str | None, reason: 
         worker = persistence.worker_if_free(session, worker_id)
         if worker is not None and worker.state == WorkerState.busy:
             worker.state = WorkerState.idle
-    settle_job(session, job, now)
+    if reason in JOB_REASONS and job.state not in JobState.terminal:
+        fail_job_at_once(session, job, message, now)
+    else:
+        settle_job(session, job, now)
+
+
+def fail_job_at_once(session: Session, job: Job, error: str, now: float) -> None:
+    """→ failed: the job's other unfinished tasks are cancelled without running (their
+    workers stop at the next heartbeat), its pending frames too; the job's message is the
+    error. The caller holds those tasks' locks (fail_task). A retry requeues them all."""
+    for other in persistence.job_tasks_in(session, job.id, [TaskState.queued, TaskState.active]):
+        other.state = TaskState.cancelled
+        drop_lease(other)
+        other.finished_at = now
+        task_changed(session, other, now, message="not run: the job failed")
+    cancel_frames(session, job.id, now)
+    set_job_state(session, job, JobState.failed, now, f"every task would fail the same way: {error}"[-4000:])
 
 
 def retry_task(session: Session, task_id: str, now: float | None = None) -> Task:

@@ -1,16 +1,18 @@
 """Read side of the dashboard: what a task list shows beside each task (its worker's
-name, how many times it ran) and the frames rendered last, farm-wide."""
+name, how many times it ran), the frames rendered last, farm-wide, and the jobs at
+either end of a job's dependencies."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from tessera.farm.errors import NotFoundError
 from tessera.farm.state_machine.states import TaskState
-from tessera.farm.store.db import Job, Output, Task, TaskFailure, Worker
+from tessera.farm.store.db import Job, JobDependency, Output, Task, TaskFailure, Worker
 
 
 def worker_names(session: Session, worker_ids: set[str]) -> dict[str, str]:
@@ -69,3 +71,28 @@ def task_of_frame(session: Session, job_id: str, frame: int) -> Task:
     if task is None:
         raise NotFoundError(f"job {job_id} has no task that rendered frame {frame}")
     return task
+
+
+@dataclass(frozen=True)
+class JobLink:
+    """A job at the other end of a dependency edge, as a job's page lists it."""
+
+    id: str
+    name: str
+    state: str
+
+
+def job_links(session: Session, job_ids: Sequence[str]) -> dict[str, tuple[list[JobLink], list[JobLink]]]:
+    """Each job's dependencies (the jobs it waits for) and dependents (the jobs waiting for
+    it), in two queries for a page of jobs."""
+    out: dict[str, tuple[list[JobLink], list[JobLink]]] = {j: ([], []) for j in job_ids}
+    if not job_ids:
+        return out
+    ids = list(job_ids)
+    for side, mine, other in ((0, JobDependency.job_id, JobDependency.depends_on),
+                              (1, JobDependency.depends_on, JobDependency.job_id)):
+        rows = session.execute(select(mine, Job.id, Job.name, Job.state).join(Job, Job.id == other)
+                               .where(mine.in_(ids)).order_by(Job.created_at))
+        for job_id, link_id, name, state in rows:
+            out[job_id][side].append(JobLink(link_id, name, state))
+    return out

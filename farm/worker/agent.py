@@ -44,6 +44,7 @@ from tessera.farm.errors import (
     RenderCrashError,
     RenderError,
     SceneRenderError,
+    StageRenderError,
 )
 from tessera.farm.job.bundles import BundleLimits, materialize, sha256_file
 from tessera.farm.job.outputs import inside, product_output_name
@@ -479,7 +480,9 @@ class WorkerAgent:
             self._warm_job = None
             self._fail(wid, task_id, lease_id, "crash", exc.message)
         except SceneRenderError as exc:  # the stage's own error: final, on any worker
-            self._fail(wid, task_id, lease_id, "scene", exc.message)
+            # for every task of the job (the whole job fails), or for this frame only
+            reason = "stage" if isinstance(exc, StageRenderError) else "scene"
+            self._fail(wid, task_id, lease_id, reason, exc.message)
         except (RenderError, BundleError) as exc:
             self._fail(wid, task_id, lease_id, "error", exc.message)
         except LeaseLostError as exc:

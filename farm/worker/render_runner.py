@@ -27,6 +27,10 @@ optional both ways: a child that does not know it ignores it and sends no `tile_
 docs/cli.md): 2 (a bad render setting), 3 (the stage does not open) and 4 (the stage cannot
 be rendered as asked: a missing camera, a file outside the job's roots) are the stage's own
 errors, raised as SceneRenderError and never retried; any other failure may be transient.
+Such an error in answer to `open` (the stage, its settings and camera at the default time,
+before any frame), or a stage that does not open (3) at any point, holds for every task of
+the job: StageRenderError, and the farm fails the whole job at once. One in answer to
+`render` (a setting refused at that frame's time) is the task's own.
 A command that exits instead of answering (a wrapper around `tessera render`) is judged
 by its exit status the same way, 3 and 4 only: Python itself exits with 2 for a command
 line it cannot run, which is the worker's fault, not the stage's.
@@ -56,7 +60,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from tessera.farm.errors import RenderCancelledError, RenderCrashError, RenderError, SceneRenderError
+from tessera.farm.errors import (
+    RenderCancelledError,
+    RenderCrashError,
+    RenderError,
+    SceneRenderError,
+    StageRenderError,
+)
 from tessera.renderer.errors import ExitCode
 
 DEFAULT_COMMAND = [sys.executable, "-m", "tessera.farm.worker.render_child"]
@@ -218,7 +228,10 @@ class RenderRunner:
         if roots is not None:
             request["roots"] = list(roots)
         self._send(request)
-        reply = self._wait_for(("opened",), progress=None)
+        try:
+            reply = self._wait_for(("opened",), progress=None)
+        except SceneRenderError as exc:  # before any frame: every task of the job would fail so
+            raise StageRenderError(exc.message) from None
         self._key = key
         self.products = list(reply.get("products") or [])
         self.confinement = str(reply.get("confinement") or "")
@@ -325,7 +338,10 @@ class RenderRunner:
                     self._reap()
                     raise RenderCancelledError(f"render stopped: {self._cancel_reason}")
                 text = f"{message.get('kind', 'error')}: {message.get('message', '')}"
-                raise (SceneRenderError if is_scene_failure(message.get("exit_code")) else RenderError)(text)
+                code = message.get("exit_code")
+                if code == ExitCode.BAD_USD:  # the stage does not open: at no frame, for no task
+                    raise StageRenderError(text)
+                raise (SceneRenderError if is_scene_failure(code) else RenderError)(text)
             else:
                 self._log(line.rstrip("\n"))
         self._raise_dead()
@@ -347,6 +363,8 @@ class RenderRunner:
         code = proc.returncode if proc is not None else None
         if reason:
             raise RenderCancelledError(f"render stopped: {reason} ({describe_exit(code)})")
-        if code in (ExitCode.BAD_USD, ExitCode.SCENE):
+        if code == ExitCode.BAD_USD:
+            raise StageRenderError(f"render subprocess {describe_exit(code)}: {_SCENE_EXITS[ExitCode(code)]}")
+        if code == ExitCode.SCENE:
             raise SceneRenderError(f"render subprocess {describe_exit(code)}: {_SCENE_EXITS[ExitCode(code)]}")
         raise RenderCrashError(f"render subprocess {describe_exit(code)}")

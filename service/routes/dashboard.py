@@ -118,7 +118,7 @@ def _archive(request: Request, job_id: str, token: Token, archived: bool) -> Job
     with request.app.state.store.session() as session:
         require_job_owner(session, token, job_id)
         job = archive_job(session, job_id, archived)
-        return JobOut.of(job, jobs_progress(session, [job])[job.id])
+        return JobOut.of(job, jobs_progress(session, [job])[job.id], overview.job_links(session, [job.id])[job.id])
 
 
 @router.get("/api/v1/outputs/recent", response_model=list[RecentOutputOut], tags=["jobs"])

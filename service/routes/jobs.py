@@ -24,6 +24,7 @@ from tessera.farm.manager.assembly import write_preview
 from tessera.farm.manager.progress import job_progress, jobs_progress
 from tessera.farm.manager.submit import submit_job, submit_upload
 from tessera.farm.state_machine import tasks as task_transitions
+from tessera.farm.state_machine.dependencies import add_dependencies, remove_dependency
 from tessera.farm.state_machine.jobs import (
     cancel_job,
     delete_job,
@@ -39,6 +40,7 @@ from tessera.farm.store.tokens import require_job_owner
 from tessera.service import auth
 from tessera.service.models import (
     INT64_MAX,
+    DependenciesIn,
     FrameOut,
     JobOut,
     JobPage,
@@ -66,7 +68,7 @@ def _job_out(request: Request, job_id: str, *, new_work: bool = False) -> JobOut
         job = queries.get_job(session, job_id)
         # The summary from grouped queries: a 100,000-task job is not read row by row
         # (that took 3 s); per-frame detail is GET /jobs/{id}/frames.
-        return JobOut.of(job, jobs_progress(session, [job])[job.id])
+        return JobOut.of(job, jobs_progress(session, [job])[job.id], overview.job_links(session, [job.id])[job.id])
 
 
 @router.post("/jobs", status_code=201, response_model=JobOut)
@@ -160,7 +162,8 @@ def list_jobs(
         rows, total = queries.list_jobs(session, queries.JobFilter(state, pool, name, submitted_by, limit, offset,
                                                                    only))
         progress = jobs_progress(session, rows)
-        return JobPage(jobs=[JobOut.of(j, progress[j.id]) for j in rows], total=total)
+        links = overview.job_links(session, [j.id for j in rows])
+        return JobPage(jobs=[JobOut.of(j, progress[j.id], links[j.id]) for j in rows], total=total)
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut)
@@ -254,6 +257,26 @@ def patch_job(request: Request, job_id: str, body: JobPatch, token: Submitter) -
             set_priority(session, job_id, body.priority)
         if body.pool is not None:
             set_pool(session, job_id, body.pool)
+    return _job_out(request, job_id, new_work=True)
+
+
+@router.post("/jobs/{job_id}/dependencies", response_model=JobOut, responses=errors(409))
+def add_job_dependencies(request: Request, job_id: str, body: DependenciesIn, token: Submitter) -> JobOut:
+    """Make a job that has not started wait for more jobs (a queued one goes back to
+    `waiting`). 422 for an unknown job, the job itself, a failed or cancelled one, or a
+    cycle; 409 once the job has started."""
+    with request.app.state.store.session() as session:
+        require_job_owner(session, token, job_id)
+        add_dependencies(session, job_id, body.depends_on)
+    return _job_out(request, job_id)
+
+
+@router.delete("/jobs/{job_id}/dependencies/{depends_on}", response_model=JobOut)
+def remove_job_dependency(request: Request, job_id: str, depends_on: str, token: Submitter) -> JobOut:
+    """Stop waiting for one job; a job left waiting for nothing is queued at once."""
+    with request.app.state.store.session() as session:
+        require_job_owner(session, token, job_id)
+        remove_dependency(session, job_id, depends_on)
     return _job_out(request, job_id, new_work=True)
 
 

@@ -137,6 +137,29 @@ def test_a_stages_own_error_fails_the_task_at_once_and_blocklists_no_worker(stor
     assert task_states(store, job).count("failed") == BLOCKLIST_THRESHOLD
 
 
+def test_a_stage_error_for_every_task_fails_the_whole_job_at_once(store: Store) -> None:
+    job = make_job(store, frames="1-6", max_retries=3)
+    w1, w2 = make_worker(store, "w1"), make_worker(store, "w2")
+    first, second = lease(store, w1), lease(store, w2)
+    with store.session() as s:
+        fail_task(s, first[0], w1, first[1], reason="stage", message="/s.usda: cannot open as a USD stage")
+    assert job_state(store, job) == "failed"
+    with store.session() as s:
+        row = s.get(Job, job)
+        assert row.message == "every task would fail the same way: /s.usda: cannot open as a USD stage"
+        tasks = {t.id: t for t in s.scalars(select(Task).where(Task.job_id == job))}
+    assert tasks[first[0]].state == "failed" and tasks[first[0]].attempts == 1
+    assert sorted(t.state for t in tasks.values()) == ["cancelled"] * 5 + ["failed"]
+    assert all(t.attempts == 0 for i, t in tasks.items() if i != first[0])  # never run: not failed attempts
+    with pytest.raises(LeaseLostError):  # the other worker's copy stops at its next report
+        with store.session() as s:
+            fail_task(s, second[0], w2, second[1], reason="stage", message="/s.usda: cannot open as a USD stage")
+    assert lease(store, w1) is None
+    with store.session() as s:
+        retry_job(s, job)  # the stage is mended: everything runs again
+    assert task_states(store, job) == ["queued"] * 6 and job_state(store, job) in ("queued", "active")
+
+
 def test_the_last_worker_able_to_take_a_job_is_never_blocklisted(store: Store) -> None:
     # Each failure spends the task's only try, so the worker's failures are all on
     # different tasks and count towards the blocklist.
