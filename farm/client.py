@@ -91,8 +91,10 @@ class FarmClient:
     def patch(self, path: str, body: Any) -> Any:
         return self._check(self.http.patch(f"/api/v1{path}", json=body)).json()
 
-    def delete(self, path: str) -> None:
-        self._check(self.http.delete(f"/api/v1{path}"))
+    def delete(self, path: str) -> Any:
+        """None for 204 No Content, else the answer's JSON."""
+        response = self._check(self.http.delete(f"/api/v1{path}"))
+        return None if response.status_code == 204 or not response.content else response.json()
 
     # -- submitters ---------------------------------------------------------------------
 

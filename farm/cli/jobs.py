@@ -44,6 +44,12 @@ def parser() -> argparse.ArgumentParser:
     pr = sub.add_parser("priority", help="change a live job's priority")
     pr.add_argument("job")
     pr.add_argument("priority", type=int)
+    dp = sub.add_parser("depend", help="make a job that has not started wait for other jobs as well")
+    dp.add_argument("job")
+    dp.add_argument("after", help="job ids, comma-separated")
+    ud = sub.add_parser("undepend", help="stop a job waiting for another job")
+    ud.add_argument("job")
+    ud.add_argument("after", help="the job id it waits for")
     for name in ("disable-worker", "enable-worker"):
         wk = sub.add_parser(name, help=f"{name.split('-')[0]} a worker (admin)")
         wk.add_argument("worker")
@@ -112,6 +118,9 @@ def main(argv: list[str]) -> int:
                 print(f"{job['id']}  {job['name']}  {job['state']}  {p['percent']:.1f}%  eta {_eta(p['eta_seconds'])}")
                 print(f"frames {p['frames_done']}/{p['frames_total']}  tasks " +
                       " ".join(f"{k}={v}" for k, v in p["tasks"].items() if v))
+                for label, key in (("waits for", "depends_on"), ("waited for by", "dependents")):
+                    if job.get(key):
+                        print(f"{label} " + ", ".join(f"{d['id']} ({d['name']}, {d['state']})" for d in job[key]))
                 if job["message"]:
                     print(job["message"])
         elif c == "tasks":
@@ -131,6 +140,14 @@ def main(argv: list[str]) -> int:
         elif c == "priority":
             job = client.patch(f"/jobs/{args.job}", {"priority": args.priority})
             print(f"{job['id']} priority {job['priority']}")
+        elif c in ("depend", "undepend"):
+            if c == "depend":
+                ids = [i.strip() for i in args.after.split(",") if i.strip()]
+                job = client.post(f"/jobs/{args.job}/dependencies", {"depends_on": ids})
+            else:
+                job = client.delete(f"/jobs/{args.job}/dependencies/{args.after}")
+            print(json.dumps(job, indent=2) if args.json else
+                  f"{job['id']} {job['state']} waits for: {' '.join(d['id'] for d in job['depends_on']) or 'nothing'}")
         elif c in ("disable-worker", "enable-worker"):
             worker = client.post(f"/workers/{args.worker}/{c.split('-')[0]}")
             print(f"{worker['id']} {worker['name']} {'enabled' if worker['enabled'] else 'disabled'}")

@@ -41,6 +41,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, help="seconds a task may run")
     p.add_argument("--pool")
     p.add_argument("--tag", action="append", help="required worker tag (repeatable)")
+    p.add_argument("--after", action="append", metavar="ID[,ID]",
+                   help="wait until these jobs complete (repeatable); the job fails if one of them fails")
     p.add_argument("--wait", action="store_true", help="wait for the job to finish; exit 4 if it fails")
     add_server_options(p)
     return p
@@ -66,6 +68,9 @@ def build_spec(args: argparse.Namespace) -> dict[str, Any]:
                        ("outputs", args.output)):
         if value is not None:
             spec[key] = value
+    if args.after:
+        after = [i.strip() for value in args.after for i in value.split(",") if i.strip()]
+        spec["depends_on"] = list(dict.fromkeys([*spec.get("depends_on", []), *after]))
     if args.stage:
         spec.setdefault("name", Path(args.stage).stem)
     if args.name:
