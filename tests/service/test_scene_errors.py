@@ -80,8 +80,8 @@ def test_a_missing_camera_and_a_bad_setting_fail_at_once_without_retries(real_fa
 def test_a_setting_refused_at_one_frame_fails_that_frame_only(real_farm: FarmServer, tmp_path: Path) -> None:
     stage = SCENES / "sphere.usda"
     one_frame = tmp_path / "one_bad_frame.usda"
-    one_frame.write_text(stage.read_text().replace(
-        "int tessera:samples = 4", "int tessera:samples = 4\n        int tessera:samples.timeSamples = {1: 4, 2: 0, 3: 4}"))
+    animated = "int tessera:samples = 4\n        int tessera:samples.timeSamples = {1: 4, 2: 0, 3: 4}"
+    one_frame.write_text(stage.read_text().replace("int tessera:samples = 4", animated))
     assert "timeSamples = {1: 4, 2: 0" in one_frame.read_text()
     job = real_farm.upload({"name": "frame-2", "frames": "1-3", "max_retries": 3,
                             "overrides": {"resolution": [24, 16]}}, one_frame).json()
@@ -90,7 +90,8 @@ def test_a_setting_refused_at_one_frame_fails_that_frame_only(real_farm: FarmSer
     tasks = {t["frames"][0]: t for t in real_farm.tasks(job["id"])}
     assert tasks[1]["state"] == tasks[3]["state"] == "completed", tasks
     assert tasks[2]["state"] == "failed" and tasks[2]["attempts"] == 1, tasks  # final, not retried
-    assert tasks[2]["last_error"].startswith("scene: ") and "tessera:samples must be at least 1" in tasks[2]["last_error"]
+    error = tasks[2]["last_error"]
+    assert error.startswith("scene: ") and "tessera:samples must be at least 1" in error, error
     assert _failures(real_farm).get("scene") == 1 and _failures(real_farm).get("stage") == 0
 
 
