@@ -74,7 +74,8 @@ class JobLinkOut(BaseModel):
 
 
 class DependenciesIn(Strict):
-    depends_on: list[str] = Field(min_length=1, max_length=100, description="ids of jobs this job waits for as well")
+    depends_on: list[Annotated[str, Field(pattern=r"^[A-Za-z0-9]{1,32}$")]] = Field(
+        min_length=1, max_length=100, description="ids of jobs this job waits for as well")
 
 
 class JobOut(BaseModel):

@@ -4,7 +4,7 @@
 "use strict";
 
 const $ = (id) => document.getElementById(id);
-const LIVE = ["queued", "active", "paused"];
+const LIVE = ["waiting", "queued", "active", "paused"];
 const TERMINAL = ["completed", "failed", "cancelled"];
 const TASK_PAGE = 100;
 const JOB_PAGE = 50;
@@ -122,15 +122,19 @@ async function refreshJobs() {
   $("jobs-next").disabled = view.jobOffset + page.jobs.length >= page.total;
   const body = $("jobs"); body.replaceChildren();
   for (const job of page.jobs) {
-    const tr = row(job.name, el("td", { class: job.state }, job.state), bar(job.progress?.percent),
+    const waitsFor = job.depends_on.filter((d) => d.state !== "completed").map((d) => d.name);
+    const state = el("td", { class: job.state, title: waitsFor.length ? "waiting for " + waitsFor.join(", ") : "" }, job.state);
+    const tr = row(job.name, state, bar(job.progress?.percent),
       job.progress && !TERMINAL.includes(job.state) ? duration(job.progress.eta_seconds) : "", job.priority, job.pool, job.submitted_by, when(job.created_at));
     tr.dataset.job = job.id;
     if (job.id === view.job) tr.className = "sel";
-    tr.onclick = () => { view.job = job.id; view.taskOffset = 0; $("t-state").value = ""; shownPreviews.clear(); refresh(); };
+    tr.onclick = () => openJob(job.id);
     body.appendChild(tr);
   }
   if (view.job) await refreshJob(view.job);
 }
+
+function openJob(jobId) { view.job = jobId; view.taskOffset = 0; $("t-state").value = ""; shownPreviews.clear(); refresh(); }
 
 // The buttons a job's state allows (the farm's state machine answers 409 to the others).
 function jobActions(job) {
@@ -138,7 +142,7 @@ function jobActions(job) {
   const retriable = (tasks.failed || 0) + (tasks.cancelled || 0) > 0;
   const post = (op, q = "") => () => api(`/jobs/${job.id}/${op}${q}`, { method: "POST" });
   const out = [];
-  if (job.state === "queued" || job.state === "active") {
+  if (["waiting", "queued", "active"].includes(job.state)) {
     out.push(act("Pause", post("pause")));
     if ((tasks.active || 0) > 0) out.push(act("Pause and stop running", post("pause", "?stop_running=true")));
   }
@@ -185,7 +189,32 @@ async function refreshJob(jobId) {
     try { await api(`/jobs/${job.id}`, { method: "PATCH", body: { pool: $("job-pool").value.trim() } }); say(""); } catch (e) { say(e.message); }
     refresh();
   };
+  refreshDependencies(job, control);
   await Promise.all([refreshErrors(job), refreshTasks(job, control), refreshPreviews(job, control)]);
+}
+
+// The jobs it waits for (a wrangler or its owner may remove one, or add one while it has
+// not started) and the jobs waiting for it; a name opens that job.
+function refreshDependencies(job, control) {
+  const link = (d) => el("td", {}, el("a", { href: "#", onclick: (ev) => { ev.preventDefault(); openJob(d.id); } }, d.name));
+  const body = $("job-deps"); body.replaceChildren();
+  for (const d of job.depends_on) {
+    const remove = control ? [act("Remove", () => api(`/jobs/${job.id}/dependencies/${d.id}`, { method: "DELETE" }))] : [];
+    const tr = row("waits for", link(d), el("td", { class: d.state }, d.state), el("td", {}, ...remove));
+    tr.dataset.dependency = d.id; body.appendChild(tr);
+  }
+  for (const d of job.dependents) {
+    const tr = row("waited for by", link(d), el("td", { class: d.state }, d.state), "");
+    tr.dataset.dependent = d.id; body.appendChild(tr);
+  }
+  if (!body.children.length) body.appendChild(row(el("td", { colspan: 4, class: "muted" }, "none")));
+  $("job-dep-add").hidden = !(control && !job.started_at && ["waiting", "queued", "paused"].includes(job.state));
+  $("job-dep-add-set").onclick = async () => {
+    const ids = $("job-dep-id").value.split(",").map((x) => x.trim()).filter(Boolean);
+    try { await api(`/jobs/${job.id}/dependencies`, { method: "POST", body: { depends_on: ids } }); $("job-dep-id").value = ""; say(""); }
+    catch (e) { say(e.message); }
+    refresh();
+  };
 }
 
 async function refreshErrors(job) {

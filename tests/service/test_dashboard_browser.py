@@ -202,6 +202,36 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     page.locator("#job-actions button", has_text="Cancel").click()
     _wait(lambda: farm.job(live["id"])["state"] == "cancelled", 20, "the cancel")
 
+    # Dependencies: a job waiting for another (the farm is still drained), shown on both
+    # jobs' pages; a cycle refused with its message; the wrangler removes the dependency.
+    upstream = farm.upload({"name": "upstream", "frames": "1", "overrides": SMALL}, EXAMPLE, token=alice).json()
+    downstream = farm.upload({"name": "downstream", "frames": "1", "overrides": SMALL,
+                              "depends_on": [upstream["id"]]}, EXAMPLE, token=alice).json()
+    assert downstream["state"] == "waiting"
+    page.click(f'#jobs tr[data-job="{downstream["id"]}"]')
+    _wait(lambda: page.locator("#job-deps tr").all_inner_texts() == ["waits for\tupstream\tqueued\tRemove"], 20,
+          "the dependency's row")
+    assert page.locator("#job-actions button").all_inner_texts() == ["Pause", "Cancel"]
+    assert page.inner_text("#job-state") == "waiting"
+    cells = _table_cells(page, f'#jobs tr[data-job="{downstream["id"]}"]')
+    assert cells[0][1] == "waiting", cells
+    page.screenshot(path=str(shots / "06-waiting-job.png"), full_page=True)
+    page.locator(f'#job-deps tr[data-dependency="{upstream["id"]}"] a').click()  # to the job it waits for
+    _wait(lambda: page.inner_text("#job-name") == "upstream", 20, "the upstream job's page")
+    _wait(lambda: page.locator("#job-deps tr").all_inner_texts() == ["waited for by\tdownstream\twaiting\t"], 20,
+          "the dependent's row")
+    page.fill("#job-dep-id", downstream["id"])
+    page.click("#job-dep-add-set")
+    _wait(lambda: "cycle" in page.inner_text("#status"), 20, "the cycle's refusal")
+    assert f'{upstream["id"]} -> {downstream["id"]} -> {upstream["id"]}' in page.inner_text("#status")
+    page.click(f'#jobs tr[data-job="{downstream["id"]}"]')
+    page.locator(f'#job-deps tr[data-dependency="{upstream["id"]}"] button', has_text="Remove").click()
+    _wait(lambda: farm.job(downstream["id"])["state"] == "queued", 20, "the removal")
+    _wait(lambda: page.locator("#job-deps tr").all_inner_texts() == ["none"], 20, "no dependency left")
+    with farm.api() as api:
+        for job in (upstream, downstream):
+            api.post(f"/api/v1/jobs/{job['id']}/cancel").raise_for_status()
+
     # Enable the worker again; the last rendered frames over the farm.
     page.click('#tabs button[data-view="workers"]')
     row.locator("button", has_text="Enable").click()
@@ -211,7 +241,7 @@ def test_a_wrangler_runs_the_farm_from_the_dashboard(browser, farm: FarmServer, 
     _wait(lambda: page.evaluate("[...document.querySelectorAll('#recent img')].every(i => i.complete "
                                 "&& i.naturalWidth > 0)"), 60, "the last rendered frames")
     assert "cornell-beauty" in page.inner_text("#recent")
-    page.screenshot(path=str(shots / "06-last-rendered.png"), full_page=True)
+    page.screenshot(path=str(shots / "07-last-rendered.png"), full_page=True)
 
     # Signing out ends the session: the API answers the browser 401 again.
     page.click("#logout")
