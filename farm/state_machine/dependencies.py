@@ -30,13 +30,13 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from tessera.farm.errors import DependencyError, InvalidTransitionError, NotFoundError
 from tessera.farm.state_machine import persistence
 from tessera.farm.state_machine.states import FrameState, JobState, TaskState
-from tessera.farm.store.db import Job, JobDependency, Task
+from tessera.farm.store.db import Job, JobDependency
 from tessera.farm.store.locks import exclusive
 
 MAX_DEPENDENCIES = 100  # per job (JobSpec.depends_on's max_length)
@@ -168,15 +168,13 @@ def dependency_ended(session: Session, job: Job, now: float) -> None:
 
 
 def _lock_queued_tasks(session: Session, job_id: str) -> None:
-    session.execute(select(Task.id).where(Task.job_id == job_id, Task.state == TaskState.queued)
-                    .with_for_update(key_share=True)).all()
+    persistence.lock_job_tasks_in(session, job_id, [TaskState.queued])
 
 
 def _end_tasks(session: Session, job_id: str, now: float) -> None:
     """A held job's tasks (queued: it never started) → cancelled, in one UPDATE; a retry
     of the job requeues them."""
-    session.execute(update(Task).where(Task.job_id == job_id, Task.state == TaskState.queued)
-                    .values(state=TaskState.cancelled, finished_at=now, updated_at=now))
+    persistence.cancel_queued_tasks(session, job_id, now)
     persistence.set_frame_states(session, job_id, among=[FrameState.pending], to=FrameState.cancelled, now=now)
 
 

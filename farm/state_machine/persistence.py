@@ -164,6 +164,21 @@ def job_tasks_in(session: Session, job_id: str, states: Iterable[str]) -> list[T
     ))
 
 
+def lock_job_tasks_in(session: Session, job_id: str, states: Iterable[str]) -> None:
+    """Row-lock the job's tasks in these states, in index order, without loading them."""
+    session.execute(select(Task.id).where(Task.job_id == job_id, Task.state.in_(list(states)))
+                    .order_by(Task.index).with_for_update(key_share=True)).all()
+
+
+def cancel_queued_tasks(session: Session, job_id: str, now: float) -> int:
+    """The job's queued tasks → cancelled in one UPDATE (tasks that never ran: no lease to
+    drop, no attempt to count); returns how many."""
+    result = session.execute(update(Task).where(Task.job_id == job_id, Task.state == "queued")
+                             .values(state="cancelled", finished_at=now, updated_at=now)
+                             .execution_options(synchronize_session=False))
+    return result.rowcount or 0
+
+
 def frame_tasks_in(session: Session, job_id: str, frame: int, state: str) -> list[Task]:
     """The tasks (tiles or passes) of one frame in this state, row-locked."""
     return list(session.scalars(

@@ -146,8 +146,8 @@ def fail_task(
     """active → queued (to be retried, preferably elsewhere) or failed (retries spent)."""
     now = time.time() if now is None else now
     if reason in JOB_REASONS:  # the job's other tasks are ended too: lock them first, in index order
-        persistence.job_tasks_in(session, persistence.task_job_id(session, task_id),
-                                 [TaskState.queued, TaskState.active])
+        persistence.lock_job_tasks_in(session, persistence.task_job_id(session, task_id),
+                                      [TaskState.queued, TaskState.active])
     task = held_task(session, task_id, worker_id, lease_id)
     record_failure(session, task, worker_id, reason, message, now)
     return task
@@ -230,11 +230,12 @@ def fail_job_at_once(session: Session, job: Job, error: str, now: float) -> None
     """→ failed: the job's other unfinished tasks are cancelled without running (their
     workers stop at the next heartbeat), its pending frames too; the job's message is the
     error. The caller holds those tasks' locks (fail_task). A retry requeues them all."""
-    for other in persistence.job_tasks_in(session, job.id, [TaskState.queued, TaskState.active]):
+    for other in persistence.job_tasks_in(session, job.id, [TaskState.active]):  # a few, one per worker
         other.state = TaskState.cancelled
         drop_lease(other)
         other.finished_at = now
         task_changed(session, other, now, message="not run: the job failed")
+    persistence.cancel_queued_tasks(session, job.id, now)  # maybe thousands: one UPDATE
     cancel_frames(session, job.id, now)
     set_job_state(session, job, JobState.failed, now, f"every task would fail the same way: {error}"[-4000:])
 
