@@ -26,10 +26,14 @@ def farm_db(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[FarmServ
     server.close()
 
 
-def submit_cli(farm: FarmServer, stage: Path, *args: str) -> str:
+def tessera(farm: FarmServer, *args: str) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, TESSERA_SERVER=farm.url, TESSERA_TOKEN=farm.token)
-    done = subprocess.run([PYTHON, "-m", "tessera.renderer.cli.main", "submit", str(stage), *args], cwd=REPO, env=env,
+    return subprocess.run([PYTHON, "-m", "tessera.renderer.cli.main", *args], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=120)
+
+
+def submit_cli(farm: FarmServer, stage: Path, *args: str) -> str:
+    done = tessera(farm, "submit", str(stage), *args)
     assert done.returncode == 0, done.stderr
     return done.stdout.strip()
 
@@ -146,6 +150,15 @@ def test_bad_dependencies_are_refused_and_a_wrangler_removes_one(farm: FarmServe
     assert removed.status_code == 200, removed.text
     assert removed.json()["state"] == "queued" and removed.json()["depends_on"] == []
     assert "depends_on" not in removed.json()["spec"]
+    # The same from the command line.
+    depend = tessera(farm, "jobs", "depend", b, a)
+    assert depend.returncode == 0 and depend.stdout.strip() == f"{b} waiting waits for: {a}", depend
+    show = tessera(farm, "jobs", "show", b)
+    assert f"waits for {a} (a, queued)" in show.stdout, show.stdout
+    refused = tessera(farm, "jobs", "depend", a, b)
+    assert refused.returncode == 1 and f"cycle: {a} -> {b} -> {a}" in refused.stderr, refused
+    undepend = tessera(farm, "jobs", "undepend", b, a)
+    assert undepend.returncode == 0 and undepend.stdout.strip() == f"{b} queued waits for: nothing", undepend
 
 
 def test_a_chain_across_two_replicas_on_one_postgresql(tmp_path: Path, pg_server: str) -> None:
