@@ -98,12 +98,6 @@ def insert(session: Session, job_id: str, dependencies: Sequence[Job], now: floa
         {"job_id": job_id, "depends_on": d.id, "created_at": now} for d in dependencies if d.id not in have])
 
 
-def _lock_edges_of(session: Session, job_id: str) -> list[str]:
-    """The job's dependencies, their edges row-locked (a gate's first lock)."""
-    return list(session.scalars(select(JobDependency.depends_on).where(JobDependency.job_id == job_id)
-                                .order_by(JobDependency.depends_on).with_for_update()))
-
-
 def _states(session: Session, ids: Sequence[str]) -> dict[str, tuple[str, str]]:
     """(state, name) of each job."""
     if not ids:
@@ -112,9 +106,10 @@ def _states(session: Session, ids: Sequence[str]) -> dict[str, tuple[str, str]]:
 
 
 def lock_for_gate(session: Session, job_id: str) -> list[str]:
-    """Call before locking the job's row in a transition that may put it back in the queue
-    (the module's lock order); returns its dependencies."""
-    return _lock_edges_of(session, job_id)
+    """The job's dependencies, their edges row-locked: call it before locking the job's
+    row in a transition that may put the job in the queue (the module's lock order)."""
+    return list(session.scalars(select(JobDependency.depends_on).where(JobDependency.job_id == job_id)
+                                .order_by(JobDependency.depends_on).with_for_update()))
 
 
 def gate(session: Session, job: Job, deps: Sequence[str]) -> str:
