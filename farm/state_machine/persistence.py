@@ -34,6 +34,7 @@ from tessera.farm.store.db import (
     Event,
     FrameAssembly,
     Job,
+    JobDependency,
     LogChunk,
     Output,
     Task,
@@ -68,6 +69,14 @@ def task(session: Session, task_id: str) -> Task:
     if row is None:
         raise NotFoundError(f"no task {task_id!r}")
     return row
+
+
+def task_job_id(session: Session, task_id: str) -> str:
+    """The task's job, read without a lock (to lock the job's tasks in order first)."""
+    job_id = session.scalar(select(Task.job_id).where(Task.id == task_id))
+    if job_id is None:
+        raise NotFoundError(f"no task {task_id!r}")
+    return job_id
 
 
 def worker(session: Session, worker_id: str, *, lock: bool = False) -> Worker | None:
@@ -153,6 +162,21 @@ def job_tasks_in(session: Session, job_id: str, states: Iterable[str]) -> list[T
         select(Task).where(Task.job_id == job_id, Task.state.in_(list(states))).order_by(Task.index)
         .with_for_update(key_share=True)
     ))
+
+
+def lock_job_tasks_in(session: Session, job_id: str, states: Iterable[str]) -> None:
+    """Row-lock the job's tasks in these states, in index order, without loading them."""
+    session.execute(select(Task.id).where(Task.job_id == job_id, Task.state.in_(list(states)))
+                    .order_by(Task.index).with_for_update(key_share=True)).all()
+
+
+def cancel_queued_tasks(session: Session, job_id: str, now: float) -> int:
+    """The job's queued tasks → cancelled in one UPDATE (tasks that never ran: no lease to
+    drop, no attempt to count); returns how many."""
+    result = session.execute(update(Task).where(Task.job_id == job_id, Task.state == "queued")
+                             .values(state="cancelled", finished_at=now, updated_at=now)
+                             .execution_options(synchronize_session=False))
+    return result.rowcount or 0
 
 
 def frame_tasks_in(session: Session, job_id: str, frame: int, state: str) -> list[Task]:
@@ -249,5 +273,7 @@ def delete_job_rows(session: Session, row: Job) -> None:
         session.execute(delete(table).where(table.task_id.in_(task_ids)))
     for table in (Task, Output, FrameAssembly, Blocklist):
         session.execute(delete(table).where(table.job_id == row.id))
+    session.execute(delete(JobDependency).where((JobDependency.job_id == row.id)
+                                                | (JobDependency.depends_on == row.id)))
     session.delete(row)
 
