@@ -43,6 +43,8 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/materials/preview_surface.cpp
   ${CORE}/materials/openpbr.cpp
   ${CORE}/materials/sheen.cpp
+  ${CORE}/materials/piecewise_fresnel.cpp
+  ${CORE}/materials/thin_film.cpp
   ${CORE}/lights/light.cpp
   ${CORE}/lights/sphere.cpp
   ${CORE}/lights/rect.cpp

@@ -141,11 +141,16 @@ def test_openpbr_surface_sets_constants_and_leaves_bound_at_defaults():
     assert tuple(s.base_color) == pytest.approx((0.8, 0.8, 0.8))
 
 
-def test_subsurface_and_thin_film_warn():
+def test_subsurface_and_thin_film_on_transmission_warn():
     _, warnings = openpbr_parameters(
         "ND_open_pbr_surface_surfaceshader", {"subsurface_weight": 0.5, "thin_film_weight": 1.0}
     )
-    assert any("subsurface" in w for w in warnings) and any("thin_film" in w for w in warnings)
+    # Thin film on an opaque base is rendered: no warning for it.
+    assert any("subsurface" in w for w in warnings) and not any("thin_film" in w for w in warnings)
+    _, warnings = openpbr_parameters(
+        "ND_open_pbr_surface_surfaceshader", {"transmission_weight": 1.0, "thin_film_weight": 1.0}
+    )
+    assert any("thin_film" in w and "transmission" in w for w in warnings)
 
 
 def test_unknown_surface_node_is_a_key_error():

@@ -27,10 +27,17 @@ PreviewSurfaceBsdf local_bsdf(const PreviewSurface &m, const float *wo) {
   return PreviewSurfaceBsdf(m, m.diffuse_color, f, Vec3(0, 0, 1), Vec3(wo[0], wo[1], wo[2]));
 }
 
-// An OpenPBR material in the same frame: s = +x is its tangent.
+// An OpenPBR material in the same frame: s = +x is its tangent. A coat_normal other than
+// +z tilts the coat's frame (its tangent +x made orthogonal to it), as a constant
+// tangent-space coat_normal does on a surface whose uv frame is this one.
 OpenPbrBsdf local_bsdf(const OpenPbrSurface &m, const float *wo) {
   const Frame f{Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, 0, 1)};
-  return OpenPbrBsdf(m, f, Vec3(0, 0, 1), Vec3(wo[0], wo[1], wo[2]));
+  const Vec3 w(wo[0], wo[1], wo[2]);
+  const Vec3 cn = m.coat_normal;
+  if (cn.x == 0 && cn.y == 0 && cn.z == 1) return OpenPbrBsdf(m, f, Vec3(0, 0, 1), w);
+  const Vec3 n = normalize(cn);
+  const Vec3 s = normalize(Vec3(1, 0, 0) - n * n.x);
+  return OpenPbrBsdf(m, f, Vec3(0, 0, 1), w, Frame{s, cross(n, s), n});
 }
 
 // The BSDF test entry points over either material kind.

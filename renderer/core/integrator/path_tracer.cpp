@@ -83,7 +83,13 @@ ShadedHit shade_hit(const Scene &scene, const Hit &hit, const SurfacePoint &sp, 
     Frame frame = shading_frame(sp, m.normal, wo);
     if (m.specular_roughness_anisotropy > 0 || m.coat_roughness_anisotropy > 0)
       frame = tangent_frame(sp, frame, m.tangent);
-    return {m.emission_radiance(), frame, SurfaceBsdf(OpenPbrBsdf(m, frame, sp.ng, wo))};
+    // The coat shades with coat_normal, mapped as `normal` is (its own tangent frame).
+    const bool own_coat = m.coat_weight > 0 && (m.coat_normal.x != m.normal.x || m.coat_normal.y != m.normal.y ||
+                                                m.coat_normal.z != m.normal.z);
+    if (!own_coat) return {m.emission_radiance(), frame, SurfaceBsdf(OpenPbrBsdf(m, frame, sp.ng, wo))};
+    Frame coat = shading_frame(sp, m.coat_normal, wo);
+    if (m.coat_roughness_anisotropy > 0) coat = tangent_frame(sp, coat, m.tangent);
+    return {m.emission_radiance(), frame, SurfaceBsdf(OpenPbrBsdf(m, frame, sp.ng, wo, coat))};
   }
   const PreviewSurface shaded = program ? shade(scene, hit, sp, ray.d, cone_width, anisotropic) : PreviewSurface{};
   const PreviewSurface &mat = program ? shaded : scene.material(sp.material);

@@ -10,6 +10,7 @@
 #include "materials/ggx_albedo.h"
 #include "materials/rough_dielectric.h"
 #include "materials/sheen.h"
+#include "materials/thin_film.h"
 #include "sampling/warp.h"
 
 namespace tessera {
@@ -36,7 +37,8 @@ void warn_openpbr_approximations(const OpenPbrSurface &m) {
   static std::atomic<bool> subsurface{false}, film{false}, dispersion{false}, scatter{false};
   if (m.subsurface_weight > 0)
     warn_once(subsurface, "subsurface is rendered as diffuse reflection in subsurface_color (no random walk)");
-  if (m.thin_film_weight > 0) warn_once(film, "thin_film is not rendered (ignored)");
+  if (m.thin_film_weight > 0 && m.thin_film_thickness > 0 && m.transmission_weight > 0)
+    warn_once(film, "thin_film is rendered on the opaque and metal base only (not on transmission's Fresnel)");
   if (m.transmission_weight > 0 && m.transmission_dispersion_scale > 0)
     warn_once(dispersion, "transmission dispersion is not rendered (one IOR for all wavelengths)");
   if (m.transmission_weight > 0 && (max_component(m.transmission_scatter) > 0 || m.transmission_depth > 0))
@@ -45,10 +47,18 @@ void warn_openpbr_approximations(const OpenPbrSurface &m) {
               "crossing of the surface");
 }
 
-OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world)
-    : frame_(frame), ng_(ng), wo_world_(wo_world) {
+OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world,
+                         const Frame &coat_frame)
+    : frame_(frame), coat_frame_(coat_frame), ng_(ng), wo_world_(wo_world) {
   wo_ = frame_.to_local(wo_world);
   const float cw = tessera::clamp01(m.coat_weight);
+  coat_own_frame_ = cw > 0 && (coat_frame.n.x != frame.n.x || coat_frame.n.y != frame.n.y ||
+                               coat_frame.n.z != frame.n.z || coat_frame.s.x != frame.s.x ||
+                               coat_frame.s.y != frame.s.y || coat_frame.s.z != frame.s.z);
+  coat_wo_ = coat_own_frame_ ? coat_frame_.to_local(wo_world) : wo_;
+  // The two-sided reflecting lobes are evaluated on wo's side of the base normal; the
+  // coat's frame turns with it.
+  if (wo_.z < 0) coat_wo_.z = -coat_wo_.z;
   const float rs = tessera::clamp01(m.specular_roughness), rc = tessera::clamp01(m.coat_roughness);
   // A coat roughens the base beneath it (the spec's coat-affected roughness).
   const float rs_coated = std::pow(std::min(1.0f, 2 * sqr(sqr(rc)) + sqr(sqr(rs))), 0.25f);
@@ -112,9 +122,32 @@ OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, V
     diffuse_norm_ = 1 / std::max(1e-4f, 1 - ggx_average_albedo(spec_.alpha_equivalent()).at(spec_f0_));
   }
 
+  // Thin film: over the opaque dielectric (its IOR made absolute against the medium above)
+  // and over the metal, beneath the coat, so the film's ambient is the coat (blended by
+  // coat_weight as the base's IOR is).
+  film_w_ = tessera::clamp01(m.thin_film_weight);
+  const bool film_spec = has_specular_ && (1 - metal_) * (1 - trans_) > 0;
+  film_ = film_w_ > 0 && m.thin_film_thickness > 0 && (film_spec || metal_ > 0);
+  if (film_) {
+    ThinFilm tf;
+    tf.ambient_ior = mixf(cw, 1.0f, ior_c);
+    tf.film_ior = m.thin_film_ior;
+    tf.thickness_nm = m.thin_film_thickness * 1000;
+    if (film_spec) spec_film_ = thin_film_dielectric_nodes(tf, eta_ * tf.ambient_ior);
+    if (metal_ > 0) metal_film_ = thin_film_f82_nodes(tf, metal_f0_, metal_b_);
+    Vec3 avg(0);
+    if (has_specular_) {
+      avg = spec_.effectively_smooth()
+                ? lerp(film_w_, Vec3(spec_f0_ + (1 - spec_f0_) / 21.0f), spec_film_.average())
+                : lerp(film_w_, Vec3(ggx_average_albedo(spec_.alpha_equivalent()).at(spec_f0_)),
+                       ggx_average_albedo(spec_film_, spec_.alpha_equivalent()));
+    }
+    film_diffuse_norm_ = Vec3(1) / vmax(Vec3(1e-4f), Vec3(1) - avg);
+  }
+
   const float co = std::fabs(wo_.z);
   fuzz_o_ = fuzz_albedo(co);
-  coat_o_ = coat_albedo(co);
+  coat_o_ = coat_albedo(coat_own_frame_ ? std::max(0.0f, coat_wo_.z) : co);
   const float es = specular_albedo(co);
   diffuse_o_ = (1 - es) * diffuse_norm_;
   const float op = opacity_;
@@ -123,8 +156,15 @@ OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, V
   w_[kFuzz] = op * fuzz_o_ * luminance(fuzz_color_);
   w_[kCoat] = op * (1 - fuzz_o_) * coat_o_;
   w_[kMetal] = under * metal_ * luminance(metal_albedo(co));
-  w_[kSpecular] = under * opaque * es * luminance(spec_tint_);
-  w_[kDiffuse] = under * opaque * (1 - es) * luminance(rho_);
+  if (film_) {
+    const Vec3 es3 = specular_albedo_film(co);
+    film_diffuse_o_ = (Vec3(1) - es3) * film_diffuse_norm_;
+    w_[kSpecular] = under * opaque * luminance(es3 * spec_tint_);
+    w_[kDiffuse] = under * opaque * luminance((Vec3(1) - es3) * rho_);
+  } else {
+    w_[kSpecular] = under * opaque * es * luminance(spec_tint_);
+    w_[kDiffuse] = under * opaque * (1 - es) * luminance(rho_);
+  }
   const float fd = fresnel_dielectric(co, thin_ && eta_ < 1 ? 1 / eta_ : eta_);
   w_[kDielectric] = under * (1 - metal_) * trans_ * (fd * luminance(spec_tint_) + (1 - fd) * luminance(trans_tint_));
   w_[kPass] = 1 - op;
@@ -156,25 +196,44 @@ float OpenPbrBsdf::specular_albedo(float mu) const {
   return ggx_albedo(mu, spec_.alpha_equivalent()).at(spec_f0_);
 }
 
-Vec3 OpenPbrBsdf::metal_fresnel(float mu) const {
+Vec3 OpenPbrBsdf::metal_f82(float mu) const {
   mu = tessera::clamp01(mu);
-  const Vec3 f = fresnel_schlick(metal_f0_, mu) - metal_b_ * (mu * std::pow(1 - mu, 6.0f));
-  return clamp01(f) * metal_weight_;
+  return clamp01(fresnel_schlick(metal_f0_, mu) - metal_b_ * (mu * std::pow(1 - mu, 6.0f)));
+}
+
+Vec3 OpenPbrBsdf::metal_fresnel(float mu) const {
+  if (film_) return lerp(film_w_, metal_f82(mu), metal_film_.at(mu)) * metal_weight_;
+  return metal_f82(mu) * metal_weight_;
 }
 
 Vec3 OpenPbrBsdf::metal_albedo(float mu) const {
   mu = std::fabs(mu);
   const Vec3 f = metal_fresnel(mu);
   if (spec_.effectively_smooth()) return f;
-  // The Schlick albedo table, scaled by how far F82 bends Schlick's curve at this angle.
+  // The Schlick albedo table, scaled by how far F82 bends Schlick's curve at this angle;
+  // the film's part exact from its tables.
   const Vec3 s = fresnel_schlick(metal_f0_, mu);
-  return clamp01(ggx_albedo(mu, spec_.alpha_equivalent()).at(metal_f0_) * f / vmax(Vec3(1e-6f), s));
+  const Vec3 f82 = film_ ? metal_f82(mu) * metal_weight_ : f;
+  const Vec3 e = clamp01(ggx_albedo(mu, spec_.alpha_equivalent()).at(metal_f0_) * f82 / vmax(Vec3(1e-6f), s));
+  if (!film_) return e;
+  return lerp(film_w_, e, ggx_albedo(metal_film_, mu, spec_.alpha_equivalent()) * metal_weight_);
+}
+
+Vec3 OpenPbrBsdf::specular_fresnel_film(float c) const {
+  return lerp(film_w_, Vec3(fresnel_schlick(spec_f0_, c)), spec_film_.at(c));
+}
+
+Vec3 OpenPbrBsdf::specular_albedo_film(float mu) const {
+  if (!has_specular_) return Vec3(0);
+  mu = std::fabs(mu);
+  if (spec_.effectively_smooth()) return specular_fresnel_film(mu);
+  return lerp(film_w_, Vec3(specular_albedo(mu)), ggx_albedo(spec_film_, mu, spec_.alpha_equivalent()));
 }
 
 float OpenPbrBsdf::top_attenuation(float a, float b) const { return (1 - fuzz_albedo(a)) * (1 - fuzz_albedo(b)); }
 
-Vec3 OpenPbrBsdf::base_attenuation(float a, float b) const {
-  return coat_tint_ * (top_attenuation(a, b) * (1 - coat_albedo(a)) * (1 - coat_albedo(b)));
+Vec3 OpenPbrBsdf::base_attenuation(float a, float b, float ca, float cb) const {
+  return coat_tint_ * (top_attenuation(a, b) * (1 - coat_albedo(ca)) * (1 - coat_albedo(cb)));
 }
 
 bool OpenPbrBsdf::has_non_delta_lobe() const {
@@ -183,7 +242,7 @@ bool OpenPbrBsdf::has_non_delta_lobe() const {
           !spec_.effectively_smooth());
 }
 
-BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
+BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, Vec3 oc, Vec3 ic, float *pdf_out) const {
   BsdfValue v{};
   float pdf = 0;
   if (pdf_out) *pdf_out = 0;
@@ -206,12 +265,26 @@ BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
       pdf += w_[kFuzz] * cosine_hemisphere_pdf(i.z);
     }
     const float top = top_attenuation(co, ci);
-    if (coat_ > 0 && !coat_ggx_.effectively_smooth()) {
-      const float f = coat_ * fresnel_schlick(coat_f0_, dot(o, h)) * coat_ggx_.D(h) * coat_ggx_.G2(o, i) / (4 * o.z);
-      v.specular += Vec3(op * top * f);
-      pdf += w_[kCoat] * coat_ggx_.visible_normal_pdf(o, h) * jac;
+    // The coat's cosines, in its own frame on wo's side (the base's where it has none).
+    float cco = co, cci = ci;
+    if (coat_own_frame_) {
+      if (wo.z < 0) ic.z = -ic.z;  // oc is already on wo's side (coat_wo_)
+      cco = std::max(0.0f, oc.z), cci = std::max(0.0f, ic.z);
     }
-    const Vec3 under = base_attenuation(co, ci) * op;
+    if (coat_ > 0 && !coat_ggx_.effectively_smooth()) {
+      if (!coat_own_frame_) {
+        const float f = coat_ * fresnel_schlick(coat_f0_, dot(o, h)) * coat_ggx_.D(h) * coat_ggx_.G2(o, i) / (4 * o.z);
+        v.specular += Vec3(op * top * f);
+        pdf += w_[kCoat] * coat_ggx_.visible_normal_pdf(o, h) * jac;
+      } else if (oc.z > 0 && ic.z > 0) {
+        const Vec3 hc = normalize(oc + ic);
+        const float f =
+            coat_ * fresnel_schlick(coat_f0_, dot(oc, hc)) * coat_ggx_.D(hc) * coat_ggx_.G2(oc, ic) / (4 * oc.z);
+        v.specular += Vec3(op * top * f);
+        pdf += w_[kCoat] * coat_ggx_.visible_normal_pdf(oc, hc) / (4 * std::max(1e-12f, dot(oc, hc)));
+      }
+    }
+    const Vec3 under = base_attenuation(co, ci, cco, cci) * op;
     if (rough) {
       const float dg = spec_.D(h) * spec_.G2(o, i) / (4 * o.z);
       const float vn = spec_.visible_normal_pdf(o, h) * jac;
@@ -220,7 +293,11 @@ BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
         pdf += w_[kMetal] * vn;
       }
       if (opaque > 0 && has_specular_) {
-        v.specular += under * spec_tint_ * (opaque * fresnel_schlick(spec_f0_, dot(o, h)) * dg);
+        if (film_) {
+          v.specular += under * spec_tint_ * specular_fresnel_film(dot(o, h)) * (opaque * dg);
+        } else {
+          v.specular += under * spec_tint_ * (opaque * fresnel_schlick(spec_f0_, dot(o, h)) * dg);
+        }
         pdf += w_[kSpecular] * vn;
       }
       if (dielectric > 0 && thin_) {
@@ -232,8 +309,13 @@ BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
     if (opaque > 0 && !is_black(rho_)) {
       // The diffuse base receives what the specular lobe does not reflect, at both ends
       // (Kelemen-style coupling, as PreviewSurfaceBsdf).
-      const float t_i = 1 - specular_albedo(i.z);
-      v.diffuse += under * eon_f(rho_, sigma_, o, i) * (opaque * diffuse_o_ * t_i * i.z);
+      if (film_) {
+        const Vec3 t_i = Vec3(1) - specular_albedo_film(i.z);
+        v.diffuse += under * eon_f(rho_, sigma_, o, i) * film_diffuse_o_ * t_i * (opaque * i.z);
+      } else {
+        const float t_i = 1 - specular_albedo(i.z);
+        v.diffuse += under * eon_f(rho_, sigma_, o, i) * (opaque * diffuse_o_ * t_i * i.z);
+      }
     }
     pdf += w_[kDiffuse] * cosine_hemisphere_pdf(i.z);
   } else if (dielectric > 0 && thin_ && rough) {
@@ -243,7 +325,7 @@ BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
     const Vec3 h = normalize(o + r);
     const float jac = 1 / (4 * std::max(1e-12f, dot(o, h)));
     const float F = fresnel_dielectric(dot(o, h), eta_thin);
-    const Vec3 under = base_attenuation(co, ci) * op;
+    const Vec3 under = base_attenuation(co, ci, std::fabs(oc.z), std::fabs(ic.z)) * op;
     v.specular += under * trans_tint_ * (dielectric * (1 - F) * spec_.D(h) * spec_.G2(o, r) / (4 * o.z));
     pdf += w_[kDielectric] * (1 - F) * spec_.visible_normal_pdf(o, h) * jac;
   }
@@ -251,7 +333,7 @@ BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, float *pdf_out) const {
   if (dielectric > 0 && !thin_ && rough) {
     const RoughDielectricValue r = rough_dielectric(spec_, wo, wi, eta_);
     if (r.valid) {
-      const Vec3 k = base_attenuation(co, ci) * (op * dielectric);
+      const Vec3 k = base_attenuation(co, ci, std::fabs(oc.z), std::fabs(ic.z)) * (op * dielectric);
       if (r.reflect) {
         v.specular += k * spec_tint_ * r.f;
       } else {
@@ -269,14 +351,16 @@ BsdfValue OpenPbrBsdf::eval(Vec3 wi_world, float *pdf) const {
   // refraction): the geometric and shading sides of wi must agree.
   const bool geo_reflect = dot(wi_world, ng_) * dot(wo_world_, ng_) > 0;
   const Vec3 wi = frame_.to_local(wi_world);
-  BsdfValue v = eval_local(wo_, wi, pdf);
+  const Vec3 ic = coat_own_frame_ ? coat_frame_.to_local(wi_world) : wi;
+  BsdfValue v = eval_local(wo_, wi, coat_wo_, ic, pdf);
   if (geo_reflect != same_hemisphere(wo_, wi)) return BsdfValue{};
   return v;
 }
 
 float OpenPbrBsdf::pdf(Vec3 wi_world) const {
   float p;
-  eval_local(wo_, frame_.to_local(wi_world), &p);
+  const Vec3 wi = frame_.to_local(wi_world);
+  eval_local(wo_, wi, coat_wo_, coat_own_frame_ ? coat_frame_.to_local(wi_world) : wi, &p);
   return p;
 }
 
@@ -308,6 +392,13 @@ bool OpenPbrBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     return true;
   };
   const Vec3 mirror = frame_.to_world(Vec3(-wo.x, -wo.y, wo.z));
+  // What the layers above pass from wo to a delta lobe's wi_world (|cos| ci to the base).
+  // (A coat of its own sees wi_world at its own cosine: clamped for a reflection, as eval.)
+  auto under_to = [&](Vec3 wi_world, float ci, bool reflection) {
+    if (!coat_own_frame_) return base_attenuation(co, ci);
+    const float cc = coat_frame_.to_local(wi_world).z * side;
+    return base_attenuation(co, ci, std::max(0.0f, coat_wo_.z), reflection ? std::max(0.0f, cc) : std::fabs(cc));
+  };
   Vec3 wi;
   switch (lobe) {
     case kPass:
@@ -318,6 +409,7 @@ bool OpenPbrBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
       wi.z *= side;
       break;
     case kCoat: {
+      if (coat_own_frame_) return sample_own_coat(u, out);
       if (coat_ggx_.effectively_smooth())
         return delta(mirror, Vec3(op * top_attenuation(co, co) * coat_albedo(co) / w_[kCoat]));
       const Vec3 h = coat_ggx_.sample_visible_normal(wo_mirror, u);
@@ -330,8 +422,9 @@ bool OpenPbrBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     case kMetal:
     case kSpecular: {
       if (spec_.effectively_smooth()) {
-        const Vec3 under = base_attenuation(co, co) * op;
+        const Vec3 under = under_to(mirror, co, true) * op;
         const Vec3 f = lobe == kMetal ? metal_fresnel(co) * metal_
+                       : film_        ? spec_tint_ * specular_fresnel_film(co) * ((1 - metal_) * (1 - trans_))
                                       : spec_tint_ * ((1 - metal_) * (1 - trans_) * fresnel_schlick(spec_f0_, co));
         return delta(mirror, under * f / w_[lobe]);
       }
@@ -344,24 +437,24 @@ bool OpenPbrBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
     }
     case kDielectric: {
       if (index_matched_)
-        return delta(-wo_world_, base_attenuation(co, co) * trans_tint_ * (op * dielectric / w_[kDielectric]));
+        return delta(-wo_world_, under_to(-wo_world_, co, false) * trans_tint_ * (op * dielectric / w_[kDielectric]));
       const float eta_thin = eta_ < 1 ? 1 / eta_ : eta_;
       if (spec_.effectively_smooth()) {
         const float F = thin_ ? fresnel_dielectric(co, eta_thin) : fresnel_dielectric(wo.z, eta_);
         if (u_rest < F) {
           out->pdf = w_[kDielectric] * F;
-          delta(mirror, base_attenuation(co, co) * spec_tint_ * (op * dielectric / w_[kDielectric]));
+          delta(mirror, under_to(mirror, co, true) * spec_tint_ * (op * dielectric / w_[kDielectric]));
           out->pdf = w_[kDielectric] * F;
           return true;
         }
         if (thin_) {
-          delta(-wo_world_, base_attenuation(co, co) * trans_tint_ * (op * dielectric / w_[kDielectric]));
+          delta(-wo_world_, under_to(-wo_world_, co, false) * trans_tint_ * (op * dielectric / w_[kDielectric]));
         } else {
           const Vec3 n = wo.z > 0 ? Vec3(0, 0, 1) : Vec3(0, 0, -1);
           const float etap = wo.z > 0 ? eta_ : 1 / eta_;
           Vec3 wt;
           if (!refract(wo, n, etap, &wt)) return false;
-          delta(frame_.to_world(wt), base_attenuation(co, std::fabs(wt.z)) * trans_tint_ *
+          delta(frame_.to_world(wt), under_to(frame_.to_world(wt), std::fabs(wt.z), false) * trans_tint_ *
                                          (op * dielectric / (w_[kDielectric] * sqr(etap))));
         }
         out->pdf = w_[kDielectric] * (1 - F);
@@ -396,10 +489,35 @@ bool OpenPbrBsdf::sample(float u_lobe, Vec2 u, BsdfSample *out) const {
   return weigh_by_mixture(*this, frame_.to_world(wi), out);
 }
 
+bool OpenPbrBsdf::sample_own_coat(Vec2 u, BsdfSample *out) const {
+  // coat_wo_ is on wo's side of the base; `side` takes a local direction back.
+  const float side = wo_.z < 0 ? -1.0f : 1.0f;
+  if (!(coat_wo_.z > 0)) return false;  // wo behind the coat's normal: no coat reflection
+  Vec3 ic;
+  if (coat_ggx_.effectively_smooth()) {
+    ic = Vec3(-coat_wo_.x, -coat_wo_.y, coat_wo_.z);
+  } else {
+    ic = reflect(coat_wo_, coat_ggx_.sample_visible_normal(coat_wo_, u));
+    if (!(ic.z > 0)) return false;
+  }
+  const Vec3 wi_world = coat_frame_.to_world(Vec3(ic.x, ic.y, ic.z * side));
+  const Vec3 wi = frame_.to_local(wi_world);
+  if (!same_hemisphere(wo_, wi)) return false;  // below the base: not a reflection
+  if (!coat_ggx_.effectively_smooth()) return weigh_by_mixture(*this, wi_world, out);
+  out->wi = wi_world;
+  out->weight_diffuse = Vec3(0);
+  out->weight_specular =
+      Vec3(opacity_ * top_attenuation(std::fabs(wo_.z), std::fabs(wi.z)) * coat_albedo(coat_wo_.z) / w_[kCoat]);
+  out->delta = true;
+  out->pdf = w_[kCoat];
+  return true;
+}
+
 Vec3 OpenPbrBsdf::albedo() const {
   const float co = std::fabs(wo_.z);
   const float es = specular_albedo(co);
-  const Vec3 opaque = spec_tint_ * es + rho_ * (1 - es);
+  const Vec3 es3 = film_ ? specular_albedo_film(co) : Vec3(es);
+  const Vec3 opaque = film_ ? spec_tint_ * es3 + rho_ * (Vec3(1) - es3) : spec_tint_ * es + rho_ * (1 - es);
   const Vec3 base = metal_albedo(co) * metal_ + (opaque * (1 - trans_) + Vec3(trans_)) * (1 - metal_);
   const Vec3 under = coat_tint_ * ((1 - fuzz_o_) * (1 - coat_o_));
   const Vec3 surface = fuzz_color_ * fuzz_o_ + Vec3((1 - fuzz_o_) * coat_o_) + under * base;

@@ -10,6 +10,7 @@
 
 #include "materials/ggx_aniso.h"
 #include "materials/lobe.h"
+#include "materials/piecewise_fresnel.h"
 #include "materials/preview_surface.h"
 #include "math/vec.h"
 
@@ -78,8 +79,11 @@ void warn_openpbr_approximations(const OpenPbrSurface &m);
 class OpenPbrBsdf {
  public:
   // frame.s is the tangent (anisotropy's x axis), frame.n the shading normal on the
-  // front side; ng the front geometric normal.
-  OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world);
+  // front side; ng the front geometric normal. coat_frame: the coat's (coat_normal's)
+  // frame, on the front side too; the base's where omitted.
+  OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world)
+      : OpenPbrBsdf(m, frame, ng, wo_world, frame) {}
+  OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world, const Frame &coat_frame);
 
   BsdfValue eval(Vec3 wi_world, float *pdf = nullptr) const;
   float pdf(Vec3 wi_world) const;
@@ -90,18 +94,29 @@ class OpenPbrBsdf {
 
  private:
   enum Lobe { kFuzz, kCoat, kMetal, kSpecular, kDiffuse, kDielectric, kPass, kLobes };
-  BsdfValue eval_local(Vec3 wo, Vec3 wi, float *pdf) const;
+  // wo and wi in the base's frame; oc and ic in the coat's (equal to them unless the coat
+  // has its own normal).
+  BsdfValue eval_local(Vec3 wo, Vec3 wi, Vec3 oc, Vec3 ic, float *pdf) const;
+  bool sample_own_coat(Vec2 u, BsdfSample *out) const;  // the coat lobe, in its own frame
   float fuzz_albedo(float mu) const;   // fuzz_weight * E_fuzz
   float coat_albedo(float mu) const;   // coat_weight * E_coat
   float specular_albedo(float mu) const;  // the opaque dielectric's GGX, untinted
   Vec3 metal_albedo(float mu) const;
-  Vec3 metal_fresnel(float mu) const;    // F82-tint, times specular_weight
-  // What the layers above the base pass at |cos| a and b (fuzz, coat, its tint).
-  Vec3 base_attenuation(float a, float b) const;
+  Vec3 metal_fresnel(float mu) const;    // F82-tint (and thin film), times specular_weight
+  Vec3 metal_f82(float mu) const;        // F82-tint alone, before specular_weight
+  // The opaque dielectric's Fresnel and directional albedo with its thin film (untinted).
+  Vec3 specular_fresnel_film(float c) const;
+  Vec3 specular_albedo_film(float mu) const;
+  // What the layers above the base pass at base |cos| a and b and coat cosines ca and cb
+  // (fuzz, coat, its tint).
+  Vec3 base_attenuation(float a, float b) const { return base_attenuation(a, b, a, b); }
+  Vec3 base_attenuation(float a, float b, float ca, float cb) const;
   float top_attenuation(float a, float b) const;  // the fuzz layer's part of it
 
-  Frame frame_;
+  Frame frame_, coat_frame_;
+  bool coat_own_frame_ = false;  // coat_normal differs from normal (and the coat is on)
   Vec3 ng_, wo_, wo_world_;
+  Vec3 coat_wo_;                 // wo in the coat's frame
   AnisoGGX spec_, coat_ggx_;
   Vec3 rho_;           // diffuse albedo
   float sigma_;        // EON roughness
@@ -124,6 +139,12 @@ class OpenPbrBsdf {
   float diffuse_o_;     // (1 - E_spec(wo)) * diffuse_norm_
   float fuzz_o_ = 0, coat_o_ = 0;  // fuzz and coat albedo at wo
   float w_[kLobes] = {};           // lobe selection probabilities at wo
+  // Thin film (materials/thin_film.h) on the opaque dielectric's and the metal's
+  // Fresnel, mixed in by thin_film_weight; the diffuse coupling then per channel.
+  bool film_ = false;
+  float film_w_ = 0;
+  PiecewiseFresnel spec_film_, metal_film_;
+  Vec3 film_diffuse_norm_, film_diffuse_o_;
 };
 
 }  // namespace tessera

@@ -382,8 +382,12 @@ def openpbr_parameters(node_id: str, inputs: Mapping[str, object]) -> tuple[dict
         raise KeyError(f"{node_id} is not an OpenPBR-mapped surface (one of {sorted(SURFACE_NODES)})")
     if float(_numeric(params.get("subsurface_weight", 0.0))) > 0 or is_bound(params.get("subsurface_weight")):
         warnings.append("subsurface renders as diffuse reflection in subsurface_color (no random walk)")
-    if is_bound(params.get("thin_film_weight")) or float(_numeric(params.get("thin_film_weight", 0.0))) > 0:
-        warnings.append("thin_film is not rendered (ignored)")
+    film = is_bound(params.get("thin_film_weight")) or float(_numeric(params.get("thin_film_weight", 0.0))) > 0
+    transmissive = (
+        is_bound(params.get("transmission_weight")) or float(_numeric(params.get("transmission_weight", 0.0))) > 0
+    )
+    if film and transmissive:
+        warnings.append("thin_film is rendered on the opaque and metal base only (not on transmission's Fresnel)")
     return params, warnings
 
 
