@@ -29,7 +29,8 @@ struct PiecewiseFresnel {
 };
 
 // GGX's directional albedo at cos(theta_o) = mu and roughness alpha (isotropic; the
-// tables' cells as ggx_albedo.h's), under Fresnel f; and its cosine-weighted average.
+// roughness rows of ggx_albedo.h, cosines at end points), under Fresnel f; and its
+// cosine-weighted average.
 Vec3 ggx_albedo(const PiecewiseFresnel &f, float mu, float alpha);
 Vec3 ggx_average_albedo(const PiecewiseFresnel &f, float alpha);
 
