@@ -30,6 +30,18 @@ LIGHTS = {
     "cylinder": dict(kind=core.LightKind.cylinder, xform=scenes.translate(0, 1.7, 0), radiance=(3, 3, 3),
                      radius=0.05, length=0.6),
     "dome": dict(kind=core.LightKind.dome, radiance=(0.3, 0.35, 0.4), camera_visible=True),
+    # Delta lights, which BSDF sampling cannot hit.
+    "point": dict(kind=core.LightKind.sphere, xform=scenes.translate(0.2, 1.6, 0.3), radiance=(2, 2, 2),
+                  radius=0.1, treat_as_point=True),
+    "delta_distant": dict(kind=core.LightKind.distant, xform=scenes.rotate_x(-50), radiance=(1.5, 1.5, 1.5),
+                          angle=0.0),
+    # A camera-visible rect, a small far one (sampled by area) and a sphere together.
+    "several": [dict(kind=core.LightKind.rect, xform=scenes.facing_down(1.95, z=0.3), radiance=(3, 3, 3),
+                     width=0.5, height=0.4, camera_visible=True),
+                dict(kind=core.LightKind.rect, xform=scenes.facing_down(1.9, x=-0.8), radiance=(40, 40, 40),
+                     width=0.05, height=0.04),
+                dict(kind=core.LightKind.sphere, xform=scenes.translate(0.6, 1.2, -0.3), radiance=(4, 3, 2),
+                     radius=0.08, camera_visible=True)],
 }
 
 
@@ -76,7 +88,8 @@ def _glossy_scene(light: str):
         lamp = scene.add_mesh(lp, lt[:, ::-1].copy(), np.full(2, emitter, np.uint32))
         scene.add_instance(lamp, scenes.translate(0, 1.9, 0), prim_id=6, double_sided=False)
     else:
-        scene.add_light(c.Light(**LIGHTS[light]))
+        for kw in LIGHTS[light] if isinstance(LIGHTS[light], list) else [LIGHTS[light]]:
+            scene.add_light(c.Light(**kw))
     scene.set_camera(c.Camera(xform=scenes.translate(0, 1, 3.5), focal_length=28))
     scene.commit()
     return scene
@@ -105,7 +118,10 @@ def test_glossy_lanes_keep_the_bits_without_data_aovs():
     assert beauty[0].tobytes() == beauty[1].tobytes()
 
 
-def test_the_avx512_build_gives_the_bits_of_the_baseline_build_on_glossy_lanes(tmp_path):
+@pytest.mark.parametrize("light", ["sphere", "rect", "disk", "distant", "point", "delta_distant", "several"])
+def test_the_avx512_build_gives_the_bits_of_the_baseline_build_on_glossy_lanes(tmp_path, light):
+    """Under each light the lanes sample (integrator/lane_lights.h), and hits of the area
+    lights by BSDF-sampled rays, which the lanes weigh too."""
     if not cpu_runs_avx512():
         pytest.skip("this CPU does not run x86-64-v4 code")
     if os.environ.get("TESSERA_CORE"):
@@ -118,7 +134,7 @@ def test_the_avx512_build_gives_the_bits_of_the_baseline_build_on_glossy_lanes(t
             "from tests.core.test_path_stream_materials import _glossy_scene\n"
             "from tests.core.test_path_stream import _render\n"
             f"assert core.__name__ == 'tessera.renderer._core_{build}'\n"
-            "np.savez(sys.argv[1], **_render(core, _glossy_scene('sphere'), -1))\n"
+            f"np.savez(sys.argv[1], **_render(core, _glossy_scene({light!r}), -1))\n"
         )
         out = tmp_path / f"{build}.npz"
         env = {**os.environ, "TESSERA_CORE": build}

@@ -186,6 +186,8 @@ class Scene {
   const std::vector<LightInstance> &lights() const { return lights_; }
   const AliasTable &light_table() const { return light_table_; }
   const std::vector<uint32_t> &infinite_lights() const { return infinite_lights_; }
+  // The lights rays can hit (area lights), by the primitive id of their Embree geometry.
+  const std::vector<uint32_t> &area_lights() const { return area_lights_; }
   // sample_light() of lights()[index] from p; a triangle of a textured emissiveColor gets
   // its program's emission at the sampled point. Next-event estimation samples through it.
   bool sample_scene_light(uint32_t index, Vec3 p, Vec2 u, LightSample *ls) const;

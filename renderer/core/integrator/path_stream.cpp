@@ -8,8 +8,8 @@
 #include <optional>
 #include <vector>
 
+#include "integrator/lane_lights.h"
 #include "integrator/vertex.h"
-#include "lights/spherical_triangle.h"
 #include "materials/lambert.h"
 #include "materials/opaque_base.h"
 #include "math/lanes.h"
@@ -53,27 +53,6 @@ void generate_pinhole(const CameraModel &camera, F x, F y, RTCRay16 &r) {
   lanes::store(r.tnear, ray_tmin), lanes::store(r.tfar, ray_tmax);
 }
 
-// Fields of the LightInstances lights[chosen[i]] on the lanes of a mask, gathered.
-class LightGather {
- public:
-  static_assert(sizeof(LightInstance) % 4 == 0);
-  static constexpr int kWords = int(sizeof(LightInstance) / 4);
-  LightGather(const LightInstance *lights, U chosen, I mask)
-      : words_(reinterpret_cast<const float *>(lights)), first_((I)chosen * kWords), mask_(mask) {}
-  F field(size_t offset) const { return lanes::gather(words_, first_ + int(offset / 4), mask_); }
-  V3 field3(size_t offset) const { return {field(offset), field(offset + 4), field(offset + 8)}; }
-  // A one-byte field (an enum or a bool) as an integer.
-  I byte(size_t offset) const {
-    const I word = lanes::gather(reinterpret_cast<const int32_t *>(words_), first_ + int(offset / 4), mask_);
-    return (word >> int(8 * (offset % 4))) & 0xFF;
-  }
-
- private:
-  const float *words_;
-  I first_;
-  I mask_;
-};
-
 // Finished samples wait here until every earlier sample of the block has finished: a
 // pixel's samples must be summed in sample order. Issue stalls while the ring is full.
 constexpr uint32_t kReorder = 256;
@@ -111,6 +90,18 @@ LaneSurface lane_surface(const PreviewSurface &m) {
 // with more lights than LightGather's 32-bit word indices reach.
 bool lanes_usable(const Scene &scene) {
   return scene.volumes().empty() && scene.lights().size() < size_t(INT32_MAX / LightGather::kWords);
+}
+
+// Whether a ray that meets nothing ends its path with nothing to add: no volume lies
+// beyond, and every infinite light is a delta distant light (which rays never reach:
+// DistantLight::radiance is 0 for them).
+bool misses_end_paths(const Scene &scene) {
+  if (!scene.volumes().empty()) return false;
+  for (uint32_t index : scene.infinite_lights()) {
+    const LightInstance &l = scene.lights()[index];
+    if (!(l.kind == LightKind::distant && l.delta)) return false;
+  }
+  return true;
 }
 
 // The lanes' paths, one vector per field: the part of PathState a lane vertex reads and
@@ -251,12 +242,15 @@ class BlockStream {
         if (lane_materials_[view.material_ids[packet_.hit.primID[i]]]) together |= 1U << i;
       });
     uint32_t scalar = hit_lanes & ~together;
+    const I missed = (I)(lanes::load(packet_.hit.geomID) == RTC_INVALID_GEOMETRY_ID);
     if (misses_end_paths_) {
       // What advance_path() does with a miss when nothing lies beyond: the path ends.
-      const uint32_t missed = scalar & lanes::bits((I)(lanes::load(packet_.hit.geomID) == RTC_INVALID_GEOMETRY_ID));
-      lanes::for_each(missed, [&](int i) { finish(i); });
-      scalar &= ~missed;
+      const uint32_t ended = scalar & lanes::bits(missed);
+      lanes::for_each(ended, [&](int i) { finish(i); });
+      scalar &= ~ended;
     }
+    if (!lane_materials_.empty() && !scene_.area_lights().empty())
+      scalar &= ~lane_light_hits(lanes::from_bits(scalar & ~surface) & ~missed);
     lanes::for_each(scalar, [&](int i) {
       load_path(i);
       const bool goes_on = advance_path(scene_, camera_, settings_, scene_.lane_hit(packet_, i), path(i));
@@ -273,6 +267,9 @@ class BlockStream {
 
   // Lanes of `mask`: surface hits of lane materials (packet_ holds their hits).
   void lane_vertex(I mask);
+  // Lanes of `hits`: rays that met an area light (packet_ holds their hits). Returns
+  // those whose vertex it made, the hits of lane lights by BSDF-sampled rays.
+  uint32_t lane_light_hits(I hits);
 
   // Dimension `dim` of each lane's sample: its scramble seeds hashed here, as
   // DimensionSeeds::hash does, which is cheaper across the lanes than the per-pixel cache
@@ -464,7 +461,8 @@ class BlockStream {
   // displayColor material gets SurfacePoint's default vertex colour, 1.
   std::vector<Vec3> plain_base_;
   std::vector<LaneSurface> surfaces_;  // each material's, for its lane vertices
-  const bool misses_end_paths_ = scene_.infinite_lights().empty() && scene_.volumes().empty();
+  const std::vector<int32_t> lane_lights_ = lane_lights(scene_);  // per light: 1 if the lanes sample it
+  const bool misses_end_paths_ = misses_end_paths(scene_);
 };
 
 #undef TESSERA_LOAD
@@ -581,31 +579,14 @@ void BlockStream::lane_vertex(I mask) {
     V3 wi{}, Li{};
     I ok{}, delta{};
     const U chosen = table.sample<LaneMath>(ux, mask, &pmf, &ux);
-    // The chosen lights' fields, gathered from the LightInstance array.
-    const LightGather light(lights, chosen, mask);
-    l_diffuse = light.field(offsetof(LightInstance, diffuse));
-    l_specular = light.field(offsetof(LightInstance, specular));
-    I triangle = mask & (light.byte(offsetof(LightInstance, kind)) == int(LightKind::triangle));
-    // Textured emitters' triangles take sample_scene_light below, lane by lane.
-    if (scene_.has_textured_lights())
-      lanes::for_each(triangle, [&](int i) {
-        if (scene_.light_textured(chosen[i])) triangle = lanes::with_lane(triangle, i, 0);
-      });
-    if (lanes::any(triangle)) {
-      // Emissive triangles: triangle.cpp's TriangleLight::sample, across the lanes.
-      const EmissiveTriangle<LaneMath> t{
-          light.field3(offsetof(LightInstance, p0)), light.field3(offsetof(LightInstance, p1)),
-          light.field3(offsetof(LightInstance, p2)), light.field3(offsetof(LightInstance, n)),
-          light.field3(offsetof(LightInstance, u)),  light.field(offsetof(LightInstance, area)),
-          light.byte(offsetof(LightInstance, two_sided)) != 0};
-      const TriangleSample<LaneMath> s = sample_emissive_triangle<LaneMath>(t, p, ux, uy, triangle);
-      ok = s.ok;
-      wi = s.wi;
-      dist = s.dist;
-      pdf = s.pdf;
-      Li = light.field3(offsetof(LightInstance, L));
+    // The lane lights (integrator/lane_lights.h) across the lanes, the others lane by lane.
+    const I in_lanes = mask & (lanes::gather(lane_lights_.data(), (I)chosen, mask) != 0);
+    if (lanes::any(in_lanes)) {
+      const LightGather light(lights, chosen, in_lanes);
+      const LightSampleOf<LaneMath> s = sample_lane_lights(light, p, ux, uy);
+      ok = s.ok, wi = s.wi, Li = s.Li, dist = s.dist, pdf = s.pdf, delta = s.delta;
     }
-    lanes::for_each(mask & ~triangle, [&](int i) {
+    lanes::for_each(mask & ~in_lanes, [&](int i) {
       LightSample ls;
       if (!scene_.sample_scene_light(chosen[i], lanes::lane(p, i), {ux[i], uy[i]}, &ls)) return;
       ok = lanes::with_lane(ok, i, -1);
@@ -615,6 +596,10 @@ void BlockStream::lane_vertex(I mask) {
       pdf = lanes::with_lane(pdf, i, ls.pdf);
       delta = lanes::with_lane(delta, i, ls.delta ? -1 : 0);
     });
+    // The lights' diffuse and specular multipliers.
+    const LightGather light(lights, chosen, mask);
+    l_diffuse = light.field(offsetof(LightInstance, diffuse));
+    l_specular = light.field(offsetof(LightInstance, specular));
     ok &= mask & (pdf > 0) & ~lanes::is_black(Li);
     F bsdf_pdf;
     V3 f_lit = lambert_eval<LaneMath>(shading, diffuse, wi, &bsdf_pdf).lit(l_diffuse, l_specular);
@@ -691,6 +676,33 @@ void BlockStream::lane_vertex(I mask) {
   // PathState's segment_weight stays 1 without volumes, and lanes run only without them.
   S.passes_through_lights = lanes::select(alive, I{}, S.passes_through_lights);
   lanes::for_each(mask & ~alive, [&](int i) { finish(i); });
+}
+
+// advance_path() for a BSDF-sampled ray that met an area light, on the lanes of `hits`
+// whose light is a lane light (integrator/lane_lights.h) past the first vertex: the
+// emission found, weighed by MIS against having sampled the light (the same templates,
+// so the same bits), then the ray goes on from just behind the light, which casts no
+// shadow. The other lanes are left to advance_path().
+uint32_t BlockStream::lane_light_hits(I hits) {
+  LaneState &S = state_;
+  I m = hits & (S.depth > 0);
+  if (!lanes::any(m)) return 0;
+  const U index = (U)lanes::gather(reinterpret_cast<const int32_t *>(scene_.area_lights().data()),
+                                   (I)lanes::load(packet_.hit.primID), m);
+  m &= lanes::gather(lane_lights_.data(), (I)index, m) != 0;
+  if (!lanes::any(m)) return 0;
+  const LightGather light(scene_.lights().data(), index, m);
+  const F t = lanes::load(packet_.ray.tfar);
+  const V3 Le = lane_light_radiance(light, S.d);
+  const F light_pdf = scene_.light_table().pmf<LaneMath>(index, m) * lane_light_pdf(light, S.prev_p, S.d, t);
+  const F w = lanes::select(S.delta_bounce, lanes::splat(1.0f), power_heuristic<LaneMath>(S.bsdf_pdf, light_pdf));
+  const V3 weight = S.beta_before * (S.w_diffuse * light.field(offsetof(LightInstance, diffuse)) +
+                                     S.w_specular * light.field(offsetof(LightInstance, specular)));
+  record_lanes(m & ~lanes::is_black(Le), S.depth, weight * Le * w);
+  S.passes_through_lights = lanes::select(m, S.passes_through_lights + 1, S.passes_through_lights);
+  S.tmin = lanes::select(m, t * (1 + 1e-5f) + 1e-6f, S.tmin);
+  lanes::for_each(m & (S.passes_through_lights > 16), [&](int i) { finish(i); });
+  return lanes::bits(m);
 }
 
 }  // namespace

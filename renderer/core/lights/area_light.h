@@ -6,13 +6,14 @@
 #include <cmath>
 
 #include "lights/light.h"
+#include "lights/light_sample.h"
 
 namespace tessera {
 
-// Area-measure sampling converted to solid angle: shared by disk, cylinder and triangles.
+// Area-measure sampling converted to solid angle: shared by disk, cylinder and triangles
+// (lights/light_sample.h's, on one value).
 inline float area_pdf_to_solid_angle(float area, float dist, float cos_light) {
-  if (area <= 0 || cos_light <= 0) return 0;
-  return dist * dist / (cos_light * area);
+  return area_pdf_to_solid_angle<ScalarMath>(area, dist, cos_light);
 }
 
 // The solid-angle density at p of a point drawn uniformly on a flat light's area, hit
@@ -22,20 +23,16 @@ inline float flat_area_pdf(const LightInstance &l, Vec3 wi, float dist) {
 }
 
 // Fills a light sample for point q, drawn uniformly on the light's area, with surface
-// normal n there (both sides emit when two_sided).
+// normal n there (both sides emit when two_sided): light_sample.h's area_sample.
 inline bool area_sample(const LightInstance &l, Vec3 p, Vec3 q, Vec3 n, bool two_sided, LightSample *out) {
-  Vec3 to = q - p;
-  float dist = length(to);
-  if (!(dist > 0)) return false;
-  Vec3 wi = to / dist;
-  float cos_l = two_sided ? abs_dot(n, wi) : -dot(n, wi);
-  if (cos_l <= 0) return false;
-  out->wi = wi;
-  out->dist = dist;
-  out->Li = l.L;
-  out->pdf = area_pdf_to_solid_angle(l.area, dist, cos_l);
+  const LightSampleOf<ScalarMath> s = area_sample<ScalarMath>(p, q, n, two_sided, l.area, l.L, true);
+  if (!s.ok) return false;
+  out->wi = s.wi;
+  out->dist = s.dist;
+  out->Li = s.Li;
+  out->pdf = s.pdf;
   out->delta = false;
-  return out->pdf > 0;
+  return true;
 }
 
 // A flat light emits along its normal n, and backwards too when two_sided.

@@ -1,8 +1,10 @@
 // UsdLux DiskLight: a one-sided disk in the light's XY plane emitting along -Z, sampled
-// uniformly by area through the concentric map.
+// uniformly by area through the concentric map (lights/disk.h, shared with the path
+// stream's lanes).
 #include <cmath>
 
 #include "lights/area_light.h"
+#include "lights/disk.h"
 #include "sampling/warp.h"
 
 namespace tessera {
@@ -19,8 +21,14 @@ bool DiskLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
 }
 
 bool DiskLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
-  Vec2 d = sample_concentric_disk(u);
-  return area_sample(l, p, l.p0 + l.u * d.x + l.v * d.y, l.n, false, out);
+  const LightSampleOf<ScalarMath> s = sample_disk_light<ScalarMath>({l.p0, l.u, l.v, l.n, l.area}, l.L, p, u.x, u.y, true);
+  if (!s.ok) return false;
+  out->wi = s.wi;
+  out->dist = s.dist;
+  out->Li = s.Li;
+  out->pdf = s.pdf;
+  out->delta = false;
+  return true;
 }
 
 float DiskLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float dist) { return flat_area_pdf(l, wi, dist); }

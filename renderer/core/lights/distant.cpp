@@ -4,6 +4,7 @@
 // by pi sin^2(angle/2)). angle = 0 is a delta light whose irradiance is `radiance`.
 #include <cmath>
 
+#include "lights/distant.h"
 #include "lights/light.h"
 #include "sampling/warp.h"
 
@@ -29,20 +30,14 @@ bool DistantLight::prepare(const Light &a, const Transform &xf, LightInstance *l
 }
 
 bool DistantLight::sample(const LightInstance &l, Vec3, Vec2 u, LightSample *out) {
-  out->dist = kInf;
-  if (l.delta) {
-    out->wi = l.n;
-    out->Li = l.L;
-    out->pdf = 1;
-    out->delta = true;
-    return true;
-  }
-  Frame f = Frame::from_normal(l.n);
-  out->wi = f.to_world(sample_uniform_cone(u, l.cos_max));
-  out->Li = l.L;
-  out->pdf = 1 / l.solid_angle;
-  out->delta = false;
-  return true;
+  const LightSampleOf<ScalarMath> s =
+      sample_distant_light<ScalarMath>({l.n, l.cos_max, l.solid_angle, l.delta}, l.L, u.x, u.y, true);
+  out->wi = s.wi;
+  out->dist = s.dist;
+  out->Li = s.Li;
+  out->pdf = s.pdf;
+  out->delta = s.delta;
+  return s.ok;
 }
 
 float DistantLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float) {

@@ -1,7 +1,6 @@
 // UsdLux RectLight: a one-sided rectangle in the light's XY plane emitting along -Z,
-// sampled uniformly in solid angle (Urena, Fajardo, King 2013, "An Area-Preserving
-// Parametrization for Spherical Rectangles"). Set-up runs in double precision so that
-// small, far rectangles keep a usable solid angle.
+// sampled uniformly in solid angle from near and by area where that solid angle is small
+// (lights/rect.h, the sampler this file and the path stream's lanes share).
 // With `inputs:texture:file` the image modulates the radiance across the rectangle in
 // UsdLux's orientation: the image's first texel (top left) at the light's (+X, +Y)
 // corner, its last (bottom right) at (-X, -Y), so the image reads unmirrored from the
@@ -10,66 +9,14 @@
 #include <cmath>
 
 #include "lights/area_light.h"
+#include "lights/rect.h"
 #include "sampling/warp.h"
 
 namespace tessera {
 
 namespace {
 
-struct SphericalRect {
-  double x0, y0, x1, y1, z0;  // rectangle extents in the local frame of the shading point
-  double b0, b1, k, S;
-  Vec3 x, y, z;               // local frame (world directions)
-  bool valid = false;
-};
-
-double safe_acos(double v) { return std::acos(std::fmax(-1.0, std::fmin(1.0, v))); }
-
-struct D3 {
-  double x, y, z;
-};
-D3 dcross(D3 a, D3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
-D3 dnormalize(D3 a) {
-  double l = std::sqrt(a.x * a.x + a.y * a.y + a.z * a.z);
-  return {a.x / l, a.y / l, a.z / l};
-}
-double ddot(D3 a, D3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-
-SphericalRect setup(const LightInstance &l, Vec3 o) {
-  SphericalRect r;
-  Vec3 ex = l.u * 2, ey = l.v * 2;
-  Vec3 s = l.p0 - l.u - l.v;
-  double exl = length(ex), eyl = length(ey);
-  if (exl == 0 || eyl == 0) return r;
-  r.x = ex / float(exl);
-  r.y = ey / float(eyl);
-  r.z = cross(r.x, r.y);
-  Vec3 d = s - o;
-  double z0 = dot(d, r.z);
-  if (z0 > 0) {
-    r.z = -r.z;
-    z0 = -z0;
-  }
-  if (std::fabs(z0) < 1e-12) return r;
-  r.z0 = z0;
-  r.x0 = dot(d, r.x);
-  r.y0 = dot(d, r.y);
-  r.x1 = r.x0 + exl;
-  r.y1 = r.y0 + eyl;
-  D3 v00{r.x0, r.y0, z0}, v01{r.x0, r.y1, z0}, v10{r.x1, r.y0, z0}, v11{r.x1, r.y1, z0};
-  D3 n0 = dnormalize(dcross(v00, v10)), n1 = dnormalize(dcross(v10, v11));
-  D3 n2 = dnormalize(dcross(v11, v01)), n3 = dnormalize(dcross(v01, v00));
-  double g0 = safe_acos(-ddot(n0, n1)), g1 = safe_acos(-ddot(n1, n2));
-  double g2 = safe_acos(-ddot(n2, n3)), g3 = safe_acos(-ddot(n3, n0));
-  r.b0 = n0.z;
-  r.b1 = n2.z;
-  r.k = 2 * M_PI - g2 - g3;
-  r.S = g0 + g1 - r.k;
-  r.valid = r.S > 1e-10 && std::isfinite(r.S);
-  return r;
-}
-
-bool in_front(const LightInstance &l, Vec3 p) { return l.two_sided || dot(p - l.p0, l.n) > 0; }
+RectOf<ScalarMath> rect(const LightInstance &l) { return {l.p0, l.u, l.v, l.n, l.area, l.two_sided}; }
 
 // The radiance at point q of the rectangle (the texture's texel there, times L).
 Vec3 radiance_at(const LightInstance &l, Vec3 q) {
@@ -94,27 +41,12 @@ bool RectLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
 }
 
 bool RectLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
-  if (!in_front(l, p)) return false;
-  SphericalRect r = setup(l, p);
-  if (!r.valid) return false;
-  double au = u.x * r.S + r.k;
-  double fu = (std::cos(au) * r.b0 - r.b1) / std::sin(au);
-  double cu = std::copysign(1.0, fu) / std::sqrt(fu * fu + r.b0 * r.b0);
-  cu = std::fmax(-1.0, std::fmin(1.0, cu));
-  double xu = -(cu * r.z0) / std::sqrt(std::fmax(1e-30, 1 - cu * cu));
-  xu = std::fmax(r.x0, std::fmin(r.x1, xu));
-  double dd = std::sqrt(xu * xu + r.z0 * r.z0);
-  double h0 = r.y0 / std::sqrt(dd * dd + r.y0 * r.y0);
-  double h1 = r.y1 / std::sqrt(dd * dd + r.y1 * r.y1);
-  double hv = h0 + u.y * (h1 - h0), hv2 = hv * hv;
-  double yv = hv2 < 1 - 1e-12 ? (hv * dd) / std::sqrt(1 - hv2) : r.y1;
-  Vec3 local_offset = r.x * float(xu) + r.y * float(yv) + r.z * float(r.z0);
-  float dist = length(local_offset);
-  if (!(dist > 0)) return false;
-  out->wi = local_offset / dist;
-  out->dist = dist;
-  out->Li = radiance_at(l, p + local_offset);
-  out->pdf = float(1 / r.S);
+  const LightSampleOf<ScalarMath> s = sample_rect_light<ScalarMath>(rect(l), l.L, p, u.x, u.y, true);
+  if (!s.ok) return false;
+  out->wi = s.wi;
+  out->dist = s.dist;
+  out->Li = l.texture ? radiance_at(l, p + s.wi * s.dist) : s.Li;
+  out->pdf = s.pdf;
   out->delta = false;
   return true;
 }
@@ -124,10 +56,8 @@ Vec3 RectLight::radiance(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
   return (l.two_sided || dot(l.n, wi) < 0) ? radiance_at(l, p + wi * dist) : Vec3(0);
 }
 
-float RectLight::pdf(const LightInstance &l, Vec3 p, Vec3, float) {
-  if (!in_front(l, p)) return 0;
-  SphericalRect r = setup(l, p);
-  return r.valid ? float(1 / r.S) : 0;
+float RectLight::pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
+  return rect_light_pdf<ScalarMath>(rect(l), p, wi, dist);
 }
 
 bool RectLight::intersect(const LightInstance &l, Vec3 o, Vec3 d, float tmin, float tmax, float *t) {

@@ -17,6 +17,11 @@ class AliasTable {
   bool empty() const { return bins_.empty(); }
   size_t size() const { return bins_.size(); }
   float pmf(uint32_t i) const { return bins_[i].pmf; }
+  // pmf(i) on the lanes of `active`.
+  template <class M>
+  typename M::F pmf(typename M::UInt i, typename M::Mask active) const {
+    return M::gather(&bins_.data()->pmf, typename M::Int(i) * 3, active);
+  }
 
   // Returns the index for `u` in [0,1), with its probability (pmf(index)) and `u`
   // remapped to [0,1) within the part of [0,1) that chose the index: uniform and

@@ -41,21 +41,31 @@ inline typename M::V sample_cosine_hemisphere(typename M::F ux, typename M::F uy
 inline Vec3 sample_cosine_hemisphere(Vec2 u) { return sample_cosine_hemisphere<ScalarMath>(u.x, u.y); }
 inline float cosine_hemisphere_pdf(float cos_theta) { return std::max(0.0f, cos_theta) * kInvPi; }
 
-inline Vec3 sample_uniform_sphere(Vec2 u) {
-  float z = 1 - 2 * u.x;
-  float r = safe_sqrt(1 - z * z);
-  float phi = 2 * kPi * u.y;
-  return {r * std::cos(phi), r * std::sin(phi), z};
+// Uniform over the sphere; sin and cos by polynomials (math/polynomial_trig.h), so the
+// path stream's lanes draw the bits one path at a time does.
+template <class M>
+inline typename M::V sample_uniform_sphere(typename M::F ux, typename M::F uy) {
+  using F = typename M::F;
+  const F z = 1.0f - 2.0f * ux;
+  const F r = M::sqrt(M::max(F{}, 1.0f - z * z));
+  F s, c;
+  sincos_nonnegative<M>(uy * (2.0f * kPi), &s, &c);
+  return {r * c, r * s, z};
 }
+inline Vec3 sample_uniform_sphere(Vec2 u) { return sample_uniform_sphere<ScalarMath>(u.x, u.y); }
 constexpr float kUniformSpherePdf = 1.0f / (4.0f * kPi);
 
 // Uniform over the cone of directions within acos(cos_max) of +z.
-inline Vec3 sample_uniform_cone(Vec2 u, float cos_max) {
-  float cos_t = (1 - u.x) + u.x * cos_max;
-  float sin_t = safe_sqrt(1 - cos_t * cos_t);
-  float phi = 2 * kPi * u.y;
-  return {sin_t * std::cos(phi), sin_t * std::sin(phi), cos_t};
+template <class M>
+inline typename M::V sample_uniform_cone(typename M::F ux, typename M::F uy, typename M::F cos_max) {
+  using F = typename M::F;
+  const F cos_t = (1.0f - ux) + ux * cos_max;
+  const F sin_t = M::sqrt(M::max(F{}, 1.0f - cos_t * cos_t));
+  F s, c;
+  sincos_nonnegative<M>(uy * (2.0f * kPi), &s, &c);
+  return {sin_t * c, sin_t * s, cos_t};
 }
+inline Vec3 sample_uniform_cone(Vec2 u, float cos_max) { return sample_uniform_cone<ScalarMath>(u.x, u.y, cos_max); }
 // 2*pi*(1 - cos_max) computed without cancellation for tiny cones via the half-angle form.
 inline float cone_solid_angle(float cos_max, float sin2_half = -1) {
   if (sin2_half >= 0) return 4 * kPi * sin2_half;
