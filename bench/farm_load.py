@@ -92,6 +92,24 @@ def service(data: Path, db_url: str | None, lease_seconds: float, heartbeat: flo
             proc.wait()
 
 
+@contextlib.contextmanager
+def profiled(pid: int, folder: Path | None, name: str) -> Iterator[None]:
+    """py-spy samples the service while the workers run (not while the queue is filled):
+    raw collapsed stacks in `folder`/`name`.txt, for flamegraph.pl or a line count."""
+    if folder is None:
+        yield
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    spy = subprocess.Popen([str(Path(PY).parent / "py-spy"), "record", "--pid", str(pid), "--nonblocking",
+                            "--rate", "100", "--format", "raw", "-o", str(folder / f"{name}.txt")],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        yield
+    finally:
+        spy.send_signal(signal.SIGINT)  # py-spy writes its file on SIGINT
+        spy.wait(60)
+
+
 def cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -180,10 +198,11 @@ def run(db: str, workers: int, args: argparse.Namespace, pg_url: str | None) -> 
                     r.raise_for_status()
                     queued += frames
             stats = Stats()
-            cpu0, t0 = cpu_seconds(proc.pid), time.perf_counter()
-            registration = asyncio.run(simulate(url, worker_token, workers, args.seconds, args.task_seconds,
-                                                args.heartbeat, stats))
-            cpu, wall = cpu_seconds(proc.pid) - cpu0, time.perf_counter() - t0
+            with profiled(proc.pid, args.py_spy, f"{db}-{workers}"):
+                cpu0, t0 = cpu_seconds(proc.pid), time.perf_counter()
+                registration = asyncio.run(simulate(url, worker_token, workers, args.seconds, args.task_seconds,
+                                                    args.heartbeat, stats))
+                cpu, wall = cpu_seconds(proc.pid) - cpu0, time.perf_counter() - t0
             with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {admin}"}, timeout=600) as api:
                 metrics = api.get("/metrics").text
             expired = sum(float(line.split()[-1]) for line in metrics.splitlines()
@@ -213,6 +232,8 @@ def main(argv: list[str]) -> int:
     p.add_argument("--lease-seconds", type=float, default=30.0)
     p.add_argument("--serve-arg", action="append", default=[], help="more `tessera serve` options")
     p.add_argument("--json", action="store_true", help="one JSON line per configuration")
+    p.add_argument("--py-spy", type=Path, metavar="FOLDER",
+                   help="profile the service with py-spy (pip install py-spy) while the workers run")
     args = p.parse_args(argv)
     with contextlib.ExitStack() as stack:
         pg_url = stack.enter_context(postgres_server()) if "postgresql" in args.db else None

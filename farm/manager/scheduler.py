@@ -145,12 +145,16 @@ def sweep(session: Session, *, offline_after: float, event_retention: float | No
     for task in expired:
         expire_lease(session, task, now)
         result.expired += 1
-    running = session.execute(
-        select(Task, Job).join(Job, Job.id == Task.job_id).where(Task.state == TaskState.active)
-    ).all()
-    for task, job in running:
-        timeout = job.spec.get("task_timeout")
-        if timeout and task.started_at is not None and now - task.started_at > float(timeout):
+    # Timeouts job by job (few rows), then only the tasks past their job's limit: loading
+    # every running task with its job at each sweep was a quarter of the service's CPU
+    # with 200 workers busy (docs/farm.md, "Many workers").
+    running_jobs = select(Task.job_id).where(Task.state == TaskState.active)  # ix_tasks_state_job alone
+    for job_id, spec in session.execute(select(Job.id, Job.spec).where(Job.id.in_(running_jobs))):
+        timeout = (spec or {}).get("task_timeout")
+        if not timeout:
+            continue
+        for task in session.scalars(select(Task).where(Task.job_id == job_id, Task.state == TaskState.active,
+                                                       Task.started_at < now - float(timeout))):
             time_out_task(session, task, now)
             result.timed_out += 1
     silent = session.scalars(
