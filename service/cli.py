@@ -141,8 +141,13 @@ def main(argv: list[str]) -> int:
           + (f"store in {config.store_dir}, " if config.store_dir else "")
           + f"db {store.engine.url.render_as_string()})", flush=True)
     app = create_app(config, store)
-    server = _Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning",
-                                           timeout_graceful_shutdown=5))
+    server = _Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning", access_log=False,
+                                    # A worker's connection lives from one heartbeat to the next:
+                                    # uvicorn's default (5 s, the heartbeat's own interval) closed it
+                                    # just as the next heartbeat was sent (a reconnect per request,
+                                    # and a ReadError when the two crossed).
+                                    timeout_keep_alive=max(75, int(3 * config.heartbeat_interval)),
+                                    timeout_graceful_shutdown=5))
     pool = LocalPool(args.workers, f"http://127.0.0.1:{args.port}", local_secret, config.data_dir,
                      args.worker_threads) if local is not None else None
     if pool is not None:
