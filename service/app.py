@@ -13,6 +13,7 @@ from tessera.farm.manager import assets
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.store.db import Store
 from tessera.service import errors
+from tessera.service.fast_path import AsyncHeartbeats, HeartbeatFastPath
 from tessera.service.limits import BodyLimit
 from tessera.service.routes import dashboard, jobs, ops, workers
 from tessera.service.runtime import Background
@@ -30,10 +31,12 @@ def create_app(config: FarmConfig, store: Store | None = None, *, background: bo
         config.data_dir.mkdir(parents=True, exist_ok=True)
         store.upgrade()
         app.state.work.bind(asyncio.get_running_loop())
+        app.state.heartbeats.start(asyncio.get_running_loop())
         if background:
             app.state.background.start()
             assets.prestart_checker()  # the first submission's dependency check starts warm
         yield
+        app.state.heartbeats.stop()
         if background:
             app.state.background.stop()
             assets.stop_checker()
@@ -49,6 +52,7 @@ def create_app(config: FarmConfig, store: Store | None = None, *, background: bo
     app.state.config = config
     app.state.work = WorkSignal()
     app.state.background = Background(store, config, on_work=app.state.work.notify)
+    app.state.heartbeats = AsyncHeartbeats(store, config)
     app.state.counters: dict[str, float] = {}  # type: ignore[misc]
     errors.install(app)
     app.include_router(jobs.router, prefix="/api/v1")
@@ -57,6 +61,7 @@ def create_app(config: FarmConfig, store: Store | None = None, *, background: bo
     app.include_router(dashboard.router)
     app.add_middleware(BodyLimit, upload_limit=config.max_upload_bytes)
     app.add_middleware(RefuseNul)
+    app.add_middleware(HeartbeatFastPath)  # outermost: the common heartbeat skips the rest
     return app
 
 

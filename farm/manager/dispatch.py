@@ -115,7 +115,7 @@ def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
         )
 
 
-def _append_log(session: Session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:
+def append_task_log(session: Session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:
     """Keep a task's log, up to MAX_TASK_LOG characters over all its attempts: a render
     printing a warning per pixel must not fill the database."""
     text = "\n".join(lines).replace("\x00", "\ufffd")  # no text column stores a NUL
@@ -149,9 +149,9 @@ def heartbeat(store: Store, config: FarmConfig, *, worker_id: str, token_id: str
             task = renew_lease(session, task_id, worker_id, lease_id, progress=progress,
                                lease_seconds=config.lease_seconds)
         except LeaseLostError:
-            _append_log(session, task_id, worker_id, log)  # keep what the lost copy said
+            append_task_log(session, task_id, worker_id, log)  # keep what the lost copy said
             raise
-        _append_log(session, task_id, worker_id, log)
+        append_task_log(session, task_id, worker_id, log)
         return float(task.lease_expires_at or 0.0)
 
 
@@ -275,7 +275,7 @@ def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)
         task = complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
-        _append_log(session, task_id, worker_id, log)  # after the lease check: the task exists
+        append_task_log(session, task_id, worker_id, log)  # after the lease check: the task exists
         return task
 
 
@@ -300,7 +300,7 @@ def report(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, t
             worker = _worker(session, worker_id, token_id)
             worker_seen(session, worker)  # the worker's row first: the lock order of every transition
             _register_uploads(session, config, _still_held(session, worker_id, task_id, lease_id), uploads)
-            _append_log(session, task_id, worker_id, log)
+            append_task_log(session, task_id, worker_id, log)
             return complete_task(session, task_id, worker_id, lease_id, render_seconds=render_seconds)
     finally:
         for upload in uploads:
@@ -314,7 +314,7 @@ def fail(store: Store, config: FarmConfig, *, worker_id: str, token_id: str, tas
         worker_seen(session, worker)
         task = fail_task(session, task_id, worker_id, lease_id, reason=reason,
                          message=message.replace("\x00", "\ufffd"))
-        _append_log(session, task_id, worker_id, log)
+        append_task_log(session, task_id, worker_id, log)
         # Parts of a failed attempt must not be assembled with the next attempt's.
         session.execute(delete(Output).where(Output.task_id == task_id, Output.kind == "part"))
     shutil.rmtree(config.job_dir(task.job_id) / "parts" / task_id, ignore_errors=True)
@@ -326,7 +326,7 @@ def release(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_
     with store.session() as session:
         _worker(session, worker_id, token_id)
         task = release_task(session, task_id, worker_id, lease_id)
-        _append_log(session, task_id, worker_id, log)
+        append_task_log(session, task_id, worker_id, log)
         return task
 
 

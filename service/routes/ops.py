@@ -25,7 +25,11 @@ def healthz(request: Request) -> dict[str, str]:
 def prometheus(request: Request) -> PlainTextResponse:
     """Prometheus text format; counts only, no job names (no token, like most exporters:
     restrict it at the network if that matters)."""
+    writer = request.app.state.heartbeats.writer
+    extra = {} if writer is None else {"tessera_heartbeat_batches_total": writer.batches,
+                                       "tessera_heartbeats_batched_total": writer.beats,
+                                       "tessera_heartbeat_writer_cpu_seconds_total": writer.cpu_seconds}
     with request.app.state.store.session() as session:
-        body = metrics.render(session)
+        body = metrics.render(session, extra)
     return PlainTextResponse(body, media_type="text/plain; version=0.0.4")
 
