@@ -20,7 +20,7 @@ def test_a_tasks_log_is_capped(store: Store, monkeypatch) -> None:  # type: igno
     task_id, _lease_id, _ = lease(store, w)
     for i in range(5):
         with store.session() as s:
-            dispatch._append_log(s, task_id, w, [f"line {i} " + "x" * 30])
+            dispatch.append_task_log(s, task_id, w, [f"line {i} " + "x" * 30])
     with store.session() as s:
         text = "".join(c.text for c in s.scalars(select(LogChunk).where(LogChunk.task_id == task_id)))
     assert text.startswith("line 0") and text.endswith("[log truncated at 100 characters]")
