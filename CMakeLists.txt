@@ -65,6 +65,7 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/shading/shade.cpp
   ${CORE}/shading/openpbr_inputs.cpp
   ${CORE}/shading/textures.cpp
+  ${CORE}/shading/texture_resident.cpp
   ${CORE}/integrator/path_stream.cpp
   ${CORE}/integrator/path_tracer.cpp
   ${CORE}/integrator/render.cpp

@@ -182,7 +182,8 @@ def texture_statistics() -> str:
             f"most), {t.get('bytes_read', 0) / mb:.1f} MB read, "
             f"tile hit rate {100 * t.get('hit_rate', 1.0):.1f}% "
             f"({t.get('tile_misses', 0)} misses of {t.get('tile_lookups', 0)}), "
-            f"{t.get('lookups', 0)} lookups")
+            f"{t.get('lookups', 0)} lookups, {t.get('resident_textures', 0)} files held whole in memory "
+            f"({t.get('resident_bytes', 0) / mb:.1f} MB)")
 
 
 def _say(kind: str, message: str) -> None:

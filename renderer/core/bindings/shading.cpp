@@ -97,6 +97,8 @@ void bind_shading(nb::module_ &m) {
     d["tile_misses"] = s.tile_misses;
     d["hit_rate"] = s.tile_lookups > 0 ? 1.0 - double(s.tile_misses) / double(s.tile_lookups) : 1.0;
     d["lookups"] = s.lookups;
+    d["resident_textures"] = s.resident_textures;
+    d["resident_bytes"] = s.resident_bytes;
     return d;
   });
 }

@@ -5,8 +5,12 @@
 
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <mutex>
+#include <tuple>
 #include <stdexcept>
+
+#include "shading/texture_resident.h"
 
 namespace tessera {
 
@@ -41,6 +45,26 @@ TextureSystem::Perthread *thread_info() {
 }
 
 std::atomic<bool> g_filtering{true};
+std::atomic<float> g_cache_limit_mb{1024.0f};
+std::atomic<int64_t> g_resident_bytes{0}, g_resident_count{0};
+constexpr int64_t kResidentFileMax = int64_t(16) << 20;
+
+// Lookups of resident textures, counted per thread (no shared cache line on the hot path)
+// and summed by texture_stats. Counters outlive their threads.
+struct LookupCounter {
+  std::atomic<int64_t> n{0};
+};
+std::mutex g_counters_mutex;
+std::vector<std::shared_ptr<LookupCounter>> g_counters;
+LookupCounter &lookup_counter() {
+  thread_local std::shared_ptr<LookupCounter> counter = [] {
+    auto c = std::make_shared<LookupCounter>();
+    std::lock_guard<std::mutex> lock(g_counters_mutex);
+    g_counters.push_back(c);
+    return c;
+  }();
+  return *counter;
+}
 
 TextureOpt::Wrap oiio_wrap(TextureWrap w) {
   switch (w) {
@@ -61,6 +85,90 @@ int file_channels(TextureSystem *ts, TextureSystem::TextureHandle *h, std::strin
     return 0;
   }
   return channels;
+}
+
+bool resident_wrap(TextureOpt::Wrap w, ResidentTexture::Wrap *out) {
+  switch (w) {
+    case TextureOpt::WrapBlack: *out = ResidentTexture::Wrap::black; return true;
+    case TextureOpt::WrapClamp: *out = ResidentTexture::Wrap::clamp; return true;
+    case TextureOpt::WrapPeriodic:
+    case TextureOpt::WrapPeriodicPow2: *out = ResidentTexture::Wrap::periodic; return true;
+    case TextureOpt::WrapMirror: *out = ResidentTexture::Wrap::mirror; return true;
+    default: return false;
+  }
+}
+
+// The file's MIP pyramid copied out of the cache as float, when it is a plain 2-D image
+// whose pyramid fits the resident budget; else null (the TextureSystem samples it).
+std::shared_ptr<const ResidentTexture> make_resident(TextureSystem *ts, const ustring &name, int channels,
+                                                     TextureOpt::Wrap wrap_s, TextureOpt::Wrap wrap_t) {
+  OIIO::ImageCache *ic = ts->imagecache();
+  int nlevels = 0;
+  if (channels < 1 || !ic->get_image_info(name, 0, 0, ustring("miplevels"), OIIO::TypeInt, &nlevels) ||
+      nlevels < 1)
+    return nullptr;
+  const OIIO::ImageSpec *spec0 = ic->imagespec(name, 0, 0);
+  if (!spec0 || spec0->depth != 1 || spec0->get_int_attribute("oiio:sampleborder", 0) != 0) return nullptr;
+  if (wrap_s == TextureOpt::WrapDefault || wrap_t == TextureOpt::WrapDefault) {
+    // useMetadata: the file's own modes (none written: left to the TextureSystem).
+    const std::string modes = spec0->get_string_attribute("wrapmodes");
+    if (modes.empty()) return nullptr;
+    TextureOpt::Wrap fs = TextureOpt::WrapDefault, ft = TextureOpt::WrapDefault;
+    TextureOpt::parse_wrapmodes(modes.c_str(), fs, ft);
+    if (wrap_s == TextureOpt::WrapDefault) wrap_s = fs;
+    if (wrap_t == TextureOpt::WrapDefault) wrap_t = ft;
+  }
+  ResidentTexture::Wrap ws, wt;
+  if (!resident_wrap(wrap_s, &ws) || !resident_wrap(wrap_t, &wt)) return nullptr;
+  std::vector<const OIIO::ImageSpec *> specs;
+  int64_t bytes = 0;
+  for (int m = 0; m < nlevels; ++m) {
+    const OIIO::ImageSpec *spec = ic->imagespec(name, 0, m);
+    // Data window = full window at the origin: st covers exactly the stored texels.
+    if (!spec || spec->x != 0 || spec->y != 0 || spec->full_x != 0 || spec->full_y != 0 ||
+        spec->full_width != spec->width || spec->full_height != spec->height || spec->width < 1 || spec->height < 1)
+      return nullptr;
+    specs.push_back(spec);
+    bytes += int64_t(spec->width) * spec->height * channels * int64_t(sizeof(float));
+  }
+  const int64_t budget = int64_t(double(g_cache_limit_mb.load()) * 0.25 * double(1 << 20));
+  if (bytes > kResidentFileMax || g_resident_bytes.fetch_add(bytes) + bytes > budget) {
+    if (bytes <= kResidentFileMax) g_resident_bytes.fetch_sub(bytes);
+    return nullptr;
+  }
+  std::vector<ResidentTexture::Level> levels(specs.size());
+  for (size_t m = 0; m < specs.size(); ++m) {
+    ResidentTexture::Level &l = levels[m];
+    l.width = specs[m]->width, l.height = specs[m]->height;
+    l.texels.resize(size_t(l.width) * size_t(l.height) * size_t(channels));
+    if (!ic->get_pixels(name, 0, int(m), 0, l.width, 0, l.height, 0, 1, 0, channels, OIIO::TypeFloat,
+                        l.texels.data())) {
+      (void)ic->geterror();
+      g_resident_bytes.fetch_sub(bytes);
+      return nullptr;
+    }
+  }
+  g_resident_count.fetch_add(1);
+  // The budget is given back when the last program using the file is gone.
+  return std::shared_ptr<const ResidentTexture>(new ResidentTexture(std::move(levels), channels, ws, wt),
+                                                [bytes](const ResidentTexture *r) {
+                                                  g_resident_bytes.fetch_sub(bytes);
+                                                  g_resident_count.fetch_sub(1);
+                                                  delete r;
+                                                });
+}
+
+// One copy per file, channel count and wrap modes, shared by every program that reads it.
+std::shared_ptr<const ResidentTexture> load_resident(TextureSystem *ts, const ustring &name, int channels,
+                                                     TextureOpt::Wrap wrap_s, TextureOpt::Wrap wrap_t) {
+  static std::mutex mutex;
+  static std::map<std::tuple<std::string, int, int, int>, std::weak_ptr<const ResidentTexture>> loaded;
+  std::lock_guard<std::mutex> lock(mutex);
+  const auto key = std::make_tuple(name.string(), channels, int(wrap_s), int(wrap_t));
+  if (auto held = loaded[key].lock()) return held;
+  auto made = make_resident(ts, name, channels, wrap_s, wrap_t);
+  if (made) loaded[key] = made;
+  return made;
 }
 
 }  // namespace
@@ -95,6 +203,7 @@ TextureRef::TextureRef(std::string path, TextureWrap wrap_s, TextureWrap wrap_t)
       TextureSystem::TextureHandle *h;
     };
     std::vector<Tile> found;
+    std::vector<ustring> found_names;
     for (const ustring &f : files) {
       const std::string s = f.string();
       if (s.size() != prefix.size() + 4 + suffix.size() || s.compare(0, prefix.size(), prefix) != 0) continue;
@@ -108,11 +217,20 @@ TextureRef::TextureRef(std::string path, TextureWrap wrap_s, TextureWrap wrap_t)
       }
       channels_ = channels_ ? std::min(channels_, c) : c;
       found.push_back(tile);
+      found_names.push_back(f);
       utiles_ = std::max(utiles_, tile.u + 1);
       vtiles_ = std::max(vtiles_, tile.v + 1);
     }
     tiles_.assign(size_t(utiles_) * size_t(vtiles_), nullptr);
-    for (const Tile &t : found) tiles_[size_t(t.u) + size_t(t.v) * size_t(utiles_)] = t.h;
+    resident_tiles_.assign(tiles_.size(), nullptr);
+    for (size_t k = 0; k < found.size(); ++k) {
+      const Tile &t = found[k];
+      const size_t at = size_t(t.u) + size_t(t.v) * size_t(utiles_);
+      tiles_[at] = t.h;
+      // A tile's footprint stays on the tile (lookup).
+      resident_tiles_[at] = load_resident(ts, found_names[k], std::min(channels_, 4), TextureOpt::WrapClamp,
+                                          TextureOpt::WrapClamp);
+    }
     readable_ = !found.empty();
     if (!readable_) warn_once("no UDIM tile can be read");
   } else {
@@ -120,6 +238,7 @@ TextureRef::TextureRef(std::string path, TextureWrap wrap_s, TextureWrap wrap_t)
     channels_ = file_channels(ts, static_cast<TextureSystem::TextureHandle *>(handle_), &error);
     readable_ = channels_ > 0;
     if (!readable_) warn_once(error);
+    if (readable_) resident_ = load_resident(ts, name, std::min(channels_, 4), oiio_wrap(wrap_s_), oiio_wrap(wrap_t_));
   }
 }
 
@@ -131,6 +250,37 @@ void TextureRef::warn_once(const std::string &message) const {
 bool TextureRef::lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, float rgba[4],
                         bool anisotropic) const {
   if (!readable_ || !std::isfinite(s) || !std::isfinite(t)) return false;
+  const int n = std::min(channels_, 4);
+  float v[4] = {0, 0, 0, 1};
+  const ResidentTexture *resident = resident_.get();
+  if (udim_) {
+    const float fu = std::floor(s), fv = std::floor(t);
+    if (fu < 0 || fv < 0 || fu >= float(utiles_) || fv >= float(vtiles_)) return false;
+    const size_t at = size_t(fu) + size_t(fv) * size_t(utiles_);
+    if (!tiles_[at]) return false;
+    resident = resident_tiles_[at].get();
+    if (resident) s -= fu, t -= fv;
+  }
+  if (resident) {
+    // OIIO's t runs down the image, USD's st up from its lower left.
+    resident->lookup(s, 1.0f - t, dsdx, -dtdx, dsdy, -dtdy, anisotropic, !g_filtering.load(std::memory_order_relaxed),
+                     v);
+    LookupCounter &c = lookup_counter();
+    c.n.store(c.n.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+  } else if (!lookup_system(s, t, dsdx, dtdx, dsdy, dtdy, anisotropic, n, v)) {
+    return false;
+  }
+  switch (n) {
+    case 1: rgba[0] = rgba[1] = rgba[2] = v[0], rgba[3] = 1; break;
+    case 2: rgba[0] = rgba[1] = rgba[2] = v[0], rgba[3] = v[1]; break;
+    case 3: rgba[0] = v[0], rgba[1] = v[1], rgba[2] = v[2], rgba[3] = 1; break;
+    default: rgba[0] = v[0], rgba[1] = v[1], rgba[2] = v[2], rgba[3] = v[3]; break;
+  }
+  return true;
+}
+
+bool TextureRef::lookup_system(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, bool anisotropic,
+                               int n, float v[4]) const {
   TextureSystem *ts = texture_system();
   auto *h = static_cast<TextureSystem::TextureHandle *>(handle_);
   TextureOpt opt;
@@ -156,18 +306,10 @@ bool TextureRef::lookup(float s, float t, float dsdx, float dtdx, float dsdy, fl
     opt.mipmode = TextureOpt::MipModeNoMIP;
     opt.interpmode = TextureOpt::InterpClosest;
   }
-  const int n = std::min(channels_, 4);
-  float v[4] = {0, 0, 0, 1};
   // OIIO's t runs down the image, USD's st up from its lower left.
   if (!ts->texture(h, thread_info(), opt, s, 1.0f - t, dsdx, -dtdx, dsdy, -dtdy, n, v)) {
     warn_once(ts->geterror());
     return false;
-  }
-  switch (n) {
-    case 1: rgba[0] = rgba[1] = rgba[2] = v[0], rgba[3] = 1; break;
-    case 2: rgba[0] = rgba[1] = rgba[2] = v[0], rgba[3] = v[1]; break;
-    case 3: rgba[0] = v[0], rgba[1] = v[1], rgba[2] = v[2], rgba[3] = 1; break;
-    default: rgba[0] = v[0], rgba[1] = v[1], rgba[2] = v[2], rgba[3] = v[3]; break;
   }
   return true;
 }
@@ -175,6 +317,7 @@ bool TextureRef::lookup(float s, float t, float dsdx, float dtdx, float dsdy, fl
 void configure_textures(float max_memory_mb, bool filtering) {
   if (!(max_memory_mb > 0)) throw std::invalid_argument("the texture cache needs a positive size (MB)");
   texture_system()->attribute("max_memory_MB", max_memory_mb);
+  g_cache_limit_mb = max_memory_mb;
   g_filtering = filtering;
 }
 
@@ -197,6 +340,12 @@ TextureStats texture_stats() {
   s.tile_lookups = stat(ic, "stat:find_tile_calls");
   s.tile_misses = stat(ic, "stat:find_tile_cache_misses");
   s.lookups = stat(ts, "stat:texture_queries");
+  {
+    std::lock_guard<std::mutex> lock(g_counters_mutex);
+    for (const auto &c : g_counters) s.lookups += c->n.load(std::memory_order_relaxed);
+  }
+  s.resident_textures = g_resident_count.load();
+  s.resident_bytes = g_resident_bytes.load();
   ic->getattribute("max_memory_MB", s.cache_memory_limit_mb);
   return s;
 }

@@ -12,6 +12,8 @@
 
 namespace tessera {
 
+class ResidentTexture;
+
 // UsdUVTexture wrapS / wrapT; `metadata` is the spec's useMetadata (the file's own modes).
 enum class TextureWrap : uint8_t { black, clamp, repeat, mirror, metadata };
 // "black" | "clamp" | "repeat" | "mirror" | "metadata"; throws std::invalid_argument.
@@ -36,19 +38,27 @@ class TextureRef {
 
  private:
   void warn_once(const std::string &message) const;
+  // The TextureSystem's lookup (files that are not resident): n channels into v.
+  bool lookup_system(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, bool anisotropic, int n,
+                     float v[4]) const;
 
   std::string path_;
   TextureWrap wrap_s_, wrap_t_;
   bool readable_ = false;
   int channels_ = 0;
   void *handle_ = nullptr;        // OIIO::TextureSystem::TextureHandle*
+  // Held in memory and sampled without the TextureSystem (texture_resident.h); null: the
+  // file goes through the TextureSystem.
+  std::shared_ptr<const ResidentTexture> resident_;
   bool udim_ = false;
   std::vector<void *> tiles_;     // UDIM: handle per tile, utile + vtile * utiles_ (null: none)
+  std::vector<std::shared_ptr<const ResidentTexture>> resident_tiles_;  // beside tiles_
   int utiles_ = 0, vtiles_ = 0;
   mutable std::atomic<bool> warned_{false};
 };
 
-// tessera:textureCacheMemory: the tile cache's limit, process-wide (MB). `filtering`
+// tessera:textureCacheMemory: the tile cache's limit, process-wide (MB); a quarter of it
+// (and at most 16 MB a file) is what resident textures may take, counted apart. `filtering`
 // false makes every lookup a point lookup at the finest level (a comparison for tests).
 void configure_textures(float max_memory_mb, bool filtering = true);
 
@@ -59,7 +69,9 @@ struct TextureStats {
   int64_t bytes_read = 0;          // uncompressed pixel bytes read from files
   int64_t tile_lookups = 0;        // tile cache queries
   int64_t tile_misses = 0;         // of them, tiles that had to be read
-  int64_t lookups = 0;             // texture() queries
+  int64_t lookups = 0;             // texture lookups (TextureSystem and resident)
+  int64_t resident_textures = 0;   // files held whole in memory (texture_resident.h)
+  int64_t resident_bytes = 0;      // their pyramids' size
   float cache_memory_limit_mb = 0;
 };
 TextureStats texture_stats();

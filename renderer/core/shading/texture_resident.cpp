@@ -1,0 +1,134 @@
+#include "shading/texture_resident.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace tessera {
+
+namespace {
+
+// OpenImageIO's wrap functions (texturesys.cpp): the texel index a coordinate reads, or
+// false where it reads black.
+bool wrap(int &coord, int width, ResidentTexture::Wrap mode) {
+  switch (mode) {
+    case ResidentTexture::Wrap::black: return coord >= 0 && coord < width;
+    case ResidentTexture::Wrap::clamp:
+      coord = std::clamp(coord, 0, width - 1);
+      return true;
+    case ResidentTexture::Wrap::periodic:
+      coord %= width;
+      if (coord < 0) coord += width;
+      return true;
+    case ResidentTexture::Wrap::mirror: {
+      coord = coord < 0 ? -coord - 1 : coord;
+      const int iter = coord / width;
+      coord -= iter * width;
+      if (iter & 1) coord = width - 1 - coord;
+      return true;
+    }
+  }
+  return false;
+}
+
+// s * width - 0.5 split into its floor and fraction, as OIIO's st_to_texel does; bounded
+// so that the integer conversion is defined for any finite s.
+void to_texel(float s, int width, int *i, float *frac) {
+  float x = s * float(width) + -0.5f;
+  x = std::clamp(x, -1.0e9f, 1.0e9f);
+  const float f = std::floor(x);
+  *i = int(f);
+  *frac = x - f;
+}
+
+}  // namespace
+
+ResidentTexture::ResidentTexture(std::vector<Level> levels, int channels, Wrap wrap_s, Wrap wrap_t)
+    : levels_(std::move(levels)), channels_(channels), wrap_s_(wrap_s), wrap_t_(wrap_t) {
+  for (const Level &l : levels_) bytes_ += l.texels.size() * sizeof(float);
+}
+
+void ResidentTexture::closest(float s, float t, float out[4]) const {
+  const Level &level = levels_[0];
+  int i, j;
+  float fs, ft;
+  to_texel(s, level.width, &i, &fs);
+  to_texel(t, level.height, &j, &ft);
+  if (fs > 0.5f) ++i;
+  if (ft > 0.5f) ++j;
+  const bool valid = wrap(i, level.width, wrap_s_) & wrap(j, level.height, wrap_t_);
+  const float *p = &level.texels[(size_t(j) * size_t(level.width) + size_t(i)) * size_t(channels_)];
+  for (int c = 0; c < channels_; ++c) out[c] = valid ? p[c] : 0.0f;
+}
+
+void ResidentTexture::bilinear(int l, float s, float t, float weight, float acc[4]) const {
+  const Level &level = levels_[size_t(l)];
+  int i0, j0;
+  float fs, ft;
+  to_texel(s, level.width, &i0, &fs);
+  to_texel(t, level.height, &j0, &ft);
+  int i1 = i0 + 1, j1 = j0 + 1;
+  const bool vi0 = wrap(i0, level.width, wrap_s_), vi1 = wrap(i1, level.width, wrap_s_);
+  const bool vj0 = wrap(j0, level.height, wrap_t_), vj1 = wrap(j1, level.height, wrap_t_);
+  const size_t n = size_t(channels_), w = size_t(level.width);
+  const float *row0 = level.texels.data() + size_t(j0) * w * n, *row1 = level.texels.data() + size_t(j1) * w * n;
+  const float w00 = (1 - fs) * (1 - ft) * weight * float(vi0 & vj0), w01 = fs * (1 - ft) * weight * float(vi1 & vj0);
+  const float w10 = (1 - fs) * ft * weight * float(vi0 & vj1), w11 = fs * ft * weight * float(vi1 & vj1);
+  // An invalid (black) texel's index may lie outside the level: read a valid one instead,
+  // its weight is zero.
+  const size_t a = vi0 ? size_t(i0) : (vi1 ? size_t(i1) : 0), b = vi1 ? size_t(i1) : a;
+  const float *r0 = vj0 ? row0 : (vj1 ? row1 : level.texels.data());
+  const float *r1 = vj1 ? row1 : r0;
+  for (size_t c = 0; c < n; ++c)
+    acc[c] += w00 * r0[a * n + c] + w01 * r0[b * n + c] + w10 * r1[a * n + c] + w11 * r1[b * n + c];
+}
+
+void ResidentTexture::lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, bool anisotropic,
+                             bool point, float out[4]) const {
+  if (point) {
+    closest(s, t, out);
+    return;
+  }
+  const float w0 = float(levels_[0].width), h0 = float(levels_[0].height);
+  // The footprint's two axes in texels of the finest level.
+  const float ax = dsdx * w0, ay = dtdx * h0, bx = dsdy * w0, by = dtdy * h0;
+  const float la = std::sqrt(ax * ax + ay * ay), lb = std::sqrt(bx * bx + by * by);
+  const bool a_major = la >= lb;
+  const float major = a_major ? la : lb, minor = a_major ? lb : la;
+  const float ms = a_major ? dsdx : dsdy, mt = a_major ? dtdx : dtdy;
+  // One probe: the level of the footprint's mean width (geometric).
+  float width = std::sqrt(major * minor);
+  int probes = 1;
+  if (anisotropic) {
+    // At most 8 probes: a thinner footprint is widened to an eighth of its length.
+    width = std::max(minor, major * 0.125f);
+    if (width > 0) probes = std::clamp(int(std::ceil(major / width - 1e-3f)), 1, 8);
+  }
+  float acc[4] = {0, 0, 0, 0};
+  const int last = int(levels_.size()) - 1;
+  // The level where the filter width is one texel, and the weight of the coarser one.
+  const float lod = width > 0 ? std::log2(width) : -1.0f;
+  int l0 = 0;
+  float f = 0;
+  if (!(lod > 0)) {
+    l0 = 0;
+  } else if (!(lod < float(last))) {
+    l0 = last;
+  } else {
+    l0 = int(lod);
+    f = lod - float(l0);
+  }
+  const float weight = 1.0f / float(probes);
+  for (int k = 0; k < probes; ++k) {
+    const float off = probes == 1 ? 0.0f : (float(k) + 0.5f) / float(probes) - 0.5f;
+    const float ps = s + off * ms, pt = t + off * mt;
+    if (f > 0) {
+      bilinear(l0, ps, pt, weight * (1 - f), acc);
+      bilinear(l0 + 1, ps, pt, weight * f, acc);
+    } else {
+      bilinear(l0, ps, pt, weight, acc);
+    }
+  }
+  for (int c = 0; c < channels_; ++c) out[c] = acc[c];
+}
+
+}  // namespace tessera

@@ -1,0 +1,137 @@
+"""Resident textures (shading/texture_resident.*): small files held whole in memory and
+sampled without OpenImageIO's TextureSystem. Point lookups return the very texels the
+TextureSystem does (every wrap mode); filtered lookups come as close to a supersampled
+reference as the TextureSystem's; the budget (a quarter of the cache limit) decides which
+files qualify, and programs reading one file share one copy."""
+
+from __future__ import annotations
+
+import gc
+import shutil
+
+import numpy as np
+import pytest
+
+from tessera.renderer import _core as core
+
+from . import scenes
+from . import textures as tx
+
+
+def _through_the_texture_system(make):
+    """`make()` with no resident budget left: the textures it opens go through the
+    TextureSystem (the budget is a quarter of the cache limit)."""
+    limit = core.texture_stats()["cache_memory_limit_mb"]
+    core.configure_textures(1e-4)
+    try:
+        return make()
+    finally:
+        core.configure_textures(limit)
+
+
+def _random_texture(path, size=96, channels=4, seed=3):
+    rng = np.random.default_rng(seed)
+    return tx.write_texture(path, rng.random((size, size, channels), dtype=np.float32))
+
+
+@pytest.mark.parametrize("wrap", ["black", "clamp", "repeat", "mirror"])
+def test_point_lookups_return_the_texture_systems_texels(tmp_path, wrap):
+    resident_path = _random_texture(tmp_path / "a.tx")
+    system_path = shutil.copy(resident_path, tmp_path / "b.tx")
+    before = core.texture_stats()["resident_textures"]
+    resident = tx.textured_quad_scene(tx.st_texture_program(resident_path, wrap, wrap), s_range=(-1.3, 2.1),
+                                      t_range=(-0.7, 1.9))
+    assert core.texture_stats()["resident_textures"] == before + 1
+    system = _through_the_texture_system(lambda: tx.textured_quad_scene(
+        tx.st_texture_program(system_path, wrap, wrap), s_range=(-1.3, 2.1), t_range=(-0.7, 1.9)))
+    assert core.texture_stats()["resident_textures"] == before + 1
+    limit = core.texture_stats()["cache_memory_limit_mb"]
+    core.configure_textures(limit, filtering=False)
+    try:
+        a = tx.render_color(resident, tx.point_settings(64))
+        b = tx.render_color(system, tx.point_settings(64))
+    finally:
+        core.configure_textures(limit, filtering=True)
+    assert np.count_nonzero(a[..., :3]) > 1000  # the quad is seen, not black
+    assert a.tobytes() == b.tobytes()
+
+
+def _checker(size: int, squares: int) -> np.ndarray:
+    i = np.arange(size) * squares // size
+    c = ((i[:, None] + i[None, :]) % 2).astype(np.float32)
+    return np.repeat(c[:, :, None], 3, axis=2)
+
+
+def test_filtered_lookups_at_grazing_angles_match_a_supersampled_reference(tmp_path):
+    # A 128-square checker (512 texels, resident) over a floor running to the horizon; the
+    # reference integrates each pixel with 256 point lookups. 4 filtered samples per pixel
+    # through the resident sampler: no further from it than the TextureSystem's filter, and
+    # well under the error of 4 point-sampled ones.
+    resident_path = tx.write_texture(tmp_path / "checker.tx", _checker(512, 128))
+    system_path = shutil.copy(resident_path, tmp_path / "checker_b.tx")
+
+    def floor_scene(path):
+        scene = core.Scene()
+        m = scene.add_material(tx.emissive_black(), tx.st_texture_program(path, "repeat", "repeat"))
+        points, tris = scenes.quad(40.0)
+        uvs = np.array([[((points[i][0] + 20) / 40 * 4, (points[i][2] + 20) / 40 * 4) for i in tri]
+                        for tri in tris], np.float32)
+        mesh = scene.add_mesh(points, tris, np.full(2, m, np.uint32), uvs=uvs, primvars={"st": uvs})
+        scene.add_instance(mesh, np.eye(4))
+        scene.set_camera(core.Camera(xform=scenes.rotate_x(-8) @ scenes.translate(0, 0.6, 19), focal_length=30))
+        scene.commit()
+        return scene
+
+    before = core.texture_stats()["resident_textures"]
+    resident = floor_scene(resident_path)
+    assert core.texture_stats()["resident_textures"] == before + 1
+    system = _through_the_texture_system(lambda: floor_scene(system_path))
+    limit = core.texture_stats()["cache_memory_limit_mb"]
+
+    def render(scene, samples, filtering):
+        core.configure_textures(limit, filtering=filtering)
+        try:
+            s = core.RenderSettings(width=48, height=32, samples=samples, max_depth=1, filter="box", filter_width=1.0)
+            return tx.render_color(scene, s)[..., 0]
+        finally:
+            core.configure_textures(limit, filtering=True)
+
+    reference = render(resident, 256, False)
+    floor = reference > 0
+    assert floor.sum() > 48 * 10
+
+    def rms(image):
+        return float(np.sqrt(np.mean((image - reference)[floor] ** 2)))
+
+    err_resident, err_system = rms(render(resident, 4, True)), rms(render(system, 4, True))
+    err_point = rms(render(resident, 4, False))
+    print(f"RMS error against 256 point samples per pixel at 4 spp: resident {err_resident:.4f}, "
+          f"TextureSystem {err_system:.4f}, point-sampled {err_point:.4f}")
+    assert err_resident < 0.6 * err_point
+    assert err_resident <= 1.1 * err_system
+
+
+def test_programs_reading_one_file_share_one_resident_copy(tmp_path):
+    path = _random_texture(tmp_path / "shared.tx", size=64, channels=3)
+    before = core.texture_stats()
+    scenes_ = [tx.textured_quad_scene(tx.st_texture_program(path, "repeat", "repeat")) for _ in range(3)]
+    after = core.texture_stats()
+    assert after["resident_textures"] == before["resident_textures"] + 1
+    # 64^2 texels and the levels below, 3 floats each.
+    pyramid = sum((64 >> k) ** 2 for k in range(7)) * 3 * 4
+    assert after["resident_bytes"] - before["resident_bytes"] == pyramid
+    del scenes_
+    gc.collect()
+    assert core.texture_stats()["resident_bytes"] == before["resident_bytes"]
+
+
+def test_a_file_over_the_budget_goes_through_the_texture_system(tmp_path):
+    path = _random_texture(tmp_path / "big.tx", size=64, channels=3)
+    before = core.texture_stats()
+    scene = _through_the_texture_system(lambda: tx.textured_quad_scene(tx.st_texture_program(path, "repeat",
+                                                                                             "repeat")))
+    assert core.texture_stats()["resident_textures"] == before["resident_textures"]
+    tx.render_color(scene, tx.point_settings(16))
+    after = core.texture_stats()
+    assert after["lookups"] - before["lookups"] >= 16 * 16
+    assert after["tile_lookups"] > before["tile_lookups"]
