@@ -8,8 +8,10 @@ namespace tessera {
 namespace {
 
 // OpenImageIO's wrap functions (texturesys.cpp): the texel index a coordinate reads, or
-// false where it reads black.
-bool wrap(int &coord, int width, ResidentTexture::Wrap mode) {
+// false where it reads black. Inlined, with the common case (inside the level, where
+// every mode is the identity) first: as a call it took a third of the lookups' time.
+__attribute__((always_inline)) inline bool wrap(int &coord, int width, ResidentTexture::Wrap mode) {
+  if (unsigned(coord) < unsigned(width)) return true;
   switch (mode) {
     case ResidentTexture::Wrap::black: return coord >= 0 && coord < width;
     case ResidentTexture::Wrap::clamp:
@@ -32,7 +34,7 @@ bool wrap(int &coord, int width, ResidentTexture::Wrap mode) {
 
 // s * width - 0.5 split into its floor and fraction, as OIIO's st_to_texel does; bounded
 // so that the integer conversion is defined for any finite s.
-void to_texel(float s, int width, int *i, float *frac) {
+__attribute__((always_inline)) inline void to_texel(float s, int width, int *i, float *frac) {
   float x = s * float(width) + -0.5f;
   x = std::clamp(x, -1.0e9f, 1.0e9f);
   const float f = std::floor(x);
@@ -60,7 +62,7 @@ void ResidentTexture::closest(float s, float t, float out[4]) const {
   for (int c = 0; c < channels_; ++c) out[c] = valid ? p[c] : 0.0f;
 }
 
-void ResidentTexture::bilinear(int l, float s, float t, float weight, float acc[4]) const {
+void ResidentTexture::bilinear(int l, float s, float t, float v[4]) const {
   const Level &level = levels_[size_t(l)];
   int i0, j0;
   float fs, ft;
@@ -70,16 +72,17 @@ void ResidentTexture::bilinear(int l, float s, float t, float weight, float acc[
   const bool vi0 = wrap(i0, level.width, wrap_s_), vi1 = wrap(i1, level.width, wrap_s_);
   const bool vj0 = wrap(j0, level.height, wrap_t_), vj1 = wrap(j1, level.height, wrap_t_);
   const size_t n = size_t(channels_), w = size_t(level.width);
-  const float *row0 = level.texels.data() + size_t(j0) * w * n, *row1 = level.texels.data() + size_t(j1) * w * n;
-  const float w00 = (1 - fs) * (1 - ft) * weight * float(vi0 & vj0), w01 = fs * (1 - ft) * weight * float(vi1 & vj0);
-  const float w10 = (1 - fs) * ft * weight * float(vi0 & vj1), w11 = fs * ft * weight * float(vi1 & vj1);
-  // An invalid (black) texel's index may lie outside the level: read a valid one instead,
-  // its weight is zero.
-  const size_t a = vi0 ? size_t(i0) : (vi1 ? size_t(i1) : 0), b = vi1 ? size_t(i1) : a;
-  const float *r0 = vj0 ? row0 : (vj1 ? row1 : level.texels.data());
-  const float *r1 = vj1 ? row1 : r0;
-  for (size_t c = 0; c < n; ++c)
-    acc[c] += w00 * r0[a * n + c] + w01 * r0[b * n + c] + w10 * r1[a * n + c] + w11 * r1[b * n + c];
+  static const float black[4] = {0, 0, 0, 0};
+  auto texel = [&](bool valid_i, int i, bool valid_j, int j) {
+    return valid_i && valid_j ? level.texels.data() + (size_t(j) * w + size_t(i)) * n : black;
+  };
+  const float *p00 = texel(vi0, i0, vj0, j0), *p01 = texel(vi1, i1, vj0, j0);
+  const float *p10 = texel(vi0, i0, vj1, j1), *p11 = texel(vi1, i1, vj1, j1);
+  // OIIO's bilerp (lerp of lerps): a constant level comes back exactly.
+  for (size_t c = 0; c < n; ++c) {
+    const float top = (1 - fs) * p00[c] + fs * p01[c], bottom = (1 - fs) * p10[c] + fs * p11[c];
+    v[c] = (1 - ft) * top + ft * bottom;
+  }
 }
 
 void ResidentTexture::lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, bool anisotropic,
@@ -117,17 +120,20 @@ void ResidentTexture::lookup(float s, float t, float dsdx, float dtdx, float dsd
     l0 = int(lod);
     f = lod - float(l0);
   }
-  const float weight = 1.0f / float(probes);
+  // Probes summed, then divided: a constant comes back exactly (as a lerp of equal values).
   for (int k = 0; k < probes; ++k) {
     const float off = probes == 1 ? 0.0f : (float(k) + 0.5f) / float(probes) - 0.5f;
     const float ps = s + off * ms, pt = t + off * mt;
+    float a[4], b[4];
+    bilinear(l0, ps, pt, a);
     if (f > 0) {
-      bilinear(l0, ps, pt, weight * (1 - f), acc);
-      bilinear(l0 + 1, ps, pt, weight * f, acc);
-    } else {
-      bilinear(l0, ps, pt, weight, acc);
+      bilinear(l0 + 1, ps, pt, b);
+      for (int c = 0; c < channels_; ++c) a[c] = (1 - f) * a[c] + f * b[c];
     }
+    for (int c = 0; c < channels_; ++c) acc[c] += a[c];
   }
+  if (probes > 1)
+    for (int c = 0; c < channels_; ++c) acc[c] /= float(probes);
   for (int c = 0; c < channels_; ++c) out[c] = acc[c];
 }
 

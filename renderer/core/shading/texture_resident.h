@@ -40,8 +40,8 @@ class ResidentTexture {
   int channels() const { return channels_; }
 
  private:
-  // Adds `weight` x the bilinear value at (s, t) of level `l` to acc.
-  void bilinear(int l, float s, float t, float weight, float acc[4]) const;
+  // The bilinear value at (s, t) of level `l`.
+  void bilinear(int l, float s, float t, float v[4]) const;
   void closest(float s, float t, float out[4]) const;
 
   std::vector<Level> levels_;
