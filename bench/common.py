@@ -131,6 +131,30 @@ def print_equal_error(curves: dict[str, list[tuple[float, float]]], peer: str, l
         print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
 
 
+
+def print_peer_comparison(rows: list[list], curves: dict[str, list[tuple[float, float]]],
+                          refs: dict[str, np.ndarray], ladder: list[int], measure_spp: int,
+                          targets: dict[str, float]) -> None:
+    """Tessera (rows[0], curves' first key) against each peer after it: samples/s ratio
+    (target >= 1), the time Tessera needs to reach the peer's error at `measure_spp` over
+    the peer's time (target `targets[peer]`), the references' agreement, and the curves.
+    A row is [name, spp, seconds, Msamples/s, ...]."""
+    t_rate = rows[0][3]
+    for r in rows[1:]:
+        print(f"samples/s ratio tessera / {r[0]}: {t_rate / r[3]:.2f}x (target >= 1)")
+    peers = list(curves)[1:]
+    for peer in peers:
+        peer_seconds, target = curves[peer][ladder.index(measure_spp)]
+        t = time_to_reach(curves["tessera"], target)
+        print(f"equal error with {peer} (relMSE {target:.4g} at {measure_spp} spp): Tessera {t:.3f} s vs "
+              f"{peer_seconds:.3f} s -> time ratio {t / peer_seconds:.2f} (target <= {targets[peer]})")
+    for peer in peers:
+        print(f"references: relMSE(tessera, {peer}) = {relative_mse(refs['tessera'], refs[peer]):.3g}, "
+              f"mean ratio {refs['tessera'].mean() / refs[peer].mean():.4f}")
+    print("error curves (seconds, relMSE):")
+    for name, curve in curves.items():
+        print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
+
 CYCLES_PYTHON = Path(__file__).resolve().parents[1] / "build" / "venv-cycles" / "bin" / "python"
 
 

@@ -26,11 +26,11 @@ from bench.common import (
     CyclesRenderer,
     MitsubaRenderer,
     best_of_each,
+    print_peer_comparison,
     print_table,
     relative_mse,
     render_tessera,
     save_png,
-    time_to_reach,
 )
 from bench.material_ball_scene import (
     RenderConfig,
@@ -97,20 +97,7 @@ def main() -> None:
     print_regions(refs, measured, region_masks(objects, config), measure_spp)
     np.savez(work / "images.npz", **{f"reference_{n.split()[0]}": r for n, r in refs.items()},
              **{f"{n.split()[0]}_{measure_spp}spp": m for n, m in measured.items()})
-    t_rate = rows[0][3]
-    for r in rows[1:]:
-        print(f"samples/s ratio tessera / {r[0]}: {t_rate / r[3]:.2f}x")
-    for peer in list(renderers)[1:]:
-        peer_seconds, target = curves[peer][ladder.index(measure_spp)]
-        t = time_to_reach(curves["tessera"], target)
-        print(f"equal error with {peer} (relMSE {target:.4g} at {measure_spp} spp): Tessera {t:.3f} s vs "
-              f"{peer_seconds:.3f} s -> time ratio {t / peer_seconds:.2f} (target <= {TARGETS[peer]})")
-    for peer in list(renderers)[1:]:
-        print(f"references: relMSE(tessera, {peer}) = {relative_mse(refs['tessera'], refs[peer]):.3g}, "
-              f"mean ratio {refs['tessera'].mean() / refs[peer].mean():.4f}")
-    print("error curves (seconds, relMSE):")
-    for name, curve in curves.items():
-        print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
+    print_peer_comparison(rows, curves, refs, ladder, measure_spp, TARGETS)
     print(f"images in {work}")
 
 
