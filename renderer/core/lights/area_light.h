@@ -26,13 +26,7 @@ inline float flat_area_pdf(const LightInstance &l, Vec3 wi, float dist) {
 // normal n there (both sides emit when two_sided): light_sample.h's area_sample.
 inline bool area_sample(const LightInstance &l, Vec3 p, Vec3 q, Vec3 n, bool two_sided, LightSample *out) {
   const LightSampleOf<ScalarMath> s = area_sample<ScalarMath>(p, q, n, two_sided, l.area, l.L, true);
-  if (!s.ok) return false;
-  out->wi = s.wi;
-  out->dist = s.dist;
-  out->Li = s.Li;
-  out->pdf = s.pdf;
-  out->delta = false;
-  return true;
+  return to_light_sample(s, out);
 }
 
 // A flat light emits along its normal n, and backwards too when two_sided.

@@ -22,13 +22,7 @@ bool DiskLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
 
 bool DiskLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   const LightSampleOf<ScalarMath> s = sample_disk_light<ScalarMath>({l.p0, l.u, l.v, l.n, l.area}, l.L, p, u.x, u.y, true);
-  if (!s.ok) return false;
-  out->wi = s.wi;
-  out->dist = s.dist;
-  out->Li = s.Li;
-  out->pdf = s.pdf;
-  out->delta = false;
-  return true;
+  return to_light_sample(s, out);
 }
 
 float DiskLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float dist) { return flat_area_pdf(l, wi, dist); }

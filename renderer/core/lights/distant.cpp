@@ -32,12 +32,7 @@ bool DistantLight::prepare(const Light &a, const Transform &xf, LightInstance *l
 bool DistantLight::sample(const LightInstance &l, Vec3, Vec2 u, LightSample *out) {
   const LightSampleOf<ScalarMath> s =
       sample_distant_light<ScalarMath>({l.n, l.cos_max, l.solid_angle, l.delta}, l.L, u.x, u.y, true);
-  out->wi = s.wi;
-  out->dist = s.dist;
-  out->Li = s.Li;
-  out->pdf = s.pdf;
-  out->delta = s.delta;
-  return s.ok;
+  return to_light_sample(s, out);
 }
 
 float DistantLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float) {

@@ -5,6 +5,7 @@
 // area-measure sample and density every flat light shares.
 #pragma once
 
+#include "lights/light.h"
 #include "math/math_policy.h"
 #include "math/polynomial_trig.h"
 
@@ -17,6 +18,17 @@ struct LightSampleOf {
   typename M::F dist{}, pdf{};  // dist: infinity for distant lights; pdf: solid angle (1 for delta)
   typename M::Mask ok{}, delta{};  // ok: a sample was found (its other fields stand)
 };
+
+// The one-point sample as the scalar light interface (light.h) returns it; false when
+// no sample was found.
+inline bool to_light_sample(const LightSampleOf<ScalarMath> &s, LightSample *out) {
+  out->wi = s.wi;
+  out->dist = s.dist;
+  out->Li = s.Li;
+  out->pdf = s.pdf;
+  out->delta = s.delta;
+  return s.ok;
+}
 
 template <class M>
 inline typename M::V normalized(typename M::V v) {

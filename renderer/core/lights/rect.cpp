@@ -42,12 +42,8 @@ bool RectLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
 
 bool RectLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   const LightSampleOf<ScalarMath> s = sample_rect_light<ScalarMath>(rect(l), l.L, p, u.x, u.y, true);
-  if (!s.ok) return false;
-  out->wi = s.wi;
-  out->dist = s.dist;
-  out->Li = l.texture ? radiance_at(l, p + s.wi * s.dist) : s.Li;
-  out->pdf = s.pdf;
-  out->delta = false;
+  if (!to_light_sample(s, out)) return false;
+  if (l.texture) out->Li = radiance_at(l, p + s.wi * s.dist);
   return true;
 }
 

@@ -33,13 +33,7 @@ bool SphereLight::prepare(const Light &a, const Transform &xf, LightInstance *l)
 
 bool SphereLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
   const LightSampleOf<ScalarMath> s = sample_sphere_light<ScalarMath>(sphere(l), l.L, p, u.x, u.y, true);
-  if (!s.ok) return false;
-  out->wi = s.wi;
-  out->dist = s.dist;
-  out->Li = s.Li;
-  out->pdf = s.pdf;
-  out->delta = s.delta;
-  return true;
+  return to_light_sample(s, out);
 }
 
 float SphereLight::pdf(const LightInstance &l, Vec3 p, Vec3, float) { return sphere_light_pdf<ScalarMath>(sphere(l), p); }
