@@ -6,6 +6,7 @@ import itertools
 import math
 import os
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -131,6 +132,29 @@ def print_equal_error(curves: dict[str, list[tuple[float, float]]], peer: str, l
         print(f"  {name}: " + ", ".join(f"({t:.3f}, {e:.3g})" for t, e in curve))
 
 
+
+def measure_in_turns(renderers: dict, work: Path, ref_spp: int, ref_passes: int, ladder: list[int],
+                     measure_spp: int, repeat: int, pixels: int) -> tuple[dict, dict, list[list], dict]:
+    """Each renderer's reference (`ref_passes` x `ref_spp`), then at each sample count of the
+    ladder the renderers in turns (best of `repeat`): error curves against their own
+    reference, and at `measure_spp` a row [name, spp, seconds, Msamples/s, relMSE, reference
+    mean] and the image (saved as PNGs in `work`). Returns refs, curves, rows, images."""
+    refs = {}
+    for name, render in renderers.items():
+        refs[name] = np.mean([render(ref_spp, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
+        save_png(work / f"reference_{name.split()[0]}.png", refs[name])
+    curves: dict[str, list[tuple[float, float]]] = {name: [] for name in renderers}
+    rows, measured = [], {}
+    for spp in ladder:
+        timed = best_of_each(repeat, *(partial(r, spp, seed=1) for r in renderers.values()))
+        for name, (img, secs) in zip(renderers, timed):
+            curves[name].append((secs, relative_mse(img, refs[name])))
+            if spp == measure_spp:
+                save_png(work / f"{name.split()[0]}_{spp}spp.png", img)
+                measured[name] = img
+                rows.append([name, spp, secs, pixels * spp / secs / 1e6, curves[name][-1][1],
+                             float(refs[name].mean())])
+    return refs, curves, rows, measured
 
 def print_peer_comparison(rows: list[list], curves: dict[str, list[tuple[float, float]]],
                           refs: dict[str, np.ndarray], ladder: list[int], measure_spp: int,

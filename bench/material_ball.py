@@ -25,12 +25,11 @@ import numpy as np
 from bench.common import (
     CyclesRenderer,
     MitsubaRenderer,
-    best_of_each,
+    measure_in_turns,
     print_peer_comparison,
     print_table,
     relative_mse,
     render_tessera,
-    save_png,
 )
 from bench.material_ball_scene import (
     RenderConfig,
@@ -70,21 +69,8 @@ def main() -> None:
         cycles = CyclesRenderer(write_cycles_json(work / "cycles.json", work, objects, config), work)
         renderers["cycles"] = cycles.render
     try:
-        refs = {}
-        for name, render in renderers.items():
-            refs[name] = np.mean([render(ref_spp, seed=100 + i)[0] for i in range(ref_passes)], axis=0)
-            save_png(work / f"reference_{name.split()[0]}.png", refs[name])
-        curves = {name: [] for name in renderers}
-        rows, measured = [], {}
-        for spp in ladder:
-            timed = best_of_each(args.repeat, *(partial(r, spp, seed=1) for r in renderers.values()))
-            for name, (img, secs) in zip(renderers, timed):
-                curves[name].append((secs, relative_mse(img, refs[name])))
-                if spp == measure_spp:
-                    save_png(work / f"{name.split()[0]}_{spp}spp.png", img)
-                    measured[name] = img
-                    rows.append([name, spp, secs, pixels * spp / secs / 1e6, curves[name][-1][1],
-                                 float(refs[name].mean())])
+        refs, curves, rows, measured = measure_in_turns(renderers, work, ref_spp, ref_passes, ladder, measure_spp,
+                                       args.repeat, pixels)
     finally:
         if cycles:
             cycles.close()
