@@ -7,6 +7,7 @@ service puts in every error body), so callers handle LeaseLostError, not status 
 from __future__ import annotations
 
 import json
+import logging
 import threading
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,8 @@ import httpx
 
 from tessera.farm import errors
 from tessera.farm.worker.host_stats import HostStats
+
+log = logging.getLogger("tessera.farm.client")
 
 _BY_NAME: dict[str, type[errors.FarmError]] = {
     cls.__name__: cls for cls in vars(errors).values()
@@ -44,16 +47,18 @@ class FarmClient:
                                  timeout=httpx.Timeout(timeout, connect=10.0))
         self.host_stats: HostStats | None = None  # made by a worker's first lease or heartbeat
 
-    def fail_over(self, failed: str) -> str | None:
+    def fail_over(self, failed: str, reason: object = None) -> str | None:
         """Move on from `failed` (a replica that did not answer) to the next one, unless
         another thread did already; returns the replica now in use, or None if there is
-        only one. Requests already under way finish where they are."""
+        only one. Requests already under way finish where they are. The switch is logged
+        here, once, whichever call (a lease, a heartbeat, a report) found the outage."""
         if len(self.servers) < 2:
             return None
         with self._switch:
             if self.server == failed:
                 self.server = self.servers[(self.servers.index(failed) + 1) % len(self.servers)]
                 self.http.base_url = httpx.URL(self.server)
+                log.warning("server %s unavailable (%s); trying %s", failed, reason, self.server)
             return self.server
 
     def close(self) -> None:

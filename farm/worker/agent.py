@@ -260,9 +260,8 @@ class WorkerAgent:
                 if self._stop.is_set() or (isinstance(exc, ApiError) and exc.status < 500):
                     raise
                 tries += 1
-                other = self.client.fail_over(used)  # another replica of the farm, if it has them
+                other = self.client.fail_over(used, exc)  # another replica of the farm, if it has them
                 if other is not None and tries % len(self.client.servers):
-                    log.warning("server %s unavailable (%s); trying %s", used, exc, other)
                     continue
                 log.warning("server unavailable (%s); retrying in %.1f s", exc, delay)
                 time.sleep(delay)
@@ -360,7 +359,7 @@ class WorkerAgent:
                     # (the next beat goes to another replica, if there are several); past
                     # its expiry the server has requeued the task.
                     if isinstance(exc, httpx.TransportError):
-                        self.client.fail_over(used)
+                        self.client.fail_over(used, exc)
                     if time.monotonic() > held.expires:
                         self._lose(held, f"lease expired while the server was unreachable ({exc})")
                         return
