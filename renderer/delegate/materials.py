@@ -37,7 +37,8 @@ MTLX_CONTEXT = "mtlx"
 
 
 SURFACE_SHADERS = {"ND_UsdPreviewSurface_surfaceshader", "ND_open_pbr_surface_surfaceshader",
-                   "ND_standard_surface_surfaceshader", "ND_gltf_pbr_surfaceshader"}
+                   "ND_standard_surface_surfaceshader", "ND_gltf_pbr_surfaceshader",
+                   "ND_surface"}
 
 
 @dataclass

@@ -26,6 +26,11 @@ def export_primvars(reader, geometry: MeshGeometry, names: dict[str, int], time:
     for name in sorted(names):
         if name == "st" and tessellated and geometry.uvs is not None:
             out[name] = np.ascontiguousarray(geometry.uvs, dtype=np.float32)
+            authored = inherited_primvar(api, name)
+            if authored is not None and authored.GetInterpolation() != UsdGeom.Tokens.constant:
+                warnings.append("primvars:st is authored, but a tessellated gprim (an implicit "
+                                "Cube, Sphere, ...) has no authored topology for it to follow: "
+                                "its own st is used (docs/usd-support.md)")
             continue
         pv = inherited_primvar(api, name)
         if pv is None:

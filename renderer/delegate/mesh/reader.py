@@ -20,6 +20,7 @@ from tessera.renderer.delegate.mesh.topology import (
     PrimSkipped,
     Topology,
     TopologyChanged,
+    element_size_note,
     expand_primvar,
     find_primvar,
     inherited_primvar,
@@ -151,6 +152,9 @@ class MeshReader:
                 pass  # subdivision surfaces ignore authored normals (UsdGeomMesh)
             elif pv is not None:
                 normals = read_primvar(pv, time, topo, np.float32, 3)
+                note = element_size_note(pv)
+                if note:
+                    warnings.append(note)
             elif "normals" in authored and mesh.GetNormalsAttr().HasValue():
                 attr = mesh.GetNormalsAttr()
                 source = attr
@@ -171,6 +175,9 @@ class MeshReader:
         if st is not None:
             try:
                 uvs = read_primvar(st, time, topo, np.float32, 2, refinement, base_topo)
+                note = element_size_note(st)
+                if note:
+                    warnings.append(note)
             except ValueError as error:
                 warnings.append(f"primvars:st {error}; ignored")
         colors, color_attr, constant = None, None, None

@@ -208,10 +208,39 @@ def interpolation_is_scalar(pv: UsdGeom.Primvar, width: int, array: np.ndarray) 
     return width > 1 and not pv.GetTypeName().isArray and len(array) == width
 
 
+def flattened(pv: UsdGeom.Primvar, time: Usd.TimeCode):
+    """The primvar's values per element (indices applied), one value of its type per
+    element whatever its `elementSize`: Tessera reads no tuples of values, and assets that
+    author an elementSize equal to the array's length (Maya exports do; arnold-usd's test
+    1485) render with their values, as Arnold renders them. None: no value, or an index out
+    of range."""
+    if pv.GetElementSize() <= 1:
+        return pv.ComputeFlattened(time)
+    values = pv.Get(time)
+    if values is None:
+        return None
+    indices = pv.GetIndices(time)
+    if not indices:
+        return values
+    array, index = np.asarray(values), np.asarray(indices)
+    if index.min() < 0 or index.max() >= len(array):
+        return None
+    return array[index]
+
+
+def element_size_note(pv: UsdGeom.Primvar) -> str | None:
+    """The warning for a primvar whose elementSize is not read, or None."""
+    size = pv.GetElementSize()
+    if size <= 1:
+        return None
+    return (f"{pv.GetAttr().GetName()} has elementSize {size}: Tessera reads one value per "
+            "element (elementSize 1), as Arnold does")
+
+
 def read_primvar(pv: UsdGeom.Primvar, time: Usd.TimeCode, topo: Topology, dtype,
                   width: int, refinement: Refinement | None = None,
                   base_topo: Topology | None = None) -> np.ndarray:
-    values = pv.ComputeFlattened(time)
+    values = flattened(pv, time)
     if values is None:
         raise ValueError("has no value")
     array = np.asarray(values, dtype=dtype)

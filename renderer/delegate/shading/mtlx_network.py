@@ -26,7 +26,7 @@ from tessera.renderer._usd import Sdf, Usd, UsdShade
 from tessera.renderer.color import ColorManager
 from tessera.renderer.delegate.mtlx import stdlib
 from tessera.renderer.delegate.records import MaterialDesc
-from tessera.renderer.delegate.shading import mtlx_nodes
+from tessera.renderer.delegate.shading import mtlx_nodes, mtlx_surface_node
 from tessera.renderer.delegate.shading.mtlx_graph import (
     GraphError,
     GraphNode,
@@ -106,6 +106,8 @@ class MtlxCompilation:
         node = UsdNode(self.surface, nodedef, self.time)
         if shader_id == PREVIEW_SURFACE:
             self._preview_surface(node)
+        elif shader_id == mtlx_surface_node.SURFACE_NODE:
+            self._surface_node(node)
         else:
             self._openpbr_surface(node)
         displacement = self.material.GetDisplacementOutput("mtlx")
@@ -210,6 +212,38 @@ class MtlxCompilation:
                 constants[param] = value
         self.out.openpbr = constants
         normal_st = UV_PRIMVAR if any(b.input in ("normal", "coat_normal") for b in bindings) \
+            and self.builder.primvars.get(UV_PRIMVAR) else None
+        try:
+            self.out.program = self.builder.build(bindings, normal_st, check_inputs=False)
+        except RegisterError as error:
+            self.out.warnings.append(f"{node.path}: {error}; its inputs keep their values")
+
+    def _surface_node(self, node: UsdNode) -> None:
+        """ND_surface (a BSDF and an EDF node): OpenPBR parameters (mtlx_surface_node)."""
+        entries, constants, warnings = mtlx_surface_node.surface_entries(self, node)
+        self.out.warnings += warnings
+        bindings = []
+        for entry in entries:
+            port = entry.node.nodedef.inputs[entry.input]
+            if isinstance(self._source(entry.node, entry.input), (Link, Interface)):
+                signal = self.signal(entry.node, entry.input, quiet_default=True)
+                if signal is not None:
+                    bindings.append(Binding(entry.param, *self._bindable(signal)))
+                    continue
+            value, attr = self._constant_of(entry.node, entry.input)
+            if value is None:
+                value = port.default
+            if value is None:
+                continue  # a geometric default (normal): the surface's own
+            if port.type == "color3":
+                value = tuple(float(v) for v in value)
+                if attr is not None:
+                    value = self.color.attribute_color(attr, value)
+            elif port.type == "boolean":
+                value = bool(value)
+            constants[entry.param] = value
+        self.out.openpbr = constants
+        normal_st = UV_PRIMVAR if any(b.input == "geometry_normal" for b in bindings) \
             and self.builder.primvars.get(UV_PRIMVAR) else None
         try:
             self.out.program = self.builder.build(bindings, normal_st, check_inputs=False)
@@ -443,7 +477,12 @@ class MtlxCompilation:
             if not isinstance(value, Sdf.AssetPath) or not value.path:
                 raise TextureError("no file is authored")
             layer = _authoring_layer(attr, self.time)
-            source_space = "raw"
+            if color_space is None and is_color:
+                color_space = _document_color_space(node)
+            # A colour image nothing names a space for is read as UsdUVTexture's `auto`
+            # (the file's metadata, else sRGB for 8-bit RGB/RGBA, else linear), as Arnold
+            # reads MaterialX images (arnold-usd test 1485); data images stay raw.
+            source_space = "auto" if is_color and color_space is None else "raw"
             if color_space and not is_color and "srgb" in color_space.lower():
                 source_space, color_space = "sRGB", None
             request = TextureRequest(asset=value, layer=layer, source_color_space=source_space,
@@ -473,6 +512,19 @@ class MtlxCompilation:
         if value is None:
             return node.nodedef.inputs[name].default
         return value
+
+
+def _document_color_space(node: GraphNode) -> str | None:
+    """The `colorspace` of the .mtlx document a USD node was translated from (None for a
+    node authored in USD). A library graph's node asks the node the graph implements."""
+    while getattr(node, "shader", None) is None and getattr(node, "parent", None) is not None:
+        node = node.parent
+    shader = getattr(node, "shader", None)
+    if shader is None:
+        return None
+    from tessera.renderer.delegate.mtlx.reader import document_color_space
+
+    return document_color_space(shader.GetPrim())
 
 
 def _authoring_layer(attr: Usd.Attribute | None, time: Usd.TimeCode) -> Sdf.Layer | None:
