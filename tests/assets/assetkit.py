@@ -114,3 +114,20 @@ def bounds(mask: np.ndarray) -> tuple[int, int, int, int]:
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float((a & b).sum() / max((a | b).sum(), 1))
+
+
+def tile_means(image: np.ndarray, box: tuple[int, int, int, int], cells: tuple[int, int],
+               inner: float = 0.5) -> np.ndarray:
+    """Mean colour of the central `inner` fraction (per axis) of each cell of a grid over
+    `box`: the inside of each tile, without its frame."""
+    x0, y0, x1, y1 = box
+    cols, rows = cells
+    w, h = (x1 - x0) / cols, (y1 - y0) / rows
+    out = np.zeros((rows, cols, 3))
+    for r in range(rows):
+        for c in range(cols):
+            cx, cy = x0 + (c + 0.5) * w, y0 + (r + 0.5) * h
+            xa, xb = round(cx - inner * w / 2), round(cx + inner * w / 2)
+            ya, yb = round(cy - inner * h / 2), round(cy + inner * h / 2)
+            out[r, c] = image[ya:yb, xa:xb, :3].reshape(-1, 3).mean(axis=0)
+    return out
