@@ -137,6 +137,12 @@ def test_the_brass_without_its_colour_texture_warns_naming_file_and_node(tmp_pat
     assert len(lines) == 1, stderr
     assert "/MaterialX/Materials/Tiled_Brass/NG_brass1/image_color" in lines[0]
     assert "cannot be resolved" in lines[0] and "its default (0, 0, 0) is used" in lines[0]
+    # Its roughness texture is there, named with the fileprefix repeated (written for
+    # usdMtlx before 2022): read, with a warning naming the document and the input.
+    lines = [line for line in stderr.splitlines() if "brass_roughness.jpg" in line]
+    assert len(lines) == 1, stderr
+    assert "standard_surface_brass_tiled.mtlx: input 'NG_brass1/image_roughness/file'" in lines[0]
+    assert "./textures/brass_roughness.jpg is read" in lines[0]
     # The rest renders: the teapot is there, its coat coloured by image_color's default
     # (black, MaterialX's `default` of an unreadable image) over the white metal.
     mask = image[..., 3] > 0.5

@@ -129,7 +129,8 @@ def test_usd_wg_plastic_translates_as_usdmtlx_flattened_it():
 
 @needs_usd_wg
 def test_usd_wg_brass_nodegraph_matches_usdmtlx_flattened_graph():
-    stage, _ = translated(USD_WG / "standard_surface_brass_tiled.mtlx")
+    stage, warnings = translated(USD_WG / "standard_surface_brass_tiled.mtlx")
+    assert len(warnings) == 1 and "repeats the prefix" in warnings[0] and "image_roughness" in warnings[0]
     reference = Usd.Stage.Open(str(USD_WG / "basicTextured_flatten.usda"))
     for node in ("image_color", "image_roughness"):
         ours = UsdShade.Shader(stage.GetPrimAtPath(f"/MaterialX/NodeGraphs/NG_brass1/{node}"))
@@ -138,9 +139,12 @@ def test_usd_wg_brass_nodegraph_matches_usdmtlx_flattened_graph():
         assert {i.GetBaseName() for i in ours.GetInputs()} == {i.GetBaseName() for i in theirs.GetInputs()}
         assert ours.GetInput("file").GetAttr().GetColorSpace() == theirs.GetInput("file").GetAttr().GetColorSpace()
         # That old usdMtlx ignored fileprefix (the usd-wg readme says so); MaterialX 1.39
-        # and today's usdMtlx prepend it: textures/ + ./textures/...
-        assert ours.GetInput("file").Get().path == "./textures/" + theirs.GetInput("file").Get().path.replace(
-            "textures/", "./textures/", 1)
+        # and today's usdMtlx prepend it: textures/ + ./textures/... Where that file does
+        # not exist and the value alone names one that does (the roughness map), the value
+        # alone is read, warned; brass_color.jpg is missing either way, prefixed as 1.39 says.
+        prefixed = "./textures/" + theirs.GetInput("file").Get().path.replace("textures/", "./textures/", 1)
+        expected = prefixed if node == "image_color" else prefixed.removeprefix("./textures/")
+        assert ours.GetInput("file").Get().path == expected
     assert source(stage, "/MaterialX/Materials/Tiled_Brass/SR_brass1.inputs:coat_color") == \
         "/MaterialX/Materials/Tiled_Brass/NG_brass1.outputs:out_color"
 

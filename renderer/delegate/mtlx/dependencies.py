@@ -15,6 +15,7 @@ def mtlx_dependencies(path: str) -> tuple[list[str], list[str]]:
     (a document that does not parse, a missing include), as messages."""
     import MaterialX as mx
 
+    from tessera.renderer.delegate.mtlx.ports import repeated_prefix
     from tessera.renderer.delegate.mtlx.values import usd_value
 
     try:
@@ -24,7 +25,8 @@ def mtlx_dependencies(path: str) -> tuple[list[str], list[str]]:
     files = list(read.named)  # read or not: a confined check cannot read one outside
     for element in read.document.traverseTree():
         if isinstance(element, mx.Input) and element.getType() == "filename":
-            value = usd_value(element)
+            # The file the translation reads (it warns about a repeated fileprefix).
+            value = repeated_prefix(element, usd_value(element), lambda _message: None)
             if value is not None and value.path:
                 files.append(anchor(path, value.path))
     return sorted(set(files)), list(read.warnings)

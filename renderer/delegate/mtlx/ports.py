@@ -4,6 +4,7 @@ _SetUIAttributes, _AddOutput, _AddShaderOutput)."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import MaterialX as mx
@@ -49,8 +50,28 @@ def _type_has_color_space(element: mx.ValueElement) -> bool:
     return False
 
 
+def repeated_prefix(element: mx.ValueElement, value, warn: Warn):
+    """A filename whose value already starts with its active `fileprefix`, written for
+    usdMtlx before 2022 (which ignored the prefix; usd-wg's MaterialXTest brass is one):
+    when the prefixed file does not exist and the value alone names one that does, the
+    value alone is read, with a warning. Any other value is returned as it is."""
+    prefix, raw = element.getActiveFilePrefix(), element.getValueString()
+    source = element.getDocument().getSourceUri()
+    if value is None or not prefix or not raw.startswith(prefix) or not source:
+        return value
+    folder = os.path.dirname(source)
+    if os.path.exists(os.path.join(folder, value.path)) or not os.path.isfile(os.path.join(folder, raw)):
+        return value
+    warn(f"{source}: input '{element.getNamePath()}': {value.path} (fileprefix '{prefix}' + value) does not exist "
+         f"but {raw} does: the value repeats the prefix (as written for usdMtlx before 2022); "
+         f"{raw} is read")
+    return Sdf.AssetPath(raw)
+
+
 def copy_value(usd_input: UsdShade.Input, element: mx.ValueElement, warn: Warn) -> None:
     value = usd_value(element)
+    if element.getType() == "filename":
+        value = repeated_prefix(element, value, warn)
     if value is not None:
         usd_input.Set(value)
     curve, value_range = element.getAttribute("valuecurve"), element.getAttribute("valuerange")
