@@ -169,3 +169,113 @@ def Material "M"
     assert any("primvars:st has elementSize 4" in w for w in warnings_of(delegate, "/Quad0"))
     uvs = np.asarray(sink.meshes[0].uvs).reshape(-1, 2)
     assert {tuple(np.round(uv, 6)) for uv in uvs} == {(0, 0), (1, 0), (1, 1), (0, 1)}
+
+
+NORMAL_MAPPED = """#usda 1.0
+(
+    upAxis = "Y"
+)
+def Camera "Cam"
+{
+    double3 xformOp:translate = (0, 0, 3)
+    uniform token[] xformOpOrder = ["xformOp:translate"]
+    float focalLength = 35
+}
+def DistantLight "Sun" (prepend apiSchemas = ["ShadowAPI"])
+{
+    float inputs:intensity = 1
+    float inputs:angle = 0.1
+    float3 xformOp:rotateXYZ = (0, 45, 0)
+    uniform token[] xformOpOrder = ["xformOp:rotateXYZ"]
+}
+def RenderSettings "Settings"
+{
+    rel camera = </Cam>
+    token renderingColorSpace = "lin_rec709_scene"
+}
+def Material "M"
+{
+    token outputs:mtlx:surface.connect = </M/S.outputs:out>
+    def Shader "S"
+    {
+        uniform token info:id = "ND_open_pbr_surface_surfaceshader"
+        float inputs:specular_weight = 0
+        color3f inputs:base_color = (1, 1, 1)
+        vector3f inputs:geometry_normal.connect = </M/N.outputs:out>
+        token outputs:out
+    }
+    def Shader "N"
+    {
+        uniform token info:id = "ND_normalmap_float"
+        vector3f inputs:in.connect = </M/I.outputs:out>
+        vector3f outputs:out
+    }
+    def Shader "I"
+    {
+        uniform token info:id = "ND_image_vector3"
+        asset inputs:file = @./tilted.exr@
+        vector3f outputs:out
+    }
+}
+def Mesh "Quad" (prepend apiSchemas = ["MaterialBindingAPI"])
+{
+    rel material:binding = </M>
+    int[] faceVertexCounts = [4]
+    int[] faceVertexIndices = [0, 1, 2, 3]
+    point3f[] points = [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)]
+    float2[] primvars:st = ST (interpolation = "vertex")
+    uniform token subdivisionScheme = "none"
+}
+"""
+
+
+def test_an_openpbr_normal_map_follows_the_meshs_st_tangents(tmp_path):
+    """A normal map tilted towards +u under a light 45 degrees towards +x: with u along +x
+    the shading normal (0.6, 0, 0.8) faces the light (cos 0.99), with u along -x it leans
+    away (cos 0.14)."""
+    write_image(tmp_path / "tilted.exr", np.tile(np.array([0.8, 0.5, 0.9], np.float32), (4, 4, 1)), fmt="float")
+    means = {}
+    for name, st in (("u_along_x", "[(0, 0), (1, 0), (1, 1), (0, 1)]"),
+                     ("u_against_x", "[(1, 0), (0, 0), (0, 1), (1, 1)]")):
+        stage = tmp_path / f"{name}.usda"
+        stage.write_text(NORMAL_MAPPED.replace("ST", st))
+        out = tmp_path / f"{name}.exr"
+        session = RenderSession(stage, RenderOverrides(resolution=(16, 16), samples=16, output_paths=[str(out)]))
+        try:
+            session.render_frame(1.0)
+        finally:
+            session.close()
+        means[name] = float(read_texels(str(out))[6:10, 6:10, :3].mean())
+    c = np.cos(np.radians(45))
+    expected = (0.6 * c + 0.8 * c) / (-0.6 * c + 0.8 * c)
+    assert means["u_along_x"] / means["u_against_x"] == pytest.approx(expected, rel=0.1), means
+
+
+def test_an_openpbr_normal_map_gets_the_meshs_mikktspace_tangents_as_a_preview_one_does(tmp_path):
+    """OpenPBR binds `geometry_normal`: the mesh exports per-corner tangents of the normal
+    map's st for it, as for UsdPreviewSurface's `normal` (they were left out, so curved
+    meshes took the core's per-triangle frame: faceted normal mapping)."""
+    write_image(tmp_path / "tilted.exr", np.tile(np.array([0.8, 0.5, 0.9], np.float32), (4, 4, 1)), fmt="float")
+    text = NORMAL_MAPPED.replace("ST", "[(0, 0), (1, 0), (1, 1), (0, 1)]")
+    _, sink = compile_stage(stage_from_usda(tmp_path, text, "openpbr.usda"))
+    preview = text.replace('token outputs:mtlx:surface.connect = </M/S.outputs:out>', """
+    token outputs:surface.connect = </M/P.outputs:surface>
+    def Shader "P"
+    {
+        uniform token info:id = "UsdPreviewSurface"
+        normal3f inputs:normal.connect = </M/T.outputs:rgb>
+        token outputs:surface
+    }
+    def Shader "T"
+    {
+        uniform token info:id = "UsdUVTexture"
+        asset inputs:file = @./tilted.exr@
+        float4 inputs:scale = (2, 2, 2, 1)
+        float4 inputs:bias = (-1, -1, -1, 0)
+        float3 outputs:rgb
+    }""")
+    _, preview_sink = compile_stage(stage_from_usda(tmp_path, preview, "preview.usda"))
+    assert sink.openpbr[0] is not None and preview_sink.openpbr[0] is None
+    ours, theirs = sink.meshes[0].tangents, preview_sink.meshes[0].tangents
+    assert ours is not None and theirs is not None
+    np.testing.assert_array_equal(ours, theirs)

@@ -48,6 +48,7 @@ from tessera.renderer.delegate.shading.network import DESC_FIELDS, CompiledMater
 from tessera.renderer.delegate.shading.program import (
     BINDABLE_INPUTS,
     COLOR_INPUTS,
+    NORMAL_INPUTS,
     Binding,
     PrimvarRead,
     TextureFile,
@@ -211,7 +212,7 @@ class MtlxCompilation:
             else:
                 constants[param] = value
         self.out.openpbr = constants
-        normal_st = UV_PRIMVAR if any(b.input in ("normal", "coat_normal") for b in bindings) \
+        normal_st = UV_PRIMVAR if any(b.input in NORMAL_INPUTS for b in bindings) \
             and self.builder.primvars.get(UV_PRIMVAR) else None
         try:
             self.out.program = self.builder.build(bindings, normal_st, check_inputs=False)
@@ -243,7 +244,7 @@ class MtlxCompilation:
                 value = bool(value)
             constants[entry.param] = value
         self.out.openpbr = constants
-        normal_st = UV_PRIMVAR if any(b.input == "geometry_normal" for b in bindings) \
+        normal_st = UV_PRIMVAR if any(b.input in NORMAL_INPUTS for b in bindings) \
             and self.builder.primvars.get(UV_PRIMVAR) else None
         try:
             self.out.program = self.builder.build(bindings, normal_st, check_inputs=False)

@@ -29,6 +29,8 @@ BINDABLE_INPUTS: dict[str, int] = {
 # The colour inputs: textures driving them are converted into the rendering space.
 COLOR_INPUTS = ("diffuseColor", "emissiveColor", "specularColor")
 WRAP_MODES = ("black", "clamp", "repeat", "mirror", "metadata")
+# Bindings that are tangent-space normal maps (the core's names for OpenPBR's included).
+NORMAL_INPUTS = frozenset({"normal", "geometry_normal", "coat_normal", "geometry_coat_normal"})
 
 
 @dataclass(frozen=True)
@@ -134,7 +136,9 @@ class ShadingProgramDesc:
 
     @property
     def binds_normal(self) -> bool:
-        return any(b.input == "normal" for b in self.bindings)
+        """Whether a tangent-space normal is bound (UsdPreviewSurface's `normal`, OpenPBR's
+        `geometry_normal` / `geometry_coat_normal`): the mesh then needs tangents."""
+        return any(b.input in NORMAL_INPUTS for b in self.bindings)
 
     def bound_inputs(self) -> set[str]:
         return {b.input for b in self.bindings}
