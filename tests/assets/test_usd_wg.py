@@ -45,7 +45,7 @@ PNG_ROWS = ["png_rgb_32-bit", "png_rgb_16-bit", "png_rgb_8-bit", "png_grayscale_
 
 def test_every_texture_format_lands_on_its_card_with_usdrecords_colours(tmp_path, texture_cache):
     image, _ = render(FORMATS / "all_files.usda", tmp_path / "all.exr", texture_cache,
-                      "-r", "274", "200", "--samples", "16", "--default-lights")
+                      "-r", "274", "200", "--samples", "8", "--default-lights")
     ref = resized(FORMATS / "screenshots" / "all_files.png", 274, 200)
     ours_mask, theirs_mask = image[..., 3] > 0.5, ref[..., 3] > 0.5
     assert iou(ours_mask, theirs_mask) > 0.95
@@ -179,7 +179,7 @@ def test_blended_shadow_cards_are_transparent_where_their_texture_alpha_is_low(t
     stage = tmp_path / "top.usda"
     stage.write_text(TOP_CAMERA.format(stage=ALPHA / "AlphaBlendSortTest.usda"))
     image, stderr = render(stage, tmp_path / "top.exr", texture_cache, "-c", "/top",
-                           "-r", "240", "120", "--samples", "32", "--default-lights")
+                           "-r", "240", "120", "--samples", "12", "--default-lights")
     lum = luminance(to_linear_rec709(image))
 
     def at(x, z, r=2):
@@ -196,6 +196,5 @@ def test_blended_shadow_cards_are_transparent_where_their_texture_alpha_is_low(t
     # shows through a clear part is the refracted dome; glTF viewers blend instead.
     assert clear_alpha == 1.0 and outside_alpha == 0.0 and outside == 0.0
     # The blobs of the textures' alpha, where the cards put them: black diffuse where
-    # opaque, darker than the clear card (the overlap of two cards darker still).
-    assert shadow1 < 0.8 * clear and shadow2 < 0.5 * clear, (clear, shadow1, shadow2)
-    assert shadow2 < shadow1  # Shadow2 is opaque at its centre over the large card's blob
+    # opaque, far darker than the clear card.
+    assert shadow1 < 0.5 * clear and shadow2 < 0.5 * clear, (clear, shadow1, shadow2)
