@@ -17,6 +17,10 @@ How the two are matched:
 - SphereLight (radius 0.1, intensity as radiance, `normalize` off) <-> Mitsuba `sphere`
   with an `area` emitter; DistantLight with angle 0 (a delta light, irradiance =
   intensity) <-> Mitsuba `directional`.
+- DomeLight with `inputs:texture:file` an HDR lat-long EXR (a sky with a small bright sun,
+  written by write_sky; visible to the camera, as a dome is by default) <-> Mitsuba
+  `envmap` of the same file: Mitsuba's u = atan2(x, -z) / 2 pi (mod 1), v = acos(y) / pi
+  is UsdLux's (OpenEXR's) lat-long, so no turn is needed.
 """
 
 from __future__ import annotations
@@ -47,12 +51,15 @@ SPHERE_RADIUS = 0.1
 SPHERE_RADIANCE = (30.0, 24.0, 16.0)
 DISTANT_DIRECTION = (-0.4, -1.0, -0.6)  # the direction light travels
 DISTANT_IRRADIANCE = (3.0, 2.8, 2.4)
+SKY_SIZE = (512, 256)
+SUN_DIRECTION = (-0.55, 0.75, 0.35)  # towards the sun: in through the open ceiling and side
+SUN_RADIANCE = (3000.0, 2700.0, 2200.0)
 
 
 @dataclass(frozen=True)
 class Variant:
     name: str
-    light: str  # "quad" (emissive mesh), "rect", "sphere" or "distant"
+    light: str  # "quad" (emissive mesh), "rect", "sphere", "distant" or "dome" (a textured HDR sky)
     surface: str  # "lambert" (black specularColor) or "default" (nothing authored)
     metal_blocks: bool = False
     open_box: bool = False  # no ceiling and no front-facing walls: a distant light gets in
@@ -65,7 +72,32 @@ VARIANTS = {
     "default_rect": Variant("default_rect", "rect", "default"),
     "metal_sphere": Variant("metal_sphere", "sphere", "default", metal_blocks=True),
     "metal_distant": Variant("metal_distant", "distant", "default", metal_blocks=True, open_box=True),
+    "default_dome": Variant("default_dome", "dome", "default", open_box=True),
 }
+
+
+def write_sky(path: Path) -> Path:
+    """The dome's HDR map, a float EXR lat-long (UsdLux orientation): a sky from blue at
+    the zenith to white at the horizon, a grey-brown ground, and a sun of 3 x 3 texels."""
+    import OpenImageIO as oiio
+
+    if path.exists():
+        return path
+    w, h = SKY_SIZE
+    t = (np.arange(h) + 0.5) / h
+    up = np.cos(np.pi * t)[:, None]  # y of each row
+    sky = np.array([0.35, 0.55, 1.0]) * up + np.array([1.0, 1.0, 1.0]) * (1 - up)
+    ground = np.array([0.12, 0.1, 0.08])
+    img = np.where(up[..., None] > 0, sky[:, None, :], ground) * np.ones((h, w, 1))
+    d = np.asarray(SUN_DIRECTION, float) / np.linalg.norm(SUN_DIRECTION)
+    s_sun = (0.5 - np.arctan2(d[0], d[2]) / (2 * np.pi)) % 1.0
+    i, j = int(s_sun * w), int(np.arccos(d[1]) / np.pi * h)
+    img[j - 1:j + 2, i - 1:i + 2] = SUN_RADIANCE
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(w, h, 3, "float"))
+    out.write_image(img.astype(np.float32))
+    out.close()
+    return path
 
 
 def shapes(v: Variant) -> list[tuple[Shape, dict]]:
@@ -126,6 +158,10 @@ def write_usd(path: Path, v: Variant, config: RenderConfig) -> Path:
         UsdGeom.Xformable(light.GetPrim()).AddTranslateOp().Set(Gf.Vec3d(*SPHERE_CENTER))
         _set_radiance(light, SPHERE_RADIANCE)
         light.GetPrim().CreateAttribute("tessera:light:cameraVisible", Sdf.ValueTypeNames.Bool).Set(True)
+    elif v.light == "dome":
+        light = UsdLux.DomeLight.Define(stage, "/World/Light")
+        light.CreateTextureFileAttr(Sdf.AssetPath(str(write_sky(path.parent / "sky.exr"))))
+        light.CreateTextureFormatAttr(UsdLux.Tokens.latlong)
     elif v.light == "distant":
         light = UsdLux.DistantLight.Define(stage, "/World/Light")
         light.CreateAngleAttr(0.0)
@@ -176,6 +212,8 @@ def mitsuba_scene_dict(folder: Path, v: Variant, config: RenderConfig) -> dict:
     elif v.light == "sphere":
         scene["light"] = {"type": "sphere", "center": SPHERE_CENTER, "radius": SPHERE_RADIUS, "bsdf": black,
                           "emitter": {"type": "area", "radiance": {"type": "rgb", "value": SPHERE_RADIANCE}}}
+    elif v.light == "dome":
+        scene["light"] = {"type": "envmap", "filename": str(write_sky(folder / "sky.exr"))}
     elif v.light == "distant":
         scene["light"] = {"type": "directional", "direction": DISTANT_DIRECTION,
                           "irradiance": {"type": "rgb", "value": DISTANT_IRRADIANCE}}

@@ -1,6 +1,7 @@
 """The path stream's glossy lanes (materials/opaque_base.h: UsdPreviewSurface's GGX lobe
 over its diffuse one, in both workflows, metals included) give the bits of one path at a
-time on every AOV, under each kind of UsdLux light, with vertex colours, on flat meshes
+time on every AOV, under each kind of UsdLux light (domes constant and textured among
+them, and all the infinite kinds at once), with vertex colours, on flat meshes
 and on smooth-normal ones, beside Lambert lanes and the materials that stay lane by lane
 (clearcoat, glass, mirrors). The baseline build runs this file too (TESSERA_CORE=baseline),
 so the baseline build's lanes are checked against its one path at a time as well."""
@@ -18,6 +19,27 @@ from tessera.renderer.core_build import cpu_runs_avx512
 from . import scenes
 from .test_path_stream import REPO, _assert_same_bits, _render
 
+
+def _rotate_z(degrees: float) -> np.ndarray:
+    """USD row-vector rotation about Z."""
+    a = np.radians(degrees)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, s, 0, 0], [-s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=np.float64)
+
+
+def _sky(width: int = 64, height: int = 32, sun=(0.3, 0.3)) -> np.ndarray:
+    """An HDR lat-long map: a sky from blue at the top to a warm horizon, a dark ground, a
+    small bright sun at (s, t) = sun (the importance-sampled part)."""
+    t = (np.arange(height, dtype=np.float32) + 0.5) / height
+    img = np.empty((height, width, 3), np.float32)
+    img[...] = np.where(t[:, None, None] < 0.5, [0.3, 0.45, 0.8], [0.08, 0.07, 0.05])
+    img *= (1.2 - np.abs(t - 0.5))[:, None, None]
+    img[:, : width // 4, 0] += 0.2  # not symmetric in longitude
+    i, j = int(sun[0] * width), int(sun[1] * height)
+    img[j:j + 2, i:i + 2] = (400, 380, 300)
+    return img
+
+
 LIGHTS = {
     "quad": None,  # the emissive quad alone
     "rect": dict(kind=core.LightKind.rect, xform=scenes.facing_down(1.6, x=0.3), radiance=(4, 4, 4),
@@ -29,7 +51,11 @@ LIGHTS = {
     "distant": dict(kind=core.LightKind.distant, xform=scenes.rotate_x(-60), radiance=(2, 2, 2), angle=3.0),
     "cylinder": dict(kind=core.LightKind.cylinder, xform=scenes.translate(0, 1.7, 0), radiance=(3, 3, 3),
                      radius=0.05, length=0.6),
+    "line": dict(kind=core.LightKind.cylinder, xform=scenes.translate(0.1, 1.6, 0.1), radiance=(2, 2, 2),
+                 radius=0.03, length=0.5, treat_as_point=True),
     "dome": dict(kind=core.LightKind.dome, radiance=(0.3, 0.35, 0.4), camera_visible=True),
+    "textured_dome": dict(kind=core.LightKind.dome, radiance=(0.8, 0.8, 0.8), texture=_sky(),
+                          xform=_rotate_z(20) @ scenes.rotate_x(-15), camera_visible=True),
     # Delta lights, which BSDF sampling cannot hit.
     "point": dict(kind=core.LightKind.sphere, xform=scenes.translate(0.2, 1.6, 0.3), radiance=(2, 2, 2),
                   radius=0.1, treat_as_point=True),
@@ -42,14 +68,23 @@ LIGHTS = {
                      width=0.05, height=0.04),
                 dict(kind=core.LightKind.sphere, xform=scenes.translate(0.6, 1.2, -0.3), radiance=(4, 3, 2),
                      radius=0.08, camera_visible=True)],
+    # Every infinite kind at once (two domes with their own maps, a sun's cone, a delta
+    # distant light) beside a rect, a disk and a cylinder: misses add each infinite light
+    # in turn.
+    "mix": [dict(kind=core.LightKind.dome, radiance=(0.5, 0.5, 0.5), texture=_sky(sun=(0.7, 0.2)),
+                 camera_visible=True),
+            dict(kind=core.LightKind.dome, radiance=(0.3, 0.3, 0.3), texture=_sky(32, 16, sun=(0.1, 0.4)),
+                 xform=scenes.rotate_x(30)),
+            dict(kind=core.LightKind.dome, radiance=(0.05, 0.06, 0.08)),
+            dict(kind=core.LightKind.distant, xform=scenes.rotate_x(-60), radiance=(2, 2, 2), angle=3.0),
+            dict(kind=core.LightKind.distant, xform=scenes.rotate_x(-50), radiance=(1, 1, 1), angle=0.0),
+            dict(kind=core.LightKind.rect, xform=scenes.facing_down(1.6, x=0.3), radiance=(4, 4, 4),
+                 width=0.4, height=0.3),
+            dict(kind=core.LightKind.disk, xform=scenes.facing_down(1.7, z=-0.2), radiance=(5, 5, 5),
+                 radius=0.15),
+            dict(kind=core.LightKind.cylinder, xform=scenes.translate(0, 1.7, 0), radiance=(3, 3, 3),
+                 radius=0.05, length=0.6)],
 }
-
-
-def _rotate_z(degrees: float) -> np.ndarray:
-    """USD row-vector rotation about Z."""
-    a = np.radians(degrees)
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, s, 0, 0], [-s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=np.float64)
 
 
 def _glossy_scene(light: str):
@@ -118,10 +153,12 @@ def test_glossy_lanes_keep_the_bits_without_data_aovs():
     assert beauty[0].tobytes() == beauty[1].tobytes()
 
 
-@pytest.mark.parametrize("light", ["sphere", "rect", "disk", "distant", "point", "delta_distant", "several"])
+@pytest.mark.parametrize("light", ["sphere", "rect", "disk", "distant", "point", "delta_distant", "several", "cylinder",
+                                   "line", "dome", "textured_dome", "mix"])
 def test_the_avx512_build_gives_the_bits_of_the_baseline_build_on_glossy_lanes(tmp_path, light):
-    """Under each light the lanes sample (integrator/lane_lights.h), and hits of the area
-    lights by BSDF-sampled rays, which the lanes weigh too."""
+    """Under each light the lanes sample (integrator/lane_lights.h), hits of the area
+    lights by BSDF-sampled rays, and rays that leave the scene under domes and a distant
+    cone, which the lanes weigh too."""
     if not cpu_runs_avx512():
         pytest.skip("this CPU does not run x86-64-v4 code")
     if os.environ.get("TESSERA_CORE"):

@@ -1,7 +1,9 @@
 #include "integrator/lane_lights.h"
 
+#include "lights/cylinder.h"
 #include "lights/disk.h"
 #include "lights/distant.h"
+#include "lights/dome.h"
 #include "lights/rect.h"
 #include "lights/spherical_triangle.h"
 #include "lights/sphere.h"
@@ -15,7 +17,7 @@ using lanes::U;
 using lanes::V3;
 
 LightGather::LightGather(const LightInstance *lights, U chosen, I mask)
-    : words_(reinterpret_cast<const float *>(lights)), first_((I)chosen * kWords), mask_(mask) {
+    : words_(reinterpret_cast<const float *>(lights)), chosen_(chosen), first_((I)chosen * kWords), mask_(mask) {
   const uint32_t bits = lanes::bits(mask);
   if (!bits) return;
   const uint32_t first = chosen[__builtin_ctz(bits)];
@@ -35,9 +37,9 @@ std::vector<int32_t> lane_lights(const Scene &scene) {
       case LightKind::rect: out[i] = l.texture == nullptr; break;
       case LightKind::sphere:
       case LightKind::disk:
-      case LightKind::distant: out[i] = 1; break;
-      case LightKind::cylinder:
-      case LightKind::dome: break;
+      case LightKind::distant:
+      case LightKind::dome:
+      case LightKind::cylinder: out[i] = 1; break;
     }
   }
   return out;
@@ -62,6 +64,14 @@ SphereOf<LaneMath> sphere(const LightGather &light) {
 }
 DiskOf<LaneMath> disk(const LightGather &light) {
   return {TESSERA_FIELD3(p0), TESSERA_FIELD3(u), TESSERA_FIELD3(v), TESSERA_FIELD3(n), TESSERA_FIELD(area)};
+}
+
+CylinderOf<LaneMath> cylinder(const LightGather &light) {
+  return {TESSERA_FIELD3(p0), TESSERA_FIELD3(u), TESSERA_FIELD3(v), TESSERA_FIELD3(n), TESSERA_FIELD(radius),
+          TESSERA_FIELD(area), TESSERA_FLAG(delta)};
+}
+DomeOf<LaneMath> dome(const LightInstance &l) {
+  return {lanes::splat(l.u), lanes::splat(l.v), lanes::splat(l.n), lanes::splat(l.L), l.texture};
 }
 
 // s on the lanes of m, out elsewhere.
@@ -99,6 +109,12 @@ __attribute__((noinline)) LightSampleOf<LaneMath> sample_lane_lights(const Light
                                 TESSERA_FLAG(delta)};
     take(&out, sample_distant_light<LaneMath>(d, L, ux, uy, m), m);
   }
+  if (const I m = kind_mask(light, LightKind::cylinder); lanes::any(m))
+    take(&out, sample_cylinder_light<LaneMath>(cylinder(light), L, p, ux, uy, m), m);
+  if (const I m = kind_mask(light, LightKind::dome); lanes::any(m))
+    light.for_each_light(m, [&](const LightInstance &l, I lanes_of) {
+      take(&out, sample_dome_light<LaneMath>(dome(l), ux, uy, lanes_of), lanes_of);
+    });
   return out;
 }
 
@@ -121,7 +137,24 @@ F lane_light_pdf(const LightGather &light, V3 from, V3 wi, F dist) {
     const F cos_l = flat_light_cosine<LaneMath>(TESSERA_FIELD3(n), wi, TESSERA_FLAG(two_sided));
     pdf = lanes::select(m, area_pdf_to_solid_angle<LaneMath>(TESSERA_FIELD(area), dist, cos_l), pdf);
   }
+  if (const I m = kind_mask(light, LightKind::cylinder); lanes::any(m))
+    pdf = lanes::select(m, cylinder_light_pdf<LaneMath>(cylinder(light), from, wi, dist), pdf);
   return pdf;
+}
+
+V3 lane_infinite_light(const LightInstance &l, I m, V3 wi, F *pdf) {
+  if (l.kind == LightKind::dome) {
+    *pdf = dome_light_pdf<LaneMath>(dome(l), wi, m);
+    return dome_light_radiance<LaneMath>(dome(l), wi, m);
+  }
+  // DistantLight::radiance and pdf: the cone's directions; none reach a delta light.
+  if (l.delta) {
+    *pdf = F{};
+    return V3{};
+  }
+  const I in_cone = lanes::dot(wi, lanes::splat(l.n)) >= l.cos_max;
+  *pdf = lanes::select(in_cone, lanes::splat(1 / l.solid_angle), F{});
+  return lanes::select(in_cone, lanes::splat(l.L), V3{});
 }
 
 #undef TESSERA_FIELD

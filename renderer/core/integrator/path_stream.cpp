@@ -94,7 +94,7 @@ bool lanes_usable(const Scene &scene) {
 
 // Whether a ray that meets nothing ends its path with nothing to add: no volume lies
 // beyond, and every infinite light is a delta distant light (which rays never reach:
-// DistantLight::radiance is 0 for them).
+// DistantLight::radiance is 0 for them). Otherwise lane_misses() adds the emission.
 bool misses_end_paths(const Scene &scene) {
   if (!scene.volumes().empty()) return false;
   for (uint32_t index : scene.infinite_lights()) {
@@ -251,6 +251,7 @@ class BlockStream {
     }
     if (!lane_materials_.empty() && !scene_.area_lights().empty())
       scalar &= ~lane_light_hits(lanes::from_bits(scalar & ~surface) & ~missed);
+    if (!lane_materials_.empty() && !misses_end_paths_) scalar &= ~lane_misses(lanes::from_bits(scalar) & missed);
     lanes::for_each(scalar, [&](int i) {
       load_path(i);
       const bool goes_on = advance_path(scene_, camera_, settings_, scene_.lane_hit(packet_, i), path(i));
@@ -270,6 +271,9 @@ class BlockStream {
   // Lanes of `hits`: rays that met an area light (packet_ holds their hits). Returns
   // those whose vertex it made, the hits of lane lights by BSDF-sampled rays.
   uint32_t lane_light_hits(I hits);
+  // Lanes of `misses`: rays that met nothing. Adds the infinite lights' emission and
+  // ends their paths (returns `misses` as bits).
+  uint32_t lane_misses(I misses);
 
   // Dimension `dim` of each lane's sample: its scramble seeds hashed here, as
   // DimensionSeeds::hash does, which is cheaper across the lanes than the per-pixel cache
@@ -290,7 +294,7 @@ class BlockStream {
     TESSERA_LANE_FIELDS(TESSERA_STORE)
   }
 
-  // record() on every lane of `m`: bounce >= 1 (lane vertices never see emitters).
+  // record() on every lane of `m` but its emission AOV (bounce 0: lane_misses adds it).
   void record_lanes(I m, I bounce, V3 v) {
     const float clamp = settings_.clamp_indirect;
     if (clamp > 0) v = limit_indirect<LaneMath>(v, bounce >= 2, clamp);
@@ -703,6 +707,35 @@ uint32_t BlockStream::lane_light_hits(I hits) {
   S.tmin = lanes::select(m, t * (1 + 1e-5f) + 1e-6f, S.tmin);
   lanes::for_each(m & (S.passes_through_lights > 16), [&](int i) { finish(i); });
   return lanes::bits(m);
+}
+
+// advance_path() for rays that met nothing (lanes run without volumes, so nothing lies
+// beyond): each infinite light's emission along the ray (a dome's, a distant light's
+// cone: integrator/lane_lights.h), weighed past the first vertex by MIS against having
+// sampled that light, added in advance_path's order of the lights; then the path ends.
+// A camera ray sees the lights visible to the camera, into its emission AOV too.
+uint32_t BlockStream::lane_misses(I misses) {
+  LaneState &S = state_;
+  if (!lanes::any(misses)) return 0;
+  const I camera = misses & (S.depth == 0);
+  for (uint32_t index : scene_.infinite_lights()) {
+    const LightInstance &l = scene_.lights()[index];
+    const I m = l.camera_visible ? misses : misses & ~camera;
+    if (!lanes::any(m)) continue;
+    F pdf;
+    const V3 Le = lane_infinite_light(l, m, S.d, &pdf);
+    const F light_pdf = scene_.light_table().pmf(index) * pdf;
+    const F w =
+        lanes::select(S.delta_bounce | camera, lanes::splat(1.0f), power_heuristic<LaneMath>(S.bsdf_pdf, light_pdf));
+    const V3 lit_by = S.w_diffuse * lanes::splat(l.diffuse) + S.w_specular * lanes::splat(l.specular);
+    const V3 weight = lanes::select(camera, S.beta, S.beta_before * lit_by);
+    const I lit = m & ~lanes::is_black(Le);
+    const V3 v = weight * Le * w;
+    record_lanes(lit, S.depth, v);
+    lanes::for_each(lit & camera, [&](int i) { path(i).out.emission += lanes::lane(v, i); });
+  }
+  lanes::for_each(misses, [&](int i) { finish(i); });
+  return lanes::bits(misses);
 }
 
 }  // namespace

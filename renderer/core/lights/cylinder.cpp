@@ -1,13 +1,20 @@
 // UsdLux CylinderLight: the lateral surface of a cylinder along the light's X axis,
 // emitting outwards (no end caps), sampled uniformly by area. treatAsLine turns it into
 // a line light with the cylinder's far field: intensity per unit length k sin(theta)
-// with k = 2 r L (its projected width times its radiance).
+// with k = 2 r L (its projected width times its radiance). Sampling and density are
+// lights/cylinder.h's templates, shared with the path stream's lanes.
 #include <cmath>
 
 #include "lights/area_light.h"
-#include "sampling/warp.h"
+#include "lights/cylinder.h"
 
 namespace tessera {
+
+namespace {
+
+CylinderOf<ScalarMath> cylinder(const LightInstance &l) { return {l.p0, l.u, l.v, l.n, l.radius, l.area, l.delta}; }
+
+}  // namespace
 
 bool CylinderLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
   l->p0 = xf.point(Vec3(0));
@@ -35,32 +42,11 @@ bool CylinderLight::prepare(const Light &a, const Transform &xf, LightInstance *
 }
 
 bool CylinderLight::sample(const LightInstance &l, Vec3 p, Vec2 u, LightSample *out) {
-  if (l.delta) {
-    // Line light: a point uniform on the segment; the estimate is divided by its pdf
-    // (1 / length) here, so the sample is returned as a delta.
-    Vec3 q = l.p0 + l.u * (2 * u.x - 1);
-    Vec3 to = q - p;
-    float d2 = length_squared(to);
-    if (!(d2 > 0)) return false;
-    float dist = std::sqrt(d2);
-    Vec3 wi = to / dist;
-    float sin_t = length(cross(normalize(l.u), wi));
-    out->wi = wi;
-    out->dist = dist;
-    out->Li = l.L * (sin_t * 2 * length(l.u) / d2);
-    out->pdf = 1;
-    out->delta = true;
-    return true;
-  }
-  float phi = 2 * kPi * u.y;
-  Vec3 radial = l.v * std::cos(phi) + l.n * std::sin(phi);
-  return area_sample(l, p, l.p0 + l.u * (2 * u.x - 1) + radial * l.radius, radial, false, out);
+  return to_light_sample(sample_cylinder_light<ScalarMath>(cylinder(l), l.L, p, u.x, u.y, true), out);
 }
 
 float CylinderLight::pdf(const LightInstance &l, Vec3 p, Vec3 wi, float dist) {
-  Vec3 q = p + wi * dist - l.p0;
-  Vec3 radial = q - l.u * (dot(q, l.u) / dot(l.u, l.u));
-  return area_pdf_to_solid_angle(l.area, dist, -dot(normalize(radial), wi));
+  return cylinder_light_pdf<ScalarMath>(cylinder(l), p, wi, dist);
 }
 
 // The surface emits outwards only, and its intersection reports only hits from outside.

@@ -2,19 +2,19 @@
 // from every direction, sampled uniformly over the sphere. With a texture, a lat-long
 // map (lights/light_texture.h: the orientation UsdLux documents, in the dome's frame,
 // which is its transform's rotation) importance-sampled from the map's luminance times
-// sin(theta), a 2-D piecewise-constant distribution; MIS against the BSDF happens in
-// the integrator as for any light.
+// sin(theta), a 2-D piecewise-constant distribution (the arithmetic in lights/dome.h,
+// shared with the path stream's lanes); MIS against the BSDF happens in the integrator
+// as for any light.
 #include <cmath>
 
+#include "lights/dome.h"
 #include "lights/light.h"
-#include "sampling/warp.h"
 
 namespace tessera {
 
 namespace {
 
-// d in the dome's frame.
-Vec3 to_dome(const LightInstance &l, Vec3 d) { return Vec3(dot(d, l.u), dot(d, l.v), dot(d, l.n)); }
+DomeOf<ScalarMath> dome(const LightInstance &l) { return {l.u, l.v, l.n, l.L, l.texture}; }
 
 }  // namespace
 
@@ -39,37 +39,13 @@ bool DomeLight::prepare(const Light &a, const Transform &xf, LightInstance *l) {
 }
 
 bool DomeLight::sample(const LightInstance &l, Vec3, Vec2 u, LightSample *out) {
-  out->dist = kInf;
-  out->delta = false;
-  if (!l.texture) {
-    out->wi = sample_uniform_sphere(u);
-    out->Li = l.L;
-    out->pdf = kUniformSpherePdf;
-    return true;
-  }
-  float pdf_st, sin_theta;
-  const Vec2 st = l.texture->latlong_distribution().sample(u, &pdf_st);
-  const Vec3 d = latlong_direction(st.x, st.y, &sin_theta);
-  if (!(sin_theta > 0) || !(pdf_st > 0)) return false;
-  out->wi = normalize(l.u * d.x + l.v * d.y + l.n * d.z);
-  out->Li = l.L * l.texture->lookup(st.x, st.y, true);
-  // d(solid angle) = sin(theta) dtheta dphi = 2 pi^2 sin(theta) ds dt.
-  out->pdf = pdf_st / (2 * kPi * kPi * sin_theta);
-  return true;
+  return to_light_sample(sample_dome_light<ScalarMath>(dome(l), u.x, u.y, true), out);
 }
 
-float DomeLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float) {
-  if (!l.texture) return kUniformSpherePdf;
-  const Vec3 d = to_dome(l, wi);
-  const float sin_theta = std::sqrt(d.x * d.x + d.z * d.z);
-  if (!(sin_theta > 0)) return 0;
-  return l.texture->latlong_distribution().pdf(latlong_coordinates(d)) / (2 * kPi * kPi * sin_theta);
-}
+float DomeLight::pdf(const LightInstance &l, Vec3, Vec3 wi, float) { return dome_light_pdf<ScalarMath>(dome(l), wi, true); }
 
 Vec3 DomeLight::radiance(const LightInstance &l, Vec3, Vec3 wi, float) {
-  if (!l.texture) return l.L;
-  const Vec2 st = latlong_coordinates(to_dome(l, wi));
-  return l.L * l.texture->lookup(st.x, st.y, true);
+  return dome_light_radiance<ScalarMath>(dome(l), wi, true);
 }
 
 // At infinity: rays reach it by missing everything else (Scene::infinite_lights).

@@ -1,5 +1,7 @@
 #include "lights/light_texture.h"
 
+#include "lights/latlong.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -29,19 +31,6 @@ double build_cdf(const float *func, int n, float *cdf) {
   return sum;
 }
 
-// The cell of u in a CDF of n cells (cdf[i] <= u < cdf[i + 1], never an empty cell),
-// the offset of u within it in [0,1), and the cell's density over [0,1).
-int sample_cdf(const float *cdf, int n, float u, float *offset, float *pdf) {
-  const float *it = std::upper_bound(cdf, cdf + n + 1, u);
-  int i = int(it - cdf) - 1;
-  i = std::max(0, std::min(n - 1, i));
-  const float width = cdf[i + 1] - cdf[i];
-  float du = width > 0 ? (u - cdf[i]) / width : 0.5f;
-  *offset = std::fmin(std::fmax(du, 0.0f), 0x1.fffffep-1f);
-  *pdf = width * float(n);
-  return i;
-}
-
 }  // namespace
 
 Distribution2D::Distribution2D(const std::vector<float> &func, int n_u, int n_v) : n_u_(n_u), n_v_(n_v) {
@@ -53,20 +42,14 @@ Distribution2D::Distribution2D(const std::vector<float> &func, int n_u, int n_v)
   build_cdf(row_sums.data(), n_v, marginal_cdf_.data());
 }
 
+// lights/latlong.h's templates, on one point.
 Vec2 Distribution2D::sample(Vec2 u, float *pdf) const {
-  float dv, du, pdf_v, pdf_u;
-  const int j = sample_cdf(marginal_cdf_.data(), n_v_, u.y, &dv, &pdf_v);
-  const int i = sample_cdf(&conditional_cdf_[size_t(j) * (n_u_ + 1)], n_u_, u.x, &du, &pdf_u);
-  *pdf = pdf_v * pdf_u;
-  return Vec2{(float(i) + du) / float(n_u_), (float(j) + dv) / float(n_v_)};
+  Vec2 st;
+  sample_distribution<ScalarMath>(*this, u.x, u.y, true, &st.x, &st.y, pdf);
+  return st;
 }
 
-float Distribution2D::pdf(Vec2 p) const {
-  const int i = std::max(0, std::min(n_u_ - 1, int(p.x * float(n_u_))));
-  const int j = std::max(0, std::min(n_v_ - 1, int(p.y * float(n_v_))));
-  const float *row = &conditional_cdf_[size_t(j) * (n_u_ + 1)];
-  return (marginal_cdf_[j + 1] - marginal_cdf_[j]) * float(n_v_) * (row[i + 1] - row[i]) * float(n_u_);
-}
+float Distribution2D::pdf(Vec2 p) const { return distribution_pdf<ScalarMath>(*this, p.x, p.y, true); }
 
 LightTexture::LightTexture(const float *rgb, int width, int height)
     : width_(width), height_(height), texels_(rgb, rgb + size_t(width) * size_t(height) * 3) {

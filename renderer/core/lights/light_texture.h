@@ -25,6 +25,12 @@ class Distribution2D {
   // with its density (with respect to area in [0,1)^2).
   Vec2 sample(Vec2 u, float *pdf) const;
   float pdf(Vec2 p) const;
+  // The grid and its CDFs, which lights/latlong.h's templates (over a math policy, for
+  // one point and for the path stream's lanes) search.
+  int n_u() const { return n_u_; }
+  int n_v() const { return n_v_; }
+  const float *marginal_cdf() const { return marginal_cdf_.data(); }
+  const float *conditional_cdf() const { return conditional_cdf_.data(); }
 
  private:
   int n_u_ = 0, n_v_ = 0;
@@ -47,7 +53,8 @@ class LightTexture {
 
   // Bilinear lookup at image coordinates (s, t) in [0,1]^2, s to the right and t down
   // from the top-left corner, texel (i, j) centred at ((i + 0.5) / width, (j + 0.5) / height).
-  // `wrap_s` repeats s (a lat-long map's longitude), otherwise edges clamp.
+  // `wrap_s` repeats s (a lat-long map's longitude), otherwise edges clamp. A dome's
+  // lookups take lights/latlong.h's latlong_lookup, its form over a math policy.
   Vec3 lookup(float s, float t, bool wrap_s) const;
 
   // The mean texel, each weighted by the solid angle it covers as a lat-long map (for
@@ -72,23 +79,7 @@ class LightTexture {
   Distribution2D distribution_;
 };
 
-// A DomeLight's lat-long parameterisation (UsdLux DomeLight, the OpenEXR lat-long
-// convention): in the dome's own frame, latitude +pi/2 (image top, t = 0) is +Y,
-// longitude +pi at s = 0 decreasing to -pi at s = 1; latitude 0, longitude 0 is +Z and
-// longitude pi/2 is +X. Texel edges span the range (texel centres at (i + 0.5) / width).
-inline Vec3 latlong_direction(float s, float t, float *sin_theta) {
-  const float theta = kPi * t, lon = kPi * (1 - 2 * s);
-  const float st = std::sin(theta);
-  *sin_theta = st;
-  return Vec3(st * std::sin(lon), std::cos(theta), st * std::cos(lon));
-}
-inline Vec2 latlong_coordinates(Vec3 d) {
-  const float y = std::fmax(-1.0f, std::fmin(1.0f, d.y));
-  const float lon = std::atan2(d.x, d.z);
-  float s = 0.5f - lon * (0.5f * kInvPi);
-  if (s >= 1) s -= 1;
-  if (s < 0) s += 1;
-  return Vec2{s, std::acos(y) * kInvPi};
-}
+// A DomeLight's lat-long parameterisation (direction <-> (s, t)) and the templated
+// lookups and searches are in lights/latlong.h.
 
 }  // namespace tessera
