@@ -72,6 +72,7 @@ VARIANTS = {
     "default_rect": Variant("default_rect", "rect", "default"),
     "metal_sphere": Variant("metal_sphere", "sphere", "default", metal_blocks=True),
     "metal_distant": Variant("metal_distant", "distant", "default", metal_blocks=True, open_box=True),
+    "lambert_dome": Variant("lambert_dome", "dome", "lambert", open_box=True),
     "default_dome": Variant("default_dome", "dome", "default", open_box=True),
 }
 
