@@ -144,6 +144,21 @@ def test_glossy_lanes_keep_the_bits_under_other_settings(kw):
     _assert_same_bits(_render(core, scene, 0, **kw), _render(core, scene, 1, **kw))
 
 
+@pytest.mark.parametrize("light", ["textured_dome", "mix"])
+def test_under_domes_a_tile_and_a_thread_count_keep_the_bits_of_one_path_at_a_time(light):
+    """Misses under textured domes end in the lanes: a tile of the stream is that window
+    of one path at a time's frame, and two threads give one thread's bits."""
+    scene = _glossy_scene(light)
+    frame = _render(core, scene, 0)
+    assert np.any(frame["emission"] > 0)  # camera rays see the dome
+    tile = _render(core, scene, 1, window=(13, 5, 31, 22))
+    for name in frame:
+        channels = frame[name].size // (30 * 40)
+        full = frame[name].reshape(30, 40, channels)[5:22, 13:31]
+        assert full.tobytes() == tile[name].reshape(17, 18, channels).tobytes(), name
+    _assert_same_bits(_render(core, scene, 1, threads=1), _render(core, scene, 1, threads=2))
+
+
 def test_glossy_lanes_keep_the_bits_without_data_aovs():
     scene = _glossy_scene("sphere")
     beauty = []
