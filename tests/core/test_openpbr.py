@@ -60,9 +60,10 @@ def _material(name: str, **overrides) -> core.OpenPbrSurface:
 
 
 def _albedo(mat, theta: float, n: int = 200_000, seed: int = 5):
-    """Directional albedo by sampling: the mean of f |cos| / pdf, and its standard error."""
+    """Directional albedo by sampling: the mean of f |cos| / pdf, and its standard error
+    (summed in double: a float32 sum down the rows drifts by ~1e-3 over 200k samples)."""
     wi, weight, pdf, delta, ok = _sample(mat, _direction(theta), n, seed=seed)
-    w = np.where(ok[:, None].astype(bool), weight, 0.0)
+    w = np.where(ok[:, None].astype(bool), weight.astype(np.float64), 0.0)
     return w.mean(axis=0), w.std(axis=0, ddof=1) / np.sqrt(n)
 
 

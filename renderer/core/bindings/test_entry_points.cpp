@@ -1,9 +1,12 @@
 // Entry points for the statistical tests: the sampler, BSDF and light queries one at a
 // time (a scene's own lights among them), the polynomial trigonometry, and ray casts
 // into a Scene. Nothing in the renderer calls them.
+#include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
 
 #include <algorithm>
+#include <optional>
 #include <cmath>
 #include <stdexcept>
 #include <tuple>
@@ -14,6 +17,7 @@
 #include "materials/preview_surface.h"
 #include "math/polynomial_trig.h"
 #include "sampling/sobol.h"
+#include "shading/openpbr_inputs.h"
 
 namespace tessera::bindings {
 
@@ -22,22 +26,33 @@ using namespace nb::literals;
 namespace {
 
 // Evaluates BSDF queries in a local frame (normal +z): for the statistical tests.
-PreviewSurfaceBsdf local_bsdf(const PreviewSurface &m, const float *wo) {
+struct NoConstants {};
+NoConstants constants_for(const PreviewSurface &, bool) { return {}; }
+PreviewSurfaceBsdf local_bsdf(const PreviewSurface &m, const float *wo, const NoConstants &) {
   Frame f = Frame::from_normal(Vec3(0, 0, 1));
   return PreviewSurfaceBsdf(m, m.diffuse_color, f, Vec3(0, 0, 1), Vec3(wo[0], wo[1], wo[2]));
+}
+
+// An OpenPBR material's per-material constants computed once per call, as
+// Scene::add_material does (`once`), or by each pair's BSDF itself, as at a point whose
+// program drives their inputs.
+std::optional<OpenPbrConstants> constants_for(const OpenPbrSurface &m, bool once) {
+  if (!once) return std::nullopt;
+  return openpbr_constants(m);
 }
 
 // An OpenPBR material in the same frame: s = +x is its tangent. A coat_normal other than
 // +z tilts the coat's frame (its tangent +x made orthogonal to it), as a constant
 // tangent-space coat_normal does on a surface whose uv frame is this one.
-OpenPbrBsdf local_bsdf(const OpenPbrSurface &m, const float *wo) {
+OpenPbrBsdf local_bsdf(const OpenPbrSurface &m, const float *wo, const std::optional<OpenPbrConstants> &k) {
   const Frame f{Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, 0, 1)};
   const Vec3 w(wo[0], wo[1], wo[2]);
   const Vec3 cn = m.coat_normal;
-  if (cn.x == 0 && cn.y == 0 && cn.z == 1) return OpenPbrBsdf(m, f, Vec3(0, 0, 1), w);
+  const OpenPbrConstants *kp = k ? &*k : nullptr;
+  if (cn.x == 0 && cn.y == 0 && cn.z == 1) return OpenPbrBsdf(m, f, Vec3(0, 0, 1), w, kp);
   const Vec3 n = normalize(cn);
   const Vec3 s = normalize(Vec3(1, 0, 0) - n * n.x);
-  return OpenPbrBsdf(m, f, Vec3(0, 0, 1), w, Frame{s, cross(n, s), n});
+  return OpenPbrBsdf(m, f, Vec3(0, 0, 1), w, Frame{s, cross(n, s), n}, kp);
 }
 
 // The BSDF test entry points over either material kind.
@@ -45,37 +60,42 @@ template <class Material>
 void bind_bsdf_queries(nb::module_ &m) {
   m.def(
       "bsdf_eval",
-      [](const Material &mat, Samples3 wo, Samples3 wi) {
+      [](const Material &mat, Samples3 wo, Samples3 wi, bool once) {
         const size_t n = wo.shape(0);
+        const auto k = constants_for(mat, once);
         std::vector<float> out(3 * n);
         for (size_t i = 0; i < n; ++i) {
-          const auto b = local_bsdf(mat, wo.data() + 3 * i);
+          const auto b = local_bsdf(mat, wo.data() + 3 * i, k);
           Vec3 f = b.eval(Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2])).total();
           out[3 * i] = f.x, out[3 * i + 1] = f.y, out[3 * i + 2] = f.z;
         }
         return to_numpy(std::move(out), {n, 3});
       },
-      "material"_a, "wo"_a, "wi"_a, "f(wo, wi) |cos theta_i| per pair.");
+      "material"_a, "wo"_a, "wi"_a, "material_constants"_a = true,
+      "f(wo, wi) |cos theta_i| per pair. material_constants (OpenPBR): its per-material constants "
+      "computed once per call, as a scene does, or (False) at every pair.");
   m.def(
       "bsdf_pdf",
-      [](const Material &mat, Samples3 wo, Samples3 wi) {
+      [](const Material &mat, Samples3 wo, Samples3 wi, bool once) {
         const size_t n = wo.shape(0);
+        const auto k = constants_for(mat, once);
         std::vector<float> out(n);
         for (size_t i = 0; i < n; ++i) {
-          const auto b = local_bsdf(mat, wo.data() + 3 * i);
+          const auto b = local_bsdf(mat, wo.data() + 3 * i, k);
           out[i] = b.pdf(Vec3(wi.data()[3 * i], wi.data()[3 * i + 1], wi.data()[3 * i + 2]));
         }
         return to_numpy(std::move(out), {n});
       },
-      "material"_a, "wo"_a, "wi"_a);
+      "material"_a, "wo"_a, "wi"_a, "material_constants"_a = true);
   m.def(
       "bsdf_sample",
-      [](const Material &mat, Samples3 wo, Samples3 u) {
+      [](const Material &mat, Samples3 wo, Samples3 u, bool once) {
         const size_t n = wo.shape(0);
+        const auto k = constants_for(mat, once);
         std::vector<float> wi(3 * n, 0), weight(3 * n, 0), pdf(n, 0);
         std::vector<uint8_t> delta(n, 0), ok(n, 0);
         for (size_t i = 0; i < n; ++i) {
-          const auto b = local_bsdf(mat, wo.data() + 3 * i);
+          const auto b = local_bsdf(mat, wo.data() + 3 * i, k);
           BsdfSample s;
           if (!b.sample(u.data()[3 * i], {u.data()[3 * i + 1], u.data()[3 * i + 2]}, &s)) continue;
           Vec3 w = s.weight();
@@ -89,19 +109,20 @@ void bind_bsdf_queries(nb::module_ &m) {
                                to_numpy(std::move(pdf), {n}), to_numpy(std::move(delta), {n}),
                                to_numpy(std::move(ok), {n}));
       },
-      "material"_a, "wo"_a, "u"_a, "(wi, f|cos|/pdf, pdf, delta, ok) per row of u = (u_lobe, u1, u2).");
+      "material"_a, "wo"_a, "u"_a, "material_constants"_a = true, "(wi, f|cos|/pdf, pdf, delta, ok) per row of u = (u_lobe, u1, u2).");
   m.def(
       "bsdf_albedo",
-      [](const Material &mat, Samples3 wo) {
+      [](const Material &mat, Samples3 wo, bool once) {
         const size_t n = wo.shape(0);
+        const auto k = constants_for(mat, once);
         std::vector<float> out(3 * n);
         for (size_t i = 0; i < n; ++i) {
-          const Vec3 a = local_bsdf(mat, wo.data() + 3 * i).albedo();
+          const Vec3 a = local_bsdf(mat, wo.data() + 3 * i, k).albedo();
           out[3 * i] = a.x, out[3 * i + 1] = a.y, out[3 * i + 2] = a.z;
         }
         return to_numpy(std::move(out), {n, 3});
       },
-      "material"_a, "wo"_a, "The albedo AOV's estimate at each wo.");
+      "material"_a, "wo"_a, "material_constants"_a = true, "The albedo AOV's estimate at each wo.");
 }
 
 // Light samples of l from each p by u: (wi, Li, pdf, dist), zero where there is none
@@ -176,6 +197,30 @@ void bind_test_entry_points(nb::module_ &m, nb::class_<Scene> &scene) {
   // Statistical-test entry points: BSDF queries in a local frame with normal +z.
   bind_bsdf_queries<PreviewSurface>(m);
   bind_bsdf_queries<OpenPbrSurface>(m);
+  m.def(
+      "openpbr_constants",
+      [](const OpenPbrSurface &mat) {
+        const OpenPbrConstants k = openpbr_constants(mat);
+        std::vector<float> spec(3 * PiecewiseFresnel::kNodes), metal(3 * PiecewiseFresnel::kNodes);
+        for (int i = 0; i < PiecewiseFresnel::kNodes; ++i)
+          for (int c = 0; c < 3; ++c) spec[3 * i + c] = k.spec_film.node[i][c], metal[3 * i + c] = k.metal_film.node[i][c];
+        const size_t nodes = PiecewiseFresnel::kNodes;
+        return std::make_tuple(to_numpy(std::move(spec), {nodes, 3}), to_numpy(std::move(metal), {nodes, 3}),
+                               std::make_tuple(k.film_diffuse_norm.x, k.film_diffuse_norm.y, k.film_diffuse_norm.z),
+                               std::make_tuple(k.coat_return.x, k.coat_return.y, k.coat_return.z));
+      },
+      "material"_a,
+      "OpenPbrBsdf's per-material constants: (spec film nodes (16, 3), metal film nodes (16, 3), "
+      "film diffuse norm, coat return).");
+  m.def(
+      "openpbr_pointwise_inputs",
+      [] {
+        std::vector<std::string> names;
+        for (int i = 0; i < openpbr_input_count(); ++i)
+          if (!openpbr_input_feeds_constants(i)) names.push_back(openpbr_input_name(i));
+        return names;
+      },
+      "The OpenPBR inputs a program may drive while the material's constants stay precomputed.");
 
   // Light queries, for sampling tests.
   m.def(

@@ -127,6 +127,12 @@ PreviewSurface openpbr_stand_in(const OpenPbrSurface &m) {
   s.emissive_color = m.emission_radiance();
   return s;
 }
+
+// The BSDF's per-material constants, unless the program drives an input they read.
+std::shared_ptr<const OpenPbrConstants> constants_of(const OpenPbrSurface &m, const ShadingProgram *compiled) {
+  if (compiled && compiled->binds_openpbr_constants()) return nullptr;
+  return std::make_shared<const OpenPbrConstants>(openpbr_constants(m));
+}
 }  // namespace
 
 uint32_t Scene::add_material(const PreviewSurface &m, const ShadingProgram *program) {
@@ -134,6 +140,7 @@ uint32_t Scene::add_material(const PreviewSurface &m, const ShadingProgram *prog
   materials_.push_back(m);
   programs_.push_back(std::move(p));
   openpbr_.push_back(nullptr);
+  openpbr_constants_.push_back(nullptr);
   lights_dirty_ = true;
   return uint32_t(materials_.size() - 1);
 }
@@ -144,6 +151,7 @@ uint32_t Scene::add_material(const OpenPbrSurface &m, const ShadingProgram *prog
   materials_.push_back(openpbr_stand_in(m));
   programs_.push_back(std::move(p));
   openpbr_.push_back(std::make_shared<const OpenPbrSurface>(m));
+  openpbr_constants_.push_back(constants_of(m, programs_.back().get()));
   lights_dirty_ = true;
   return uint32_t(materials_.size() - 1);
 }
@@ -154,6 +162,7 @@ void Scene::set_material(uint32_t id, const OpenPbrSurface &m, const ShadingProg
   materials_.at(id) = openpbr_stand_in(m);
   programs_.at(id) = std::move(p);
   openpbr_.at(id) = std::make_shared<const OpenPbrSurface>(m);
+  openpbr_constants_.at(id) = constants_of(m, programs_.at(id).get());
   lights_dirty_ = true;
   for (auto &mesh : meshes_) mesh->dirty = true;
   for (auto &inst : instances_) inst.dirty = true;
@@ -164,6 +173,7 @@ void Scene::set_material(uint32_t id, const PreviewSurface &m, const ShadingProg
   materials_.at(id) = m;
   programs_.at(id) = std::move(p);
   openpbr_.at(id) = nullptr;
+  openpbr_constants_.at(id) = nullptr;
   lights_dirty_ = true;
   for (auto &mesh : meshes_) mesh->dirty = true;  // cut-out filters may change
   for (auto &inst : instances_) inst.dirty = true;

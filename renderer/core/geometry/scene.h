@@ -177,6 +177,9 @@ class Scene {
   const PreviewSurface &material(uint32_t id) const { return materials_[id]; }
   // The OpenPBR parameters of an OpenPBR material, null for a PreviewSurface.
   const OpenPbrSurface *openpbr(uint32_t id) const { return openpbr_[id].get(); }
+  // What its BSDF derives from the material alone, computed once; null where the program
+  // drives an input they read (the BSDF then computes them at each point).
+  const OpenPbrConstants *openpbr_constants(uint32_t id) const { return openpbr_constants_[id].get(); }
   MaterialKind material_kind(uint32_t id) const {
     return openpbr_[id] ? MaterialKind::openpbr : MaterialKind::preview_surface;
   }
@@ -223,6 +226,7 @@ class Scene {
   std::vector<PreviewSurface> materials_;
   std::vector<std::shared_ptr<const ShadingProgram>> programs_;  // per material, or null
   std::vector<std::shared_ptr<const OpenPbrSurface>> openpbr_;   // per material, or null
+  std::vector<std::shared_ptr<const OpenPbrConstants>> openpbr_constants_;  // per material, or null
   std::vector<Light> authored_lights_;
   Camera camera_;
   std::vector<VolumeInstance> volumes_;

@@ -86,10 +86,13 @@ ShadedHit shade_hit(const Scene &scene, const Hit &hit, const SurfacePoint &sp, 
     // The coat shades with coat_normal, mapped as `normal` is (its own tangent frame).
     const bool own_coat = m.coat_weight > 0 && (m.coat_normal.x != m.normal.x || m.coat_normal.y != m.normal.y ||
                                                 m.coat_normal.z != m.normal.z);
-    if (!own_coat) return {m.emission_radiance(), frame, SurfaceBsdf(OpenPbrBsdf(m, frame, sp.ng, wo))};
+    // The film's Fresnel nodes and the coat's return, computed once per material where
+    // no program drives their inputs (null: the BSDF computes them here).
+    const OpenPbrConstants *k = scene.openpbr_constants(sp.material);
+    if (!own_coat) return {m.emission_radiance(), frame, SurfaceBsdf(OpenPbrBsdf(m, frame, sp.ng, wo, k))};
     Frame coat = shading_frame(sp, m.coat_normal, wo);
     if (m.coat_roughness_anisotropy > 0) coat = tangent_frame(sp, coat, m.tangent);
-    return {m.emission_radiance(), frame, SurfaceBsdf(OpenPbrBsdf(m, frame, sp.ng, wo, coat))};
+    return {m.emission_radiance(), frame, SurfaceBsdf(OpenPbrBsdf(m, frame, sp.ng, wo, coat, k))};
   }
   const PreviewSurface shaded = program ? shade(scene, hit, sp, ray.d, cone_width, anisotropic) : PreviewSurface{};
   const PreviewSurface &mat = program ? shaded : scene.material(sp.material);

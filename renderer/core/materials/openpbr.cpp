@@ -21,6 +21,37 @@ bool same_hemisphere(Vec3 a, Vec3 b) { return a.z * b.z > 0; }
 float mixf(float t, float a, float b) { return a * (1 - t) + b * t; }
 Vec3 clamp01(Vec3 c) { return vmax(Vec3(0), vmin(Vec3(1), c)); }
 
+// 16-point Gauss-Legendre nodes and weights on [0, 1] (Newton on P_16, once).
+struct GaussLegendre16 {
+  static constexpr int kNodes = 16;
+  float x[kNodes], w[kNodes];
+};
+const GaussLegendre16 &gauss_legendre16() {
+  static const GaussLegendre16 g = [] {
+    GaussLegendre16 r{};
+    constexpr int n = GaussLegendre16::kNodes;
+    constexpr double pi = 3.14159265358979323846;
+    for (int i = 0; i < n; ++i) {
+      double t = std::cos(pi * (i + 0.75) / (n + 0.5)), dp = 1;
+      for (int it = 0; it < 100; ++it) {
+        double p0 = 1, p1 = t;
+        for (int k = 2; k <= n; ++k) {
+          const double p2 = ((2 * k - 1) * t * p1 - (k - 1) * p0) / k;
+          p0 = p1, p1 = p2;
+        }
+        dp = n * (t * p1 - p0) / (t * t - 1);
+        const double step = p1 / dp;
+        t -= step;
+        if (std::fabs(step) < 1e-15) break;
+      }
+      r.x[i] = float(0.5 * (1 - t));
+      r.w[i] = float(1 / ((1 - t * t) * dp * dp));  // 2 / ((1 - t^2) P'^2), halved for [0, 1]
+    }
+    return r;
+  }();
+  return g;
+}
+
 void warn_once(std::atomic<bool> &flag, const char *what) {
   if (!flag.exchange(true)) std::fprintf(stderr, "tessera: OpenPBR %s\n", what);
 }
@@ -48,7 +79,7 @@ void warn_openpbr_approximations(const OpenPbrSurface &m) {
 }
 
 OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world,
-                         const Frame &coat_frame)
+                         const Frame &coat_frame, const OpenPbrConstants *constants)
     : frame_(frame), coat_frame_(coat_frame), ng_(ng), wo_world_(wo_world) {
   wo_ = frame_.to_local(wo_world);
   const float cw = tessera::clamp01(m.coat_weight);
@@ -122,27 +153,13 @@ OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, V
     diffuse_norm_ = 1 / std::max(1e-4f, 1 - ggx_average_albedo(spec_.alpha_equivalent()).at(spec_f0_));
   }
 
-  // Thin film: over the opaque dielectric (its IOR made absolute against the medium above)
-  // and over the metal, beneath the coat, so the film's ambient is the coat (blended by
-  // coat_weight as the base's IOR is).
+  // Thin film: over the opaque dielectric and over the metal (compute_constants).
   film_w_ = tessera::clamp01(m.thin_film_weight);
-  const bool film_spec = has_specular_ && (1 - metal_) * (1 - trans_) > 0;
-  film_ = film_w_ > 0 && m.thin_film_thickness > 0 && (film_spec || metal_ > 0);
-  if (film_) {
-    ThinFilm tf;
-    tf.ambient_ior = mixf(cw, 1.0f, ior_c);
-    tf.film_ior = m.thin_film_ior;
-    tf.thickness_nm = m.thin_film_thickness * 1000;
-    if (film_spec) spec_film_ = thin_film_dielectric_nodes(tf, eta_ * tf.ambient_ior);
-    if (metal_ > 0) metal_film_ = thin_film_f82_nodes(tf, metal_f0_, metal_b_);
-    Vec3 avg(0);
-    if (has_specular_) {
-      avg = spec_.effectively_smooth()
-                ? lerp(film_w_, Vec3(spec_f0_ + (1 - spec_f0_) / 21.0f), spec_film_.average())
-                : lerp(film_w_, Vec3(ggx_average_albedo(spec_.alpha_equivalent()).at(spec_f0_)),
-                       ggx_average_albedo(spec_film_, spec_.alpha_equivalent()));
-    }
-    film_diffuse_norm_ = Vec3(1) / vmax(Vec3(1e-4f), Vec3(1) - avg);
+  film_ = film_w_ > 0 && m.thin_film_thickness > 0 && ((has_specular_ && (1 - metal_) * (1 - trans_) > 0) || metal_ > 0);
+  if (constants) {
+    k_ = *constants;
+  } else {
+    compute_constants(m);
   }
 
   const float co = std::fabs(wo_.z);
@@ -158,7 +175,7 @@ OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, V
   w_[kMetal] = under * metal_ * luminance(metal_albedo(co));
   if (film_) {
     const Vec3 es3 = specular_albedo_film(co);
-    film_diffuse_o_ = (Vec3(1) - es3) * film_diffuse_norm_;
+    film_diffuse_o_ = (Vec3(1) - es3) * k_.film_diffuse_norm;
     w_[kSpecular] = under * opaque * luminance(es3 * spec_tint_);
     w_[kDiffuse] = under * opaque * luminance((Vec3(1) - es3) * rho_);
   } else {
@@ -175,6 +192,48 @@ OpenPbrBsdf::OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, V
   } else {
     w_[kDiffuse] = 1;  // a black surface: sample something harmless
   }
+}
+
+void OpenPbrBsdf::compute_constants(const OpenPbrSurface &m) {
+  // The film beneath the coat: its ambient is the coat (blended by coat_weight as the
+  // base's IOR is), the opaque dielectric's IOR made absolute against it.
+  const float cw = tessera::clamp01(m.coat_weight), ior_c = std::max(1.0f, m.coat_ior);
+  if (film_) {
+    ThinFilm tf;
+    tf.ambient_ior = mixf(cw, 1.0f, ior_c);
+    tf.film_ior = m.thin_film_ior;
+    tf.thickness_nm = m.thin_film_thickness * 1000;
+    if (has_specular_ && (1 - metal_) * (1 - trans_) > 0)
+      k_.spec_film = thin_film_dielectric_nodes(tf, eta_ * tf.ambient_ior);
+    if (metal_ > 0) k_.metal_film = thin_film_f82_nodes(tf, metal_f0_, metal_b_);
+    Vec3 avg(0);
+    if (has_specular_) {
+      avg = spec_.effectively_smooth()
+                ? lerp(film_w_, Vec3(spec_f0_ + (1 - spec_f0_) / 21.0f), k_.spec_film.average())
+                : lerp(film_w_, Vec3(ggx_average_albedo(spec_.alpha_equivalent()).at(spec_f0_)),
+                       ggx_average_albedo(k_.spec_film, spec_.alpha_equivalent()));
+    }
+    k_.film_diffuse_norm = Vec3(1) / vmax(Vec3(1e-4f), Vec3(1) - avg);
+  }
+  // The coat's return (OpenPbrConstants::coat_return): Q and P by 16-point Gauss-Legendre
+  // over the cosine, with the albedos the lobes themselves are coupled by.
+  if (coat_ > 0 && (1 - metal_) * (1 - trans_) > 0) {
+    const GaussLegendre16 &gl = gauss_legendre16();
+    Vec3 q(0), p(0);
+    for (int k = 0; k < GaussLegendre16::kNodes; ++k) {
+      const float mu = gl.x[k], w = 2 * mu * gl.w[k];
+      const Vec3 ts = Vec3(1) - (film_ ? specular_albedo_film(mu) : Vec3(specular_albedo(mu)));
+      const float ec = coat_albedo(mu);
+      q += ts * (ec * w);
+      p += ts * ((1 - ec) * w);
+    }
+    k_.coat_return = q / vmax(Vec3(1e-6f), p);
+  }
+}
+
+OpenPbrConstants openpbr_constants(const OpenPbrSurface &m) {
+  const Frame f{Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, 0, 1)};
+  return OpenPbrBsdf(m, f, Vec3(0, 0, 1), Vec3(0, 0, 1)).constants();
 }
 
 float OpenPbrBsdf::fuzz_albedo(float mu) const {
@@ -202,7 +261,7 @@ Vec3 OpenPbrBsdf::metal_f82(float mu) const {
 }
 
 Vec3 OpenPbrBsdf::metal_fresnel(float mu) const {
-  if (film_) return lerp(film_w_, metal_f82(mu), metal_film_.at(mu)) * metal_weight_;
+  if (film_) return lerp(film_w_, metal_f82(mu), k_.metal_film.at(mu)) * metal_weight_;
   return metal_f82(mu) * metal_weight_;
 }
 
@@ -216,18 +275,18 @@ Vec3 OpenPbrBsdf::metal_albedo(float mu) const {
   const Vec3 f82 = film_ ? metal_f82(mu) * metal_weight_ : f;
   const Vec3 e = clamp01(ggx_albedo(mu, spec_.alpha_equivalent()).at(metal_f0_) * f82 / vmax(Vec3(1e-6f), s));
   if (!film_) return e;
-  return lerp(film_w_, e, ggx_albedo(metal_film_, mu, spec_.alpha_equivalent()) * metal_weight_);
+  return lerp(film_w_, e, ggx_albedo(k_.metal_film, mu, spec_.alpha_equivalent()) * metal_weight_);
 }
 
 Vec3 OpenPbrBsdf::specular_fresnel_film(float c) const {
-  return lerp(film_w_, Vec3(fresnel_schlick(spec_f0_, c)), spec_film_.at(c));
+  return lerp(film_w_, Vec3(fresnel_schlick(spec_f0_, c)), k_.spec_film.at(c));
 }
 
 Vec3 OpenPbrBsdf::specular_albedo_film(float mu) const {
   if (!has_specular_) return Vec3(0);
   mu = std::fabs(mu);
   if (spec_.effectively_smooth()) return specular_fresnel_film(mu);
-  return lerp(film_w_, Vec3(specular_albedo(mu)), ggx_albedo(spec_film_, mu, spec_.alpha_equivalent()));
+  return lerp(film_w_, Vec3(specular_albedo(mu)), ggx_albedo(k_.spec_film, mu, spec_.alpha_equivalent()));
 }
 
 float OpenPbrBsdf::top_attenuation(float a, float b) const { return (1 - fuzz_albedo(a)) * (1 - fuzz_albedo(b)); }
@@ -308,13 +367,15 @@ BsdfValue OpenPbrBsdf::eval_local(Vec3 wo, Vec3 wi, Vec3 oc, Vec3 ic, float *pdf
     }
     if (opaque > 0 && !is_black(rho_)) {
       // The diffuse base receives what the specular lobe does not reflect, at both ends
-      // (Kelemen-style coupling, as PreviewSurfaceBsdf).
+      // (Kelemen-style coupling, as PreviewSurfaceBsdf); under a coat, with the light the
+      // coat reflects back down returned (coat_return).
+      const Vec3 under_d = coat_ > 0 ? under * (Vec3(1) + k_.coat_return) : under;
       if (film_) {
         const Vec3 t_i = Vec3(1) - specular_albedo_film(i.z);
-        v.diffuse += under * eon_f(rho_, sigma_, o, i) * film_diffuse_o_ * t_i * (opaque * i.z);
+        v.diffuse += under_d * eon_f(rho_, sigma_, o, i) * film_diffuse_o_ * t_i * (opaque * i.z);
       } else {
         const float t_i = 1 - specular_albedo(i.z);
-        v.diffuse += under * eon_f(rho_, sigma_, o, i) * (opaque * diffuse_o_ * t_i * i.z);
+        v.diffuse += under_d * eon_f(rho_, sigma_, o, i) * (opaque * diffuse_o_ * t_i * i.z);
       }
     }
     pdf += w_[kDiffuse] * cosine_hemisphere_pdf(i.z);

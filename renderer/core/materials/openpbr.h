@@ -5,7 +5,9 @@
 // transmissive dielectric (rough or smooth, solid or thin-walled), all of it scaled by
 // geometry_opacity with the rest passing straight through. Layers are coupled by
 // directional albedo scaling, (1 - E(wo)) (1 - E(wi)) on each side, which is reciprocal and
-// never gains energy. docs/materials.md lists every parameter and the approximations.
+// never gains energy; the light the coat reflects back down onto the diffuse base is
+// returned by a reciprocal term of the same shape (OpenPbrConstants::coat_return).
+// docs/materials.md lists every parameter and the approximations.
 #pragma once
 
 #include "materials/ggx_aniso.h"
@@ -75,15 +77,36 @@ struct OpenPbrSurface {
 // approximates (subsurface as diffuse, thin film, dispersion, transmission scattering).
 void warn_openpbr_approximations(const OpenPbrSurface &m);
 
+// What an OpenPbrBsdf derives from the material alone, not from the shading point: the
+// thin film's Fresnel at its 16 cosines (and the diffuse normalisation under them) and the
+// coat's return of interreflected light. Scene::add_material computes it once for a
+// material whose program drives none of the inputs it reads (ShadingProgram::
+// binds_openpbr_layers); an OpenPbrBsdf given none computes it itself, with the same code
+// and so the same bits.
+struct OpenPbrConstants {
+  PiecewiseFresnel spec_film, metal_film;  // the film on the opaque dielectric and the metal
+  Vec3 film_diffuse_norm{1, 1, 1};         // 1 / (1 - average filmed specular albedo)
+  // The diffuse base's coupled lobe is scaled by 1 + coat_return: Q / P per channel, with
+  // Q = 2 int (1 - E_s) E_c mu dmu (what the coat reflects back down of the diffuse light
+  // it would pass) and P = 2 int (1 - E_s) (1 - E_c) mu dmu (what it passes): the
+  // returned light leaves as the first pass does. 0 without a coat.
+  Vec3 coat_return{0, 0, 0};
+};
+OpenPbrConstants openpbr_constants(const OpenPbrSurface &m);
+
 // An OpenPbrSurface evaluated at one shading point; PreviewSurfaceBsdf's interface.
 class OpenPbrBsdf {
  public:
   // frame.s is the tangent (anisotropy's x axis), frame.n the shading normal on the
   // front side; ng the front geometric normal. coat_frame: the coat's (coat_normal's)
-  // frame, on the front side too; the base's where omitted.
-  OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world)
-      : OpenPbrBsdf(m, frame, ng, wo_world, frame) {}
-  OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world, const Frame &coat_frame);
+  // frame, on the front side too; the base's where omitted. `constants`:
+  // openpbr_constants(m) computed beforehand, or null to compute them here.
+  OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world,
+              const OpenPbrConstants *constants = nullptr)
+      : OpenPbrBsdf(m, frame, ng, wo_world, frame, constants) {}
+  OpenPbrBsdf(const OpenPbrSurface &m, const Frame &frame, Vec3 ng, Vec3 wo_world, const Frame &coat_frame,
+              const OpenPbrConstants *constants = nullptr);
+  const OpenPbrConstants &constants() const { return k_; }
 
   BsdfValue eval(Vec3 wi_world, float *pdf = nullptr) const;
   float pdf(Vec3 wi_world) const;
@@ -112,6 +135,7 @@ class OpenPbrBsdf {
   Vec3 base_attenuation(float a, float b) const { return base_attenuation(a, b, a, b); }
   Vec3 base_attenuation(float a, float b, float ca, float cb) const;
   float top_attenuation(float a, float b) const;  // the fuzz layer's part of it
+  void compute_constants(const OpenPbrSurface &m);  // k_, from the derived values before it
 
   Frame frame_, coat_frame_;
   bool coat_own_frame_ = false;  // coat_normal differs from normal (and the coat is on)
@@ -143,8 +167,8 @@ class OpenPbrBsdf {
   // Fresnel, mixed in by thin_film_weight; the diffuse coupling then per channel.
   bool film_ = false;
   float film_w_ = 0;
-  PiecewiseFresnel spec_film_, metal_film_;
-  Vec3 film_diffuse_norm_, film_diffuse_o_;
+  Vec3 film_diffuse_o_;
+  OpenPbrConstants k_;  // the film's nodes and norm, the coat's return
 };
 
 }  // namespace tessera

@@ -58,4 +58,20 @@ bool openpbr_input_is_emission(int index) {
   return n == "emission_luminance" || n == "emission_color";
 }
 
+bool openpbr_input_feeds_constants(int index) {
+  // Read at the shading point only (the diffuse colour and roughness, transmission's
+  // tint, subsurface, fuzz, the coat's tint, emission, opacity, the frames).
+  static const char *const kPointwise[] = {
+      "base_diffuse_roughness", "transmission_color", "transmission_depth", "transmission_scatter",
+      "transmission_scatter_anisotropy", "transmission_dispersion_scale", "transmission_dispersion_abbe_number",
+      "subsurface_weight", "subsurface_color", "subsurface_radius", "subsurface_radius_scale",
+      "subsurface_scatter_anisotropy", "fuzz_weight", "fuzz_color", "fuzz_roughness", "coat_color",
+      "coat_darkening", "emission_luminance", "emission_color", "geometry_opacity", "geometry_thin_walled",
+      "normal", "coat_normal", "tangent"};
+  const std::string n = kInputs[index].name;
+  for (const char *p : kPointwise)
+    if (n == p) return false;
+  return true;
+}
+
 }  // namespace tessera

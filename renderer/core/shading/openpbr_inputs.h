@@ -18,5 +18,9 @@ const char *openpbr_input_name(int index);
 void set_openpbr_input(OpenPbrSurface *m, int index, const float *v);
 // Whether the parameter feeds the emission (emission_luminance, emission_color).
 bool openpbr_input_is_emission(int index);
+// Whether OpenPbrConstants (materials/openpbr.h) read the parameter: all but those listed
+// as per-point only in openpbr_inputs.cpp (a test changes each of those and checks the
+// constants do not move).
+bool openpbr_input_feeds_constants(int index);
 
 }  // namespace tessera

@@ -220,6 +220,13 @@ bool ShadingProgram::binds_emission() const {
   return false;
 }
 
+bool ShadingProgram::binds_openpbr_constants() const {
+  if (kind_ != MaterialKind::openpbr) return false;
+  for (size_t k = 0; k < bound_.size(); ++k)
+    if (bound_[k] >= 0 && openpbr_input_feeds_constants(int(k))) return true;
+  return false;
+}
+
 bool ShadingProgram::has_cutout(const PreviewSurface &surface) const {
   return binds(ShadingInput::opacity) && (binds(ShadingInput::opacity_threshold) || surface.opacity_threshold > 0);
 }

@@ -99,6 +99,9 @@ class ShadingProgram {
   }
   // Whether a bound input feeds the emission (emissiveColor; OpenPBR's emission_*).
   bool binds_emission() const;
+  // Whether a bound OpenPBR input feeds the BSDF's per-material constants (OpenPbrConstants;
+  // shading/openpbr_inputs.h openpbr_input_feeds_constants).
+  bool binds_openpbr_constants() const;
   // opacityThreshold > 0 (constant) or bound, with opacity bound: a per-point cut-out.
   bool has_cutout(const PreviewSurface &surface) const;
   size_t instruction_count() const { return code_.size(); }
