@@ -218,6 +218,24 @@ void OpenPbrBsdf::compute_constants(const OpenPbrSurface &m) {
   // The coat's return (OpenPbrConstants::coat_return): Q and P by 16-point Gauss-Legendre
   // over the cosine, with the albedos the lobes themselves are coupled by.
   if (coat_ > 0 && (1 - metal_) * (1 - trans_) > 0) {
+    // Without a film it depends on the coat's and the specular's albedo parameters alone:
+    // a point whose program drives only, say, base_color reuses its thread's last value
+    // for the same parameters (the same bits as computing it again).
+    struct Key {
+      float coat, coat_f0, coat_ax, coat_ay, spec_f0, spec_ax, spec_ay;
+      bool spec;
+      bool operator==(const Key &o) const {
+        return coat == o.coat && coat_f0 == o.coat_f0 && coat_ax == o.coat_ax && coat_ay == o.coat_ay &&
+               spec_f0 == o.spec_f0 && spec_ax == o.spec_ax && spec_ay == o.spec_ay && spec == o.spec;
+      }
+    };
+    thread_local Key last_key{-1, 0, 0, 0, 0, 0, 0, false};
+    thread_local Vec3 last_return;
+    const Key key{coat_, coat_f0_, coat_ggx_.ax, coat_ggx_.ay, spec_f0_, spec_.ax, spec_.ay, has_specular_};
+    if (!film_ && key == last_key) {
+      k_.coat_return = last_return;
+      return;
+    }
     const GaussLegendre16 &gl = gauss_legendre16();
     Vec3 q(0), p(0);
     for (int k = 0; k < GaussLegendre16::kNodes; ++k) {
@@ -228,6 +246,7 @@ void OpenPbrBsdf::compute_constants(const OpenPbrSurface &m) {
       p += ts * ((1 - ec) * w);
     }
     k_.coat_return = q / vmax(Vec3(1e-6f), p);
+    if (!film_) last_key = key, last_return = k_.coat_return;
   }
 }
 
