@@ -101,10 +101,26 @@ def _srgb_encode(linear: np.ndarray) -> np.ndarray:
     return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * np.power(np.clip(linear, 0, None), 1 / 2.4) - 0.055)
 
 
+TEXTURE_NAMES = ("floor_color.png", "floor_roughness.png", "floor_normal.png", "ball_color.png", "leaf.png",
+                 "leaf_alpha.png", "sky.exr")
+
+
+def texture_folder(size: int) -> Path:
+    """Where maps of `size` texels are kept between runs: production sizes (4096: 4K maps)
+    take a while to write, so they are written once into the checkout's build/ folder."""
+    return Path(__file__).resolve().parent.parent / "build" / "bench-textures" / str(size)
+
+
 def write_textures(folder: Path, size: int = 512) -> dict[str, Path]:
-    """The scene's image files (top row first, as image files store them)."""
+    """The scene's image files (top row first, as image files store them), `size` texels
+    square (the sky keeps ENV_SIZE). A folder holding them at that size already is reused."""
     folder.mkdir(parents=True, exist_ok=True)
-    y, x = (np.mgrid[0:size, 0:size] + 0.5) / size
+    keys = ("floor_color", "floor_roughness", "floor_normal", "ball_color", "leaf_rgba", "leaf_alpha", "sky")
+    marker = folder / "size.txt"
+    if marker.exists() and marker.read_text() == str(size) and all((folder / n).exists() for n in TEXTURE_NAMES):
+        return {k: folder / n for k, n in zip(keys, TEXTURE_NAMES)}
+    # Production sizes in single precision (a 4096^2 float64 grid is 128 MB an array).
+    y, x = (np.mgrid[0:size, 0:size].astype(np.float32 if size > 1024 else np.float64) + 0.5) / size
     files: dict[str, Path] = {}
     # Floor: square tiles with mortar lines, each tile a slightly different colour.
     tile = np.floor(x * 4) + 4 * np.floor(y * 4)
@@ -145,6 +161,8 @@ def write_textures(folder: Path, size: int = 512) -> dict[str, Path]:
     _write_image(files["leaf_alpha"], (leaf * 255).astype(np.uint8), "uint8")
     files["sky"] = folder / "sky.exr"
     _write_image(files["sky"], sky_pixels(), "float")
+    assert [p.name for p in files.values()] == list(TEXTURE_NAMES)
+    marker.write_text(str(size))
     return files
 
 
@@ -190,6 +208,7 @@ class RenderConfig:
     samples: int = 64
     max_depth: int = 8  # Tessera bounces; Mitsuba's max_depth is this + 1
     seed: int = 0
+    texture_cache_mb: float | None = None  # tessera:textureCacheMemory, when authored
 
 
 def camera_matrix() -> np.ndarray:
@@ -272,6 +291,10 @@ def write_usd(path: Path, meshes: list[TexturedMesh], sky: Path, config: RenderC
     dome.CreateTextureFileAttr(str(sky))
     dome.CreateTextureFormatAttr("latlong")
     write_usd_camera_and_settings(stage, camera_matrix(), FOV_DEGREES, config)
+    if config.texture_cache_mb is not None:
+        stage.GetPrimAtPath("/Render/Settings").CreateAttribute(
+            "tessera:textureCacheMemory", Sdf.ValueTypeNames.Float).Set(float(config.texture_cache_mb))
+        stage.GetRootLayer().Save()
     return path
 
 

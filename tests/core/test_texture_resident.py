@@ -135,3 +135,90 @@ def test_a_file_over_the_budget_goes_through_the_texture_system(tmp_path):
     after = core.texture_stats()
     assert after["lookups"] - before["lookups"] >= 16 * 16
     assert after["tile_lookups"] > before["tile_lookups"]
+
+
+# Files in each precision a prepared texture can have (8-bit and 16-bit data, half for
+# converted 8-bit colour, float) and channel counts 1-4.
+_PRECISIONS = [("uint8", 1), ("uint8", 3), ("uint8", 4), ("uint16", 2), ("uint16", 4), ("half", 3), ("half", 4),
+               ("float", 1)]
+_ELEMENT_BYTES = {"uint8": 1, "uint16": 2, "half": 2, "float": 4}
+
+
+def _queries(n: int, seed: int = 11) -> np.ndarray:
+    """(s, t) over [-1.3, 2.1] x [-0.7, 1.9] (every wrap mode's regions), zero derivatives."""
+    rng = np.random.default_rng(seed)
+    q = np.zeros((n, 6), np.float32)
+    q[:, 0] = rng.uniform(-1.3, 2.1, n)
+    q[:, 1] = rng.uniform(-0.7, 1.9, n)
+    return q
+
+
+@pytest.mark.parametrize("fmt,channels", _PRECISIONS)
+@pytest.mark.parametrize("wrap", ["black", "clamp", "repeat", "mirror"])
+def test_each_precision_gives_the_texture_systems_values(tmp_path, monkeypatch, fmt, channels, wrap):
+    # Texels kept in the file's precision and converted as the TextureSystem converts its
+    # tiles: point lookups and bilinear lookups at the finest level are the same floats.
+    path = tx.write_texture(tmp_path / f"{fmt}.tx", np.random.default_rng(channels).random((80, 72, channels)),
+                            fmt=fmt)
+    q = _queries(4000)
+    limit = core.texture_stats()["cache_memory_limit_mb"]
+    results = {}
+    for mode in ("resident", "system"):
+        if mode == "system":
+            monkeypatch.setenv("TESSERA_TEXTURE_RESIDENT", "0")
+        for filtering in (False, True):
+            core.configure_textures(limit, filtering=filtering)
+            try:
+                results[mode, filtering], resident = core.texture_lookups(str(path), wrap, wrap, q)
+            finally:
+                core.configure_textures(limit, filtering=True)
+            assert resident == (mode == "resident")
+    for filtering in (False, True):
+        a, b = results["resident", filtering], results["system", filtering]
+        assert not np.isnan(a).any()
+        assert np.count_nonzero(a[:, 0]) > 300  # st inside the image (an ninth of them) is read
+        assert a.tobytes() == b.tobytes(), f"filtering={filtering}: {np.abs(a - b).max()}"
+    if fmt == "uint8":
+        # The 8-bit codes come back as code * (1/255), the TextureSystem's scale, which
+        # differs from code / 255 in the last bit for about half the codes.
+        codes = np.round(results["resident", False][:, 0] * 255).astype(np.float32)
+        assert np.array_equal(results["resident", False][:, 0], codes * np.float32(1 / 255))
+
+
+@pytest.mark.parametrize("fmt,channels", [("uint8", 4), ("uint16", 1), ("half", 3), ("float", 2)])
+def test_a_resident_file_takes_its_own_precision_in_memory(tmp_path, fmt, channels):
+    path = tx.write_texture(tmp_path / "p.tx", np.random.default_rng(5).random((64, 64, channels)), fmt=fmt)
+    before = core.texture_stats()
+    scene = tx.textured_quad_scene(tx.st_texture_program(path, "repeat", "repeat"))
+    after = core.texture_stats()
+    assert after["resident_textures"] == before["resident_textures"] + 1
+    pyramid = sum((64 >> k) ** 2 for k in range(7)) * channels * _ELEMENT_BYTES[fmt]
+    assert after["resident_bytes"] - before["resident_bytes"] == pyramid
+    del scene
+    gc.collect()
+    assert core.texture_stats()["resident_bytes"] == before["resident_bytes"]
+
+
+def test_a_file_may_take_half_the_resident_budget_counted_in_its_own_precision(tmp_path):
+    # A 256^2 RGBA 8-bit map: 341 KB with its levels (1.37 MB as float). The budget is a
+    # quarter of the cache limit and a file at most half of it: resident from a 4 MB cache
+    # (file limit 0.5 MB), not from a 2 MB one (0.25 MB).
+    path = tx.write_texture(tmp_path / "m.tx", np.random.default_rng(2).random((256, 256, 4)), fmt="uint8")
+    limit = core.texture_stats()["cache_memory_limit_mb"]
+    q = _queries(10)
+    try:
+        core.configure_textures(2.0)
+        assert not core.texture_lookups(str(path), "repeat", "repeat", q)[1]
+        core.configure_textures(4.0)
+        assert core.texture_lookups(str(path), "repeat", "repeat", q)[1]
+    finally:
+        core.configure_textures(limit)
+
+
+def test_tessera_texture_resident_0_keeps_every_file_in_the_texture_system(tmp_path, monkeypatch):
+    path = _random_texture(tmp_path / "e.tx", size=32, channels=3)
+    assert core.texture_lookups(str(path), "repeat", "repeat", _queries(10))[1]
+    monkeypatch.setenv("TESSERA_TEXTURE_RESIDENT", "0")
+    before = core.texture_stats()
+    assert not core.texture_lookups(str(path), "repeat", "repeat", _queries(10))[1]
+    assert core.texture_stats()["tile_lookups"] > before["tile_lookups"]

@@ -7,6 +7,7 @@ bound to the texture so that each pixel is the lookup itself."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -278,14 +279,15 @@ from tessera.renderer import _core as core
 from tests.core import textures as tx
 path, limit, out = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 core.configure_textures(limit, filtering=False)  # point lookups: every level-0 tile is read
-scene = tx.textured_quad_scene(tx.st_texture_program(path, "repeat", "repeat"))
 def rss_kb():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * resource.getpagesize() // 1024
-# Peak RSS counts from here: Linux resets the high-water mark on clear_refs 5.
+# Peak RSS counts from here: Linux resets the high-water mark on clear_refs 5. The scene is
+# made after it: a resident file is read when its program is made.
 with open("/proc/self/clear_refs", "w") as f:
     f.write("5")
 before = rss_kb()
+scene = tx.textured_quad_scene(tx.st_texture_program(path, "repeat", "repeat"))
 image = tx.render_color(scene, tx.point_settings(96, samples=4))
 # The high-water mark since the reset (getrusage's ru_maxrss ignores the reset).
 after = next(int(l.split()[1]) for l in open("/proc/self/status") if l.startswith("VmHWM"))
@@ -295,22 +297,24 @@ print(json.dumps({"rss_before_kb": before, "rss_after_kb": after, "rss_end_kb": 
 """
 
 
-def _render_in_subprocess(path: Path, limit_mb: float, out: Path) -> dict:
+def _render_in_subprocess(path: Path, limit_mb: float, out: Path, resident: bool = True) -> dict:
+    env = {**os.environ, **({} if resident else {"TESSERA_TEXTURE_RESIDENT": "0"})}
     r = subprocess.run([sys.executable, "-c", _MEMORY_SCRIPT, str(path), str(limit_mb), str(out)], cwd=REPO,
-                       capture_output=True, text=True, timeout=300)
+                       capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
 def test_textures_four_times_the_cache_render_the_same_with_bounded_memory(tmp_path):
     # A 2048^2 RGB float texture: 48 MB at level 0 (64 MB with its MIP levels), read
-    # through a 12 MB cache and through a 1 GB one.
+    # through a 12 MB cache and through a 1 GB one (the TextureSystem in both: with 1 GB
+    # it would be resident, the next test).
     rng = np.random.default_rng(7)
     img = rng.random((2048, 2048, 3), dtype=np.float32)
     path = tx.write_texture(tmp_path / "big.tx", img)
     texture_mb = img.nbytes / 2**20
-    small = _render_in_subprocess(path, texture_mb / 4, tmp_path / "small.npy")
-    large = _render_in_subprocess(path, 1024, tmp_path / "large.npy")
+    small = _render_in_subprocess(path, texture_mb / 4, tmp_path / "small.npy", resident=False)
+    large = _render_in_subprocess(path, 1024, tmp_path / "large.npy", resident=False)
     grow_small = (small["rss_after_kb"] - small["rss_before_kb"]) / 1024
     grow_large = (large["rss_after_kb"] - large["rss_before_kb"]) / 1024
     print(f"texture {texture_mb:.0f} MB; cache {texture_mb / 4:.0f} MB: peak RSS grew {grow_small:.1f} MB, "
@@ -323,6 +327,37 @@ def test_textures_four_times_the_cache_render_the_same_with_bounded_memory(tmp_p
     assert small["stats"]["bytes_read"] > large["stats"]["bytes_read"]
     assert grow_small < 0.6 * texture_mb
     assert grow_large > 0.8 * texture_mb
+
+
+def test_a_4k_8bit_map_four_times_the_cache_renders_the_same_resident_and_through_the_cache(tmp_path):
+    # A 4096^2 RGBA 8-bit map: 64 MB at level 0, 85 MB with its levels (341 MB as float).
+    # Through a 16 MB cache (resident budget 4 MB: the TextureSystem samples it) and a
+    # 1 GB one (budget 256 MB, 128 MB a file: resident, read from the file in its own
+    # precision, no tile through the cache): the same image, and the resident process
+    # grows by the 8-bit pyramid, not by a float copy or a cache full of tiles beside it.
+    rng = np.random.default_rng(9)
+    img = rng.integers(0, 256, (4096, 4096, 4), dtype=np.uint8).astype(np.float32) / 255
+    path = tx.write_texture(tmp_path / "big8.tx", img, fmt="uint8")
+    del img
+    texture_mb = 4096 * 4096 * 4 / 2**20
+    pyramid_mb = sum((4096 >> k) ** 2 for k in range(13)) * 4 / 2**20
+    small = _render_in_subprocess(path, texture_mb / 4, tmp_path / "small.npy")
+    large = _render_in_subprocess(path, 1024, tmp_path / "large.npy")
+    grow_small = (small["rss_after_kb"] - small["rss_before_kb"]) / 1024
+    grow_large = (large["rss_after_kb"] - large["rss_before_kb"]) / 1024
+    print(f"texture {texture_mb:.0f} MB ({pyramid_mb:.1f} MB with levels); cache {texture_mb / 4:.0f} MB: "
+          f"resident {small['stats']['resident_bytes'] / 2**20:.1f} MB, peak RSS grew {grow_small:.1f} MB, cache "
+          f"in use {small['stats']['cache_memory_bytes'] / 2**20:.1f} MB; cache 1 GB: resident "
+          f"{large['stats']['resident_bytes'] / 2**20:.1f} MB, peak RSS grew {grow_large:.1f} MB, cache in use "
+          f"{large['stats']['cache_memory_bytes'] / 2**20:.1f} MB")
+    assert np.load(tmp_path / "small.npy").tobytes() == np.load(tmp_path / "large.npy").tobytes()
+    assert small["stats"]["resident_textures"] == 0
+    assert small["stats"]["cache_memory_bytes"] <= (texture_mb / 4) * 2**20 * 1.1
+    assert grow_small < 0.6 * texture_mb
+    assert large["stats"]["resident_textures"] == 1
+    assert large["stats"]["resident_bytes"] == round(pyramid_mb * 2**20)
+    assert large["stats"]["cache_memory_bytes"] < 0.05 * pyramid_mb * 2**20
+    assert 0.9 * pyramid_mb < grow_large < 1.3 * pyramid_mb
 
 
 @pytest.mark.parametrize("kind", ["missing", "corrupt", "unsupported"])

@@ -16,7 +16,8 @@ from . import scenes
 
 
 def write_texture(path: Path, pixels: np.ndarray, tile: int = 64, fmt: str = "float") -> Path:
-    """pixels (H, W, C), row 0 the image's top, as a tiled, MIP-mapped texture."""
+    """pixels (H, W, C), row 0 the image's top, as a tiled, MIP-mapped texture stored as
+    `fmt` (float, half, uint8 or uint16)."""
     pixels = np.ascontiguousarray(pixels, dtype=np.float32)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
@@ -25,7 +26,8 @@ def write_texture(path: Path, pixels: np.ndarray, tile: int = 64, fmt: str = "fl
     config.tile_width = config.tile_height = tile
     config.attribute("maketx:filtername", "box")
     config.attribute("maketx:wrap", "black")
-    config.set_format(oiio.FLOAT if fmt == "float" else oiio.UINT8 if fmt == "uint8" else oiio.HALF)
+    config.attribute("tiff:half", 1)  # TIFF keeps half texels half (else: float), as the delegate writes
+    config.set_format({"float": oiio.FLOAT, "uint8": oiio.UINT8, "uint16": oiio.UINT16, "half": oiio.HALF}[fmt])
     if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, buf, str(path), config):
         raise RuntimeError(oiio.geterror())
     return path

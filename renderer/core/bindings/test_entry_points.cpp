@@ -1,6 +1,7 @@
 // Entry points for the statistical tests: the sampler, BSDF and light queries one at a
 // time (a scene's own lights among them), the polynomial trigonometry, and ray casts
 // into a Scene. Nothing in the renderer calls them.
+#include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
 #include <algorithm>
@@ -14,6 +15,7 @@
 #include "materials/preview_surface.h"
 #include "math/polynomial_trig.h"
 #include "sampling/sobol.h"
+#include "shading/textures.h"
 
 namespace tessera::bindings {
 
@@ -265,6 +267,23 @@ void bind_test_entry_points(nb::module_ &m, nb::class_<Scene> &scene) {
         return std::make_tuple(to_numpy(std::move(s), {n}), to_numpy(std::move(c), {n}), to_numpy(std::move(a), {n}));
       },
       "x"_a, "(sin x, cos x, asin min(1, |x|)) by math/polynomial_trig.h, for x >= 0.");
+  m.def(
+      "texture_lookups",
+      [](const std::string &path, const std::string &wrap_s, const std::string &wrap_t,
+         nb::ndarray<const float, nb::shape<-1, 6>, nb::c_contig, nb::device::cpu> queries, bool anisotropic) {
+        const TextureRef ref(path, parse_texture_wrap(wrap_s), parse_texture_wrap(wrap_t));
+        const size_t n = queries.shape(0);
+        std::vector<float> out(4 * n, 0.0f);
+        for (size_t i = 0; i < n; ++i) {
+          const float *q = queries.data() + 6 * i;
+          if (!ref.lookup(q[0], q[1], q[2], q[3], q[4], q[5], &out[4 * i], anisotropic))
+            out[4 * i] = out[4 * i + 1] = out[4 * i + 2] = out[4 * i + 3] = std::nanf("");
+        }
+        return std::make_tuple(to_numpy(std::move(out), {n, 4}), ref.resident());
+      },
+      "path"_a, "wrap_s"_a, "wrap_t"_a, "queries"_a, "anisotropic"_a = true,
+      "rgba of TextureRef::lookup at USD st for rows (s, t, ds/dx, dt/dx, ds/dy, dt/dy) (NaN where it "
+      "fails), and whether the file was resident.");
 }
 
 }  // namespace tessera::bindings

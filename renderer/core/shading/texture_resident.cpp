@@ -1,7 +1,11 @@
 #include "shading/texture_resident.h"
 
+#include <Imath/half.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <stdexcept>
 
 namespace tessera {
 
@@ -42,14 +46,89 @@ __attribute__((always_inline)) inline void to_texel(float s, int width, int *i, 
   *frac = x - f;
 }
 
-}  // namespace
+// The element types of ResidentTexture::Format: one element as float, as the
+// TextureSystem converts its tiles' texels (texturesys.cpp: code * (1/255) or
+// * (1/65535), not code / 255, which rounds differently for half the codes).
+struct U8 {
+  static float get(const uint8_t *p) { return float(*p) * (1.0f / 255.0f); }
+};
+struct U16 {
+  static float get(const uint8_t *p) {
+    uint16_t v;
+    std::memcpy(&v, p, 2);
+    return float(v) * (1.0f / 65535.0f);
+  }
+};
+struct F16 {
+  static float get(const uint8_t *p) {
+    uint16_t v;
+    std::memcpy(&v, p, 2);
+    return imath_half_to_float(v);
+  }
+};
+struct F32 {
+  static float get(const uint8_t *p) {
+    float v;
+    std::memcpy(&v, p, 4);
+    return v;
+  }
+};
+template <class T> constexpr size_t kSize = 1;
+template <> constexpr size_t kSize<U16> = 2;
+template <> constexpr size_t kSize<F16> = 2;
+template <> constexpr size_t kSize<F32> = 4;
 
-ResidentTexture::ResidentTexture(std::vector<Level> levels, int channels, Wrap wrap_s, Wrap wrap_t)
-    : levels_(std::move(levels)), channels_(channels), wrap_s_(wrap_s), wrap_t_(wrap_t) {
-  for (const Level &l : levels_) bytes_ += l.texels.size() * sizeof(float);
+// Zeros for texels that black wrap puts outside the image (4 float-sized elements).
+alignas(16) const uint8_t kBlack[16] = {};
+
+// 4 elements from p as float (a texel's channels and what follows them).
+template <class T>
+__attribute__((always_inline)) inline void load4(const uint8_t *p, float v[4]) {
+  for (int c = 0; c < 4; ++c) v[c] = T::get(p + size_t(c) * kSize<T>);
 }
 
-void ResidentTexture::closest(float s, float t, float out[4]) const {
+// The bilinear value at (s, t) of `level`, 4 channels (OIIO's bilerp: lerp of lerps, so
+// a constant level comes back exactly).
+template <class T>
+__attribute__((always_inline)) inline void bilinear(const ResidentTexture::Level &level, int channels,
+                                                    ResidentTexture::Wrap ws, ResidentTexture::Wrap wt, float s,
+                                                    float t, float v[4]) {
+  int i0, j0;
+  float fs, ft;
+  to_texel(s, level.width, &i0, &fs);
+  to_texel(t, level.height, &j0, &ft);
+  int i1 = i0 + 1, j1 = j0 + 1;
+  const bool vi0 = wrap(i0, level.width, ws), vi1 = wrap(i1, level.width, ws);
+  const bool vj0 = wrap(j0, level.height, wt), vj1 = wrap(j1, level.height, wt);
+  const size_t n = size_t(channels), w = size_t(level.width);
+  const uint8_t *base = level.texels.data();
+  auto texel = [&](bool valid_i, int i, bool valid_j, int j) {
+    return valid_i && valid_j ? base + (size_t(j) * w + size_t(i)) * n * kSize<T> : kBlack;
+  };
+  float p00[4], p01[4], p10[4], p11[4];
+  load4<T>(texel(vi0, i0, vj0, j0), p00);
+  load4<T>(texel(vi1, i1, vj0, j0), p01);
+  load4<T>(texel(vi0, i0, vj1, j1), p10);
+  load4<T>(texel(vi1, i1, vj1, j1), p11);
+  for (int c = 0; c < 4; ++c) {
+    const float top = (1 - fs) * p00[c] + fs * p01[c], bottom = (1 - fs) * p10[c] + fs * p11[c];
+    v[c] = (1 - ft) * top + ft * bottom;
+  }
+}
+
+}  // namespace
+
+ResidentTexture::ResidentTexture(std::vector<Level> levels, int channels, Format format, Wrap wrap_s, Wrap wrap_t)
+    : levels_(std::move(levels)), channels_(channels), format_(format), wrap_s_(wrap_s), wrap_t_(wrap_t) {
+  for (const Level &l : levels_) {
+    if (l.texels.size() < level_bytes(l.width, l.height, channels, format))
+      throw std::invalid_argument("a resident texture level is shorter than its size");
+    bytes_ += size_t(l.width) * size_t(l.height) * size_t(channels) * element_size(format);
+  }
+}
+
+template <class T>
+void ResidentTexture::closest_as(float s, float t, float out[4]) const {
   const Level &level = levels_[0];
   int i, j;
   float fs, ft;
@@ -58,39 +137,14 @@ void ResidentTexture::closest(float s, float t, float out[4]) const {
   if (fs > 0.5f) ++i;
   if (ft > 0.5f) ++j;
   const bool valid = wrap(i, level.width, wrap_s_) & wrap(j, level.height, wrap_t_);
-  const float *p = &level.texels[(size_t(j) * size_t(level.width) + size_t(i)) * size_t(channels_)];
-  for (int c = 0; c < channels_; ++c) out[c] = valid ? p[c] : 0.0f;
+  const uint8_t *p =
+      level.texels.data() + (size_t(j) * size_t(level.width) + size_t(i)) * size_t(channels_) * kSize<T>;
+  for (int c = 0; c < channels_; ++c) out[c] = valid ? T::get(p + size_t(c) * kSize<T>) : 0.0f;
 }
 
-void ResidentTexture::bilinear(int l, float s, float t, float v[4]) const {
-  const Level &level = levels_[size_t(l)];
-  int i0, j0;
-  float fs, ft;
-  to_texel(s, level.width, &i0, &fs);
-  to_texel(t, level.height, &j0, &ft);
-  int i1 = i0 + 1, j1 = j0 + 1;
-  const bool vi0 = wrap(i0, level.width, wrap_s_), vi1 = wrap(i1, level.width, wrap_s_);
-  const bool vj0 = wrap(j0, level.height, wrap_t_), vj1 = wrap(j1, level.height, wrap_t_);
-  const size_t n = size_t(channels_), w = size_t(level.width);
-  static const float black[4] = {0, 0, 0, 0};
-  auto texel = [&](bool valid_i, int i, bool valid_j, int j) {
-    return valid_i && valid_j ? level.texels.data() + (size_t(j) * w + size_t(i)) * n : black;
-  };
-  const float *p00 = texel(vi0, i0, vj0, j0), *p01 = texel(vi1, i1, vj0, j0);
-  const float *p10 = texel(vi0, i0, vj1, j1), *p11 = texel(vi1, i1, vj1, j1);
-  // OIIO's bilerp (lerp of lerps): a constant level comes back exactly.
-  for (size_t c = 0; c < n; ++c) {
-    const float top = (1 - fs) * p00[c] + fs * p01[c], bottom = (1 - fs) * p10[c] + fs * p11[c];
-    v[c] = (1 - ft) * top + ft * bottom;
-  }
-}
-
-void ResidentTexture::lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, bool anisotropic,
-                             bool point, float out[4]) const {
-  if (point) {
-    closest(s, t, out);
-    return;
-  }
+template <class T>
+void ResidentTexture::lookup_as(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, bool anisotropic,
+                                float out[4]) const {
   const float w0 = float(levels_[0].width), h0 = float(levels_[0].height);
   // The footprint's two axes in texels of the finest level.
   const float ax = dsdx * w0, ay = dtdx * h0, bx = dsdy * w0, by = dtdy * h0;
@@ -106,7 +160,6 @@ void ResidentTexture::lookup(float s, float t, float dsdx, float dtdx, float dsd
     width = std::max(minor, major * 0.125f);
     if (width > 0) probes = std::clamp(int(std::ceil(major / width - 1e-3f)), 1, 8);
   }
-  float acc[4] = {0, 0, 0, 0};
   const int last = int(levels_.size()) - 1;
   // The level where the filter width is one texel, and the weight of the coarser one.
   const float lod = width > 0 ? std::log2(width) : -1.0f;
@@ -120,21 +173,38 @@ void ResidentTexture::lookup(float s, float t, float dsdx, float dtdx, float dsd
     l0 = int(lod);
     f = lod - float(l0);
   }
+  const Level &fine = levels_[size_t(l0)];
+  const Level &coarse = levels_[size_t(std::min(l0 + 1, last))];
   // Probes summed, then divided: a constant comes back exactly (as a lerp of equal values).
+  float acc[4] = {0, 0, 0, 0};
   for (int k = 0; k < probes; ++k) {
     const float off = probes == 1 ? 0.0f : (float(k) + 0.5f) / float(probes) - 0.5f;
     const float ps = s + off * ms, pt = t + off * mt;
     float a[4], b[4];
-    bilinear(l0, ps, pt, a);
+    bilinear<T>(fine, channels_, wrap_s_, wrap_t_, ps, pt, a);
     if (f > 0) {
-      bilinear(l0 + 1, ps, pt, b);
-      for (int c = 0; c < channels_; ++c) a[c] = (1 - f) * a[c] + f * b[c];
+      bilinear<T>(coarse, channels_, wrap_s_, wrap_t_, ps, pt, b);
+      for (int c = 0; c < 4; ++c) a[c] = (1 - f) * a[c] + f * b[c];
     }
-    for (int c = 0; c < channels_; ++c) acc[c] += a[c];
+    for (int c = 0; c < 4; ++c) acc[c] += a[c];
   }
   if (probes > 1)
-    for (int c = 0; c < channels_; ++c) acc[c] /= float(probes);
+    for (int c = 0; c < 4; ++c) acc[c] /= float(probes);
   for (int c = 0; c < channels_; ++c) out[c] = acc[c];
+}
+
+void ResidentTexture::lookup(float s, float t, float dsdx, float dtdx, float dsdy, float dtdy, bool anisotropic,
+                             bool point, float out[4]) const {
+  switch (format_) {
+    case Format::u8:
+      return point ? closest_as<U8>(s, t, out) : lookup_as<U8>(s, t, dsdx, dtdx, dsdy, dtdy, anisotropic, out);
+    case Format::u16:
+      return point ? closest_as<U16>(s, t, out) : lookup_as<U16>(s, t, dsdx, dtdx, dsdy, dtdy, anisotropic, out);
+    case Format::f16:
+      return point ? closest_as<F16>(s, t, out) : lookup_as<F16>(s, t, dsdx, dtdx, dsdy, dtdy, anisotropic, out);
+    case Format::f32:
+      return point ? closest_as<F32>(s, t, out) : lookup_as<F32>(s, t, dsdx, dtdx, dsdy, dtdy, anisotropic, out);
+  }
 }
 
 }  // namespace tessera

@@ -1,10 +1,12 @@
 #include "shading/textures.h"
 
 #include <OpenImageIO/imagecache.h>
+#include <OpenImageIO/imageio.h>
 #include <OpenImageIO/texture.h>
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <mutex>
 #include <tuple>
@@ -47,7 +49,9 @@ TextureSystem::Perthread *thread_info() {
 std::atomic<bool> g_filtering{true};
 std::atomic<float> g_cache_limit_mb{1024.0f};
 std::atomic<int64_t> g_resident_bytes{0}, g_resident_count{0};
-constexpr int64_t kResidentFileMax = int64_t(16) << 20;
+// Residents take at most a quarter of the cache limit together, a file at most half of that
+// (128 MB of the default 1 GB: a 4K RGB half map, a 4K RGBA 8-bit one).
+constexpr double kResidentShare = 0.25, kResidentFileShare = 0.5;
 
 // Lookups of resident textures, counted per thread (no shared cache line on the hot path)
 // and summed by texture_stats. Counters outlive their threads.
@@ -98,7 +102,62 @@ bool resident_wrap(TextureOpt::Wrap w, ResidentTexture::Wrap *out) {
   }
 }
 
-// The file's MIP pyramid copied out of the cache as float, when it is a plain 2-D image
+// The resident format of a file's texels: its own where the TextureSystem keeps tiles in
+// it (8-bit, 16-bit, half, float), else float (the cache converts other types to float).
+bool native_format(OIIO::TypeDesc type, ResidentTexture::Format *out) {
+  switch (type.basetype) {
+    case OIIO::TypeDesc::UINT8: *out = ResidentTexture::Format::u8; return true;
+    case OIIO::TypeDesc::UINT16: *out = ResidentTexture::Format::u16; return true;
+    case OIIO::TypeDesc::HALF: *out = ResidentTexture::Format::f16; return true;
+    case OIIO::TypeDesc::FLOAT: *out = ResidentTexture::Format::f32; return true;
+    default: *out = ResidentTexture::Format::f32; return false;
+  }
+}
+
+OIIO::TypeDesc oiio_type(ResidentTexture::Format f) {
+  switch (f) {
+    case ResidentTexture::Format::u8: return OIIO::TypeDesc::UINT8;
+    case ResidentTexture::Format::u16: return OIIO::TypeDesc::UINT16;
+    case ResidentTexture::Format::f16: return OIIO::TypeDesc::HALF;
+    case ResidentTexture::Format::f32: return OIIO::TypeDesc::FLOAT;
+  }
+  return OIIO::TypeDesc::FLOAT;
+}
+
+// TESSERA_TEXTURE_RESIDENT=0 sends every file through the TextureSystem (a comparison:
+// bench/textured.py, docs/textures.md). Read when a file is opened.
+bool resident_allowed() {
+  const char *v = std::getenv("TESSERA_TEXTURE_RESIDENT");
+  if (!v) return true;
+  const std::string s(v);
+  return !(s == "0" || s == "off" || s == "false" || s == "no");
+}
+
+// The levels read straight from the file, when the file holds every level the cache
+// shows in the format kept (a .tx from maketx): no tile passes through the cache, so a
+// resident file never takes tile-cache memory. False: read them from the cache.
+bool read_levels_from_file(const std::string &path, int nlevels, int channels, ResidentTexture::Format format,
+                           std::vector<ResidentTexture::Level> *levels) {
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) {
+    (void)OIIO::geterror();
+    return false;
+  }
+  for (int m = 0; m < nlevels; ++m) {
+    OIIO::ImageSpec spec;
+    ResidentTexture::Level &l = (*levels)[size_t(m)];
+    ResidentTexture::Format file_format;
+    if (!in->seek_subimage(0, m, spec) || spec.width != l.width || spec.height != l.height || spec.depth != 1 ||
+        spec.nchannels < channels || !native_format(spec.format, &file_format) || file_format != format ||
+        !in->read_image(0, m, 0, channels, oiio_type(format), l.texels.data())) {
+      (void)in->geterror();
+      return false;
+    }
+  }
+  return true;
+}
+
+// The file's MIP pyramid held in memory in its own precision, when it is a plain 2-D image
 // whose pyramid fits the resident budget; else null (the TextureSystem samples it).
 std::shared_ptr<const ResidentTexture> make_resident(TextureSystem *ts, const ustring &name, int channels,
                                                      TextureOpt::Wrap wrap_s, TextureOpt::Wrap wrap_t) {
@@ -120,7 +179,9 @@ std::shared_ptr<const ResidentTexture> make_resident(TextureSystem *ts, const us
   }
   ResidentTexture::Wrap ws, wt;
   if (!resident_wrap(wrap_s, &ws) || !resident_wrap(wrap_t, &wt)) return nullptr;
-  std::vector<const OIIO::ImageSpec *> specs;
+  ResidentTexture::Format format;
+  const bool native = native_format(spec0->format, &format);
+  std::vector<ResidentTexture::Level> levels(static_cast<size_t>(nlevels));
   int64_t bytes = 0;
   for (int m = 0; m < nlevels; ++m) {
     const OIIO::ImageSpec *spec = ic->imagespec(name, 0, m);
@@ -128,20 +189,21 @@ std::shared_ptr<const ResidentTexture> make_resident(TextureSystem *ts, const us
     if (!spec || spec->x != 0 || spec->y != 0 || spec->full_x != 0 || spec->full_y != 0 ||
         spec->full_width != spec->width || spec->full_height != spec->height || spec->width < 1 || spec->height < 1)
       return nullptr;
-    specs.push_back(spec);
-    bytes += int64_t(spec->width) * spec->height * channels * int64_t(sizeof(float));
+    levels[size_t(m)].width = spec->width, levels[size_t(m)].height = spec->height;
+    bytes += int64_t(spec->width) * spec->height * channels * int64_t(ResidentTexture::element_size(format));
   }
-  const int64_t budget = int64_t(double(g_cache_limit_mb.load()) * 0.25 * double(1 << 20));
-  if (bytes > kResidentFileMax || g_resident_bytes.fetch_add(bytes) + bytes > budget) {
-    if (bytes <= kResidentFileMax) g_resident_bytes.fetch_sub(bytes);
+  const int64_t budget = int64_t(double(g_cache_limit_mb.load()) * kResidentShare * double(1 << 20));
+  const int64_t file_max = int64_t(double(budget) * kResidentFileShare);
+  if (bytes > file_max || g_resident_bytes.fetch_add(bytes) + bytes > budget) {
+    if (bytes <= file_max) g_resident_bytes.fetch_sub(bytes);
     return nullptr;
   }
-  std::vector<ResidentTexture::Level> levels(specs.size());
-  for (size_t m = 0; m < specs.size(); ++m) {
-    ResidentTexture::Level &l = levels[m];
-    l.width = specs[m]->width, l.height = specs[m]->height;
-    l.texels.resize(size_t(l.width) * size_t(l.height) * size_t(channels));
-    if (!ic->get_pixels(name, 0, int(m), 0, l.width, 0, l.height, 0, 1, 0, channels, OIIO::TypeFloat,
+  for (ResidentTexture::Level &l : levels)
+    l.texels.resize(ResidentTexture::level_bytes(l.width, l.height, channels, format));
+  bool read = native && read_levels_from_file(name.string(), nlevels, channels, format, &levels);
+  for (int m = 0; !read && m < nlevels; ++m) {
+    ResidentTexture::Level &l = levels[size_t(m)];
+    if (!ic->get_pixels(name, 0, m, 0, l.width, 0, l.height, 0, 1, 0, channels, oiio_type(format),
                         l.texels.data())) {
       (void)ic->geterror();
       g_resident_bytes.fetch_sub(bytes);
@@ -150,7 +212,7 @@ std::shared_ptr<const ResidentTexture> make_resident(TextureSystem *ts, const us
   }
   g_resident_count.fetch_add(1);
   // The budget is given back when the last program using the file is gone.
-  return std::shared_ptr<const ResidentTexture>(new ResidentTexture(std::move(levels), channels, ws, wt),
+  return std::shared_ptr<const ResidentTexture>(new ResidentTexture(std::move(levels), channels, format, ws, wt),
                                                 [bytes](const ResidentTexture *r) {
                                                   g_resident_bytes.fetch_sub(bytes);
                                                   g_resident_count.fetch_sub(1);
@@ -161,6 +223,7 @@ std::shared_ptr<const ResidentTexture> make_resident(TextureSystem *ts, const us
 // One copy per file, channel count and wrap modes, shared by every program that reads it.
 std::shared_ptr<const ResidentTexture> load_resident(TextureSystem *ts, const ustring &name, int channels,
                                                      TextureOpt::Wrap wrap_s, TextureOpt::Wrap wrap_t) {
+  if (!resident_allowed()) return nullptr;
   static std::mutex mutex;
   static std::map<std::tuple<std::string, int, int, int>, std::weak_ptr<const ResidentTexture>> loaded;
   std::lock_guard<std::mutex> lock(mutex);

@@ -35,6 +35,8 @@ class TextureRef {
   const std::string &path() const { return path_; }
   bool readable() const { return readable_; }
   int channels() const { return channels_; }
+  // Held in memory (texture_resident.h) rather than sampled by the TextureSystem.
+  bool resident() const { return resident_ != nullptr; }
 
  private:
   void warn_once(const std::string &message) const;
@@ -58,7 +60,9 @@ class TextureRef {
 };
 
 // tessera:textureCacheMemory: the tile cache's limit, process-wide (MB); a quarter of it
-// (and at most 16 MB a file) is what resident textures may take, counted apart. `filtering`
+// (and at most half of that a file) is what resident textures may take, counted apart, in
+// the files' own precision. TESSERA_TEXTURE_RESIDENT=0 in the environment keeps every file
+// in the TextureSystem. `filtering`
 // false makes every lookup a point lookup at the finest level (a comparison for tests).
 void configure_textures(float max_memory_mb, bool filtering = true);
 
