@@ -47,12 +47,13 @@ def _texture_share(report: str) -> tuple[float, float]:
     --no-children --sort dso,symbol` listing."""
     texture = oiio = total = 0.0
     for line in report.splitlines():
-        m = re.match(r"\s*([\d.]+)%\s+\S+\s+(\S+)\s+\[.\]\s+(.*)", line)
+        m = re.match(r"\s*([\d.]+)%\s+(\S+)\s+\[.\]\s+(.*)", line)
         if not m:
             continue
         share, dso, symbol = float(m.group(1)), m.group(2), m.group(3)
         total += share
-        if "OpenImageIO" in dso:
+        if "OpenImageIO" in dso and ("TextureSystem" in symbol or "ImageCache" in symbol):
+            # Lookups and tile-cache queries (reading files, libtiff and zlib, is not counted).
             oiio += share
             texture += share
         elif "ResidentTexture" in symbol or "TextureRef" in symbol:

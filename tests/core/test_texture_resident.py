@@ -167,12 +167,18 @@ def test_each_precision_gives_the_texture_systems_values(tmp_path, monkeypatch, 
         if mode == "system":
             monkeypatch.setenv("TESSERA_TEXTURE_RESIDENT", "0")
         for filtering in (False, True):
+            read_before = core.texture_stats()["bytes_read"]
             core.configure_textures(limit, filtering=filtering)
             try:
                 results[mode, filtering], resident = core.texture_lookups(str(path), wrap, wrap, q)
             finally:
                 core.configure_textures(limit, filtering=True)
             assert resident == (mode == "resident")
+            if resident:
+                # Read level by level from the file (its smaller levels converted as the
+                # cache converts them: make_texture writes a half image's as float), no
+                # tile through the cache.
+                assert core.texture_stats()["bytes_read"] == read_before
     for filtering in (False, True):
         a, b = results["resident", filtering], results["system", filtering]
         assert not np.isnan(a).any()

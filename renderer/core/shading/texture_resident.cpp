@@ -1,6 +1,7 @@
 #include "shading/texture_resident.h"
 
 #include <Imath/half.h>
+#include <immintrin.h>
 
 #include <algorithm>
 #include <cmath>
@@ -81,18 +82,48 @@ template <> constexpr size_t kSize<F32> = 4;
 // Zeros for texels that black wrap puts outside the image (4 float-sized elements).
 alignas(16) const uint8_t kBlack[16] = {};
 
-// 4 elements from p as float (a texel's channels and what follows them).
+// Four channels as one vector (SSE on the baseline build, the low lane of AVX-512's).
+typedef float F4 __attribute__((vector_size(16)));
+
+// 4 elements from p as float (a texel's channels and what follows them), converted as
+// T::get does one element: integer codes exactly to float, then the same product.
 template <class T>
-__attribute__((always_inline)) inline void load4(const uint8_t *p, float v[4]) {
-  for (int c = 0; c < 4; ++c) v[c] = T::get(p + size_t(c) * kSize<T>);
+__attribute__((always_inline)) inline F4 load4(const uint8_t *p);
+template <>
+__attribute__((always_inline)) inline F4 load4<U8>(const uint8_t *p) {
+  typedef uint8_t B4 __attribute__((vector_size(4)));
+  B4 b;
+  std::memcpy(&b, p, sizeof b);
+  return __builtin_convertvector(b, F4) * (1.0f / 255.0f);
+}
+template <>
+__attribute__((always_inline)) inline F4 load4<U16>(const uint8_t *p) {
+  typedef uint16_t S4 __attribute__((vector_size(8)));
+  S4 v;
+  std::memcpy(&v, p, sizeof v);
+  return __builtin_convertvector(v, F4) * (1.0f / 65535.0f);
+}
+template <>
+__attribute__((always_inline)) inline F4 load4<F16>(const uint8_t *p) {
+#ifdef __F16C__
+  return F4(_mm_cvtph_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i *>(p))));
+#else
+  return F4{F16::get(p), F16::get(p + 2), F16::get(p + 4), F16::get(p + 6)};
+#endif
+}
+template <>
+__attribute__((always_inline)) inline F4 load4<F32>(const uint8_t *p) {
+  F4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
 }
 
 // The bilinear value at (s, t) of `level`, 4 channels (OIIO's bilerp: lerp of lerps, so
 // a constant level comes back exactly).
 template <class T>
-__attribute__((always_inline)) inline void bilinear(const ResidentTexture::Level &level, int channels,
-                                                    ResidentTexture::Wrap ws, ResidentTexture::Wrap wt, float s,
-                                                    float t, float v[4]) {
+__attribute__((always_inline)) inline F4 bilinear(const ResidentTexture::Level &level, int channels,
+                                                  ResidentTexture::Wrap ws, ResidentTexture::Wrap wt, float s,
+                                                  float t) {
   int i0, j0;
   float fs, ft;
   to_texel(s, level.width, &i0, &fs);
@@ -103,17 +134,12 @@ __attribute__((always_inline)) inline void bilinear(const ResidentTexture::Level
   const size_t n = size_t(channels), w = size_t(level.width);
   const uint8_t *base = level.texels.data();
   auto texel = [&](bool valid_i, int i, bool valid_j, int j) {
-    return valid_i && valid_j ? base + (size_t(j) * w + size_t(i)) * n * kSize<T> : kBlack;
+    return load4<T>(valid_i && valid_j ? base + (size_t(j) * w + size_t(i)) * n * kSize<T> : kBlack);
   };
-  float p00[4], p01[4], p10[4], p11[4];
-  load4<T>(texel(vi0, i0, vj0, j0), p00);
-  load4<T>(texel(vi1, i1, vj0, j0), p01);
-  load4<T>(texel(vi0, i0, vj1, j1), p10);
-  load4<T>(texel(vi1, i1, vj1, j1), p11);
-  for (int c = 0; c < 4; ++c) {
-    const float top = (1 - fs) * p00[c] + fs * p01[c], bottom = (1 - fs) * p10[c] + fs * p11[c];
-    v[c] = (1 - ft) * top + ft * bottom;
-  }
+  const F4 p00 = texel(vi0, i0, vj0, j0), p01 = texel(vi1, i1, vj0, j0);
+  const F4 p10 = texel(vi0, i0, vj1, j1), p11 = texel(vi1, i1, vj1, j1);
+  const F4 top = (1 - fs) * p00 + fs * p01, bottom = (1 - fs) * p10 + fs * p11;
+  return (1 - ft) * top + ft * bottom;
 }
 
 }  // namespace
@@ -176,20 +202,15 @@ void ResidentTexture::lookup_as(float s, float t, float dsdx, float dtdx, float 
   const Level &fine = levels_[size_t(l0)];
   const Level &coarse = levels_[size_t(std::min(l0 + 1, last))];
   // Probes summed, then divided: a constant comes back exactly (as a lerp of equal values).
-  float acc[4] = {0, 0, 0, 0};
+  F4 acc = {0, 0, 0, 0};
   for (int k = 0; k < probes; ++k) {
     const float off = probes == 1 ? 0.0f : (float(k) + 0.5f) / float(probes) - 0.5f;
     const float ps = s + off * ms, pt = t + off * mt;
-    float a[4], b[4];
-    bilinear<T>(fine, channels_, wrap_s_, wrap_t_, ps, pt, a);
-    if (f > 0) {
-      bilinear<T>(coarse, channels_, wrap_s_, wrap_t_, ps, pt, b);
-      for (int c = 0; c < 4; ++c) a[c] = (1 - f) * a[c] + f * b[c];
-    }
-    for (int c = 0; c < 4; ++c) acc[c] += a[c];
+    F4 a = bilinear<T>(fine, channels_, wrap_s_, wrap_t_, ps, pt);
+    if (f > 0) a = (1 - f) * a + f * bilinear<T>(coarse, channels_, wrap_s_, wrap_t_, ps, pt);
+    acc += a;
   }
-  if (probes > 1)
-    for (int c = 0; c < 4; ++c) acc[c] /= float(probes);
+  if (probes > 1) acc /= float(probes);
   for (int c = 0; c < channels_; ++c) out[c] = acc[c];
 }
 

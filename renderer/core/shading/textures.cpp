@@ -134,8 +134,10 @@ bool resident_allowed() {
 }
 
 // The levels read straight from the file, when the file holds every level the cache
-// shows in the format kept (a .tx from maketx): no tile passes through the cache, so a
-// resident file never takes tile-cache memory. False: read them from the cache.
+// shows (a .tx from maketx): no tile passes through the cache, so a resident file never
+// takes tile-cache memory. Each level is converted into the format kept, as the cache
+// converts its tiles (the cache keeps a file in the format of its first level; maketx
+// may write a half image's smaller levels as float). False: read them from the cache.
 bool read_levels_from_file(const std::string &path, int nlevels, int channels, ResidentTexture::Format format,
                            std::vector<ResidentTexture::Level> *levels) {
   auto in = OIIO::ImageInput::open(path);
@@ -146,10 +148,8 @@ bool read_levels_from_file(const std::string &path, int nlevels, int channels, R
   for (int m = 0; m < nlevels; ++m) {
     OIIO::ImageSpec spec;
     ResidentTexture::Level &l = (*levels)[size_t(m)];
-    ResidentTexture::Format file_format;
     if (!in->seek_subimage(0, m, spec) || spec.width != l.width || spec.height != l.height || spec.depth != 1 ||
-        spec.nchannels < channels || !native_format(spec.format, &file_format) || file_format != format ||
-        !in->read_image(0, m, 0, channels, oiio_type(format), l.texels.data())) {
+        spec.nchannels < channels || !in->read_image(0, m, 0, channels, oiio_type(format), l.texels.data())) {
       (void)in->geterror();
       return false;
     }
