@@ -9,7 +9,8 @@ What it holds: a floor with diffuse, roughness and normal maps (tiled four times
 st), a sphere with a diffuse map, a rough gold metal sphere, a cut-out card (its alpha,
 opacityThreshold 0.5) and an HDR sky with a small sun, lit by nothing else. Stages are
 written as users write them: the default UsdPreviewSurface (metallic workflow, ior 1.5),
-st read by a primvar reader, 8-bit sRGB colour maps and 8-bit raw data maps.
+st read by a primvar reader, 8-bit sRGB colour maps and 8-bit raw data maps. The maps are
+512^2 texels, or production 4K ones (write_textures' size 4096, kept in build/bench-textures).
 
 How the materials are matched: UsdPreviewSurface with ior 1.5 has a Schlick F0 of 0.04;
 Mitsuba's `principled` with `specular` 0.5 and Blender's Principled BSDF with IOR 1.5
