@@ -68,6 +68,8 @@ set(TESSERA_KERNEL_SOURCES
   ${CORE}/shading/openpbr_inputs.cpp
   ${CORE}/shading/textures.cpp
   ${CORE}/integrator/lane_lights.cpp
+  ${CORE}/integrator/lane_materials.cpp
+  ${CORE}/integrator/shading_frame.cpp
   ${CORE}/shading/texture_resident.cpp
   ${CORE}/integrator/path_stream.cpp
   ${CORE}/integrator/path_tracer.cpp

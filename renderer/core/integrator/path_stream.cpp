@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "integrator/lane_lights.h"
+#include "integrator/lane_materials.h"
 #include "integrator/vertex.h"
 #include "materials/lambert.h"
 #include "materials/opaque_base.h"
@@ -56,35 +57,6 @@ void generate_pinhole(const CameraModel &camera, F x, F y, RTCRay16 &r) {
 // Finished samples wait here until every earlier sample of the block has finished: a
 // pixel's samples must be summed in sample order. Issue stalls while the ring is full.
 constexpr uint32_t kReorder = 256;
-
-// A material whose vertices the lanes handle together: plain Lambert or an opaque base
-// (a rough GGX lobe over a diffuse one, no coat: materials/opaque_base.h), not emissive,
-// no constant normal input, no shading program. Every other vertex takes advance_path(),
-// one lane at a time.
-bool lane_material(const PreviewSurface &m, const ShadingProgram *program) {
-  return !program && (is_plain_lambert(m) || is_opaque_base(m)) && !m.is_emissive() && m.normal.x == 0 &&
-         m.normal.y == 0 && m.normal.z == 1;
-}
-
-// A lane material's inputs as the lanes read them (PreviewSurfaceBsdf's, from the same
-// expressions): glossy is false for a plain Lambertian.
-struct LaneSurface {
-  Vec3 diffuse_color, specular_color;
-  float metallic = 0, ior = 1.5f, alpha = 1;
-  bool use_vertex_color = false, specular_workflow = false, glossy = false;
-};
-LaneSurface lane_surface(const PreviewSurface &m) {
-  LaneSurface s;
-  s.diffuse_color = m.diffuse_color;
-  s.specular_color = m.specular_color;
-  s.metallic = clamp01(m.metallic);
-  s.ior = std::max(1.0f + 1e-4f, m.ior);
-  s.alpha = roughness_to_alpha(m.roughness);
-  s.use_vertex_color = m.use_vertex_color;
-  s.specular_workflow = m.use_specular_workflow;
-  s.glossy = !is_plain_lambert(m);
-  return s;
-}
 
 // Whether lane vertices may run at all: not with volumes (every segment is tracked), nor
 // with more lights than LightGather's 32-bit word indices reach.
@@ -165,7 +137,9 @@ class BlockStream {
       for (size_t m = 0; m < scene.material_count(); ++m) {
         const PreviewSurface &mat = scene.material(m);
         // OpenPBR materials are never lane work (their stand-in PreviewSurface is not theirs).
-        lane_materials_.push_back(lane_material(mat, scene.program(uint32_t(m))) && !scene.openpbr(uint32_t(m)));
+        const ShadingProgram *program = scene.program(uint32_t(m));
+        lane_materials_.push_back(lane_material(mat, program) && !scene.openpbr(uint32_t(m)));
+        shades_.push_back(lane_material_shades(mat, program));
         plain_base_.push_back(mat.use_vertex_color ? Vec3(1) : mat.diffuse_color);
         surfaces_.push_back(lane_surface(mat));
       }
@@ -461,6 +435,7 @@ class BlockStream {
   // displayColor material gets SurfacePoint's default vertex colour, 1.
   std::vector<Vec3> plain_base_;
   std::vector<LaneSurface> surfaces_;  // each material's, for its lane vertices
+  std::vector<uint8_t> shades_;  // per material: its lane vertices take shade_lane
   const std::vector<int32_t> lane_lights_ = lane_lights(scene_);  // per light: 1 if the lanes sample it
   const bool misses_end_paths_ = misses_end_paths(scene_);
 };
@@ -479,9 +454,6 @@ void BlockStream::lane_vertex(I mask) {
   const AliasTable &table = scene_.light_table();
   const LightInstance *lights = scene_.lights().data();
   LaneState &S = state_;
-  const I depth = S.depth;
-  S.depth = lanes::select(mask, depth + 1, S.depth);
-  const V3 wo = -S.d;
   // The surface points. A hit on an identity instance of a mesh without per-corner data
   // (most of a flattened stage) is gathered here and interpolated across the lanes, as
   // Scene::surface_point computes it; any other hit takes surface_point itself.
@@ -489,6 +461,7 @@ void BlockStream::lane_vertex(I mask) {
   V3 corner0{}, corner1{}, corner2{}, normal{}, base{};
   V3 general_p{}, general_ng{};
   uint32_t general_lanes = 0, glossy_lanes = 0, specular_workflow_lanes = 0;
+  uint32_t scalar_lanes = 0;  // shaded inputs the lanes' BSDF does not take: advance_path()
   // The glossy lanes' inputs (LaneSurface).
   V3 specular_color{};
   F metallic{}, ior{}, alpha{};
@@ -497,7 +470,27 @@ void BlockStream::lane_vertex(I mask) {
     const InstanceView &view = scene_.instance_view(packet_.hit.instID[0][i] - 1);
     const uint32_t material = view.material_ids[triangle];
     Vec3 base_color, n;
-    if (view.plain) {
+    const LaneSurface *surface = &surfaces_[material];
+    LaneShading shaded;
+    if (shades_[material]) {
+      // A shading program or a `normal` input: the hit shaded as one path at a time
+      // shades it (integrator/lane_materials.h), over the ray cone's footprint there.
+      Ray ray;
+      ray.d = lanes::lane(S.d, i);
+      const Hit hit = scene_.lane_hit(packet_, i);
+      const SurfacePoint sp = scene_.surface_point(ray, hit);
+      const float cone = cone_width_at<ScalarMath>(S.cone_width[i], S.cone_spread[i], hit.t);
+      if (!shade_lane(scene_, hit, sp, ray.d, cone, S.delta_bounce[i] != 0, &shaded)) {
+        scalar_lanes |= 1U << i;
+        return;
+      }
+      general_lanes |= 1U << i;
+      general_p = lanes::with_lane(general_p, i, sp.p);
+      general_ng = lanes::with_lane(general_ng, i, sp.ng);
+      n = shaded.normal;
+      base_color = shaded.base_color;
+      surface = &shaded.surface;
+    } else if (view.plain) {
       const uint32_t *corner = &view.triangles[3 * triangle];
       corner0 = lanes::with_lane(corner0, i, view.points[corner[0]]);
       corner1 = lanes::with_lane(corner1, i, view.points[corner[1]]);
@@ -518,7 +511,7 @@ void BlockStream::lane_vertex(I mask) {
     // The shading normal (the geometric one on the gathered lanes).
     normal = lanes::with_lane(normal, i, n);
     base = lanes::with_lane(base, i, base_color);
-    const LaneSurface &s = surfaces_[material];
+    const LaneSurface &s = *surface;
     if (s.glossy) {
       glossy_lanes |= 1U << i;
       if (s.specular_workflow) specular_workflow_lanes |= 1U << i;
@@ -528,6 +521,19 @@ void BlockStream::lane_vertex(I mask) {
       alpha = lanes::with_lane(alpha, i, s.alpha);
     }
   });
+  if (scalar_lanes) {
+    lanes::for_each(scalar_lanes, [&](int i) {
+      load_path(i);
+      const bool goes_on = advance_path(scene_, camera_, settings_, scene_.lane_hit(packet_, i), path(i));
+      store_path(i);
+      if (!goes_on) finish(i);
+    });
+    mask &= ~lanes::from_bits(scalar_lanes);
+    if (!lanes::any(mask)) return;
+  }
+  const I depth = S.depth;
+  S.depth = lanes::select(mask, depth + 1, S.depth);
+  const V3 wo = -S.d;
   // The hits' barycentrics (what lane_hit() copies into a Hit's b1, b2).
   const F w1 = lanes::load(packet_.hit.u), w2 = lanes::load(packet_.hit.v), w0 = 1.0f - w1 - w2;
   const I general = lanes::from_bits(general_lanes);
@@ -710,7 +716,7 @@ uint32_t BlockStream::lane_light_hits(I hits) {
 bool stream_has_lane_work(const Scene &scene) {
   if (!lanes_usable(scene)) return false;
   for (size_t m = 0; m < scene.material_count(); ++m)
-    if (lane_material(scene.material(m), scene.program(uint32_t(m)))) return true;
+    if (lane_material(scene.material(m), scene.program(uint32_t(m))) && !scene.openpbr(uint32_t(m))) return true;
   return false;
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "integrator/shading_frame.h"
 #include "integrator/surface_bsdf.h"
 #include "integrator/vertex.h"
 #include "sampling/rng.h"
@@ -13,44 +14,6 @@
 namespace tessera {
 
 namespace {
-
-// The shading frame, with the `normal` input (tangent space) applied: the tangent frame
-// from SurfacePoint's dpdu and dpdv (the bitangent's side from dpdv, so mirrored uvs and
-// tangents of handedness -1 flip it), the mapped normal kept on the geometric normal's side
-// and bent where it would mirror `wo` (towards the viewer) into the surface.
-Frame shading_frame(const SurfacePoint &sp, Vec3 tn, Vec3 wo) {
-  if (tn.x == 0 && tn.y == 0 && tn.z == 1) return Frame::from_normal(sp.ns);
-  Vec3 t = sp.dpdu - sp.ns * dot(sp.dpdu, sp.ns);
-  Frame base = Frame::from_normal(sp.ns);
-  if (length_squared(t) > 0) {
-    t = normalize(t);
-    base.s = t;
-    base.t = cross(sp.ns, t);
-    if (dot(base.t, sp.dpdv) < 0) base.t = -base.t;
-  }
-  Vec3 n = normalize(base.to_world(Vec3(tn.x, tn.y, std::max(1e-4f, tn.z))));
-  if (!is_finite(n)) return Frame::from_normal(sp.ns);
-  // A mapped normal below the surface (strong maps on smooth normals) would shade from
-  // inside it: lift it to just above the geometric tangent plane.
-  const float c = dot(n, sp.ng);
-  if (c < 1e-3f) n = normalize(n + sp.ng * (1e-3f - c));
-  // Seen at a grazing angle, a normal tilted towards the viewer mirrors wo into the
-  // surface, where the specular lobe's samples die and its highlights go black (dark
-  // blotches on a glossy normal-mapped floor). Bend it to the normal that mirrors wo just
-  // above the geometric plane instead, as Cycles and Iray do; normals that mirror wo
-  // above it are left alone.
-  const float wo_ng = dot(wo, sp.ng);
-  if (wo_ng > 0) {
-    const Vec3 r = n * (2 * dot(wo, n)) - wo;
-    const float floor = std::min(0.9f * wo_ng, 0.01f);
-    if (dot(r, sp.ng) < floor) {
-      const Vec3 lifted = normalize(r + sp.ng * (floor - dot(r, sp.ng)));
-      const Vec3 half = normalize(wo + lifted);
-      if (is_finite(half)) n = half;
-    }
-  }
-  return Frame::from_normal(n);
-}
 
 // An OpenPBR frame turned about its normal so that s is the tangent (the `tangent`
 // input in the uv frame: dP/du, the bitangent on dP/dv's side), for anisotropic lobes.
