@@ -54,6 +54,8 @@ class Stats:
     lost: int = 0
     errors: dict[str, int] = field(default_factory=dict)
     requests: int = 0
+    cpu: dict[str, list[tuple[float, int]]] = field(default_factory=dict)  # kind: (CPU seconds, requests)
+    mixed: tuple[float, float, int] = (0.0, 0.0, 0)  # the mixed run: CPU seconds, wall seconds, requests
 
     def error(self, what: str) -> None:
         self.errors[what] = self.errors.get(what, 0) + 1
@@ -68,17 +70,20 @@ def pct(values: list[float], q: float) -> float:
 
 @contextlib.contextmanager
 def service(data: Path, db_url: str | None, lease_seconds: float, heartbeat: float,
-            extra: list[str]) -> Iterator[tuple[str, str, subprocess.Popen[bytes]]]:
+            extra: list[str], tree: Path = REPO) -> Iterator[tuple[str, str, subprocess.Popen[bytes]]]:
+    """`tessera serve` of the checkout `tree` (its own .venv: an old tree measured in turns
+    with this one), on a free port."""
     port = free_port()
     token_file = data / "token"
-    argv = [PY, "-m", "tessera.service.cli", "--port", str(port), "--data-dir", str(data), "--workers", "0",
+    python = tree / ".venv" / "bin" / "python" if tree != REPO else Path(PY)
+    argv = [str(python), "-m", "tessera.service.cli", "--port", str(port), "--data-dir", str(data), "--workers", "0",
             "--token-file", str(token_file), "--lease-seconds", str(lease_seconds), "--heartbeat", str(heartbeat),
             *extra]
     if db_url:
         argv += ["--db-url", db_url]
     data.mkdir(parents=True, exist_ok=True)
     log = open(data / "serve.log", "ab")
-    proc = subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(argv, cwd=tree, stdout=log, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}"
     try:
         wait_for_service(url, token_file, 120)
@@ -115,12 +120,20 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+KINDS = ("register", "lease", "heartbeat", "complete")
+
+
 async def simulate(url: str, worker_token: str, workers: int, seconds: float, task_seconds: float,
-                   heartbeat: float, stats: Stats) -> float:
-    """Run `workers` simulated workers for `seconds`; returns the registration wall time."""
+                   heartbeat: float, stats: Stats, pid: int, cpu_rounds: int) -> float:
+    """Run `workers` simulated workers for `seconds`; returns the registration wall time.
+
+    Before the mixed run, the service's CPU per request of each kind is measured in
+    phases where only that kind is in flight (`stats.cpu`): the registrations of all
+    workers, then `cpu_rounds` times every worker leasing a task, heartbeating it once and
+    completing it. The service's other work in a phase (its sweeper) is counted in."""
     limits = httpx.Limits(max_connections=min(workers, 1000), max_keepalive_connections=min(workers, 1000))
     async with httpx.AsyncClient(base_url=url, headers={"Authorization": f"Bearer {worker_token}"},
-                                 limits=limits, timeout=httpx.Timeout(60.0)) as http:
+                                 limits=limits, timeout=httpx.Timeout(120.0)) as http:
         async def call(kind: str, path: str, body: dict, samples: list[float] | None) -> httpx.Response | None:
             start = time.perf_counter()
             try:
@@ -135,14 +148,35 @@ async def simulate(url: str, worker_token: str, workers: int, seconds: float, ta
                 stats.error(f"{kind}: {response.status_code}")
             return response
 
+        async def phase(kind: str, calls: list) -> list:
+            cpu0 = cpu_seconds(pid)
+            answers = await asyncio.gather(*calls)
+            stats.cpu.setdefault(kind, []).append((cpu_seconds(pid) - cpu0, len(calls)))
+            return answers
+
         async def register(i: int) -> str | None:
             r = await call("register", "/api/v1/workers/register", {"name": f"sim-{i}", "hostname": "load"},
                            stats.register)
             return r.json()["worker_id"] if r is not None and r.status_code == 200 else None
 
         start = time.perf_counter()
-        ids = await asyncio.gather(*(register(i) for i in range(workers)))
+        ids = await phase("register", [register(i) for i in range(workers)])
         registration = time.perf_counter() - start
+        ids = [w for w in ids if w]
+
+        async def lease_one(worker_id: str) -> tuple[str, dict] | None:
+            r = await call("lease", f"/api/v1/workers/{worker_id}/lease", {}, None)
+            return (worker_id, r.json()) if r is not None and r.status_code == 200 else None
+
+        for _ in range(cpu_rounds):
+            offers = [o for o in await phase("lease", [lease_one(w) for w in ids]) if o]
+            await phase("heartbeat", [
+                call("heartbeat", f"/api/v1/workers/{w}/tasks/{o['task_id']}/heartbeat",
+                     {"lease_id": o["lease_id"], "progress": 0.5}, None) for w, o in offers])
+            await phase("complete", [
+                call("complete", f"/api/v1/workers/{w}/tasks/{o['task_id']}/complete",
+                     {"lease_id": o["lease_id"], "render_seconds": 1.0}, None) for w, o in offers])
+
         end = time.monotonic() + seconds
 
         async def work(worker_id: str) -> None:
@@ -173,14 +207,16 @@ async def simulate(url: str, worker_token: str, workers: int, seconds: float, ta
                 if r is not None and r.status_code == 409:
                     stats.lost += 1
 
-        await asyncio.gather(*(work(w) for w in ids if w))
+        cpu0, t0, requests0 = cpu_seconds(pid), time.perf_counter(), stats.requests
+        await asyncio.gather(*(work(w) for w in ids))
+        stats.mixed = (cpu_seconds(pid) - cpu0, time.perf_counter() - t0, stats.requests - requests0)
         return registration
 
 
-def run(db: str, workers: int, args: argparse.Namespace, pg_url: str | None) -> dict[str, object]:
+def run(db: str, workers: int, args: argparse.Namespace, pg_url: str | None, tree: Path) -> dict[str, object]:
     with tempfile.TemporaryDirectory(prefix="farm-load-") as tmp:
         db_url = create_database(pg_url) if db == "postgresql" and pg_url else None
-        with service(Path(tmp) / "data", db_url, args.lease_seconds, args.heartbeat, args.serve_arg) as (
+        with service(Path(tmp) / "data", db_url, args.lease_seconds, args.heartbeat, args.serve_arg, tree) as (
                 url, admin, proc):
             stage = Path(tmp) / "shared" / "s.usda"
             stage.parent.mkdir()
@@ -198,27 +234,42 @@ def run(db: str, workers: int, args: argparse.Namespace, pg_url: str | None) -> 
                     r.raise_for_status()
                     queued += frames
             stats = Stats()
-            with profiled(proc.pid, args.py_spy, f"{db}-{workers}"):
-                cpu0, t0 = cpu_seconds(proc.pid), time.perf_counter()
+            label = f"{db}-{workers}-{tree.name}"
+            with profiled(proc.pid, args.py_spy, label):
                 registration = asyncio.run(simulate(url, worker_token, workers, args.seconds, args.task_seconds,
-                                                    args.heartbeat, stats))
-                cpu, wall = cpu_seconds(proc.pid) - cpu0, time.perf_counter() - t0
+                                                    args.heartbeat, stats, proc.pid, args.cpu_rounds))
             with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {admin}"}, timeout=600) as api:
                 metrics = api.get("/metrics").text
             expired = sum(float(line.split()[-1]) for line in metrics.splitlines()
                           if line.startswith("tessera_task_failures_total") and "lease-expired" in line)
+    cpu, wall, requests = stats.mixed
+    per_kind = {kind: round(1e3 * sum(c for c, _ in rows) / max(sum(n for _, n in rows), 1), 2)
+                for kind, rows in stats.cpu.items()}
     return {
-        "db": db, "workers": workers, "queued": args.queued,
+        "tree": str(tree), "db": db, "workers": workers, "queued": args.queued, "load": os.getloadavg()[0],
         "register_all_s": round(registration, 2), "register_p99_ms": round(pct(stats.register, 0.99) * 1e3, 1),
+        "cpu_ms": per_kind,
         "heartbeat_p50_ms": round(pct(stats.heartbeat, 0.5) * 1e3, 1),
         "heartbeat_p99_ms": round(pct(stats.heartbeat, 0.99) * 1e3, 1),
         "heartbeat_max_ms": round(max(stats.heartbeat, default=float("nan")) * 1e3, 1),
         "lease_p50_ms": round(pct(stats.lease, 0.5) * 1e3, 1), "lease_p99_ms": round(pct(stats.lease, 0.99) * 1e3, 1),
         "heartbeats": len(stats.heartbeat), "leases": len(stats.lease),
-        "requests_per_s": round(stats.requests / wall, 1), "service_cpu_per_s": round(cpu / wall, 2),
-        "service_cpu_ms_per_request": round(1e3 * cpu / max(stats.requests, 1), 2),
+        "requests_per_s": round(requests / max(wall, 1e-9), 1), "service_cpu_per_s": round(cpu / max(wall, 1e-9), 2),
+        "service_cpu_ms_per_request": round(1e3 * cpu / max(requests, 1), 2),
         "leases_lost": stats.lost, "leases_expired": int(expired), "errors": stats.errors,
     }
+
+
+def describe(row: dict[str, object]) -> str:
+    cpu = ", ".join(f"{kind} {ms} ms" for kind, ms in row["cpu_ms"].items())  # type: ignore[union-attr]
+    return (f"{row['db']:10} {row['workers']:5} workers, {row['queued']} queued, {Path(str(row['tree'])).name} "
+            f"(load {row['load']:.1f}): service CPU a request: {cpu}; register all {row['register_all_s']} s "
+            f"(p99 {row['register_p99_ms']} ms); mixed run: heartbeat p50 {row['heartbeat_p50_ms']} ms p99 "
+            f"{row['heartbeat_p99_ms']} ms max {row['heartbeat_max_ms']} ms ({row['heartbeats']}); "
+            f"lease p50 {row['lease_p50_ms']} ms p99 {row['lease_p99_ms']} ms ({row['leases']}); "
+            f"{row['requests_per_s']} req/s, service CPU {row['service_cpu_per_s']} cores "
+            f"({row['service_cpu_ms_per_request']} ms a request); "
+            f"leases lost {row['leases_lost']}, expired {row['leases_expired']}; errors {row['errors'] or 'none'}")
 
 
 def main(argv: list[str]) -> int:
@@ -226,31 +277,31 @@ def main(argv: list[str]) -> int:
     p.add_argument("--workers", type=int, nargs="+", default=[200, 1000])
     p.add_argument("--db", nargs="+", choices=["sqlite", "postgresql"], default=["sqlite", "postgresql"])
     p.add_argument("--queued", type=int, default=20_000, help="tasks queued before the workers start")
-    p.add_argument("--seconds", type=float, default=40.0, help="how long the workers run")
+    p.add_argument("--seconds", type=float, default=40.0, help="how long the workers run (the mixed run)")
     p.add_argument("--task-seconds", type=float, default=15.0, help="how long a simulated task takes")
     p.add_argument("--heartbeat", type=float, default=5.0)
     p.add_argument("--lease-seconds", type=float, default=30.0)
+    p.add_argument("--cpu-rounds", type=int, default=2,
+                   help="rounds of lease / heartbeat / complete by every worker, each kind alone, before the "
+                        "mixed run: the service's CPU per request of each kind")
+    p.add_argument("--tree", type=Path, action="append",
+                   help="the checkout whose `tessera serve` is measured (its .venv); several are measured in "
+                        "turns (e.g. a worktree of main against this one); default: this checkout")
+    p.add_argument("--turns", type=int, default=1, help="how many times each tree is measured, in turns")
     p.add_argument("--serve-arg", action="append", default=[], help="more `tessera serve` options")
     p.add_argument("--json", action="store_true", help="one JSON line per configuration")
     p.add_argument("--py-spy", type=Path, metavar="FOLDER",
                    help="profile the service with py-spy (pip install py-spy) while the workers run")
     args = p.parse_args(argv)
+    trees = [t.resolve() for t in args.tree] if args.tree else [REPO]
     with contextlib.ExitStack() as stack:
         pg_url = stack.enter_context(postgres_server()) if "postgresql" in args.db else None
         for db in args.db:
             for n in args.workers:
-                row = run(db, n, args, pg_url)
-                if args.json:
-                    print(json.dumps(row), flush=True)
-                else:
-                    print(f"{db:10} {n:5} workers, {row['queued']} queued: register all {row['register_all_s']} s "
-                          f"(p99 {row['register_p99_ms']} ms); heartbeat p50 {row['heartbeat_p50_ms']} ms p99 "
-                          f"{row['heartbeat_p99_ms']} ms max {row['heartbeat_max_ms']} ms ({row['heartbeats']}); "
-                          f"lease p50 {row['lease_p50_ms']} ms p99 {row['lease_p99_ms']} ms ({row['leases']}); "
-                          f"{row['requests_per_s']} req/s, service CPU {row['service_cpu_per_s']} cores "
-                          f"({row['service_cpu_ms_per_request']} ms a request); "
-                          f"leases lost {row['leases_lost']}, expired {row['leases_expired']}; "
-                          f"errors {row['errors'] or 'none'}", flush=True)
+                for _turn in range(args.turns):
+                    for tree in trees:
+                        row = run(db, n, args, pg_url, tree)
+                        print(json.dumps(row) if args.json else describe(row), flush=True)
     return 0
 
 

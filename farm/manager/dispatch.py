@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from sqlalchemy import delete, func, select
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
 from tessera.farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
@@ -24,7 +24,7 @@ from tessera.farm.job.outputs import inside, product_output_name
 from tessera.farm.manager import scheduler, tile_costs
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import register_output, shared_output_dir
-from tessera.farm.state_machine.states import TaskState
+from tessera.farm.state_machine.states import TaskState, WorkerState
 from tessera.farm.state_machine.tasks import (
     complete_task,
     fail_task,
@@ -82,37 +82,58 @@ def register(store: Store, *, token_id: str, name: str, hostname: str, pools: li
 
 def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
           warm_job_id: str | None) -> LeaseOffer | None:
+    """The worker's next task, or None. Core statements on plain rows throughout (the
+    worker's row, the candidate jobs and tasks, the assignment, its event); the job's
+    unchanging parts come from farm/manager/job_facts.py's cache."""
     with store.session() as session:
-        worker = _worker(session, worker_id, token_id)
-        worker_seen(session, worker)
+        row = scheduler.lock_worker(session, worker_id)
+        if row is None or row.token_id != token_id:
+            _worker(session, worker_id, token_id)  # raises the right error
+        now = time.time()
         # The worker reports what it really has loaded (its subprocess may have died).
-        worker.warm_job_id = warm_job_id
-        if not worker.enabled:
-            worker_idle(session, worker)
-            return None
-        got = scheduler.lease_next(session, worker, lease_seconds=config.lease_seconds)
+        state = WorkerState.idle if row.state == WorkerState.offline else row.state
+        _update_worker(session, worker_id, row.state, state, last_seen_at=now, warm_job_id=warm_job_id)
+        me = _WorkerView(id=worker_id, pools=row.pools, tags=row.tags, warm_job_id=warm_job_id)
+        got = None
+        if row.enabled:
+            got = scheduler.lease_next(session, me, lease_seconds=config.lease_seconds, worker_locked=True)
         if got is None:
-            worker_idle(session, worker)
+            _update_worker(session, worker_id, state, WorkerState.idle, last_seen_at=time.time())
             return None
-        job = got.job
-        bundle = None
-        if job.bundle_hash:
-            row = session.get(Bundle, job.bundle_hash)
-            assert row is not None
-            bundle = {"hash": row.hash, "filename": row.filename, "kind": row.kind, "size": row.size}
+        job, task = got.job, got.task
         return LeaseOffer(
-            task_id=got.task.id, lease_id=got.lease_id, job_id=job.id, job_name=job.name,
-            frames=list(got.task.frames), payload=dict(got.task.payload), stage=job.stage_path, bundle=bundle,
-            overrides=dict(job.spec.get("overrides") or {}), lease_seconds=config.lease_seconds,
-            heartbeat_interval=config.heartbeat_interval, task_timeout=job.spec.get("task_timeout"),
-            stall_timeout=job.spec.get("stall_timeout"),
-            output_dir=job.spec.get("output_dir") if got.task.frame_key is None else None,
-            output_names=job.spec.get("outputs"),
-            probe_tile_costs=tile_costs.wants_probe(session, got.task),
-            last_queued=not session.scalar(select(
-                select(Task.id).where(Task.job_id == job.id, Task.state == TaskState.queued).exists())),
+            task_id=task.id, lease_id=got.lease_id, job_id=job.id, job_name=job.name,
+            frames=list(task.frames), payload=dict(task.payload), stage=job.stage_path,
+            bundle=dict(job.bundle) if job.bundle else None, overrides=dict(job.overrides),
+            lease_seconds=config.lease_seconds, heartbeat_interval=config.heartbeat_interval,
+            task_timeout=job.task_timeout, stall_timeout=job.stall_timeout,
+            output_dir=job.output_dir if task.frame_key is None else None, output_names=job.outputs,
+            probe_tile_costs=tile_costs.wants_probe(session, task), last_queued=got.last_queued,
             shared_roots=[str(r) for r in config.shared_roots],
         )
+
+
+@dataclass(frozen=True)
+class _WorkerView:
+    """What the scheduler reads of a worker (scheduler.WorkerLike), without its ORM row."""
+
+    id: str
+    pools: Any
+    tags: Any
+    warm_job_id: str | None
+
+
+_workers_c = Worker.__table__.c
+
+
+def _update_worker(session: Session, worker_id: str, was: str, state: str, **values: Any) -> None:
+    """One UPDATE of the (locked) worker's row; a change of state goes on the change feed,
+    as farm/state_machine/workers.py's transitions put it."""
+    if state != was:
+        values["state"] = state
+    session.connection().execute(update(Worker.__table__).where(_workers_c.id == worker_id).values(**values))
+    if state != was:
+        scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=state)
 
 
 def append_task_log(session: Session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:

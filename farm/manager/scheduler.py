@@ -12,54 +12,95 @@ has not failed it is online ("retry elsewhere").
 
 from __future__ import annotations
 
+import secrets
 import time
 from dataclasses import dataclass
+from typing import Any, Protocol
 
-from sqlalchemy import Select, delete, func, select
+from sqlalchemy import Row, delete, exists, func, insert, select, update
 from sqlalchemy.orm import Session
 
+from tessera.farm.manager.job_facts import JobFacts, facts
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.settle import settle_job
 from tessera.farm.state_machine.states import JobState, TaskState, WorkerState
-from tessera.farm.state_machine.tasks import assign_task, expire_lease, time_out_task
+from tessera.farm.state_machine.tasks import expire_lease, time_out_task
 from tessera.farm.state_machine.workers import worker_offline
 from tessera.farm.store.db import Blocklist, Event, Job, Task, TaskFailure, Worker
 
 # Tasks examined per job and lease call: a few first (the filters rarely reject the first
-# queued task, and loading rows is most of a lease's cost), then up to the last batch's size.
+# queued task), then up to the last batch's size.
 CANDIDATE_BATCHES = (4, 64)
 # Jobs examined per lease call, in scheduling order.
 MAX_JOBS = 200
 
+_jobs, _tasks, _workers = Job.__table__.c, Task.__table__.c, Worker.__table__.c
+_failures, _blocklist = TaskFailure.__table__.c, Blocklist.__table__.c
+# The columns a lease hands on (LeaseOffer) or decides by; the rows stay plain rows: no
+# ORM object is loaded by a lease (loading, tracking and flushing them was most of its
+# CPU: 16-19 ms a lease through the service, docs/farm.md "Many workers").
+_TASK_COLUMNS = (_tasks.id, _tasks.job_id, _tasks.name, _tasks.frames, _tasks.payload, _tasks.frame_key,
+                 _tasks.cost_estimate, _tasks.attempts,
+                 exists().where(_failures.task_id == _tasks.id).label("has_failed"))
+
+
+class WorkerLike(Protocol):
+    id: str
+    pools: Any
+    tags: Any
+    warm_job_id: str | None
+
 
 @dataclass(frozen=True)
 class Lease:
-    task: Task
-    job: Job
+    task: Row[Any]  # the task's _TASK_COLUMNS as they were when leased (state queued)
+    job: JobFacts
     lease_id: str
     expires_at: float
+    last_queued: bool  # no other task of the job is left queued
 
 
-def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: float | None = None) -> Lease | None:
+def lock_worker(session: Session, worker_id: str) -> Row[Any] | None:
+    """The worker's row, locked: the first lock of every transition (the lock order),
+    and on SQLite the one writer taken through the session (farm/store/db.py), so that
+    the tasks read next stay queued until this transaction ends."""
+    return session.execute(
+        select(_workers.id, _workers.token_id, _workers.state, _workers.enabled, _workers.pools, _workers.tags,
+               _workers.warm_job_id).where(_workers.id == worker_id).with_for_update(key_share=True)
+    ).one_or_none()
+
+
+def lease_next(session: Session, worker: WorkerLike, *, lease_seconds: float, now: float | None = None,
+               worker_locked: bool = False) -> Lease | None:
     """The worker's next task, in two steps that each read what an index hands over in
     order, so a lease costs the same at 1,000 queued tasks and at 1,000,000: the jobs with
     queued tasks in job order (few rows: jobs, not tasks), then, job by job, the first
     queued tasks of the job in task order (ix_tasks_lease_order). One query ordering the
     join of every queued task with its job made the database sort the whole queue at each
-    lease (13 ms at 1,000 queued tasks, 145 ms at 100,000)."""
+    lease (13 ms at 1,000 queued tasks, 145 ms at 100,000). `worker` is the worker's row
+    or anything with its id, pools, tags and warm job; the caller that has not locked the
+    worker's row (`worker_locked`) gets it locked here first."""
     now = time.time() if now is None else now
+    if session.new or session.dirty or session.deleted:  # ORM changes the Core statements below must see
+        session.flush()
+    if not worker_locked:
+        lock_worker(session, worker.id)
     worker_tags = set(worker.tags or [])
-    running: dict[str, int] = {}
-    for job in _candidate_jobs(session, worker):
-        if not set(job.tags or []) <= worker_tags:
+    candidates = _candidate_jobs(session, worker)
+    known = facts(session, (job_id for job_id, _state in candidates))
+    for job_id, job_state in candidates:
+        job = known.get(job_id)
+        if job is None or not job.tags <= worker_tags:
             continue
-        limit = job.spec.get("max_workers")
-        if limit:
-            running[job.id] = session.scalar(
-                select(func.count()).select_from(Task).where(Task.job_id == job.id, Task.state == TaskState.active)
-            ) or 0
-            if running[job.id] >= limit:
+        if job.max_workers:
+            running = session.connection().execute(
+                select(func.count()).select_from(Task.__table__)
+                .where(_tasks.job_id == job.id, _tasks.state == TaskState.active)).scalar() or 0
+            if running >= job.max_workers:
                 continue
         for batch in CANDIDATE_BATCHES:
-            lease, examined = _lease_among(session, worker, job, limit=batch, lease_seconds=lease_seconds, now=now)
+            lease, examined = _lease_among(session, worker, job, job_state, limit=batch,
+                                           lease_seconds=lease_seconds, now=now)
             if lease is not None:
                 return lease
             if examined < batch:
@@ -67,60 +108,98 @@ def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: f
     return None
 
 
-def _candidate_jobs(session: Session, worker: Worker) -> list[Job]:
-    """Jobs this worker may take a task of, in scheduling order: priority (high first),
-    affinity (the job its render subprocess has loaded), age."""
-    blocked = select(Blocklist.job_id).where(Blocklist.worker_id == worker.id)
-    has_queued = select(Task.id).where(Task.job_id == Job.id, Task.state == TaskState.queued).exists()
-    return list(session.scalars(
-        select(Job)
-        .where(Job.state.in_([JobState.queued, JobState.active]), Job.pool.in_(worker.pools or ["default"]),
-               Job.id.not_in(blocked), has_queued)
-        .order_by(Job.priority.desc(), (Job.id == (worker.warm_job_id or "")).desc(), Job.created_at.asc())
+def _candidate_jobs(session: Session, worker: WorkerLike) -> list[tuple[str, str]]:
+    """(id, state) of the jobs this worker may take a task of, in scheduling order:
+    priority (high first), affinity (the job its render subprocess has loaded), age."""
+    blocked = select(_blocklist.job_id).where(_blocklist.worker_id == worker.id)
+    has_queued = select(_tasks.id).where(_tasks.job_id == _jobs.id, _tasks.state == TaskState.queued).exists()
+    return [(row.id, row.state) for row in session.connection().execute(
+        select(_jobs.id, _jobs.state)
+        .where(_jobs.state.in_([JobState.queued, JobState.active]), _jobs.pool.in_(worker.pools or ["default"]),
+               _jobs.id.not_in(blocked), has_queued)
+        .order_by(_jobs.priority.desc(), (_jobs.id == (worker.warm_job_id or "")).desc(), _jobs.created_at.asc())
         .limit(MAX_JOBS)
-    ))
+    )]
 
 
-def _task_order(job: Job, query: Select[tuple[Task]]) -> Select[tuple[Task]]:
-    """A job's queued tasks in lease order, as ix_tasks_lease_order (job_id, state,
-    frame_key, index) yields them: a frame job's by index (frame_key is NULL), a tile or
-    pass job's frame by frame, the tiles of a frame costliest first once probed (the
-    database sorts one frame's tiles, not the job's)."""
-    if (job.spec.get("split") or {}).get("mode", "frames") == "frames":
-        return query.where(Task.frame_key.is_(None)).order_by(Task.index.asc())
-    return query.order_by(Task.frame_key.asc(), Task.cost_estimate.desc().nulls_last(), Task.index.asc())
+def _queued_in_order(job: JobFacts, limit: int) -> Any:
+    """A job's first `limit` queued tasks in lease order, as ix_tasks_lease_order
+    (job_id, state, frame_key, index) yields them: a frame job's by index (frame_key is
+    NULL), a tile or pass job's frame by frame, the tiles of a frame costliest first once
+    probed (the database sorts one frame's tiles, not the job's). PostgreSQL: concurrent
+    leases (threads or service replicas) skip each other's rows instead of queueing on
+    them; SQLite's one writer is held already (lock_worker)."""
+    query = select(*_TASK_COLUMNS).where(_tasks.job_id == job.id, _tasks.state == TaskState.queued)
+    if job.frames_mode:
+        query = query.where(_tasks.frame_key.is_(None)).order_by(_tasks.index.asc())
+    else:
+        query = query.order_by(_tasks.frame_key.asc(), _tasks.cost_estimate.desc().nulls_last(), _tasks.index.asc())
+    return query.limit(limit).with_for_update(skip_locked=True, key_share=True, of=Task.__table__)
 
 
-def _lease_among(session: Session, worker: Worker, job: Job, *, limit: int, lease_seconds: float,
-                 now: float) -> tuple[Lease | None, int]:
+def _lease_among(session: Session, worker: WorkerLike, job: JobFacts, job_state: str, *, limit: int,
+                 lease_seconds: float, now: float) -> tuple[Lease | None, int]:
     """Lease the first acceptable task among the job's first `limit` queued tasks; also
     returns how many there were."""
-    query = _task_order(job, select(Task).where(Task.job_id == job.id, Task.state == TaskState.queued))
-    # PostgreSQL: concurrent leases (threads or service replicas) skip each other's rows
-    # instead of queueing on them; SQLite takes its one writer here (farm/store/db.py).
-    tasks = list(session.scalars(query.limit(limit).with_for_update(skip_locked=True, key_share=True)))
+    conn = session.connection()
+    tasks = conn.execute(_queued_in_order(job, limit)).all()
     if not tasks:
         return None, 0
     failed_on: dict[str, set[str]] = {}
-    for task_id, worker_id in session.execute(
-        select(TaskFailure.task_id, TaskFailure.worker_id).where(TaskFailure.task_id.in_([t.id for t in tasks]))
-    ):
-        failed_on.setdefault(task_id, set()).add(worker_id)
+    if any(t.has_failed for t in tasks):
+        for task_id, worker_id in conn.execute(
+            select(_failures.task_id, _failures.worker_id).where(_failures.task_id.in_([t.id for t in tasks]))
+        ):
+            failed_on.setdefault(task_id, set()).add(worker_id)
     live_workers: set[str] | None = None  # other workers able to take the job's tasks
     for task in tasks:
         failed = failed_on.get(task.id, set())
         if worker.id in failed:
             if live_workers is None:
-                blocklisted = select(Blocklist.worker_id).where(Blocklist.job_id == job.id)
-                live_workers = set(session.scalars(
-                    select(Worker.id).where(Worker.state != WorkerState.offline, Worker.id != worker.id,
-                                            Worker.id.not_in(blocklisted))
-                ))
+                blocklisted = select(_blocklist.worker_id).where(_blocklist.job_id == job.id)
+                live_workers = set(conn.execute(
+                    select(_workers.id).where(_workers.state != WorkerState.offline, _workers.id != worker.id,
+                                              _workers.id.not_in(blocklisted))
+                ).scalars())
             if live_workers - failed:
                 continue  # someone who has not failed it yet can take it
-        lease_id = assign_task(session, task, worker, lease_seconds=lease_seconds, now=now)
-        return Lease(task=task, job=job, lease_id=lease_id, expires_at=task.lease_expires_at or now), len(tasks)
+        lease_id = assign(session, task, worker.id, job_state, lease_seconds=lease_seconds, now=now)
+        # The tasks examined after (or skipped before) this one are still queued; only
+        # when it was the one examined may it have been the job's last.
+        last = len(tasks) == 1 and not conn.execute(select(
+            exists().where(_tasks.job_id == job.id, _tasks.state == TaskState.queued))).scalar()
+        return Lease(task=task, job=job, lease_id=lease_id, expires_at=now + lease_seconds, last_queued=last), len(tasks)
     return None, len(tasks)
+
+
+def emit_now(session: Session, kind: str, job_id: str | None, task_id: str | None = None, **data: Any) -> None:
+    """persistence.emit in one INSERT now, not an ORM object flushed later. Events the ORM
+    holds back are flushed first, so the feed keeps the order of the changes."""
+    if session.new:
+        session.flush()
+    session.connection().execute(insert(Event.__table__).values(at=time.time(), kind=kind, job_id=job_id,
+                                                                task_id=task_id, data=data))
+
+
+def assign(session: Session, task: Row[Any], worker_id: str, job_state: str, *, lease_seconds: float,
+           now: float) -> str:
+    """queued → active: lease the task (row-locked, queued) to the worker (row-locked);
+    returns the lease id (the fence). What farm/state_machine/tasks.py `assign_task` does,
+    in three statements; the job's state is settled (through the state machine) only by
+    its first lease, as there."""
+    conn = session.connection()
+    lease_id = secrets.token_hex(8)
+    done = conn.execute(update(Task.__table__).where(_tasks.id == task.id, _tasks.state == TaskState.queued).values(
+        state=TaskState.active, worker_id=worker_id, lease_id=lease_id, lease_expires_at=now + lease_seconds,
+        started_at=now, finished_at=None, progress=0.0, updated_at=now)).rowcount
+    assert done == 1, f"task {task.id} was read queued under its lock"
+    conn.execute(update(Worker.__table__).where(_workers.id == worker_id).values(
+        state=WorkerState.busy, warm_job_id=task.job_id, last_seen_at=now))
+    emit_now(session, "task", task.job_id, task.id, state=TaskState.active, attempts=task.attempts,
+             worker_id=worker_id, progress=0.0)
+    if job_state != JobState.active:  # only the first lease of a job changes its state
+        settle_job(session, persistence.job(session, task.job_id), now)
+    return lease_id
 
 
 @dataclass
