@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import delete, exists, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from tessera.farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
@@ -24,7 +24,9 @@ from tessera.farm.job.outputs import inside, product_output_name
 from tessera.farm.manager import scheduler, tile_costs
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import register_output, shared_output_dir
-from tessera.farm.state_machine.states import TaskState, WorkerState
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.settle import settle_job
+from tessera.farm.state_machine.states import JobState, TaskState, WorkerState
 from tessera.farm.state_machine.tasks import (
     complete_task,
     fail_task,
@@ -66,6 +68,9 @@ class LeaseOffer:
     shared_roots: list[str] = field(default_factory=list)
 
 
+_workers_c, _tasks_c, _jobs_c = Worker.__table__.c, Task.__table__.c, Job.__table__.c
+
+
 def _worker(session: Session, worker_id: str, token_id: str) -> Worker:
     worker = session.get(Worker, worker_id)
     if worker is None:
@@ -75,9 +80,32 @@ def _worker(session: Session, worker_id: str, token_id: str) -> Worker:
     return worker
 
 
-def register(store: Store, *, token_id: str, name: str, hostname: str, pools: list[str], tags: list[str]) -> Worker:
+def register(store: Store, *, token_id: str, name: str, hostname: str, pools: list[str], tags: list[str]) -> str:
+    """A worker (re)joins; returns its id. A new name, or a known one that holds no task,
+    takes two statements (the worker's row, its event: ix_workers_name_token finds the
+    row); a worker that restarted while holding tasks takes the state machine's
+    register_worker, which requeues them."""
+    now = time.time()
+    values = {"hostname": hostname, "pools": sorted(set(pools)) or ["default"], "tags": sorted(set(tags)),
+              "state": WorkerState.idle, "warm_job_id": None, "last_seen_at": now}
     with store.session() as session:
-        return register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags, token_id=token_id)
+        conn = session.connection()
+        known = session.execute(select(_workers_c.id).where(_workers_c.name == name, _workers_c.token_id == token_id)
+                             .limit(1).with_for_update(key_share=True)).scalar()
+        if known is None:
+            worker_id = persistence.new_id()
+            conn.execute(insert(Worker.__table__).values(id=worker_id, name=name, token_id=token_id,
+                                                         registered_at=now, **values))
+        elif conn.execute(select(exists().where(_tasks_c.worker_id == known,
+                                                _tasks_c.state == TaskState.active))).scalar():
+            worker_id = register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags,
+                                        token_id=token_id, now=now).id
+            return worker_id
+        else:
+            worker_id = known
+            conn.execute(update(Worker.__table__).where(_workers_c.id == known).values(**values))
+        scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=WorkerState.idle, name=name)
+        return worker_id
 
 
 def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
@@ -121,9 +149,6 @@ class _WorkerView:
     pools: Any
     tags: Any
     warm_job_id: str | None
-
-
-_workers_c = Worker.__table__.c
 
 
 def _update_worker(session: Session, worker_id: str, was: str, state: str, **values: Any) -> None:
@@ -290,8 +315,51 @@ def record_tile_costs(store: Store, *, worker_id: str, token_id: str, task_id: s
         return tile_costs.record(session, task, frame, costs)
 
 
+# What a completion answers with (service/models.py TaskOut) and decides by.
+_COMPLETED_COLUMNS = (_tasks_c.id, _tasks_c.job_id, _tasks_c.index, _tasks_c.name, _tasks_c.frames, _tasks_c.payload,
+                      _tasks_c.frame_key, _tasks_c.state, _tasks_c.attempts, _tasks_c.worker_id, _tasks_c.progress,
+                      _tasks_c.started_at, _tasks_c.finished_at, _tasks_c.render_seconds, _tasks_c.last_error,
+                      _tasks_c.cost_estimate)
+
+
 def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
-             render_seconds: float | None, log: list[str]) -> Task:
+             render_seconds: float | None, log: list[str]) -> Any:
+    """active → completed; returns the task (a row with TaskOut's fields). The common
+    completion (an online worker, the lease held, a job that stays active) takes four
+    statements and loads no ORM object: the worker's row, the task's, the event, the
+    job's row locked and one index probe (the lock order of farm/state_machine); whatever
+    else applies (a job to settle, an offline worker, a lost lease) takes the state
+    machine's full path, which decides and says why."""
+    with store.session() as session:
+        now = time.time()
+        conn = session.connection()
+        task = None
+        if persistence.touch_worker(session, worker_id, token_id, now):
+            task = conn.execute(update(Task.__table__).where(
+                _tasks_c.id == task_id, _tasks_c.worker_id == worker_id, _tasks_c.lease_id == lease_id,
+                _tasks_c.state == TaskState.active,
+            ).values(state=TaskState.completed, progress=1.0, lease_id=None, lease_expires_at=None, finished_at=now,
+                     render_seconds=render_seconds, last_error="", updated_at=now)
+                .returning(*_COMPLETED_COLUMNS)).one_or_none()
+        if task is not None:
+            scheduler.emit_now(session, "task", task.job_id, task.id, state=task.state, attempts=task.attempts,
+                               worker_id=task.worker_id, progress=task.progress)
+            job_state = conn.execute(select(_jobs_c.state).where(_jobs_c.id == task.job_id)
+                                     .with_for_update(key_share=True)).scalar()
+            # settle_job's answer when the job is active and has a task left to run: no change.
+            if not (job_state == JobState.active and conn.execute(select(exists().where(
+                    _tasks_c.job_id == task.job_id,
+                    _tasks_c.state.in_([TaskState.active, TaskState.queued])))).scalar()):
+                settle_job(session, persistence.job(session, task.job_id, lock=True), now)
+            append_task_log(session, task_id, worker_id, log)
+            return task
+        session.rollback()
+    return _complete_fully(store, worker_id=worker_id, token_id=token_id, task_id=task_id, lease_id=lease_id,
+                           render_seconds=render_seconds, log=log)
+
+
+def _complete_fully(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
+                    render_seconds: float | None, log: list[str]) -> Task:
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)

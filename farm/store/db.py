@@ -110,6 +110,8 @@ class Task(Base):
 
 class Worker(Base):
     __tablename__ = "workers"
+    # A registration finds the worker by name and token (farm/manager/dispatch.py register).
+    __table_args__ = (Index("ix_workers_name_token", "name", "token_id"),)
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     name: Mapped[str] = mapped_column(String(200))

@@ -51,10 +51,10 @@ LEASE_LOST = {409: {"model": ErrorOut, "description": "the lease is lost: stop t
 
 @router.post("/workers/register", response_model=RegisterOut, tags=["workers"])
 def register(request: Request, body: RegisterIn, token: WorkerToken) -> RegisterOut:
-    worker = dispatch.register(request.app.state.store, token_id=token.id, name=body.name,
-                               hostname=body.hostname, pools=body.pools, tags=body.tags)
+    worker_id = dispatch.register(request.app.state.store, token_id=token.id, name=body.name,
+                                  hostname=body.hostname, pools=body.pools, tags=body.tags)
     config = request.app.state.config
-    return RegisterOut(worker_id=worker.id, heartbeat_interval=config.heartbeat_interval,
+    return RegisterOut(worker_id=worker_id, heartbeat_interval=config.heartbeat_interval,
                        lease_seconds=config.lease_seconds)
 
 
