@@ -16,11 +16,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from sqlalchemy import delete, exists, func, insert, select, update
+from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
 from tessera.farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
 from tessera.farm.job.outputs import inside, product_output_name
+from tessera.farm.manager import hot_statements as sql
 from tessera.farm.manager import scheduler, tile_costs
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import register_output, shared_output_dir
@@ -35,7 +36,7 @@ from tessera.farm.state_machine.tasks import (
     renew_lease,
     renew_lease_quickly,
 )
-from tessera.farm.state_machine.workers import register_worker, worker_idle, worker_offline, worker_seen
+from tessera.farm.state_machine.workers import register_worker, worker_offline, worker_seen
 from tessera.farm.store.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 
 MAX_LOG_CHUNK = 64 * 1024  # per request
@@ -68,9 +69,6 @@ class LeaseOffer:
     shared_roots: list[str] = field(default_factory=list)
 
 
-_workers_c, _tasks_c, _jobs_c = Worker.__table__.c, Task.__table__.c, Job.__table__.c
-
-
 def _worker(session: Session, worker_id: str, token_id: str) -> Worker:
     worker = session.get(Worker, worker_id)
     if worker is None:
@@ -82,51 +80,58 @@ def _worker(session: Session, worker_id: str, token_id: str) -> Worker:
 
 def register(store: Store, *, token_id: str, name: str, hostname: str, pools: list[str], tags: list[str]) -> str:
     """A worker (re)joins; returns its id. A new name, or a known one that holds no task,
-    takes two statements (the worker's row, its event: ix_workers_name_token finds the
-    row); a worker that restarted while holding tasks takes the state machine's
-    register_worker, which requeues them."""
+    takes three statements (find the worker by name: ix_workers_name_token; write its
+    row; its event); a worker that restarted while holding tasks takes the state
+    machine's register_worker, which requeues them."""
     now = time.time()
-    values = {"hostname": hostname, "pools": sorted(set(pools)) or ["default"], "tags": sorted(set(tags)),
-              "state": WorkerState.idle, "warm_job_id": None, "last_seen_at": now}
+    values = {"b_hostname": hostname, "b_pools": sorted(set(pools)) or ["default"], "b_tags": sorted(set(tags)),
+              "b_now": now}
     with store.session() as session:
+        # Through the session: SQLite's one writer is taken at this locked read.
+        known = session.execute(sql.FIND_WORKER, {"b_name": name, "b_token": token_id}).scalar()
         conn = session.connection()
-        known = session.execute(select(_workers_c.id).where(_workers_c.name == name, _workers_c.token_id == token_id)
-                             .limit(1).with_for_update(key_share=True)).scalar()
         if known is None:
             worker_id = persistence.new_id()
-            conn.execute(insert(Worker.__table__).values(id=worker_id, name=name, token_id=token_id,
-                                                         registered_at=now, **values))
-        elif conn.execute(select(exists().where(_tasks_c.worker_id == known,
-                                                _tasks_c.state == TaskState.active))).scalar():
-            worker_id = register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags,
-                                        token_id=token_id, now=now).id
-            return worker_id
+            conn.execute(sql.INSERT_WORKER, {
+                "id": worker_id, "name": name, "token_id": token_id, "registered_at": now, "hostname": hostname,
+                "pools": values["b_pools"], "tags": values["b_tags"], "state": WorkerState.idle, "warm_job_id": None,
+                "last_seen_at": now})
+        elif conn.execute(sql.HOLDS_ACTIVE, {"b_worker": known}).scalar():
+            return register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags,
+                                   token_id=token_id, now=now).id
         else:
             worker_id = known
-            conn.execute(update(Worker.__table__).where(_workers_c.id == known).values(**values))
+            conn.execute(sql.REREGISTER_WORKER, {"b_worker": known, **values})
         scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=WorkerState.idle, name=name)
         return worker_id
 
 
 def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
           warm_job_id: str | None) -> LeaseOffer | None:
-    """The worker's next task, or None. Core statements on plain rows throughout (the
-    worker's row, the candidate jobs and tasks, the assignment, its event); the job's
-    unchanging parts come from farm/manager/job_facts.py's cache."""
+    """The worker's next task, or None: prebuilt Core statements on plain rows throughout
+    (farm/manager/hot_statements.py: the worker's row, the candidate jobs and tasks, the
+    assignment, its event); the job's unchanging parts come from job_facts.py's cache."""
     with store.session() as session:
         row = scheduler.lock_worker(session, worker_id)
         if row is None or row.token_id != token_id:
             _worker(session, worker_id, token_id)  # raises the right error
-        now = time.time()
+        conn = session.connection()
         # The worker reports what it really has loaded (its subprocess may have died).
+        seen = {"b_worker": worker_id, "b_now": time.time(), "b_warm": warm_job_id}
+        if row.state == WorkerState.offline:  # worker_seen: back online
+            conn.execute(sql.WORKER_SEEN_STATE, {**seen, "b_state": WorkerState.idle})
+            scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=WorkerState.idle)
+        else:
+            conn.execute(sql.WORKER_SEEN, seen)
         state = WorkerState.idle if row.state == WorkerState.offline else row.state
-        _update_worker(session, worker_id, row.state, state, last_seen_at=now, warm_job_id=warm_job_id)
         me = _WorkerView(id=worker_id, pools=row.pools, tags=row.tags, warm_job_id=warm_job_id)
         got = None
         if row.enabled:
             got = scheduler.lease_next(session, me, lease_seconds=config.lease_seconds, worker_locked=True)
         if got is None:
-            _update_worker(session, worker_id, state, WorkerState.idle, last_seen_at=time.time())
+            if state != WorkerState.idle:  # worker_idle
+                conn.execute(sql.WORKER_IDLE, {"b_worker": worker_id, "b_now": time.time()})
+                scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=WorkerState.idle)
             return None
         job, task = got.job, got.task
         return LeaseOffer(
@@ -149,16 +154,6 @@ class _WorkerView:
     pools: Any
     tags: Any
     warm_job_id: str | None
-
-
-def _update_worker(session: Session, worker_id: str, was: str, state: str, **values: Any) -> None:
-    """One UPDATE of the (locked) worker's row; a change of state goes on the change feed,
-    as farm/state_machine/workers.py's transitions put it."""
-    if state != was:
-        values["state"] = state
-    session.connection().execute(update(Worker.__table__).where(_workers_c.id == worker_id).values(**values))
-    if state != was:
-        scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=state)
 
 
 def append_task_log(session: Session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:
@@ -315,41 +310,27 @@ def record_tile_costs(store: Store, *, worker_id: str, token_id: str, task_id: s
         return tile_costs.record(session, task, frame, costs)
 
 
-# What a completion answers with (service/models.py TaskOut) and decides by.
-_COMPLETED_COLUMNS = (_tasks_c.id, _tasks_c.job_id, _tasks_c.index, _tasks_c.name, _tasks_c.frames, _tasks_c.payload,
-                      _tasks_c.frame_key, _tasks_c.state, _tasks_c.attempts, _tasks_c.worker_id, _tasks_c.progress,
-                      _tasks_c.started_at, _tasks_c.finished_at, _tasks_c.render_seconds, _tasks_c.last_error,
-                      _tasks_c.cost_estimate)
-
-
 def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
              render_seconds: float | None, log: list[str]) -> Any:
     """active → completed; returns the task (a row with TaskOut's fields). The common
-    completion (an online worker, the lease held, a job that stays active) takes four
-    statements and loads no ORM object: the worker's row, the task's, the event, the
-    job's row locked and one index probe (the lock order of farm/state_machine); whatever
-    else applies (a job to settle, an offline worker, a lost lease) takes the state
-    machine's full path, which decides and says why."""
+    completion (an online worker, the lease held, a job that stays active) takes five
+    prebuilt statements and loads no ORM object: the worker's row, the task's, the event,
+    the job's row locked and one index probe (the lock order of farm/state_machine);
+    whatever else applies (a job to settle, an offline worker, a lost lease) takes the
+    state machine's full path, which decides and says why."""
     with store.session() as session:
         now = time.time()
         conn = session.connection()
         task = None
-        if persistence.touch_worker(session, worker_id, token_id, now):
-            task = conn.execute(update(Task.__table__).where(
-                _tasks_c.id == task_id, _tasks_c.worker_id == worker_id, _tasks_c.lease_id == lease_id,
-                _tasks_c.state == TaskState.active,
-            ).values(state=TaskState.completed, progress=1.0, lease_id=None, lease_expires_at=None, finished_at=now,
-                     render_seconds=render_seconds, last_error="", updated_at=now)
-                .returning(*_COMPLETED_COLUMNS)).one_or_none()
+        if conn.execute(sql.TOUCH_ONLINE_WORKER, {"b_worker": worker_id, "b_token": token_id, "b_now": now}).rowcount:
+            task = conn.execute(sql.COMPLETE, {"b_task": task_id, "b_worker": worker_id, "b_lease": lease_id,
+                                               "b_now": now, "b_seconds": render_seconds}).one_or_none()
         if task is not None:
             scheduler.emit_now(session, "task", task.job_id, task.id, state=task.state, attempts=task.attempts,
                                worker_id=task.worker_id, progress=task.progress)
-            job_state = conn.execute(select(_jobs_c.state).where(_jobs_c.id == task.job_id)
-                                     .with_for_update(key_share=True)).scalar()
-            # settle_job's answer when the job is active and has a task left to run: no change.
-            if not (job_state == JobState.active and conn.execute(select(exists().where(
-                    _tasks_c.job_id == task.job_id,
-                    _tasks_c.state.in_([TaskState.active, TaskState.queued])))).scalar()):
+            job_state = conn.execute(sql.LOCK_JOB_STATE, {"b_job": task.job_id}).scalar()
+            # settle_job's answer when the job is active with a task left to run: no change.
+            if not (job_state == JobState.active and conn.execute(sql.HAS_WORK, {"b_job": task.job_id}).scalar()):
                 settle_job(session, persistence.job(session, task.job_id, lock=True), now)
             append_task_log(session, task_id, worker_id, log)
             return task

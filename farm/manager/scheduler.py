@@ -17,31 +17,22 @@ import time
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from sqlalchemy import Row, delete, exists, func, insert, select, update
+from sqlalchemy import Row, delete, select
 from sqlalchemy.orm import Session
 
+from tessera.farm.manager import hot_statements as sql
 from tessera.farm.manager.job_facts import JobFacts, facts
 from tessera.farm.state_machine import persistence
 from tessera.farm.state_machine.settle import settle_job
 from tessera.farm.state_machine.states import JobState, TaskState, WorkerState
 from tessera.farm.state_machine.tasks import expire_lease, time_out_task
 from tessera.farm.state_machine.workers import worker_offline
-from tessera.farm.store.db import Blocklist, Event, Job, Task, TaskFailure, Worker
+from tessera.farm.store.db import Event, Job, Task, Worker
 
 # Tasks examined per job and lease call: a few first (the filters rarely reject the first
 # queued task), then up to the last batch's size.
 CANDIDATE_BATCHES = (4, 64)
-# Jobs examined per lease call, in scheduling order.
-MAX_JOBS = 200
-
-_jobs, _tasks, _workers = Job.__table__.c, Task.__table__.c, Worker.__table__.c
-_failures, _blocklist = TaskFailure.__table__.c, Blocklist.__table__.c
-# The columns a lease hands on (LeaseOffer) or decides by; the rows stay plain rows: no
-# ORM object is loaded by a lease (loading, tracking and flushing them was most of its
-# CPU: 16-19 ms a lease through the service, docs/farm.md "Many workers").
-_TASK_COLUMNS = (_tasks.id, _tasks.job_id, _tasks.name, _tasks.frames, _tasks.payload, _tasks.frame_key,
-                 _tasks.cost_estimate, _tasks.attempts,
-                 exists().where(_failures.task_id == _tasks.id).label("has_failed"))
+MAX_JOBS = sql.MAX_JOBS  # jobs examined per lease call, in scheduling order
 
 
 class WorkerLike(Protocol):
@@ -53,7 +44,7 @@ class WorkerLike(Protocol):
 
 @dataclass(frozen=True)
 class Lease:
-    task: Row[Any]  # the task's _TASK_COLUMNS as they were when leased (state queued)
+    task: Row[Any]  # the task's columns (hot_statements.TASK_COLUMNS) as they were when leased (queued)
     job: JobFacts
     lease_id: str
     expires_at: float
@@ -62,12 +53,9 @@ class Lease:
 
 def lock_worker(session: Session, worker_id: str) -> Row[Any] | None:
     """The worker's row, locked: the first lock of every transition (the lock order),
-    and on SQLite the one writer taken through the session (farm/store/db.py), so that
+    and on SQLite the one writer, taken through the session (farm/store/db.py), so that
     the tasks read next stay queued until this transaction ends."""
-    return session.execute(
-        select(_workers.id, _workers.token_id, _workers.state, _workers.enabled, _workers.pools, _workers.tags,
-               _workers.warm_job_id).where(_workers.id == worker_id).with_for_update(key_share=True)
-    ).one_or_none()
+    return session.execute(sql.LOCK_WORKER, {"b_worker": worker_id}).one_or_none()
 
 
 def lease_next(session: Session, worker: WorkerLike, *, lease_seconds: float, now: float | None = None,
@@ -77,27 +65,30 @@ def lease_next(session: Session, worker: WorkerLike, *, lease_seconds: float, no
     queued tasks in job order (few rows: jobs, not tasks), then, job by job, the first
     queued tasks of the job in task order (ix_tasks_lease_order). One query ordering the
     join of every queued task with its job made the database sort the whole queue at each
-    lease (13 ms at 1,000 queued tasks, 145 ms at 100,000). `worker` is the worker's row
-    or anything with its id, pools, tags and warm job; the caller that has not locked the
-    worker's row (`worker_locked`) gets it locked here first."""
+    lease (13 ms at 1,000 queued tasks, 145 ms at 100,000).
+
+    Prebuilt Core statements on plain rows (farm/manager/hot_statements.py), the job's
+    unchanging parts from farm/manager/job_facts.py: loading and flushing ORM objects, and
+    building the statements at each call, were most of a lease's CPU (docs/farm.md, "Many
+    workers"). `worker` is the worker's row or anything with its id, pools, tags and warm
+    job; a caller that has not locked the worker's row (`worker_locked`) gets it locked
+    here first."""
     now = time.time() if now is None else now
-    if session.new or session.dirty or session.deleted:  # ORM changes the Core statements below must see
+    if session.new or session.dirty or session.deleted:  # ORM changes the statements below must see
         session.flush()
     if not worker_locked:
         lock_worker(session, worker.id)
+    conn = session.connection()
     worker_tags = set(worker.tags or [])
-    candidates = _candidate_jobs(session, worker)
+    candidates = conn.execute(sql.CANDIDATE_JOBS, {
+        "b_pools": list(worker.pools or ["default"]), "b_worker": worker.id, "b_warm": worker.warm_job_id or ""}).all()
     known = facts(session, (job_id for job_id, _state in candidates))
     for job_id, job_state in candidates:
         job = known.get(job_id)
         if job is None or not job.tags <= worker_tags:
             continue
-        if job.max_workers:
-            running = session.connection().execute(
-                select(func.count()).select_from(Task.__table__)
-                .where(_tasks.job_id == job.id, _tasks.state == TaskState.active)).scalar() or 0
-            if running >= job.max_workers:
-                continue
+        if job.max_workers and (conn.execute(sql.COUNT_ACTIVE, {"b_job": job.id}).scalar() or 0) >= job.max_workers:
+            continue
         for batch in CANDIDATE_BATCHES:
             lease, examined = _lease_among(session, worker, job, job_state, limit=batch,
                                            lease_seconds=lease_seconds, now=now)
@@ -108,67 +99,33 @@ def lease_next(session: Session, worker: WorkerLike, *, lease_seconds: float, no
     return None
 
 
-def _candidate_jobs(session: Session, worker: WorkerLike) -> list[tuple[str, str]]:
-    """(id, state) of the jobs this worker may take a task of, in scheduling order:
-    priority (high first), affinity (the job its render subprocess has loaded), age."""
-    blocked = select(_blocklist.job_id).where(_blocklist.worker_id == worker.id)
-    has_queued = select(_tasks.id).where(_tasks.job_id == _jobs.id, _tasks.state == TaskState.queued).exists()
-    return [(row.id, row.state) for row in session.connection().execute(
-        select(_jobs.id, _jobs.state)
-        .where(_jobs.state.in_([JobState.queued, JobState.active]), _jobs.pool.in_(worker.pools or ["default"]),
-               _jobs.id.not_in(blocked), has_queued)
-        .order_by(_jobs.priority.desc(), (_jobs.id == (worker.warm_job_id or "")).desc(), _jobs.created_at.asc())
-        .limit(MAX_JOBS)
-    )]
-
-
-def _queued_in_order(job: JobFacts, limit: int) -> Any:
-    """A job's first `limit` queued tasks in lease order, as ix_tasks_lease_order
-    (job_id, state, frame_key, index) yields them: a frame job's by index (frame_key is
-    NULL), a tile or pass job's frame by frame, the tiles of a frame costliest first once
-    probed (the database sorts one frame's tiles, not the job's). PostgreSQL: concurrent
-    leases (threads or service replicas) skip each other's rows instead of queueing on
-    them; SQLite's one writer is held already (lock_worker)."""
-    query = select(*_TASK_COLUMNS).where(_tasks.job_id == job.id, _tasks.state == TaskState.queued)
-    if job.frames_mode:
-        query = query.where(_tasks.frame_key.is_(None)).order_by(_tasks.index.asc())
-    else:
-        query = query.order_by(_tasks.frame_key.asc(), _tasks.cost_estimate.desc().nulls_last(), _tasks.index.asc())
-    return query.limit(limit).with_for_update(skip_locked=True, key_share=True, of=Task.__table__)
-
-
 def _lease_among(session: Session, worker: WorkerLike, job: JobFacts, job_state: str, *, limit: int,
                  lease_seconds: float, now: float) -> tuple[Lease | None, int]:
     """Lease the first acceptable task among the job's first `limit` queued tasks; also
     returns how many there were."""
     conn = session.connection()
-    tasks = conn.execute(_queued_in_order(job, limit)).all()
+    tasks = conn.execute(sql.queued(job.frames_mode, limit), {"b_job": job.id}).all()
     if not tasks:
         return None, 0
     failed_on: dict[str, set[str]] = {}
     if any(t.has_failed for t in tasks):
-        for task_id, worker_id in conn.execute(
-            select(_failures.task_id, _failures.worker_id).where(_failures.task_id.in_([t.id for t in tasks]))
-        ):
+        for task_id, worker_id in conn.execute(sql.FAILED_ON, {"b_tasks": [t.id for t in tasks]}):
             failed_on.setdefault(task_id, set()).add(worker_id)
     live_workers: set[str] | None = None  # other workers able to take the job's tasks
     for task in tasks:
         failed = failed_on.get(task.id, set())
         if worker.id in failed:
             if live_workers is None:
-                blocklisted = select(_blocklist.worker_id).where(_blocklist.job_id == job.id)
-                live_workers = set(conn.execute(
-                    select(_workers.id).where(_workers.state != WorkerState.offline, _workers.id != worker.id,
-                                              _workers.id.not_in(blocklisted))
-                ).scalars())
+                live_workers = set(conn.execute(sql.OTHER_LIVE_WORKERS,
+                                                {"b_worker": worker.id, "b_job": job.id}).scalars())
             if live_workers - failed:
                 continue  # someone who has not failed it yet can take it
         lease_id = assign(session, task, worker.id, job_state, lease_seconds=lease_seconds, now=now)
         # The tasks examined after (or skipped before) this one are still queued; only
         # when it was the one examined may it have been the job's last.
-        last = len(tasks) == 1 and not conn.execute(select(
-            exists().where(_tasks.job_id == job.id, _tasks.state == TaskState.queued))).scalar()
-        return Lease(task=task, job=job, lease_id=lease_id, expires_at=now + lease_seconds, last_queued=last), len(tasks)
+        last = len(tasks) == 1 and not conn.execute(sql.HAS_QUEUED, {"b_job": job.id}).scalar()
+        lease = Lease(task=task, job=job, lease_id=lease_id, expires_at=now + lease_seconds, last_queued=last)
+        return lease, len(tasks)
     return None, len(tasks)
 
 
@@ -177,8 +134,8 @@ def emit_now(session: Session, kind: str, job_id: str | None, task_id: str | Non
     holds back are flushed first, so the feed keeps the order of the changes."""
     if session.new:
         session.flush()
-    session.connection().execute(insert(Event.__table__).values(at=time.time(), kind=kind, job_id=job_id,
-                                                                task_id=task_id, data=data))
+    session.connection().execute(sql.EVENT, {"at": time.time(), "kind": kind, "job_id": job_id, "task_id": task_id,
+                                             "data": data})
 
 
 def assign(session: Session, task: Row[Any], worker_id: str, job_state: str, *, lease_seconds: float,
@@ -189,12 +146,10 @@ def assign(session: Session, task: Row[Any], worker_id: str, job_state: str, *, 
     its first lease, as there."""
     conn = session.connection()
     lease_id = secrets.token_hex(8)
-    done = conn.execute(update(Task.__table__).where(_tasks.id == task.id, _tasks.state == TaskState.queued).values(
-        state=TaskState.active, worker_id=worker_id, lease_id=lease_id, lease_expires_at=now + lease_seconds,
-        started_at=now, finished_at=None, progress=0.0, updated_at=now)).rowcount
+    done = conn.execute(sql.ASSIGN, {"b_task": task.id, "b_worker": worker_id, "b_lease": lease_id,
+                                     "b_expires": now + lease_seconds, "b_now": now}).rowcount
     assert done == 1, f"task {task.id} was read queued under its lock"
-    conn.execute(update(Worker.__table__).where(_workers.id == worker_id).values(
-        state=WorkerState.busy, warm_job_id=task.job_id, last_seen_at=now))
+    conn.execute(sql.WORKER_BUSY, {"b_worker": worker_id, "b_job": task.job_id, "b_now": now})
     emit_now(session, "task", task.job_id, task.id, state=TaskState.active, attempts=task.attempts,
              worker_id=worker_id, progress=0.0)
     if job_state != JobState.active:  # only the first lease of a job changes its state
