@@ -10,9 +10,12 @@ all: a renewal is acknowledged once it is durable, so the sweeper never judges a
 an expiry older than one the worker was told (there is no coalescing window to account
 for). Under load the batches also grow while the previous one is being written.
 
-The common heartbeat only (an online worker renewing a lease it holds, its progress in
-the same whole percent, log lines appended): a heartbeat the quick renewal does not
-settle comes back unanswered (None) and takes the full path (dispatch.heartbeat), which
+The common heartbeat only (an online worker renewing a lease it holds, log lines
+appended): one executemany renews those whose progress stays in the same whole percent,
+a second those whose progress moved to another, with the progress event the full path's
+renew_lease emits (one executemany INSERT): a rendering worker's heartbeats mostly carry
+a new percent, and took the full path (12-16 ms of service CPU each) until they were
+batched too. A heartbeat the batch does not settle comes back unanswered (None) and takes the full path (dispatch.heartbeat), which
 decides and says why; so does every heartbeat of a batch whose transaction failed (a
 PostgreSQL deadlock victim, a lost connection). A heartbeat that comes back unanswered
 may have touched its worker's `last_seen_at`: the worker did talk to the service.
@@ -27,13 +30,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from sqlalchemy import Float, and_, bindparam, case, func, or_, select, update
+from sqlalchemy import Float, and_, bindparam, case, func, insert, or_, select, update
 from sqlalchemy.orm import Session
 
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.dispatch import append_task_log
 from tessera.farm.state_machine.states import TaskState, WorkerState
-from tessera.farm.store.db import Store, Task, Worker
+from tessera.farm.store.db import Event, Store, Task, Worker
 
 log = logging.getLogger("tessera.service")
 
@@ -150,7 +153,7 @@ _worker_ok = select(_workers.id).where(
 _EXTEND_LEASES = update(Task.__table__).where(
     _tasks.id == bindparam("b_t_id"), _tasks.worker_id == bindparam("b_w_id"), _tasks.lease_id == bindparam("b_l_id"),
     _tasks.state == TaskState.active, _worker_ok,
-    # A progress in another whole percent is an event: the full path emits it.
+    # A progress in another whole percent is an event: _MOVE_PROGRESS, below.
     or_(bindparam("b_has_progress") == 0,
         and_(_tasks.progress >= bindparam("b_low"), _tasks.progress < bindparam("b_high"))),
 ).values(
@@ -158,6 +161,15 @@ _EXTEND_LEASES = update(Task.__table__).where(
     progress=func.coalesce(bindparam("b_progress", type_=Float), _tasks.progress),
     updated_at=case((bindparam("b_has_progress") == 0, _tasks.updated_at), else_=bindparam("b_now")),
 )
+
+# The same for a heartbeat whose progress moved to another whole percent (an event).
+_MOVE_PROGRESS = update(Task.__table__).where(
+    _tasks.id == bindparam("b_t_id"), _tasks.worker_id == bindparam("b_w_id"), _tasks.lease_id == bindparam("b_l_id"),
+    _tasks.state == TaskState.active, _worker_ok,
+).values(lease_expires_at=bindparam("b_expires"), progress=bindparam("b_progress", type_=Float),
+         updated_at=bindparam("b_now"))
+_RENEWED_JOBS = select(_tasks.id, _tasks.lease_id, _tasks.job_id, _tasks.progress).where(
+    _tasks.id.in_(bindparam("b_ids", expanding=True)), _tasks.lease_expires_at == bindparam("b_expires"))
 
 # Each renewed row now holds the batch's expiry, which no other write gives it.
 _RENEWED = select(_tasks.id, _tasks.lease_id).where(
@@ -178,5 +190,21 @@ def renew_leases(session: Session, beats: list[Beat], *, now: float, expires_at:
                      "b_high": 0.0 if percent is None else (percent + 1) / 100})
     connection.execute(_TOUCH_WORKERS, [{k: r[k] for k in ("b_w_id", "b_token_id", "b_now")} for r in rows])
     connection.execute(_EXTEND_LEASES, rows)
-    renewed = connection.execute(_RENEWED, {"b_ids": list({beat.task_id for beat in beats}), "b_expires": expires_at})
-    return {(task_id, lease_id) for task_id, lease_id in renewed}
+    renewed_rows = connection.execute(_RENEWED, {"b_ids": list({beat.task_id for beat in beats}),
+                                                 "b_expires": expires_at})
+    renewed = {(task_id, lease_id) for task_id, lease_id in renewed_rows}
+    # A progress in another whole percent (what a rendering worker sends at most
+    # heartbeats): renewed too, with the progress event renew_lease would emit.
+    moved = [row for row, beat in zip(rows, beats, strict=True)
+             if beat.progress is not None and (beat.task_id, beat.lease_id) not in renewed]
+    if moved:
+        connection.execute(_MOVE_PROGRESS, moved)
+        now_renewed = connection.execute(_RENEWED_JOBS, {"b_ids": list({row["b_t_id"] for row in moved}),
+                                                         "b_expires": expires_at}).all()
+        if now_renewed:
+            at = time.time()
+            connection.execute(insert(Event.__table__), [
+                {"at": at, "kind": "progress", "job_id": job_id, "task_id": task_id, "data": {"progress": progress}}
+                for task_id, _lease_id, job_id, progress in now_renewed])
+            renewed |= {(task_id, lease_id) for task_id, lease_id, _job_id, _progress in now_renewed}
+    return renewed

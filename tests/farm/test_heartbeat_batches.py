@@ -32,26 +32,33 @@ def test_a_batch_renews_each_held_lease_and_leaves_every_other_heartbeat_to_the_
         Beat(workers[1], "t", held[1][0], "0" * 16, None),  # not its lease
         Beat(workers[2], "other", held[2][0], held[2][1], None),  # another token's worker
         Beat(workers[3], "t", held[3][0], held[3][1], 0.425),  # same whole percent: renewed
-        Beat(workers[4], "t", held[4][0], held[4][1], 0.5),  # 0 -> 50 %: a progress event, the full path
+        Beat(workers[4], "t", held[4][0], held[4][1], 0.5),  # 0 -> 50 %: renewed, with a progress event
         Beat(workers[5], "t", held[5][0], held[5][1], None),  # offline
         Beat(workers[0], "t", held[1][0], held[1][1], None),  # a task another worker holds
     ]
     events_before = _events(store)
+    with store.session() as s:
+        events_before_id = max(s.scalars(select(Event.id)).all())
+        job_of_4 = s.get(Task, held[4][0]).job_id
     writer = _writer(store, tmp_path)
     writer.write(beats)
-    assert [b.expires is not None for b in beats] == [True, False, False, True, False, False, False]
+    assert [b.expires is not None for b in beats] == [True, False, False, True, True, False, False]
     assert beats[0].expires == beats[3].expires and beats[0].expires >= before + 30.0
     with store.session() as s:
         tasks = {t.id: t for t in s.scalars(select(Task))}
         assert tasks[held[0][0]].lease_expires_at == beats[0].expires
         assert tasks[held[3][0]].progress == 0.425
-        for i in (1, 2, 4, 5):  # untouched: the full path decides
+        for i in (1, 2, 5):  # untouched: the full path decides
             assert tasks[held[i][0]].lease_expires_at < beats[0].expires
-        assert tasks[held[4][0]].progress == 0.0
+        assert tasks[held[4][0]].progress == 0.5 and tasks[held[4][0]].lease_expires_at == beats[0].expires
+        progress_events = [(e.kind, e.job_id, e.task_id, e.data) for e in s.scalars(select(Event).where(
+            Event.id > events_before_id))]
         log = [c.text for c in s.scalars(select(LogChunk).where(LogChunk.task_id == held[0][0]))]
         assert s.get(Worker, workers[2]).last_seen_at < before  # another token's heartbeat touches nothing
     assert log == ["frame 1 at 50%"]
-    assert _events(store) == events_before  # nothing in the batch is an event
+    # The one change worth an event: what renew_lease emits for it on the full path.
+    assert progress_events == [("progress", job_of_4, held[4][0], {"progress": 0.5})]
+    assert _events(store) == events_before + 1
     assert (writer.batches, writer.beats) == (1, len(beats))
 
 
