@@ -124,13 +124,16 @@ KINDS = ("register", "lease", "heartbeat", "complete")
 
 
 async def simulate(url: str, worker_token: str, workers: int, seconds: float, task_seconds: float,
-                   heartbeat: float, stats: Stats, pid: int, cpu_rounds: int) -> float:
+                   heartbeat: float, stats: Stats, pid: int, cpu_rounds: int, cpu_workers: int) -> float:
     """Run `workers` simulated workers for `seconds`; returns the registration wall time.
 
     Before the mixed run, the service's CPU per request of each kind is measured in
     phases where only that kind is in flight (`stats.cpu`): the registrations of all
-    workers, then `cpu_rounds` times every worker leasing a task, heartbeating it once and
-    completing it. The service's other work in a phase (its sweeper) is counted in."""
+    workers, then `cpu_rounds` times `cpu_workers` of them leasing a task, heartbeating it
+    twice (the first moves its progress from 0 to 50 %, a progress event; the second stays
+    in that percent) and completing it. The service's other work in a phase (its sweeper)
+    is counted in: on a loaded machine keep `cpu_workers` small enough that a phase ends
+    well within a lease, or expired leases are counted too."""
     limits = httpx.Limits(max_connections=min(workers, 1000), max_keepalive_connections=min(workers, 1000))
     async with httpx.AsyncClient(base_url=url, headers={"Authorization": f"Bearer {worker_token}"},
                                  limits=limits, timeout=httpx.Timeout(120.0)) as http:
@@ -169,10 +172,11 @@ async def simulate(url: str, worker_token: str, workers: int, seconds: float, ta
             return (worker_id, r.json()) if r is not None and r.status_code == 200 else None
 
         for _ in range(cpu_rounds):
-            offers = [o for o in await phase("lease", [lease_one(w) for w in ids]) if o]
-            await phase("heartbeat", [
-                call("heartbeat", f"/api/v1/workers/{w}/tasks/{o['task_id']}/heartbeat",
-                     {"lease_id": o["lease_id"], "progress": 0.5}, None) for w, o in offers])
+            offers = [o for o in await phase("lease", [lease_one(w) for w in ids[:cpu_workers]]) if o]
+            for kind, progress in (("heartbeat (new percent)", 0.5), ("heartbeat (same percent)", 0.504)):
+                await phase(kind, [
+                    call("heartbeat", f"/api/v1/workers/{w}/tasks/{o['task_id']}/heartbeat",
+                         {"lease_id": o["lease_id"], "progress": progress}, None) for w, o in offers])
             await phase("complete", [
                 call("complete", f"/api/v1/workers/{w}/tasks/{o['task_id']}/complete",
                      {"lease_id": o["lease_id"], "render_seconds": 1.0}, None) for w, o in offers])
@@ -237,7 +241,8 @@ def run(db: str, workers: int, args: argparse.Namespace, pg_url: str | None, tre
             label = f"{db}-{workers}-{tree.name}"
             with profiled(proc.pid, args.py_spy, label):
                 registration = asyncio.run(simulate(url, worker_token, workers, args.seconds, args.task_seconds,
-                                                    args.heartbeat, stats, proc.pid, args.cpu_rounds))
+                                                    args.heartbeat, stats, proc.pid, args.cpu_rounds,
+                                                    args.cpu_workers))
             with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {admin}"}, timeout=600) as api:
                 metrics = api.get("/metrics").text
             expired = sum(float(line.split()[-1]) for line in metrics.splitlines()
@@ -282,8 +287,9 @@ def main(argv: list[str]) -> int:
     p.add_argument("--heartbeat", type=float, default=5.0)
     p.add_argument("--lease-seconds", type=float, default=30.0)
     p.add_argument("--cpu-rounds", type=int, default=2,
-                   help="rounds of lease / heartbeat / complete by every worker, each kind alone, before the "
+                   help="rounds of lease / heartbeat / complete, each kind alone, before the "
                         "mixed run: the service's CPU per request of each kind")
+    p.add_argument("--cpu-workers", type=int, default=100, help="how many workers take part in those rounds")
     p.add_argument("--tree", type=Path, action="append",
                    help="the checkout whose `tessera serve` is measured (its .venv); several are measured in "
                         "turns (e.g. a worktree of main against this one); default: this checkout")
