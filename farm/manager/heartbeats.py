@@ -14,10 +14,11 @@ The common heartbeat only (an online worker renewing a lease it holds, log lines
 appended): one executemany renews those whose progress stays in the same whole percent,
 a second those whose progress moved to another, with the progress event the full path's
 renew_lease emits (one executemany INSERT): a rendering worker's heartbeats mostly carry
-a new percent, and took the full path (12-16 ms of service CPU each) until they were
-batched too. A heartbeat the batch does not settle comes back unanswered (None) and takes the full path (dispatch.heartbeat), which
-decides and says why; so does every heartbeat of a batch whose transaction failed (a
-PostgreSQL deadlock victim, a lost connection). A heartbeat that comes back unanswered
+a new percent, and took the full path (14-19 ms of service CPU each, docs/farm.md) until
+they were batched too. A heartbeat the batch does not settle comes back unanswered
+(None) and takes the full path (dispatch.heartbeat), which decides and says why; so
+does every heartbeat of a batch whose transaction failed (a PostgreSQL deadlock victim,
+a lost connection). A heartbeat that comes back unanswered
 may have touched its worker's `last_seen_at`: the worker did talk to the service.
 """
 
