@@ -21,10 +21,13 @@ from sqlalchemy.orm import Session
 
 from tessera.farm.errors import ForbiddenError, LeaseLostError, NotFoundError, PayloadTooLargeError
 from tessera.farm.job.outputs import inside, product_output_name
+from tessera.farm.manager import hot_statements as sql
 from tessera.farm.manager import scheduler, tile_costs
 from tessera.farm.manager.config import FarmConfig
 from tessera.farm.manager.outputs import register_output, shared_output_dir
-from tessera.farm.state_machine.states import TaskState
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.settle import settle_job
+from tessera.farm.state_machine.states import JobState, TaskState, WorkerState
 from tessera.farm.state_machine.tasks import (
     complete_task,
     fail_task,
@@ -33,7 +36,7 @@ from tessera.farm.state_machine.tasks import (
     renew_lease,
     renew_lease_quickly,
 )
-from tessera.farm.state_machine.workers import register_worker, worker_idle, worker_offline, worker_seen
+from tessera.farm.state_machine.workers import register_worker, worker_offline, worker_seen
 from tessera.farm.store.db import Bundle, Job, LogChunk, Output, Store, Task, Worker
 
 MAX_LOG_CHUNK = 64 * 1024  # per request
@@ -75,44 +78,82 @@ def _worker(session: Session, worker_id: str, token_id: str) -> Worker:
     return worker
 
 
-def register(store: Store, *, token_id: str, name: str, hostname: str, pools: list[str], tags: list[str]) -> Worker:
+def register(store: Store, *, token_id: str, name: str, hostname: str, pools: list[str], tags: list[str]) -> str:
+    """A worker (re)joins; returns its id. A new name, or a known one that holds no task,
+    takes three statements (find the worker by name: ix_workers_name_token; write its
+    row; its event); a worker that restarted while holding tasks takes the state
+    machine's register_worker, which requeues them."""
+    now = time.time()
+    values = {"b_hostname": hostname, "b_pools": sorted(set(pools)) or ["default"], "b_tags": sorted(set(tags)),
+              "b_now": now}
     with store.session() as session:
-        return register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags, token_id=token_id)
+        # Through the session: SQLite's one writer is taken at this locked read.
+        known = session.execute(sql.FIND_WORKER, {"b_name": name, "b_token": token_id}).scalar()
+        conn = session.connection()
+        if known is None:
+            worker_id = persistence.new_id()
+            conn.execute(sql.INSERT_WORKER, {
+                "id": worker_id, "name": name, "token_id": token_id, "registered_at": now, "hostname": hostname,
+                "pools": values["b_pools"], "tags": values["b_tags"], "state": WorkerState.idle, "warm_job_id": None,
+                "last_seen_at": now})
+        elif conn.execute(sql.HOLDS_ACTIVE, {"b_worker": known}).scalar():
+            return register_worker(session, name=name, hostname=hostname, pools=pools, tags=tags,
+                                   token_id=token_id, now=now).id
+        else:
+            worker_id = known
+            conn.execute(sql.REREGISTER_WORKER, {"b_worker": known, **values})
+        scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=WorkerState.idle, name=name)
+        return worker_id
 
 
 def lease(store: Store, config: FarmConfig, *, worker_id: str, token_id: str,
           warm_job_id: str | None) -> LeaseOffer | None:
+    """The worker's next task, or None: prebuilt Core statements on plain rows throughout
+    (farm/manager/hot_statements.py: the worker's row, the candidate jobs and tasks, the
+    assignment, its event); the job's unchanging parts come from job_facts.py's cache."""
     with store.session() as session:
-        worker = _worker(session, worker_id, token_id)
-        worker_seen(session, worker)
+        row = scheduler.lock_worker(session, worker_id)
+        if row is None or row.token_id != token_id:
+            _worker(session, worker_id, token_id)  # raises the right error
+        conn = session.connection()
         # The worker reports what it really has loaded (its subprocess may have died).
-        worker.warm_job_id = warm_job_id
-        if not worker.enabled:
-            worker_idle(session, worker)
-            return None
-        got = scheduler.lease_next(session, worker, lease_seconds=config.lease_seconds)
+        seen = {"b_worker": worker_id, "b_now": time.time(), "b_warm": warm_job_id}
+        if row.state == WorkerState.offline:  # worker_seen: back online
+            conn.execute(sql.WORKER_SEEN_STATE, {**seen, "b_state": WorkerState.idle})
+            scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=WorkerState.idle)
+        else:
+            conn.execute(sql.WORKER_SEEN, seen)
+        state = WorkerState.idle if row.state == WorkerState.offline else row.state
+        me = _WorkerView(id=worker_id, pools=row.pools, tags=row.tags, warm_job_id=warm_job_id)
+        got = None
+        if row.enabled:
+            got = scheduler.lease_next(session, me, lease_seconds=config.lease_seconds, worker_locked=True)
         if got is None:
-            worker_idle(session, worker)
+            if state != WorkerState.idle:  # worker_idle
+                conn.execute(sql.WORKER_IDLE, {"b_worker": worker_id, "b_now": time.time()})
+                scheduler.emit_now(session, "worker", None, worker_id=worker_id, state=WorkerState.idle)
             return None
-        job = got.job
-        bundle = None
-        if job.bundle_hash:
-            row = session.get(Bundle, job.bundle_hash)
-            assert row is not None
-            bundle = {"hash": row.hash, "filename": row.filename, "kind": row.kind, "size": row.size}
+        job, task = got.job, got.task
         return LeaseOffer(
-            task_id=got.task.id, lease_id=got.lease_id, job_id=job.id, job_name=job.name,
-            frames=list(got.task.frames), payload=dict(got.task.payload), stage=job.stage_path, bundle=bundle,
-            overrides=dict(job.spec.get("overrides") or {}), lease_seconds=config.lease_seconds,
-            heartbeat_interval=config.heartbeat_interval, task_timeout=job.spec.get("task_timeout"),
-            stall_timeout=job.spec.get("stall_timeout"),
-            output_dir=job.spec.get("output_dir") if got.task.frame_key is None else None,
-            output_names=job.spec.get("outputs"),
-            probe_tile_costs=tile_costs.wants_probe(session, got.task),
-            last_queued=not session.scalar(select(
-                select(Task.id).where(Task.job_id == job.id, Task.state == TaskState.queued).exists())),
+            task_id=task.id, lease_id=got.lease_id, job_id=job.id, job_name=job.name,
+            frames=list(task.frames), payload=dict(task.payload), stage=job.stage_path,
+            bundle=dict(job.bundle) if job.bundle else None, overrides=dict(job.overrides),
+            lease_seconds=config.lease_seconds, heartbeat_interval=config.heartbeat_interval,
+            task_timeout=job.task_timeout, stall_timeout=job.stall_timeout,
+            output_dir=job.output_dir if task.frame_key is None else None, output_names=job.outputs,
+            probe_tile_costs=tile_costs.wants_probe(session, task), last_queued=got.last_queued,
             shared_roots=[str(r) for r in config.shared_roots],
         )
+
+
+@dataclass(frozen=True)
+class _WorkerView:
+    """What the scheduler reads of a worker (scheduler.WorkerLike), without its ORM row."""
+
+    id: str
+    pools: Any
+    tags: Any
+    warm_job_id: str | None
 
 
 def append_task_log(session: Session, task_id: str, worker_id: str, lines: Iterable[str]) -> None:
@@ -270,7 +311,36 @@ def record_tile_costs(store: Store, *, worker_id: str, token_id: str, task_id: s
 
 
 def complete(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
-             render_seconds: float | None, log: list[str]) -> Task:
+             render_seconds: float | None, log: list[str]) -> Any:
+    """active → completed; returns the task (a row with TaskOut's fields). The common
+    completion (an online worker, the lease held, a job that stays active) takes five
+    prebuilt statements and loads no ORM object: the worker's row, the task's, the event,
+    the job's row locked and one index probe (the lock order of farm/state_machine);
+    whatever else applies (a job to settle, an offline worker, a lost lease) takes the
+    state machine's full path, which decides and says why."""
+    with store.session() as session:
+        now = time.time()
+        conn = session.connection()
+        task = None
+        if conn.execute(sql.TOUCH_ONLINE_WORKER, {"b_worker": worker_id, "b_token": token_id, "b_now": now}).rowcount:
+            task = conn.execute(sql.COMPLETE, {"b_task": task_id, "b_worker": worker_id, "b_lease": lease_id,
+                                               "b_now": now, "b_seconds": render_seconds}).one_or_none()
+        if task is not None:
+            scheduler.emit_now(session, "task", task.job_id, task.id, state=task.state, attempts=task.attempts,
+                               worker_id=task.worker_id, progress=task.progress)
+            job_state = conn.execute(sql.LOCK_JOB_STATE, {"b_job": task.job_id}).scalar()
+            # settle_job's answer when the job is active with a task left to run: no change.
+            if not (job_state == JobState.active and conn.execute(sql.HAS_WORK, {"b_job": task.job_id}).scalar()):
+                settle_job(session, persistence.job(session, task.job_id, lock=True), now)
+            append_task_log(session, task_id, worker_id, log)
+            return task
+        session.rollback()
+    return _complete_fully(store, worker_id=worker_id, token_id=token_id, task_id=task_id, lease_id=lease_id,
+                           render_seconds=render_seconds, log=log)
+
+
+def _complete_fully(store: Store, *, worker_id: str, token_id: str, task_id: str, lease_id: str,
+                    render_seconds: float | None, log: list[str]) -> Task:
     with store.session() as session:
         worker = _worker(session, worker_id, token_id)
         worker_seen(session, worker)

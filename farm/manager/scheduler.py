@@ -12,54 +12,86 @@ has not failed it is online ("retry elsewhere").
 
 from __future__ import annotations
 
+import secrets
 import time
 from dataclasses import dataclass
+from typing import Any, Protocol
 
-from sqlalchemy import Select, delete, func, select
+from sqlalchemy import Row, delete, select
 from sqlalchemy.orm import Session
 
+from tessera.farm.manager import hot_statements as sql
+from tessera.farm.manager.job_facts import JobFacts, facts
+from tessera.farm.state_machine import persistence
+from tessera.farm.state_machine.settle import settle_job
 from tessera.farm.state_machine.states import JobState, TaskState, WorkerState
-from tessera.farm.state_machine.tasks import assign_task, expire_lease, time_out_task
+from tessera.farm.state_machine.tasks import expire_lease, time_out_task
 from tessera.farm.state_machine.workers import worker_offline
-from tessera.farm.store.db import Blocklist, Event, Job, Task, TaskFailure, Worker
+from tessera.farm.store.db import Event, Job, Task, Worker
 
 # Tasks examined per job and lease call: a few first (the filters rarely reject the first
-# queued task, and loading rows is most of a lease's cost), then up to the last batch's size.
+# queued task), then up to the last batch's size.
 CANDIDATE_BATCHES = (4, 64)
-# Jobs examined per lease call, in scheduling order.
-MAX_JOBS = 200
+MAX_JOBS = sql.MAX_JOBS  # jobs examined per lease call, in scheduling order
+
+
+class WorkerLike(Protocol):
+    id: str
+    pools: Any
+    tags: Any
+    warm_job_id: str | None
 
 
 @dataclass(frozen=True)
 class Lease:
-    task: Task
-    job: Job
+    task: Row[Any]  # the task's columns (hot_statements.TASK_COLUMNS) as they were when leased (queued)
+    job: JobFacts
     lease_id: str
     expires_at: float
+    last_queued: bool  # no other task of the job is left queued
 
 
-def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: float | None = None) -> Lease | None:
+def lock_worker(session: Session, worker_id: str) -> Row[Any] | None:
+    """The worker's row, locked: the first lock of every transition (the lock order),
+    and on SQLite the one writer, taken through the session (farm/store/db.py), so that
+    the tasks read next stay queued until this transaction ends."""
+    return session.execute(sql.LOCK_WORKER, {"b_worker": worker_id}).one_or_none()
+
+
+def lease_next(session: Session, worker: WorkerLike, *, lease_seconds: float, now: float | None = None,
+               worker_locked: bool = False) -> Lease | None:
     """The worker's next task, in two steps that each read what an index hands over in
     order, so a lease costs the same at 1,000 queued tasks and at 1,000,000: the jobs with
     queued tasks in job order (few rows: jobs, not tasks), then, job by job, the first
     queued tasks of the job in task order (ix_tasks_lease_order). One query ordering the
     join of every queued task with its job made the database sort the whole queue at each
-    lease (13 ms at 1,000 queued tasks, 145 ms at 100,000)."""
+    lease (13 ms at 1,000 queued tasks, 145 ms at 100,000).
+
+    Prebuilt Core statements on plain rows (farm/manager/hot_statements.py), the job's
+    unchanging parts from farm/manager/job_facts.py: loading and flushing ORM objects, and
+    building the statements at each call, were most of a lease's CPU (docs/farm.md, "Many
+    workers"). `worker` is the worker's row or anything with its id, pools, tags and warm
+    job; a caller that has not locked the worker's row (`worker_locked`) gets it locked
+    here first."""
     now = time.time() if now is None else now
+    if session.new or session.dirty or session.deleted:  # ORM changes the statements below must see
+        session.flush()
+    if not worker_locked:
+        lock_worker(session, worker.id)
+    conn = session.connection()
     worker_tags = set(worker.tags or [])
-    running: dict[str, int] = {}
-    for job in _candidate_jobs(session, worker):
-        if not set(job.tags or []) <= worker_tags:
+    candidates = conn.execute(sql.CANDIDATE_JOBS, {
+        "b_pools": list(worker.pools or ["default"]), "b_worker": worker.id, "b_warm": worker.warm_job_id or ""}).all()
+    known = facts(session, (job_id for job_id, _state in candidates))
+    for job_id, job_state in candidates:
+        job = known.get(job_id)
+        if job is None or not job.tags <= worker_tags:
             continue
-        limit = job.spec.get("max_workers")
-        if limit:
-            running[job.id] = session.scalar(
-                select(func.count()).select_from(Task).where(Task.job_id == job.id, Task.state == TaskState.active)
-            ) or 0
-            if running[job.id] >= limit:
-                continue
+        if job.max_workers and (conn.execute(sql.COUNT_ACTIVE, {"b_job": job.id}).scalar() or 0) >= job.max_workers:
+            continue
         for batch in CANDIDATE_BATCHES:
-            lease, examined = _lease_among(session, worker, job, limit=batch, lease_seconds=lease_seconds, now=now)
+            lease, examined = _lease_among(session, worker, job, job_state, limit=batch,
+                                           lease_seconds=lease_seconds, now=now)
             if lease is not None:
                 return lease
             if examined < batch:
@@ -67,60 +99,62 @@ def lease_next(session: Session, worker: Worker, *, lease_seconds: float, now: f
     return None
 
 
-def _candidate_jobs(session: Session, worker: Worker) -> list[Job]:
-    """Jobs this worker may take a task of, in scheduling order: priority (high first),
-    affinity (the job its render subprocess has loaded), age."""
-    blocked = select(Blocklist.job_id).where(Blocklist.worker_id == worker.id)
-    has_queued = select(Task.id).where(Task.job_id == Job.id, Task.state == TaskState.queued).exists()
-    return list(session.scalars(
-        select(Job)
-        .where(Job.state.in_([JobState.queued, JobState.active]), Job.pool.in_(worker.pools or ["default"]),
-               Job.id.not_in(blocked), has_queued)
-        .order_by(Job.priority.desc(), (Job.id == (worker.warm_job_id or "")).desc(), Job.created_at.asc())
-        .limit(MAX_JOBS)
-    ))
-
-
-def _task_order(job: Job, query: Select[tuple[Task]]) -> Select[tuple[Task]]:
-    """A job's queued tasks in lease order, as ix_tasks_lease_order (job_id, state,
-    frame_key, index) yields them: a frame job's by index (frame_key is NULL), a tile or
-    pass job's frame by frame, the tiles of a frame costliest first once probed (the
-    database sorts one frame's tiles, not the job's)."""
-    if (job.spec.get("split") or {}).get("mode", "frames") == "frames":
-        return query.where(Task.frame_key.is_(None)).order_by(Task.index.asc())
-    return query.order_by(Task.frame_key.asc(), Task.cost_estimate.desc().nulls_last(), Task.index.asc())
-
-
-def _lease_among(session: Session, worker: Worker, job: Job, *, limit: int, lease_seconds: float,
-                 now: float) -> tuple[Lease | None, int]:
+def _lease_among(session: Session, worker: WorkerLike, job: JobFacts, job_state: str, *, limit: int,
+                 lease_seconds: float, now: float) -> tuple[Lease | None, int]:
     """Lease the first acceptable task among the job's first `limit` queued tasks; also
     returns how many there were."""
-    query = _task_order(job, select(Task).where(Task.job_id == job.id, Task.state == TaskState.queued))
-    # PostgreSQL: concurrent leases (threads or service replicas) skip each other's rows
-    # instead of queueing on them; SQLite takes its one writer here (farm/store/db.py).
-    tasks = list(session.scalars(query.limit(limit).with_for_update(skip_locked=True, key_share=True)))
+    conn = session.connection()
+    tasks = conn.execute(sql.queued(job.frames_mode, limit), {"b_job": job.id}).all()
     if not tasks:
         return None, 0
     failed_on: dict[str, set[str]] = {}
-    for task_id, worker_id in session.execute(
-        select(TaskFailure.task_id, TaskFailure.worker_id).where(TaskFailure.task_id.in_([t.id for t in tasks]))
-    ):
-        failed_on.setdefault(task_id, set()).add(worker_id)
+    if any(t.has_failed for t in tasks):
+        for task_id, worker_id in conn.execute(sql.FAILED_ON, {"b_tasks": [t.id for t in tasks]}):
+            failed_on.setdefault(task_id, set()).add(worker_id)
     live_workers: set[str] | None = None  # other workers able to take the job's tasks
     for task in tasks:
         failed = failed_on.get(task.id, set())
         if worker.id in failed:
             if live_workers is None:
-                blocklisted = select(Blocklist.worker_id).where(Blocklist.job_id == job.id)
-                live_workers = set(session.scalars(
-                    select(Worker.id).where(Worker.state != WorkerState.offline, Worker.id != worker.id,
-                                            Worker.id.not_in(blocklisted))
-                ))
+                live_workers = set(conn.execute(sql.OTHER_LIVE_WORKERS,
+                                                {"b_worker": worker.id, "b_job": job.id}).scalars())
             if live_workers - failed:
                 continue  # someone who has not failed it yet can take it
-        lease_id = assign_task(session, task, worker, lease_seconds=lease_seconds, now=now)
-        return Lease(task=task, job=job, lease_id=lease_id, expires_at=task.lease_expires_at or now), len(tasks)
+        lease_id = assign(session, task, worker.id, job_state, lease_seconds=lease_seconds, now=now)
+        # The tasks examined after (or skipped before) this one are still queued; only
+        # when it was the one examined may it have been the job's last.
+        last = len(tasks) == 1 and not conn.execute(sql.HAS_QUEUED, {"b_job": job.id}).scalar()
+        lease = Lease(task=task, job=job, lease_id=lease_id, expires_at=now + lease_seconds, last_queued=last)
+        return lease, len(tasks)
     return None, len(tasks)
+
+
+def emit_now(session: Session, kind: str, job_id: str | None, task_id: str | None = None, **data: Any) -> None:
+    """persistence.emit in one INSERT now, not an ORM object flushed later. Events the ORM
+    holds back are flushed first, so the feed keeps the order of the changes."""
+    if session.new:
+        session.flush()
+    session.connection().execute(sql.EVENT, {"at": time.time(), "kind": kind, "job_id": job_id, "task_id": task_id,
+                                             "data": data})
+
+
+def assign(session: Session, task: Row[Any], worker_id: str, job_state: str, *, lease_seconds: float,
+           now: float) -> str:
+    """queued → active: lease the task (row-locked, queued) to the worker (row-locked);
+    returns the lease id (the fence). What farm/state_machine/tasks.py `assign_task` does,
+    in three statements; the job's state is settled (through the state machine) only by
+    its first lease, as there."""
+    conn = session.connection()
+    lease_id = secrets.token_hex(8)
+    done = conn.execute(sql.ASSIGN, {"b_task": task.id, "b_worker": worker_id, "b_lease": lease_id,
+                                     "b_expires": now + lease_seconds, "b_now": now}).rowcount
+    assert done == 1, f"task {task.id} was read queued under its lock"
+    conn.execute(sql.WORKER_BUSY, {"b_worker": worker_id, "b_job": task.job_id, "b_now": now})
+    emit_now(session, "task", task.job_id, task.id, state=TaskState.active, attempts=task.attempts,
+             worker_id=worker_id, progress=0.0)
+    if job_state != JobState.active:  # only the first lease of a job changes its state
+        settle_job(session, persistence.job(session, task.job_id), now)
+    return lease_id
 
 
 @dataclass
