@@ -211,13 +211,7 @@ class MtlxCompilation:
                 bindings.append(Binding(param, *self._bindable(signals[id(value)])))
             else:
                 constants[param] = value
-        self.out.openpbr = constants
-        normal_st = UV_PRIMVAR if any(b.input in NORMAL_INPUTS for b in bindings) \
-            and self.builder.primvars.get(UV_PRIMVAR) else None
-        try:
-            self.out.program = self.builder.build(bindings, normal_st, check_inputs=False)
-        except RegisterError as error:
-            self.out.warnings.append(f"{node.path}: {error}; its inputs keep their values")
+        self._compile_openpbr(node, constants, bindings)
 
     def _surface_node(self, node: UsdNode) -> None:
         """ND_surface (a BSDF and an EDF node): OpenPBR parameters (mtlx_surface_node)."""
@@ -243,6 +237,11 @@ class MtlxCompilation:
             elif port.type == "boolean":
                 value = bool(value)
             constants[entry.param] = value
+        self._compile_openpbr(node, constants, bindings)
+
+    def _compile_openpbr(self, node: UsdNode, constants: dict[str, object], bindings: list[Binding]) -> None:
+        """The material's OpenPBR constants, and the program of its driven inputs (with
+        the mesh's tangents when a normal input is driven and the mesh has st)."""
         self.out.openpbr = constants
         normal_st = UV_PRIMVAR if any(b.input in NORMAL_INPUTS for b in bindings) \
             and self.builder.primvars.get(UV_PRIMVAR) else None
