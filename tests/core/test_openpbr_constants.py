@@ -16,7 +16,8 @@ from .test_openpbr import _sphere_scene
 
 MATERIALS = {
     "film_dielectric": dict(thin_film_weight=1.0, thin_film_thickness=0.5, specular_roughness=0.3),
-    "film_smooth": dict(thin_film_weight=0.7, thin_film_thickness=0.8, specular_roughness=0.0, base_color=(0.2, 0.3, 0.1)),
+    "film_smooth": dict(thin_film_weight=0.7, thin_film_thickness=0.8, specular_roughness=0.0,
+                        base_color=(0.2, 0.3, 0.1)),
     "film_metal": dict(thin_film_weight=1.0, thin_film_thickness=0.35, base_metalness=1.0, base_color=(0.9, 0.6, 0.3),
                        specular_color=(0.8, 0.9, 1.0)),
     "film_under_coat": dict(thin_film_weight=1.0, coat_weight=0.8, coat_roughness=0.2, base_metalness=0.4),
