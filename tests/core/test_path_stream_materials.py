@@ -87,6 +87,21 @@ LIGHTS = {
 }
 
 
+def light_and_look(scene, light: str, emitter: int, lamp_prim_id: int) -> None:
+    """LIGHTS[light] (None: an emissive quad of material `emitter` under the ceiling), the
+    camera looking into the box, and commit."""
+    c = core
+    if LIGHTS[light] is None:
+        lp, lt = scenes.quad(0.5)
+        lamp = scene.add_mesh(lp, lt[:, ::-1].copy(), np.full(2, emitter, np.uint32))
+        scene.add_instance(lamp, scenes.translate(0, 1.9, 0), prim_id=lamp_prim_id, double_sided=False)
+    else:
+        for kw in LIGHTS[light] if isinstance(LIGHTS[light], list) else [LIGHTS[light]]:
+            scene.add_light(c.Light(**kw))
+    scene.set_camera(c.Camera(xform=scenes.translate(0, 1, 3.5), focal_length=28))
+    scene.commit()
+
+
 def _glossy_scene(light: str):
     """An open box (a distant light and a dome reach in) of glossy walls: the default
     material, a specular-workflow wall, a rough metal floor, vertex-coloured metallic
@@ -118,15 +133,7 @@ def _glossy_scene(light: str):
                            (default, 0.5, -0.5)):
         mesh = scene.add_mesh(sp, st, np.full(len(st), material, np.uint32), normals=sn)
         scene.add_instance(mesh, scenes.translate(x, 0.25, z), prim_id=5)
-    if LIGHTS[light] is None:
-        lp, lt = scenes.quad(0.5)
-        lamp = scene.add_mesh(lp, lt[:, ::-1].copy(), np.full(2, emitter, np.uint32))
-        scene.add_instance(lamp, scenes.translate(0, 1.9, 0), prim_id=6, double_sided=False)
-    else:
-        for kw in LIGHTS[light] if isinstance(LIGHTS[light], list) else [LIGHTS[light]]:
-            scene.add_light(c.Light(**kw))
-    scene.set_camera(c.Camera(xform=scenes.translate(0, 1, 3.5), focal_length=28))
-    scene.commit()
+    light_and_look(scene, light, emitter, lamp_prim_id=6)
     return scene
 
 

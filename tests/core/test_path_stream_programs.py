@@ -23,7 +23,7 @@ from tessera.renderer.core_build import cpu_runs_avx512
 from . import scenes
 from . import textures as tx
 from .test_path_stream import REPO, _assert_same_bits, _render
-from .test_path_stream_materials import LIGHTS, _rotate_z
+from .test_path_stream_materials import _rotate_z, light_and_look
 
 
 def _write_textures(folder: Path) -> dict[str, Path]:
@@ -121,15 +121,7 @@ def _textured_scene(light: str, folder: Path):
     suv = _sphere_uvs(sp, st)
     for material, x, z in ((metal, -0.5, 0.1), (coat, 0.0, 0.3), (glassy, 0.5, 0.1), (floor_m, 0.0, -0.5)):
         add(sp, st, np.full(len(st), material), scenes.translate(x, 0.25, z), 6, uvs=suv, normals=sn)
-    if LIGHTS[light] is None:
-        lp, lt = scenes.quad(0.5)
-        lamp = scene.add_mesh(lp, lt[:, ::-1].copy(), np.full(2, emitter, np.uint32))
-        scene.add_instance(lamp, scenes.translate(0, 1.9, 0), prim_id=7, double_sided=False)
-    else:
-        for kw in LIGHTS[light] if isinstance(LIGHTS[light], list) else [LIGHTS[light]]:
-            scene.add_light(c.Light(**kw))
-    scene.set_camera(c.Camera(xform=scenes.translate(0, 1, 3.5), focal_length=28))
-    scene.commit()
+    light_and_look(scene, light, emitter, lamp_prim_id=7)
     return scene
 
 
